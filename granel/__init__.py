@@ -1,0 +1,13 @@
+"""granel: granular elements from DEM simulations of dense granular flow.
+
+Coarse-grains particle snapshots into continuum fields (packing fraction,
+contact stress, velocity gradient, ...) on a grid of granular elements and
+tests continuum postulates on them, following Rycroft, Kamrin & Bazant,
+"Assessing continuum postulates in simulations of granular flow" (2009).
+"""
+
+from .frame import Box, Contacts, Frame, FrameError
+
+__version__ = "0.1.0"
+
+__all__ = ["Box", "Contacts", "Frame", "FrameError", "__version__"]

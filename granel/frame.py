@@ -1,0 +1,237 @@
+"""One snapshot of a DEM simulation: particles, contacts and the box.
+
+Everything is in granel's dimensionless units (PHYSICS.md): lengths in
+particle diameters d, masses in particle masses m, times in tau = sqrt(d/g).
+Arrays are validated once, on construction, and stored read-only as
+contiguous float64 / int64 so that the measurement kernels can take them as
+they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Box", "Contacts", "Frame", "FrameError"]
+
+
+class FrameError(ValueError):
+    """A snapshot's arrays are inconsistent; the message names the field."""
+
+
+def _float_array(name: str, value, shape_tail: tuple[int, ...], n: int | None = None) -> np.ndarray:
+    try:
+        arr = np.ascontiguousarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise FrameError(f"{name}: cannot be read as floating-point numbers ({exc})") from None
+    if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
+        want = ("N",) + shape_tail if n is None else (n,) + shape_tail
+        raise FrameError(f"{name}: expected shape {want}, got {arr.shape}")
+    if n is not None and arr.shape[0] != n:
+        raise FrameError(f"{name}: expected {n} rows (one per particle/contact), got {arr.shape[0]}")
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.argwhere(~np.isfinite(arr.reshape(arr.shape[0], -1)).any(axis=1))[0, 0])
+        raise FrameError(f"{name}: non-finite value (NaN or inf) in row {bad}")
+    arr.flags.writeable = False
+    return arr
+
+
+def _int_array(name: str, value, n: int | None = None) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.ndim != 1:
+        raise FrameError(f"{name}: expected a 1-D array, got shape {arr.shape}")
+    if arr.size and not np.issubdtype(arr.dtype, np.integer):
+        if not np.all(np.equal(np.mod(arr, 1), 0)):
+            raise FrameError(f"{name}: expected integers, got dtype {arr.dtype}")
+    arr = np.ascontiguousarray(arr, dtype=np.int64)
+    if n is not None and arr.shape[0] != n:
+        raise FrameError(f"{name}: expected {n} entries, got {arr.shape[0]}")
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned simulation box.
+
+    Attributes
+    ----------
+    lo, hi : (3,) float64
+        Lower and upper corners, in d.
+    periodic : (3,) bool
+        Whether each axis (x, y, z) is periodic with period ``hi - lo``.
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    periodic: np.ndarray = field(default_factory=lambda: np.array([False, True, False]))
+
+    def __post_init__(self):
+        lo = _float_array("box.lo", np.reshape(np.asarray(self.lo, dtype=float), (1, -1)), (3,))[0]
+        hi = _float_array("box.hi", np.reshape(np.asarray(self.hi, dtype=float), (1, -1)), (3,))[0]
+        periodic = np.asarray(self.periodic, dtype=bool).reshape(-1)
+        if periodic.shape != (3,):
+            raise FrameError(f"box.periodic: expected 3 flags (x, y, z), got {periodic.shape}")
+        if np.any(hi <= lo):
+            axis = "xyz"[int(np.argmax(hi <= lo))]
+            raise FrameError(f"box: hi must exceed lo on every axis; axis {axis} has lo={lo} hi={hi}")
+        for name, arr in (("lo", lo), ("hi", hi), ("periodic", periodic)):
+            arr = arr.copy()
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """Edge lengths hi - lo, in d."""
+        return self.hi - self.lo
+
+    def wrap(self, x: np.ndarray) -> np.ndarray:
+        """Positions mapped into [lo, hi) along the periodic axes."""
+        x = np.array(x, dtype=np.float64, copy=True)
+        for ax in range(3):
+            if self.periodic[ax]:
+                x[..., ax] = self.lo[ax] + np.mod(x[..., ax] - self.lo[ax], self.lengths[ax])
+        return x
+
+    def minimum_image(self, dx: np.ndarray) -> np.ndarray:
+        """Separation vectors reduced to the nearest periodic image."""
+        dx = np.array(dx, dtype=np.float64, copy=True)
+        for ax in range(3):
+            if self.periodic[ax]:
+                L = self.lengths[ax]
+                dx[..., ax] -= L * np.round(dx[..., ax] / L)
+        return dx
+
+    def __eq__(self, other):
+        return (
+            isinstance(other, Box)
+            and np.array_equal(self.lo, other.lo)
+            and np.array_equal(self.hi, other.hi)
+            and np.array_equal(self.periodic, other.periodic)
+        )
+
+    def __repr__(self):
+        return f"Box(lo={self.lo.tolist()}, hi={self.hi.tolist()}, periodic={self.periodic.tolist()})"
+
+
+class Contacts:
+    """The contacts of one snapshot, each particle pair once.
+
+    Attributes
+    ----------
+    i : (Nc,) int64
+        Row index of the first particle (into the frame's particle arrays).
+    j : (Nc,) int64
+        Row index of the second particle, or -1 for a contact with a wall.
+    point : (Nc, 3) float64
+        The contact point, in d.
+    force : (Nc, 3) float64
+        Force of the contact on particle ``i`` (normal plus tangential), in
+        m g. The force on ``j`` is ``-force``.
+    """
+
+    __slots__ = ("i", "j", "point", "force")
+
+    def __init__(self, i, j, point, force):
+        self.i = _int_array("contacts.i", i)
+        n = self.i.shape[0]
+        self.j = _int_array("contacts.j", j, n)
+        self.point = _float_array("contacts.point", np.reshape(point, (-1, 3)) if np.size(point) == 0 else point, (3,), n)
+        self.force = _float_array("contacts.force", np.reshape(force, (-1, 3)) if np.size(force) == 0 else force, (3,), n)
+
+    @classmethod
+    def empty(cls) -> "Contacts":
+        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+
+    def __len__(self) -> int:
+        return int(self.i.shape[0])
+
+    @property
+    def is_wall(self) -> np.ndarray:
+        """True for particle-wall contacts (j == -1)."""
+        return self.j < 0
+
+    def _check(self, n_particles: int) -> None:
+        if len(self) == 0:
+            return
+        if self.i.min() < 0 or self.i.max() >= n_particles:
+            bad = int(np.argmax((self.i < 0) | (self.i >= n_particles)))
+            raise FrameError(
+                f"contacts.i: row {bad} holds {int(self.i[bad])}, outside 0..{n_particles - 1} "
+                "(indices are rows of the particle arrays, not particle ids)"
+            )
+        if self.j.min() < -1 or self.j.max() >= n_particles:
+            bad = int(np.argmax((self.j < -1) | (self.j >= n_particles)))
+            raise FrameError(
+                f"contacts.j: row {bad} holds {int(self.j[bad])}, outside -1..{n_particles - 1} "
+                "(-1 marks a wall contact)"
+            )
+        if np.any(self.i == self.j):
+            bad = int(np.argmax(self.i == self.j))
+            raise FrameError(f"contacts: row {bad} pairs particle {int(self.i[bad])} with itself")
+
+    def __repr__(self):
+        return f"Contacts({len(self)} contacts, {int(self.is_wall.sum())} with walls)"
+
+
+class Frame:
+    """One snapshot: particles, their contacts and the box.
+
+    Attributes
+    ----------
+    time : float
+        Simulated time, in tau.
+    ids : (N,) int64
+        Particle ids, unique, stable across frames of a run.
+    x, v, omega : (N, 3) float64
+        Positions (d), velocities (d/tau), angular velocities (1/tau).
+    radius : (N,) float64
+        Radii (d), all > 0.
+    mass : (N,) float64
+        Masses (m), all > 0.
+    box : Box
+    contacts : Contacts
+    """
+
+    __slots__ = ("time", "ids", "x", "v", "omega", "radius", "mass", "box", "contacts")
+
+    def __init__(self, time, ids, x, v, omega, radius, mass, box: Box, contacts: Contacts | None = None):
+        try:
+            self.time = float(time)
+        except (TypeError, ValueError):
+            raise FrameError(f"time: expected a number, got {time!r}") from None
+        if not np.isfinite(self.time):
+            raise FrameError(f"time: must be finite, got {self.time}")
+        self.ids = _int_array("ids", ids)
+        n = self.ids.shape[0]
+        self.x = _float_array("x", np.reshape(x, (0, 3)) if n == 0 else x, (3,), n)
+        self.v = _float_array("v", np.reshape(v, (0, 3)) if n == 0 else v, (3,), n)
+        self.omega = _float_array("omega", np.reshape(omega, (0, 3)) if n == 0 else omega, (3,), n)
+        self.radius = _float_array("radius", radius, (), n)
+        self.mass = _float_array("mass", mass, (), n)
+        if n and self.radius.min() <= 0:
+            bad = int(np.argmin(self.radius))
+            raise FrameError(f"radius: must be > 0; particle row {bad} (id {int(self.ids[bad])}) has {self.radius[bad]}")
+        if n and self.mass.min() <= 0:
+            bad = int(np.argmin(self.mass))
+            raise FrameError(f"mass: must be > 0; particle row {bad} (id {int(self.ids[bad])}) has {self.mass[bad]}")
+        if n and np.unique(self.ids).shape[0] != n:
+            raise FrameError("ids: particle ids must be unique within a frame")
+        if not isinstance(box, Box):
+            raise FrameError(f"box: expected a granel.Box, got {type(box).__name__}")
+        self.box = box
+        self.contacts = Contacts.empty() if contacts is None else contacts
+        if not isinstance(self.contacts, Contacts):
+            raise FrameError(f"contacts: expected a granel.Contacts, got {type(self.contacts).__name__}")
+        self.contacts._check(n)
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+    @property
+    def n_particles(self) -> int:
+        return len(self)
+
+    def __repr__(self):
+        return f"Frame(time={self.time:g}, {len(self)} particles, {self.contacts!r}, {self.box!r})"

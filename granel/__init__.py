@@ -7,7 +7,19 @@ tests continuum postulates on them, following Rycroft, Kamrin & Bazant,
 """
 
 from .frame import Box, Contacts, Frame, FrameError
+from .measure import CellGrid, coaxiality, coaxiality_vs_threshold, measure, time_average
 
 __version__ = "0.1.0"
 
-__all__ = ["Box", "Contacts", "Frame", "FrameError", "__version__"]
+__all__ = [
+    "Box",
+    "CellGrid",
+    "Contacts",
+    "Frame",
+    "FrameError",
+    "coaxiality",
+    "coaxiality_vs_threshold",
+    "measure",
+    "time_average",
+    "__version__",
+]

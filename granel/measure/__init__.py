@@ -1,0 +1,19 @@
+"""Measurement of granular elements on a grid of cells (PHYSICS.md, "Measuring a granular element")."""
+
+from .coaxiality import CoaxialityStats, coaxiality, coaxiality_vs_threshold
+from .fields import PRIMARY, VARIABLES, measure, time_average
+from .grid import DEFAULT_CELL, CellGrid
+from .packing import sphere_cuboid_volume
+
+__all__ = [
+    "CellGrid",
+    "CoaxialityStats",
+    "DEFAULT_CELL",
+    "PRIMARY",
+    "VARIABLES",
+    "coaxiality",
+    "coaxiality_vs_threshold",
+    "measure",
+    "sphere_cuboid_volume",
+    "time_average",
+]

@@ -1,0 +1,189 @@
+"""Granular elements as extensive sums, and the intensive fields they give.
+
+A cell's sums (particle volume, sum of dx F over contacts, moments of
+positions and velocities) add exactly, so a 5d x 8d x 5d box is the sum of
+its 2 x 2 block of 2.5d cells: its stress is the (volume-weighted) mean of
+the four cells' stresses, and its velocity gradient is a fresh least-squares
+fit over all the box's particles, because the fit depends on the particles
+only through these moments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ..frame import Frame
+from .grid import CellGrid
+from .kernels import assign_cells, contact_stress_sums, particle_moments
+from .packing import deposit_volumes
+
+__all__ = ["ElementSums", "cell_sums", "block_sums", "intensive_fields"]
+
+
+@dataclass(frozen=True)
+class ElementSums:
+    """Extensive per-element sums on an (nx, ny, nz) array of elements.
+
+    Moments are taken about each element's centre. Units: d, tau, m, m g.
+    """
+
+    centres: tuple  # three 1-D arrays: element centres along x, y, z (d)
+    size: np.ndarray  # (3,) element edge lengths (d)
+    volume: np.ndarray  # (nx, ny, nz) element volume inside the box (d^3)
+    particle_volume: np.ndarray  # (nx, ny, nz) exact sphere volume inside (d^3)
+    stress: np.ndarray  # (nx, ny, nz, 3, 3) sum of dx F (m g d)
+    count: np.ndarray  # (nx, ny, nz) particles with centres inside
+    s_x: np.ndarray  # (..., 3) sum of dx
+    s_v: np.ndarray  # (..., 3) sum of v
+    s_xx: np.ndarray  # (..., 3, 3) sum of dx dx^T
+    s_vx: np.ndarray  # (..., 3, 3) sum of v dx^T
+    s_m: np.ndarray  # (...) sum of m
+    s_mv: np.ndarray  # (..., 3) sum of m v
+    s_mvv: np.ndarray  # (..., 3, 3) sum of m v v^T
+
+    @property
+    def shape(self):
+        return self.volume.shape
+
+
+def cell_sums(frame: Frame, grid: CellGrid) -> ElementSums:
+    """The extensive sums of every cell of ``grid`` for one frame."""
+    box = frame.box
+    shape = np.asarray(grid.shape, dtype=np.int64)
+    n_cells = grid.n_cells
+    args = (grid.lo, grid.cell, shape, box.lo, box.lengths, box.periodic)
+    particle_volume = deposit_volumes(frame.x, frame.radius, *args)
+    cell_of, offset = assign_cells(frame.x, *args)
+    c = frame.contacts
+    stress = contact_stress_sums(cell_of, frame.x, c.i, c.j, c.point, c.force, box.lengths, box.periodic, n_cells)
+    moments = particle_moments(cell_of, offset, frame.v, frame.mass, n_cells)
+    g = grid.shape
+    count, s_x, s_v, s_xx, s_vx, s_m, s_mv, s_mvv = (m.reshape(g + m.shape[1:]) for m in moments)
+    return ElementSums(
+        centres=grid.centres,
+        size=grid.cell.copy(),
+        volume=grid.volume_in_box(box),
+        particle_volume=particle_volume,
+        stress=stress.reshape(g + (3, 3)),
+        count=count,
+        s_x=s_x,
+        s_v=s_v,
+        s_xx=s_xx,
+        s_vx=s_vx,
+        s_m=s_m,
+        s_mv=s_mv,
+        s_mvv=s_mvv,
+    )
+
+
+def block_sums(sums: ElementSums, block=(2, 1, 2), stride=None) -> ElementSums:
+    """Combine blocks of ``block`` cells into larger elements.
+
+    Parameters
+    ----------
+    block : 3 ints
+        Cells per element along x, y, z; (2, 1, 2) turns the 2.5d x 8d x 2.5d
+        cells into the study's 5d x 8d x 5d boxes.
+    stride : 3 ints or None
+        Step between neighbouring elements, in cells. ``None`` (default) is
+        ``block``: elements tile the grid without overlap. ``(1, 1, 1)``
+        gives overlapping elements centred on every interior cell vertex.
+    """
+    block = tuple(int(b) for b in block)
+    stride = block if stride is None else tuple(int(s) for s in stride)
+    shape = sums.shape
+    if len(block) != 3 or any(b < 1 for b in block):
+        raise ValueError(f"block: expected 3 positive cell counts, got {block}")
+    if len(stride) != 3 or any(s < 1 for s in stride):
+        raise ValueError(f"block stride: expected 3 positive cell counts, got {stride}")
+    if any(b > n for b, n in zip(block, shape)):
+        raise ValueError(f"block {block} is larger than the grid {shape}")
+    n_out = tuple((n - b) // s + 1 for n, b, s in zip(shape, block, stride))
+    centres = tuple(
+        np.array([c[k * s : k * s + b].mean() for k in range(m)]) for c, b, s, m in zip(sums.centres, block, stride, n_out)
+    )
+    out = {f.name: 0.0 for f in fields(ElementSums) if f.name not in ("centres", "size")}
+    for ox in range(block[0]):
+        for oy in range(block[1]):
+            for oz in range(block[2]):
+                sl = tuple(slice(o, o + s * (m - 1) + 1, s) for o, s, m in zip((ox, oy, oz), stride, n_out))
+                # offset of this cell's centre from its element's centre (same for every element)
+                delta = np.array([(o - (b - 1) / 2.0) * h for o, b, h in zip((ox, oy, oz), block, sums.size)])
+                n = sums.count[sl][..., None]
+                sx = sums.s_x[sl]
+                sv = sums.s_v[sl]
+                out["volume"] = out["volume"] + sums.volume[sl]
+                out["particle_volume"] = out["particle_volume"] + sums.particle_volume[sl]
+                out["stress"] = out["stress"] + sums.stress[sl]
+                out["count"] = out["count"] + sums.count[sl]
+                out["s_x"] = out["s_x"] + sx + n * delta
+                out["s_v"] = out["s_v"] + sv
+                out["s_xx"] = (
+                    out["s_xx"]
+                    + sums.s_xx[sl]
+                    + sx[..., :, None] * delta[None, :]
+                    + delta[:, None] * sx[..., None, :]
+                    + n[..., None] * np.outer(delta, delta)
+                )
+                out["s_vx"] = out["s_vx"] + sums.s_vx[sl] + sv[..., :, None] * delta[None, :]
+                out["s_m"] = out["s_m"] + sums.s_m[sl]
+                out["s_mv"] = out["s_mv"] + sums.s_mv[sl]
+                out["s_mvv"] = out["s_mvv"] + sums.s_mvv[sl]
+    return ElementSums(centres=centres, size=sums.size * np.array(block), **out)
+
+
+def intensive_fields(sums: ElementSums, min_particles: int = 4, rank_tol: float = 1e-8) -> dict:
+    """Packing fraction, stresses, mean velocity and least-squares velocity gradient.
+
+    The velocity gradient minimises sum |v - v0 - L (x - xbar)|^2 over the
+    element's particles: L = C_vx C_xx^-1 with the centred moments
+    C_xx = sum (x - xbar)(x - xbar)^T and C_vx = sum (v - v0)(x - xbar)^T,
+    v0 = mean velocity. An element with fewer than ``min_particles``
+    particles, or whose particles (nearly) lie on a plane (smallest
+    eigenvalue of C_xx below ``rank_tol`` times the largest), gets NaN for
+    L and everything kinematic; ``kinematics_valid`` says which.
+
+    Returns a dict of arrays: phi, n_particles, T, T_kinetic, v0, L,
+    kinematics_valid.
+    """
+    if min_particles < 4:
+        raise ValueError(f"min_particles must be at least 4 (12 unknowns of v = L dx + v0), got {min_particles}")
+    n = sums.count
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vol = sums.volume
+        phi = np.where(vol > 0, sums.particle_volume / np.where(vol > 0, vol, 1.0), np.nan)
+        T = sums.stress / np.where(vol > 0, vol, np.nan)[..., None, None]
+        safe_n = np.where(n > 0, n, 1.0)
+        xbar = sums.s_x / safe_n[..., None]
+        v0 = sums.s_v / safe_n[..., None]
+        c_xx = sums.s_xx - n[..., None, None] * xbar[..., :, None] * xbar[..., None, :]
+        c_vx = sums.s_vx - n[..., None, None] * v0[..., :, None] * xbar[..., None, :]
+        c_xx = 0.5 * (c_xx + np.swapaxes(c_xx, -1, -2))
+        eig = np.linalg.eigvalsh(c_xx)
+        valid = (n >= min_particles) & (eig[..., 0] > rank_tol * eig[..., 2]) & (eig[..., 2] > 0)
+        L = np.full(n.shape + (3, 3), np.nan)
+        if np.any(valid):
+            # L C_xx = C_vx  <=>  C_xx L^T = C_vx^T (C_xx symmetric)
+            Lt = np.linalg.solve(c_xx[valid], np.swapaxes(c_vx[valid], -1, -2))
+            L[valid] = np.swapaxes(Lt, -1, -2)
+        # kinetic (streaming) stress -(1/V) sum m (v - v0)(v - v0)^T, tension positive
+        kin = (
+            sums.s_mvv
+            - v0[..., :, None] * sums.s_mv[..., None, :]
+            - sums.s_mv[..., :, None] * v0[..., None, :]
+            + sums.s_m[..., None, None] * v0[..., :, None] * v0[..., None, :]
+        )
+        T_kinetic = -kin / np.where(vol > 0, vol, np.nan)[..., None, None]
+        v0 = np.where((n > 0)[..., None], v0, np.nan)
+    return {
+        "phi": phi,
+        "n_particles": n.astype(np.int64),
+        "T": T,
+        "T_kinetic": T_kinetic,
+        "v0": v0,
+        "L": L,
+        "kinematics_valid": valid,
+    }
+

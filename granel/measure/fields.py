@@ -1,0 +1,198 @@
+"""measure(): one frame on a grid of granular elements -> xarray.Dataset."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import xarray as xr
+
+from ..frame import Frame
+from .elements import block_sums, cell_sums, intensive_fields
+from .grid import CellGrid
+from .principal import derive
+
+__all__ = ["measure", "time_average", "VARIABLES", "PRIMARY"]
+
+#: name -> (units, description). Units in granel's dimensionless system.
+VARIABLES = {
+    "phi": ("1", "packing fraction: exact sphere volume inside the element / element volume inside the box"),
+    "n_particles": ("1", "number of particles whose centres lie in the element"),
+    "T": ("m g / d^2", "contact stress (1/V) sum dx F over the element's particles and their contacts, walls included; tension positive"),
+    "T_kinetic": ("m g / d^2", "kinetic stress -(1/V) sum m (v - v0)(v - v0)^T; not included in T"),
+    "p": ("m g / d^2", "pressure -tr(T)/3"),
+    "T0": ("m g / d^2", "deviatoric stress sym(T) + p 1"),
+    "T_asym": ("1", "|skew(T)| / |sym(T)| (Frobenius): size of the antisymmetric part, a diagnostic"),
+    "mu": ("1", "Mohr-Coulomb stress ratio (sigma_1 - sigma_3)/(sigma_1 + sigma_3), sigma = eigenvalues of -sym(T)"),
+    "mu_eq": ("1", "sqrt(T0:T0/2)/p"),
+    "v0": ("d / tau", "mean velocity of the element's particles"),
+    "L": ("1 / tau", "velocity gradient dv_i/dx_j, least squares of v = L (x - xbar) + v0 over the element's particles"),
+    "kinematics_valid": ("1", "1 where L could be fitted (enough particles, not on a plane); kinematic fields are NaN elsewhere"),
+    "D": ("1 / tau", "deformation rate (L + L^T)/2"),
+    "D0": ("1 / tau", "deviatoric deformation rate D - tr(D)/3 1"),
+    "D0_norm": ("1 / tau", "|D0| = sqrt(D0:D0) (Frobenius)"),
+    "gamma_dot": ("1 / tau", "shear rate sqrt(2 D0:D0)"),
+    "I0": ("1", "normalised deformation rate |D0| d sqrt(rho_s/p)"),
+    "I0_gamma": ("1", "gamma_dot d sqrt(rho_s/p): the inertial number of mu(I) rheology"),
+    "T0_dir": ("1", "unit eigenvector of T0 for its largest eigenvalue (most tensile direction); sign arbitrary"),
+    "D0_dir": ("1", "unit eigenvector of D0 for its largest eigenvalue (most extensional direction); sign arbitrary"),
+    "coaxiality_angle": ("degree", "angle between T0_dir and D0_dir, folded into [0, 90]"),
+    "coaxiality_angle_xz": ("degree", "angle between the major axes of the x-z blocks of T0 and D0, folded into [0, 90]"),
+}
+
+#: Fields measured directly; everything else is derived from T and L.
+PRIMARY = ("phi", "n_particles", "T", "T_kinetic", "v0", "L", "kinematics_valid")
+
+_DIMS = {
+    "T": ("i", "j"),
+    "T_kinetic": ("i", "j"),
+    "T0": ("i", "j"),
+    "L": ("i", "j"),
+    "D": ("i", "j"),
+    "D0": ("i", "j"),
+    "v0": ("i",),
+    "T0_dir": ("i",),
+    "D0_dir": ("i",),
+}
+
+
+def _material_scales(frame: Frame, diameter, rho_s):
+    if diameter is None:
+        diameter = 2.0 * float(np.mean(frame.radius)) if len(frame) else 1.0
+    if rho_s is None:
+        rho_s = float(np.mean(frame.mass / (4.0 / 3.0 * np.pi * frame.radius**3))) if len(frame) else 6.0 / np.pi
+    if not (np.isfinite(diameter) and diameter > 0):
+        raise ValueError(f"diameter must be a positive number of d, got {diameter}")
+    if not (np.isfinite(rho_s) and rho_s > 0):
+        raise ValueError(f"rho_s must be a positive density in m/d^3, got {rho_s}")
+    return float(diameter), float(rho_s)
+
+
+def _dataset(arrays: dict, centres, attrs: dict) -> xr.Dataset:
+    x, y, z = centres
+    data_vars = {}
+    for name, values in arrays.items():
+        dims = ("x", "y", "z") + _DIMS.get(name, ())
+        units, description = VARIABLES[name]
+        if values.dtype == bool:
+            values = values.astype(np.int8)
+        data_vars[name] = xr.Variable(dims, values, attrs={"units": units, "long_name": description})
+    coords = {
+        "x": ("x", x, {"units": "d", "long_name": "element centre x"}),
+        "y": ("y", y, {"units": "d", "long_name": "element centre y"}),
+        "z": ("z", z, {"units": "d", "long_name": "element centre z"}),
+        "i": ("i", np.array(["x", "y", "z"])),
+        "j": ("j", np.array(["x", "y", "z"])),
+    }
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+def _order(arrays: dict) -> dict:
+    return {name: arrays[name] for name in VARIABLES if name in arrays}
+
+
+def measure(
+    frame: Frame,
+    grid: CellGrid,
+    *,
+    block=None,
+    block_stride=None,
+    diameter: float | None = None,
+    rho_s: float | None = None,
+    min_particles: int = 4,
+) -> xr.Dataset:
+    """Measure the granular elements of one frame.
+
+    Parameters
+    ----------
+    frame : Frame
+    grid : CellGrid
+        The cells (default element 2.5d x 8d x 2.5d).
+    block : 3 ints, optional
+        Measure larger elements made of ``block`` cells, e.g. ``(2, 1, 2)``
+        for the study's 5d x 8d x 5d boxes: stress and packing fraction are
+        the volume-weighted means over the block's cells, the velocity
+        gradient is refitted on all the block's particles.
+    block_stride : 3 ints, optional
+        Step between blocks in cells (default: ``block``, non-overlapping;
+        ``(1, 1, 1)`` for overlapping blocks on every interior cell vertex).
+    diameter, rho_s : float, optional
+        Particle diameter (d) and solid density (m/d^3) used in I0;
+        default: the frame's mean diameter and mean particle density.
+    min_particles : int
+        Fewest particles for a velocity-gradient fit (at least 4).
+
+    Returns
+    -------
+    xarray.Dataset with dims (x, y, z) for the element centres and (i, j)
+    for tensor components; the variables of ``VARIABLES``, each with
+    ``units`` and ``long_name`` attributes.
+    """
+    if not isinstance(frame, Frame):
+        raise TypeError(f"measure: expected a granel.Frame, got {type(frame).__name__}")
+    if not isinstance(grid, CellGrid):
+        raise TypeError(f"measure: expected a granel.CellGrid, got {type(grid).__name__}")
+    diameter, rho_s = _material_scales(frame, diameter, rho_s)
+    sums = cell_sums(frame, grid)
+    if block is not None:
+        sums = block_sums(sums, block, block_stride)
+    primary = intensive_fields(sums, min_particles=min_particles)
+    arrays = {**primary, **derive(primary["T"], primary["L"], diameter, rho_s)}
+    attrs = {
+        "time": frame.time,
+        "element_size": sums.size.tolist(),
+        "diameter": diameter,
+        "rho_s": rho_s,
+        "min_particles": int(min_particles),
+        "n_frames_averaged": 1,
+    }
+    return _dataset(_order(arrays), sums.centres, attrs)
+
+
+def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:
+    """Average consecutive measurements: tensors first, derived quantities after.
+
+    phi, n_particles, T, T_kinetic, v0 and L are averaged over the frames
+    (L and v0 over the frames in which they were measured); p, mu, D0,
+    principal directions, angles and I0 are then derived from the averaged
+    tensors, never averaged themselves. ``kinematics_valid`` holds 1 where
+    L was measured in at least one frame; ``n_kinematic_frames`` counts them.
+    """
+    datasets = list(datasets)
+    if not datasets:
+        raise ValueError("time_average: no datasets given")
+    first = datasets[0]
+    for k, ds in enumerate(datasets[1:], start=1):
+        if ds.sizes != first.sizes or not all(np.array_equal(ds[c].values, first[c].values) for c in ("x", "y", "z")):
+            raise ValueError(f"time_average: dataset {k} is on a different grid from dataset 0")
+    stack = {name: np.stack([ds[name].values for ds in datasets]) for name in PRIMARY}
+    with np.errstate(invalid="ignore"):
+        n_kin = np.sum(stack["kinematics_valid"] > 0, axis=0)
+        L = _nanmean(stack["L"])
+        averaged = {
+            "phi": np.mean(stack["phi"], axis=0),
+            "n_particles": np.mean(stack["n_particles"], axis=0),
+            "T": np.mean(stack["T"], axis=0),
+            "T_kinetic": _nanmean(stack["T_kinetic"]),
+            "v0": _nanmean(stack["v0"]),
+            "L": L,
+            "kinematics_valid": n_kin > 0,
+        }
+    diameter, rho_s = first.attrs["diameter"], first.attrs["rho_s"]
+    arrays = {**averaged, **derive(averaged["T"], averaged["L"], diameter, rho_s)}
+    times = [float(ds.attrs["time"]) for ds in datasets]
+    attrs = dict(first.attrs)
+    attrs.update(time=float(np.mean(times)), time_first=times[0], time_last=times[-1], n_frames_averaged=len(datasets))
+    out = _dataset(_order(arrays), (first.x.values, first.y.values, first.z.values), attrs)
+    out["n_particles"].attrs["long_name"] = "mean number of particles whose centres lie in the element"
+    out["n_kinematic_frames"] = xr.Variable(("x", "y", "z"), n_kin.astype(np.int32), attrs={"units": "1", "long_name": "frames of the window in which L was measured"})
+    return out
+
+
+def _nanmean(a):
+    """Mean over axis 0 ignoring NaN; NaN where every entry is NaN (no warning)."""
+    finite = np.isfinite(a)
+    n = finite.sum(axis=0)
+    total = np.where(finite, a, 0.0).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, total / np.where(n > 0, n, 1), np.nan)

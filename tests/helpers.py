@@ -1,0 +1,22 @@
+"""Small builders of synthetic frames for the tests."""
+
+import numpy as np
+
+import granel
+
+
+def make_frame(x, v=None, box=None, radius=0.5, mass=1.0, contacts=None, time=0.0):
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    if box is None:
+        box = granel.Box([-50, -50, -50], [50, 50, 50], (False, False, False))
+    v = np.zeros((n, 3)) if v is None else v
+    return granel.Frame(time, np.arange(n), x, v, np.zeros((n, 3)), np.broadcast_to(radius, (n,)), np.broadcast_to(mass, (n,)), box, contacts)
+
+
+def random_rotation(rng):
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q

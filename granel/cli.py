@@ -1,0 +1,160 @@
+"""The `granel` command line. Thin: parses arguments and calls the public API."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def _add_measure(sub):
+    p = sub.add_parser(
+        "measure",
+        help="measure granular elements (phi, stress, mu, velocity gradient, I0, ...) on every frame of a run",
+        description=(
+            "Measure the granular elements of a run on a grid of cells and write the fields, one record per "
+            "frame (or per time window), to a netCDF file with units and descriptions in its attributes."
+        ),
+        epilog="example: granel measure run.h5 --out fields.nc --window 20 --plot fields.png",
+    )
+    p.add_argument("run", type=Path, help="run file (HDF5, written by granel)")
+    p.add_argument("--out", "-o", type=Path, required=True, help="fields file to write (netCDF-4, .nc)")
+    p.add_argument("--cell", nargs=3, type=float, metavar=("DX", "DY", "DZ"), default=(2.5, 8.0, 2.5),
+                   help="cell size in d (default 2.5 8 2.5; along the periodic y axis the cell is fitted to the period)")
+    p.add_argument("--block", nargs=3, type=int, metavar=("BX", "BY", "BZ"),
+                   help="measure larger elements of BX x BY x BZ cells, e.g. 2 1 2 for the study's 5d x 8d x 5d boxes")
+    p.add_argument("--block-stride", nargs=3, type=int, metavar=("SX", "SY", "SZ"),
+                   help="step between blocks in cells (default: the block size; 1 1 1 for overlapping blocks)")
+    p.add_argument("--window", type=int, default=1, metavar="N",
+                   help="average N consecutive frames (tensors first, derived fields after); default 1")
+    p.add_argument("--window-stride", type=int, metavar="S", help="start a new window every S frames (default N)")
+    p.add_argument("--frames", metavar="SEL", help="frames to measure: START:STOP[:STEP] or a list 0,5,9 (default all)")
+    p.add_argument("--min-particles", type=int, default=4, help="fewest particles for a velocity-gradient fit (default 4)")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="also draw maps of phi, p, mu and |D0| of the last record")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_measure)
+
+
+def _cmd_measure(args) -> int:
+    from .fieldsfile import FieldsWriter
+    from .figures import field_maps
+    from .pipeline import measure_run, parse_frames
+    from .runfile import load
+
+    if args.plot is not None and args.plot.suffix.lower() != ".png":
+        raise SystemExit(f"granel measure: --plot {args.plot}: the figure is written as PNG; give a name ending in .png")
+    run = load(args.run)
+    frames = parse_frames(args.frames, len(run))
+    attrs = {
+        "run_file": str(args.run),
+        "cell": list(args.cell),
+        "block": list(args.block) if args.block else "",
+        "block_stride": list(args.block_stride) if args.block_stride else "",
+        "window": args.window,
+        "window_stride": args.window_stride or args.window,
+        "min_particles": args.min_particles,
+    }
+    last = None
+    with FieldsWriter(args.out, attrs=attrs, overwrite=args.overwrite) as writer:
+        for ds in measure_run(
+            run, cell=tuple(args.cell), frames=frames, window=args.window, window_stride=args.window_stride,
+            progress=not args.quiet, block=args.block, block_stride=args.block_stride, min_particles=args.min_particles,
+        ):
+            writer.append(ds)
+            last = ds
+    if last is None:
+        raise SystemExit(f"granel measure: no complete window of {args.window} frames in the selection; nothing written")
+    print(f"wrote {writer.n_records} records on a {dict(last.sizes)} grid to {args.out}")
+    if args.plot is not None:
+        field_maps(last, args.plot)
+        print(f"wrote maps of the last record (t = {last.attrs['time']:.2f} tau) to {args.plot}")
+    return 0
+
+
+def _add_plot(sub):
+    p = sub.add_parser("plot", help="draw maps of measured fields from a fields file as a PNG",
+                       description="Draw x-z maps of measured fields (averaged over y) at one time of a fields file.")
+    p.add_argument("fields", type=Path, help="fields file written by `granel measure`")
+    p.add_argument("--out", "-o", type=Path, required=True, help="PNG file to write")
+    p.add_argument("--time-index", type=int, default=-1, help="which record (default -1, the last)")
+    p.add_argument("--vars", nargs="+", default=["phi", "p", "mu", "D0_norm"], help="variables to map")
+    p.set_defaults(func=_cmd_plot)
+
+
+def _cmd_plot(args) -> int:
+    from .fieldsfile import load_fields
+    from .figures import field_maps
+
+    ds = load_fields(args.fields)
+    n = ds.sizes["time"]
+    if not -n <= args.time_index < n:
+        raise SystemExit(f"granel plot: --time-index {args.time_index} is outside the file's {n} records")
+    rec = ds.isel(time=args.time_index)
+    rec.attrs["time"] = float(rec.time)
+    field_maps(rec, args.out, variables=args.vars)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _add_example(sub):
+    p = sub.add_parser("example", help="write the bundled example run (a small draining silo simulated with LAMMPS)",
+                       description="Copy granel's bundled example run file, to try `granel measure` on real DEM data.")
+    p.add_argument("out", type=Path, help="where to write the run file (.h5)")
+    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    p.set_defaults(func=_cmd_example)
+
+
+def _cmd_example(args) -> int:
+    import shutil
+    from importlib import resources
+
+    if args.out.exists() and not args.overwrite:
+        raise SystemExit(f"granel example: {args.out} exists; choose another name or pass --overwrite")
+    src = resources.files("granel") / "data" / "example-silo.h5"
+    with resources.as_file(src) as path:
+        shutil.copyfile(path, args.out)
+    from .runfile import load
+
+    with load(args.out) as run:
+        print(f"wrote {args.out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau, "
+              f"{len(run[0])} particles in the first frame")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="granel",
+        description=(
+            "granel: granular elements from DEM simulations of dense granular flow. Measures packing fraction, "
+            "contact stress, Mohr-Coulomb mu, velocity gradient and I0 on a grid of cells (Rycroft, Kamrin & "
+            "Bazant 2009). Units: particle diameter d, particle mass m, gravity g, tau = sqrt(d/g)."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"granel {__version__}")
+    sub = parser.add_subparsers(title="commands", metavar="COMMAND")
+    _add_example(sub)
+    _add_measure(sub)
+    _add_plot(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "func"):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args)
+    except (FileNotFoundError, FileExistsError, ValueError) as exc:
+        print(f"granel: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

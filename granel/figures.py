@@ -1,0 +1,60 @@
+"""Every plot granel makes. Nothing else in granel imports matplotlib."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+__all__ = ["field_maps"]
+
+#: Default maps: (variable, label with units, colour map).
+MAPS = {
+    "phi": ("packing fraction $\\phi$", "viridis"),
+    "p": ("pressure $p$ ($mg/d^2$)", "magma"),
+    "mu": ("$\\mu = (\\sigma_1-\\sigma_3)/(\\sigma_1+\\sigma_3)$", "coolwarm"),
+    "D0_norm": ("$|D_0|$ ($1/\\tau$)", "cividis"),
+    "I0": ("$|I_0|$", "cividis"),
+    "coaxiality_angle": ("angle $T_0$-$D_0$ (deg)", "twilight"),
+}
+
+
+def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), title: str | None = None) -> Path:
+    """Maps in the x-z plane (averaged over y) of measured fields, saved as a PNG.
+
+    ``ds`` is one measured time (a Dataset from :func:`granel.measure`, or
+    one ``time`` of a fields file).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    unknown = [v for v in variables if v not in ds]
+    if unknown:
+        raise ValueError(f"field_maps: no variable {unknown[0]!r} in the dataset; available: {sorted(ds.data_vars)}")
+    x, z = ds.x.values, ds.z.values
+    dx = x[1] - x[0] if len(x) > 1 else 1.0
+    dz = z[1] - z[0] if len(z) > 1 else 1.0
+    extent = (x[0] - dx / 2, x[-1] + dx / 2, z[0] - dz / 2, z[-1] + dz / 2)
+    width = (extent[1] - extent[0]) / (extent[3] - extent[2])
+    n = len(variables)
+    fig, axes = plt.subplots(1, n, figsize=(min(4.0, 1.2 + 3.2 * width) * n, 4.2), squeeze=False, constrained_layout=True)
+    for ax, name in zip(axes[0], variables):
+        label, cmap = MAPS.get(name, (f"{name} ({ds[name].attrs.get('units', '')})", "viridis"))
+        values = ds[name].mean("y", skipna=True).transpose("z", "x").values if "y" in ds[name].dims else ds[name].values.T
+        finite = values[np.isfinite(values)]
+        vmin, vmax = (np.percentile(finite, [1, 99]) if finite.size else (0, 1))
+        if name == "phi":
+            vmin, vmax = 0.5, 0.7
+        im = ax.imshow(values, origin="lower", extent=extent, cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest")
+        ax.set_xlabel("x (d)")
+        ax.set_ylabel("z (d)")
+        ax.set_title(label, fontsize=10)
+        fig.colorbar(im, ax=ax, shrink=0.85)
+    fig.suptitle(title or f"t = {float(ds.attrs.get('time', np.nan)):.2f} $\\tau$", fontsize=11)
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,105 @@
+"""Orchestration: measure the frames of a run, with time windows, and write the fields.
+
+source (run file) -> measure (per frame) -> time windows -> fields file.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Iterator, Sequence
+
+import numpy as np
+import xarray as xr
+from tqdm.auto import tqdm
+
+from .measure import DEFAULT_CELL, CellGrid, measure, time_average
+
+__all__ = ["parse_frames", "measure_run", "window_groups"]
+
+
+def parse_frames(spec: str | None, n_frames: int) -> np.ndarray:
+    """Frame indices from a selection string.
+
+    ``None`` or ``":"``: every frame; ``"START:STOP[:STEP]"``: a Python
+    slice (negative indices count from the end); ``"3,7,9"``: a list.
+    """
+    if spec is None or spec.strip() in ("", ":"):
+        return np.arange(n_frames)
+    spec = spec.strip()
+    try:
+        if ":" in spec:
+            parts = [int(p) if p.strip() else None for p in spec.split(":")]
+            if len(parts) > 3:
+                raise ValueError
+            return np.arange(n_frames)[slice(*parts)]
+        idx = np.array([int(p) for p in spec.split(",")], dtype=np.int64)
+    except ValueError:
+        raise ValueError(f"--frames {spec!r}: expected START:STOP[:STEP] or a comma-separated list of frame indices") from None
+    bad = (idx < -n_frames) | (idx >= n_frames)
+    if np.any(bad):
+        raise ValueError(f"--frames {spec!r}: index {int(idx[bad][0])} is outside the run's {n_frames} frames")
+    return np.mod(idx, n_frames)
+
+
+def window_groups(indices: Sequence[int], window: int, stride: int | None = None) -> list[list[int]]:
+    """Consecutive groups of ``window`` selected frames, starting every ``stride`` (default: ``window``).
+
+    An incomplete last group is dropped, so every average uses exactly
+    ``window`` frames.
+    """
+    if window < 1:
+        raise ValueError(f"--window must be at least 1, got {window}")
+    stride = window if stride is None else stride
+    if stride < 1:
+        raise ValueError(f"--window-stride must be at least 1, got {stride}")
+    indices = list(indices)
+    return [indices[s : s + window] for s in range(0, len(indices) - window + 1, stride)]
+
+
+def measure_run(
+    run,
+    grid: CellGrid | None = None,
+    *,
+    cell=DEFAULT_CELL,
+    frames: Sequence[int] | None = None,
+    window: int = 1,
+    window_stride: int | None = None,
+    progress: bool = True,
+    **measure_kwargs,
+) -> Iterator[xr.Dataset]:
+    """Measure frames of ``run`` (a sequence of Frames), yielding one Dataset per window.
+
+    Parameters
+    ----------
+    run : a :class:`granel.runfile.Run` or any sequence of Frames.
+    grid : the cells; default ``CellGrid.for_box(box of the first selected frame, cell)``.
+    frames : indices to measure (default: all).
+    window, window_stride : average ``window`` consecutive selected frames,
+        a new window every ``window_stride`` frames (default: no overlap).
+    progress : show a progress bar (simulated time, frames per second, ETA) on stderr.
+    measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles).
+    """
+    indices = list(range(len(run))) if frames is None else [int(k) for k in frames]
+    groups = window_groups(indices, window, window_stride)
+    if not groups:
+        return
+    if grid is None:
+        grid = CellGrid.for_box(run[groups[0][0]].box, cell)
+    needed = sorted({k for g in groups for k in g})
+    cache: dict = {}  # frame index -> dataset, for frames the next window shares
+    bar = tqdm(total=len(needed), unit="frame", desc="measure", disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    try:
+        for g, group in enumerate(groups):
+            measured = []
+            for k in group:
+                if k not in cache:
+                    frame = run[k]
+                    cache[k] = measure(frame, grid, **measure_kwargs)
+                    bar.update(1)
+                    bar.set_postfix_str(f"t = {frame.time:.2f} tau, {len(frame)} particles")
+                measured.append(cache[k])
+            keep = set(groups[g + 1]) if g + 1 < len(groups) else set()
+            cache = {k: ds for k, ds in cache.items() if k in keep}
+            yield measured[0] if window == 1 else time_average(measured)
+    finally:
+        bar.close()

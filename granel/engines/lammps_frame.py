@@ -1,0 +1,451 @@
+"""Snapshots of an in-process LAMMPS simulation as :class:`granel.Frame`.
+
+The conversion happens at the boundary: every array is copied out of LAMMPS
+into a validated, read-only :class:`~granel.Frame`, so nothing downstream
+depends on LAMMPS or on its memory staying alive.
+
+What LAMMPS must provide
+------------------------
+Particle-particle contacts come from two local computes that loop over the
+same neighbour list, row for row (the helper :func:`define_contact_computes`
+issues both)::
+
+    compute gpair     all pair/local p1 p2 p3 fx fy fz dist cutoff radius
+    compute gpair_ids all property/local patom1 patom2 cutoff radius
+
+* For ``pair_style gran/*`` the columns of ``compute pair/local`` are:
+  ``fx fy fz`` the *normal* force on atom 1 (elastic plus damping),
+  ``p1 p2 p3`` the *tangential* force on atom 1 (after the Coulomb limit),
+  ``dist`` the centre distance.  The full contact force on atom 1 is
+  ``(fx, fy, fz) + (p1, p2, p3)``; on atom 2 it is the opposite.
+* ``compute pair/local`` cannot report which atoms a row belongs to;
+  ``compute property/local patom1 patom2`` does (atom ids).  With the same
+  ``cutoff radius`` it walks the same half neighbour list with the same
+  filter, so its rows match.  The match is verified on every call: the
+  distance of the two atoms (minimum image) must equal ``dist``, the normal
+  force must lie along the line of centres and the tangential force across
+  it; otherwise :class:`LammpsFrameError` is raised.
+* ``cutoff radius`` keeps touching pairs only (``r < R_i + R_j``); without it
+  pairs within the neighbour cut-off come as zero rows.
+* The compute re-evaluates the forces at output time with the end-of-step
+  positions and *full-step* velocities and the stored shear history, which it
+  does not change (the forces applied in the step used half-step velocities).
+  The two differ by O(dt) in the damping terms: negligible in a static packing,
+  a small, known error in a fast flow (see LAMMPS_NOTES.md).
+
+Wall contacts come from the per-atom array of each ``fix wall/gran`` given the
+``contacts`` keyword, e.g. ::
+
+    fix base all wall/gran granular hooke 2e5 50 tangential linear_history
+        57142.857 1 0.5 damping mass_velocity zplane 0 NULL contacts
+
+Its columns (LAMMPS 22Jul2025, src/GRANULAR/fix_wall_gran.cpp; re-zeroed at
+every ``post_force``) are
+
+====  ========================================================================
+ 1    1.0 if the particle touches this wall in this step, else 0.0
+ 2-4  force exerted *by the wall on the particle* (normal + tangential), the
+      same vector that is added to the particle's ``f``
+ 5-7  contact point: the foot of the perpendicular from the particle's centre
+      on the wall plane (x - d, with d the signed distance to the wall)
+ 8    radius of the particle
+====  ========================================================================
+
+For an ``xplane lo hi`` (or y/z) pair of planes only the nearer plane acts, so
+one fix yields at most one contact per particle.  Each becomes a contact with
+``j = -1``, ``force`` the force on the particle and ``point`` the wall point.
+``fix wall/gran/region`` is not supported.  The wall forces of a fix are those
+applied during the last step (half-step velocities), not re-evaluated.
+
+Conventions of the frame
+------------------------
+* Rows of the frame's particle arrays are LAMMPS's local atom order at that
+  instant (it re-sorts atoms from time to time); ``ids`` are the atom ids.
+  Contacts' ``i`` and ``j`` are rows, never ids.
+* Positions are wrapped into the box along periodic axes (LAMMPS lets local
+  atoms stray slightly outside between re-neighbourings).
+* The contact point of a particle pair is the middle of the overlap, at
+  distance ``R_i - delta/2`` from the centre of ``i`` along the line of
+  centres, computed with the minimum image across periodic axes; it lies
+  within ``R_i`` of ``x[i]`` and is not wrapped, so near a periodic boundary
+  it may be up to ``R_i`` outside the box and up to a period away from
+  ``x[j]``: take ``point - x[j]`` with the minimum image.
+* Each particle pair appears once, with ``force`` the force on ``i``.
+* Units are LAMMPS's, which are granel's when the simulation uses
+  ``units lj`` with d = m = g = 1 (PHYSICS.md).
+
+Single MPI rank only: the conversion reads the calling process's local atoms
+and local compute rows, so it must run in-process on one rank (``lammps()``
+from Python without ``mpirun``); with more ranks it raises
+:class:`LammpsFrameError` instead of returning a partial frame.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.metadata
+import importlib.util
+import os
+import re
+import sys
+import tempfile
+
+import numpy as np
+
+from ..frame import Box, Contacts, Frame
+
+__all__ = [
+    "CONTACT_COLUMNS",
+    "LammpsFrameError",
+    "contact_compute_commands",
+    "define_contact_computes",
+    "frame_from_lammps",
+    "import_lammps",
+    "new_lammps",
+    "wall_gran_fix_ids",
+]
+
+#: Columns the ``compute pair/local`` named by ``pair_compute`` must have, in order.
+CONTACT_COLUMNS = ("p1", "p2", "p3", "fx", "fy", "fz", "dist")
+
+_INSTALL_HINT = (
+    "install granel's LAMMPS extra: pip install -e .[lammps] "
+    "(it pins lammps==2025.7.22.4.0 and the mpich wheel that provides libmpi.so.12)"
+)
+
+_MPI_HANDLE = None  # keeps the preloaded libmpi alive for the process
+
+
+class LammpsFrameError(RuntimeError):
+    """The LAMMPS state cannot be converted faithfully; the message says why."""
+
+
+# ---------------------------------------------------------------------------
+# importing LAMMPS
+
+
+def _libmpi_candidates() -> list[str]:
+    """Where the mpich wheel may have put libmpi.so.12, best first."""
+    paths = []
+    for prefix in dict.fromkeys((sys.prefix, sys.exec_prefix)):
+        paths.append(os.path.join(prefix, "lib", "libmpi.so.12"))
+    try:
+        dist = importlib.metadata.distribution("mpich")
+    except importlib.metadata.PackageNotFoundError:
+        dist = None
+    if dist is not None:
+        for f in dist.files or ():
+            if os.path.basename(str(f)) == "libmpi.so.12":
+                paths.append(os.path.normpath(str(dist.locate_file(f))))
+    return [p for p in dict.fromkeys(paths) if os.path.isfile(p)]
+
+
+def _preload_libmpi() -> None:
+    """Load libmpi.so.12 globally so that liblammps.so resolves it (no LD_LIBRARY_PATH)."""
+    global _MPI_HANDLE
+    if _MPI_HANDLE is not None:
+        return
+    errors = []
+    for path in _libmpi_candidates() + ["libmpi.so.12"]:  # last: the system loader's search
+        try:
+            _MPI_HANDLE = ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+            return
+        except OSError as exc:
+            errors.append(f"{path}: {exc}")
+    # Not fatal by itself: a LAMMPS build without MPI does not need it.  The
+    # probe of liblammps in import_lammps() turns a real need into an error.
+
+
+def import_lammps():
+    """Import and return the ``lammps`` Python module, ready to instantiate.
+
+    Preloads ``libmpi.so.12`` from the environment's ``lib/`` folder (where the
+    ``mpich`` wheel puts it) with ``RTLD_GLOBAL`` before LAMMPS's shared
+    library is loaded, so that users never set ``LD_LIBRARY_PATH``.
+
+    Raises
+    ------
+    ImportError
+        If the ``lammps`` module is not installed, or its library cannot be
+        loaded (e.g. libmpi missing); the message gives the fix.
+    """
+    if importlib.util.find_spec("lammps") is None:
+        raise ImportError(f"the LAMMPS Python module is not installed; {_INSTALL_HINT}")
+    _preload_libmpi()
+    import lammps  # noqa: PLC0415
+
+    # `import lammps` succeeds even when liblammps.so cannot be loaded (that
+    # happens only when an instance is created); probe it now for a clear error.
+    libdir = os.path.dirname(os.path.abspath(lammps.__file__))
+    for name in ("liblammps.so", "liblammps.so.0", "liblammps.dylib"):
+        path = os.path.join(libdir, name)
+        if os.path.isfile(path):
+            try:
+                ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+            except OSError as exc:
+                raise ImportError(f"LAMMPS's library {path} cannot be loaded ({exc}); {_INSTALL_HINT}") from None
+            break
+    return lammps
+
+
+def new_lammps(cmdargs=(), quiet: bool = True):
+    """A new in-process LAMMPS instance; ``quiet`` adds ``-log none -screen none``."""
+    lammps = import_lammps()
+    args = (["-log", "none", "-screen", "none"] if quiet else []) + list(cmdargs)
+    return lammps.lammps(cmdargs=args)
+
+
+# ---------------------------------------------------------------------------
+# computes and fixes
+
+
+def contact_compute_commands(pair_compute: str = "gpair", group: str = "all") -> list[str]:
+    """The two LAMMPS commands that :func:`frame_from_lammps` reads contacts from."""
+    return [
+        f"compute {pair_compute} {group} pair/local {' '.join(CONTACT_COLUMNS)} cutoff radius",
+        f"compute {pair_compute}_ids {group} property/local patom1 patom2 cutoff radius",
+    ]
+
+
+def define_contact_computes(lmp, pair_compute: str = "gpair", group: str = "all") -> None:
+    """Issue :func:`contact_compute_commands` on ``lmp``.
+
+    Define them before the last ``run`` preceding the snapshot (they request
+    an occasional neighbour list at initialisation).
+    """
+    for cmd in contact_compute_commands(pair_compute, group):
+        lmp.command(cmd)
+
+
+_INFO_FIX = re.compile(r"^Fix\[\s*\d+\]:\s*(\S+?),\s*style\s*=\s*(\S+?),")
+
+
+def wall_gran_fix_ids(lmp) -> list[str]:
+    """IDs of all ``fix wall/gran`` of ``lmp``, in definition order (read from ``info fixes``)."""
+    fd, path = tempfile.mkstemp(prefix="granel_info_", suffix=".txt")
+    os.close(fd)
+    try:
+        lmp.command(f"info fixes out overwrite {path}")
+        with open(path) as fh:
+            lines = fh.read().splitlines()
+    finally:
+        os.unlink(path)
+    ids = []
+    for line in lines:
+        m = _INFO_FIX.match(line.strip())
+        if not m:
+            continue
+        fid, style = m.groups()
+        if style == "wall/gran":
+            ids.append(fid)
+        elif style.startswith("wall/gran/region"):
+            raise LammpsFrameError(
+                f"fix {fid} is {style}, whose contacts granel cannot read; use plane walls (fix wall/gran)"
+            )
+    return ids
+
+
+# ---------------------------------------------------------------------------
+# the conversion
+
+
+def _nlocal_rows(arr, n: int, name: str) -> np.ndarray:
+    if arr is None:
+        raise LammpsFrameError(f"LAMMPS has no per-atom property {name!r} (atom_style sphere provides it)")
+    return np.array(arr[:n], copy=True)
+
+
+def _local_array(lmp, cid: str, ncols: int, what: str, pair_compute: str) -> np.ndarray:
+    from lammps import LMP_SIZE_COLS, LMP_STYLE_LOCAL, LMP_TYPE_ARRAY  # noqa: PLC0415
+
+    if not lmp.has_id("compute", cid):
+        cmds = "\n  ".join(contact_compute_commands(pair_compute))
+        raise LammpsFrameError(
+            f"LAMMPS has no compute {cid!r}; define the contact computes before the last run:\n  {cmds}"
+        )
+    # The array must be requested first: that is what invokes a local compute
+    # this step; asking for its size first reports the rows of an older call.
+    arr = lmp.numpy.extract_compute(cid, LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
+    have = lmp.extract_compute(cid, LMP_STYLE_LOCAL, LMP_SIZE_COLS)
+    if have != ncols:
+        want = " ".join(CONTACT_COLUMNS) if what == "pair" else "patom1 patom2"
+        raise LammpsFrameError(f"compute {cid} has {have} columns; granel needs exactly: {want}")
+    if arr is None:  # no rows (the numpy wrapper returns None for an empty array)
+        return np.zeros((0, ncols))
+    return np.array(arr, dtype=np.float64, copy=True).reshape(-1, ncols)
+
+
+def frame_from_lammps(
+    lmp,
+    time: float | None = None,
+    pair_compute: str | None = "gpair",
+    wall_fixes=None,
+    box_periodic=None,
+    ids_compute: str | None = None,
+) -> Frame:
+    """Convert the current state of the LAMMPS instance ``lmp`` into a Frame.
+
+    Parameters
+    ----------
+    lmp : lammps.lammps
+        An in-process instance on a single MPI rank, after a ``run``.
+    time : float, optional
+        Simulated time of the snapshot, in tau; defaults to LAMMPS's elapsed
+        simulated time (``atime``), which equals tau under ``units lj`` with
+        d = m = g = 1.
+    pair_compute : str or None
+        ID of the ``compute pair/local p1 p2 p3 fx fy fz dist cutoff radius``
+        (see :func:`contact_compute_commands`); ``None`` gives a frame without
+        particle-particle contacts.
+    wall_fixes : sequence of str, optional
+        IDs of the ``fix wall/gran ... contacts`` whose contacts to include;
+        default: every ``fix wall/gran`` of ``lmp``.  ``()`` includes none.
+    box_periodic : 3 bools, optional
+        Override LAMMPS's periodicity flags of the box.
+    ids_compute : str, optional
+        ID of the ``compute property/local patom1 patom2 cutoff radius``;
+        default ``pair_compute + "_ids"``.
+
+    Returns
+    -------
+    granel.Frame
+        See the module docstring for the conventions (rows, contact points,
+        signs).  See it also for what LAMMPS must have been told.
+
+    Raises
+    ------
+    LammpsFrameError
+        More than one MPI rank, a missing compute or ``contacts`` keyword, a
+        compute with other columns, or rows of the two computes that do not
+        correspond.
+    """
+    from lammps import LMP_SIZE_COLS, LMP_STYLE_ATOM, LMP_TYPE_ARRAY  # noqa: PLC0415
+
+    nprocs = lmp.extract_setting("world_size")
+    if nprocs != 1:
+        raise LammpsFrameError(
+            f"frame_from_lammps reads one rank's atoms and contacts; this LAMMPS runs on {nprocs} ranks"
+        )
+    n = int(lmp.extract_global("nlocal"))
+    if n != lmp.get_natoms():
+        raise LammpsFrameError(f"{lmp.get_natoms()} atoms in total but {n} local ones")
+
+    # --- particles -------------------------------------------------------
+    ex = lmp.numpy.extract_atom  # arrays of nmax rows: the first nlocal are the atoms
+    ids = _nlocal_rows(ex("id"), n, "id").astype(np.int64).reshape(n)
+    x = _nlocal_rows(ex("x"), n, "x").reshape(n, 3)
+    v = _nlocal_rows(ex("v"), n, "v").reshape(n, 3)
+    om = ex("omega")
+    omega = np.zeros((n, 3)) if om is None else np.array(om[:n], copy=True).reshape(n, 3)
+    radius = _nlocal_rows(ex("radius"), n, "radius").reshape(n)
+    rm = ex("rmass")
+    if rm is not None and lmp.extract_setting("rmass_flag"):
+        mass = np.array(rm[:n], copy=True).reshape(n)
+    else:  # per-type masses
+        types = _nlocal_rows(ex("type"), n, "type").reshape(n)
+        mtype = np.asarray(ex("mass")).reshape(-1)
+        mass = mtype[types]
+
+    boxlo, boxhi, xy, yz, xz, periodicity, _ = lmp.extract_box()
+    if xy or yz or xz:
+        raise LammpsFrameError("triclinic LAMMPS boxes are not supported (granel.Box is axis-aligned)")
+    periodic = np.asarray(periodicity, dtype=bool) if box_periodic is None else np.asarray(box_periodic, bool)
+    box = Box(np.asarray(boxlo, float), np.asarray(boxhi, float), periodic)
+    x = box.wrap(x)
+
+    rows = np.argsort(ids, kind="stable")
+    sorted_ids = ids[rows]
+
+    def row_of(atom_ids: np.ndarray) -> np.ndarray:
+        k = np.searchsorted(sorted_ids, atom_ids)
+        k = np.clip(k, 0, n - 1)
+        if n == 0 or np.any(sorted_ids[k] != atom_ids):
+            bad = atom_ids[(n == 0) | (sorted_ids[k] != atom_ids)][0]
+            raise LammpsFrameError(f"contact names atom id {int(bad)}, which is not a local atom")
+        return rows[k]
+
+    ci, cj, cpoint, cforce = [], [], [], []
+
+    # --- particle-particle contacts --------------------------------------
+    if pair_compute is not None:
+        ids_compute = ids_compute or f"{pair_compute}_ids"
+        a = _local_array(lmp, pair_compute, len(CONTACT_COLUMNS), "pair", pair_compute)
+        p = _local_array(lmp, ids_compute, 2, "ids", pair_compute)
+        if a.shape[0] != p.shape[0]:
+            raise LammpsFrameError(
+                f"compute {pair_compute} has {a.shape[0]} rows but {ids_compute} has {p.shape[0]}: "
+                "give both `cutoff radius` and the same group"
+            )
+        if a.shape[0]:
+            ii = row_of(np.rint(p[:, 0]).astype(np.int64))
+            jj = row_of(np.rint(p[:, 1]).astype(np.int64))
+            ft, fn, dist = a[:, 0:3], a[:, 3:6], a[:, 6]
+            d = box.minimum_image(x[ii] - x[jj])
+            r = np.linalg.norm(d, axis=1)
+            if np.any(r == 0):
+                raise LammpsFrameError("two atoms in contact sit at the same position")
+            nvec = d / r[:, None]
+            # rows of the two computes must describe the same pair
+            fn_mag = np.linalg.norm(fn, axis=1)
+            ft_mag = np.linalg.norm(ft, axis=1)
+            scale = fn_mag + ft_mag + 1e-300
+            bad = (
+                (np.abs(r - dist) > 1e-8 * np.maximum(1.0, dist))
+                | (np.linalg.norm(np.cross(fn, nvec), axis=1) > 1e-8 * scale)
+                | (np.abs(np.einsum("ij,ij->i", ft, nvec)) > 1e-8 * scale)
+            )
+            if np.any(bad):
+                k = int(np.argmax(bad))
+                raise LammpsFrameError(
+                    f"rows of compute {pair_compute} and {ids_compute} do not correspond (row {k}: "
+                    f"atoms {int(p[k, 0])}, {int(p[k, 1])} at distance {r[k]:.6g}, compute says {dist[k]:.6g}); "
+                    f"pair_compute must be `pair/local {' '.join(CONTACT_COLUMNS)} cutoff radius`"
+                )
+            key = np.sort(np.stack([ii, jj], 1), axis=1)
+            if np.unique(key, axis=0).shape[0] != key.shape[0]:
+                raise LammpsFrameError(
+                    "a particle pair appears twice in the contact computes (box period below two "
+                    "diameters, or newton off across ranks)"
+                )
+            delta = radius[ii] + radius[jj] - r
+            ci.append(ii)
+            cj.append(jj)
+            cpoint.append(x[ii] - nvec * (radius[ii] - 0.5 * delta)[:, None])
+            cforce.append(fn + ft)
+
+    # --- wall contacts ----------------------------------------------------
+    if wall_fixes is None:
+        wall_fixes = wall_gran_fix_ids(lmp)
+    elif isinstance(wall_fixes, str):
+        wall_fixes = (wall_fixes,)
+    for fid in wall_fixes:
+        if not lmp.has_id("fix", fid):
+            raise LammpsFrameError(f"LAMMPS has no fix {fid!r}")
+        try:  # LAMMPS raises (not returns 0) for a fix without per-atom data
+            ncols = lmp.extract_fix(fid, LMP_STYLE_ATOM, LMP_SIZE_COLS)
+            arr = lmp.numpy.extract_fix(fid, LMP_STYLE_ATOM, LMP_TYPE_ARRAY) if ncols else None
+        except Exception:  # noqa: BLE001 - the lammps module raises a bare Exception
+            ncols, arr = 0, None
+        if not ncols or ncols < 8 or arr is None:
+            raise LammpsFrameError(
+                f"fix {fid} has no per-atom contact array: give the fix wall/gran the `contacts` keyword"
+            )
+        arr = np.array(arr[:n], dtype=np.float64, copy=True).reshape(n, ncols)
+        touching = np.flatnonzero(arr[:, 0] > 0.5)
+        if touching.size and not np.allclose(arr[touching, 7], radius[touching], rtol=1e-12, atol=0):
+            raise LammpsFrameError(f"fix {fid}: column 8 is not the radius; not a fix wall/gran contacts array")
+        ci.append(touching)
+        cj.append(np.full(touching.size, -1, np.int64))
+        cpoint.append(arr[touching, 4:7])
+        cforce.append(arr[touching, 1:4])
+
+    if ci:
+        contacts = Contacts(
+            np.concatenate(ci), np.concatenate(cj), np.concatenate(cpoint), np.concatenate(cforce)
+        )
+    else:
+        contacts = Contacts.empty()
+
+    if time is None:
+        time = float(lmp.extract_global("atime"))
+    return Frame(time, ids, x, v, omega, radius, mass, box, contacts)

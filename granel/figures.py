@@ -30,10 +30,15 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm, Normalize
 
     unknown = [v for v in variables if v not in ds]
     if unknown:
         raise ValueError(f"field_maps: no variable {unknown[0]!r} in the dataset; available: {sorted(ds.data_vars)}")
+    if "n_particles" in ds:  # crop empty space above the packing (an open top, a shrinking pile)
+        filled = np.flatnonzero((ds.n_particles > 0).any([d for d in ds.n_particles.dims if d != "z"]).values)
+        if filled.size:
+            ds = ds.isel(z=slice(0, min(ds.sizes["z"], filled[-1] + 2)))
     x, z = ds.x.values, ds.z.values
     dx = x[1] - x[0] if len(x) > 1 else 1.0
     dz = z[1] - z[0] if len(z) > 1 else 1.0
@@ -43,12 +48,21 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
     fig, axes = plt.subplots(1, n, figsize=(min(4.0, 1.2 + 3.2 * width) * n, 4.2), squeeze=False, constrained_layout=True)
     for ax, name in zip(axes[0], variables):
         label, cmap = MAPS.get(name, (f"{name} ({ds[name].attrs.get('units', '')})", "viridis"))
-        values = ds[name].mean("y", skipna=True).transpose("z", "x").values if "y" in ds[name].dims else ds[name].values.T
+        da = ds[name]
+        if name != "phi" and "n_particles" in ds:
+            da = da.where(ds.n_particles > 0)  # empty cells: blank, not zero
+        values = da.mean("y", skipna=True).transpose("z", "x").values if "y" in da.dims else da.values.T
         finite = values[np.isfinite(values)]
-        vmin, vmax = (np.percentile(finite, [1, 99]) if finite.size else (0, 1))
+        norm = None
         if name == "phi":
-            vmin, vmax = 0.5, 0.7
-        im = ax.imshow(values, origin="lower", extent=extent, cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest")
+            norm = Normalize(0.5, 0.7)
+        elif name == "p" and finite.size and finite.max() > 0:
+            # pressure spans decades (a few cells where frozen and moving particles grind): log scale
+            positive = finite[finite > 0]
+            norm = LogNorm(max(np.percentile(positive, 2), positive.max() * 1e-4), positive.max())
+        elif finite.size:
+            norm = Normalize(*np.percentile(finite, [2, 98]))
+        im = ax.imshow(values, origin="lower", extent=extent, cmap=cmap, norm=norm, interpolation="nearest")
         ax.set_xlabel("x (d)")
         ax.set_ylabel("z (d)")
         ax.set_title(label, fontsize=10)

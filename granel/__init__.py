@@ -8,6 +8,7 @@ tests continuum postulates on them, following Rycroft, Kamrin & Bazant,
 
 from .frame import Box, Contacts, Frame, FrameError
 from .measure import CellGrid, coaxiality, coaxiality_vs_threshold, measure, time_average
+from .runfile import Run, RunWriter, load
 
 __version__ = "0.1.0"
 
@@ -17,8 +18,11 @@ __all__ = [
     "Contacts",
     "Frame",
     "FrameError",
+    "Run",
+    "RunWriter",
     "coaxiality",
     "coaxiality_vs_threshold",
+    "load",
     "measure",
     "time_average",
     "__version__",

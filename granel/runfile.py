@@ -1,0 +1,848 @@
+"""The granel run file: a sequence of frames plus metadata in one HDF5 file.
+
+A run is written frame by frame with :class:`RunWriter` and read lazily with
+:func:`load`, which returns a :class:`Run` (a sequence of
+:class:`granel.Frame`). The schema, the precision of each field and the
+crash-safety protocol are documented in ``docs/runfile.md``; in short:
+
+* particle rows of all frames are concatenated in ``particles/*``, contact
+  rows in ``contacts/*``, and ``frames/*`` holds one index row per frame
+  (time, row offsets and counts, box);
+* each append writes the particle and contact rows, flushes, then extends
+  the index and flushes again; a reader counts only index rows that are
+  present in every index dataset and consistent with the data, so a frame
+  being written is invisible;
+* the writer holds the file in HDF5 SWMR mode (single writer, multiple
+  readers), under which HDF5 orders its metadata writes so that the file on
+  disk is readable at every instant: a writer killed with SIGKILL leaves
+  every completed frame readable, and readers may follow a run as it grows.
+
+Units are granel's (PHYSICS.md): lengths in d, masses in m, times in tau.
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import math
+import os
+import secrets
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+
+import h5py
+import numpy as np
+
+from .frame import Box, Contacts, Frame
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "Run", "RunView", "RunWriter", "load"]
+
+FORMAT = "granel-run"
+FORMAT_VERSION = 1
+
+#: Rows per chunk of the particle and contact datasets: a 100,000-particle
+#: frame spans 4 chunks of each particle dataset and 8-9 of each contact
+#: dataset (2.5 contacts per particle); 65,536 rows compresses no better.
+CHUNK_ROWS = 32768
+#: Rows per chunk of the (small, uncompressed) per-frame index datasets.
+INDEX_CHUNK_ROWS = 1024
+#: Raw-data chunk cache per dataset, large enough for one chunk of ``x``.
+_CHUNK_CACHE_BYTES = 4 * 2**20
+#: gzip (deflate) is in every HDF5 build, so any HDF5 reader can decode the
+#: file; shuffle makes the float bytes compress ~10 % better; fletcher32
+#: turns a damaged chunk into a read error instead of silent garbage.
+_FILTERS = dict(compression="gzip", compression_opts=4, shuffle=True, fletcher32=True)
+
+PRECISIONS = ("mixed", "double")
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+@dataclass(frozen=True)
+class _Field:
+    """One dataset of the schema: rows are particles, contacts or frames."""
+
+    name: str
+    dtype: str
+    tail: tuple[int, ...]
+    units: str
+    description: str
+
+
+def _data_schema(precision: str) -> dict[str, tuple[_Field, ...]]:
+    """The particle and contact datasets for ``precision``, by group."""
+    low = "<f4" if precision == "mixed" else "<f8"
+    if precision == "mixed":
+        where = _Field("arm", "<f4", (3,), "d", "contact point minus the centre of particle i")
+    else:
+        where = _Field("point", "<f8", (3,), "d", "contact point")
+    return {
+        "particles": (
+            _Field("id", "<i8", (), "1", "particle id, stable across frames"),
+            _Field("x", "<f8", (3,), "d", "centre position"),
+            _Field("v", low, (3,), "d/tau", "velocity"),
+            _Field("omega", low, (3,), "1/tau", "angular velocity"),
+            _Field("radius", "<f8", (), "d", "radius"),
+            _Field("mass", "<f8", (), "m", "mass"),
+        ),
+        "contacts": (
+            _Field("i", "<i4", (), "1", "row of the first particle within its frame"),
+            _Field("j", "<i4", (), "1", "row of the second particle within its frame, -1 for a wall"),
+            where,
+            _Field("force", low, (3,), "m g", "force of the contact on particle i"),
+        ),
+    }
+
+
+_INDEX = (
+    _Field("time", "<f8", (), "tau", "simulated time of the frame"),
+    _Field("particle_offset", "<i8", (), "1", "first row of the frame in particles/*"),
+    _Field("particle_count", "<i8", (), "1", "number of particle rows of the frame"),
+    _Field("contact_offset", "<i8", (), "1", "first row of the frame in contacts/*"),
+    _Field("contact_count", "<i8", (), "1", "number of contact rows of the frame"),
+    _Field("box_lo", "<f8", (3,), "d", "lower corner of the box"),
+    _Field("box_hi", "<f8", (3,), "d", "upper corner of the box"),
+)
+
+
+def _fill(dtype: str):
+    """Fill value of a dataset: NaN or the most negative integer, which no
+    complete frame holds, so unwritten rows are recognisable."""
+    return np.nan if dtype.startswith("<f") else np.iinfo(dtype).min
+
+
+# ---------------------------------------------------------------------------
+# Opening, creating and locking files
+# ---------------------------------------------------------------------------
+
+
+def _fapl() -> h5py.h5p.PropFAID:
+    plist = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    plist.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+    mdc, nslots, _, w0 = plist.get_cache()
+    plist.set_cache(mdc, nslots, _CHUNK_CACHE_BYTES, w0)
+    return plist
+
+
+def _open_swmr_write(path: str) -> h5py.File:
+    """Open an existing run for appending, directly in SWMR-write mode.
+
+    Opening with ``ACC_SWMR_WRITE`` (rather than ``r+`` then
+    ``swmr_mode = True``) leaves no instant at which the file is open for
+    writing without SWMR ordering.
+    """
+    fid = h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE, fapl=_fapl())
+    return h5py.File(fid)
+
+
+def _open_read(path: str) -> h5py.File:
+    """Open ``path`` read-only, as an SWMR reader where the file allows it.
+
+    SWMR read mode is what makes a file whose writer is still running, or
+    was killed, readable: HDF5 refuses a plain open of such a file ("file is
+    already open for write"). Files without SWMR support (not granel runs)
+    open the plain way so that the format check can say what they are.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{path}: no such run file")
+    if os.path.isdir(path):
+        raise IsADirectoryError(f"{path}: is a directory, not a run file")
+    if not h5py.is_hdf5(path):
+        raise ValueError(
+            f"{path}: not an HDF5 file; a granel run file is HDF5 written by granel.runfile.RunWriter"
+        )
+    try:
+        return h5py.File(path, "r", swmr=True, rdcc_nbytes=_CHUNK_CACHE_BYTES)
+    except OSError as swmr_error:
+        try:
+            return h5py.File(path, "r", rdcc_nbytes=_CHUNK_CACHE_BYTES)
+        except OSError as plain_error:
+            raise OSError(
+                f"{path}: cannot open the HDF5 file ({swmr_error}; plain open: {plain_error})"
+            ) from None
+
+
+def _check_format(f: h5py.File, path: str) -> None:
+    found = f.attrs.get("format")
+    if found != FORMAT:
+        raise ValueError(
+            f"{path}: an HDF5 file but not a granel run (root attribute 'format' is {found!r}, "
+            f"expected {FORMAT!r}; run files are written by granel.runfile.RunWriter)"
+        )
+    version = int(f.attrs.get("format_version", -1))
+    if version > FORMAT_VERSION:
+        raise ValueError(
+            f"{path}: granel run format_version {version} is newer than this granel reads "
+            f"({FORMAT_VERSION}); upgrade granel"
+        )
+    if version < 1:
+        raise ValueError(f"{path}: invalid granel run format_version {version}")
+
+
+def _create_file(path: str, attrs: Mapping, precision: str) -> str:
+    """Write an empty run with root ``attrs`` to a temporary file beside ``path``.
+
+    Returns the temporary file's path; the caller fills it (or not) and moves
+    it over ``path`` with :func:`os.replace`, so ``path`` never holds a
+    half-created file. All datasets are created here because no object or
+    attribute can be added once the file is in SWMR mode.
+    """
+    directory, name = os.path.split(os.path.abspath(path))
+    tmp = os.path.join(directory, f".{name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    try:
+        with h5py.File(tmp, "x", libver="latest") as f:
+            for key, value in attrs.items():
+                f.attrs[key] = value
+            groups = dict(_data_schema(precision), frames=_INDEX)
+            for group, fields in groups.items():
+                g = f.create_group(group)
+                for fld in fields:
+                    if group == "frames":
+                        opts = dict(chunks=(INDEX_CHUNK_ROWS,) + fld.tail)
+                    else:
+                        opts = dict(chunks=(CHUNK_ROWS,) + fld.tail, **_FILTERS)
+                    ds = g.create_dataset(
+                        fld.name,
+                        shape=(0,) + fld.tail,
+                        maxshape=(None,) + fld.tail,
+                        dtype=fld.dtype,
+                        fillvalue=_fill(fld.dtype),
+                        **opts,
+                    )
+                    ds.attrs["units"] = fld.units
+                    ds.attrs["description"] = fld.description
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return tmp
+
+
+class _Lock:
+    """An advisory ``flock`` on a run file, separate from HDF5's own.
+
+    HDF5 drops its file lock once a file is in SWMR-write mode (so that
+    readers can open it), and a killed writer leaves the file marked "open
+    for write". This lock tells the two apart: a live writer holds it
+    shared for its whole life (readers' HDF5 locks are shared too, so they
+    are not blocked), and the process recovering a file takes it
+    exclusively, which succeeds only when no writer or reader has the file
+    open. The kernel releases it when the holder dies, even by SIGKILL.
+    On file systems without ``flock`` the lock is a no-op.
+    """
+
+    def __init__(self, path: str):
+        self._fd = os.open(path, os.O_RDONLY)
+
+    def acquire(self, exclusive: bool) -> bool:
+        """Take the lock without waiting; False if another process holds it."""
+        try:
+            fcntl.flock(self._fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+                return False
+            if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+                raise
+        return True
+
+    def release(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
+# ---------------------------------------------------------------------------
+# The per-frame index
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Index:
+    """The complete frames of a run, as read from ``frames/*``.
+
+    ``rows[name]`` holds the index dataset ``name`` for the ``n`` complete
+    frames; ``particle_end`` and ``contact_end`` are the first particle and
+    contact rows after the last complete frame.
+    """
+
+    n: int
+    rows: dict[str, np.ndarray]
+    particle_end: int
+    contact_end: int
+
+
+def _scan_index(f: h5py.File) -> _Index:
+    """Find the complete frames: the longest prefix of index rows that every
+    index dataset holds, that contains no fill value, whose row ranges come
+    one after the other and whose rows exist in every data dataset."""
+    frames = f["frames"]
+    n = min(frames[fld.name].shape[0] for fld in _INDEX)
+    rows = {fld.name: frames[fld.name][:n] for fld in _INDEX}
+    n_particle_rows = min(ds.shape[0] for ds in f["particles"].values())
+    n_contact_rows = min(ds.shape[0] for ds in f["contacts"].values())
+    good = np.isfinite(rows["time"]) & np.all(np.isfinite(rows["box_lo"]) & np.isfinite(rows["box_hi"]), axis=1)
+    for kind, n_rows in (("particle", n_particle_rows), ("contact", n_contact_rows)):
+        offset, count = rows[f"{kind}_offset"], rows[f"{kind}_count"]
+        previous_end = np.concatenate([[0], (offset + count)[:-1]])
+        good &= (count >= 0) & (offset >= previous_end) & (offset + count <= n_rows)
+    good[1:] &= np.diff(rows["time"]) > 0
+    n = int(np.argmin(good)) if not good.all() else n
+    rows = {name: value[:n] for name, value in rows.items()}
+    for value in rows.values():
+        value.flags.writeable = False
+    if n == 0:
+        return _Index(0, rows, 0, 0)
+    return _Index(
+        n,
+        rows,
+        int(rows["particle_offset"][-1] + rows["particle_count"][-1]),
+        int(rows["contact_offset"][-1] + rows["contact_count"][-1]),
+    )
+
+
+# ---------------------------------------------------------------------------
+# Writing
+# ---------------------------------------------------------------------------
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"metadata: a {type(obj).__name__} is not JSON-serialisable")
+
+
+def _encode_metadata(metadata) -> str:
+    if metadata is None:
+        return "{}"
+    if not isinstance(metadata, Mapping):
+        raise TypeError(f"metadata: expected a dict, got {type(metadata).__name__}")
+    return json.dumps(dict(metadata), default=_json_default)
+
+
+def _to_float32(name: str, value: np.ndarray) -> np.ndarray:
+    if value.size and np.abs(value).max() > _F32_MAX:
+        raise ValueError(
+            f"{name}: magnitude {np.abs(value).max():g} overflows float32 storage; "
+            "write the run with precision='double'"
+        )
+    return value.astype(np.float32)
+
+
+class RunWriter:
+    """Append frames to a run file, safely against crashes.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The run file.
+    metadata : dict, optional
+        Stored as JSON in the root attribute ``metadata`` (e.g. the scenario
+        config). numpy scalars and arrays are converted to numbers and lists.
+    scenario_toml : str, optional
+        Stored verbatim in the root attribute ``scenario_toml``.
+    precision : {"mixed", "double"}, optional
+        ``"mixed"`` (the default for a new file): positions, radii, masses,
+        times and boxes in float64; velocities, angular velocities, contact
+        forces and contact points (as float32 offsets from particle i's
+        centre) in float32, see ``docs/runfile.md`` for the tolerances.
+        ``"double"``: everything in float64, bitwise round trip. With
+        ``mode="a"`` the existing file's precision is kept; naming another
+        is an error.
+    overwrite : bool
+        With ``mode="w"``, replace an existing file. The old file stays in
+        place until the first frame (or :meth:`close`) replaces it whole.
+    mode : {"w", "a"}
+        ``"w"`` starts a new run. ``"a"`` continues an existing run after its
+        last complete frame (or starts one if there is no file); a file left
+        by a killed writer, which HDF5 will not open for writing again, is
+        rebuilt from its complete frames first, with a warning. ``metadata``
+        and ``scenario_toml``, where given, must match the stored ones.
+
+    The file is created at the first :meth:`append`, because the run's
+    periodicity (root attribute ``periodic``) comes from the first frame's
+    box; every later frame must have the same. Closing a writer that has
+    appended nothing writes an empty run whose ``periodic`` is the
+    :class:`granel.Box` default, except when the ``with`` block raised:
+    then no file is written (and an old one is not overwritten).
+
+    Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, path, metadata=None, scenario_toml=None, precision=None, overwrite=False, mode="w"):
+        self.path = os.fspath(path)
+        if mode not in ("w", "a"):
+            raise ValueError(f"mode: expected 'w' (new run) or 'a' (append to a run), got {mode!r}")
+        if precision is not None and precision not in PRECISIONS:
+            raise ValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
+        if scenario_toml is not None and not isinstance(scenario_toml, str):
+            raise TypeError(f"scenario_toml: expected a str, got {type(scenario_toml).__name__}")
+        self._metadata_json = _encode_metadata(metadata)
+        self._metadata_given = metadata is not None
+        self._overwrite = overwrite
+        self._scenario_toml = scenario_toml
+        self._file: h5py.File | None = None
+        self._datasets: dict[str, dict[str, h5py.Dataset]] = {}
+        self._lock: _Lock | None = None
+        self._closed = False
+        self._n = 0
+        self._particle_end = 0
+        self._contact_end = 0
+        self._last_time = -math.inf
+        self._periodic: np.ndarray | None = None
+        directory = os.path.dirname(os.path.abspath(self.path))
+        if not os.path.isdir(directory):
+            raise FileNotFoundError(f"{self.path}: directory {directory} does not exist")
+        if mode == "a" and os.path.exists(self.path):
+            self._open_existing(precision)
+        else:
+            if mode == "w" and os.path.exists(self.path) and not overwrite:
+                raise FileExistsError(
+                    f"{self.path} already exists; pass overwrite=True to replace it, "
+                    "or mode='a' to append to it"
+                )
+            self.precision = precision or "mixed"
+
+    # -- opening -----------------------------------------------------------
+
+    def _open_existing(self, precision: str | None) -> None:
+        """Open an existing run for appending, recovering it if a killed
+        writer left it unopenable."""
+        try:
+            f = _open_swmr_write(self.path)
+        except OSError as exc:
+            f = self._recover(exc)
+        try:
+            _check_format(f, self.path)
+            self.precision = str(f.attrs["precision"])
+            if precision is not None and precision != self.precision:
+                raise ValueError(
+                    f"{self.path}: the run is stored with precision={self.precision!r}; "
+                    f"cannot append with precision={precision!r}"
+                )
+            if self._metadata_given and json.loads(str(f.attrs["metadata"])) != json.loads(self._metadata_json):
+                raise ValueError(f"{self.path}: metadata differs from the metadata the run was started with")
+            stored_toml = f.attrs.get("scenario_toml")
+            if self._scenario_toml is not None and self._scenario_toml != stored_toml:
+                raise ValueError(f"{self.path}: scenario_toml differs from the one the run was started with")
+            index = _scan_index(f)
+        except BaseException:
+            f.close()
+            raise
+        self._attach(f)
+        self._n = index.n
+        self._particle_end = index.particle_end
+        self._contact_end = index.contact_end
+        if index.n:
+            self._last_time = float(index.rows["time"][-1])
+
+    def _recover(self, open_error: OSError) -> h5py.File:
+        """Rebuild a run that HDF5 will not open for writing from its
+        complete frames, and open the rebuilt file."""
+        lock = _Lock(self.path)
+        try:
+            if not lock.acquire(exclusive=True):
+                raise BlockingIOError(
+                    f"{self.path}: cannot append, the file is open (by a writer or a reader, "
+                    f"in this process or another); close it first ({open_error})"
+                )
+            # No other process has the file open, so its writer is dead.
+            # Downgrade, so that HDF5's own shared lock below is granted.
+            lock.acquire(exclusive=False)
+            with _open_read(self.path) as src:
+                _check_format(src, self.path)
+                index = _scan_index(src)
+                attrs = dict(src.attrs)
+                attrs["recovered"] = (
+                    f"{datetime.now(timezone.utc).isoformat(timespec='seconds')}: "
+                    f"rebuilt from {index.n} complete frames after the writer was killed"
+                )
+                tmp = _create_file(self.path, attrs, str(attrs["precision"]))
+                try:
+                    with h5py.File(tmp, "r+") as dst:
+                        for group, end in (("particles", index.particle_end), ("contacts", index.contact_end)):
+                            for name, ds in src[group].items():
+                                _copy_rows(ds, dst[group][name], end)
+                        for name, ds in src["frames"].items():
+                            _copy_rows(ds, dst["frames"][name], index.n)
+                    os.replace(tmp, self.path)
+                except BaseException:
+                    os.unlink(tmp)
+                    raise
+        finally:
+            lock.release()
+        warnings.warn(
+            f"{self.path}: the file was left open by a writer that did not close it (killed?) and "
+            f"HDF5 will not reopen it for writing; rebuilt it from its {index.n} complete frames",
+            RuntimeWarning,
+            stacklevel=4,
+        )
+        return _open_swmr_write(self.path)
+
+    def _create(self, periodic: np.ndarray) -> None:
+        from . import __version__  # here, not at the top: granel/__init__ imports this module
+
+        if os.path.exists(self.path) and not self._overwrite:
+            raise FileExistsError(f"{self.path} was created by another writer after this one started; not replacing it")
+        attrs = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "granel_version": __version__,
+            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "precision": self.precision,
+            "periodic": np.asarray(periodic, dtype=bool),
+            "metadata": self._metadata_json,
+        }
+        if self._scenario_toml is not None:
+            attrs["scenario_toml"] = self._scenario_toml
+        tmp = _create_file(self.path, attrs, self.precision)
+        os.replace(tmp, self.path)
+        self._attach(_open_swmr_write(self.path))
+
+    def _attach(self, f: h5py.File) -> None:
+        """Take ``f``, open in SWMR-write mode, as the file to append to."""
+        self._file = f
+        self._datasets = {group: dict(f[group].items()) for group in ("particles", "contacts", "frames")}
+        self._periodic = np.asarray(f.attrs["periodic"], dtype=bool)
+        self._lock = _Lock(self.path)
+        if not self._lock.acquire(exclusive=False):
+            self._lock.release()
+            f.close()
+            raise BlockingIOError(f"{self.path}: another process is rebuilding this run")
+
+    # -- writing -----------------------------------------------------------
+
+    @property
+    def n_frames(self) -> int:
+        """Number of complete frames in the run."""
+        return self._n
+
+    @property
+    def last_time(self) -> float | None:
+        """Time of the last complete frame (tau), None for an empty run."""
+        return self._last_time if self._n else None
+
+    def append(self, frame: Frame) -> None:
+        """Add ``frame`` at the end of the run.
+
+        When this returns, the frame is on disk (in the operating system's
+        cache) and readable by :func:`load`, also if the writing process is
+        killed right after. A frame interrupted half-way is not seen.
+        """
+        if self._closed:
+            raise ValueError(f"{self.path}: the RunWriter is closed")
+        if not isinstance(frame, Frame):
+            raise TypeError(f"RunWriter.append: expected a granel.Frame, got {type(frame).__name__}")
+        if not frame.time > self._last_time:
+            raise ValueError(
+                f"frame time {frame.time!r} is not after the previous frame's time {self._last_time!r}; "
+                "the times of a run must be strictly increasing"
+            )
+        if self._periodic is not None and not np.array_equal(frame.box.periodic, self._periodic):
+            raise ValueError(
+                f"frame box periodic={frame.box.periodic.tolist()} differs from the run's "
+                f"periodic={self._periodic.tolist()}"
+            )
+        if len(frame) >= 2**31:
+            raise ValueError(f"a frame of {len(frame)} particles is too large (contact rows are int32)")
+        data = self._rows(frame)
+        if self._file is None:
+            self._create(frame.box.periodic)
+        n_p, n_c = len(frame), len(frame.contacts)
+        p0, c0 = self._chunk_start("particles", self._particle_end), self._chunk_start("contacts", self._contact_end)
+        for group, start, count in (("particles", p0, n_p), ("contacts", c0, n_c)):
+            for name, value in data[group].items():
+                _write_rows(self._datasets[group][name], start, count, value)
+        self._file.flush()
+        k = self._n
+        index = {
+            "time": frame.time,
+            "particle_offset": p0,
+            "particle_count": n_p,
+            "contact_offset": c0,
+            "contact_count": n_c,
+            "box_lo": frame.box.lo,
+            "box_hi": frame.box.hi,
+        }
+        for name, value in index.items():
+            ds = self._datasets["frames"][name]
+            ds.resize(k + 1, axis=0)
+            ds[k] = value
+        self._file.flush()
+        self._n += 1
+        self._particle_end = p0 + n_p
+        self._contact_end = c0 + n_c
+        self._last_time = frame.time
+
+    def _chunk_start(self, group: str, row: int) -> int:
+        """The first chunk boundary of ``group``'s datasets at or after ``row``.
+
+        Each frame starts a new chunk, so that the chunks of complete frames
+        are written once and never again: rewriting a compressed chunk moves
+        it, HDF5 does not reuse the space it leaves (a run of small frames
+        would grow several times larger than its data), and a chunk that is
+        never rewritten cannot be damaged by a later crash. The unused rows
+        before a boundary hold the fill value and compress to almost nothing.
+        """
+        chunk = self._datasets[group]["id" if group == "particles" else "i"].chunks[0]
+        return -(-row // chunk) * chunk
+
+    def _rows(self, frame: Frame) -> dict[str, dict[str, np.ndarray]]:
+        """The frame's rows, converted to the stored dtypes, by group."""
+        c = frame.contacts
+        if self.precision == "double":
+            v, omega, force, where = frame.v, frame.omega, c.force, {"point": c.point}
+        else:
+            v = _to_float32("v", frame.v)
+            omega = _to_float32("omega", frame.omega)
+            force = _to_float32("contacts.force", c.force)
+            where = {"arm": _to_float32("contacts.point", c.point - frame.x[c.i])}
+        return {
+            "particles": {
+                "id": frame.ids,
+                "x": frame.x,
+                "v": v,
+                "omega": omega,
+                "radius": frame.radius,
+                "mass": frame.mass,
+            },
+            "contacts": {"i": c.i.astype(np.int32), "j": c.j.astype(np.int32), **where, "force": force},
+        }
+
+    def close(self) -> None:
+        """Finish the run and close the file (an empty run if nothing was
+        appended). Closing twice is harmless."""
+        if self._closed:
+            return
+        try:
+            if self._file is None:
+                self._create(Box(lo=np.zeros(3), hi=np.ones(3)).periodic)  # granel.Box's default
+            self._file.close()
+        finally:
+            if self._lock is not None:
+                self._lock.release()
+            self._closed = True
+
+    def __enter__(self) -> "RunWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None and self._file is None:
+            # Failed before the first frame: leave no (or the old) file.
+            self._closed = True
+        else:
+            self.close()
+
+    def __repr__(self):
+        state = "closed" if self._closed else "open"
+        return f"RunWriter({self.path!r}, {self._n} frames, precision={self.precision!r}, {state})"
+
+
+def _write_rows(ds: h5py.Dataset, start: int, count: int, value: np.ndarray) -> None:
+    """Make ``ds`` end with ``count`` rows from ``start`` on, set to ``value``.
+
+    The dataset is cut or grown to ``start + count`` rows: any rows after
+    the last complete frame are left-overs of an interrupted append.
+    """
+    ds.resize(start + count, axis=0)
+    if count:
+        ds[start : start + count] = value
+
+
+def _copy_rows(src: h5py.Dataset, dst: h5py.Dataset, n: int, block: int = 8 * CHUNK_ROWS) -> None:
+    """Copy the first ``n`` rows of ``src`` into ``dst``, ``block`` at a time."""
+    dst.resize(n, axis=0)
+    for start in range(0, n, block):
+        stop = min(n, start + block)
+        dst[start:stop] = src[start:stop]
+
+
+# ---------------------------------------------------------------------------
+# Reading
+# ---------------------------------------------------------------------------
+
+
+class _Frames(Sequence):
+    """Shared sequence behaviour of :class:`Run` and :class:`RunView`:
+    frames are addressed through ``_positions``, a range of frame numbers."""
+
+    _run: "Run"
+    _positions: range
+
+    def __len__(self) -> int:
+        return len(self._positions)
+
+    def __getitem__(self, key):
+        if isinstance(key, slice):
+            return RunView(self._run, self._positions[key])
+        try:
+            k = self._positions[key]
+        except IndexError:
+            raise IndexError(f"frame {key} out of range for {len(self)} frames") from None
+        except TypeError:
+            raise TypeError(f"frames are indexed by int or slice, not {type(key).__name__}") from None
+        return self._run._read(k)
+
+    def __iter__(self) -> Iterator[Frame]:
+        for k in self._positions:
+            yield self._run._read(k)
+
+    @property
+    def times(self) -> np.ndarray:
+        """(n_frames,) float64: the frames' times, in tau."""
+        pos = self._positions
+        times = self._run._index.rows["time"][np.arange(pos.start, pos.stop, pos.step)]
+        times.flags.writeable = False
+        return times
+
+
+class Run(_Frames):
+    """A run file opened for reading: a lazy sequence of :class:`granel.Frame`.
+
+    ``run[k]`` reads frame ``k`` (negative ``k`` counts from the end) and only
+    its rows; ``run[a:b:c]`` is a :class:`RunView` of the same frames without
+    reading any; iteration reads one frame at a time.
+
+    Attributes
+    ----------
+    path : str
+    times : (n_frames,) float64
+        Frame times, in tau.
+    metadata : dict
+        The JSON metadata given to the writer (a fresh copy per access).
+    scenario_toml : str or None
+    periodic : (3,) bool
+        Periodicity of the box along x, y, z, the same for every frame.
+    precision : str
+        ``"mixed"`` or ``"double"``, see :class:`RunWriter`.
+    granel_version, created : str
+        The writer's granel version and the file's creation time (UTC, ISO 8601).
+
+    A run being written by another process (or left by a killed writer)
+    shows the frames complete when it was opened; :meth:`refresh` looks for
+    newer ones.
+    """
+
+    def __init__(self, path):
+        self.path = os.fspath(path)
+        self._file = _open_read(self.path)
+        try:
+            _check_format(self._file, self.path)
+            attrs = self._file.attrs
+            self.precision = str(attrs["precision"])
+            self.periodic = np.asarray(attrs["periodic"], dtype=bool)
+            self.periodic.flags.writeable = False
+            self._metadata_json = str(attrs["metadata"])
+            toml = attrs.get("scenario_toml")
+            self.scenario_toml = None if toml is None else str(toml)
+            self.granel_version = str(attrs["granel_version"])
+            self.created = str(attrs["created"])
+            self._datasets = {group: dict(self._file[group].items()) for group in ("particles", "contacts", "frames")}
+            self._index = _scan_index(self._file)
+        except BaseException:
+            self._file.close()
+            raise
+
+    @property
+    def _run(self) -> "Run":
+        return self
+
+    @property
+    def _positions(self) -> range:
+        return range(self._index.n)
+
+    @property
+    def metadata(self) -> dict:
+        return json.loads(self._metadata_json)
+
+    def refresh(self) -> int:
+        """Pick up frames completed since the run was opened (or last
+        refreshed) by a writer in another process; returns the new length."""
+        if self._file.swmr_mode:
+            for group in self._datasets.values():
+                for ds in group.values():
+                    ds.refresh()
+        self._index = _scan_index(self._file)
+        return self._index.n
+
+    def _read(self, k: int) -> Frame:
+        """Frame number ``k`` (0 <= k < len), read from the file."""
+        if not self._file:
+            raise ValueError(f"{self.path}: the run is closed")
+        rows = self._index.rows
+        p = slice(int(rows["particle_offset"][k]), int(rows["particle_offset"][k] + rows["particle_count"][k]))
+        c = slice(int(rows["contact_offset"][k]), int(rows["contact_offset"][k] + rows["contact_count"][k]))
+        part, cont = self._datasets["particles"], self._datasets["contacts"]
+        x = part["x"][p]
+        i = cont["i"][c].astype(np.int64)
+        if "point" in cont:
+            point = cont["point"][c]
+        else:
+            point = x[i] + cont["arm"][c].astype(np.float64)
+        return Frame(
+            time=rows["time"][k],
+            ids=part["id"][p],
+            x=x,
+            v=part["v"][p],
+            omega=part["omega"][p],
+            radius=part["radius"][p],
+            mass=part["mass"][p],
+            box=Box(rows["box_lo"][k], rows["box_hi"][k], self.periodic),
+            contacts=Contacts(i, cont["j"][c], point, cont["force"][c]),
+        )
+
+    def close(self) -> None:
+        """Close the file; frames already read stay valid."""
+        self._file.close()
+
+    def __enter__(self) -> "Run":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self):
+        span = f", t={self.times[0]:g}..{self.times[-1]:g}" if len(self) else ""
+        return f"Run({self.path!r}, {len(self)} frames{span}, precision={self.precision!r})"
+
+
+class RunView(_Frames):
+    """Some frames of a :class:`Run` (``run[a:b:c]``), read lazily like the
+    run itself, valid while the run is open.
+
+    Attributes
+    ----------
+    run : Run
+        The run the frames come from.
+    positions : range
+        The frames' numbers in ``run``.
+    times : (n,) float64
+    """
+
+    def __init__(self, run: Run, positions: range):
+        self._run = run
+        self._positions = positions
+
+    @property
+    def run(self) -> Run:
+        return self._run
+
+    @property
+    def positions(self) -> range:
+        return self._positions
+
+    def __repr__(self):
+        return f"RunView({self._run.path!r}, frames {self._positions})"
+
+
+def load(path) -> Run:
+    """Open the run file ``path`` for reading (see :class:`Run`).
+
+    Raises FileNotFoundError if there is no such file, and ValueError if it
+    is not HDF5 or not a granel run.
+    """
+    return Run(path)

@@ -216,8 +216,11 @@ class Frame:
         if n and self.mass.min() <= 0:
             bad = int(np.argmin(self.mass))
             raise FrameError(f"mass: must be > 0; particle row {bad} (id {int(self.ids[bad])}) has {self.mass[bad]}")
-        if n and np.unique(self.ids).shape[0] != n:
-            raise FrameError("ids: particle ids must be unique within a frame")
+        if n > 1 and not np.all(self.ids[1:] > self.ids[:-1]):  # sorted ids (the usual case) need no sort
+            ordered = np.sort(self.ids)
+            dup = ordered[1:] == ordered[:-1]
+            if np.any(dup):
+                raise FrameError(f"ids: particle ids must be unique within a frame; id {int(ordered[1:][dup][0])} repeats")
         if not isinstance(box, Box):
             raise FrameError(f"box: expected a granel.Box, got {type(box).__name__}")
         self.box = box

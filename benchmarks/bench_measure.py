@@ -10,6 +10,7 @@ cores, < 1 GB.
 
 import argparse
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -76,7 +77,10 @@ def main():
     tracemalloc.stop()
     frame_bytes = sum(a.nbytes for a in (frame.x, frame.v, frame.omega, frame.radius, frame.mass, frame.ids,
                                          frame.contacts.i, frame.contacts.j, frame.contacts.point, frame.contacts.force))
-    print(f"peak memory allocated by one measurement: {peak / 2**20:.1f} MiB (the frame itself: {frame_bytes / 2**20:.1f} MiB; target < 1 GB)")
+    print(f"numpy memory allocated by one measurement (tracemalloc peak): {peak / 2**20:.1f} MiB "
+          f"(the frame itself: {frame_bytes / 2**20:.1f} MiB)")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10
+    print(f"peak resident memory of this whole process (frame, synthetic set-up, numba, all measurements): {rss:.0f} MiB (target for one measurement < 1 GB)")
 
 
 if __name__ == "__main__":

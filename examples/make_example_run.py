@@ -15,7 +15,7 @@ lattice) settles under gravity with friction switched off (particles and
 walls), which packs near the study's phi = 0.635; friction 0.5 is then
 restored and the packing settles again before the pushing starts.
 
-    python examples/make_example_run.py [--out granel/data/example-silo.h5] [--seed 3]
+    python examples/make_example_run.py [--out granel/data/example-push.h5] [--seed 3]
 
 Takes a few minutes on one core. Needs the LAMMPS extra (pip install -e .[lammps]).
 """
@@ -82,7 +82,7 @@ def settle(lmp, ke_tol, max_steps, label):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "granel" / "data" / "example-silo.h5")
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "granel" / "data" / "example-push.h5")
     ap.add_argument("--width", type=float, default=10.0)
     ap.add_argument("--height", type=float, default=20.0, help="approximate height of the settled packing, d")
     ap.add_argument("--frames", type=int, default=11, help="snapshots, every 0.2 tau from t = 0")

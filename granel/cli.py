@@ -100,7 +100,7 @@ def _cmd_plot(args) -> int:
 
 
 def _add_example(sub):
-    p = sub.add_parser("example", help="write the bundled example run (a small draining silo simulated with LAMMPS)",
+    p = sub.add_parser("example", help="write the bundled example run (a small pushing flow simulated with LAMMPS)",
                        description="Copy granel's bundled example run file, to try `granel measure` on real DEM data.")
     p.add_argument("out", type=Path, help="where to write the run file (.h5)")
     p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
@@ -113,7 +113,7 @@ def _cmd_example(args) -> int:
 
     if args.out.exists() and not args.overwrite:
         raise SystemExit(f"granel example: {args.out} exists; choose another name or pass --overwrite")
-    src = resources.files("granel") / "data" / "example-silo.h5"
+    src = resources.files("granel") / "data" / "example-push.h5"
     with resources.as_file(src) as path:
         shutil.copyfile(path, args.out)
     from .runfile import load

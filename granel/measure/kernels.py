@@ -60,6 +60,15 @@ def _min_image(d, length, periodic):
     return d
 
 
+@nb.njit(cache=True, inline="always")
+def _add_arm_force(out, k, point, centre, force, sign, box_len, periodic):
+    """out[k] += (point - centre) (outer) (sign * force), minimum image for the arm."""
+    for a in range(3):
+        arm = _min_image(point[a] - centre[a], box_len[a], periodic[a])
+        for b in range(3):
+            out[k, a, b] += sign * arm * force[b]
+
+
 @nb.njit(cache=True)
 def contact_stress_sums(cell_of, x, ci, cj, point, force, box_len, periodic, n_cells):
     """Sum over each cell's particles and their contacts of dx (outer) F.
@@ -75,25 +84,13 @@ def contact_stress_sums(cell_of, x, ci, cj, point, force, box_len, periodic, n_c
     contact stress (tension positive).
     """
     out = np.zeros((n_cells, 3, 3))
-    dx = np.empty(3)
     for c in range(ci.shape[0]):
         i = ci[c]
         j = cj[c]
-        ki = cell_of[i]
-        if ki >= 0:
-            for a in range(3):
-                dx[a] = _min_image(point[c, a] - x[i, a], box_len[a], periodic[a])
-            for a in range(3):
-                for b in range(3):
-                    out[ki, a, b] += dx[a] * force[c, b]
-        if j >= 0:
-            kj = cell_of[j]
-            if kj >= 0:
-                for a in range(3):
-                    dx[a] = _min_image(point[c, a] - x[j, a], box_len[a], periodic[a])
-                for a in range(3):
-                    for b in range(3):
-                        out[kj, a, b] -= dx[a] * force[c, b]
+        if cell_of[i] >= 0:
+            _add_arm_force(out, cell_of[i], point[c], x[i], force[c], 1.0, box_len, periodic)
+        if j >= 0 and cell_of[j] >= 0:
+            _add_arm_force(out, cell_of[j], point[c], x[j], force[c], -1.0, box_len, periodic)
     return out
 
 

@@ -30,7 +30,8 @@ def _add_measure(sub):
     p.add_argument("--window", type=int, default=1, metavar="N",
                    help="average N consecutive frames (tensors first, derived fields after); default 1")
     p.add_argument("--window-stride", type=int, metavar="S", help="start a new window every S frames (default N)")
-    p.add_argument("--frames", metavar="SEL", help="frames to measure: START:STOP[:STEP] or a list 0,5,9 (default all)")
+    p.add_argument("--frames", metavar="SEL", help="frames to measure: START:STOP[:STEP] or a list 0,5,9 (default all); "
+                        "write a selection that starts with '-' as --frames=-10:")
     p.add_argument("--min-particles", type=int, default=4, help="fewest particles for a velocity-gradient fit (default 4)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="also draw maps of phi, p, mu and |D0| of the last record")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
@@ -41,13 +42,17 @@ def _add_measure(sub):
 def _cmd_measure(args) -> int:
     from .fieldsfile import FieldsWriter
     from .figures import field_maps
-    from .pipeline import measure_run, parse_frames
+    from .pipeline import measure_run, parse_frames, window_groups
     from .runfile import load
 
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise SystemExit(f"granel measure: --plot {args.plot}: the figure is written as PNG; give a name ending in .png")
     run = load(args.run)
     frames = parse_frames(args.frames, len(run))
+    if not window_groups(frames, args.window, args.window_stride):
+        raise SystemExit(
+            f"granel measure: the selection holds {len(frames)} frames, fewer than one window of {args.window}; nothing written"
+        )
     attrs = {
         "run_file": str(args.run),
         "cell": list(args.cell),
@@ -65,8 +70,6 @@ def _cmd_measure(args) -> int:
         ):
             writer.append(ds)
             last = ds
-    if last is None:
-        raise SystemExit(f"granel measure: no complete window of {args.window} frames in the selection; nothing written")
     print(f"wrote {writer.n_records} records on a {dict(last.sizes)} grid to {args.out}")
     if args.plot is not None:
         field_maps(last, args.plot)

@@ -42,7 +42,9 @@ class FieldsWriter:
 
     def _create(self, ds: xr.Dataset):
         nc = netCDF4.Dataset(self.part, "w", format="NETCDF4")
-        nc.setncatts({**self._attrs, "Conventions": "CF-1.8", "source": "granel measure"})
+        # the measurement's own settings (element size after fitting to the period, d and rho_s of I0, ...)
+        measured = {k: _attr_value(v) for k, v in ds.attrs.items() if k not in ("time", "time_first", "time_last")}
+        nc.setncatts({**measured, **self._attrs, "Conventions": "CF-1.8", "source": "granel measure"})
         nc.createDimension("time", None)
         for dim in ("x", "y", "z"):
             nc.createDimension(dim, ds.sizes[dim])

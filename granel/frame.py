@@ -91,7 +91,8 @@ class Box:
         x = np.array(x, dtype=np.float64, copy=True)
         for ax in range(3):
             if self.periodic[ax]:
-                x[..., ax] = self.lo[ax] + np.mod(x[..., ax] - self.lo[ax], self.lengths[ax])
+                w = self.lo[ax] + np.mod(x[..., ax] - self.lo[ax], self.lengths[ax])
+                x[..., ax] = np.where(w >= self.hi[ax], w - self.lengths[ax], w)  # mod can round up to hi
         return x
 
     def minimum_image(self, dx: np.ndarray) -> np.ndarray:

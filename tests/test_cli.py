@@ -57,6 +57,7 @@ def test_measure_writes_fields_with_units(run_file, tmp_path):
     assert np.allclose(ds.T.isel(time=3).values, direct.T.values)
     assert np.allclose(ds.L.isel(time=3).values, direct.L.values, equal_nan=True)
     assert png.stat().st_size > 10_000
+    assert ds.attrs["diameter"] == pytest.approx(1.0) and list(ds.attrs["element_size"]) == [2.5, 8.0, 2.5]
 
 
 def test_measure_window_blocks_and_selection(run_file, tmp_path):
@@ -80,6 +81,9 @@ def test_measure_errors_are_clear(run_file, tmp_path, capsys):
     assert "outside" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["measure", str(run_file), "--out", str(tmp_path / "g.nc"), "--plot", str(tmp_path / "a.pdf")])
+    with pytest.raises(SystemExit, match="fewer than one window"):
+        main(["measure", str(run_file), "--out", str(tmp_path / "g.nc"), "-q", "--frames", "0:2", "--window", "3"])
+    assert not (tmp_path / "g.nc").exists()
 
 
 def test_plot_command(run_file, tmp_path):

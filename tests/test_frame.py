@@ -89,3 +89,13 @@ def test_grid_construction():
     assert g.lo[0] == -25 and g.hi[2] == pytest.approx(102.5)
     g2 = granel.CellGrid.for_box(Box([-24, 0, 0], [24, 8, 10]), align=(0, 0, 0))
     assert g2.lo[0] == pytest.approx(-25.0) and 0.0 in g2.edges(0)
+
+
+def test_grid_and_box_do_not_share_the_callers_arrays():
+    cell = np.array([2.5, 8.0, 2.5])
+    g = granel.CellGrid([0, 0, 0], [10, 8, 10], cell)
+    cell[0] = 5.0
+    assert g.cell[0] == 2.5
+    b = Box([-4.1, 0, 0], [3.9, 8, 1], [True, True, True])
+    w = b.wrap([[np.nextafter(-4.1, -np.inf), 8.0, 1.0]])
+    assert np.all(w >= b.lo) and np.all(w < b.hi)

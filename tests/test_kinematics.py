@@ -81,3 +81,19 @@ def test_min_particles_must_allow_a_fit():
     box = granel.Box([0, 0, 0], [5, 8, 5], (False, True, False))
     with pytest.raises(ValueError, match="min_particles"):
         granel.measure(make_frame(np.ones((1, 3)), box=box), granel.CellGrid.for_box(box), min_particles=3)
+
+
+def test_grid_offset_from_the_periodic_box_sees_every_particle():
+    rng = np.random.default_rng(12)
+    box = granel.Box([-5, -4, 0], [5, 4, 10], (False, True, False))
+    x = rng.uniform(box.lo, box.hi, (200, 3))
+    x[0, 1] = -4.0 - 1e-17  # a centre whose wrapped image rounds to the top of the period
+    f = make_frame(x, rng.normal(size=(200, 3)), box)
+    ds = granel.measure(f, granel.CellGrid([-5, 0, 0], [5, 8, 10], (2.5, 8, 2.5)))
+    assert int(ds.n_particles.sum()) == 200
+    aligned = granel.measure(f, granel.CellGrid.for_box(box))
+    assert np.array_equal(ds.n_particles.values, aligned.n_particles.values)
+    assert np.allclose(ds.phi.values, aligned.phi.values, rtol=1e-12)
+    assert np.allclose(ds.v0.values, aligned.v0.values, rtol=1e-12)
+    with pytest.raises(ValueError, match="longer than the period"):
+        granel.measure(f, granel.CellGrid([-5, 0, 0], [5, 16, 10], (2.5, 8, 2.5)))

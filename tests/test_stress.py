@@ -220,3 +220,11 @@ def test_coaxiality_summary():
     assert [s.n_elements for s in sweep] == [64, 64, 0]
     with pytest.raises(ValueError, match="plane"):
         granel.coaxiality(ds, plane="xy")
+
+
+def test_in_plane_angle_is_nan_without_an_in_plane_axis():
+    L = np.zeros((3, 3))
+    L[0, 1] = 1.0  # shear in x-y: the x-z block of D0 is isotropic (zero)
+    out = derive(-np.eye(3) + np.diag([0.1, 0, -0.1]), L, 1.0, 1.0)
+    assert np.isnan(out["coaxiality_angle_xz"])
+    assert np.isfinite(out["coaxiality_angle"])

@@ -51,11 +51,17 @@ class ElementSums:
 def cell_sums(frame: Frame, grid: CellGrid) -> ElementSums:
     """The extensive sums of every cell of ``grid`` for one frame."""
     box = frame.box
+    for ax in np.flatnonzero(box.periodic):
+        if grid.hi[ax] - grid.lo[ax] > box.lengths[ax] * (1 + 1e-12):
+            raise ValueError(
+                f"the grid spans {grid.hi[ax] - grid.lo[ax]:g} d along the periodic axis {'xyz'[ax]}, "
+                f"longer than the period {box.lengths[ax]:g} d; use CellGrid.for_box(box, cell)"
+            )
     shape = np.asarray(grid.shape, dtype=np.int64)
     n_cells = grid.n_cells
     args = (grid.lo, grid.cell, shape, box.lo, box.lengths, box.periodic)
     particle_volume = deposit_volumes(frame.x, frame.radius, *args)
-    cell_of, offset = assign_cells(frame.x, *args)
+    cell_of, offset = assign_cells(frame.x, grid.lo, grid.cell, shape, box.lengths, box.periodic)
     c = frame.contacts
     stress = contact_stress_sums(cell_of, frame.x, c.i, c.j, c.point, c.force, box.lengths, box.periodic, n_cells)
     moments = particle_moments(cell_of, offset, frame.v, frame.mass, n_cells)
@@ -90,6 +96,7 @@ def block_sums(sums: ElementSums, block=(2, 1, 2), stride=None) -> ElementSums:
         Step between neighbouring elements, in cells. ``None`` (default) is
         ``block``: elements tile the grid without overlap. ``(1, 1, 1)``
         gives overlapping elements centred on every interior cell vertex.
+        Cells beyond the last whole block along an axis are left out.
     """
     block = tuple(int(b) for b in block)
     stride = block if stride is None else tuple(int(s) for s in stride)
@@ -134,7 +141,7 @@ def block_sums(sums: ElementSums, block=(2, 1, 2), stride=None) -> ElementSums:
     return ElementSums(centres=centres, size=sums.size * np.array(block), **out)
 
 
-def intensive_fields(sums: ElementSums, min_particles: int = 4, rank_tol: float = 1e-8) -> dict:
+def intensive_fields(sums: ElementSums, min_particles: int = 4, rank_tol: float = 1e-4) -> dict:
     """Packing fraction, stresses, mean velocity and least-squares velocity gradient.
 
     The velocity gradient minimises sum |v - v0 - L (x - xbar)|^2 over the
@@ -143,7 +150,11 @@ def intensive_fields(sums: ElementSums, min_particles: int = 4, rank_tol: float 
     v0 = mean velocity. An element with fewer than ``min_particles``
     particles, or whose particles (nearly) lie on a plane (smallest
     eigenvalue of C_xx below ``rank_tol`` times the largest), gets NaN for
-    L and everything kinematic; ``kinematics_valid`` says which.
+    L and everything derived from it; ``kinematics_valid`` says which.
+    (rank_tol = 1e-4: the particles' spread across their thinnest direction
+    is under 1% of their widest, and the fit would amplify noise.) The mean
+    velocity v0 and the kinetic stress need no fit and are reported for any
+    element with at least one particle.
 
     Returns a dict of arrays: phi, n_particles, T, T_kinetic, v0, L,
     kinematics_valid.

@@ -34,10 +34,10 @@ VARIABLES = {
     "gamma_dot": ("1 / tau", "shear rate sqrt(2 D0:D0)"),
     "I0": ("1", "normalised deformation rate |D0| d sqrt(rho_s/p)"),
     "I0_gamma": ("1", "gamma_dot d sqrt(rho_s/p): the inertial number of mu(I) rheology"),
-    "T0_dir": ("1", "unit eigenvector of T0 for its largest eigenvalue (most tensile direction); sign arbitrary"),
-    "D0_dir": ("1", "unit eigenvector of D0 for its largest eigenvalue (most extensional direction); sign arbitrary"),
+    "T0_dir": ("1", "unit eigenvector of T0 for its largest eigenvalue (most tensile direction), largest component positive"),
+    "D0_dir": ("1", "unit eigenvector of D0 for its largest eigenvalue (most extensional direction), largest component positive"),
     "coaxiality_angle": ("degree", "angle between T0_dir and D0_dir, folded into [0, 90]"),
-    "coaxiality_angle_xz": ("degree", "angle between the major axes of the x-z blocks of T0 and D0, folded into [0, 90]"),
+    "coaxiality_angle_xz": ("degree", "angle between the major axes of the x-z blocks of T0 and D0, folded into [0, 90]; NaN where a block is isotropic"),
 }
 
 #: Fields measured directly; everything else is derived from T and L.

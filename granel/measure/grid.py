@@ -32,9 +32,9 @@ class CellGrid:
     """
 
     def __init__(self, lo, hi, cell=DEFAULT_CELL):
-        lo = np.asarray(lo, dtype=np.float64).reshape(-1)
-        hi = np.asarray(hi, dtype=np.float64).reshape(-1)
-        cell = np.asarray(cell, dtype=np.float64).reshape(-1)
+        lo = np.array(lo, dtype=np.float64).reshape(-1)  # copies: the grid never shares the caller's arrays
+        hi = np.array(hi, dtype=np.float64).reshape(-1)
+        cell = np.array(cell, dtype=np.float64).reshape(-1)
         for name, arr in (("lo", lo), ("hi", hi), ("cell", cell)):
             if arr.shape != (3,):
                 raise ValueError(f"CellGrid {name}: expected 3 numbers (x, y, z), got {arr.shape[0]}")

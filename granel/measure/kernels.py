@@ -17,10 +17,12 @@ __all__ = ["assign_cells", "contact_stress_sums", "particle_moments"]
 
 
 @nb.njit(cache=True)
-def assign_cells(x, grid_lo, cell, shape, box_lo, box_len, periodic):
+def assign_cells(x, grid_lo, cell, shape, box_len, periodic):
     """Flat index of the cell holding each particle centre, -1 if outside the grid.
 
-    Centres are first wrapped into the box along periodic axes.
+    Along periodic axes the image of each centre that lies in
+    [grid_lo, grid_lo + period) is used, so a grid offset from the box sees
+    every particle (the grid must not be longer than the period there).
 
     Returns
     -------
@@ -36,7 +38,10 @@ def assign_cells(x, grid_lo, cell, shape, box_lo, box_len, periodic):
         for ax in range(3):
             c = x[p, ax]
             if periodic[ax]:
-                c = box_lo[ax] + (c - box_lo[ax]) % box_len[ax]
+                # the image of the centre inside [grid_lo, grid_lo + period); fmod can round up to the end
+                c = grid_lo[ax] + (c - grid_lo[ax]) % box_len[ax]
+                if c >= grid_lo[ax] + box_len[ax]:
+                    c -= box_len[ax]
             f = (c - grid_lo[ax]) / cell[ax]
             kk = int(math.floor(f))
             if kk < 0 or kk >= shape[ax]:

@@ -62,10 +62,15 @@ def axis_angle_deg(e1, e2):
 
 
 def _in_plane_axis(A):
-    """Orientation in the x-z plane (radians) of the major axis of A's x-z block."""
+    """Orientation in the x-z plane (radians) of the major axis of A's x-z block.
+
+    NaN where the block is isotropic (no major axis) to round-off.
+    """
     axx, azz = A[..., 0, 0], A[..., 2, 2]
     axz = 0.5 * (A[..., 0, 2] + A[..., 2, 0])
-    return 0.5 * np.arctan2(2.0 * axz, axx - azz)
+    anisotropy = np.hypot(2.0 * axz, axx - azz)
+    with np.errstate(invalid="ignore"):
+        return np.where(anisotropy > 1e-12 * _frob(A), 0.5 * np.arctan2(2.0 * axz, axx - azz), np.nan)
 
 
 def in_plane_angle_deg(A, B):

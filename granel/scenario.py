@@ -1,0 +1,341 @@
+"""Scenarios: what to simulate (geometry, material, protocol, output, seed), as data.
+
+A :class:`Scenario` can be built and inspected before any simulation exists,
+round-trips through TOML, and is validated on construction with errors that
+name the offending key. Presets reproduce the study's three flows
+(PHYSICS.md, "The three flows") at three sizes:
+
+========  ==========================================================
+paper     the study's containers: tall silo 50d wide with 55,000
+          particles, wide silo 150d wide with 100,000, poured from
+          z = 160d
+quick     reduced containers, all three flows in about 30 minutes on
+          2 cores
+demo      smaller still, all three flows in about 10 minutes on 2 cores
+========  ==========================================================
+
+Reduced sizes shrink widths and heights only; particle size, orifice width
+(6d), periodic depth (8d), pusher speed (0.2 d/tau) and the frozen-layer
+depth (7.5d) stay as in the study. Units: d, m, g, tau (PHYSICS.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+__all__ = ["Geometry", "Material", "Protocol", "Output", "Scenario", "ScenarioError", "PRESETS", "SIZES", "preset"]
+
+FLOWS = ("drain", "push")
+FILLS = ("pour", "rain")
+SIZES = ("paper", "quick", "demo")
+
+
+class ScenarioError(ValueError):
+    """An invalid scenario; the message names the key (``section.key``) and the fix."""
+
+
+def _positive(section, name, value, allow_zero=False):
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        raise ScenarioError(f"{section}.{name}: expected a number, got {value!r}")
+    if value < 0 or (value == 0 and not allow_zero):
+        raise ScenarioError(f"{section}.{name}: must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The container: walls at x = -width/2 and +width/2, base at z = 0, periodic in y.
+
+    n_particles : how many particles to fill with.
+    orifice_width : width of the slit |x| < orifice_width/2 in the base (d); 0 for none.
+    fill_top : top of the region particles are poured or rained from (d).
+    frozen_below, push_speed : the pushing flow: particles with centres
+        below ``frozen_below`` are frozen; those with x > 0 move up at
+        ``push_speed`` (d/tau).
+    """
+
+    width: float = 50.0
+    depth: float = 8.0
+    n_particles: int = 55_000
+    orifice_width: float = 6.0
+    fill_top: float = 160.0
+    frozen_below: float = 7.5
+    push_speed: float = 0.2
+
+    def validate(self):
+        for name in ("width", "depth", "fill_top", "frozen_below", "push_speed"):
+            _positive("geometry", name, getattr(self, name))
+        _positive("geometry", "orifice_width", self.orifice_width, allow_zero=True)
+        if not isinstance(self.n_particles, int) or isinstance(self.n_particles, bool) or self.n_particles < 1:
+            raise ScenarioError(f"geometry.n_particles: expected a positive whole number, got {self.n_particles!r}")
+        if self.orifice_width >= self.width:
+            raise ScenarioError(
+                f"geometry.orifice_width: the slit ({self.orifice_width} d) must be narrower than the base "
+                f"(width {self.width} d)"
+            )
+        if self.width < 2.0 or self.depth < 2.0:
+            raise ScenarioError("geometry: width and depth must be at least 2 d (two particle diameters)")
+        settled = self.settled_height()
+        if self.fill_top <= settled:
+            raise ScenarioError(
+                f"geometry.fill_top: {self.fill_top} d is below the expected packing height {settled:.1f} d; "
+                "raise fill_top or use fewer particles"
+            )
+
+    def settled_height(self, phi: float = 0.635) -> float:
+        """Expected height of the settled packing at packing fraction phi (d)."""
+        return self.n_particles * (math.pi / 6.0) / (phi * self.width * self.depth)
+
+
+@dataclass(frozen=True)
+class Material:
+    """Contact law of PHYSICS.md (LAMMPS ``pair gran/hooke/history``) and the time step."""
+
+    kn: float = 2.0e5
+    kt: float = 2.0 / 7.0 * 2.0e5
+    gamma_n: float = 50.0
+    gamma_t: float = 50.0
+    mu_particles: float = 0.5
+    mu_walls: float = 0.5
+    diameter: float = 1.0
+    density: float = 6.0 / math.pi
+    dt: float = 1.0e-4
+
+    def validate(self):
+        for name in ("kn", "kt", "diameter", "density", "dt"):
+            _positive("material", name, getattr(self, name))
+        for name in ("gamma_n", "gamma_t", "mu_particles", "mu_walls"):
+            _positive("material", name, getattr(self, name), allow_zero=True)
+        tc = self.collision_time()
+        if self.dt > tc / 20.0:
+            raise ScenarioError(
+                f"material.dt: {self.dt:g} tau is too large for the collision time {tc:.3g} tau "
+                f"(k_n = {self.kn:g}); use dt <= {tc / 50:.2g} (a collision needs 50 or more steps)"
+            )
+
+    @property
+    def mass(self) -> float:
+        return self.density * math.pi / 6.0 * self.diameter**3
+
+    def collision_time(self) -> float:
+        """Duration of a head-on collision of two particles (tau): pi / sqrt(kn/m_eff - gamma_n^2/4)."""
+        omega2 = self.kn / (0.5 * self.mass) - 0.25 * self.gamma_n**2
+        if omega2 <= 0:
+            raise ScenarioError("material.gamma_n: the contact is overdamped (gamma_n^2/4 >= k_n/m_eff); lower gamma_n")
+        return math.pi / math.sqrt(omega2)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """How the container is filled, settled and then made to flow.
+
+    flow : "drain" (open the slit at t = 0, remove particles that leave) or
+        "push" (freeze z < frozen_below, move the frozen x > 0 upward).
+    fill : "pour" (insert from the top at ``pour_rate`` particles per tau, as
+        the study) or "rain" (all particles placed loosely at once).
+    settle_friction : friction used while settling (particles and walls);
+        the study's packings (phi = 0.635) are reached by settling
+        frictionless and restoring friction before the flow starts.
+    settle_ke : settling ends when the kinetic energy per particle is below
+        this (m g d).
+    flow_time : how long the drainage or pushing runs after t = 0 (tau).
+    """
+
+    flow: str = "drain"
+    fill: str = "rain"
+    pour_rate: float = 123.0
+    settle_friction: float = 0.0
+    settle_ke: float = 1.0e-6
+    max_settle_time: float = 200.0
+    flow_time: float = 20.0
+
+    def validate(self):
+        if self.flow not in FLOWS:
+            raise ScenarioError(f"protocol.flow: expected one of {FLOWS}, got {self.flow!r}")
+        if self.fill not in FILLS:
+            raise ScenarioError(f"protocol.fill: expected one of {FILLS}, got {self.fill!r}")
+        for name in ("pour_rate", "settle_ke", "max_settle_time", "flow_time"):
+            _positive("protocol", name, getattr(self, name))
+        _positive("protocol", "settle_friction", self.settle_friction, allow_zero=True)
+
+
+@dataclass(frozen=True)
+class Output:
+    """What is written: snapshots every ``snapshot_interval`` tau, checkpoints every ``checkpoint_interval``."""
+
+    snapshot_interval: float = 0.2
+    checkpoint_interval: float = 5.0
+    contacts: bool = True
+    precision: str = "mixed"
+
+    def validate(self):
+        _positive("output", "snapshot_interval", self.snapshot_interval)
+        _positive("output", "checkpoint_interval", self.checkpoint_interval)
+        if not isinstance(self.contacts, bool):
+            raise ScenarioError(f"output.contacts: expected true or false, got {self.contacts!r}")
+        if self.precision not in ("mixed", "double"):
+            raise ScenarioError(f"output.precision: expected 'mixed' or 'double', got {self.precision!r}")
+
+
+_SECTIONS = {"geometry": Geometry, "material": Material, "protocol": Protocol, "output": Output}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole simulation: geometry, material, protocol, output and seed."""
+
+    name: str = "custom"
+    geometry: Geometry = field(default_factory=Geometry)
+    material: Material = field(default_factory=Material)
+    protocol: Protocol = field(default_factory=Protocol)
+    output: Output = field(default_factory=Output)
+    seed: int = 1
+
+    def __post_init__(self):
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 1:
+            raise ScenarioError(f"seed: expected a positive whole number, got {self.seed!r}")
+        for section in ("geometry", "material", "protocol", "output"):
+            value = getattr(self, section)
+            if not isinstance(value, _SECTIONS[section]):
+                raise ScenarioError(f"{section}: expected a {_SECTIONS[section].__name__}, got {type(value).__name__}")
+            value.validate()
+        dt_out = self.output.snapshot_interval / self.material.dt
+        if abs(dt_out - round(dt_out)) > 1e-6 * dt_out:
+            raise ScenarioError(
+                f"output.snapshot_interval: {self.output.snapshot_interval} tau is not a whole number of time steps "
+                f"({self.material.dt} tau)"
+            )
+
+    @property
+    def steps_per_snapshot(self) -> int:
+        return int(round(self.output.snapshot_interval / self.material.dt))
+
+    def replace(self, **changes) -> "Scenario":
+        """A copy with top-level fields or ``section__key`` values changed, e.g. ``geometry__width=20``."""
+        top = {k: v for k, v in changes.items() if "__" not in k}
+        for key, value in changes.items():
+            if "__" in key:
+                section, name = key.split("__", 1)
+                if section not in _SECTIONS:
+                    raise ScenarioError(f"{section}: unknown section; expected one of {list(_SECTIONS)}")
+                current = top.get(section, getattr(self, section))
+                if name not in {f.name for f in fields(current)}:
+                    raise ScenarioError(f"{section}.{name}: unknown key")
+                top[section] = dataclasses.replace(current, **{name: value})
+        return dataclasses.replace(self, **top)
+
+    # ------------------------------------------------------------------ TOML
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Scenario":
+        if not isinstance(data, dict):
+            raise ScenarioError(f"scenario: expected a table, got {type(data).__name__}")
+        known = {"name", "seed", *_SECTIONS}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ScenarioError(f"{unknown[0]}: unknown key; a scenario has {sorted(known)}")
+        kwargs = {k: data[k] for k in ("name", "seed") if k in data}
+        for section, kind in _SECTIONS.items():
+            table = data.get(section, {})
+            if not isinstance(table, dict):
+                raise ScenarioError(f"{section}: expected a table [{section}], got {table!r}")
+            names = {f.name: f for f in fields(kind)}
+            bad = sorted(set(table) - set(names))
+            if bad:
+                raise ScenarioError(f"{section}.{bad[0]}: unknown key; [{section}] has {sorted(names)}")
+            values = {}
+            for key, value in table.items():
+                default = getattr(kind(), key)
+                if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+                    value = float(value)
+                values[key] = value
+            kwargs[section] = kind(**values)
+        return cls(**kwargs)
+
+    def to_toml(self) -> str:
+        lines = [f"name = {_toml_value(self.name)}", f"seed = {self.seed}", ""]
+        for section in _SECTIONS:
+            lines.append(f"[{section}]")
+            for f in fields(getattr(self, section)):
+                lines.append(f"{f.name} = {_toml_value(getattr(getattr(self, section), f.name))}")
+            lines.append("")
+        return "\n".join(lines)
+
+    @classmethod
+    def from_toml(cls, text: str) -> "Scenario":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"scenario TOML: {exc}") from None
+        return cls.from_dict(data)
+
+    @classmethod
+    def load(cls, path) -> "Scenario":
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no such scenario file (or give a preset: {', '.join(PRESETS)})")
+        return cls.from_toml(path.read_text())
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        path.write_text(self.to_toml())
+        return path
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+# ---------------------------------------------------------------------- presets
+
+#: preset -> size -> geometry and protocol changes from the defaults.
+#: Reduced sizes keep d, the 6d slit, the 8d depth, the pusher speed and the
+#: 7.5d frozen layer; they shrink width and height, and rain instead of pour.
+_GEOMETRY = {
+    "tall-silo": {
+        "paper": dict(width=50.0, n_particles=55_000, fill_top=160.0),
+        "quick": dict(width=20.0, n_particles=6_000, fill_top=100.0),
+        "demo": dict(width=12.0, n_particles=2_000, fill_top=60.0),
+    },
+    "wide-silo": {
+        "paper": dict(width=150.0, n_particles=100_000, fill_top=160.0),
+        "quick": dict(width=40.0, n_particles=10_000, fill_top=90.0),
+        "demo": dict(width=24.0, n_particles=4_000, fill_top=60.0),
+    },
+}
+_GEOMETRY["wide-push"] = _GEOMETRY["wide-silo"]
+
+_PROTOCOL = {
+    "tall-silo": dict(flow="drain", pour_rate=123.0),
+    "wide-silo": dict(flow="drain", pour_rate=379.0),
+    "wide-push": dict(flow="push", pour_rate=379.0),
+}
+_FLOW_TIME = {"paper": 100.0, "quick": 10.0, "demo": 4.0}
+
+PRESETS = tuple(_PROTOCOL)
+
+
+def preset(name: str, size: str = "demo") -> Scenario:
+    """The scenario of one of the study's flows at one size (see the module docstring)."""
+    if name not in PRESETS:
+        raise ScenarioError(f"unknown preset {name!r}; presets are {', '.join(PRESETS)} (or give a TOML file)")
+    if size not in SIZES:
+        raise ScenarioError(f"unknown size {size!r}; sizes are {', '.join(SIZES)}")
+    geometry = Geometry(**_GEOMETRY[name][size])
+    fill = "pour" if size == "paper" else "rain"
+    protocol = Protocol(fill=fill, flow_time=_FLOW_TIME[size], **_PROTOCOL[name])
+    return Scenario(name=f"{name}/{size}", geometry=geometry, protocol=protocol)

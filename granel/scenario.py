@@ -76,8 +76,11 @@ class Geometry:
                 f"geometry.orifice_width: the slit ({self.orifice_width} d) must be narrower than the base "
                 f"(width {self.width} d)"
             )
-        if self.width < 2.0 or self.depth < 2.0:
-            raise ScenarioError("geometry: width and depth must be at least 2 d (two particle diameters)")
+        for name in ("width", "depth"):
+            if getattr(self, name) < 2.0:
+                raise ScenarioError(
+                    f"geometry.{name}: must be at least 2 d (two particle diameters), got {getattr(self, name)!r}"
+                )
         settled = self.settled_height()
         if self.fill_top <= settled:
             raise ScenarioError(
@@ -111,9 +114,12 @@ class Material:
             _positive("material", name, getattr(self, name), allow_zero=True)
         tc = self.collision_time()
         if self.dt > tc / 20.0:
+            step = 10.0 ** (math.floor(math.log10(tc / 20.0)) - 1)
+            safe = math.floor(tc / 20.0 / step) * step  # tc/20 rounded down to 2 significant digits
             raise ScenarioError(
                 f"material.dt: {self.dt:g} tau is too large for the collision time {tc:.3g} tau "
-                f"(k_n = {self.kn:g}); use dt <= {tc / 50:.2g} (a collision needs 50 or more steps)"
+                f"(k_n = {self.kn:g}); use dt <= {safe:.2g} "
+                "(a collision needs 20 or more steps; the study uses about 50)"
             )
 
     @property
@@ -195,6 +201,8 @@ class Scenario:
     seed: int = 1
 
     def __post_init__(self):
+        if not isinstance(self.name, str):
+            raise ScenarioError(f"name: expected a string, got {self.name!r}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 1:
             raise ScenarioError(f"seed: expected a positive whole number, got {self.seed!r}")
         for section in ("geometry", "material", "protocol", "output"):
@@ -216,6 +224,10 @@ class Scenario:
     def replace(self, **changes) -> "Scenario":
         """A copy with top-level fields or ``section__key`` values changed, e.g. ``geometry__width=20``."""
         top = {k: v for k, v in changes.items() if "__" not in k}
+        known = {f.name for f in fields(self)}
+        for key in top:
+            if key not in known:
+                raise ScenarioError(f"{key}: unknown key; a scenario has {sorted(known)}")
         for key, value in changes.items():
             if "__" in key:
                 section, name = key.split("__", 1)
@@ -296,7 +308,8 @@ def _toml_value(value) -> str:
     if isinstance(value, float):
         return repr(value) if math.isfinite(value) else ("inf" if value > 0 else "-inf")
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        text = value.replace("\\", "\\\\").replace('"', '\\"')
+        return '"' + "".join(f"\\u{ord(c):04x}" if ord(c) < 0x20 or ord(c) == 0x7F else c for c in text) + '"'
     raise TypeError(f"cannot write {value!r} to TOML")
 
 

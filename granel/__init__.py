@@ -9,6 +9,7 @@ tests continuum postulates on them, following Rycroft, Kamrin & Bazant,
 from .frame import Box, Contacts, Frame, FrameError
 from .measure import CellGrid, coaxiality, coaxiality_vs_threshold, measure, time_average
 from .runfile import Run, RunWriter, load
+from .scenario import Scenario, ScenarioError, preset
 
 __version__ = "0.1.0"
 
@@ -20,10 +21,13 @@ __all__ = [
     "FrameError",
     "Run",
     "RunWriter",
+    "Scenario",
+    "ScenarioError",
     "coaxiality",
     "coaxiality_vs_threshold",
     "load",
     "measure",
+    "preset",
     "time_average",
     "__version__",
 ]

@@ -9,6 +9,67 @@ from pathlib import Path
 __all__ = ["main"]
 
 
+def _add_run(sub):
+    p = sub.add_parser(
+        "run",
+        help="simulate one of the study's flows (or a scenario TOML file) with LAMMPS and write a run file",
+        description=(
+            "Fill a container, settle it, then drain it through the slit or push it, with LAMMPS and the "
+            "contact model of the study, writing every snapshot (particles and contacts) to a run file. "
+            "Long runs checkpoint; --resume continues an interrupted run."
+        ),
+        epilog="example: granel run tall-silo --size demo --out tall.h5",
+    )
+    p.add_argument("scenario", help="a preset (tall-silo, wide-silo, wide-push) or a scenario TOML file")
+    p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo", help="preset size (default demo)")
+    p.add_argument("--engine", choices=("lammps",), default="lammps", help="simulation engine (default lammps)")
+    p.add_argument("--np", type=int, default=1, metavar="N", help="MPI ranks (mpiexec -n N); default 1, in process")
+    p.add_argument("--threads", type=int, default=1, metavar="T", help="OpenMP threads per rank (LAMMPS OPENMP package)")
+    p.add_argument("--until", type=float, metavar="T", help="stop the flow at t = T tau (default: the scenario's flow_time)")
+    p.add_argument("--seed", type=int, help="override the scenario's random seed")
+    p.add_argument("--out", "-o", type=Path, required=True, help="run file to write (HDF5)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument("--save-scenario", type=Path, metavar="TOML", help="also write the scenario as TOML (to edit and rerun)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_run)
+
+
+def _scenario_from_args(args):
+    from .scenario import PRESETS, Scenario, preset
+
+    if args.scenario in PRESETS:
+        scenario = preset(args.scenario, args.size)
+    elif Path(args.scenario).suffix.lower() == ".toml" or Path(args.scenario).exists():
+        scenario = Scenario.load(args.scenario)
+    else:
+        raise ValueError(f"{args.scenario!r} is neither a preset ({', '.join(PRESETS)}) nor a scenario TOML file")
+    if args.seed is not None:
+        scenario = scenario.replace(seed=args.seed)
+    return scenario
+
+
+def _cmd_run(args) -> int:
+    from .engines.lammps import LammpsEngine
+
+    scenario = _scenario_from_args(args)
+    if args.save_scenario is not None:
+        scenario.save(args.save_scenario)
+    if args.np > 1:
+        from .engines.lammps_mpi import run_under_mpi
+
+        run_under_mpi(scenario, args)
+        return 0
+    engine = LammpsEngine(scenario, threads=args.threads, progress=not args.quiet)
+    out = engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite)
+    from .runfile import load
+
+    with load(out) as run:
+        print(f"wrote {out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau; "
+              f"{engine.fill_report}; {engine.particle_steps_per_second:.3g} particle-steps/s in the flow")
+    return 0
+
+
 def _add_measure(sub):
     p = sub.add_parser(
         "measure",
@@ -141,6 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"granel {__version__}")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND")
     _add_example(sub)
+    _add_run(sub)
     _add_measure(sub)
     _add_plot(sub)
     return parser
@@ -154,7 +216,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return args.func(args)
-    except (FileNotFoundError, FileExistsError, ValueError) as exc:
+    except (FileNotFoundError, FileExistsError, ValueError, ImportError) as exc:
         print(f"granel: error: {exc}", file=sys.stderr)
         return 1
 

@@ -302,7 +302,9 @@ class LammpsEngine:
             t = self._settle(p.max_settle_time, p.settle_ke, bar, f"settling, friction {p.settle_friction:g}")
             self.lmp.command("velocity all set 0 0 0")
             self._define_dynamics(s.material.mu_particles, s.material.mu_walls)
-            t += self._settle(max(2.0, 0.25 * p.max_settle_time), 0.1 * p.settle_ke, bar, "settling, study's friction")
+            # with friction the packing barely moves; rolling rattlers (no rolling resistance in this model)
+            # keep a small kinetic energy, so this phase is short and ends with a quench
+            t += self._settle(max(2.0, 0.1 * p.max_settle_time), p.settle_ke, bar, "settling, study's friction")
         self.lmp.command("velocity all set 0 0 0")
         self.lmp.command("set group all omega 0 0 0")
         self.lmp.command("run 0")

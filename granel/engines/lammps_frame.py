@@ -54,8 +54,56 @@ every ``post_force``) are
 For an ``xplane lo hi`` (or y/z) pair of planes only the nearer plane acts, so
 one fix yields at most one contact per particle.  Each becomes a contact with
 ``j = -1``, ``force`` the force on the particle and ``point`` the wall point.
-``fix wall/gran/region`` is not supported.  The wall forces of a fix are those
-applied during the last step (half-step velocities), not re-evaluated.
+The wall forces of a fix are those applied during the last step (half-step
+velocities), not re-evaluated.
+
+Region walls (``fix wall/gran/region``)
+---------------------------------------
+A base that opens (a slit in a silo floor) is built from pieces, each a block
+region with ``side out`` and its own ``fix wall/gran/region``, so that the
+slit opens by ``unfix`` of its piece::
+
+    region baseL block INF -3 INF INF INF 0 side out units box
+    fix baseL all wall/gran/region granular hooke 2e5 50 tangential
+        linear_history 57142.857 1 0.5 damping mass_velocity region baseL contacts
+
+These fixes fill the same 8-column per-atom array
+(src/GRANULAR/fix_wall_gran_region.cpp): flag, force on the particle, contact
+point ``x - dx`` with ``dx`` the vector from the region's nearest surface point
+to the centre, radius.  They are read exactly like plane walls, and found by
+:func:`wall_gran_fix_ids` along with them; a fix that has been ``unfix``-ed
+no longer exists and contributes nothing.
+
+**Limitation: one stored contact per particle per fix.**  The fix computes
+every contact a particle has with its region (``region->surface()`` may return
+several, e.g. two faces of a concave corner) and applies all their forces to
+``f``, but it writes each one into the same row of the array, so only the
+*last* survives.  Whether that can happen depends on the region:
+
+* the exterior of a block (``side out``) yields at most one contact
+  (RegBlock::surface_exterior returns the single nearest surface point, which
+  may lie on an edge; tmax = 1): nothing is lost.  A particle at the slit's
+  edge touches the edge line, one contact;
+* the interior of a block (``side in``: tmax = 3; a particle in a corner
+  touches two or three faces) loses all but one (checked in
+  tests/test_region_walls.py); other styles (cylinders, cones, ``union``,
+  ``intersect``) may report several too: look up their ``tmax`` before
+  relying on their arrays.
+
+The array cannot tell, so the converter cannot detect the loss by itself.
+Give each such surface its own fix (one convex ``side out`` piece per fix),
+or check with :func:`wall_force_residual`: LAMMPS's per-atom ``f`` minus the
+frame's contact forces and gravity, which is round-off plus the O(dt)
+difference between pair forces applied in the step and re-evaluated by
+``compute pair/local`` unless a contact is missing (then it is of the order of
+that contact's force).
+
+Seams of a pieced base: where two pieces meet (x = -3 above, with the slit
+piece still in place) a particle within about sqrt(2 R delta) of the seam
+touches the face of one piece *and* the edge of the other: two contacts from
+two fixes, both applied by LAMMPS and both in the frame.  The edge contact
+adds a small horizontal force; it is what LAMMPS simulates, not an artefact
+of the conversion.
 
 Conventions of the frame
 ------------------------
@@ -102,7 +150,10 @@ __all__ = [
     "frame_from_lammps",
     "import_lammps",
     "new_lammps",
+    "WALL_GRAN_STYLES",
+    "wall_force_residual",
     "wall_gran_fix_ids",
+    "wall_gran_fixes",
 ]
 
 #: Columns the ``compute pair/local`` named by ``pair_compute`` must have, in order.
@@ -219,9 +270,21 @@ def define_contact_computes(lmp, pair_compute: str = "gpair", group: str = "all"
 
 _INFO_FIX = re.compile(r"^Fix\[\s*\d+\]:\s*(\S+?),\s*style\s*=\s*(\S+?),")
 
+#: Fix styles whose ``contacts`` per-atom array :func:`frame_from_lammps` reads
+#: (accelerator suffixes such as ``/omp`` or ``/kk`` are accepted too).
+WALL_GRAN_STYLES = ("wall/gran", "wall/gran/region")
 
-def wall_gran_fix_ids(lmp) -> list[str]:
-    """IDs of all ``fix wall/gran`` of ``lmp``, in definition order (read from ``info fixes``)."""
+
+def _is_wall_gran_style(style: str) -> bool:
+    base = re.sub(r"/(omp|kk|kk/host|kk/device|gpu|intel|opt)$", "", style)
+    return base in WALL_GRAN_STYLES
+
+
+def wall_gran_fixes(lmp) -> dict[str, str]:
+    """``{fix ID: style}`` of every ``fix wall/gran`` and ``fix wall/gran/region`` of ``lmp``.
+
+    In definition order (read from ``info fixes``).
+    """
     fd, path = tempfile.mkstemp(prefix="granel_info_", suffix=".txt")
     os.close(fd)
     try:
@@ -230,19 +293,20 @@ def wall_gran_fix_ids(lmp) -> list[str]:
             lines = fh.read().splitlines()
     finally:
         os.unlink(path)
-    ids = []
+    fixes = {}
     for line in lines:
         m = _INFO_FIX.match(line.strip())
         if not m:
             continue
         fid, style = m.groups()
-        if style == "wall/gran":
-            ids.append(fid)
-        elif style.startswith("wall/gran/region"):
-            raise LammpsFrameError(
-                f"fix {fid} is {style}, whose contacts granel cannot read; use plane walls (fix wall/gran)"
-            )
-    return ids
+        if _is_wall_gran_style(style):
+            fixes[fid] = style
+    return fixes
+
+
+def wall_gran_fix_ids(lmp) -> list[str]:
+    """IDs of all ``fix wall/gran`` and ``fix wall/gran/region`` of ``lmp``, in definition order."""
+    return list(wall_gran_fixes(lmp))
 
 
 # ---------------------------------------------------------------------------
@@ -298,8 +362,11 @@ def frame_from_lammps(
         (see :func:`contact_compute_commands`); ``None`` gives a frame without
         particle-particle contacts.
     wall_fixes : sequence of str, optional
-        IDs of the ``fix wall/gran ... contacts`` whose contacts to include;
-        default: every ``fix wall/gran`` of ``lmp``.  ``()`` includes none.
+        IDs of the ``fix wall/gran ... contacts`` and ``fix wall/gran/region
+        ... contacts`` whose contacts to include; default: every such fix of
+        ``lmp``.  ``()`` includes none.  A region fix stores at most one
+        contact per particle (module docstring); see
+        :func:`wall_force_residual`.
     box_periodic : 3 bools, optional
         Override LAMMPS's periodicity flags of the box.
     ids_compute : str, optional
@@ -428,7 +495,8 @@ def frame_from_lammps(
             ncols, arr = 0, None
         if not ncols or ncols < 8 or arr is None:
             raise LammpsFrameError(
-                f"fix {fid} has no per-atom contact array: give the fix wall/gran the `contacts` keyword"
+                f"fix {fid} has no per-atom contact array: give the fix wall/gran (or wall/gran/region) "
+                "the `contacts` keyword"
             )
         arr = np.array(arr[:n], dtype=np.float64, copy=True).reshape(n, ncols)
         touching = np.flatnonzero(arr[:, 0] > 0.5)
@@ -449,3 +517,65 @@ def frame_from_lammps(
     if time is None:
         time = float(lmp.extract_global("atime"))
     return Frame(time, ids, x, v, omega, radius, mass, box, contacts)
+
+
+def wall_force_residual(lmp, frame: Frame, gravity=1.0) -> np.ndarray:
+    """Per-particle force that LAMMPS applied but the frame's contacts do not explain.
+
+    ``f_lammps - (sum of the frame's contact forces on the particle + m g)``,
+    shape ``(n, 3)``, rows as ``frame``'s.  It detects wall contacts that a
+    ``fix wall/gran/region`` computed but could not store (one row per
+    particle per fix, module docstring), or a wall fix left out of the frame.
+
+    Parameters
+    ----------
+    lmp : lammps.lammps
+        The instance the frame was taken from, with nothing run in between
+        (LAMMPS's ``f`` is read now, and must be the step the frame describes).
+    frame : granel.Frame
+        From :func:`frame_from_lammps` with particle contacts (a
+        ``pair_compute``) and every wall fix (the default).
+    gravity : float or 3 floats
+        The acceleration of gravity: a number g means ``(0, 0, -g)`` (granel's
+        convention, g = 1); a vector is used as given; 0 when there is none.
+
+    Returns
+    -------
+    numpy.ndarray of float64, shape (n, 3)
+
+    What it means: LAMMPS's ``f`` is the sum of gravity, pair forces and wall
+    forces applied in the last step, so the residual is (a) round-off, (b) the
+    difference between the pair forces applied (damping with the half-step
+    velocities v_(n-1/2)) and those ``compute pair/local`` re-evaluates (with
+    v_n = v_(n-1/2) + (dt/2) f_n/m): per contact at most
+    ``(1 + mu) m_eff gamma (dt/2) (|a_i - a_j| + |R_i alpha_i + R_j alpha_j|)``
+    for gamma_n = gamma_t = gamma, with ``a = f/m`` and ``alpha = torque/I``
+    (the factor 1 + mu where the Coulomb limit follows the changed normal
+    force): about 1e-7 of the contact forces in a settled packing, below 1e-2
+    of max(sum |F_k|, m g) in the slit flow of ``tests/test_region_walls.py``;
+    wall forces are stored, not re-evaluated, and add nothing; and (c) any
+    contact force missing from the frame, of the order of that contact's
+    force.  Other fixes that change ``f`` (``freeze``,
+    ``setforce``, ``addforce``, ``viscous``...) show up as residual too: mask
+    the particles they act on.
+    """
+    g = np.asarray(gravity, dtype=np.float64)
+    if g.ndim == 0:
+        g = np.array([0.0, 0.0, -float(g)])
+    elif g.shape != (3,):
+        raise ValueError(f"gravity: a number or 3 components, got shape {g.shape}")
+    n = len(frame)
+    nloc = int(lmp.extract_global("nlocal"))
+    ids = np.asarray(lmp.numpy.extract_atom("id")[:nloc], dtype=np.int64).reshape(nloc)
+    if nloc != n or not np.array_equal(ids, frame.ids):
+        raise LammpsFrameError(
+            "LAMMPS's atoms are not the frame's (a run or a re-sort since the frame was taken?); "
+            "take the frame and the residual at the same instant"
+        )
+    f = np.array(lmp.numpy.extract_atom("f")[:n], dtype=np.float64, copy=True).reshape(n, 3)
+    c = frame.contacts
+    explained = frame.mass[:, None] * g[None, :]
+    np.add.at(explained, c.i, c.force)
+    pp = ~c.is_wall
+    np.add.at(explained, c.j[pp], -c.force[pp])
+    return f - explained

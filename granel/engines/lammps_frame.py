@@ -151,6 +151,7 @@ __all__ = [
     "import_lammps",
     "new_lammps",
     "WALL_GRAN_STYLES",
+    "build_frame",
     "wall_force_residual",
     "wall_gran_fix_ids",
     "wall_gran_fixes",
@@ -418,6 +419,51 @@ def frame_from_lammps(
         raise LammpsFrameError("triclinic LAMMPS boxes are not supported (granel.Box is axis-aligned)")
     periodic = np.asarray(periodicity, dtype=bool) if box_periodic is None else np.asarray(box_periodic, bool)
     box = Box(np.asarray(boxlo, float), np.asarray(boxhi, float), periodic)
+
+    pair_ids = pair_values = None
+    if pair_compute is not None:
+        ids_compute = ids_compute or f"{pair_compute}_ids"
+        pair_values = _local_array(lmp, pair_compute, len(CONTACT_COLUMNS), "pair", pair_compute)
+        pair_ids = _local_array(lmp, ids_compute, 2, "ids", pair_compute)
+
+    if wall_fixes is None:
+        wall_fixes = wall_gran_fix_ids(lmp)
+    elif isinstance(wall_fixes, str):
+        wall_fixes = (wall_fixes,)
+    walls = {}
+    for fid in wall_fixes:
+        if not lmp.has_id("fix", fid):
+            raise LammpsFrameError(f"LAMMPS has no fix {fid!r}")
+        try:  # LAMMPS raises (not returns 0) for a fix without per-atom data
+            ncols = lmp.extract_fix(fid, LMP_STYLE_ATOM, LMP_SIZE_COLS)
+            arr = lmp.numpy.extract_fix(fid, LMP_STYLE_ATOM, LMP_TYPE_ARRAY) if ncols else None
+        except Exception:  # noqa: BLE001 - the lammps module raises a bare Exception
+            ncols, arr = 0, None
+        if not ncols or ncols < 8 or arr is None:
+            raise LammpsFrameError(
+                f"fix {fid} has no per-atom contact array: give the fix wall/gran (or wall/gran/region) "
+                "the `contacts` keyword"
+            )
+        walls[fid] = np.array(arr[:n], dtype=np.float64, copy=True).reshape(n, ncols)
+
+    if time is None:
+        time = float(lmp.extract_global("atime"))
+    return build_frame(time, ids, x, v, omega, radius, mass, box, pair_ids, pair_values, walls,
+                       names=(pair_compute, ids_compute))
+
+
+def build_frame(time, ids, x, v, omega, radius, mass, box, pair_ids=None, pair_values=None, walls=None,
+                names=("gpair", "gpair_ids")) -> Frame:
+    """A Frame from LAMMPS's raw per-atom and per-contact arrays (no LAMMPS needed).
+
+    Shared by :func:`frame_from_lammps` (in process) and the reader of LAMMPS
+    dump files written under MPI. ``pair_ids`` (P, 2): atom ids of each
+    pair row; ``pair_values`` (P, 7): the columns ``CONTACT_COLUMNS`` of
+    ``compute pair/local``; ``walls``: fix id -> (N, 8) ``contacts`` array with
+    rows in the order of ``ids``. ``x`` is wrapped into ``box`` here.
+    """
+    pair_compute, ids_compute = names
+    n = len(ids)
     x = box.wrap(x)
 
     rows = np.argsort(ids, kind="stable")
@@ -434,10 +480,9 @@ def frame_from_lammps(
     ci, cj, cpoint, cforce = [], [], [], []
 
     # --- particle-particle contacts --------------------------------------
-    if pair_compute is not None:
-        ids_compute = ids_compute or f"{pair_compute}_ids"
-        a = _local_array(lmp, pair_compute, len(CONTACT_COLUMNS), "pair", pair_compute)
-        p = _local_array(lmp, ids_compute, 2, "ids", pair_compute)
+    if pair_values is not None:
+        a = np.asarray(pair_values, dtype=np.float64).reshape(-1, len(CONTACT_COLUMNS))
+        p = np.asarray(pair_ids, dtype=np.float64).reshape(-1, 2)
         if a.shape[0] != p.shape[0]:
             raise LammpsFrameError(
                 f"compute {pair_compute} has {a.shape[0]} rows but {ids_compute} has {p.shape[0]}: "
@@ -481,24 +526,8 @@ def frame_from_lammps(
             cforce.append(fn + ft)
 
     # --- wall contacts ----------------------------------------------------
-    if wall_fixes is None:
-        wall_fixes = wall_gran_fix_ids(lmp)
-    elif isinstance(wall_fixes, str):
-        wall_fixes = (wall_fixes,)
-    for fid in wall_fixes:
-        if not lmp.has_id("fix", fid):
-            raise LammpsFrameError(f"LAMMPS has no fix {fid!r}")
-        try:  # LAMMPS raises (not returns 0) for a fix without per-atom data
-            ncols = lmp.extract_fix(fid, LMP_STYLE_ATOM, LMP_SIZE_COLS)
-            arr = lmp.numpy.extract_fix(fid, LMP_STYLE_ATOM, LMP_TYPE_ARRAY) if ncols else None
-        except Exception:  # noqa: BLE001 - the lammps module raises a bare Exception
-            ncols, arr = 0, None
-        if not ncols or ncols < 8 or arr is None:
-            raise LammpsFrameError(
-                f"fix {fid} has no per-atom contact array: give the fix wall/gran (or wall/gran/region) "
-                "the `contacts` keyword"
-            )
-        arr = np.array(arr[:n], dtype=np.float64, copy=True).reshape(n, ncols)
+    for fid, arr in (walls or {}).items():
+        arr = np.asarray(arr, dtype=np.float64)
         touching = np.flatnonzero(arr[:, 0] > 0.5)
         if touching.size and not np.allclose(arr[touching, 7], radius[touching], rtol=1e-12, atol=0):
             raise LammpsFrameError(f"fix {fid}: column 8 is not the radius; not a fix wall/gran contacts array")
@@ -514,8 +543,6 @@ def frame_from_lammps(
     else:
         contacts = Contacts.empty()
 
-    if time is None:
-        time = float(lmp.extract_global("atime"))
     return Frame(time, ids, x, v, omega, radius, mass, box, contacts)
 
 

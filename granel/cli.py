@@ -55,18 +55,20 @@ def _cmd_run(args) -> int:
     scenario = _scenario_from_args(args)
     if args.save_scenario is not None:
         scenario.save(args.save_scenario)
+    if args.np < 1:
+        raise ValueError(f"--np must be at least 1, got {args.np}")
     if args.np > 1:
         from .engines.lammps_mpi import run_under_mpi
 
         run_under_mpi(scenario, args)
-        return 0
-    engine = LammpsEngine(scenario, threads=args.threads, progress=not args.quiet)
-    out = engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite)
+    else:
+        engine = LammpsEngine(scenario, threads=args.threads, progress=not args.quiet)
+        engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite)
+        print(f"{engine.fill_report}; {engine.particle_steps_per_second:.3g} particle-steps/s in the flow")
     from .runfile import load
 
-    with load(out) as run:
-        print(f"wrote {out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau; "
-              f"{engine.fill_report}; {engine.particle_steps_per_second:.3g} particle-steps/s in the flow")
+    with load(args.out) as run:
+        print(f"wrote {args.out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau")
     return 0
 
 

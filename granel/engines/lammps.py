@@ -47,9 +47,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..measure import CellGrid, measure
-from ..runfile import RunWriter
+from ..runfile import RunWriter, load
 from ..scenario import Scenario
-from .lammps_frame import define_contact_computes, frame_from_lammps, new_lammps
+from .lammps_frame import build_frame, define_contact_computes, frame_from_lammps, new_lammps
 
 __all__ = ["LammpsEngine", "FillReport", "bulk_packing_fraction"]
 
@@ -112,6 +112,7 @@ class LammpsEngine:
         self.progress = progress
         self.lmp = None
         self.fill_report: FillReport | None = None
+        self._dump_dir = Path(".granel-dumps")  # where MPI snapshots pass through; run() puts it beside the run file
 
     # ------------------------------------------------------------------ set-up
 
@@ -177,6 +178,15 @@ class LammpsEngine:
                 ]
             )
         self.lmp = lmp
+        self.rank = int(lmp.extract_setting("world_rank"))
+        self.nprocs = int(lmp.extract_setting("world_size"))
+        if self.rank != 0:
+            self.progress = False
+        lmp.command("compute granel_ke all ke")
+
+    @property
+    def is_root(self) -> bool:
+        return getattr(self, "rank", 0) == 0
 
     def _define_dynamics(self, mu_particles: float, mu_walls: float, slit_open: bool = False, integrate: str = "all"):
         """(Re)define pair style, integrator, gravity and walls, in the order LAMMPS_NOTES.md asks."""
@@ -265,13 +275,11 @@ class LammpsEngine:
         return t
 
     def _kinetic_energy_per_particle(self) -> float:
-        lmp = self.lmp
-        n = lmp.extract_global("nlocal")
-        if n == 0:
-            return 0.0
-        v = lmp.numpy.extract_atom("v")[:n]
-        m = lmp.numpy.extract_atom("rmass")[:n]
-        return float(0.5 * np.sum(m * np.einsum("ij,ij->i", v, v)) / n)
+        """Translational kinetic energy per particle (m g d), summed over all MPI ranks by LAMMPS."""
+        from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR  # noqa: PLC0415
+
+        n = self.lmp.get_natoms()
+        return float(self.lmp.extract_compute("granel_ke", LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR)) / n if n else 0.0
 
     def _settle(self, max_time: float, ke_tol: float, bar, label: str) -> float:
         steps = int(round(_SETTLE_CHUNK / self.scenario.material.dt))
@@ -309,20 +317,23 @@ class LammpsEngine:
         self.lmp.command("set group all omega 0 0 0")
         self.lmp.command("run 0")
         frame = self.snapshot(0.0)
-        phi, height = bulk_packing_fraction(frame)
-        self.fill_report = FillReport(len(frame), phi, poured + t, height, time.perf_counter() - t0)
+        phi, height = bulk_packing_fraction(frame) if frame is not None else (float("nan"), float("nan"))
+        self.fill_report = FillReport(self.lmp.get_natoms(), phi, poured + t, height, time.perf_counter() - t0)
         return self.fill_report
 
     # ------------------------------------------------------------------ flow
 
     def snapshot(self, time_tau: float):
+        """The current state as a Frame (on MPI rank 0; None on the other ranks)."""
         contacts = self.scenario.output.contacts
-        return frame_from_lammps(
-            self.lmp,
-            time=time_tau,
-            pair_compute="gpair" if contacts else None,
-            wall_fixes=self._wall_fix_ids() if contacts else (),
-        )
+        if self.nprocs == 1:
+            return frame_from_lammps(
+                self.lmp,
+                time=time_tau,
+                pair_compute="gpair" if contacts else None,
+                wall_fixes=self._wall_fix_ids() if contacts else (),
+            )
+        return snapshot_via_dumps(self.lmp, time_tau, self._dump_dir, self._wall_fix_ids() if contacts else (), contacts)
 
     def _start_flow(self):
         s = self.scenario
@@ -358,7 +369,9 @@ class LammpsEngine:
     def _checkpoint(self, out: Path, state: dict):
         restart, state_path = self._paths(out)
         tmp = restart.with_name(restart.name + ".tmp")
-        self.lmp.command(f"write_restart {tmp}")
+        self.lmp.command(f"write_restart {tmp}")  # collective; rank 0 writes the file
+        if not self.is_root:
+            return
         os.replace(tmp, restart)
         state_tmp = state_path.with_name(state_path.name + ".tmp")
         state_tmp.write_text(json.dumps({**state, "step": int(self.lmp.extract_global("ntimestep"))}, indent=1))
@@ -384,33 +397,46 @@ class LammpsEngine:
             state = json.loads(state_path.read_text())
             if state.get("scenario_toml") != s.to_toml():
                 raise ValueError(f"--resume: the scenario differs from the one {out} was started with ({state_path})")
+            with load(out) as done:  # every rank reads it before rank 0 opens it for appending
+                last_written = float(done.times[-1]) if len(done) else None
+            self._dump_dir = _dump_dir(out)
             self._start(restart)
             self._define_dynamics(s.material.mu_particles, s.material.mu_walls, slit_open=state["flow_started"])
             if state["flow_started"] and s.protocol.flow == "push":
                 self._define_push_fixes()
             self.fill_report = FillReport(**state["fill_report"])
-            writer = RunWriter(out, mode="a")
+            writer = RunWriter(out, mode="a") if self.is_root else None
             step0 = state["flow_step0"]
             if not state["flow_started"]:
                 self._start_flow()
         else:
             if out.exists() and not overwrite:
                 raise FileExistsError(f"{out} exists; pass --resume to continue it or --overwrite to start again")
-            for stale in (restart, state_path):
-                stale.unlink(missing_ok=True)
+            self._dump_dir = _dump_dir(out)
             report = self.fill()
+            if self.is_root:
+                for stale in (restart, state_path):
+                    stale.unlink(missing_ok=True)
             if self.progress:
                 print(report, file=sys.stderr)
             metadata["fill"] = report.__dict__
-            writer = RunWriter(out, metadata=metadata, scenario_toml=s.to_toml(), precision=s.output.precision,
-                               overwrite=overwrite)
+            metadata["mpi_ranks"] = self.nprocs
+            writer = (
+                RunWriter(out, metadata=metadata, scenario_toml=s.to_toml(), precision=s.output.precision,
+                          overwrite=overwrite)
+                if self.is_root else None
+            )
+            last_written = None
             step0 = int(self.lmp.extract_global("ntimestep"))
             state = {"scenario_toml": s.to_toml(), "fill_report": report.__dict__, "flow_step0": step0,
                      "flow_started": False}
             self._checkpoint(out, state)
             self._start_flow()
+        # a fresh force evaluation (the slit is open, the pusher defined) before the t = 0 snapshot,
+        # so the contact computes are invoked anew at this step
+        self.lmp.command("run 0 post no")
         state["flow_started"] = True
-        last = writer.last_time
+        last = last_written
         checkpoint_every = max(1, int(round(s.output.checkpoint_interval / s.output.snapshot_interval)))
         step = int(self.lmp.extract_global("ntimestep"))
         k = int(round((step - step0) / steps_per_frame))
@@ -431,9 +457,10 @@ class LammpsEngine:
                     t = (step - step0) * dt
                     if last is None or t > last + 0.5 * dt:
                         frame = self.snapshot(t)
-                        writer.append(frame)
-                        rate = psteps / max(time.perf_counter() - t_start, 1e-9)
-                        bar.set_postfix_str(f"t = {t:.2f} tau, {len(frame)} particles, {rate:.3g} particle-steps/s")
+                        if writer is not None:
+                            writer.append(frame)
+                            rate = psteps / max(time.perf_counter() - t_start, 1e-9)
+                            bar.set_postfix_str(f"t = {t:.2f} tau, {len(frame)} particles, {rate:.3g} particle-steps/s")
                     # after the snapshot: deleting atoms invalidates the neighbour list the contact computes walk
                     if s.protocol.flow == "drain":
                         self.lmp.command("delete_atoms region gone")
@@ -441,7 +468,8 @@ class LammpsEngine:
                         self._checkpoint(out, state)
                     k += 1
         finally:
-            writer.close()
+            if writer is not None:
+                writer.close()
             self.close()
         self.particle_steps_per_second = psteps / max(time.perf_counter() - t_start, 1e-9)
         return out
@@ -457,3 +485,61 @@ def run_scenario(scenario: Scenario, out, **kwargs) -> Path:
     engine_kwargs = {k: kwargs.pop(k) for k in ("threads", "progress") if k in kwargs}
     return LammpsEngine(scenario, **engine_kwargs).run(out, **kwargs)
 
+
+
+# ---------------------------------------------------------------------- MPI snapshots
+
+
+def _dump_dir(out: Path) -> Path:
+    return out.with_name(f".{out.name}.dumps")
+
+
+_ATOM_COLUMNS = "id radius mass x y z vx vy vz omegax omegay omegaz"
+
+
+def _read_dump(path: Path, n_cols: int) -> np.ndarray:
+    """The rows of a LAMMPS text dump (custom or local) after its 9 header lines."""
+    with open(path) as fh:
+        for _ in range(9):
+            fh.readline()
+        data = np.loadtxt(fh, ndmin=2)
+    return data.reshape(-1, n_cols)
+
+
+def snapshot_via_dumps(lmp, time_tau: float, folder: Path, wall_fixes, contacts: bool):
+    """A Frame of a LAMMPS run on several MPI ranks, through dump files LAMMPS gathers on rank 0.
+
+    ``write_dump`` is collective: every rank calls this; rank 0 reads the
+    files (atoms sorted by id, with the wall fixes' ``contacts`` columns;
+    the pair computes' rows) and returns the Frame, the others return None.
+    Numbers are written with 17 significant digits, so nothing is lost.
+    """
+    from .lammps_frame import CONTACT_COLUMNS  # noqa: PLC0415
+
+    rank = int(lmp.extract_setting("world_rank"))
+    if rank == 0:
+        folder.mkdir(parents=True, exist_ok=True)
+    atoms = folder / "atoms.txt"
+    pairs = folder / "pairs.txt"
+    wall_cols = " ".join(f"f_{fid}[{k}]" for fid in wall_fixes for k in range(1, 9))
+    lmp.command(f"write_dump all custom {atoms} {_ATOM_COLUMNS} {wall_cols} modify sort id format float %.17g")
+    if contacts:
+        cols = " ".join([f"c_gpair_ids[{k}]" for k in (1, 2)] + [f"c_gpair[{k}]" for k in range(1, len(CONTACT_COLUMNS) + 1)])
+        lmp.command(f"write_dump all local {pairs} {cols} modify format float %.17g")
+    if rank != 0:
+        return None
+    a = _read_dump(atoms, 12 + 8 * len(wall_fixes))
+    boxlo, boxhi, _, _, _, periodicity, _ = lmp.extract_box()
+    from ..frame import Box  # noqa: PLC0415
+
+    box = Box(np.asarray(boxlo, float), np.asarray(boxhi, float), np.asarray(periodicity, bool))
+    walls = {fid: a[:, 12 + 8 * k : 20 + 8 * k] for k, fid in enumerate(wall_fixes)}
+    pair_ids = pair_values = None
+    if contacts:
+        p = _read_dump(pairs, 2 + len(CONTACT_COLUMNS))
+        pair_ids, pair_values = p[:, :2], p[:, 2:]
+    frame = build_frame(time_tau, a[:, 0].astype(np.int64), a[:, 3:6], a[:, 6:9], a[:, 9:12], a[:, 1], a[:, 2], box,
+                        pair_ids, pair_values, walls)
+    for f in (atoms, pairs):
+        f.unlink(missing_ok=True)
+    return frame

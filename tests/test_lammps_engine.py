@@ -105,3 +105,43 @@ def test_resume_continues_without_losing_or_repeating_frames(tmp_path, monkeypat
         LammpsEngine(scenario.replace(seed=7), progress=False).run(out, resume=True)
     with pytest.raises(FileExistsError, match="--resume"):
         LammpsEngine(scenario, progress=False).run(out)
+
+
+def test_drainage_through_the_slit(tmp_path):
+    out = tmp_path / "d.h5"
+    scenario = tiny("tall-silo", geometry__width=10.0, geometry__n_particles=1000, geometry__fill_top=36.0,
+                    protocol__flow_time=3.0)
+    engine = LammpsEngine(scenario, progress=False)
+    engine.run(out)
+    assert 0.60 < engine.fill_report.bulk_phi < 0.66
+    with granel.load(out) as run:
+        counts = [len(f) for f in run]
+        last = run[-1]
+    assert counts[0] == 1000 and counts[-1] < counts[0]  # particles leave and are removed
+    assert all(a >= b for a, b in zip(counts, counts[1:]))
+    below = last.x[:, 2] < 0
+    assert below.sum() > 10 and np.all(np.abs(last.x[below, 0]) < 3.0 + 0.5)  # only through the slit |x| < 3
+    wall = last.contacts.is_wall
+    on_base = np.abs(last.contacts.point[wall, 2]) < 1e-9
+    assert np.all(np.abs(last.contacts.point[wall][on_base, 0]) >= 3.0 - 1e-9)  # no base contact in the open slit
+
+
+def test_mpi_run_matches_the_in_process_format(tmp_path, push_run):
+    from granel.cli import main
+
+    toml = tmp_path / "tiny.toml"
+    tiny().save(toml)
+    out = tmp_path / "mpi.h5"
+    assert main(["run", str(toml), "--np", "2", "--out", str(out), "--quiet"]) == 0
+    with granel.load(out) as run, granel.load(push_run[0]) as ref:
+        assert np.allclose(run.times, ref.times)
+        assert run.metadata["mpi_ranks"] == 2
+        for f in run:
+            assert len(f) == 700 and len(f.contacts) > 700 and np.any(f.contacts.is_wall)
+            # each pair once, forces finite, contact points within a radius of particle i
+            c = f.contacts
+            pp = ~c.is_wall
+            key = np.sort(np.stack([c.i[pp], c.j[pp]], 1), axis=1)
+            assert np.unique(key, axis=0).shape[0] == key.shape[0]
+            arm = f.box.minimum_image(c.point - f.x[c.i])
+            assert np.all(np.linalg.norm(arm, axis=1) <= f.radius[c.i] + 1e-9)

@@ -29,6 +29,8 @@ def _add_run(sub):
     p.add_argument("--seed", type=int, help="override the scenario's random seed")
     p.add_argument("--out", "-o", type=Path, required=True, help="run file to write (HDF5)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
+    p.add_argument("--packing", type=Path, metavar="FILE",
+                   help="start from a settled packing written by an earlier run (RUN.h5.packing) instead of filling")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.add_argument("--save-scenario", type=Path, metavar="TOML", help="also write the scenario as TOML (to edit and rerun)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
@@ -63,7 +65,7 @@ def _cmd_run(args) -> int:
         run_under_mpi(scenario, args)
     else:
         engine = LammpsEngine(scenario, threads=args.threads, progress=not args.quiet)
-        engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite)
+        engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite, packing=args.packing)
         print(f"{engine.fill_report}; {engine.particle_steps_per_second:.3g} particle-steps/s in the flow")
     from .runfile import load
 

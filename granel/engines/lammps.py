@@ -22,6 +22,9 @@ every ``output.snapshot_interval``. Particles more than 2d below the base
 have left: they are deleted after each snapshot (so a snapshot may still
 show a few of them falling).
 
+The settled packing is also kept as ``RUN.h5.packing`` (a LAMMPS restart
+file) so that other flows can start from it (``packing=``, ``--packing``).
+
 Checkpoints: the settled packing and then every
 ``output.checkpoint_interval`` of flow, a LAMMPS restart file and a small
 JSON state file beside the run file (``RUN.h5.restart``,
@@ -377,8 +380,38 @@ class LammpsEngine:
         state_tmp.write_text(json.dumps({**state, "step": int(self.lmp.extract_global("ntimestep"))}, indent=1))
         os.replace(state_tmp, state_path)
 
-    def run(self, out, until: float | None = None, resume: bool = False, overwrite: bool = False) -> Path:
-        """Fill, settle and run the flow to ``until`` (default ``protocol.flow_time``), writing ``out``."""
+    def _from_packing(self, packing: Path) -> FillReport:
+        """Start from a settled packing saved by an earlier run (``RUN.h5.packing``) instead of filling."""
+        s = self.scenario
+        t0 = time.perf_counter()
+        if not Path(packing).exists():
+            raise FileNotFoundError(f"--packing {packing}: no such file (a run writes RUN.h5.packing after its fill)")
+        self._start(Path(packing))
+        g = s.geometry
+        boxlo, boxhi, *_ = self.lmp.extract_box()
+        if self.lmp.get_natoms() != g.n_particles or abs((boxhi[0] - boxlo[0]) - g.width) > 1e-9 or abs(
+            (boxhi[1] - boxlo[1]) - g.depth
+        ) > 1e-9:
+            raise ValueError(
+                f"--packing {packing}: {self.lmp.get_natoms()} particles in a {boxhi[0] - boxlo[0]:g} x "
+                f"{boxhi[1] - boxlo[1]:g} container, but the scenario has {g.n_particles} in {g.width:g} x {g.depth:g}"
+            )
+        self._define_dynamics(s.material.mu_particles, s.material.mu_walls)
+        self.lmp.command("run 0 post no")
+        frame = self.snapshot(0.0)
+        phi, height = bulk_packing_fraction(frame) if frame is not None else (float("nan"), float("nan"))
+        self.fill_report = FillReport(self.lmp.get_natoms(), phi, 0.0, height, time.perf_counter() - t0)
+        return self.fill_report
+
+    def run(self, out, until: float | None = None, resume: bool = False, overwrite: bool = False,
+            packing=None) -> Path:
+        """Fill, settle and run the flow to ``until`` (default ``protocol.flow_time``), writing ``out``.
+
+        ``packing``: a settled packing written by an earlier run (``RUN.h5.packing``, a LAMMPS restart
+        file) to start the flow from instead of filling, e.g. the wide silo's packing for the pushing
+        flow, or one packing drained through several slit widths. Its particle count and container
+        must be the scenario's.
+        """
         s = self.scenario
         out = Path(out)
         until = s.protocol.flow_time if until is None else float(until)
@@ -413,13 +446,16 @@ class LammpsEngine:
             if out.exists() and not overwrite:
                 raise FileExistsError(f"{out} exists; pass --resume to continue it or --overwrite to start again")
             self._dump_dir = _dump_dir(out)
-            report = self.fill()
+            report = self.fill() if packing is None else self._from_packing(packing)
+            if packing is None:
+                self.lmp.command(f"write_restart {out.with_name(out.name + '.packing')}")  # kept for reuse
             if self.is_root:
                 for stale in (restart, state_path):
                     stale.unlink(missing_ok=True)
             if self.progress:
                 print(report, file=sys.stderr)
             metadata["fill"] = report.__dict__
+            metadata["packing"] = None if packing is None else str(packing)
             metadata["mpi_ranks"] = self.nprocs
             writer = (
                 RunWriter(out, metadata=metadata, scenario_toml=s.to_toml(), precision=s.output.precision,

@@ -41,6 +41,8 @@ def run_under_mpi(scenario, args) -> None:
                "--out", str(args.out), "--threads", str(args.threads)]
         if args.until is not None:
             cmd += ["--until", repr(args.until)]
+        if getattr(args, "packing", None) is not None:
+            cmd += ["--packing", str(args.packing)]
         for flag in ("resume", "overwrite", "quiet"):
             if getattr(args, flag):
                 cmd.append(f"--{flag}")
@@ -55,6 +57,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--until", type=float)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--packing", type=Path)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--overwrite", action="store_true")
     ap.add_argument("--quiet", action="store_true")
@@ -64,7 +67,7 @@ def main(argv=None) -> int:
     from .lammps import LammpsEngine
 
     engine = LammpsEngine(Scenario.load(args.scenario), threads=args.threads, progress=not args.quiet)
-    engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite)
+    engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite, packing=args.packing)
     if engine.is_root:
         print(f"{engine.fill_report}; {engine.particle_steps_per_second:.3g} particle-steps/s in the flow "
               f"on {engine.nprocs} ranks", file=sys.stderr)

@@ -1,0 +1,88 @@
+"""Slow validation: steady discharge of the demo tall silo against the Beverloo law for a slit.
+
+One demo tall-silo packing (2,000 spheres, 12d wide) is filled once and
+drained through slits of 4, 5, 6 and 7 d. The number of particles that have
+left (centres below the base) grows linearly in time after a short start:
+its slope is the discharge rate Q (particles per tau). Beverloo's form for a
+slit, Q = C rho_b sqrt(g) (W - k d)^(3/2) D / m (D the 8d depth, rho_b the
+bulk density phi rho_s), is fitted for C and k.
+
+Run with ``python -m pytest -q --runslow tests/test_beverloo.py -s`` (about
+8 minutes on one core); the figures are printed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import granel
+from granel.engines.lammps_frame import import_lammps
+from granel.scenario import preset
+
+pytestmark = [pytest.mark.slow, pytest.mark.lammps]
+
+try:
+    import_lammps()
+except ImportError as exc:  # pragma: no cover - depends on the environment
+    pytest.skip(f"LAMMPS is not usable here ({exc})", allow_module_level=True)
+
+from granel.engines.lammps import LammpsEngine  # noqa: E402
+
+SLITS = (4.0, 5.0, 6.0, 7.0)
+FLOW_TIME = 5.0
+STEADY_FROM = 1.5
+
+
+def discharge_rate(run_path):
+    with granel.load(run_path) as run:
+        n0 = len(run[0])
+        t = run.times
+        left = np.array([n0 - np.count_nonzero(f.x[:, 2] >= 0.0) for f in run], float)
+    sel = t >= STEADY_FROM
+    slope, intercept = np.polyfit(t[sel], left[sel], 1)
+    resid = left[sel] - (slope * t[sel] + intercept)
+    r2 = 1.0 - np.sum(resid**2) / np.sum((left[sel] - left[sel].mean()) ** 2)
+    return slope, r2
+
+
+@pytest.fixture(scope="module")
+def packing(tmp_path_factory):
+    out = tmp_path_factory.mktemp("beverloo") / "fill.h5"
+    engine = LammpsEngine(preset("tall-silo", "demo"), progress=False)
+    engine.run(out, until=0.0)
+    return out.with_name(out.name + ".packing"), engine.fill_report
+
+
+def test_steady_discharge_follows_beverloo(packing, tmp_path):
+    from scipy.optimize import curve_fit
+
+    path, report = packing
+    rates, r2s = [], []
+    for w in SLITS:
+        scenario = preset("tall-silo", "demo").replace(geometry__orifice_width=w, output__contacts=False)
+        out = tmp_path / f"drain-{w:g}.h5"
+        LammpsEngine(scenario, progress=False).run(out, until=FLOW_TIME, packing=path)
+        q, r2 = discharge_rate(out)
+        rates.append(q)
+        r2s.append(r2)
+    rates = np.array(rates)
+    rho_b = report.bulk_phi * 6.0 / math.pi
+    depth = 8.0
+
+    def beverloo(w, c, k):
+        return c * rho_b * np.sqrt(np.clip(w - k, 0.0, None)) ** 3 * depth
+
+    (c, k), cov = curve_fit(beverloo, np.array(SLITS), rates, p0=(0.6, 1.5))
+    dc, dk = np.sqrt(np.diag(cov))
+    fit = beverloo(np.array(SLITS), c, k)
+    print(f"\nbulk phi {report.bulk_phi:.3f}; discharge rates (particles/tau):")
+    for w, q, r2, f in zip(SLITS, rates, r2s, fit):
+        print(f"  slit {w:g} d: Q = {q:.1f} (linear over t >= {STEADY_FROM} tau, R^2 = {r2:.4f}); Beverloo fit {f:.1f}")
+    print(f"Beverloo: C = {c:.3f} +- {dc:.3f}, k = {k:.2f} +- {dk:.2f}")
+    assert np.all(np.array(r2s) > 0.98)  # steady discharge
+    assert np.all(np.diff(rates) > 0)  # wider slit, faster
+    assert np.max(np.abs(fit / rates - 1)) < 0.05  # the 3/2 law describes the four widths
+    assert 0.0 < k < 3.0 and 0.1 < c < 3.0

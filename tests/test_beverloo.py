@@ -86,3 +86,18 @@ def test_steady_discharge_follows_beverloo(packing, tmp_path):
     assert np.all(np.diff(rates) > 0)  # wider slit, faster
     assert np.max(np.abs(fit / rates - 1)) < 0.05  # the 3/2 law describes the four widths
     assert 0.0 < k < 3.0 and 0.1 < c < 3.0
+
+
+@pytest.mark.parametrize("name", ["wide-silo"])
+def test_demo_preset_fills_to_the_study_packing_fraction(name, tmp_path):
+    """The fill protocol reaches the study's phi = 0.635 (0.625-0.645) in the bulk (the tall silo: the fixture above)."""
+    engine = LammpsEngine(preset(name, "demo"), progress=False)
+    engine.run(tmp_path / "fill.h5", until=0.0)
+    print(f"\n{name}/demo: {engine.fill_report}")
+    assert 0.625 <= engine.fill_report.bulk_phi <= 0.645
+
+
+def test_demo_tall_silo_fill_packing_fraction(packing):
+    _, report = packing
+    print(f"\ntall-silo/demo: {report}")
+    assert 0.625 <= report.bulk_phi <= 0.645

@@ -145,6 +145,9 @@ class LammpsEngine:
         lmp = new_lammps(cmdargs=(["-sf", "omp", "-pk", "omp", str(self.threads)] if self.threads > 1 else []))
         s = self.scenario
         g = s.geometry
+        # split the domain across the width only: the tall, mostly empty box above a settled packing
+        # would otherwise leave the upper ranks idle
+        lmp.command("processors * 1 1")
         if restart is None:
             top = g.fill_top + 2.0
             lmp.commands_list(

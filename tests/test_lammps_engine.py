@@ -149,9 +149,9 @@ def test_mpi_run_matches_the_in_process_format(tmp_path, push_run):
 
 def test_pour_fill_creates_every_particle_at_the_rate(tmp_path):
     scenario = tiny("wide-push", protocol__fill="pour", protocol__pour_rate=300.0, geometry__n_particles=300,
-                    geometry__width=7.0, geometry__fill_top=16.0, protocol__max_settle_time=6.0, protocol__flow_time=0.0)
+                    geometry__width=7.0, geometry__fill_top=16.0, protocol__max_settle_time=6.0)
     engine = LammpsEngine(scenario, progress=False)
-    engine.run(tmp_path / "p.h5")
+    engine.run(tmp_path / "p.h5", until=0.0)
     report = engine.fill_report
     assert report.n_particles == 300
     assert report.settle_time >= 300 / 300.0  # pouring alone takes n / rate

@@ -58,6 +58,8 @@ __all__ = ["LammpsEngine", "FillReport", "bulk_packing_fraction"]
 
 _BELOW_BASE = 2.0  # particles this far below the base have left: deleted
 _SETTLE_CHUNK = 0.5  # tau between kinetic-energy checks while settling
+_QUENCH_BELOW = 1e-3  # m g d per particle: the particles have landed
+_QUENCH_EVERY = 2.0  # tau between quenches of a settling packing
 _BOX_BOTTOM = -10.0
 
 
@@ -288,16 +290,29 @@ class LammpsEngine:
         return float(self.lmp.extract_compute("granel_ke", LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR)) / n if n else 0.0
 
     def _settle(self, max_time: float, ke_tol: float, bar, label: str) -> float:
+        """Run until the kinetic energy per particle is below ``ke_tol`` (or ``max_time``); returns the time.
+
+        Once the particles have landed (KE below ``_QUENCH_BELOW``) the packing is quenched (velocities
+        and spins zeroed) every ``_QUENCH_EVERY`` tau: a frictionless packing otherwise lingers for tens
+        of tau at KE ~ 1e-5 in slow collective rearrangements, and rolling rattlers never stop. The
+        criterion is only read at least one chunk after a quench, so a packing out of equilibrium
+        shows its motion again.
+        """
         steps = int(round(_SETTLE_CHUNK / self.scenario.material.dt))
         t = 0.0
+        last_quench = None
         while True:
             self.lmp.command(f"run {steps}")
             t += _SETTLE_CHUNK
             ke = self._kinetic_energy_per_particle()
             bar.update(_SETTLE_CHUNK)
             bar.set_postfix_str(f"{label}: KE/particle {ke:.1e} m g d")
-            if ke < ke_tol or t >= max_time:
+            if ke < ke_tol or t >= max_time - 1e-9:
                 return t
+            if ke < _QUENCH_BELOW and (last_quench is None or t - last_quench >= _QUENCH_EVERY - 1e-9):
+                self.lmp.command("velocity all set 0 0 0")
+                self.lmp.command("set group all omega 0 0 0")
+                last_quench = t
 
     def fill(self) -> FillReport:
         """Fill and settle; returns the report (also in ``self.fill_report``)."""

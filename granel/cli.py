@@ -66,7 +66,8 @@ def _cmd_run(args) -> int:
     else:
         engine = LammpsEngine(scenario, threads=args.threads, progress=not args.quiet)
         engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite, packing=args.packing)
-        print(f"{engine.fill_report}; {engine.particle_steps_per_second:.3g} particle-steps/s in the flow")
+        rate = f"; {engine.particle_steps_per_second:.3g} particle-steps/s in the flow" if engine.particle_steps_per_second else ""
+        print(f"{engine.fill_report}{rate}")
     from .runfile import load
 
     with load(args.out) as run:

@@ -146,7 +146,9 @@ class Protocol:
         the study's packings (phi = 0.635) are reached by settling
         frictionless and restoring friction before the flow starts.
     settle_ke : settling ends when the kinetic energy per particle is below
-        this (m g d).
+        this (m g d). The default 1e-5 (rms speed about 4e-3 d/tau) is where a
+        frictionless packing's slow creep leaves it; its packing fraction no
+        longer changes there (a 2,000-particle demo silo: 0.637 at 1e-5 and 1e-6).
     flow_time : how long the drainage or pushing runs after t = 0 (tau).
     """
 
@@ -154,7 +156,7 @@ class Protocol:
     fill: str = "rain"
     pour_rate: float = 123.0
     settle_friction: float = 0.0
-    settle_ke: float = 1.0e-6
+    settle_ke: float = 1.0e-5
     max_settle_time: float = 200.0
     flow_time: float = 20.0
 

@@ -37,15 +37,16 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
         raise ValueError(f"field_maps: no variable {unknown[0]!r} in the dataset; available: {sorted(ds.data_vars)}")
     if "n_particles" in ds:  # crop empty space above the packing (an open top, a shrinking pile)
         filled = np.flatnonzero((ds.n_particles > 0).any([d for d in ds.n_particles.dims if d != "z"]).values)
-        if filled.size:
-            ds = ds.isel(z=slice(0, min(ds.sizes["z"], filled[-1] + 2)))
+        if filled.size:  # and below the lowest particle (the box may reach below the base)
+            ds = ds.isel(z=slice(filled[0], min(ds.sizes["z"], filled[-1] + 2)))
     x, z = ds.x.values, ds.z.values
     dx = x[1] - x[0] if len(x) > 1 else 1.0
     dz = z[1] - z[0] if len(z) > 1 else 1.0
     extent = (x[0] - dx / 2, x[-1] + dx / 2, z[0] - dz / 2, z[-1] + dz / 2)
     width = (extent[1] - extent[0]) / (extent[3] - extent[2])
     n = len(variables)
-    fig, axes = plt.subplots(1, n, figsize=(min(4.0, 1.2 + 3.2 * width) * n, 4.2), squeeze=False, constrained_layout=True)
+    panel = min(4.5, max(2.8, 1.4 + 3.2 * width))
+    fig, axes = plt.subplots(1, n, figsize=(panel * n, 4.4), squeeze=False, constrained_layout=True)
     for ax, name in zip(axes[0], variables):
         label, cmap = MAPS.get(name, (f"{name} ({ds[name].attrs.get('units', '')})", "viridis"))
         da = ds[name]

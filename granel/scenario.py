@@ -148,7 +148,7 @@ class Protocol:
     settle_ke : settling ends when the kinetic energy per particle is below
         this (m g d). The default 1e-5 (rms speed about 4e-3 d/tau) is where a
         frictionless packing's slow creep leaves it; its packing fraction no
-        longer changes there (a 2,000-particle demo silo: 0.637 at 1e-5 and 1e-6).
+        longer changes there (the 2,000-particle demo tall silo: 0.636 at 1e-5, 0.637 at 1e-6).
     flow_time : how long the drainage or pushing runs after t = 0 (tau).
     """
 

@@ -534,13 +534,6 @@ class LammpsEngine:
             self.lmp = None
 
 
-def run_scenario(scenario: Scenario, out, **kwargs) -> Path:
-    """Convenience: ``LammpsEngine(scenario).run(out, ...)``; returns the run file's path."""
-    engine_kwargs = {k: kwargs.pop(k) for k in ("threads", "progress") if k in kwargs}
-    return LammpsEngine(scenario, **engine_kwargs).run(out, **kwargs)
-
-
-
 # ---------------------------------------------------------------------- MPI snapshots
 
 

@@ -143,6 +143,51 @@ def _cmd_measure(args) -> int:
     return 0
 
 
+def _add_tracers(sub):
+    p = sub.add_parser(
+        "tracers",
+        help="follow Lagrangian granular elements: positions, fields (phi, mu, p, |D0|, I0) and Hencky strain",
+        description=(
+            "Seed tracers on a lattice in x-z, advect them with the measured mean velocity v0, sample the measured "
+            "fields along them, and fit the deformation gradient of the particles labelled around each at the "
+            "start (polar decomposition, Hencky strain). Writes a netCDF file with dims tracer, time, i, j."
+        ),
+        epilog="example: granel tracers run.h5 --fields fields.nc --out tracers.nc",
+    )
+    p.add_argument("run", type=Path, help="run file (HDF5)")
+    p.add_argument("--fields", type=Path, required=True, help="fields file of the same run (granel measure, no --window)")
+    p.add_argument("--out", "-o", type=Path, required=True, help="tracer histories to write (netCDF)")
+    p.add_argument("--spacing", type=float, default=5.0, help="seed lattice spacing in x and z, d (default 5)")
+    p.add_argument("--start", type=int, default=0, help="record where tracers start and particles are labelled (default 0)")
+    p.add_argument("--window", type=int, default=1, help="average the sampled fields over N snapshots (default 1)")
+    p.add_argument("--min-particles", type=int, default=8, help="an element ends with fewer labelled particles (default 8)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_tracers)
+
+
+def _cmd_tracers(args) -> int:
+    import os
+
+    from .fieldsfile import load_fields
+    from .runfile import load
+    from .tracers import Tracers
+
+    if args.out.exists() and not args.overwrite:
+        raise FileExistsError(f"{args.out} exists; choose another --out or pass --overwrite")
+    with load(args.run) as run:
+        fields = load_fields(args.fields)
+        tracers = Tracers(spacing=args.spacing, start=args.start, min_particles=args.min_particles, window=args.window)
+        history = tracers.compute(run, fields, progress=not args.quiet).history
+    part = args.out.with_name(args.out.name + ".part")
+    history.to_netcdf(part)
+    os.replace(part, args.out)
+    alive = history.alive.values.astype(bool)
+    print(f"wrote {args.out}: {history.sizes['tracer']} tracers over {history.sizes['time']} snapshots; "
+          f"{int(alive[:, -1].sum())} still inside the flow at the end")
+    return 0
+
+
 def _add_plot(sub):
     p = sub.add_parser("plot", help="draw maps of measured fields from a fields file as a PNG",
                        description="Draw x-z maps of measured fields (averaged over y) at one time of a fields file.")
@@ -209,6 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_example(sub)
     _add_run(sub)
     _add_measure(sub)
+    _add_tracers(sub)
     _add_plot(sub)
     return parser
 

@@ -110,3 +110,19 @@ def test_frame_selection_and_windows():
 def test_console_script_runs():
     res = subprocess.run([sys.executable, "-m", "granel.cli", "--version"], capture_output=True, text=True)
     assert res.returncode == 0 and "granel" in res.stdout
+
+
+def test_tracers_command_on_the_bundled_example(tmp_path):
+    run = tmp_path / "ex.h5"
+    fields = tmp_path / "ex.nc"
+    out = tmp_path / "tr.nc"
+    assert main(["example", str(run)]) == 0
+    assert main(["measure", str(run), "--out", str(fields), "-q"]) == 0
+    assert main(["tracers", str(run), "--fields", str(fields), "--out", str(out), "-q"]) == 0
+    tr = xr.open_dataset(out)
+    for name in ("x", "z", "alive", "phi", "mu", "p", "D0_norm", "I0", "F", "R", "U", "E", "E_norm", "n_labelled", "fit_residual"):
+        assert name in tr and "units" in tr[name].attrs, name
+    assert tr.sizes["tracer"] > 0 and tr.sizes["time"] == 11
+    F0 = tr.F.isel(time=0).values
+    assert np.allclose(F0[np.isfinite(F0).all(axis=(1, 2))], np.eye(3), atol=1e-6)  # F = 1 at the start
+    assert main(["tracers", str(run), "--fields", str(fields), "--out", str(out), "-q"]) == 1  # exists

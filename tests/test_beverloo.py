@@ -84,8 +84,9 @@ def test_steady_discharge_follows_beverloo(packing, tmp_path):
     print(f"Beverloo: C = {c:.3f} +- {dc:.3f}, k = {k:.2f} +- {dk:.2f}")
     assert np.all(np.array(r2s) > 0.98)  # steady discharge
     assert np.all(np.diff(rates) > 0)  # wider slit, faster
-    # The 3/2 law describes the four widths to 10%. (Measured when this was written: C = 0.72 +- 0.09,
-    # k = 1.72 +- 0.36, largest deviation 7.7% at 6d. A first, a-priori 5% bound failed: the demo silo is
+    # The 3/2 law describes the four widths to 10%. (Measured in two runs when this was written:
+    # C = 0.72 +- 0.09, k = 1.72 +- 0.36, largest deviation 7.7% at 6d; C = 0.71 +- 0.08, k = 1.76 +- 0.31,
+    # largest deviation 6.9% at 5d. A first, a-priori 5% bound failed: the demo silo is
     # only 12d wide, so the wider slits (up to 0.58 of the width) feel the side walls, which Beverloo's
     # form ignores; a wider silo is the way to a tighter test.)
     assert np.max(np.abs(fit / rates - 1)) < 0.10

@@ -69,8 +69,9 @@ def main(argv=None) -> int:
     engine = LammpsEngine(Scenario.load(args.scenario), threads=args.threads, progress=not args.quiet)
     engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite, packing=args.packing)
     if engine.is_root:
-        print(f"{engine.fill_report}; {engine.particle_steps_per_second:.3g} particle-steps/s in the flow "
-              f"on {engine.nprocs} ranks", file=sys.stderr)
+        rate = engine.particle_steps_per_second
+        flow = f"; {rate:.3g} particle-steps/s in the flow" if rate else ""
+        print(f"{engine.fill_report}{flow} on {engine.nprocs} ranks", file=sys.stderr)
     return 0
 
 

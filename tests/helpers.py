@@ -1,6 +1,7 @@
 """Small builders of synthetic frames for the tests."""
 
 import numpy as np
+import pytest
 
 import granel
 
@@ -20,3 +21,13 @@ def random_rotation(rng):
     if np.linalg.det(q) < 0:
         q[:, 0] = -q[:, 0]
     return q
+
+
+def skip_without_lammps():
+    """Skip the calling test module, with the reason, when the LAMMPS wheel cannot be used here."""
+    from granel.engines.lammps_frame import import_lammps
+
+    try:
+        import_lammps()
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        pytest.skip(f"LAMMPS is not usable here ({exc})", allow_module_level=True)

@@ -73,14 +73,13 @@ import tempfile
 import numpy as np
 import pytest
 
-from granel.engines.lammps_frame import import_lammps, new_lammps
+from granel.engines.lammps_frame import new_lammps
 
 pytestmark = pytest.mark.lammps
 
-try:
-    import_lammps()
-except ImportError as exc:  # pragma: no cover - depends on the environment
-    pytest.skip(f"LAMMPS is not usable here ({exc})", allow_module_level=True)
+from helpers import skip_without_lammps  # noqa: E402
+
+skip_without_lammps()
 
 from lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, KT, MU_P, MU_W  # noqa: E402
 

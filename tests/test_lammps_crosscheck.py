@@ -28,16 +28,14 @@ from granel.engines.lammps_frame import (
     LammpsFrameError,
     define_contact_computes,
     frame_from_lammps,
-    import_lammps,
     new_lammps,
 )
 
 pytestmark = pytest.mark.lammps
 
-try:
-    import_lammps()
-except ImportError as exc:  # pragma: no cover - depends on the environment
-    pytest.skip(f"LAMMPS is not usable here ({exc})", allow_module_level=True)
+from helpers import skip_without_lammps  # noqa: E402
+
+skip_without_lammps()
 
 from lammps_packing import KN, MU_P, MU_W, settled_packing  # noqa: E402  (tests/ is on sys.path)
 

@@ -8,15 +8,13 @@ import numpy as np
 import pytest
 
 import granel
-from granel.engines.lammps_frame import import_lammps
 from granel.scenario import preset
 
 pytestmark = pytest.mark.lammps
 
-try:
-    import_lammps()
-except ImportError as exc:  # pragma: no cover - depends on the environment
-    pytest.skip(f"LAMMPS is not usable here ({exc})", allow_module_level=True)
+from helpers import skip_without_lammps  # noqa: E402
+
+skip_without_lammps()
 
 from granel.engines.lammps import LammpsEngine  # noqa: E402
 

@@ -38,7 +38,6 @@ from granel.engines.lammps_frame import (
     LammpsFrameError,
     define_contact_computes,
     frame_from_lammps,
-    import_lammps,
     new_lammps,
     wall_force_residual,
     wall_gran_fix_ids,
@@ -47,10 +46,9 @@ from granel.engines.lammps_frame import (
 
 pytestmark = pytest.mark.lammps
 
-try:
-    import_lammps()
-except ImportError as exc:  # pragma: no cover - depends on the environment
-    pytest.skip(f"LAMMPS is not usable here ({exc})", allow_module_level=True)
+from helpers import skip_without_lammps  # noqa: E402
+
+skip_without_lammps()
 
 from lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, KT, MU_P, MU_W  # noqa: E402
 

@@ -337,9 +337,13 @@ class LammpsEngine:
         self.lmp.command("velocity all set 0 0 0")
         self.lmp.command("set group all omega 0 0 0")
         self.lmp.command("run 0")
+        return self._report_packing(poured + t, t0)
+
+    def _report_packing(self, settle_time: float, t0: float) -> FillReport:
+        """Measure the packing as it is now (bulk phi on rank 0) into ``self.fill_report``."""
         frame = self.snapshot(0.0)
         phi, height = bulk_packing_fraction(frame) if frame is not None else (float("nan"), float("nan"))
-        self.fill_report = FillReport(self.lmp.get_natoms(), phi, poured + t, height, time.perf_counter() - t0)
+        self.fill_report = FillReport(self.lmp.get_natoms(), phi, settle_time, height, time.perf_counter() - t0)
         return self.fill_report
 
     # ------------------------------------------------------------------ flow
@@ -416,10 +420,7 @@ class LammpsEngine:
             )
         self._define_dynamics(s.material.mu_particles, s.material.mu_walls)
         self.lmp.command("run 0 post no")
-        frame = self.snapshot(0.0)
-        phi, height = bulk_packing_fraction(frame) if frame is not None else (float("nan"), float("nan"))
-        self.fill_report = FillReport(self.lmp.get_natoms(), phi, 0.0, height, time.perf_counter() - t0)
-        return self.fill_report
+        return self._report_packing(0.0, t0)
 
     def run(self, out, until: float | None = None, resume: bool = False, overwrite: bool = False,
             packing=None) -> Path:

@@ -22,8 +22,8 @@ if "--cold" in sys.argv:  # compile from scratch: point numba at an empty cache 
     os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="granel-numba-")
 
 import granel  # noqa: E402
-from granel.measure.elements import block_sums, cell_sums, intensive_fields  # noqa: E402
-from granel.measure.principal import derive  # noqa: E402
+from granel.measurement.elements import block_sums, cell_sums, intensive_fields  # noqa: E402
+from granel.measurement.principal import derive  # noqa: E402
 from synthetic import synthetic_silo_frame  # noqa: E402
 
 

@@ -7,7 +7,7 @@ tests continuum postulates on them, following Rycroft, Kamrin & Bazant,
 """
 
 from .frame import Box, Contacts, Frame, FrameError
-from .measure import CellGrid, coaxiality, coaxiality_vs_threshold, measure, time_average
+from .measurement import CellGrid, coaxiality, coaxiality_vs_threshold, measure, time_average
 from .runfile import Run, RunWriter, load
 from .scenario import Scenario, ScenarioError, preset
 

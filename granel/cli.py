@@ -22,8 +22,8 @@ def _add_run(sub):
     )
     p.add_argument("scenario", help="a preset (tall-silo, wide-silo, wide-push) or a scenario TOML file")
     p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo", help="preset size (default demo)")
-    p.add_argument("--engine", choices=("lammps",), default="lammps", help="simulation engine (default lammps)")
-    p.add_argument("--np", type=int, default=1, metavar="N", help="MPI ranks (mpiexec -n N); default 1, in process")
+    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps; granel.engines.ENGINES lists them)")
+    p.add_argument("--np", type=int, default=1, metavar="N", help="MPI ranks: start the bundled mpiexec -n N (or launch granel run with your own mpirun/srun); default 1")
     p.add_argument("--threads", type=int, default=1, metavar="T", help="OpenMP threads per rank (LAMMPS OPENMP package)")
     p.add_argument("--until", type=float, metavar="T", help="stop the flow at t = T tau (default: the scenario's flow_time)")
     p.add_argument("--seed", type=int, help="override the scenario's random seed")
@@ -45,33 +45,95 @@ def _scenario_from_args(args):
     elif Path(args.scenario).suffix.lower() == ".toml" or Path(args.scenario).exists():
         scenario = Scenario.load(args.scenario)
     else:
-        raise ValueError(f"{args.scenario!r} is neither a preset ({', '.join(PRESETS)}) nor a scenario TOML file")
+        from .errors import InputError
+
+        raise InputError(f"{args.scenario!r} is neither a preset ({', '.join(PRESETS)}) nor a scenario TOML file")
     if args.seed is not None:
         scenario = scenario.replace(seed=args.seed)
     return scenario
 
 
+_RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK", "MV2_COMM_WORLD_RANK", "SLURM_PROCID")
+
+
+def launcher_rank() -> int:
+    """This process's MPI rank as the launcher (mpiexec, mpirun, srun) announced it; 0 outside MPI."""
+    import os
+
+    for name in _RANK_VARIABLES:
+        value = os.environ.get(name)
+        if value is not None and value.strip().isdigit():
+            return int(value)
+    return 0
+
+
+def _under_launcher() -> bool:
+    import os
+
+    return any(os.environ.get(name) is not None for name in _RANK_VARIABLES[:4])
+
+
+def _without_np(argv: list[str]) -> list[str]:
+    """The command line without its --np option (the ranks that mpiexec starts run the rest)."""
+    out, skip = [], False
+    for k, arg in enumerate(argv):
+        if skip:
+            skip = False
+            continue
+        if arg == "--np":
+            skip = True
+            continue
+        if arg.startswith("--np="):
+            continue
+        out.append(arg)
+    return out
+
+
 def _cmd_run(args) -> int:
-    from .engines.lammps import LammpsEngine
+    import subprocess
+
+    from .engines import make_engine
+    from .errors import EngineError, InputError
+    from .simulate import simulate
 
     scenario = _scenario_from_args(args)
-    if args.save_scenario is not None:
-        scenario.save(args.save_scenario)
     if args.np < 1:
-        raise ValueError(f"--np must be at least 1, got {args.np}")
+        raise InputError(f"--np must be at least 1, got {args.np}")
+    if args.threads < 1:
+        raise InputError(f"--threads must be at least 1, got {args.threads}")
+    if args.until is not None and not (args.until >= 0 and args.until < float("inf")):
+        raise InputError(f"--until must be a finite time >= 0 tau, got {args.until}")
     if args.np > 1:
-        from .engines.lammps_mpi import run_under_mpi
+        if _under_launcher():
+            raise InputError("--np starts its own mpiexec, but this process was already started by an MPI launcher; "
+                             "drop --np (the launcher's -n sets the ranks)")
+        from .engines.mpi import mpiexec_path
 
-        run_under_mpi(scenario, args)
-    else:
-        engine = LammpsEngine(scenario, threads=args.threads, progress=not args.quiet)
-        engine.run(args.out, until=args.until, resume=args.resume, overwrite=args.overwrite, packing=args.packing)
-        rate = f"; {engine.particle_steps_per_second:.3g} particle-steps/s in the flow" if engine.particle_steps_per_second else ""
-        print(f"{engine.fill_report}{rate}")
+        cmd = [mpiexec_path(), "-n", str(args.np), sys.executable, "-m", "granel.cli", *_without_np(args.argv)]
+        import os
+
+        result = subprocess.run(cmd, env={**os.environ, "OMP_NUM_THREADS": str(args.threads)})
+        if result.returncode != 0:
+            raise EngineError(f"the run on {args.np} MPI ranks failed (exit status {result.returncode}); "
+                              "its messages are above")
+        return 0
+    root = launcher_rank() == 0
+    if args.save_scenario is not None and root:
+        scenario.save(args.save_scenario)
+    options = {"threads": args.threads} if args.engine == "lammps" else {}
+    engine = make_engine(args.engine, **options)
+    summary = simulate(scenario, engine, args.out, until=args.until, resume=args.resume, overwrite=args.overwrite,
+                       packing=args.packing, progress=not args.quiet)
+    if not engine.is_root:
+        return 0
+    ranks = summary.engine.get("mpi_ranks", 1)
+    rate = f"; {summary.particle_steps_per_second:.3g} particle-steps/s in the flow" if summary.particle_steps_per_second else ""
+    print(f"{summary.fill}{rate}" + (f" on {ranks} MPI ranks" if ranks > 1 else ""))
     from .runfile import load
 
     with load(args.out) as run:
-        print(f"wrote {args.out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau")
+        print(f"wrote {args.out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau"
+              + (f"; {summary.deleted} particles left through the slit" if summary.deleted else ""))
     return 0
 
 
@@ -260,16 +322,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from .errors import GranelError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
     if not hasattr(args, "func"):
         parser.print_help()
         return 2
+    args.argv = argv
     try:
         return args.func(args)
-    except (FileNotFoundError, FileExistsError, ValueError, ImportError) as exc:
-        print(f"granel: error: {exc}", file=sys.stderr)
-        return 1
+    except GranelError as exc:
+        if launcher_rank() == 0:
+            print(f"granel: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        if launcher_rank() == 0:
+            print("granel: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -16,6 +16,8 @@ import netCDF4
 import numpy as np
 import xarray as xr
 
+from .errors import InputError, MissingInputError, OutputExistsError
+
 __all__ = ["FieldsWriter", "load_fields"]
 
 
@@ -32,9 +34,9 @@ class FieldsWriter:
     def __init__(self, path, attrs=None, overwrite=False):
         self.path = Path(path)
         if self.path.exists() and not overwrite:
-            raise FileExistsError(f"{self.path} exists; choose another --out or pass --overwrite to replace it")
+            raise OutputExistsError(f"{self.path} exists; choose another output file or overwrite it")
         if not self.path.parent.exists():
-            raise FileNotFoundError(f"the folder of {self.path} does not exist; create it first")
+            raise MissingInputError(f"the folder of {self.path} does not exist; create it first")
         self.part = self.path.with_name(self.path.name + ".part")
         self._attrs = {k: _attr_value(v) for k, v in (attrs or {}).items()}
         self._nc = None
@@ -76,7 +78,7 @@ class FieldsWriter:
         if self._nc is None:
             self._create(ds)
         elif list(ds.data_vars) != self._names:
-            raise ValueError("FieldsWriter.append: this dataset's variables differ from the first one's")
+            raise InputError("FieldsWriter.append: this dataset's variables differ from the first one's")
         k = self.n_records
         nc = self._nc
         nc["time"][k] = float(ds.attrs["time"])
@@ -90,7 +92,7 @@ class FieldsWriter:
     def close(self) -> Path:
         """Finish the file and move it to its final name; returns the path."""
         if self._nc is None:
-            raise ValueError(f"no fields were written to {self.path}: the frame selection was empty")
+            raise InputError(f"no fields were written to {self.path}: the frame selection was empty")
         self._nc.close()
         self._nc = None
         os.replace(self.part, self.path)
@@ -127,5 +129,5 @@ def load_fields(path) -> xr.Dataset:
     """Open a fields file written by ``granel measure`` (lazily, with xarray)."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"{path}: no such fields file (write one with `granel measure RUN.h5 --out {path}`)")
+        raise MissingInputError(f"{path}: no such fields file (measure a run into it first: granel.pipeline.measure_run and granel.fieldsfile.FieldsWriter, or the measure command)")
     return xr.open_dataset(path)

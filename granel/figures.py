@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .errors import InputError
+
 __all__ = ["field_maps"]
 
 #: Default maps: (variable, label with units, colour map).
@@ -26,15 +28,12 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
     ``ds`` is one measured time (a Dataset from :func:`granel.measure`, or
     one ``time`` of a fields file).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm, Normalize
+    from matplotlib.figure import Figure
 
     unknown = [v for v in variables if v not in ds]
     if unknown:
-        raise ValueError(f"field_maps: no variable {unknown[0]!r} in the dataset; available: {sorted(ds.data_vars)}")
+        raise InputError(f"field_maps: no variable {unknown[0]!r} in the dataset; available: {sorted(ds.data_vars)}")
     if "n_particles" in ds:  # crop empty space above the packing (an open top, a shrinking pile)
         filled = np.flatnonzero((ds.n_particles > 0).any([d for d in ds.n_particles.dims if d != "z"]).values)
         if filled.size:  # and below the lowest particle (the box may reach below the base)
@@ -46,7 +45,8 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
     width = (extent[1] - extent[0]) / (extent[3] - extent[2])
     n = len(variables)
     panel = min(4.5, max(2.8, 1.4 + 3.2 * width))
-    fig, axes = plt.subplots(1, n, figsize=(panel * n, 4.4), squeeze=False, constrained_layout=True)
+    fig = Figure(figsize=(panel * n, 4.4), layout="constrained")  # no pyplot: no global backend, no open figures
+    axes = fig.subplots(1, n, squeeze=False)
     for ax, name in zip(axes[0], variables):
         label, cmap = MAPS.get(name, (f"{name} ({ds[name].attrs.get('units', '')})", "viridis"))
         da = ds[name]
@@ -71,5 +71,4 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
     fig.suptitle(title or f"t = {float(ds.attrs.get('time', np.nan)):.2f} $\\tau$", fontsize=11)
     path = Path(path)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path

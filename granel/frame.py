@@ -1,6 +1,6 @@
 """One snapshot of a DEM simulation: particles, contacts and the box.
 
-Everything is in granel's dimensionless units (PHYSICS.md): lengths in
+Everything is in granel's dimensionless units (docs/physics.md): lengths in
 particle diameters d, masses in particle masses m, times in tau = sqrt(d/g).
 Arrays are validated once, on construction, and stored read-only as
 contiguous float64 / int64 so that the measurement kernels can take them as
@@ -13,10 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["Box", "Contacts", "Frame", "FrameError"]
 
 
-class FrameError(ValueError):
+class FrameError(InputError):
     """A snapshot's arrays are inconsistent; the message names the field."""
 
 

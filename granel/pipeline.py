@@ -12,7 +12,9 @@ import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
 
-from .measure import DEFAULT_CELL, CellGrid, measure, time_average
+from .measurement import DEFAULT_CELL, CellGrid, measure, time_average
+
+from .errors import InputError
 
 __all__ = ["parse_frames", "measure_run", "window_groups"]
 
@@ -30,14 +32,14 @@ def parse_frames(spec: str | None, n_frames: int) -> np.ndarray:
         if ":" in spec:
             parts = [int(p) if p.strip() else None for p in spec.split(":")]
             if len(parts) > 3:
-                raise ValueError
+                raise InputError
             return np.arange(n_frames)[slice(*parts)]
         idx = np.array([int(p) for p in spec.split(",")], dtype=np.int64)
     except ValueError:
-        raise ValueError(f"--frames {spec!r}: expected START:STOP[:STEP] or a comma-separated list of frame indices") from None
+        raise InputError(f"frames {spec!r}: expected START:STOP[:STEP] or a comma-separated list of frame indices") from None
     bad = (idx < -n_frames) | (idx >= n_frames)
     if np.any(bad):
-        raise ValueError(f"--frames {spec!r}: index {int(idx[bad][0])} is outside the run's {n_frames} frames")
+        raise InputError(f"frames {spec!r}: index {int(idx[bad][0])} is outside the run's {n_frames} frames")
     return np.mod(idx, n_frames)
 
 
@@ -48,10 +50,10 @@ def window_groups(indices: Sequence[int], window: int, stride: int | None = None
     ``window`` frames.
     """
     if window < 1:
-        raise ValueError(f"--window must be at least 1, got {window}")
+        raise InputError(f"window must be at least 1, got {window}")
     stride = window if stride is None else stride
     if stride < 1:
-        raise ValueError(f"--window-stride must be at least 1, got {stride}")
+        raise InputError(f"window stride must be at least 1, got {stride}")
     indices = list(indices)
     return [indices[s : s + window] for s in range(0, len(indices) - window + 1, stride)]
 

@@ -38,6 +38,8 @@ import numpy as np
 
 from .frame import Box, Contacts, Frame
 
+from .errors import BusyError, InputError, MissingInputError, OutputExistsError, RunFileError
+
 __all__ = ["FORMAT", "FORMAT_VERSION", "Run", "RunView", "RunWriter", "load"]
 
 FORMAT = "granel-run"
@@ -147,11 +149,11 @@ def _open_read(path: str) -> h5py.File:
     """
     path = os.fspath(path)
     if not os.path.exists(path):
-        raise FileNotFoundError(f"{path}: no such run file")
+        raise MissingInputError(f"{path}: no such run file")
     if os.path.isdir(path):
-        raise IsADirectoryError(f"{path}: is a directory, not a run file")
+        raise InputError(f"{path}: is a directory, not a run file")
     if not h5py.is_hdf5(path):
-        raise ValueError(
+        raise RunFileError(
             f"{path}: not an HDF5 file; a granel run file is HDF5 written by granel.runfile.RunWriter"
         )
     try:
@@ -160,7 +162,7 @@ def _open_read(path: str) -> h5py.File:
         try:
             return h5py.File(path, "r", rdcc_nbytes=_CHUNK_CACHE_BYTES)
         except OSError as plain_error:
-            raise OSError(
+            raise RunFileError(
                 f"{path}: cannot open the HDF5 file ({swmr_error}; plain open: {plain_error})"
             ) from None
 
@@ -168,18 +170,18 @@ def _open_read(path: str) -> h5py.File:
 def _check_format(f: h5py.File, path: str) -> None:
     found = f.attrs.get("format")
     if found != FORMAT:
-        raise ValueError(
+        raise RunFileError(
             f"{path}: an HDF5 file but not a granel run (root attribute 'format' is {found!r}, "
             f"expected {FORMAT!r}; run files are written by granel.runfile.RunWriter)"
         )
     version = int(f.attrs.get("format_version", -1))
     if version > FORMAT_VERSION:
-        raise ValueError(
+        raise RunFileError(
             f"{path}: granel run format_version {version} is newer than this granel reads "
             f"({FORMAT_VERSION}); upgrade granel"
         )
     if version < 1:
-        raise ValueError(f"{path}: invalid granel run format_version {version}")
+        raise RunFileError(f"{path}: invalid granel run format_version {version}")
 
 
 def _create_file(path: str, attrs: Mapping, precision: str) -> str:
@@ -326,7 +328,7 @@ def _encode_metadata(metadata) -> str:
 
 def _to_float32(name: str, value: np.ndarray) -> np.ndarray:
     if value.size and np.abs(value).max() > _F32_MAX:
-        raise ValueError(
+        raise RunFileError(
             f"{name}: magnitude {np.abs(value).max():g} overflows float32 storage; "
             "write the run with precision='double'"
         )
@@ -376,9 +378,9 @@ class RunWriter:
     def __init__(self, path, metadata=None, scenario_toml=None, precision=None, overwrite=False, mode="w"):
         self.path = os.fspath(path)
         if mode not in ("w", "a"):
-            raise ValueError(f"mode: expected 'w' (new run) or 'a' (append to a run), got {mode!r}")
+            raise RunFileError(f"mode: expected 'w' (new run) or 'a' (append to a run), got {mode!r}")
         if precision is not None and precision not in PRECISIONS:
-            raise ValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
+            raise RunFileError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
         if scenario_toml is not None and not isinstance(scenario_toml, str):
             raise TypeError(f"scenario_toml: expected a str, got {type(scenario_toml).__name__}")
         self._metadata_json = _encode_metadata(metadata)
@@ -396,12 +398,12 @@ class RunWriter:
         self._periodic: np.ndarray | None = None
         directory = os.path.dirname(os.path.abspath(self.path))
         if not os.path.isdir(directory):
-            raise FileNotFoundError(f"{self.path}: directory {directory} does not exist")
+            raise MissingInputError(f"{self.path}: directory {directory} does not exist")
         if mode == "a" and os.path.exists(self.path):
             self._open_existing(precision)
         else:
             if mode == "w" and os.path.exists(self.path) and not overwrite:
-                raise FileExistsError(
+                raise OutputExistsError(
                     f"{self.path} already exists; pass overwrite=True to replace it, "
                     "or mode='a' to append to it"
                 )
@@ -420,15 +422,15 @@ class RunWriter:
             _check_format(f, self.path)
             self.precision = str(f.attrs["precision"])
             if precision is not None and precision != self.precision:
-                raise ValueError(
+                raise RunFileError(
                     f"{self.path}: the run is stored with precision={self.precision!r}; "
                     f"cannot append with precision={precision!r}"
                 )
             if self._metadata_given and json.loads(str(f.attrs["metadata"])) != json.loads(self._metadata_json):
-                raise ValueError(f"{self.path}: metadata differs from the metadata the run was started with")
+                raise RunFileError(f"{self.path}: metadata differs from the metadata the run was started with")
             stored_toml = f.attrs.get("scenario_toml")
             if self._scenario_toml is not None and self._scenario_toml != stored_toml:
-                raise ValueError(f"{self.path}: scenario_toml differs from the one the run was started with")
+                raise RunFileError(f"{self.path}: scenario_toml differs from the one the run was started with")
             index = _scan_index(f)
         except BaseException:
             f.close()
@@ -446,7 +448,7 @@ class RunWriter:
         lock = _Lock(self.path)
         try:
             if not lock.acquire(exclusive=True):
-                raise BlockingIOError(
+                raise BusyError(
                     f"{self.path}: cannot append, the file is open (by a writer or a reader, "
                     f"in this process or another); close it first ({open_error})"
                 )
@@ -487,7 +489,7 @@ class RunWriter:
         from . import __version__  # here, not at the top: granel/__init__ imports this module
 
         if os.path.exists(self.path) and not self._overwrite:
-            raise FileExistsError(f"{self.path} was created by another writer after this one started; not replacing it")
+            raise OutputExistsError(f"{self.path} was created by another writer after this one started; not replacing it")
         attrs = {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
@@ -512,7 +514,7 @@ class RunWriter:
         if not self._lock.acquire(exclusive=False):
             self._lock.release()
             f.close()
-            raise BlockingIOError(f"{self.path}: another process is rebuilding this run")
+            raise BusyError(f"{self.path}: another process is rebuilding this run")
 
     # -- writing -----------------------------------------------------------
 
@@ -534,21 +536,21 @@ class RunWriter:
         killed right after. A frame interrupted half-way is not seen.
         """
         if self._closed:
-            raise ValueError(f"{self.path}: the RunWriter is closed")
+            raise RunFileError(f"{self.path}: the RunWriter is closed")
         if not isinstance(frame, Frame):
             raise TypeError(f"RunWriter.append: expected a granel.Frame, got {type(frame).__name__}")
         if not frame.time > self._last_time:
-            raise ValueError(
+            raise RunFileError(
                 f"frame time {frame.time!r} is not after the previous frame's time {self._last_time!r}; "
                 "the times of a run must be strictly increasing"
             )
         if self._periodic is not None and not np.array_equal(frame.box.periodic, self._periodic):
-            raise ValueError(
+            raise RunFileError(
                 f"frame box periodic={frame.box.periodic.tolist()} differs from the run's "
                 f"periodic={self._periodic.tolist()}"
             )
         if len(frame) >= 2**31:
-            raise ValueError(f"a frame of {len(frame)} particles is too large (contact rows are int32)")
+            raise RunFileError(f"a frame of {len(frame)} particles is too large (contact rows are int32)")
         data = self._rows(frame)
         if self._file is None:
             self._create(frame.box.periodic)
@@ -772,7 +774,7 @@ class Run(_Frames):
     def _read(self, k: int) -> Frame:
         """Frame number ``k`` (0 <= k < len), read from the file."""
         if not self._file:
-            raise ValueError(f"{self.path}: the run is closed")
+            raise RunFileError(f"{self.path}: the run is closed")
         rows = self._index.rows
         p = slice(int(rows["particle_offset"][k]), int(rows["particle_offset"][k] + rows["particle_count"][k]))
         c = slice(int(rows["contact_offset"][k]), int(rows["contact_offset"][k] + rows["contact_count"][k]))

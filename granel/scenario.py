@@ -3,7 +3,7 @@
 A :class:`Scenario` can be built and inspected before any simulation exists,
 round-trips through TOML, and is validated on construction with errors that
 name the offending key. Presets reproduce the study's three flows
-(PHYSICS.md, "The three flows") at three sizes:
+(docs/physics.md, "The three flows") at three sizes:
 
 ========  ==========================================================
 paper     the study's containers: tall silo 50d wide with 55,000
@@ -16,7 +16,7 @@ demo      smaller still, all three flows in about 10 minutes on 2 cores
 
 Reduced sizes shrink widths and heights only; particle size, orifice width
 (6d), periodic depth (8d), pusher speed (0.2 d/tau) and the frozen-layer
-depth (7.5d) stay as in the study. Units: d, m, g, tau (PHYSICS.md).
+depth (7.5d) stay as in the study. Units: d, m, g, tau (docs/physics.md).
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from .errors import InputError, MissingInputError
+
 __all__ = ["Geometry", "Material", "Protocol", "Output", "Scenario", "ScenarioError", "PRESETS", "SIZES", "preset"]
 
 FLOWS = ("drain", "push")
@@ -34,7 +36,7 @@ FILLS = ("pour", "rain")
 SIZES = ("paper", "quick", "demo")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """An invalid scenario; the message names the key (``section.key``) and the fix."""
 
 
@@ -95,7 +97,7 @@ class Geometry:
 
 @dataclass(frozen=True)
 class Material:
-    """Contact law of PHYSICS.md (LAMMPS ``pair gran/hooke/history``) and the time step."""
+    """Contact law of docs/physics.md (LAMMPS ``pair gran/hooke/history``) and the time step."""
 
     kn: float = 2.0e5
     kt: float = 2.0 / 7.0 * 2.0e5
@@ -219,6 +221,26 @@ class Scenario:
                 f"({self.material.dt} tau)"
             )
 
+    def contact_law(self):
+        """The material's contact law as a :class:`granel.contact_law.HookeanHistory`."""
+        from .contact_law import HookeanHistory  # noqa: PLC0415
+
+        m = self.material
+        return HookeanHistory(m.kn, m.kt, m.gamma_n, m.gamma_t, m.mu_particles, m.mu_walls)
+
+    def container(self):
+        """The geometry as a :class:`granel.containers.SlitSilo` (with its slit only for a drainage)."""
+        from .containers import SlitSilo  # noqa: PLC0415
+
+        g = self.geometry
+        return SlitSilo(g.width, g.depth, g.orifice_width if self.protocol.flow == "drain" else 0.0)
+
+    def pusher(self):
+        """The pushing flow's frozen and moving layers as a :class:`granel.containers.Pusher`."""
+        from .containers import Pusher  # noqa: PLC0415
+
+        return Pusher(self.geometry.frozen_below, self.geometry.push_speed)
+
     @property
     def steps_per_snapshot(self) -> int:
         return int(round(self.output.snapshot_interval / self.material.dt))
@@ -293,7 +315,7 @@ class Scenario:
     def load(cls, path) -> "Scenario":
         path = Path(path)
         if not path.exists():
-            raise FileNotFoundError(f"{path}: no such scenario file (or give a preset: {', '.join(PRESETS)})")
+            raise MissingInputError(f"{path}: no such scenario file (or give a preset: {', '.join(PRESETS)})")
         return cls.from_toml(path.read_text())
 
     def save(self, path) -> Path:

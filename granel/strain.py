@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = [
     "MIN_PARTICLES",
     "DEGENERATE_RATIO",
@@ -86,7 +88,7 @@ def fit_deformation(X0, X, weights_mask):
     X = np.asarray(X, dtype=float)
     m = np.asarray(weights_mask, dtype=bool)
     if X0.ndim != 3 or X0.shape[-1] != 3 or X.shape != X0.shape or m.shape != X0.shape[:2]:
-        raise ValueError(f"expected X0, X (E,P,3) and mask (E,P); got {X0.shape}, {X.shape}, {m.shape}")
+        raise InputError(f"expected X0, X (E,P,3) and mask (E,P); got {X0.shape}, {X.shape}, {m.shape}")
     n = m.sum(axis=1)
     w = m[..., None]
     X0m = np.where(w, X0, 0.0)
@@ -136,7 +138,7 @@ def polar_decomposition(F):
     """
     F = np.asarray(F, dtype=float)
     if F.shape[-2:] != (3, 3):
-        raise ValueError(f"expected (...,3,3), got {F.shape}")
+        raise InputError(f"expected (...,3,3), got {F.shape}")
     finite = np.isfinite(F).all(axis=(-1, -2))
     Fs = np.where(finite[..., None, None], F, np.eye(3))
     valid = finite & (np.linalg.det(Fs) > 0)
@@ -171,7 +173,7 @@ def hencky_strain(U):
     """
     U = np.asarray(U, dtype=float)
     if U.shape[-2:] != (3, 3):
-        raise ValueError(f"expected (...,3,3), got {U.shape}")
+        raise InputError(f"expected (...,3,3), got {U.shape}")
     finite = np.isfinite(U).all(axis=(-1, -2))
     Us = np.where(finite[..., None, None], U, np.eye(3))
     mu, V = np.linalg.eigh(0.5 * (Us + _swapT(Us)))
@@ -192,7 +194,7 @@ def _period_axes(period, periodic):
     period = np.broadcast_to(np.asarray(period, dtype=float), (3,))
     periodic = np.broadcast_to(np.asarray(periodic, dtype=bool), (3,))
     if np.any(periodic & ~(period > 0)):
-        raise ValueError("period must be > 0 along periodic axes")
+        raise InputError("period must be > 0 along periodic axes")
     return np.where(periodic, period, 1.0), periodic
 
 
@@ -260,13 +262,13 @@ def unwrap_positions(x, ids, reference_x, reference_ids, period, periodic):
     ref = np.asarray(reference_x, dtype=float)
     rids = np.asarray(reference_ids)
     if x.ndim != 2 or x.shape[1] != 3 or ids.shape != (x.shape[0],):
-        raise ValueError(f"expected x (N,3), ids (N,); got {x.shape}, {ids.shape}")
+        raise InputError(f"expected x (N,3), ids (N,); got {x.shape}, {ids.shape}")
     if ref.ndim != 2 or ref.shape[1] != 3 or rids.shape != (ref.shape[0],):
-        raise ValueError(f"expected reference_x (M,3), reference_ids (M,); got {ref.shape}, {rids.shape}")
+        raise InputError(f"expected reference_x (M,3), reference_ids (M,); got {ref.shape}, {rids.shape}")
     order = np.argsort(ids, kind="stable")
     sids = ids[order]
     if sids.size > 1 and np.any(sids[1:] == sids[:-1]):
-        raise ValueError("ids must be unique")
+        raise InputError("ids must be unique")
     if sids.size == 0:
         present = np.zeros(rids.shape, dtype=bool)
         return np.full(ref.shape, np.nan), present

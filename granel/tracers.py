@@ -36,6 +36,8 @@ from tqdm.auto import tqdm
 
 from .strain import fit_deformation, hencky_strain, polar_decomposition, strain_norm, unwrap_step
 
+from .errors import InputError
+
 __all__ = ["Tracers", "bilinear"]
 
 SAMPLED = ("phi", "mu", "p", "D0_norm", "I0")
@@ -99,11 +101,11 @@ class Tracers:
 
     def __init__(self, spacing=5.0, start=0, element=(5.0, 5.0), min_particles=8, min_phi=0.5, window=1):
         if spacing <= 0:
-            raise ValueError(f"spacing must be > 0 d, got {spacing}")
+            raise InputError(f"spacing must be > 0 d, got {spacing}")
         if min_particles < 4:
-            raise ValueError(f"min_particles must be at least 4 (a 3D affine fit), got {min_particles}")
+            raise InputError(f"min_particles must be at least 4 (a 3D affine fit), got {min_particles}")
         if window < 1:
-            raise ValueError(f"window must be at least 1 snapshot, got {window}")
+            raise InputError(f"window must be at least 1 snapshot, got {window}")
         self.spacing = float(spacing)
         self.start = int(start)
         self.element = tuple(float(e) for e in element)
@@ -125,9 +127,9 @@ class Tracers:
         for t in ft:
             k = int(np.argmin(np.abs(times - t)))
             if abs(times[k] - t) > 1e-6 * max(1.0, abs(t)):
-                raise ValueError(
+                raise InputError(
                     f"the fields file has a record at t = {t:g} tau with no frame of the run at that time: measure "
-                    "the run without --window (tracers need the fields of every snapshot they visit)"
+                    "the run without a time window (tracers need the fields of every snapshot they visit)"
                 )
             idx.append(k)
         return np.array(idx)
@@ -135,11 +137,11 @@ class Tracers:
     def compute(self, run, fields: xr.Dataset, progress: bool = True) -> "Tracers":
         """Follow the tracers through ``run`` (a granel Run) using ``fields`` (from ``granel measure``)."""
         if "time" not in fields.dims:
-            raise ValueError("fields must have a time dimension (a fields file written by `granel measure`)")
+            raise InputError("fields must have a time dimension (a fields file written by `granel measure`)")
         frames = self._frame_indices(run, fields)
         n_t = len(frames)
         if not 0 <= self.start < n_t:
-            raise ValueError(f"start {self.start} is outside the fields file's {n_t} records")
+            raise InputError(f"start {self.start} is outside the fields file's {n_t} records")
         xc, zc = fields.x.values, fields.z.values
         v0 = fields.v0.mean("y").transpose("time", "x", "z", "i").values[..., [0, 2]]
         sampled = {name: fields[name].mean("y") for name in SAMPLED if name in fields}
@@ -159,7 +161,7 @@ class Tracers:
         sx, sz = sx[keep], sz[keep]
         n_tr = sx.size
         if n_tr == 0:
-            raise ValueError("no tracer seed lies inside the packing at the start (phi > min_phi)")
+            raise InputError("no tracer seed lies inside the packing at the start (phi > min_phi)")
 
         times = fields.time.values
         out = {

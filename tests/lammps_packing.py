@@ -1,12 +1,11 @@
 """Test helper: a small packing settled under gravity by LAMMPS, in-process.
 
-The contact model is exactly PHYSICS.md's (the paper's): Hookean spheres,
+The contact model is exactly docs/physics.md's (the paper's): Hookean spheres,
 k_n = 2e5, k_t = 2/7 k_n, gamma_n = gamma_t = 50, mu = 0.5 between particles
 and with the walls, dt = 1e-4, fix nve/sphere, d = m = g = 1 (units lj,
-density 6/pi).  Walls are the ``fix wall/gran granular hooke ...
-tangential linear_history ... damping mass_velocity`` form (LAMMPS_NOTES.md:
-the classic ``hooke/history`` wall is wrong in this release); with
-xgamma_t = 1 their tangential damping equals gamma_n, as PHYSICS.md asks.
+density 6/pi).  The LAMMPS input comes from :mod:`granel.engines.lammps_input`, the
+same place the engine takes it from (walls of the ``granular`` form,
+docs/lammps.md).
 
 Protocol: particles are placed at random (``create_atoms random`` with no
 overlaps, never a lattice) in a loose gas filling the container up to about
@@ -34,7 +33,7 @@ Zeroing the velocities of an almost static packing leaves every contact (and
 its shear history) as it was; the runs after it relax what is left under the
 unchanged model.  The settled state is a static equilibrium of exactly this
 contact model.  Runs in chunks: each LAMMPS ``run`` starts with a force
-evaluation that skips the history increment (LAMMPS_NOTES.md), harmless here.
+evaluation that skips the history increment (docs/lammps.md), harmless here.
 """
 
 from __future__ import annotations
@@ -44,14 +43,14 @@ import time as _time
 
 import numpy as np
 
-from granel.engines.lammps_frame import define_contact_computes, frame_from_lammps, new_lammps
+from granel.containers import Block, SlitSilo
+from granel.contact_law import HookeanHistory
+from granel.engines.lammps_extract import define_contact_computes, frame_from_lammps
+from granel.engines.lammps_input import box_commands, block_region, pair_commands, particle_commands, wall_commands
+from granel.engines.lammps_library import new_lammps
 
-KN = 2.0e5
-KT = 2.0 / 7.0 * KN
-GAMMA_N = 50.0
-GAMMA_T = 50.0
-MU_P = 0.5
-MU_W = 0.5
+LAW = HookeanHistory()  # the study's: k_n = 2e5, k_t = 2/7 k_n, gamma_n = gamma_t = 50, mu = 0.5
+KN, KT, GAMMA_N, GAMMA_T, MU_P, MU_W = LAW.kn, LAW.kt, LAW.gamma_n, LAW.gamma_t, LAW.mu_particles, LAW.mu_walls
 DT = 1.0e-4
 GRAVITY = 1.0
 DENSITY = 6.0 / math.pi  # m = 1 for d = 1
@@ -86,7 +85,7 @@ def settled_packing(
 
     Walls at x = -width/2 and +width/2 and a base at z = 0; period ``depth``
     in y.  Returns ``(frame, info)``: ``frame`` from
-    :func:`granel.engines.lammps_frame.frame_from_lammps`; ``info`` holds
+    :func:`granel.engines.lammps_extract.frame_from_lammps`; ``info`` holds
     ``f`` (LAMMPS's per-atom total force, rows as in the frame, copied at the
     same instant), ``gravity`` (g), ``g_vec``, ``steps``, ``seed``, ``n``,
     ``ke_per_particle``, ``max_net_force`` (max |f| at the end, m g),
@@ -103,37 +102,18 @@ def settled_packing(
     t0 = _time.perf_counter()
     lmp = new_lammps()
     try:
-        wall = (
-            f"granular hooke {KN!r} {GAMMA_N!r} tangential linear_history {KT!r} {GAMMA_T / GAMMA_N!r} {MU_W!r} "
-            "damping mass_velocity"
-        )
+        container = SlitSilo(width, depth)  # side walls and a flat base, periodic in y
+        fill = Block((-half + 0.5 + eps, 0.0, 0.5 + eps), (half - 0.5 - eps, depth, fill_height))
         lmp.commands_list(
-            [
-                "units lj",
-                "atom_style sphere",
-                "dimension 3",
-                "boundary f p fm",  # walls in x, periodic y, base below and a top that grows if needed
-                "newton on",
-                "comm_modify vel yes",
-                f"region box block {-half!r} {half!r} 0 {depth!r} 0 {zbox!r} units box",
-                "create_box 1 box",
-                f"region fill block {-half + 0.5 + eps!r} {half - 0.5 - eps!r} 0 {depth!r} "
-                f"{0.5 + eps!r} {fill_height!r} units box",
-                f"create_atoms 1 random {n} {seed} fill overlap 1.0 maxtry 1000",
-                "set type 1 diameter 1.0",
-                f"set type 1 density {DENSITY!r}",
-                "velocity all set 0 0 0",
-                f"pair_style gran/hooke/history {KN!r} {KT!r} {GAMMA_N!r} {GAMMA_T!r} {MU_P!r} 1",
-                "pair_coeff * *",
-                "neighbor 0.2 bin",
-                "neigh_modify delay 0 every 1 check yes",
-                f"timestep {DT!r}",
-                "fix integrate all nve/sphere",
-                f"fix gravity all gravity {GRAVITY!r} vector 0 0 -1",
-                f"fix walls all wall/gran {wall} xplane {-half!r} {half!r} contacts",
-                f"fix base all wall/gran {wall} zplane 0.0 NULL contacts",
-                "thermo 0",
-            ]
+            box_commands(container, 0.0, zbox)
+            + [block_region("fill", fill), f"create_atoms 1 random {n} {seed} fill overlap 1.0 maxtry 1000"]
+            + particle_commands("all", 1.0, DENSITY)
+            + ["velocity all set 0 0 0"]
+            + pair_commands(LAW)
+            + ["neighbor 0.2 bin", "neigh_modify delay 0 every 1 check yes", f"timestep {DT!r}",
+               "fix integrate all nve/sphere", f"fix gravity all gravity {GRAVITY!r} vector 0 0 -1"]
+            + wall_commands(container, LAW)
+            + ["thermo 0"]
         )
         define_contact_computes(lmp, "gpair")
         natoms = lmp.get_natoms()

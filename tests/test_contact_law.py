@@ -1,4 +1,4 @@
-"""LAMMPS's contact law against analytic results of the damped linear spring (PHYSICS.md).
+"""LAMMPS's contact law against analytic results of the damped linear spring (docs/physics.md).
 
 Single collisions without gravity: two spheres head-on (``pair
 gran/hooke/history``), a sphere on a plane wall (``fix wall/gran granular
@@ -7,7 +7,7 @@ obliquely with spin in gross sliding, and obliquely in sticking; the pair
 also sticking.  Parameters of the paper: k_n = 2e5, k_t = 2/7 k_n,
 gamma_n = gamma_t = 50, mu = 0.5, dt = 1e-4; d = m = 1 (R = 1/2).  Every
 step is recorded by a ``dump`` inside one ``run`` (a run split in pieces
-would re-evaluate the forces at each start, LAMMPS_NOTES.md).
+would re-evaluate the forces at each start, docs/lammps.md).
 
 Analytic results
 ----------------
@@ -23,7 +23,7 @@ F_n = k_n delta + m_eff gamma_n delta' (damping included) turns attractive
 earlier, at t* where delta'' = 0: wd t* = pi - atan(2 beta wd/(wd^2 - beta^2)).
 
 Sliding on the wall (Coulomb limit |F_t| = mu |F_n| with F_n including the
-damping, LAMMPS_NOTES.md; the slip velocity u = v_x - R w_y keeps its sign):
+damping, docs/lammps.md; the slip velocity u = v_x - R w_y keeps its sign):
 the tangential impulse is mu times the integral of |F_n|, not of F_n, and
 
     int |F_n| dt = m v0 [(1 + e) + 2 (|delta'(t*)|/v0 - e)],
@@ -73,7 +73,8 @@ import tempfile
 import numpy as np
 import pytest
 
-from granel.engines.lammps_frame import new_lammps
+from granel.engines.lammps_input import pair_commands, particle_commands, wall_law
+from granel.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 
@@ -81,7 +82,7 @@ from helpers import skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 
-from lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, KT, MU_P, MU_W  # noqa: E402
+from lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, KT, LAW, MU_P, MU_W  # noqa: E402
 
 R = 0.5
 M = 1.0  # d = 1 at density 6/pi
@@ -116,7 +117,7 @@ def _collide(atoms, steps, wall=False, dt=DT):
             "create_box 1 box",
         ]
         cmds += [f"create_atoms 1 single {x[0]!r} {x[1]!r} {x[2]!r} units box" for x, _, _ in atoms]
-        cmds += ["set type 1 diameter 1.0", f"set type 1 density {DENSITY!r}"]
+        cmds += particle_commands("all", 1.0, DENSITY)
         for k, (_, v, w) in enumerate(atoms, start=1):
             cmds += [
                 f"group a{k} id {k}",
@@ -124,18 +125,14 @@ def _collide(atoms, steps, wall=False, dt=DT):
                 f"set atom {k} omega {w[0]!r} {w[1]!r} {w[2]!r}",
             ]
         cmds += [
-            f"pair_style gran/hooke/history {KN!r} {KT!r} {GAMMA_N!r} {GAMMA_T!r} {MU_P!r} 1",
-            "pair_coeff * *",
+            *pair_commands(LAW),
             "neighbor 0.3 bin",
             "neigh_modify delay 0 every 1 check yes",
             f"timestep {dt!r}",
             "fix integrate all nve/sphere",
         ]
         if wall:
-            cmds.append(
-                f"fix wall all wall/gran granular hooke {KN!r} {GAMMA_N!r} tangential linear_history {KT!r} "
-                f"{GAMMA_T / GAMMA_N!r} {MU_W!r} damping mass_velocity zplane 0.0 NULL"
-            )
+            cmds.append(f"fix wall all wall/gran {wall_law(LAW)} zplane 0.0 NULL")
         cmds += [
             f"dump rec all custom 1 {path} id x y z vx vy vz fx fy fz omegax omegay omegaz tqx tqy tqz",
             "dump_modify rec format float %.17g sort id",

@@ -2,7 +2,7 @@
 
 One packing (about 600 spheres, 10d wide, periodic depth 8d) is settled once
 per module by ``lammps_packing.settled_packing`` (about 25-40 s on one core)
-and converted with ``granel.engines.lammps_frame.frame_from_lammps``.  The
+and converted with ``granel.engines.lammps_extract.frame_from_lammps``.  The
 tests then check, each independently of granel's own contact model:
 
 * the walls carry the weight;
@@ -24,12 +24,11 @@ import numpy as np
 import pytest
 
 from granel import Box
-from granel.engines.lammps_frame import (
-    LammpsFrameError,
-    define_contact_computes,
-    frame_from_lammps,
-    new_lammps,
-)
+from granel.containers import SlitSilo
+from granel.engines.lammps_convert import LammpsFrameError
+from granel.engines.lammps_extract import define_contact_computes, frame_from_lammps
+from granel.engines.lammps_input import box_commands, pair_commands, particle_commands, wall_commands
+from granel.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 
@@ -37,7 +36,7 @@ from helpers import skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 
-from lammps_packing import KN, MU_P, MU_W, settled_packing  # noqa: E402  (tests/ is on sys.path)
+from lammps_packing import DENSITY, KN, LAW, MU_P, MU_W, settled_packing  # noqa: E402  (tests/ is on sys.path)
 
 
 @pytest.fixture(scope="module")
@@ -264,27 +263,18 @@ def test_bulk_packing_fraction(packing):
 def _two_sphere_lammps():
     """Three spheres: a pair across the periodic y boundary, one on the base."""
     lmp = new_lammps()
+    silo = SlitSilo(6.0, 4.0)  # side walls at x = -3, 3 (no sphere touches them), base at z = 0
     lmp.commands_list(
-        [
-            "units lj",
-            "atom_style sphere",
-            "boundary f p f",
-            "newton on",
-            "comm_modify vel yes",
-            "region box block -3 3 0 4 0 4 units box",
-            "create_box 1 box",
+        box_commands(silo, 0.0, 4.0)
+        + [
             "create_atoms 1 single 0.0 0.2 2.0 units box",  # id 1
             "create_atoms 1 single 0.0 3.21 2.0 units box",  # id 2: 0.99 from id 1 across y = 0
             "create_atoms 1 single 1.5 2.0 0.495 units box",  # id 3: on the base, overlap 0.005
-            "set type 1 diameter 1.0",
-            "set type 1 density 1.909859317102744",
-            f"pair_style gran/hooke/history {KN!r} NULL 50.0 50.0 0.5 1",
-            "pair_coeff * *",
-            "timestep 1e-4",
-            "fix integrate all nve/sphere",
-            f"fix base all wall/gran granular hooke {KN!r} 50.0 tangential linear_history "
-            f"{2 / 7 * KN!r} 1.0 0.5 damping mass_velocity zplane 0.0 NULL contacts",
         ]
+        + particle_commands("all", 1.0, DENSITY)
+        + pair_commands(LAW)
+        + ["timestep 1e-4", "fix integrate all nve/sphere"]
+        + wall_commands(silo, LAW)
     )
     define_contact_computes(lmp)
     lmp.command("run 0")
@@ -342,9 +332,9 @@ def test_converter_reports_missing_pieces():
 def test_import_error_names_the_fix(monkeypatch):
     import importlib.util
 
-    from granel.engines import lammps_frame
+    from granel.engines import lammps_library
 
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "lammps" else real(name, *a))
     with pytest.raises(ImportError, match=r"pip install -e \.\[lammps\]"):
-        lammps_frame.import_lammps()
+        lammps_library.import_lammps()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import granel
-from granel.measure.packing import deposit_volumes, sphere_cuboid_volume
+from granel.measurement.packing import deposit_volumes, sphere_cuboid_volume
 
 
 def sphere_volume(r):

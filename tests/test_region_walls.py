@@ -4,7 +4,7 @@ The base of a drainage is three block regions with ``side out`` (left of the
 slit, the slit |x| < 3, right of it), one ``fix wall/gran/region`` each; the
 slit opens by ``unfix`` of its piece (``fix wall/gran`` planes cannot do it:
 they refuse dynamic groups).  Side walls are planes.  Model and protocol as in
-``lammps_packing.py`` (PHYSICS.md's contact law, a loose random gas that
+``lammps_packing.py`` (docs/physics.md's contact law, a loose random gas that
 falls, a quench, then relaxation until static), at a smaller size.
 
 What is checked:
@@ -34,15 +34,26 @@ import math
 import numpy as np
 import pytest
 
-from granel.engines.lammps_frame import (
-    LammpsFrameError,
+from granel.containers import Block, SlitSilo
+from granel.engines.lammps_convert import LammpsFrameError
+from granel.engines.lammps_extract import (
     define_contact_computes,
     frame_from_lammps,
-    new_lammps,
     wall_force_residual,
     wall_gran_fix_ids,
     wall_gran_fixes,
 )
+from granel.engines.lammps_input import (
+    BASE_PIECES,
+    base_region_commands,
+    block_region,
+    box_commands,
+    pair_commands,
+    particle_commands,
+    wall_commands,
+    wall_law,
+)
+from granel.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 
@@ -50,7 +61,7 @@ from helpers import skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 
-from lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, KT, MU_P, MU_W  # noqa: E402
+from lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, LAW, MU_P  # noqa: E402
 
 N = 300
 WIDTH = 10.0
@@ -58,7 +69,7 @@ DEPTH = 8.0
 SLIT = 3.0  # half-width of the slit
 HALF = 0.5 * WIDTH
 BOX_BOTTOM = -4.0  # the box reaches below the base so that particles can fall through
-PIECES = ("baseL", "baseM", "baseR")
+PIECES = ("base_left", "base_slit", "base_right")
 
 
 def _ke_per_particle(lmp, n):
@@ -72,17 +83,14 @@ def _ke_per_particle(lmp, n):
     )
 
 
-WALL_LAW = (
-    f"granular hooke {KN!r} {GAMMA_N!r} tangential linear_history {KT!r} {GAMMA_T / GAMMA_N!r} {MU_W!r} "
-    "damping mass_velocity"
-)
+WALL_LAW = wall_law(LAW)
 
 
 def _settled_on_pieces(seed=2, ke_tol=1e-6, f_tol=1e-3, quench_ke=1e-5, requench=10, chunk=2000, max_steps=400_000):
     """Settle N spheres on the three base pieces; returns the live LAMMPS instance and the steps run.
 
     ``lammps_packing.settled_packing``'s protocol on a base of region pieces:
-    a loose random gas (no lattice) falls under gravity with PHYSICS.md's
+    a loose random gas (no lattice) falls under gravity with docs/physics.md's
     model; once the kinetic energy per particle is below ``quench_ke`` the
     velocities and spins are zeroed (a quench, repeated every ``requench``
     chunks if needed) until LAMMPS's net force on every particle is below
@@ -95,37 +103,18 @@ def _settled_on_pieces(seed=2, ke_tol=1e-6, f_tol=1e-3, quench_ke=1e-5, requench
     fill_height = 2.0 * N * (math.pi / 6.0) / (0.6 * WIDTH * DEPTH) + 1.0
     eps = 1e-3
     lmp = new_lammps()
+    fill = Block((-HALF + 0.5 + eps, 0.0, 0.5 + eps), (HALF - 0.5 - eps, DEPTH, fill_height))
     lmp.commands_list(
-        [
-            "units lj",
-            "atom_style sphere",
-            "boundary f p fm",
-            "newton on",
-            "comm_modify vel yes",
-            f"region box block {-HALF!r} {HALF!r} 0 {DEPTH!r} {BOX_BOTTOM!r} {fill_height + 2.0!r} units box",
-            "create_box 1 box",
-            f"region fill block {-HALF + 0.5 + eps!r} {HALF - 0.5 - eps!r} 0 {DEPTH!r} {0.5 + eps!r} {fill_height!r} "
-            "units box",
-            f"create_atoms 1 random {N} {seed} fill overlap 1.0 maxtry 10000",
-            "set type 1 diameter 1.0",
-            f"set type 1 density {DENSITY!r}",
-            "velocity all set 0 0 0",
-            f"pair_style gran/hooke/history {KN!r} {KT!r} {GAMMA_N!r} {GAMMA_T!r} {MU_P!r} 1",
-            "pair_coeff * *",
-            "neighbor 0.2 bin",
-            "neigh_modify delay 0 every 1 check yes",
-            f"timestep {DT!r}",
-            "fix integrate all nve/sphere",
-            "fix gravity all gravity 1.0 vector 0 0 -1",
-            f"region baseL block INF {-SLIT!r} INF INF INF 0.0 side out units box",
-            f"region baseM block {-SLIT!r} {SLIT!r} INF INF INF 0.0 side out units box",
-            f"region baseR block {SLIT!r} INF INF INF INF 0.0 side out units box",
-            "thermo 0",
-        ]
+        box_commands(SILO, BOX_BOTTOM, fill_height + 2.0)
+        + [block_region("fill", fill), f"create_atoms 1 random {N} {seed} fill overlap 1.0 maxtry 10000"]
+        + particle_commands("all", 1.0, DENSITY)
+        + ["velocity all set 0 0 0"]
+        + pair_commands(LAW)
+        + ["neighbor 0.2 bin", "neigh_modify delay 0 every 1 check yes", f"timestep {DT!r}",
+           "fix integrate all nve/sphere", "fix gravity all gravity 1.0 vector 0 0 -1", "thermo 0"]
+        + base_region_commands(SILO)
+        + wall_commands(SILO, LAW)
     )
-    lmp.command(f"fix walls all wall/gran {WALL_LAW} xplane {-HALF!r} {HALF!r} contacts")
-    for p in PIECES:
-        lmp.command(f"fix {p} all wall/gran/region {WALL_LAW} region {p} contacts")
     define_contact_computes(lmp)
     assert lmp.get_natoms() == N
     steps, since = 0, None
@@ -158,7 +147,7 @@ def silo():
         out["closed_res"] = wall_force_residual(lmp, out["closed"], 1.0)
         out["closed_by_piece"] = {p: frame_from_lammps(lmp, pair_compute=None, wall_fixes=(p,)) for p in PIECES}
 
-        lmp.command("unfix baseM")  # open the slit
+        lmp.command("unfix base_slit")  # open the slit
         lmp.command(f"run {int(round(1.5 / DT))}")
         out["fixes_after"] = wall_gran_fix_ids(lmp)
         out["open"] = frame_from_lammps(lmp)
@@ -167,10 +156,10 @@ def silo():
         out["open_f"] = np.array(lmp.numpy.extract_atom("f")[:n], copy=True)
         out["open_torque"] = np.array(lmp.numpy.extract_atom("torque")[:n], copy=True)
         out["open_by_piece"] = {
-            p: frame_from_lammps(lmp, pair_compute=None, wall_fixes=(p,)) for p in ("baseL", "baseR")
+            p: frame_from_lammps(lmp, pair_compute=None, wall_fixes=(p,)) for p in ("base_left", "base_right")
         }
         with pytest.raises(LammpsFrameError, match="no fix"):
-            frame_from_lammps(lmp, wall_fixes=("baseM",))
+            frame_from_lammps(lmp, wall_fixes=("base_slit",))
     finally:
         lmp.close()
     return out
@@ -189,11 +178,11 @@ def _contact_force_scale(frame):
 def test_region_fixes_are_found(silo):
     assert silo["fixes_before"] == {
         "walls": "wall/gran",
-        "baseL": "wall/gran/region",
-        "baseM": "wall/gran/region",
-        "baseR": "wall/gran/region",
+        "base_left": "wall/gran/region",
+        "base_slit": "wall/gran/region",
+        "base_right": "wall/gran/region",
     }
-    assert silo["fixes_after"] == ["walls", "baseL", "baseR"]
+    assert silo["fixes_after"] == ["walls", "base_left", "base_right"]
 
 
 def test_settled_walls_carry_the_weight(silo):
@@ -226,7 +215,7 @@ def test_settled_contact_points_lie_on_the_walls(silo):
     dist = np.linalg.norm(p - frame.x[c.i[w]], axis=1)
     assert np.all(dist < frame.radius[c.i[w]])
     # each piece's contacts lie on its own top face (its edges included)
-    lims = {"baseL": (-np.inf, -SLIT), "baseM": (-SLIT, SLIT), "baseR": (SLIT, np.inf)}
+    lims = {"base_left": (-np.inf, -SLIT), "base_slit": (-SLIT, SLIT), "base_right": (SLIT, np.inf)}
     for piece, f in silo["closed_by_piece"].items():
         pc = f.contacts.point
         lo, hi = lims[piece]
@@ -263,7 +252,7 @@ def test_open_slit_particles_fall_through(silo):
     on_base = np.isclose(p[:, 2], 0.0, rtol=0, atol=1e-12)
     on_edge_face = np.isclose(np.abs(p[:, 0]), SLIT, rtol=0, atol=1e-12) & (p[:, 2] <= 1e-12)
     assert np.all(on_side | on_base | on_edge_face)
-    for piece, sign in (("baseL", -1.0), ("baseR", 1.0)):
+    for piece, sign in (("base_left", -1.0), ("base_right", 1.0)):
         pc = silo["open_by_piece"][piece].contacts.point
         assert np.all(sign * pc[:, 0] >= SLIT - 1e-12), f"{piece}'s contacts lie on its side of the slit"
 
@@ -323,10 +312,8 @@ def test_side_in_corner_loses_a_contact():
                 "create_box 1 box",
                 "create_atoms 1 single -4.505 0.0 0.495 units box",  # overlaps x = -5 and z = 0 by 0.005
                 "create_atoms 1 single 1.0 0.0 0.498 units box",  # on the floor only, overlap 0.002
-                "set type 1 diameter 1.0",
-                f"set type 1 density {DENSITY!r}",
-                f"pair_style gran/hooke/history {KN!r} {KT!r} {GAMMA_N!r} {GAMMA_T!r} {MU_P!r} 1",
-                "pair_coeff * *",
+                *particle_commands("all", 1.0, DENSITY),
+                *pair_commands(LAW),
                 f"timestep {DT!r}",
                 "fix integrate all nve/sphere",
                 "region cage block -5 5 -5 5 0 10 side in units box",

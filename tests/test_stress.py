@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import granel
-from granel.measure.principal import derive, mohr_coulomb_mu
+from granel.measurement.principal import derive, mohr_coulomb_mu
 from helpers import make_frame, random_rotation
 
 

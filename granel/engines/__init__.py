@@ -1,7 +1,31 @@
-"""Bridges from DEM engines to granel's data model.
+"""Simulation engines behind one protocol (:class:`~granel.engines.base.Engine`), chosen by name.
 
-Each engine module converts the live state of a simulation into a
-:class:`granel.Frame` at the boundary, so that nothing downstream depends on
-the engine.  :mod:`granel.engines.lammps_frame` does it for an in-process
-LAMMPS instance (the optional ``lammps`` extra: ``pip install -e .[lammps]``).
+:data:`ENGINES` maps a name (``granel run --engine NAME``) to a factory;
+:func:`make_engine` builds one. An engine converts its state into a
+:class:`granel.Frame` at the boundary, so nothing downstream depends on it.
+Adding an engine: docs/extending.md.
 """
+
+from __future__ import annotations
+
+from ..errors import InputError
+from .base import Engine
+
+__all__ = ["ENGINES", "Engine", "make_engine"]
+
+
+def _lammps(**options):
+    from .lammps import LammpsEngine  # noqa: PLC0415 - LAMMPS is an optional extra
+
+    return LammpsEngine(**options)
+
+
+#: name -> factory(**options) of an Engine
+ENGINES = {"lammps": _lammps}
+
+
+def make_engine(name: str = "lammps", **options) -> Engine:
+    """A new engine by registry name; ``options`` are the engine's own (e.g. ``threads`` for LAMMPS)."""
+    if name not in ENGINES:
+        raise InputError(f"unknown engine {name!r}; engines are {', '.join(sorted(ENGINES))}")
+    return ENGINES[name](**options)

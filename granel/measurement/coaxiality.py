@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from ..errors import InputError
+
 __all__ = ["CoaxialityStats", "coaxiality", "coaxiality_vs_threshold"]
 
 
@@ -52,9 +54,9 @@ def coaxiality(ds: xr.Dataset, threshold: float = 0.0, plane: str = "3d", bins=1
         A further selection (e.g. ``ds.p > 0.5`` or a region away from walls).
     """
     if plane not in ("3d", "xz"):
-        raise ValueError(f"plane must be '3d' or 'xz', got {plane!r}")
+        raise InputError(f"plane must be '3d' or 'xz', got {plane!r}")
     if not np.isfinite(threshold) or threshold < 0:
-        raise ValueError(f"threshold on D0_norm must be a non-negative rate in 1/tau, got {threshold}")
+        raise InputError(f"threshold on D0_norm must be a non-negative rate in 1/tau, got {threshold}")
     angle = ds["coaxiality_angle" if plane == "3d" else "coaxiality_angle_xz"]
     mask = (ds["D0_norm"] > threshold) & np.isfinite(angle)
     if where is not None:

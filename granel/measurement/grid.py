@@ -6,6 +6,8 @@ import numpy as np
 
 from ..frame import Box
 
+from ..errors import InputError
+
 __all__ = ["CellGrid", "DEFAULT_CELL"]
 
 #: The study's granular element: 2.5d x 8d x 2.5d (x, y, z); with the 8d
@@ -37,18 +39,18 @@ class CellGrid:
         cell = np.array(cell, dtype=np.float64).reshape(-1)
         for name, arr in (("lo", lo), ("hi", hi), ("cell", cell)):
             if arr.shape != (3,):
-                raise ValueError(f"CellGrid {name}: expected 3 numbers (x, y, z), got {arr.shape[0]}")
+                raise InputError(f"CellGrid {name}: expected 3 numbers (x, y, z), got {arr.shape[0]}")
             if not np.all(np.isfinite(arr)):
-                raise ValueError(f"CellGrid {name}: values must be finite, got {arr.tolist()}")
+                raise InputError(f"CellGrid {name}: values must be finite, got {arr.tolist()}")
         if np.any(cell <= 0):
-            raise ValueError(f"CellGrid cell: edge lengths must be > 0, got {cell.tolist()}")
+            raise InputError(f"CellGrid cell: edge lengths must be > 0, got {cell.tolist()}")
         if np.any(hi <= lo):
-            raise ValueError(f"CellGrid: hi must exceed lo on every axis, got lo={lo.tolist()} hi={hi.tolist()}")
+            raise InputError(f"CellGrid: hi must exceed lo on every axis, got lo={lo.tolist()} hi={hi.tolist()}")
         counts = (hi - lo) / cell
         shape = np.rint(counts).astype(np.int64)
         if np.any(np.abs(counts - shape) > 1e-9 * np.maximum(counts, 1)) or np.any(shape < 1):
             axis = "xyz"[int(np.argmax(np.abs(counts - shape) > 1e-9 * np.maximum(counts, 1)))]
-            raise ValueError(
+            raise InputError(
                 f"CellGrid: the cell edge along {axis} does not tile [lo, hi]: "
                 f"(hi - lo)/cell = {counts.tolist()}. Choose hi - lo a whole multiple of the cell, "
                 "or use CellGrid.for_box(box, cell), which rounds the region outwards."
@@ -76,7 +78,7 @@ class CellGrid:
         """
         cell = np.asarray(cell, dtype=np.float64).reshape(-1)
         if cell.shape != (3,) or np.any(cell <= 0):
-            raise ValueError(f"CellGrid.for_box cell: expected 3 positive edge lengths, got {cell.tolist()}")
+            raise InputError(f"CellGrid.for_box cell: expected 3 positive edge lengths, got {cell.tolist()}")
         lo = np.array(box.lo, dtype=np.float64)
         hi = np.array(box.hi, dtype=np.float64)
         L = hi - lo

@@ -1,11 +1,13 @@
-"""Measurement of granular elements on a grid of cells (PHYSICS.md, "Measuring a granular element")."""
+"""Measurement of granular elements on a grid of cells (docs/physics.md, "Measuring a granular element")."""
 
+from .bulk import bulk_packing_fraction
 from .coaxiality import CoaxialityStats, coaxiality, coaxiality_vs_threshold
 from .fields import PRIMARY, VARIABLES, measure, time_average
 from .grid import DEFAULT_CELL, CellGrid
 from .packing import sphere_cuboid_volume
 
 __all__ = [
+    "bulk_packing_fraction",
     "CellGrid",
     "CoaxialityStats",
     "DEFAULT_CELL",

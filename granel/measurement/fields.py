@@ -12,6 +12,8 @@ from .elements import block_sums, cell_sums, intensive_fields
 from .grid import CellGrid
 from .principal import derive
 
+from ..errors import InputError
+
 __all__ = ["measure", "time_average", "VARIABLES", "PRIMARY"]
 
 #: name -> (units, description). Units in granel's dimensionless system.
@@ -62,9 +64,9 @@ def _material_scales(frame: Frame, diameter, rho_s):
     if rho_s is None:
         rho_s = float(np.mean(frame.mass / (4.0 / 3.0 * np.pi * frame.radius**3))) if len(frame) else 6.0 / np.pi
     if not (np.isfinite(diameter) and diameter > 0):
-        raise ValueError(f"diameter must be a positive number of d, got {diameter}")
+        raise InputError(f"diameter must be a positive number of d, got {diameter}")
     if not (np.isfinite(rho_s) and rho_s > 0):
-        raise ValueError(f"rho_s must be a positive density in m/d^3, got {rho_s}")
+        raise InputError(f"rho_s must be a positive density in m/d^3, got {rho_s}")
     return float(diameter), float(rho_s)
 
 
@@ -160,11 +162,11 @@ def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:
     """
     datasets = list(datasets)
     if not datasets:
-        raise ValueError("time_average: no datasets given")
+        raise InputError("time_average: no datasets given")
     first = datasets[0]
     for k, ds in enumerate(datasets[1:], start=1):
         if ds.sizes != first.sizes or not all(np.array_equal(ds[c].values, first[c].values) for c in ("x", "y", "z")):
-            raise ValueError(f"time_average: dataset {k} is on a different grid from dataset 0")
+            raise InputError(f"time_average: dataset {k} is on a different grid from dataset 0")
     stack = {name: np.stack([ds[name].values for ds in datasets]) for name in PRIMARY}
     with np.errstate(invalid="ignore"):
         n_kin = np.sum(stack["kinematics_valid"] > 0, axis=0)

@@ -1,8 +1,9 @@
-"""Snapshots of an in-process LAMMPS simulation as :class:`granel.Frame`.
+"""Snapshots of a running, in-process LAMMPS simulation as :class:`granel.Frame`.
 
 The conversion happens at the boundary: every array is copied out of LAMMPS
-into a validated, read-only :class:`~granel.Frame`, so nothing downstream
-depends on LAMMPS or on its memory staying alive.
+(here) and handed to the pure-numpy :func:`~granel.engines.lammps_convert.build_frame`,
+so nothing downstream depends on LAMMPS or on its memory staying alive.
+
 
 What LAMMPS must provide
 ------------------------
@@ -105,158 +106,35 @@ two fixes, both applied by LAMMPS and both in the frame.  The edge contact
 adds a small horizontal force; it is what LAMMPS simulates, not an artefact
 of the conversion.
 
-Conventions of the frame
-------------------------
-* Rows of the frame's particle arrays are LAMMPS's local atom order at that
-  instant (it re-sorts atoms from time to time); ``ids`` are the atom ids.
-  Contacts' ``i`` and ``j`` are rows, never ids.
-* Positions are wrapped into the box along periodic axes (LAMMPS lets local
-  atoms stray slightly outside between re-neighbourings).
-* The contact point of a particle pair is the middle of the overlap, at
-  distance ``R_i - delta/2`` from the centre of ``i`` along the line of
-  centres, computed with the minimum image across periodic axes; it lies
-  within ``R_i`` of ``x[i]`` and is not wrapped, so near a periodic boundary
-  it may be up to ``R_i`` outside the box and up to a period away from
-  ``x[j]``: take ``point - x[j]`` with the minimum image.
-* Each particle pair appears once, with ``force`` the force on ``i``.
-* Units are LAMMPS's, which are granel's when the simulation uses
-  ``units lj`` with d = m = g = 1 (PHYSICS.md).
-
-Single MPI rank only: the conversion reads the calling process's local atoms
-and local compute rows, so it must run in-process on one rank (``lammps()``
-from Python without ``mpirun``); with more ranks it raises
-:class:`LammpsFrameError` instead of returning a partial frame.
+Single MPI rank: :func:`frame_from_lammps` reads the calling process's local
+atoms and compute rows, so with more ranks it raises
+:class:`~granel.engines.lammps_convert.LammpsFrameError` instead of returning
+a partial frame; :func:`snapshot_via_dumps` gathers a frame on rank 0 from
+dump files that LAMMPS writes collectively.
 """
 
 from __future__ import annotations
 
-import ctypes
-import importlib.metadata
-import importlib.util
 import os
 import re
-import sys
 import tempfile
+from pathlib import Path
 
 import numpy as np
 
-from ..frame import Box, Contacts, Frame
+from ..frame import Box, Frame
+from .lammps_convert import LammpsFrameError, build_frame
+from .lammps_input import CONTACT_COLUMNS, contact_compute_commands
 
 __all__ = [
-    "CONTACT_COLUMNS",
-    "LammpsFrameError",
-    "contact_compute_commands",
+    "WALL_GRAN_STYLES",
     "define_contact_computes",
     "frame_from_lammps",
-    "import_lammps",
-    "new_lammps",
-    "WALL_GRAN_STYLES",
-    "build_frame",
+    "snapshot_via_dumps",
     "wall_force_residual",
     "wall_gran_fix_ids",
     "wall_gran_fixes",
 ]
-
-#: Columns the ``compute pair/local`` named by ``pair_compute`` must have, in order.
-CONTACT_COLUMNS = ("p1", "p2", "p3", "fx", "fy", "fz", "dist")
-
-_INSTALL_HINT = (
-    "install granel's LAMMPS extra: pip install -e .[lammps] "
-    "(it pins lammps==2025.7.22.4.0 and the mpich wheel that provides libmpi.so.12)"
-)
-
-_MPI_HANDLE = None  # keeps the preloaded libmpi alive for the process
-
-
-class LammpsFrameError(RuntimeError):
-    """The LAMMPS state cannot be converted faithfully; the message says why."""
-
-
-# ---------------------------------------------------------------------------
-# importing LAMMPS
-
-
-def _libmpi_candidates() -> list[str]:
-    """Where the mpich wheel may have put libmpi.so.12, best first."""
-    paths = []
-    for prefix in dict.fromkeys((sys.prefix, sys.exec_prefix)):
-        paths.append(os.path.join(prefix, "lib", "libmpi.so.12"))
-    try:
-        dist = importlib.metadata.distribution("mpich")
-    except importlib.metadata.PackageNotFoundError:
-        dist = None
-    if dist is not None:
-        for f in dist.files or ():
-            if os.path.basename(str(f)) == "libmpi.so.12":
-                paths.append(os.path.normpath(str(dist.locate_file(f))))
-    return [p for p in dict.fromkeys(paths) if os.path.isfile(p)]
-
-
-def _preload_libmpi() -> None:
-    """Load libmpi.so.12 globally so that liblammps.so resolves it (no LD_LIBRARY_PATH)."""
-    global _MPI_HANDLE
-    if _MPI_HANDLE is not None:
-        return
-    errors = []
-    for path in _libmpi_candidates() + ["libmpi.so.12"]:  # last: the system loader's search
-        try:
-            _MPI_HANDLE = ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
-            return
-        except OSError as exc:
-            errors.append(f"{path}: {exc}")
-    # Not fatal by itself: a LAMMPS build without MPI does not need it.  The
-    # probe of liblammps in import_lammps() turns a real need into an error.
-
-
-def import_lammps():
-    """Import and return the ``lammps`` Python module, ready to instantiate.
-
-    Preloads ``libmpi.so.12`` from the environment's ``lib/`` folder (where the
-    ``mpich`` wheel puts it) with ``RTLD_GLOBAL`` before LAMMPS's shared
-    library is loaded, so that users never set ``LD_LIBRARY_PATH``.
-
-    Raises
-    ------
-    ImportError
-        If the ``lammps`` module is not installed, or its library cannot be
-        loaded (e.g. libmpi missing); the message gives the fix.
-    """
-    if importlib.util.find_spec("lammps") is None:
-        raise ImportError(f"the LAMMPS Python module is not installed; {_INSTALL_HINT}")
-    _preload_libmpi()
-    import lammps  # noqa: PLC0415
-
-    # `import lammps` succeeds even when liblammps.so cannot be loaded (that
-    # happens only when an instance is created); probe it now for a clear error.
-    libdir = os.path.dirname(os.path.abspath(lammps.__file__))
-    for name in ("liblammps.so", "liblammps.so.0", "liblammps.dylib"):
-        path = os.path.join(libdir, name)
-        if os.path.isfile(path):
-            try:
-                ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
-            except OSError as exc:
-                raise ImportError(f"LAMMPS's library {path} cannot be loaded ({exc}); {_INSTALL_HINT}") from None
-            break
-    return lammps
-
-
-def new_lammps(cmdargs=(), quiet: bool = True):
-    """A new in-process LAMMPS instance; ``quiet`` adds ``-log none -screen none``."""
-    lammps = import_lammps()
-    args = (["-log", "none", "-screen", "none"] if quiet else []) + list(cmdargs)
-    return lammps.lammps(cmdargs=args)
-
-
-# ---------------------------------------------------------------------------
-# computes and fixes
-
-
-def contact_compute_commands(pair_compute: str = "gpair", group: str = "all") -> list[str]:
-    """The two LAMMPS commands that :func:`frame_from_lammps` reads contacts from."""
-    return [
-        f"compute {pair_compute} {group} pair/local {' '.join(CONTACT_COLUMNS)} cutoff radius",
-        f"compute {pair_compute}_ids {group} property/local patom1 patom2 cutoff radius",
-    ]
 
 
 def define_contact_computes(lmp, pair_compute: str = "gpair", group: str = "all") -> None:
@@ -452,99 +330,6 @@ def frame_from_lammps(
                        names=(pair_compute, ids_compute))
 
 
-def build_frame(time, ids, x, v, omega, radius, mass, box, pair_ids=None, pair_values=None, walls=None,
-                names=("gpair", "gpair_ids")) -> Frame:
-    """A Frame from LAMMPS's raw per-atom and per-contact arrays (no LAMMPS needed).
-
-    Shared by :func:`frame_from_lammps` (in process) and the reader of LAMMPS
-    dump files written under MPI. ``pair_ids`` (P, 2): atom ids of each
-    pair row; ``pair_values`` (P, 7): the columns ``CONTACT_COLUMNS`` of
-    ``compute pair/local``; ``walls``: fix id -> (N, 8) ``contacts`` array with
-    rows in the order of ``ids``. ``x`` is wrapped into ``box`` here.
-    """
-    pair_compute, ids_compute = names
-    n = len(ids)
-    x = box.wrap(x)
-
-    rows = np.argsort(ids, kind="stable")
-    sorted_ids = ids[rows]
-
-    def row_of(atom_ids: np.ndarray) -> np.ndarray:
-        k = np.searchsorted(sorted_ids, atom_ids)
-        k = np.clip(k, 0, n - 1)
-        if n == 0 or np.any(sorted_ids[k] != atom_ids):
-            bad = atom_ids[(n == 0) | (sorted_ids[k] != atom_ids)][0]
-            raise LammpsFrameError(f"contact names atom id {int(bad)}, which is not a local atom")
-        return rows[k]
-
-    ci, cj, cpoint, cforce = [], [], [], []
-
-    # --- particle-particle contacts --------------------------------------
-    if pair_values is not None:
-        a = np.asarray(pair_values, dtype=np.float64).reshape(-1, len(CONTACT_COLUMNS))
-        p = np.asarray(pair_ids, dtype=np.float64).reshape(-1, 2)
-        if a.shape[0] != p.shape[0]:
-            raise LammpsFrameError(
-                f"compute {pair_compute} has {a.shape[0]} rows but {ids_compute} has {p.shape[0]}: "
-                "give both `cutoff radius` and the same group"
-            )
-        if a.shape[0]:
-            ii = row_of(np.rint(p[:, 0]).astype(np.int64))
-            jj = row_of(np.rint(p[:, 1]).astype(np.int64))
-            ft, fn, dist = a[:, 0:3], a[:, 3:6], a[:, 6]
-            d = box.minimum_image(x[ii] - x[jj])
-            r = np.linalg.norm(d, axis=1)
-            if np.any(r == 0):
-                raise LammpsFrameError("two atoms in contact sit at the same position")
-            nvec = d / r[:, None]
-            # rows of the two computes must describe the same pair
-            fn_mag = np.linalg.norm(fn, axis=1)
-            ft_mag = np.linalg.norm(ft, axis=1)
-            scale = fn_mag + ft_mag + 1e-300
-            bad = (
-                (np.abs(r - dist) > 1e-8 * np.maximum(1.0, dist))
-                | (np.linalg.norm(np.cross(fn, nvec), axis=1) > 1e-8 * scale)
-                | (np.abs(np.einsum("ij,ij->i", ft, nvec)) > 1e-8 * scale)
-            )
-            if np.any(bad):
-                k = int(np.argmax(bad))
-                raise LammpsFrameError(
-                    f"rows of compute {pair_compute} and {ids_compute} do not correspond (row {k}: "
-                    f"atoms {int(p[k, 0])}, {int(p[k, 1])} at distance {r[k]:.6g}, compute says {dist[k]:.6g}); "
-                    f"pair_compute must be `pair/local {' '.join(CONTACT_COLUMNS)} cutoff radius`"
-                )
-            key = np.sort(np.stack([ii, jj], 1), axis=1)
-            if np.unique(key, axis=0).shape[0] != key.shape[0]:
-                raise LammpsFrameError(
-                    "a particle pair appears twice in the contact computes (box period below two "
-                    "diameters, or newton off across ranks)"
-                )
-            delta = radius[ii] + radius[jj] - r
-            ci.append(ii)
-            cj.append(jj)
-            cpoint.append(x[ii] - nvec * (radius[ii] - 0.5 * delta)[:, None])
-            cforce.append(fn + ft)
-
-    # --- wall contacts ----------------------------------------------------
-    for fid, arr in (walls or {}).items():
-        arr = np.asarray(arr, dtype=np.float64)
-        touching = np.flatnonzero(arr[:, 0] > 0.5)
-        if touching.size and not np.allclose(arr[touching, 7], radius[touching], rtol=1e-12, atol=0):
-            raise LammpsFrameError(f"fix {fid}: column 8 is not the radius; not a fix wall/gran contacts array")
-        ci.append(touching)
-        cj.append(np.full(touching.size, -1, np.int64))
-        cpoint.append(arr[touching, 4:7])
-        cforce.append(arr[touching, 1:4])
-
-    if ci:
-        contacts = Contacts(
-            np.concatenate(ci), np.concatenate(cj), np.concatenate(cpoint), np.concatenate(cforce)
-        )
-    else:
-        contacts = Contacts.empty()
-
-    return Frame(time, ids, x, v, omega, radius, mass, box, contacts)
-
 
 def wall_force_residual(lmp, frame: Frame, gravity=1.0) -> np.ndarray:
     """Per-particle force that LAMMPS applied but the frame's contacts do not explain.
@@ -606,3 +391,53 @@ def wall_force_residual(lmp, frame: Frame, gravity=1.0) -> np.ndarray:
     pp = ~c.is_wall
     np.add.at(explained, c.j[pp], -c.force[pp])
     return f - explained
+
+
+# ---------------------------------------------------------------------------
+# several MPI ranks: snapshots through dump files
+
+_ATOM_COLUMNS = "id radius mass x y z vx vy vz omegax omegay omegaz"
+
+
+def _read_dump(path: Path, n_cols: int) -> np.ndarray:
+    """The rows of a LAMMPS text dump (custom or local) after its 9 header lines."""
+    with open(path) as fh:
+        for _ in range(9):
+            fh.readline()
+        data = np.loadtxt(fh, ndmin=2)
+    return data.reshape(-1, n_cols)
+
+
+def snapshot_via_dumps(lmp, time_tau: float, folder: Path, wall_fixes, contacts: bool):
+    """A Frame of a LAMMPS run on several MPI ranks, through dump files LAMMPS gathers on rank 0.
+
+    ``write_dump`` is collective: every rank calls this; rank 0 reads the
+    files (atoms sorted by id, with the wall fixes' ``contacts`` columns;
+    the pair computes' rows) and returns the Frame, the others return None.
+    Numbers are written with 17 significant digits, so nothing is lost.
+    """
+    rank = int(lmp.extract_setting("world_rank"))
+    if rank == 0:
+        folder.mkdir(parents=True, exist_ok=True)
+    atoms = folder / "atoms.txt"
+    pairs = folder / "pairs.txt"
+    wall_cols = " ".join(f"f_{fid}[{k}]" for fid in wall_fixes for k in range(1, 9))
+    lmp.command(f"write_dump all custom {atoms} {_ATOM_COLUMNS} {wall_cols} modify sort id format float %.17g")
+    if contacts:
+        cols = " ".join([f"c_gpair_ids[{k}]" for k in (1, 2)] + [f"c_gpair[{k}]" for k in range(1, len(CONTACT_COLUMNS) + 1)])
+        lmp.command(f"write_dump all local {pairs} {cols} modify format float %.17g")
+    if rank != 0:
+        return None
+    a = _read_dump(atoms, 12 + 8 * len(wall_fixes))
+    boxlo, boxhi, _, _, _, periodicity, _ = lmp.extract_box()
+    box = Box(np.asarray(boxlo, float), np.asarray(boxhi, float), np.asarray(periodicity, bool))
+    walls = {fid: a[:, 12 + 8 * k : 20 + 8 * k] for k, fid in enumerate(wall_fixes)}
+    pair_ids = pair_values = None
+    if contacts:
+        p = _read_dump(pairs, 2 + len(CONTACT_COLUMNS))
+        pair_ids, pair_values = p[:, :2], p[:, 2:]
+    frame = build_frame(time_tau, a[:, 0].astype(np.int64), a[:, 3:6], a[:, 6:9], a[:, 9:12], a[:, 1], a[:, 2], box,
+                        pair_ids, pair_values, walls)
+    for f in (atoms, pairs):
+        f.unlink(missing_ok=True)
+    return frame

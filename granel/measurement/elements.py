@@ -19,6 +19,8 @@ from .grid import CellGrid
 from .kernels import assign_cells, contact_stress_sums, particle_moments
 from .packing import deposit_volumes
 
+from ..errors import InputError
+
 __all__ = ["ElementSums", "cell_sums", "block_sums", "intensive_fields"]
 
 
@@ -53,7 +55,7 @@ def cell_sums(frame: Frame, grid: CellGrid) -> ElementSums:
     box = frame.box
     for ax in np.flatnonzero(box.periodic):
         if grid.hi[ax] - grid.lo[ax] > box.lengths[ax] * (1 + 1e-12):
-            raise ValueError(
+            raise InputError(
                 f"the grid spans {grid.hi[ax] - grid.lo[ax]:g} d along the periodic axis {'xyz'[ax]}, "
                 f"longer than the period {box.lengths[ax]:g} d; use CellGrid.for_box(box, cell)"
             )
@@ -102,11 +104,11 @@ def block_sums(sums: ElementSums, block=(2, 1, 2), stride=None) -> ElementSums:
     stride = block if stride is None else tuple(int(s) for s in stride)
     shape = sums.shape
     if len(block) != 3 or any(b < 1 for b in block):
-        raise ValueError(f"block: expected 3 positive cell counts, got {block}")
+        raise InputError(f"block: expected 3 positive cell counts, got {block}")
     if len(stride) != 3 or any(s < 1 for s in stride):
-        raise ValueError(f"block stride: expected 3 positive cell counts, got {stride}")
+        raise InputError(f"block stride: expected 3 positive cell counts, got {stride}")
     if any(b > n for b, n in zip(block, shape)):
-        raise ValueError(f"block {block} is larger than the grid {shape}")
+        raise InputError(f"block {block} is larger than the grid {shape}")
     n_out = tuple((n - b) // s + 1 for n, b, s in zip(shape, block, stride))
     centres = tuple(
         np.array([c[k * s : k * s + b].mean() for k in range(m)]) for c, b, s, m in zip(sums.centres, block, stride, n_out)
@@ -160,7 +162,7 @@ def intensive_fields(sums: ElementSums, min_particles: int = 4, rank_tol: float 
     kinematics_valid.
     """
     if min_particles < 4:
-        raise ValueError(f"min_particles must be at least 4 (12 unknowns of v = L dx + v0), got {min_particles}")
+        raise InputError(f"min_particles must be at least 4 (12 unknowns of v = L dx + v0), got {min_particles}")
     n = sums.count
     with np.errstate(invalid="ignore", divide="ignore"):
         vol = sums.volume

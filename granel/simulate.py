@@ -1,0 +1,444 @@
+"""The simulation driver: a scenario's protocol, run on any engine, written to a run file.
+
+:func:`simulate` (and ``granel run``) takes a :class:`~granel.Scenario` and an
+:class:`~granel.engines.base.Engine` and owns everything that is not
+physics:
+
+* **Phases.** Fill (``rain``: every particle at once, at random, in a loose
+  gas; ``pour``: batches at ``protocol.pour_rate`` per tau from a 2d layer
+  under ``fill_top``, falling at 1 d/tau), settle with
+  ``protocol.settle_friction`` until the kinetic energy per particle is below
+  ``protocol.settle_ke`` (quenching a landed packing every 2 tau), restore
+  the study's friction and settle briefly, quench, report the packing
+  (:func:`granel.measurement.bulk_packing_fraction`); then the flow from
+  t = 0: open the slit (drain) or freeze the base layer and move its right
+  half up (push).
+* **The schedule**, as triggers on the step count (in the spirit of
+  HOOMD-blue's): a snapshot every ``output.snapshot_interval``, particles
+  more than 2d below the base deleted after each snapshot of a drainage (a
+  snapshot may still show a few falling), a checkpoint every
+  ``output.checkpoint_interval``, kinetic-energy checks every 0.5 tau while
+  settling.
+* **Files.** The run file (:class:`~granel.RunWriter`); the settled packing
+  (``RUN.h5.packing``, in the engine's own format) so that other flows can
+  start from it; checkpoints (``RUN.h5.restart`` and ``RUN.h5.state.json``)
+  after the fill and then every checkpoint interval; ``resume=True``
+  continues from the last one and appends only frames later than the run
+  file's last, so no frame is lost or written twice.
+* **Progress** (simulated time, particles, particle-steps per second, ETA)
+  on stderr when asked for; off by default in the library, on in the CLI.
+
+Under MPI (an engine running on several ranks) every rank runs this same
+code; only the root rank writes files and shows progress.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from .errors import EngineError, InputError, MissingInputError, OutputExistsError
+from .measurement import bulk_packing_fraction
+from .runfile import RunWriter, load
+from .scenario import Scenario
+
+__all__ = ["FillReport", "Periodic", "RunSummary", "simulate"]
+
+BELOW_BASE = 2.0  #: particles this far below the base (d) have left the silo: deleted
+BOX_BOTTOM = -10.0  #: bottom of the simulation box (d), room for particles falling out of the slit
+SETTLE_CHUNK = 0.5  #: tau between kinetic-energy checks while settling
+QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench from here on
+QUENCH_EVERY = 2.0  #: tau between quenches of a settling packing
+POUR_BATCH = 0.1  #: tau between batches of a pour
+POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
+INSERT_EPS = 1e-3  #: d, gap between an inserted particle and a wall
+
+
+@dataclass
+class FillReport:
+    """What filling and settling gave: packing fraction, time and height."""
+
+    n_particles: int
+    bulk_phi: float
+    settle_time: float
+    height: float
+    wall_seconds: float
+    settled: bool = True
+
+    def __str__(self):
+        text = (
+            f"filled {self.n_particles} particles, settled in {self.settle_time:.1f} tau "
+            f"({self.wall_seconds:.0f} s): packing {self.height:.1f} d high, bulk phi = {self.bulk_phi:.3f}"
+        )
+        return text if self.settled else text + " (NOT settled: kinetic energy above protocol.settle_ke)"
+
+
+@dataclass
+class RunSummary:
+    """What :func:`simulate` did: the run file, the fill, the flow's speed, the particles deleted."""
+
+    out: Path
+    fill: FillReport
+    particle_steps_per_second: float = 0.0
+    frames_written: int = 0
+    deleted: int = 0
+    engine: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Periodic:
+    """A trigger: fires at every step that is a multiple of ``period`` after ``phase``."""
+
+    period: int
+    phase: int = 0
+
+    def __post_init__(self):
+        if self.period < 1:
+            raise InputError(f"trigger period must be at least one step, got {self.period}")
+
+    def __call__(self, step: int) -> bool:
+        return step >= self.phase and (step - self.phase) % self.period == 0
+
+    def next(self, step: int) -> int:
+        """The first step after ``step`` at which it fires."""
+        if step < self.phase:
+            return self.phase
+        return self.phase + ((step - self.phase) // self.period + 1) * self.period
+
+
+class _Progress:
+    """A progress bar in tau on stderr, or nothing (``enabled`` False); never fails on an overrun."""
+
+    def __init__(self, enabled: bool, total: float, desc: str, initial: float = 0.0):
+        self.bar = None
+        self.total = max(float(total), 1e-9)
+        if enabled:
+            from tqdm.auto import tqdm  # noqa: PLC0415
+
+            self.bar = tqdm(total=self.total, initial=min(initial, self.total), unit="tau", desc=desc,
+                            file=sys.stderr, dynamic_ncols=True,
+                            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} tau [{elapsed}<{remaining}{postfix}]")
+
+    def advance_to(self, t: float, postfix: str = ""):
+        if self.bar is not None:
+            t = min(float(t), self.total)
+            self.bar.update(max(0.0, t - self.bar.n))
+            if postfix:
+                self.bar.set_postfix_str(postfix)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _paths(out: Path) -> dict:
+    return {
+        "restart": out.with_name(out.name + ".restart"),
+        "state": out.with_name(out.name + ".state.json"),
+        "packing": out.with_name(out.name + ".packing"),
+    }
+
+
+def _write_json_atomic(path: Path, data: dict):
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+class _Driver:
+    def __init__(self, scenario: Scenario, engine, progress: bool):
+        self.s = scenario
+        self.engine = engine
+        self.progress = progress
+        self.container = scenario.container()
+        self.law = scenario.contact_law()
+        self.dt = scenario.material.dt
+        self.deleted = 0
+        self.particle_steps = 0
+        self.flow_seconds = 0.0
+
+    @property
+    def show(self) -> bool:
+        return self.progress and self.engine.is_root
+
+    def steps(self, tau: float) -> int:
+        return int(round(tau / self.dt))
+
+    # ------------------------------------------------------------------ fill and settle
+
+    def build(self):
+        g = self.s.geometry
+        self.engine.build(self.container, self.law, dt=self.dt, gravity=1.0, bottom=BOX_BOTTOM, top=g.fill_top + 2.0)
+
+    def _insert(self, block, n, seed, velocity, max_tries):
+        m = self.s.material
+        ids = self.engine.insert_random(block, n, seed=seed, diameter=m.diameter, density=m.density,
+                                        velocity=velocity, min_distance=m.diameter, max_tries=max_tries)
+        if len(ids) and ids.min() <= self.max_id:
+            raise EngineError(f"engine {self.engine.name} gave a new particle the used id {int(ids.min())}")
+        if len(ids):
+            self.max_id = int(ids.max())
+        return len(ids)
+
+    def rain(self):
+        g, r = self.s.geometry, self.s.material.diameter / 2.0
+        block = self.container.interior(r + INSERT_EPS, g.fill_top, margin=r + INSERT_EPS)
+        placed = self._insert(block, g.n_particles, self.s.seed, (0.0, 0.0, 0.0), 1000)
+        if placed != g.n_particles:
+            raise EngineError(
+                f"rain fill placed {placed} of {g.n_particles} particles without overlap below z = {g.fill_top} d; "
+                "raise geometry.fill_top (a loose gas needs about three times the packing's height) or use "
+                "protocol.fill = 'pour'"
+            )
+
+    def pour(self, bar: _Progress) -> float:
+        g, p = self.s.geometry, self.s.protocol
+        r = self.s.material.diameter / 2.0
+        block = self.container.interior(g.fill_top - 2.0, g.fill_top, margin=r + INSERT_EPS)
+        owed, seed, t = 0.0, self.s.seed, 0.0
+        while self.engine.n_particles() < g.n_particles:
+            owed += p.pour_rate * POUR_BATCH
+            n_new = min(int(owed), g.n_particles - self.engine.n_particles())
+            if n_new > 0:
+                seed += 1
+                owed -= self._insert(block, n_new, seed, (0.0, 0.0, -POUR_SPEED), 200)
+            self.engine.advance(self.steps(POUR_BATCH))
+            t += POUR_BATCH
+            bar.advance_to(t, f"pouring: {self.engine.n_particles()}/{g.n_particles} particles")
+        return t
+
+    def settle(self, max_time: float, bar: _Progress, t_offset: float, label: str) -> tuple[float, bool]:
+        """Run until the kinetic energy per particle is below ``protocol.settle_ke``; returns (time, settled).
+
+        Once the particles have landed (KE below QUENCH_BELOW) the packing is quenched every QUENCH_EVERY
+        tau: a frictionless packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective
+        rearrangements, and rolling rattlers never stop. The criterion is read at least one chunk after a
+        quench, so a packing out of equilibrium shows its motion again.
+        """
+        tol = self.s.protocol.settle_ke
+        t, last_quench = 0.0, None
+        while True:
+            self.engine.advance(self.steps(SETTLE_CHUNK))
+            t += SETTLE_CHUNK
+            n = self.engine.n_particles()
+            ke = self.engine.kinetic_energy() / n if n else 0.0
+            bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d")
+            if ke < tol:
+                return t, True
+            if t >= max_time - 1e-9:
+                return t, False
+            if ke < QUENCH_BELOW and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
+                self.engine.quench()
+                last_quench = t
+
+    def fill(self) -> FillReport:
+        s, p = self.s, self.s.protocol
+        t0 = time.perf_counter()
+        self.max_id = 0
+        self.build()
+        self.engine.set_friction(p.settle_friction, p.settle_friction)
+        second = max(2.0, 0.1 * p.max_settle_time)
+        pour_estimate = s.geometry.n_particles / p.pour_rate if p.fill == "pour" else 0.0
+        bar = _Progress(self.show, pour_estimate + p.max_settle_time + second, "fill+settle")
+        try:
+            poured = 0.0
+            if p.fill == "rain":
+                self.rain()
+            else:
+                poured = self.pour(bar)
+            t, settled = self.settle(p.max_settle_time, bar, poured, f"settling, friction {p.settle_friction:g}")
+            self.engine.quench()
+            self.engine.set_friction(self.law.mu_particles, self.law.mu_walls)
+            # with friction the packing barely moves; rolling rattlers (no rolling resistance in this model)
+            # keep a small kinetic energy, so this phase is short and ends with a quench
+            t2, _ = self.settle(second, bar, poured + t, "settling, study's friction")
+        finally:
+            bar.close()
+        self.engine.quench()
+        self.engine.refresh()
+        report = self.report(poured + t + t2, t0, settled)
+        if not settled:
+            warnings.warn(
+                f"the packing did not settle within protocol.max_settle_time = {p.max_settle_time} tau (kinetic "
+                f"energy per particle above protocol.settle_ke = {p.settle_ke}); raise max_settle_time",
+                stacklevel=3,
+            )
+        return report
+
+    def report(self, settle_time: float, t0: float, settled: bool = True) -> FillReport:
+        frame = self.engine.snapshot(0.0, contacts=False)
+        phi, height = bulk_packing_fraction(frame) if frame is not None else (float("nan"), float("nan"))
+        return FillReport(self.engine.n_particles(), phi, settle_time, height, time.perf_counter() - t0, settled)
+
+    def from_packing(self, packing: Path) -> FillReport:
+        t0 = time.perf_counter()
+        self.engine.restore(packing, self.container, self.law, dt=self.dt, gravity=1.0, state=None)
+        n, want = self.engine.n_particles(), self.s.geometry.n_particles
+        if n != want:
+            raise EngineError(f"packing {packing}: {n} particles, but the scenario has {want}")
+        self.max_id = 0
+        return self.report(0.0, t0)
+
+    # ------------------------------------------------------------------ flow
+
+    def start_flow(self):
+        if self.s.protocol.flow == "drain":
+            if self.container.has_slit:
+                self.engine.open_slit()
+        else:
+            pusher = self.s.pusher()
+            self.engine.move(pusher.moving, pusher.velocity)
+            self.engine.freeze(pusher.frozen)
+
+    def checkpoint(self, paths: dict, state: dict):
+        state["engine_state"] = self.engine.save(paths["restart"])
+        state["step"] = self.engine.step
+        state["deleted"] = self.deleted
+        if self.engine.is_root:
+            _write_json_atomic(paths["state"], state)
+
+    def flow(self, writer, state: dict, until: float, last_written: float | None):
+        s = self.s
+        step0 = state["flow_step0"]
+        per_frame = Periodic(s.steps_per_snapshot, phase=step0)
+        every = max(1, int(round(s.output.checkpoint_interval / s.output.snapshot_interval)))
+        per_checkpoint = Periodic(s.steps_per_snapshot * every, phase=step0)
+        last_step = step0 + int(math.floor(until / s.output.snapshot_interval + 1e-9)) * s.steps_per_snapshot
+        step = self.engine.step
+        bar = _Progress(self.show, until, "flow", initial=(step - step0) * self.dt)
+        t_start = time.perf_counter()
+        frames = 0
+        try:
+            while True:
+                t = (step - step0) * self.dt
+                if per_frame(step):
+                    if last_written is None or t > last_written + 0.5 * self.dt:
+                        frame = self.engine.snapshot(t, contacts=s.output.contacts)
+                        if writer is not None:
+                            writer.append(frame)
+                        frames += 1
+                    # after the snapshot: the frame shows the particles still falling out
+                    if s.protocol.flow == "drain":
+                        self.deleted += self.engine.delete_below(-BELOW_BASE)
+                    if step > step0 and per_checkpoint(step):
+                        self.checkpoint(self.paths, state)
+                if step >= last_step:
+                    break
+                target = min(per_frame.next(step), last_step)
+                n_before = self.engine.n_particles()
+                self.engine.advance(target - step)
+                self.particle_steps += n_before * (target - step)
+                step = self.engine.step
+                rate = self.particle_steps / max(time.perf_counter() - t_start, 1e-9)
+                bar.advance_to((step - step0) * self.dt,
+                               f"t = {(step - step0) * self.dt:.2f} tau, {self.engine.n_particles()} particles, "
+                               f"{rate:.3g} particle-steps/s")
+        finally:
+            bar.close()
+            self.flow_seconds = time.perf_counter() - t_start
+        return frames
+
+
+def _check_arguments(scenario, out: Path, until: float, resume: bool, overwrite: bool, packing):
+    if not isinstance(scenario, Scenario):
+        raise InputError(f"simulate: expected a granel.Scenario, got {type(scenario).__name__}")
+    if not isinstance(until, (int, float)) or not math.isfinite(until) or until < 0:
+        raise InputError(f"until: the flow's duration must be a finite number of tau >= 0, got {until!r}")
+    if not out.parent.is_dir():
+        raise MissingInputError(f"{out}: the folder {out.parent} does not exist; create it first")
+    if resume and packing is not None:
+        raise InputError("resume continues a run from its own checkpoint; a packing cannot be given with it")
+    if resume:
+        paths = _paths(out)
+        missing = [p.name for p in (out, paths["restart"], paths["state"]) if not p.exists()]
+        if missing:
+            raise MissingInputError(
+                f"cannot resume {out}: {', '.join(missing)} missing (a run checkpoints after its fill); "
+                "start it afresh instead"
+            )
+    elif out.exists() and not overwrite:
+        raise OutputExistsError(f"{out} exists; resume it, or overwrite it to start again")
+    if packing is not None and not Path(packing).is_file():
+        raise MissingInputError(f"packing {packing}: no such file (a run writes RUN.h5.packing after its fill)")
+
+
+def simulate(scenario: Scenario, engine, out, *, until: float | None = None, resume: bool = False,
+             overwrite: bool = False, packing=None, progress: bool = False) -> RunSummary:
+    """Run ``scenario`` on ``engine`` (an :class:`~granel.engines.base.Engine`, e.g. from
+    :func:`granel.engines.make_engine`), writing the run file ``out``.
+
+    Parameters
+    ----------
+    until : how long the flow runs (tau); default ``protocol.flow_time``; 0 for the fill only.
+    resume : continue an interrupted run from its last checkpoint.
+    overwrite : replace ``out`` if it exists.
+    packing : a settled packing written by an earlier run of the same engine (``RUN.h5.packing``) to
+        start the flow from instead of filling (its particle count and container must be the scenario's).
+    progress : show progress bars on stderr.
+
+    The engine is closed at the end, also when the run fails.
+    """
+    out = Path(out)
+    until = scenario.protocol.flow_time if until is None and isinstance(scenario, Scenario) else until
+    _check_arguments(scenario, out, until, resume, overwrite, packing)
+    d = _Driver(scenario, engine, progress)
+    paths = d.paths = _paths(out)
+    writer = None
+    try:
+        if resume:
+            state = json.loads(paths["state"].read_text())
+            if state.get("scenario_toml") != scenario.to_toml():
+                raise InputError(f"cannot resume {out}: the scenario differs from the one it was started with "
+                                 f"({paths['state'].name})")
+            if state.get("engine", "lammps") != engine.name:
+                raise InputError(f"cannot resume {out}: it was run by engine {state.get('engine')!r}, "
+                                 f"not {engine.name!r}")
+            with load(out) as done:  # every rank reads it before the root opens it for appending
+                last_written = float(done.times[-1]) if len(done) else None
+            engine.restore(paths["restart"], d.container, d.law, dt=d.dt, gravity=1.0, state=state["engine_state"])
+            d.deleted = int(state.get("deleted", 0))
+            report = FillReport(**state["fill_report"])
+            writer = RunWriter(out, mode="a") if engine.is_root else None
+            if not state["flow_started"]:
+                d.start_flow()
+        else:
+            report = d.fill() if packing is None else d.from_packing(Path(packing))
+            if packing is None:
+                engine.save(paths["packing"])  # kept for reuse
+            if engine.is_root:
+                for stale in (paths["restart"], paths["state"]):
+                    stale.unlink(missing_ok=True)
+                if progress:
+                    print(report, file=sys.stderr)
+            metadata = {
+                "scenario": scenario.to_dict(),
+                **engine.versions(),
+                "fill": asdict(report),
+                "packing": None if packing is None else str(packing),
+                "warnings": [] if report.settled else ["the packing did not settle within protocol.max_settle_time"],
+            }
+            if engine.is_root:
+                writer = RunWriter(out, metadata=metadata, scenario_toml=scenario.to_toml(),
+                                   precision=scenario.output.precision, overwrite=overwrite)
+            last_written = None
+            state = {"scenario_toml": scenario.to_toml(), "engine": engine.name, "fill_report": asdict(report),
+                     "flow_step0": engine.step, "flow_started": False}
+            d.checkpoint(paths, state)
+            d.start_flow()
+        # forces anew now that the slit is open or the pusher defined, before the t = 0 snapshot
+        engine.refresh()
+        state["flow_started"] = True
+        frames = d.flow(writer, state, until, last_written)
+        versions = engine.versions()
+    finally:
+        if writer is not None:
+            writer.close()
+        engine.close()
+    rate = d.particle_steps / d.flow_seconds if d.flow_seconds > 0 and d.particle_steps else 0.0
+    return RunSummary(out, report, rate, frames, d.deleted, versions)

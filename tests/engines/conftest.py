@@ -1,0 +1,109 @@
+"""The conformance suite's fixtures: every registered engine runs every check (as HOOMD-blue's ``device`` fixture).
+
+Runs are session-scoped and shared by the checks: a small drainage (filled
+once, then drained from its packing in process, across a crash and
+``resume``, and on 2 MPI ranks), a pour, a push, and a packing settled to
+static equilibrium through the Engine primitives alone.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import granel
+from granel.engines import ENGINES, make_engine
+from granel.errors import EngineUnavailableError
+from granel.scenario import preset
+from granel.simulate import simulate
+
+pytestmark = pytest.mark.engine
+
+#: engines that run on several MPI ranks when an MPI launcher starts granel
+MPI_ENGINES = {"lammps"}
+
+
+def _available(name: str) -> str | None:
+    try:
+        make_engine(name).close()
+    except EngineUnavailableError as exc:
+        return str(exc)
+    return None
+
+
+@pytest.fixture(scope="session", params=sorted(ENGINES))
+def engine_name(request):
+    why = _available(request.param)
+    if why is not None:
+        pytest.skip(f"engine {request.param} is not usable here: {why}")
+    return request.param
+
+
+def tiny_drain(**changes):
+    """A 1,000-particle tall silo, 10d wide, draining through the 6d slit.
+
+    Settling is cut at 15 tau (the packing is still creeping, which the checks do not mind: about 35 s).
+    """
+    base = dict(geometry__width=10.0, geometry__n_particles=1000, geometry__fill_top=30.0,
+                protocol__max_settle_time=15.0, protocol__flow_time=3.0, output__checkpoint_interval=0.4)
+    base.update(changes)
+    return preset("tall-silo", "demo").replace(**base)
+
+
+def tiny_push(**changes):
+    base = dict(geometry__width=7.0, geometry__n_particles=700, geometry__fill_top=32.0,
+                protocol__max_settle_time=12.0, protocol__flow_time=0.6, output__checkpoint_interval=0.2)
+    base.update(changes)
+    return preset("wide-push", "demo").replace(**base)
+
+
+@pytest.fixture(scope="session")
+def drain(engine_name, tmp_path_factory):
+    """Fill, then drain in process: the run file, its summary and its packing."""
+    folder = tmp_path_factory.mktemp(f"drain-{engine_name}")
+    out = folder / "drain.h5"
+    summary = simulate(tiny_drain(), make_engine(engine_name), out)
+    return {"out": out, "summary": summary, "packing": out.with_name(out.name + ".packing"),
+            "scenario": tiny_drain(), "folder": folder}
+
+
+@pytest.fixture(scope="session")
+def drain_mpi(engine_name, drain):
+    """The same drainage from the same packing on 2 MPI ranks, started as a user's launcher would."""
+    if engine_name not in MPI_ENGINES:
+        pytest.skip(f"engine {engine_name} does not run under MPI")
+    from granel.engines.mpi import mpiexec_path
+
+    toml = drain["scenario"].save(drain["folder"] / "tiny.toml")
+    out = drain["folder"] / "drain-mpi.h5"
+    cmd = [mpiexec_path(), "-n", "2", sys.executable, "-m", "granel.cli", "run", str(toml), "--engine", engine_name,
+           "--packing", str(drain["packing"]), "--out", str(out), "--quiet"]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return {"out": out, "stdout": result.stdout, "stderr": result.stderr}
+
+
+@pytest.fixture(scope="session")
+def push(engine_name, tmp_path_factory):
+    out = tmp_path_factory.mktemp(f"push-{engine_name}") / "push.h5"
+    summary = simulate(tiny_push(), make_engine(engine_name), out)
+    return {"out": out, "summary": summary, "scenario": tiny_push()}
+
+
+def consecutive(run):
+    """Pairs of consecutive frames of a run."""
+    frames = list(run)
+    return list(zip(frames, frames[1:]))
+
+
+def match_by_id(a, b):
+    """Rows of the particles present in both frames: (rows in a, rows in b)."""
+    _, ra, rb = np.intersect1d(a.ids, b.ids, assume_unique=True, return_indices=True)
+    return ra, rb
+
+
+def load(path):
+    return granel.load(path)

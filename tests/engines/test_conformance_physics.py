@@ -1,0 +1,183 @@
+"""Physics every engine must get right, checked through the Engine primitives alone.
+
+* Single collisions without gravity against the damped linear spring
+  (docs/physics.md): the restitution of a pair and of a sphere on the base,
+  and gross sliding on the base (the tangential impulse is mu times the
+  integral of |F_n|, and the spin change is exactly -(5/2) dv_x / R).
+  Tolerances come from the time step, as derived in tests/test_contact_law.py
+  (which also checks the LAMMPS engine step by step).
+* A packing settled to rest by the engine: the walls carry the weight, every
+  particle is in force balance with its contacts and gravity, and the
+  contact stress obeys the static virial identity.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import granel
+from granel.containers import SlitSilo
+from granel.contact_law import HookeanHistory
+from granel.engines import make_engine
+
+pytestmark = pytest.mark.engine
+
+LAW = HookeanHistory()
+DT = 1e-4
+DENSITY = 6.0 / math.pi  # m = 1 for d = 1
+R = 0.5
+
+
+def _normal(meff):
+    """(wd, beta, t_c, e) of the damped normal spring at effective mass meff."""
+    beta = LAW.gamma_n / 2.0
+    wd = math.sqrt(LAW.kn / meff - beta**2)
+    tc = math.pi / wd
+    return wd, beta, tc, math.exp(-beta * tc)
+
+
+def _restitution_tol(meff):
+    """A step samples the damping jumps at touch and separation up to dt/2 off: gamma dt (1 + e) / (2 e)."""
+    *_, e = _normal(meff)
+    return LAW.gamma_n * DT * (1 + e) / (2 * e) * 1.15
+
+
+def _collide(engine_name, atoms, steps, gravity=0.0):
+    """Spheres (x, v, omega) in a wide empty silo without gravity; the final Frame after ``steps`` steps."""
+    eng = make_engine(engine_name)
+    try:
+        eng.build(SlitSilo(20.0, 20.0), LAW, dt=DT, gravity=gravity, bottom=-5.0, top=10.0)
+        x, v, w = (np.array([a[k] for a in atoms], dtype=float) for k in range(3))
+        ids = eng.insert(x, v, w, diameter=2 * R, density=DENSITY)
+        eng.advance(steps)
+        frame = eng.snapshot(steps * DT)
+    finally:
+        eng.close()
+    order = np.argsort(frame.ids)
+    assert np.array_equal(frame.ids[order], ids)
+    return frame.v[order], frame.omega[order]
+
+
+def test_pair_head_on_restitution(engine_name):
+    v0 = 1.0
+    atoms = [((-0.51, 10.0, 5.0), (v0 / 2, 0, 0), (0, 0, 0)), ((0.51, 10.0, 5.0), (-v0 / 2, 0, 0), (0, 0, 0))]
+    v, _ = _collide(engine_name, atoms, 400)
+    e = (v[1, 0] - v[0, 0]) / v0
+    *_, e_exact = _normal(0.5)
+    assert e == pytest.approx(e_exact, rel=_restitution_tol(0.5))
+    assert v[0, 0] + v[1, 0] == pytest.approx(0.0, abs=1e-12), "momentum is conserved"
+
+
+def test_wall_head_on_restitution(engine_name):
+    v0 = 1.0
+    v, _ = _collide(engine_name, [((0.0, 10.0, 0.51), (0, 0, -v0), (0, 0, 0))], 400)
+    *_, e_exact = _normal(1.0)
+    assert v[0, 2] / v0 == pytest.approx(e_exact, rel=_restitution_tol(1.0))
+
+
+@pytest.mark.parametrize("vx, wy", [(3.0, -8.0), (-5.0, 2.0)])
+def test_wall_oblique_sliding(engine_name, vx, wy):
+    """Gross sliding throughout: dv_x = -sign(u0) mu int|F_n| dt / m, dw_y = -(5/2) dv_x / R."""
+    v0 = 1.0
+    v, w = _collide(engine_name, [((0.0, 10.0, 0.51), (vx, 0, -v0), (0, wy, 0))], 400)
+    wd, beta, _, e = _normal(1.0)
+    t_star = (math.pi - math.atan(2 * beta * wd / (wd**2 - beta**2))) / wd
+    ddelta = v0 * math.exp(-beta * t_star) * (math.cos(wd * t_star) - beta / wd * math.sin(wd * t_star))
+    impulse = v0 * ((1 + e) + 2 * (abs(ddelta) / v0 - e))
+    u0 = vx - R * wy
+    assert abs(u0) > 3.5 * LAW.mu_walls * impulse, "chosen to slide throughout"
+    dvx = v[0, 0] - vx
+    assert dvx == pytest.approx(-math.copysign(LAW.mu_walls * impulse, u0), rel=4e-3)
+    assert w[0, 1] - wy == pytest.approx(-2.5 * dvx / R, rel=1e-9)
+    assert np.sign(v[0, 0] - R * w[0, 1]) == np.sign(u0), "the slip keeps its sign: sliding throughout"
+
+
+# --------------------------------------------------------------------------
+# a packing settled to rest through the Engine primitives
+
+
+def _net_force(frame, g=1.0):
+    """Sum of each particle's contact forces and its weight."""
+    c = frame.contacts
+    f = np.zeros((len(frame), 3))
+    np.add.at(f, c.i, c.force)
+    pp = ~c.is_wall
+    np.add.at(f, c.j[pp], -c.force[pp])
+    f[:, 2] -= frame.mass * g
+    return f
+
+
+@pytest.fixture(scope="session")
+def settled(engine_name):
+    """300 spheres rained into a 10d x 8d silo and settled: quench once landed, again every 10 checks,
+    until the kinetic energy per particle is below 1e-12 m g d at two checks in a row (2,000 steps apart)."""
+    n, width, depth = 300, 10.0, 8.0  # a whole number of 2.5d cells across
+    silo = SlitSilo(width, depth)
+    fill_h = 2.0 * n * (math.pi / 6.0) / (0.6 * width * depth) + 1.0
+    eng = make_engine(engine_name)
+    try:
+        eng.build(silo, LAW, dt=DT, gravity=1.0, bottom=-1.0, top=fill_h + 2.0)
+        ids = eng.insert_random(silo.interior(R + 1e-3, fill_h, margin=R + 1e-3), n, seed=3, diameter=1.0,
+                                density=DENSITY)
+        assert len(ids) == n
+        since, quiet, steps = None, 0, 0
+        while True:
+            eng.advance(2000)
+            steps += 2000
+            ke = eng.kinetic_energy() / n
+            if since is not None:
+                since += 1
+                quiet = quiet + 1 if ke < 1e-12 else 0
+                if quiet >= 2:
+                    break
+            if (since is None and ke < 1e-5) or (since is not None and since >= 10 and quiet == 0):
+                eng.quench()
+                since = 0
+            assert steps < 800_000, f"not settled after {steps} steps (KE per particle {ke:.2e})"
+        frame = eng.snapshot(steps * DT)
+    finally:
+        eng.close()
+    return frame, silo
+
+
+def test_walls_carry_the_weight(settled):
+    frame, _ = settled
+    c = frame.contacts
+    weight = frame.mass.sum()
+    wall = c.force[c.is_wall].sum(axis=0)
+    assert wall[2] == pytest.approx(weight, rel=1e-3)
+    assert abs(wall[0]) < 1e-3 * weight and abs(wall[1]) < 1e-3 * weight
+
+
+def test_each_particle_is_in_force_balance(settled):
+    frame, _ = settled
+    residual = np.linalg.norm(_net_force(frame), axis=1)
+    assert residual.max() < 1e-2, f"max |sum F + m g| = {residual.max():.2e} m g"
+    assert np.median(residual) < 1e-3
+
+
+def test_contact_stress_obeys_the_virial_identity(settled):
+    """Static equilibrium: sum over cells of T V = sum over wall contacts of x_c (x) F + sum of m x (x) g.
+
+    Pair contacts appear twice with opposite forces at one point, so only wall
+    terms survive of sum_l sum_k x_c (x) F_k; each particle's balance turns
+    -sum_l x_l (x) sum_k F_k into sum_l m x_l (x) g. Rows x and z only (across
+    the periodic y boundary the two copies of a contact point differ by the
+    period). The derivation is in tests/test_lammps_crosscheck.py.
+    """
+    frame, _ = settled
+    grid = granel.CellGrid.for_box(frame.box, cell=(2.5, 8.0, 2.5))
+    ds = granel.measure(frame, grid)
+    T = ds["T"].transpose("x", "y", "z", "i", "j").values
+    total = np.nansum(T, axis=(0, 1, 2)) * grid.cell_volume
+    c = frame.contacts
+    w = c.is_wall
+    expected = np.einsum("ki,kj->ij", c.point[w], c.force[w]) + np.einsum(
+        "k,ki,j->ij", frame.mass, frame.x, np.array([0.0, 0.0, -1.0]))
+    zz = abs(expected[2, 2])
+    assert total[2, 2] < 0 and total[0, 0] < 0, "a packing under gravity is compressed"
+    for name, (a, b) in {"xx": (0, 0), "zz": (2, 2), "xz": (0, 2), "zx": (2, 0)}.items():
+        assert abs(total[a, b] - expected[a, b]) < 1e-2 * zz, name

@@ -1,0 +1,117 @@
+"""Whole runs through the driver on every engine: the run-file schema, the push, the pour, resume rules."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import granel
+from granel.engines import make_engine
+from granel.errors import GranelError, InputError, OutputExistsError
+from granel.simulate import simulate
+
+from conftest import tiny_drain, tiny_push
+
+pytestmark = pytest.mark.engine
+
+
+def test_run_file_schema(engine_name, drain):
+    with granel.load(drain["out"]) as run:
+        meta = run.metadata
+        assert meta["engine"] == engine_name
+        assert granel.Scenario.from_toml(run.scenario_toml) == drain["scenario"]
+        assert meta["fill"]["n_particles"] == 1000
+        assert meta["fill"]["settled"] == (not meta["warnings"])
+        assert meta["packing"] is None
+        if engine_name == "lammps":
+            assert meta["lammps_version"] == 20250722, "the version LAMMPS itself reports"
+        assert np.allclose(run.times, np.arange(16) * 0.2)
+        for frame in run:
+            c = frame.contacts
+            assert len(c) > 0.5 * len(frame) and np.any(c.is_wall)
+            pp = ~c.is_wall
+            key = np.sort(np.stack([c.i[pp], c.j[pp]], 1), axis=1)
+            assert np.unique(key, axis=0).shape[0] == key.shape[0], "each pair once"
+            arm = frame.box.minimum_image(c.point - frame.x[c.i])
+            assert np.all(np.linalg.norm(arm, axis=1) <= frame.radius[c.i] + 1e-6)
+        last = run[-1]
+    below = last.x[:, 2] < 0
+    assert below.sum() > 10 and np.all(np.abs(last.x[below, 0]) < 3.0 + 0.5), "only through the slit |x| < 3"
+    wall = last.contacts.is_wall
+    on_base = np.abs(last.contacts.point[wall, 2]) < 1e-6
+    assert np.all(np.abs(last.contacts.point[wall][on_base, 0]) >= 3.0 - 1e-6), "no base in the open slit"
+    assert drain["summary"].particle_steps_per_second > 0
+
+
+def test_push_moves_the_right_half_of_the_frozen_layer(push):
+    with granel.load(push["out"]) as run:
+        assert np.allclose(run.times, [0.0, 0.2, 0.4, 0.6])
+        first, last = run[0], run[-1]
+    assert all(n == 700 for n in (len(first), len(last)))
+    x0 = first.x[np.argsort(first.ids)]
+    x1 = last.x[np.argsort(last.ids)]
+    low, right = x0[:, 2] < 7.5, x0[:, 0] >= 0
+    dz = x1[:, 2] - x0[:, 2]
+    assert np.allclose(dz[low & right], 0.2 * 0.6, atol=1e-9), "moved rigidly at 0.2 d/tau"
+    assert np.allclose(x1[low & ~right], x0[low & ~right], atol=1e-12), "frozen"
+    assert np.max(np.abs(dz[~low])) > 1e-3, "the packing above deforms"
+
+
+def test_push_resume_carries_the_pusher(engine_name, tmp_path, monkeypatch):
+    out = tmp_path / "r.h5"
+    scenario = tiny_push(protocol__flow_time=1.0)
+    real_append = granel.RunWriter.append
+    calls = {"n": 0}
+
+    def crashing_append(self, frame):
+        calls["n"] += 1
+        if calls["n"] == 4:  # frames 0, 0.2, 0.4 written; die while writing 0.6
+            raise KeyboardInterrupt("simulated crash")
+        real_append(self, frame)
+
+    monkeypatch.setattr(granel.RunWriter, "append", crashing_append)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(scenario, make_engine(engine_name), out)
+    monkeypatch.setattr(granel.RunWriter, "append", real_append)
+    state = json.loads(out.with_name(out.name + ".state.json").read_text())
+    assert state["flow_started"] and state["engine"] == engine_name
+    simulate(scenario, make_engine(engine_name), out, resume=True)
+    with granel.load(out) as run:
+        assert np.allclose(run.times, [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
+        x0 = run[0].x[np.argsort(run[0].ids)]
+        x1 = run[-1].x[np.argsort(run[-1].ids)]
+    pusher = (x0[:, 2] < 7.5) & (x0[:, 0] >= 0)
+    assert np.allclose(x1[pusher, 2] - x0[pusher, 2], 0.2 * 1.0, atol=1e-9), "fix move carried across the restart"
+    with pytest.raises(InputError, match="scenario differs"):
+        simulate(scenario.replace(seed=7), make_engine(engine_name), out, resume=True)
+    with pytest.raises(OutputExistsError, match="resume"):
+        simulate(scenario, make_engine(engine_name), out)
+
+
+def test_pour_creates_every_particle_with_fresh_ids(engine_name, tmp_path):
+    scenario = tiny_push(protocol__fill="pour", protocol__pour_rate=300.0, geometry__n_particles=300,
+                         geometry__fill_top=16.0, protocol__max_settle_time=6.0)
+    summary = simulate(scenario, make_engine(engine_name), tmp_path / "p.h5", until=0.0)
+    assert summary.fill.n_particles == 300
+    assert summary.fill.settle_time >= 300 / 300.0, "pouring alone takes n / rate"
+    with granel.load(tmp_path / "p.h5") as run:
+        f = run[0]
+    assert np.unique(f.ids).size == 300 and f.ids.min() >= 1
+    assert f.x[:, 2].max() < 16.0, "all fell from the pouring layer and came to rest below it"
+
+
+def test_arguments_are_checked_before_any_work(engine_name, tmp_path):
+    engine = make_engine(engine_name)
+    try:
+        for until in (float("nan"), float("inf"), -1.0):
+            with pytest.raises(InputError, match="until"):
+                simulate(tiny_drain(), engine, tmp_path / "x.h5", until=until)
+        with pytest.raises(GranelError, match="does not exist"):
+            simulate(tiny_drain(), engine, tmp_path / "no" / "x.h5")
+        with pytest.raises(GranelError, match="cannot resume"):
+            simulate(tiny_drain(), engine, tmp_path / "x.h5", resume=True)
+    finally:
+        engine.close()
+    assert not list(tmp_path.iterdir()), "nothing written"

@@ -16,8 +16,9 @@ import time
 from pathlib import Path
 
 import granel
-from granel.engines.lammps import LammpsEngine
+from granel.engines import make_engine
 from granel.scenario import preset
+from granel.simulate import simulate
 
 
 def drain(packing, out, np_ranks, flow_time):
@@ -49,9 +50,8 @@ def main():
     if packing is None:
         fill_out = args.workdir / "fill.h5"
         t0 = time.perf_counter()
-        engine = LammpsEngine(scenario, progress=False)
-        engine.run(fill_out, until=0.0, overwrite=True)
-        print(f"fill (1 rank): {engine.fill_report}; {time.perf_counter() - t0:.0f} s")
+        summary = simulate(scenario, make_engine("lammps"), fill_out, until=0.0, overwrite=True)
+        print(f"fill (1 rank): {summary.fill}; {time.perf_counter() - t0:.0f} s")
         packing = fill_out.with_name(fill_out.name + ".packing")
     for ranks in (1, 2):
         wall, rate, bpp, counts = drain(packing, args.workdir / f"drain-np{ranks}.h5", ranks, args.flow_time)

@@ -17,8 +17,9 @@ import argparse
 import os
 from pathlib import Path
 
-from granel.engines.lammps import LammpsEngine
+from granel.engines import make_engine
 from granel.scenario import preset
+from granel.simulate import simulate
 
 EXAMPLE = preset("wide-push", "demo").replace(
     name="example-push",
@@ -34,11 +35,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "granel" / "data" / "example-push.h5")
     args = ap.parse_args()
-    engine = LammpsEngine(EXAMPLE)
-    engine.run(args.out, overwrite=True)
+    summary = simulate(EXAMPLE, make_engine("lammps"), args.out, overwrite=True, progress=True)
     for extra in (".packing", ".restart", ".state.json"):  # only the run file is bundled
         Path(str(args.out) + extra).unlink(missing_ok=True)
-    print(f"{engine.fill_report}; wrote {args.out} ({os.path.getsize(args.out) / 1e6:.1f} MB)")
+    print(f"{summary.fill}; wrote {args.out} ({os.path.getsize(args.out) / 1e6:.1f} MB)")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .errors import InputError, OutputExistsError
+
 __all__ = ["main"]
 
 
@@ -45,8 +47,6 @@ def _scenario_from_args(args):
     elif Path(args.scenario).suffix.lower() == ".toml" or Path(args.scenario).exists():
         scenario = Scenario.load(args.scenario)
     else:
-        from .errors import InputError
-
         raise InputError(f"{args.scenario!r} is neither a preset ({', '.join(PRESETS)}) nor a scenario TOML file")
     if args.seed is not None:
         scenario = scenario.replace(seed=args.seed)
@@ -93,7 +93,7 @@ def _cmd_run(args) -> int:
     import subprocess
 
     from .engines import make_engine
-    from .errors import EngineError, InputError
+    from .errors import EngineError
     from .simulate import simulate
 
     scenario = _scenario_from_args(args)
@@ -174,12 +174,12 @@ def _cmd_measure(args) -> int:
     from .runfile import load
 
     if args.plot is not None and args.plot.suffix.lower() != ".png":
-        raise SystemExit(f"granel measure: --plot {args.plot}: the figure is written as PNG; give a name ending in .png")
+        raise InputError(f"--plot {args.plot}: the figure is written as PNG; give a name ending in .png")
     run = load(args.run)
     frames = parse_frames(args.frames, len(run))
     if not window_groups(frames, args.window, args.window_stride):
-        raise SystemExit(
-            f"granel measure: the selection holds {len(frames)} frames, fewer than one window of {args.window}; nothing written"
+        raise InputError(
+            f"the selection holds {len(frames)} frames, fewer than one window of {args.window}; nothing written"
         )
     attrs = {
         "run_file": str(args.run),
@@ -236,7 +236,7 @@ def _cmd_tracers(args) -> int:
     from .tracers import Tracers
 
     if args.out.exists() and not args.overwrite:
-        raise FileExistsError(f"{args.out} exists; choose another --out or pass --overwrite")
+        raise OutputExistsError(f"{args.out} exists; choose another --out or pass --overwrite")
     with load(args.run) as run:
         fields = load_fields(args.fields)
         tracers = Tracers(spacing=args.spacing, start=args.start, min_particles=args.min_particles, window=args.window)
@@ -267,7 +267,7 @@ def _cmd_plot(args) -> int:
     ds = load_fields(args.fields)
     n = ds.sizes["time"]
     if not -n <= args.time_index < n:
-        raise SystemExit(f"granel plot: --time-index {args.time_index} is outside the file's {n} records")
+        raise InputError(f"--time-index {args.time_index} is outside the file's {n} records")
     rec = ds.isel(time=args.time_index)
     rec.attrs["time"] = float(rec.time)
     field_maps(rec, args.out, variables=args.vars)
@@ -288,7 +288,7 @@ def _cmd_example(args) -> int:
     from importlib import resources
 
     if args.out.exists() and not args.overwrite:
-        raise SystemExit(f"granel example: {args.out} exists; choose another name or pass --overwrite")
+        raise OutputExistsError(f"{args.out} exists; choose another name or pass --overwrite")
     src = resources.files("granel") / "data" / "example-push.h5"
     with resources.as_file(src) as path:
         shutil.copyfile(path, args.out)

@@ -27,7 +27,8 @@ from helpers import skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 
-from granel.engines.lammps import LammpsEngine  # noqa: E402
+from granel.engines import make_engine  # noqa: E402
+from granel.simulate import simulate  # noqa: E402
 
 SLITS = (4.0, 5.0, 6.0, 7.0)
 FLOW_TIME = 5.0
@@ -49,9 +50,8 @@ def discharge_rate(run_path):
 @pytest.fixture(scope="module")
 def packing(tmp_path_factory):
     out = tmp_path_factory.mktemp("beverloo") / "fill.h5"
-    engine = LammpsEngine(preset("tall-silo", "demo"), progress=False)
-    engine.run(out, until=0.0)
-    return out.with_name(out.name + ".packing"), engine.fill_report
+    summary = simulate(preset("tall-silo", "demo"), make_engine("lammps"), out, until=0.0)
+    return out.with_name(out.name + ".packing"), summary.fill
 
 
 def test_steady_discharge_follows_beverloo(packing, tmp_path):
@@ -62,7 +62,7 @@ def test_steady_discharge_follows_beverloo(packing, tmp_path):
     for w in SLITS:
         scenario = preset("tall-silo", "demo").replace(geometry__orifice_width=w, output__contacts=False)
         out = tmp_path / f"drain-{w:g}.h5"
-        LammpsEngine(scenario, progress=False).run(out, until=FLOW_TIME, packing=path)
+        simulate(scenario, make_engine("lammps"), out, until=FLOW_TIME, packing=path)
         q, r2 = discharge_rate(out)
         rates.append(q)
         r2s.append(r2)
@@ -94,10 +94,9 @@ def test_steady_discharge_follows_beverloo(packing, tmp_path):
 @pytest.mark.parametrize("name", ["wide-silo"])
 def test_demo_preset_fills_to_the_study_packing_fraction(name, tmp_path):
     """The fill protocol reaches the study's phi = 0.635 (0.625-0.645) in the bulk (the tall silo: the fixture above)."""
-    engine = LammpsEngine(preset(name, "demo"), progress=False)
-    engine.run(tmp_path / "fill.h5", until=0.0)
-    print(f"\n{name}/demo: {engine.fill_report}")
-    assert 0.625 <= engine.fill_report.bulk_phi <= 0.645
+    report = simulate(preset(name, "demo"), make_engine("lammps"), tmp_path / "fill.h5", until=0.0).fill
+    print(f"\n{name}/demo: {report}")
+    assert 0.625 <= report.bulk_phi <= 0.645
 
 
 def test_demo_tall_silo_fill_packing_fraction(packing):

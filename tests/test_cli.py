@@ -73,16 +73,16 @@ def test_measure_window_blocks_and_selection(run_file, tmp_path):
 def test_measure_errors_are_clear(run_file, tmp_path, capsys):
     out = tmp_path / "f.nc"
     out.write_text("keep me")
-    assert main(["measure", str(run_file), "--out", str(out), "-q"]) == 1
+    assert main(["measure", str(run_file), "--out", str(out), "-q"]) == 2
     assert "exists" in capsys.readouterr().err
     assert out.read_text() == "keep me"  # never touched
-    assert main(["measure", str(tmp_path / "missing.h5"), "--out", str(tmp_path / "g.nc"), "-q"]) == 1
-    assert main(["measure", str(run_file), "--out", str(tmp_path / "g.nc"), "-q", "--frames", "7"]) == 1
+    assert main(["measure", str(tmp_path / "missing.h5"), "--out", str(tmp_path / "g.nc"), "-q"]) == 2
+    assert main(["measure", str(run_file), "--out", str(tmp_path / "g.nc"), "-q", "--frames", "7"]) == 2
     assert "outside" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["measure", str(run_file), "--out", str(tmp_path / "g.nc"), "--plot", str(tmp_path / "a.pdf")])
-    with pytest.raises(SystemExit, match="fewer than one window"):
-        main(["measure", str(run_file), "--out", str(tmp_path / "g.nc"), "-q", "--frames", "0:2", "--window", "3"])
+    assert main(["measure", str(run_file), "--out", str(tmp_path / "g.nc"), "--plot", str(tmp_path / "a.pdf")]) == 2
+    assert ".png" in capsys.readouterr().err
+    assert main(["measure", str(run_file), "--out", str(tmp_path / "g.nc"), "-q", "--frames", "0:2", "--window", "3"]) == 2
+    assert "fewer than one window" in capsys.readouterr().err
     assert not (tmp_path / "g.nc").exists()
 
 
@@ -125,4 +125,19 @@ def test_tracers_command_on_the_bundled_example(tmp_path):
     assert tr.sizes["tracer"] > 0 and tr.sizes["time"] == 11
     F0 = tr.F.isel(time=0).values
     assert np.allclose(F0[np.isfinite(F0).all(axis=(1, 2))], np.eye(3), atol=1e-6)  # F = 1 at the start
-    assert main(["tracers", str(run), "--fields", str(fields), "--out", str(out), "-q"]) == 1  # exists
+    assert main(["tracers", str(run), "--fields", str(fields), "--out", str(out), "-q"]) == 2  # exists
+
+
+def test_run_refuses_bad_arguments_with_one_line(tmp_path, capsys):
+    from granel.cli import main
+
+    out = tmp_path / "r.h5"
+    assert main(["run", "tall-silo", "--out", str(out), "--until", "nan", "-q"]) == 2
+    assert main(["run", "tall-silo", "--out", str(out), "--engine", "nope", "-q"]) == 2
+    assert main(["run", "nope", "--out", str(out), "-q"]) == 2
+    assert main(["run", "tall-silo", "--out", str(tmp_path / "no" / "r.h5"), "-q"]) == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line]
+    assert len(lines) == 4 and all(line.startswith("granel: error: ") for line in lines), err
+    assert "Traceback" not in err and "engines are lammps" in err
+    assert not out.exists()

@@ -68,6 +68,7 @@ WIDTH = 10.0
 DEPTH = 8.0
 SLIT = 3.0  # half-width of the slit
 HALF = 0.5 * WIDTH
+SILO = SlitSilo(WIDTH, DEPTH, 2 * SLIT)
 BOX_BOTTOM = -4.0  # the box reaches below the base so that particles can fall through
 PIECES = ("base_left", "base_slit", "base_right")
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -65,7 +66,9 @@ def drain(engine_name, tmp_path_factory):
     """Fill, then drain in process: the run file, its summary and its packing."""
     folder = tmp_path_factory.mktemp(f"drain-{engine_name}")
     out = folder / "drain.h5"
-    summary = simulate(tiny_drain(), make_engine(engine_name), out)
+    with warnings.catch_warnings():  # settling is cut short on purpose (tiny_drain)
+        warnings.filterwarnings("ignore", message="the packing did not settle")
+        summary = simulate(tiny_drain(), make_engine(engine_name), out)
     return {"out": out, "summary": summary, "packing": out.with_name(out.name + ".packing"),
             "scenario": tiny_drain(), "folder": folder}
 

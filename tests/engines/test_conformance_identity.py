@@ -128,3 +128,25 @@ def test_ids_follow_particles_on_two_mpi_ranks(drain_mpi):
         assert len(run[-1]) < len(run[0])
     assert "on 2 MPI ranks" in drain_mpi["stdout"], "only rank 0 reports"
     assert drain_mpi["stdout"].count("wrote ") == 1
+
+
+def test_tracers_on_a_drainage_start_at_zero_strain_and_grow_smoothly(drain, tmp_path):
+    """The Lagrangian elements of a real drainage: small fit residuals at first, |E| from 0, no jumps.
+
+    With the ids renumbered (the defect) the residual was 6 d and |E| 2-5 from the first snapshot on.
+    """
+    from granel.cli import main
+
+    fields, tracers = tmp_path / "f.nc", tmp_path / "t.nc"
+    assert main(["measure", str(drain["out"]), "--out", str(fields), "-q"]) == 0
+    assert main(["tracers", str(drain["out"]), "--fields", str(fields), "--out", str(tracers), "-q"]) == 0
+    import xarray as xr
+
+    with xr.open_dataset(tracers) as ds:
+        alive = ds.alive.values.astype(bool)
+        residual, strain = ds.fit_residual.values, ds.E_norm.values
+    assert alive[:, 1].sum() >= 2
+    assert np.all(strain[:, 0] < 1e-9), "zero strain at the start"
+    assert np.nanmax(np.where(alive[:, 1], residual[:, 1], np.nan)) < 0.05, "residual a small fraction of d"
+    jumps = np.abs(np.diff(np.where(alive, strain, np.nan), axis=1))
+    assert np.nanmax(jumps) < 0.1, "|E| grows smoothly (per 0.2 tau)"

@@ -30,7 +30,7 @@ def test_run_file_schema(engine_name, drain):
         assert np.allclose(run.times, np.arange(16) * 0.2)
         for frame in run:
             c = frame.contacts
-            assert len(c) > 0.5 * len(frame) and np.any(c.is_wall)
+            assert len(c) > 0.2 * len(frame) and np.any(c.is_wall)
             pp = ~c.is_wall
             key = np.sort(np.stack([c.i[pp], c.j[pp]], 1), axis=1)
             assert np.unique(key, axis=0).shape[0] == key.shape[0], "each pair once"

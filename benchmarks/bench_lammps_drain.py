@@ -6,10 +6,15 @@ same packing for --flow-time tau on 1 rank (in process) and on 2 ranks
 the whole drainage run (snapshots and their writing included) and the run
 file's bytes per particle per frame.
 
-    python benchmarks/bench_lammps_drain.py [--packing FILE] [--flow-time 4] [--workdir DIR]
+    python benchmarks/bench_lammps_drain.py [--packing FILE] [--flow-time 4] [--workdir DIR] [--baseline-src DIR]
+
+``--baseline-src DIR``: also run the same drainage with the granel package
+found in DIR (e.g. a ``git worktree`` of an earlier commit), interleaved
+with this checkout's runs, and print the ratio of particle-steps per second.
 """
 
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -21,11 +26,14 @@ from granel.scenario import preset
 from granel.simulate import simulate
 
 
-def drain(packing, out, np_ranks, flow_time):
+def drain(packing, out, np_ranks, flow_time, src=None):
     cmd = [sys.executable, "-m", "granel.cli", "run", "tall-silo", "--size", "demo", "--packing", str(packing),
            "--until", str(flow_time), "--out", str(out), "--overwrite", "--quiet", "--np", str(np_ranks)]
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    env = dict(os.environ)
+    if src is not None:
+        env["PYTHONPATH"] = str(src)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env=env)
     wall = time.perf_counter() - t0
     with granel.load(out) as run:
         steps = run.metadata["scenario"]["output"]["snapshot_interval"] / run.metadata["scenario"]["material"]["dt"]
@@ -41,6 +49,7 @@ def main():
     ap.add_argument("--packing", type=Path, help="settled demo tall-silo packing (RUN.h5.packing); default: fill one")
     ap.add_argument("--flow-time", type=float, default=4.0)
     ap.add_argument("--workdir", type=Path, default=Path("bench-out"))
+    ap.add_argument("--baseline-src", type=Path, help="folder holding an earlier granel package to compare with")
     args = ap.parse_args()
     args.workdir.mkdir(exist_ok=True)
     scenario = preset("tall-silo", "demo")
@@ -56,7 +65,13 @@ def main():
     for ranks in (1, 2):
         wall, rate, bpp, counts = drain(packing, args.workdir / f"drain-np{ranks}.h5", ranks, args.flow_time)
         print(f"{ranks} rank(s): drainage {args.flow_time:g} tau in {wall:.1f} s, {rate:.3g} particle-steps/s, "
-              f"{bpp:.1f} bytes per particle per frame; particles {counts[0]} -> {counts[-1]}")
+              f"{bpp:.1f} bytes per particle per frame; particles {counts[0]} -> {counts[-1]}", flush=True)
+        if args.baseline_src is not None:
+            bwall, brate, bbpp, bcounts = drain(packing, args.workdir / f"base-np{ranks}.h5", ranks, args.flow_time,
+                                                src=args.baseline_src.resolve())
+            print(f"{ranks} rank(s), baseline {args.baseline_src}: {bwall:.1f} s, {brate:.3g} particle-steps/s, "
+                  f"{bbpp:.1f} bytes per particle per frame; particles {bcounts[0]} -> {bcounts[-1]}; "
+                  f"this checkout / baseline = {rate / brate:.3f}", flush=True)
 
 
 if __name__ == "__main__":

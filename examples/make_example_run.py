@@ -1,6 +1,6 @@
 """Make granel's bundled example run: a small "pushing" flow simulated with LAMMPS.
 
-A reduced version of the study's third flow (PHYSICS.md, "The three flows"),
+A reduced version of the study's third flow (docs/physics.md, "The three flows"),
 run by granel's own LAMMPS engine (granel/engines/lammps.py): the
 ``wide-push`` preset with its container narrowed to 10d (walls at x = -5d
 and +5d; periodic depth 8d; base at z = 0) and 1,940 spheres. Filling: a

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 

@@ -113,6 +113,8 @@ def _cmd_run(args) -> int:
         import os
 
         result = subprocess.run(cmd, env={**os.environ, "OMP_NUM_THREADS": str(args.threads)})
+        if result.returncode == 2:  # granel's own error, already printed by rank 0
+            return 2
         if result.returncode != 0:
             raise EngineError(f"the run on {args.np} MPI ranks failed (exit status {result.returncode}); "
                               "its messages are above")

@@ -66,7 +66,7 @@ def measure_run(
     frames: Sequence[int] | None = None,
     window: int = 1,
     window_stride: int | None = None,
-    progress: bool = True,
+    progress: bool = False,
     **measure_kwargs,
 ) -> Iterator[xr.Dataset]:
     """Measure frames of ``run`` (a sequence of Frames), yielding one Dataset per window.

@@ -17,7 +17,7 @@ crash-safety protocol are documented in ``docs/runfile.md``; in short:
   disk is readable at every instant: a writer killed with SIGKILL leaves
   every completed frame readable, and readers may follow a run as it grows.
 
-Units are granel's (PHYSICS.md): lengths in d, masses in m, times in tau.
+Units are granel's (docs/physics.md): lengths in d, masses in m, times in tau.
 """
 
 from __future__ import annotations

@@ -27,7 +27,10 @@ import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from .contact_law import HookeanHistory
 from .errors import InputError, MissingInputError
+
+_STUDY_LAW = HookeanHistory()
 
 __all__ = ["Geometry", "Material", "Protocol", "Output", "Scenario", "ScenarioError", "PRESETS", "SIZES", "preset"]
 
@@ -97,14 +100,15 @@ class Geometry:
 
 @dataclass(frozen=True)
 class Material:
-    """Contact law of docs/physics.md (LAMMPS ``pair gran/hooke/history``) and the time step."""
+    """Contact law of docs/physics.md (LAMMPS ``pair gran/hooke/history``; defaults: the study's, those of
+    :class:`granel.contact_law.HookeanHistory`), particle size and density, and the time step."""
 
-    kn: float = 2.0e5
-    kt: float = 2.0 / 7.0 * 2.0e5
-    gamma_n: float = 50.0
-    gamma_t: float = 50.0
-    mu_particles: float = 0.5
-    mu_walls: float = 0.5
+    kn: float = _STUDY_LAW.kn
+    kt: float = _STUDY_LAW.kt
+    gamma_n: float = _STUDY_LAW.gamma_n
+    gamma_t: float = _STUDY_LAW.gamma_t
+    mu_particles: float = _STUDY_LAW.mu_particles
+    mu_walls: float = _STUDY_LAW.mu_walls
     diameter: float = 1.0
     density: float = 6.0 / math.pi
     dt: float = 1.0e-4
@@ -223,8 +227,6 @@ class Scenario:
 
     def contact_law(self):
         """The material's contact law as a :class:`granel.contact_law.HookeanHistory`."""
-        from .contact_law import HookeanHistory  # noqa: PLC0415
-
         m = self.material
         return HookeanHistory(m.kn, m.kt, m.gamma_n, m.gamma_t, m.mu_particles, m.mu_walls)
 

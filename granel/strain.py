@@ -1,4 +1,4 @@
-"""Finite strain of Lagrangian granular elements (PHYSICS.md, "Lagrangian granular elements").
+"""Finite strain of Lagrangian granular elements (docs/physics.md, "Lagrangian granular elements").
 
 At t = 0 the particles of each element are labelled. At a later frame their
 positions (unwrapped across periodic axes) are fitted by an affine map

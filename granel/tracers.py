@@ -1,6 +1,6 @@
 """Lagrangian granular elements: tracers advected with the measured flow, their fields and their strain.
 
-PHYSICS.md, "Lagrangian granular elements". Tracers start on a lattice in
+docs/physics.md, "Lagrangian granular elements". Tracers start on a lattice in
 the x-z plane (default spacing 5d) at a chosen snapshot, inside the packing
 (phi > ``min_phi`` in their cell). Between snapshots t_k and t_k+1 they are
 advected with the cell-average velocity v0, bilinearly interpolated in x-z
@@ -134,7 +134,7 @@ class Tracers:
             idx.append(k)
         return np.array(idx)
 
-    def compute(self, run, fields: xr.Dataset, progress: bool = True) -> "Tracers":
+    def compute(self, run, fields: xr.Dataset, progress: bool = False) -> "Tracers":
         """Follow the tracers through ``run`` (a granel Run) using ``fields`` (from ``granel measure``)."""
         if "time" not in fields.dims:
             raise InputError("fields must have a time dimension (a fields file written by `granel measure`)")

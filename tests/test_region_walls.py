@@ -70,7 +70,7 @@ SLIT = 3.0  # half-width of the slit
 HALF = 0.5 * WIDTH
 SILO = SlitSilo(WIDTH, DEPTH, 2 * SLIT)
 BOX_BOTTOM = -4.0  # the box reaches below the base so that particles can fall through
-PIECES = ("base_left", "base_slit", "base_right")
+PIECES = BASE_PIECES  # ("base_left", "base_slit", "base_right"): left of the slit, the slit, right of it
 
 
 def _ke_per_particle(lmp, n):

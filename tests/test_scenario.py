@@ -1,4 +1,4 @@
-"""Scenario: presets match PHYSICS.md, TOML round trips, validation names the offending key."""
+"""Scenario: presets match docs/physics.md, TOML round trips, validation names the offending key."""
 
 import dataclasses
 import math
@@ -126,7 +126,7 @@ def test_paper_presets_are_the_studys_three_flows():
     assert tall.protocol.pour_rate == 123.0
     assert wide.protocol.pour_rate == 379.0 and push.protocol.pour_rate == 379.0
     assert (tall.protocol.flow, wide.protocol.flow, push.protocol.flow) == ("drain", "drain", "push")
-    # PHYSICS.md: the tall silo fills to about z = 110d at phi ~ 0.635
+    # docs/physics.md: the tall silo fills to about z = 110d at phi ~ 0.635
     assert tall.geometry.settled_height() == pytest.approx(110.0, rel=0.05)
 
 

@@ -32,7 +32,7 @@ issues both)::
   positions and *full-step* velocities and the stored shear history, which it
   does not change (the forces applied in the step used half-step velocities).
   The two differ by O(dt) in the damping terms: negligible in a static packing,
-  a small, known error in a fast flow (see LAMMPS_NOTES.md).
+  a small, known error in a fast flow (see docs/lammps.md).
 
 Wall contacts come from the per-atom array of each ``fix wall/gran`` given the
 ``contacts`` keyword, e.g. ::

@@ -1,6 +1,6 @@
 """Quantities derived from the stress and velocity-gradient tensors.
 
-Conventions (PHYSICS.md): tension positive; eigenvalue-based quantities use
+Conventions (docs/physics.md): tension positive; eigenvalue-based quantities use
 the symmetric part of T; mu is Mohr-Coulomb's (sigma_1 - sigma_3) /
 (sigma_1 + sigma_3) of the compressive principal stresses; principal
 directions are the eigenvectors of the largest eigenvalue of T0 and of D0

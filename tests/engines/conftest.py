@@ -92,7 +92,9 @@ def drain_mpi(engine_name, drain):
 @pytest.fixture(scope="session")
 def push(engine_name, tmp_path_factory):
     out = tmp_path_factory.mktemp(f"push-{engine_name}") / "push.h5"
-    summary = simulate(tiny_push(), make_engine(engine_name), out)
+    with warnings.catch_warnings():  # settling is cut short on purpose
+        warnings.filterwarnings("ignore", message="the packing did not settle")
+        summary = simulate(tiny_push(), make_engine(engine_name), out)
     return {"out": out, "summary": summary, "scenario": tiny_push()}
 
 

@@ -14,7 +14,8 @@ from granel.simulate import simulate
 
 from conftest import tiny_drain, tiny_push
 
-pytestmark = pytest.mark.engine
+# the tiny packings are cut short of settling on purpose (their checks do not need rest)
+pytestmark = [pytest.mark.engine, pytest.mark.filterwarnings("ignore:the packing did not settle")]
 
 
 def test_run_file_schema(engine_name, drain):
@@ -115,3 +116,31 @@ def test_arguments_are_checked_before_any_work(engine_name, tmp_path):
     finally:
         engine.close()
     assert not list(tmp_path.iterdir()), "nothing written"
+
+
+def test_np_runs_the_same_command_on_mpi_ranks(engine_name, push, tmp_path, capfd):
+    """``granel run --np 2`` gives the run format of the in-process run (the push: frozen and moved groups)."""
+    from conftest import MPI_ENGINES
+
+    from granel.cli import main
+
+    if engine_name not in MPI_ENGINES:
+        pytest.skip(f"engine {engine_name} does not run under MPI")
+    toml = push["scenario"].save(tmp_path / "push.toml")
+    out = tmp_path / "mpi.h5"
+    assert main(["run", str(toml), "--engine", engine_name, "--np", "2", "--out", str(out), "--quiet"]) == 0
+    with granel.load(out) as run, granel.load(push["out"]) as ref:
+        assert np.allclose(run.times, ref.times)
+        assert run.metadata["mpi_ranks"] == 2 and ref.metadata["mpi_ranks"] == 1
+        first, last = run[0], run[-1]
+        for f in run:
+            assert len(f) == 700 and len(f.contacts) > 700 and np.any(f.contacts.is_wall)
+    x0 = first.x[np.argsort(first.ids)]
+    x1 = last.x[np.argsort(last.ids)]
+    pusher = (x0[:, 2] < 7.5) & (x0[:, 0] >= 0)
+    assert np.allclose(x1[pusher, 2] - x0[pusher, 2], 0.2 * 0.6, atol=1e-9)
+    # a granel error on the ranks: one line from rank 0, exit status 2
+    capfd.readouterr()
+    assert main(["run", str(toml), "--np", "2", "--out", str(out), "--quiet"]) == 2
+    err = capfd.readouterr().err
+    assert err.count("granel: error:") == 1 and "exists" in err

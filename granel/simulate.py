@@ -152,8 +152,10 @@ def _write_json_atomic(path: Path, data: dict):
 
 
 class _Driver:
-    def __init__(self, scenario: Scenario, engine, progress: bool):
+    def __init__(self, scenario: Scenario, engine, progress: bool, paths: dict):
         self.s = scenario
+        self.paths = paths
+        self.max_id = 0  # the largest particle id handed out so far
         self.engine = engine
         self.progress = progress
         self.container = scenario.container()
@@ -240,7 +242,6 @@ class _Driver:
     def fill(self) -> FillReport:
         s, p = self.s, self.s.protocol
         t0 = time.perf_counter()
-        self.max_id = 0
         self.build()
         self.engine.set_friction(p.settle_friction, p.settle_friction)
         second = max(2.0, 0.1 * p.max_settle_time)
@@ -282,7 +283,6 @@ class _Driver:
         n, want = self.engine.n_particles(), self.s.geometry.n_particles
         if n != want:
             raise EngineError(f"packing {packing}: {n} particles, but the scenario has {want}")
-        self.max_id = 0
         return self.report(0.0, t0)
 
     # ------------------------------------------------------------------ flow
@@ -296,7 +296,8 @@ class _Driver:
             self.engine.move(pusher.moving, pusher.velocity)
             self.engine.freeze(pusher.frozen)
 
-    def checkpoint(self, paths: dict, state: dict):
+    def checkpoint(self, state: dict):
+        paths = self.paths
         state["engine_state"] = self.engine.save(paths["restart"])
         state["step"] = self.engine.step
         state["deleted"] = self.deleted
@@ -327,7 +328,7 @@ class _Driver:
                     if s.protocol.flow == "drain":
                         self.deleted += self.engine.delete_below(-BELOW_BASE)
                     if step > step0 and per_checkpoint(step):
-                        self.checkpoint(self.paths, state)
+                        self.checkpoint(state)
                 if step >= last_step:
                     break
                 target = min(per_frame.next(step), last_step)
@@ -387,8 +388,8 @@ def simulate(scenario: Scenario, engine, out, *, until: float | None = None, res
     out = Path(out)
     until = scenario.protocol.flow_time if until is None and isinstance(scenario, Scenario) else until
     _check_arguments(scenario, out, until, resume, overwrite, packing)
-    d = _Driver(scenario, engine, progress)
-    paths = d.paths = _paths(out)
+    paths = _paths(out)
+    d = _Driver(scenario, engine, progress, paths)
     writer = None
     try:
         if resume:
@@ -429,7 +430,7 @@ def simulate(scenario: Scenario, engine, out, *, until: float | None = None, res
             last_written = None
             state = {"scenario_toml": scenario.to_toml(), "engine": engine.name, "fill_report": asdict(report),
                      "flow_step0": engine.step, "flow_started": False}
-            d.checkpoint(paths, state)
+            d.checkpoint(state)
             d.start_flow()
         # forces anew now that the slit is open or the pusher defined, before the t = 0 snapshot
         engine.refresh()

@@ -18,6 +18,18 @@ from conftest import tiny_drain, tiny_push
 pytestmark = [pytest.mark.engine, pytest.mark.filterwarnings("ignore:the packing did not settle")]
 
 
+def check_frames(run):
+    """Every frame: contacts with walls, each particle pair once, contact points within a radius of i."""
+    for frame in run:
+        c = frame.contacts
+        assert len(c) > 0.2 * len(frame) and np.any(c.is_wall)
+        pp = ~c.is_wall
+        key = np.sort(np.stack([c.i[pp], c.j[pp]], 1), axis=1)
+        assert np.unique(key, axis=0).shape[0] == key.shape[0], "each pair once"
+        arm = frame.box.minimum_image(c.point - frame.x[c.i])
+        assert np.all(np.linalg.norm(arm, axis=1) <= frame.radius[c.i] + 1e-6)
+
+
 def test_run_file_schema(engine_name, drain):
     with granel.load(drain["out"]) as run:
         meta = run.metadata
@@ -29,14 +41,7 @@ def test_run_file_schema(engine_name, drain):
         if engine_name == "lammps":
             assert meta["lammps_version"] == 20250722, "the version LAMMPS itself reports"
         assert np.allclose(run.times, np.arange(16) * 0.2)
-        for frame in run:
-            c = frame.contacts
-            assert len(c) > 0.2 * len(frame) and np.any(c.is_wall)
-            pp = ~c.is_wall
-            key = np.sort(np.stack([c.i[pp], c.j[pp]], 1), axis=1)
-            assert np.unique(key, axis=0).shape[0] == key.shape[0], "each pair once"
-            arm = frame.box.minimum_image(c.point - frame.x[c.i])
-            assert np.all(np.linalg.norm(arm, axis=1) <= frame.radius[c.i] + 1e-6)
+        check_frames(run)
         last = run[-1]
     below = last.x[:, 2] < 0
     assert below.sum() > 10 and np.all(np.abs(last.x[below, 0]) < 3.0 + 0.5), "only through the slit |x| < 3"
@@ -44,6 +49,16 @@ def test_run_file_schema(engine_name, drain):
     on_base = np.abs(last.contacts.point[wall, 2]) < 1e-6
     assert np.all(np.abs(last.contacts.point[wall][on_base, 0]) >= 3.0 - 1e-6), "no base in the open slit"
     assert drain["summary"].particle_steps_per_second > 0
+
+
+def test_mpi_run_file_schema(drain, drain_mpi):
+    """The same drainage on 2 MPI ranks: same metadata keys and times, frames of the same form."""
+    with granel.load(drain_mpi["out"]) as run, granel.load(drain["out"]) as ref:
+        assert set(run.metadata) == set(ref.metadata)
+        assert run.metadata["packing"] == str(drain["packing"])
+        assert np.allclose(run.times, ref.times)
+        assert len(run[0]) == len(ref[0])
+        check_frames(run)
 
 
 def test_push_moves_the_right_half_of_the_frozen_layer(push):
@@ -144,3 +159,15 @@ def test_np_runs_the_same_command_on_mpi_ranks(engine_name, push, tmp_path, capf
     assert main(["run", str(toml), "--np", "2", "--out", str(out), "--quiet"]) == 2
     err = capfd.readouterr().err
     assert err.count("granel: error:") == 1 and "exists" in err
+
+
+def test_paths_with_spaces_and_symbols(engine_name, drain, tmp_path):
+    """Output beside which the engine writes its checkpoints, in a folder named like a LAMMPS comment/variable."""
+    folder = tmp_path / "my runs #1 $HOME"
+    folder.mkdir()
+    out = folder / "a b.h5"
+    simulate(tiny_drain(), make_engine(engine_name), out, packing=drain["packing"], until=0.4)
+    simulate(tiny_drain(), make_engine(engine_name), out, resume=True, until=0.6)
+    with granel.load(out) as run:
+        assert np.allclose(run.times, [0.0, 0.2, 0.4, 0.6])
+    assert out.with_name(out.name + ".restart").is_file()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -53,14 +54,15 @@ def _scenario_from_args(args):
     return scenario
 
 
-_RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK", "MV2_COMM_WORLD_RANK", "SLURM_PROCID")
+#: rank variables that MPI launchers set for the processes they start (MPICH/Hydra, Open MPI, PMIx, MVAPICH)
+_MPI_RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK", "MV2_COMM_WORLD_RANK")
+#: Slurm's task number, also set in a batch script outside srun (so it does not mean "under a launcher")
+_SLURM_RANK_VARIABLE = "SLURM_PROCID"
 
 
 def launcher_rank() -> int:
     """This process's MPI rank as the launcher (mpiexec, mpirun, srun) announced it; 0 outside MPI."""
-    import os
-
-    for name in _RANK_VARIABLES:
+    for name in (*_MPI_RANK_VARIABLES, _SLURM_RANK_VARIABLE):
         value = os.environ.get(name)
         if value is not None and value.strip().isdigit():
             return int(value)
@@ -68,24 +70,19 @@ def launcher_rank() -> int:
 
 
 def _under_launcher() -> bool:
-    import os
-
-    return any(os.environ.get(name) is not None for name in _RANK_VARIABLES[:4])
+    return any(os.environ.get(name) is not None for name in _MPI_RANK_VARIABLES)
 
 
 def _without_np(argv: list[str]) -> list[str]:
     """The command line without its --np option (the ranks that mpiexec starts run the rest)."""
     out, skip = [], False
-    for k, arg in enumerate(argv):
+    for arg in argv:
         if skip:
             skip = False
-            continue
-        if arg == "--np":
+        elif arg == "--np":
             skip = True
-            continue
-        if arg.startswith("--np="):
-            continue
-        out.append(arg)
+        elif not arg.startswith("--np="):
+            out.append(arg)
     return out
 
 
@@ -99,10 +96,6 @@ def _cmd_run(args) -> int:
     scenario = _scenario_from_args(args)
     if args.np < 1:
         raise InputError(f"--np must be at least 1, got {args.np}")
-    if args.threads < 1:
-        raise InputError(f"--threads must be at least 1, got {args.threads}")
-    if args.until is not None and not (args.until >= 0 and args.until < float("inf")):
-        raise InputError(f"--until must be a finite time >= 0 tau, got {args.until}")
     if args.np > 1:
         if _under_launcher():
             raise InputError("--np starts its own mpiexec, but this process was already started by an MPI launcher; "
@@ -110,8 +103,6 @@ def _cmd_run(args) -> int:
         from .engines.mpi import mpiexec_path
 
         cmd = [mpiexec_path(), "-n", str(args.np), sys.executable, "-m", "granel.cli", *_without_np(args.argv)]
-        import os
-
         result = subprocess.run(cmd, env={**os.environ, "OMP_NUM_THREADS": str(args.threads)})
         if result.returncode == 2:  # granel's own error, already printed by rank 0
             return 2
@@ -231,8 +222,6 @@ def _add_tracers(sub):
 
 
 def _cmd_tracers(args) -> int:
-    import os
-
     from .fieldsfile import load_fields
     from .runfile import load
     from .tracers import Tracers

@@ -63,14 +63,3 @@ class HookeanHistory:
     def wall_damping_ratio(self) -> float:
         """xgamma_t of LAMMPS's granular walls: gamma_t / gamma_n (0 without normal damping)."""
         return self.gamma_t / self.gamma_n if self.gamma_n > 0 else 0.0
-
-    def with_friction(self, mu_particles: float, mu_walls: float) -> "HookeanHistory":
-        """The same law with other friction coefficients (e.g. 0 for a frictionless settle)."""
-        return HookeanHistory(self.kn, self.kt, self.gamma_n, self.gamma_t, mu_particles, mu_walls)
-
-    def collision_time(self, m_eff: float) -> float:
-        """Duration of a head-on collision at effective mass m_eff (tau): pi / sqrt(k_n/m_eff - gamma_n^2/4)."""
-        omega2 = self.kn / m_eff - 0.25 * self.gamma_n**2
-        if omega2 <= 0:
-            raise InputError("contact law gamma_n: the contact is overdamped (gamma_n^2/4 >= k_n/m_eff); lower gamma_n")
-        return math.pi / math.sqrt(omega2)

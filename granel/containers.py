@@ -39,13 +39,6 @@ class Block:
         """Everything with z < ``z``."""
         return cls(hi=(_INF, _INF, z))
 
-    def contains(self, x):
-        """Boolean mask of the rows of ``x`` (N, 3) inside the block."""
-        import numpy as np  # noqa: PLC0415
-
-        x = np.asarray(x, dtype=float)
-        return np.all((x >= np.asarray(self.lo)) & (x < np.asarray(self.hi)), axis=-1)
-
 
 @dataclass(frozen=True)
 class SlitSilo:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from .contact_law import HookeanHistory
+from .containers import Pusher, SlitSilo
 from .errors import InputError, MissingInputError
 
 _STUDY_LAW = HookeanHistory()
@@ -232,15 +233,11 @@ class Scenario:
 
     def container(self):
         """The geometry as a :class:`granel.containers.SlitSilo` (with its slit only for a drainage)."""
-        from .containers import SlitSilo  # noqa: PLC0415
-
         g = self.geometry
         return SlitSilo(g.width, g.depth, g.orifice_width if self.protocol.flow == "drain" else 0.0)
 
     def pusher(self):
         """The pushing flow's frozen and moving layers as a :class:`granel.containers.Pusher`."""
-        from .containers import Pusher  # noqa: PLC0415
-
         return Pusher(self.geometry.frozen_below, self.geometry.push_speed)
 
     @property

@@ -346,7 +346,7 @@ class _Driver:
         return frames
 
 
-def _check_arguments(scenario, out: Path, until: float, resume: bool, overwrite: bool, packing):
+def _check_arguments(scenario, out: Path, paths: dict, until: float, resume: bool, overwrite: bool, packing):
     if not isinstance(scenario, Scenario):
         raise InputError(f"simulate: expected a granel.Scenario, got {type(scenario).__name__}")
     if not isinstance(until, (int, float)) or not math.isfinite(until) or until < 0:
@@ -356,7 +356,6 @@ def _check_arguments(scenario, out: Path, until: float, resume: bool, overwrite:
     if resume and packing is not None:
         raise InputError("resume continues a run from its own checkpoint; a packing cannot be given with it")
     if resume:
-        paths = _paths(out)
         missing = [p.name for p in (out, paths["restart"], paths["state"]) if not p.exists()]
         if missing:
             raise MissingInputError(
@@ -387,8 +386,8 @@ def simulate(scenario: Scenario, engine, out, *, until: float | None = None, res
     """
     out = Path(out)
     until = scenario.protocol.flow_time if until is None and isinstance(scenario, Scenario) else until
-    _check_arguments(scenario, out, until, resume, overwrite, packing)
     paths = _paths(out)
+    _check_arguments(scenario, out, paths, until, resume, overwrite, packing)
     d = _Driver(scenario, engine, progress, paths)
     writer = None
     try:

@@ -15,6 +15,16 @@ def make_frame(x, v=None, box=None, radius=0.5, mass=1.0, contacts=None, time=0.
     return granel.Frame(time, np.arange(n), x, v, np.zeros((n, 3)), np.broadcast_to(radius, (n,)), np.broadcast_to(mass, (n,)), box, contacts)
 
 
+def net_contact_force(frame):
+    """Sum over each particle's contacts (walls included) of the force on it, (n, 3)."""
+    c = frame.contacts
+    force = np.zeros((len(frame), 3))
+    np.add.at(force, c.i, c.force)
+    pp = ~c.is_wall
+    np.add.at(force, c.j[pp], -c.force[pp])
+    return force
+
+
 def random_rotation(rng):
     q, r = np.linalg.qr(rng.normal(size=(3, 3)))
     q = q * np.sign(np.diag(r))

@@ -32,7 +32,7 @@ from granel.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 
-from helpers import skip_without_lammps  # noqa: E402
+from helpers import net_contact_force, skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 
@@ -43,16 +43,6 @@ from lammps_packing import DENSITY, KN, LAW, MU_P, MU_W, settled_packing  # noqa
 def packing():
     frame, info = settled_packing(n=600, width=10.0, depth=8.0, seed=1)
     return frame, info
-
-
-def _net_contact_force(frame):
-    """Sum over each particle's contacts of the force on it (walls included)."""
-    c = frame.contacts
-    F = np.zeros((len(frame), 3))
-    np.add.at(F, c.i, c.force)
-    pp = ~c.is_wall
-    np.add.at(F, c.j[pp], -c.force[pp])
-    return F
 
 
 def _weight(frame, info):
@@ -117,7 +107,7 @@ def test_each_particle_is_in_force_balance(packing):
     0.1-30 m g here.
     """
     frame, info = packing
-    res = np.linalg.norm(_net_contact_force(frame) + _weight(frame, info), axis=1) / (frame.mass * info["gravity"])
+    res = np.linalg.norm(net_contact_force(frame) + _weight(frame, info), axis=1) / (frame.mass * info["gravity"])
     print(
         f"\nper-particle residual |sum F + m g| / m g: max {res.max():.2e}, "
         f"99% {np.quantile(res, 0.99):.2e}, median {np.median(res):.2e}"
@@ -135,7 +125,7 @@ def test_contacts_reproduce_lammps_total_force(packing):
     (< 1e-4 g) of this packing.  Measured: ~1e-7 of the contact-force sum.
     """
     frame, info = packing
-    contact_sum = _net_contact_force(frame)
+    contact_sum = net_contact_force(frame)
     lammps_contacts = info["f"] - _weight(frame, info)  # LAMMPS's force minus gravity
     diff = np.linalg.norm(contact_sum - lammps_contacts, axis=1)
     rel = diff / np.linalg.norm(lammps_contacts, axis=1)
@@ -308,7 +298,7 @@ def test_converter_on_a_pair_across_the_periodic_boundary():
     assert np.allclose(c.force[kw], [0, 0, KN * 0.005], rtol=1e-9)
     assert np.allclose(c.point[kw], [1.5, 2.0, 0.0])
     # without gravity the per-atom f is the contacts' sum
-    F = _net_contact_force(frame)
+    F = net_contact_force(frame)
     assert np.allclose(F, f, rtol=1e-12, atol=1e-9)
 
 

@@ -104,7 +104,7 @@ class LammpsEngine:
         self._new_instance()
         self.lmp.commands_list(box_commands(container, bottom, top))
         self._settings(dt)
-        self.state = {"mu_particles": law.mu_particles, "mu_walls": law.mu_walls, "slit_open": False, "groups": []}
+        self.state = self._initial_state()
         self._define_dynamics()
 
     def restore(self, path, container: SlitSilo, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
@@ -126,11 +126,14 @@ class LammpsEngine:
                 f"{container.width:g} x {container.depth:g} d"
             )
         self._settings(dt)
-        self.state = dict(state) if state else {"mu_particles": law.mu_particles, "mu_walls": law.mu_walls,
-                                                "slit_open": False, "groups": []}
+        self.state = dict(state) if state else self._initial_state()
         self._max_id = max(int(self.state.get("max_id", 0)), self._tag_max())
         self._define_dynamics()
         self.lmp.command("run 0 post no")
+
+    def _initial_state(self) -> dict:
+        """The dynamics of a new container or a packing: the law's friction, the slit closed, nothing held."""
+        return {"mu_particles": self.law.mu_particles, "mu_walls": self.law.mu_walls, "slit_open": False, "groups": []}
 
     def save(self, path) -> dict:
         """Write the whole state (LAMMPS restart file, atomically) and return what :meth:`restore` needs with it."""
@@ -159,7 +162,7 @@ class LammpsEngine:
         """(Re)define pair style, integrator, gravity, walls, freeze and move, in the order docs/lammps.md asks."""
         lmp, st = self.lmp, self.state
         lmp.commands_list(pair_commands(self.law, st["mu_particles"]))
-        fixes = ["integrate", "gravity", SIDE_WALLS, "base", *base_fix_ids(self.container)]
+        fixes = ["integrate", "gravity", SIDE_WALLS, *base_fix_ids(self.container)]
         fixes += [f"granel_{g['kind']}{k}" for k, g in enumerate(st["groups"])]
         for fid in fixes:
             if lmp.has_id("fix", fid):
@@ -206,10 +209,8 @@ class LammpsEngine:
         entry = {"kind": kind, "name": name}
         if velocity is not None:
             entry["velocity"] = [float(v) for v in velocity]
-            self.lmp.command(f"velocity {name} set {entry['velocity'][0]!r} {entry['velocity'][1]!r} "
-                             f"{entry['velocity'][2]!r} units box")
-        else:
-            self.lmp.command(f"velocity {name} set 0 0 0")
+        vx, vy, vz = entry.get("velocity", (0.0, 0.0, 0.0))
+        self.lmp.command(f"velocity {name} set {vx!r} {vy!r} {vz!r} units box")
         self.state["groups"].append(entry)
         self._define_dynamics()
 
@@ -257,6 +258,10 @@ class LammpsEngine:
         first, last = before + 1, self._tag_max()
         if last - first + 1 != made:
             raise EngineError(f"insert_random: {made} particles created but ids {first}..{last} assigned")
+        return self._give_properties(first, last, diameter, density, velocity)
+
+    def _give_properties(self, first: int, last: int, diameter: float, density: float, velocity) -> np.ndarray:
+        """Size, density and one velocity for the new particles with ids first..last; returns their ids."""
         self.lmp.command(f"group granel_new id {first}:{last}")
         self.lmp.commands_list(particle_commands("granel_new", diameter, density))
         vx, vy, vz = (float(v) for v in velocity)
@@ -276,18 +281,17 @@ class LammpsEngine:
         first = self._tag_max() + 1
         if first <= self._max_id:
             raise EngineError("insert: LAMMPS would reuse the id of a deleted particle; insert before deleting")
-        for k, (xk, vk, wk) in enumerate(zip(x.tolist(), v.tolist(), omega.tolist())):
+        if len(x) == 0:
+            return np.zeros(0, np.int64)
+        for k, xk in enumerate(x.tolist()):
             self.lmp.command(f"create_atoms 1 single {xk[0]!r} {xk[1]!r} {xk[2]!r} units box")
-            tag = first + k
-            if self._tag_max() != tag:
+            if self._tag_max() != first + k:
                 raise EngineError(f"insert: particle {k} at {xk} is outside the box; nothing was created")
-            self.lmp.command(f"group granel_new id {tag}")
-            self.lmp.commands_list(particle_commands("granel_new", diameter, density))
-            self.lmp.command(f"velocity granel_new set {vk[0]!r} {vk[1]!r} {vk[2]!r} units box")
-            self.lmp.command(f"set atom {tag} omega {wk[0]!r} {wk[1]!r} {wk[2]!r}")
-            self.lmp.command("group granel_new delete")
-        self._max_id = first + len(x) - 1
-        return np.arange(first, first + len(x), dtype=np.int64)
+        ids = self._give_properties(first, first + len(x) - 1, diameter, density, (0.0, 0.0, 0.0))
+        for tag, vk, wk in zip(ids.tolist(), v.tolist(), omega.tolist()):
+            self.lmp.command(f"set atom {tag} vx {vk[0]!r} vy {vk[1]!r} vz {vk[2]!r} "
+                             f"omega {wk[0]!r} {wk[1]!r} {wk[2]!r}")
+        return ids
 
     def delete_below(self, z: float) -> int:
         """Delete every particle with its centre below ``z``; ids of the others are kept. Returns how many."""

@@ -35,6 +35,7 @@ __all__ = [
     "CONTACT_COLUMNS",
     "SIDE_WALLS",
     "base_fix_ids",
+    "base_region_commands",
     "block_region",
     "box_commands",
     "contact_compute_commands",
@@ -56,7 +57,7 @@ def _num(value: float) -> str:
     """A LAMMPS number: repr of the float, INF for infinities."""
     value = float(value)
     if math.isinf(value):
-        return "INF" if value > 0 else "-INF"  # block regions take INF and EDGE; -INF works as a lower bound
+        return "INF"  # LAMMPS's INF is infinite in the direction of the bound it stands for
     return repr(value)
 
 
@@ -83,7 +84,6 @@ def box_commands(container: SlitSilo, bottom: float, top: float) -> list[str]:
 def block_region(region_id: str, block: Block, side: str = "in") -> str:
     """``region ID block ...`` for a :class:`~granel.containers.Block` (infinite bounds become INF)."""
     bounds = " ".join(f"{_num(lo)} {_num(hi)}" for lo, hi in zip(block.lo, block.hi))
-    bounds = bounds.replace("-INF", "INF")  # LAMMPS's INF is infinite in the direction of the bound
     extra = "" if side == "in" else f" side {side}"
     return f"region {region_id} block {bounds}{extra} units box"
 

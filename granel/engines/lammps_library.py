@@ -100,8 +100,8 @@ def new_lammps(cmdargs=(), quiet: bool = True):
 
 
 def lammps_versions(lmp) -> dict:
-    """What LAMMPS itself says it is: its release date as an integer (``lmp.version()``), the Python package's
-    version and the MPI library it runs on (from ``lmp.get_mpi_comm`` where available)."""
+    """What LAMMPS itself says it is: its release date as an integer (``lmp.version()``) and the Python
+    package's version."""
     try:
         package = importlib.metadata.version("lammps")
     except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a LAMMPS built from source

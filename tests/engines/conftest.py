@@ -15,7 +15,6 @@ import warnings
 import numpy as np
 import pytest
 
-import granel
 from granel.engines import ENGINES, make_engine
 from granel.errors import EngineUnavailableError
 from granel.scenario import preset
@@ -109,6 +108,3 @@ def match_by_id(a, b):
     _, ra, rb = np.intersect1d(a.ids, b.ids, assume_unique=True, return_indices=True)
     return ra, rb
 
-
-def load(path):
-    return granel.load(path)

@@ -22,6 +22,7 @@ import granel
 from granel.containers import SlitSilo
 from granel.contact_law import HookeanHistory
 from granel.engines import make_engine
+from helpers import net_contact_force
 
 pytestmark = pytest.mark.engine
 
@@ -99,17 +100,6 @@ def test_wall_oblique_sliding(engine_name, vx, wy):
 # a packing settled to rest through the Engine primitives
 
 
-def _net_force(frame, g=1.0):
-    """Sum of each particle's contact forces and its weight."""
-    c = frame.contacts
-    f = np.zeros((len(frame), 3))
-    np.add.at(f, c.i, c.force)
-    pp = ~c.is_wall
-    np.add.at(f, c.j[pp], -c.force[pp])
-    f[:, 2] -= frame.mass * g
-    return f
-
-
 @pytest.fixture(scope="session")
 def settled(engine_name):
     """300 spheres rained into a 10d x 8d silo and settled: quench once landed, again every 10 checks,
@@ -154,7 +144,9 @@ def test_walls_carry_the_weight(settled):
 
 def test_each_particle_is_in_force_balance(settled):
     frame, _ = settled
-    residual = np.linalg.norm(_net_force(frame), axis=1)
+    weight = np.zeros((len(frame), 3))
+    weight[:, 2] = -frame.mass  # g = 1 along -z
+    residual = np.linalg.norm(net_contact_force(frame) + weight, axis=1)
     assert residual.max() < 1e-2, f"max |sum F + m g| = {residual.max():.2e} m g"
     assert np.median(residual) < 1e-3
 

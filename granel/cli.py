@@ -7,7 +7,8 @@ import os
 import sys
 from pathlib import Path
 
-from .errors import InputError, OutputExistsError
+from .errors import InputError, MissingInputError, OutputExistsError
+from .outputs import refuse_inputs_as_outputs
 
 __all__ = ["main"]
 
@@ -38,6 +39,12 @@ def _add_run(sub):
     p.add_argument("--save-scenario", type=Path, metavar="TOML", help="also write the scenario as TOML (to edit and rerun)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
+
+
+def _presets():
+    from .scenario import PRESETS
+
+    return PRESETS
 
 
 def _scenario_from_args(args):
@@ -94,6 +101,14 @@ def _cmd_run(args) -> int:
     from .simulate import simulate
 
     scenario = _scenario_from_args(args)
+    scenario_file = None if args.scenario in _presets() else Path(args.scenario)
+    from .simulate import output_paths
+
+    out_files = {"--save-scenario": args.save_scenario}
+    if not args.resume:  # a resumed run reads its own files, then appends to them
+        out_files.update(output_paths(args.out, filling=args.packing is None))
+    refuse_inputs_as_outputs(out_files, {"the scenario file": scenario_file, "--packing": args.packing,
+                                         **({"--out": args.out} if args.resume else {})})
     if args.np < 1:
         raise InputError(f"--np must be at least 1, got {args.np}")
     if args.np > 1:
@@ -166,16 +181,25 @@ def _cmd_measure(args) -> int:
     from .pipeline import measure_run, parse_frames, window_groups
     from .runfile import load
 
+    from .fieldsfile import provenance
+
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {args.plot}: the figure is written as PNG; give a name ending in .png")
+    if args.block_stride is not None and args.block is None:
+        raise InputError("--block-stride steps between blocks, so it needs --block BX BY BZ (the block size in cells)")
+    refuse_inputs_as_outputs({"--out": args.out, "--plot": args.plot}, {"the run file": args.run})
+    if args.out.exists() and not args.overwrite:
+        raise OutputExistsError(f"{args.out} exists; choose another --out or pass --overwrite")
     run = load(args.run)
     frames = parse_frames(args.frames, len(run))
-    if not window_groups(frames, args.window, args.window_stride):
+    groups = window_groups(frames, args.window, args.window_stride)
+    if not groups:
         raise InputError(
             f"the selection holds {len(frames)} frames, fewer than one window of {args.window}; nothing written"
         )
+    measured = sorted({k for group in groups for k in group})
     attrs = {
-        "run_file": str(args.run),
+        **provenance(run, measured),
         "cell": list(args.cell),
         "block": list(args.block) if args.block else "",
         "block_stride": list(args.block_stride) if args.block_stride else "",
@@ -226,15 +250,28 @@ def _cmd_tracers(args) -> int:
     from .runfile import load
     from .tracers import Tracers
 
+    from .outputs import publish, temporary_beside
+
+    refuse_inputs_as_outputs({"--out": args.out}, {"the run file": args.run, "--fields": args.fields})
     if args.out.exists() and not args.overwrite:
         raise OutputExistsError(f"{args.out} exists; choose another --out or pass --overwrite")
+    if args.out.is_dir():
+        raise InputError(f"--out {args.out} is a directory; give a file name (e.g. {args.out}/tracers.nc)")
+    if not args.out.parent.is_dir():
+        raise MissingInputError(f"--out {args.out}: the folder {args.out.parent} does not exist; create it first")
+    tracers = Tracers(spacing=args.spacing, start=args.start, min_particles=args.min_particles, window=args.window)
     with load(args.run) as run:
         fields = load_fields(args.fields)
-        tracers = Tracers(spacing=args.spacing, start=args.start, min_particles=args.min_particles, window=args.window)
         history = tracers.compute(run, fields, progress=not args.quiet).history
-    part = args.out.with_name(args.out.name + ".part")
-    history.to_netcdf(part)
-    os.replace(part, args.out)
+    history.attrs.update(run_file=os.path.abspath(args.run), fields_file=os.path.abspath(args.fields))
+    part = temporary_beside(args.out)
+    try:
+        history.to_netcdf(part)
+        publish(part, args.out, args.overwrite)
+    except BaseException:
+        if part.exists():
+            part.unlink()
+        raise
     alive = history.alive.values.astype(bool)
     print(f"wrote {args.out}: {history.sizes['tracer']} tracers over {history.sizes['time']} snapshots; "
           f"{int(alive[:, -1].sum())} still inside the flow at the end")
@@ -255,7 +292,13 @@ def _cmd_plot(args) -> int:
     from .fieldsfile import load_fields
     from .figures import field_maps
 
+    refuse_inputs_as_outputs({"--out": args.out}, {"the fields file": args.fields})
+    if args.out.suffix.lower() != ".png":
+        raise InputError(f"--out {args.out}: the figure is written as PNG; give a name ending in .png")
     ds = load_fields(args.fields)
+    missing = [name for name in args.vars if name not in ds]
+    if missing:
+        raise InputError(f"--vars: {', '.join(missing)} not in {args.fields}; it holds {', '.join(ds.data_vars)}")
     n = ds.sizes["time"]
     if not -n <= args.time_index < n:
         raise InputError(f"--time-index {args.time_index} is outside the file's {n} records")
@@ -291,6 +334,35 @@ def _cmd_example(args) -> int:
     return 0
 
 
+def _add_check(sub):
+    p = sub.add_parser("check", help="read every frame of a run file and report damage; --salvage copies what can be read",
+                       description=("Read every frame of a run file, verifying its checksums, and say which frames can "
+                                    "be read. Exit status 0 for an intact run, 1 for a damaged one. With --salvage, "
+                                    "copy the readable frames into a new run file."),
+                       epilog="example: granel check run.h5 --salvage run-salvaged.h5")
+    p.add_argument("run", type=Path, help="run file (HDF5)")
+    p.add_argument("--salvage", type=Path, metavar="NEW.h5", help="write the readable frames to this new run file")
+    p.add_argument("--overwrite", action="store_true", help="replace --salvage if it exists")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_check)
+
+
+def _cmd_check(args) -> int:
+    from .runcheck import check_run, salvage_run
+
+    if args.salvage is not None:
+        refuse_inputs_as_outputs({"--salvage": args.salvage}, {"the run file": args.run})
+        if args.salvage.exists() and not args.overwrite:
+            raise OutputExistsError(f"{args.salvage} exists; choose another --salvage or pass --overwrite")
+        report = salvage_run(args.run, args.salvage, overwrite=args.overwrite, progress=not args.quiet)
+        print(report)
+        print(f"wrote {args.salvage}: the {len(report.readable)} readable frames")
+        return 0
+    report = check_run(args.run, progress=not args.quiet)
+    print(report)
+    return 0 if report.intact else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -309,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_measure(sub)
     _add_tracers(sub)
     _add_plot(sub)
+    _add_check(sub)
     return parser
 
 
@@ -325,13 +398,37 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except GranelError as exc:
-        if launcher_rank() == 0:
-            print(f"granel: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(f"granel: error: {exc}", 2)
     except KeyboardInterrupt:
-        if launcher_rank() == 0:
-            print("granel: interrupted", file=sys.stderr)
-        return 130
+        return _fail("granel: interrupted (files already complete are intact; a run continues with --resume)", 130)
+    except OSError as exc:
+        if exc.errno is None:  # not the operating system's (an HDF5 or netCDF library message): a bug to report
+            return _internal_error(exc)
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _fail(f"granel: error: {where}{exc.strerror or exc} (check the path, its permissions and the free "
+                     "space of its disk)", 2)
+    except MemoryError:
+        return _fail("granel: error: out of memory; measure fewer frames at a time, or use larger cells", 2)
+    except Exception as exc:  # noqa: BLE001 - the last line of defence between a bug and the user
+        return _internal_error(exc)
+
+
+#: set to see the traceback of an internal error
+DEBUG_VARIABLE = "GRANEL_DEBUG"
+
+
+def _fail(message: str, status: int) -> int:
+    if launcher_rank() == 0:
+        print(message, file=sys.stderr)
+    return status
+
+
+def _internal_error(exc: BaseException) -> int:
+    """A bug in granel: one line for the user, the traceback when GRANEL_DEBUG is set."""
+    if os.environ.get(DEBUG_VARIABLE):
+        raise exc
+    return _fail(f"granel: internal error: {type(exc).__name__}: {exc} (a bug in granel; rerun with "
+                 f"{DEBUG_VARIABLE}=1 for the traceback, and please report it)", 3)
 
 
 if __name__ == "__main__":

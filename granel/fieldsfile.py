@@ -1,10 +1,17 @@
 """Measured fields on disk: netCDF-4, one record per measured time, written as it goes.
 
-The file is written under a temporary name (``PATH.part``) and synced after
-every record, and renamed to ``PATH`` only when complete, so an interrupted
-measurement never replaces or damages an existing file; the ``.part`` file
-it leaves holds every record written before the interruption and opens
-with xarray like any other.
+The file is written under a temporary name of its own (``PATH.<pid>-<random>.part``,
+see :mod:`granel.outputs`) and synced after every record, and moved to
+``PATH`` only when complete (marked by the global attribute ``complete = 1``),
+so an interrupted measurement never replaces or damages an existing file, and
+two measurements writing the same ``PATH`` never share a temporary file. The
+``.part`` file an interruption leaves holds every record written before it and
+opens with xarray like any other, but :func:`load_fields` refuses it as input.
+
+Provenance (global attributes, see :func:`provenance`): the run file, its
+``run_id``, the run frames measured (``run_frames``) and a SHA-256 of their
+index rows (``run_index_sha256``), with the window settings, so that a command
+given a fields file and a run can check that they belong together.
 """
 
 from __future__ import annotations
@@ -16,9 +23,23 @@ import netCDF4
 import numpy as np
 import xarray as xr
 
-from .errors import InputError, MissingInputError, OutputExistsError
+from .errors import InputError, MissingInputError, OutputExistsError, RunFileError
+from .outputs import publish, temporary_beside
 
-__all__ = ["FieldsWriter", "load_fields"]
+__all__ = ["FieldsWriter", "load_fields", "provenance", "check_fields_match_run"]
+
+SOURCE = "granel measure"
+
+
+def provenance(run, frames) -> dict:
+    """Global attributes naming the run and the frames a fields file was measured from."""
+    frames = np.asarray(frames, dtype=np.int64)
+    return {
+        "run_file": os.path.abspath(run.path),
+        "run_id": run.run_id or "",
+        "run_frames": frames,
+        "run_index_sha256": run.index_digest(frames),
+    }
 
 
 class FieldsWriter:
@@ -33,20 +54,27 @@ class FieldsWriter:
 
     def __init__(self, path, attrs=None, overwrite=False):
         self.path = Path(path)
+        if self.path.is_dir():
+            raise InputError(f"{self.path} is a directory; give a file name for the fields (e.g. {self.path}/fields.nc)")
         if self.path.exists() and not overwrite:
             raise OutputExistsError(f"{self.path} exists; choose another output file or overwrite it")
+        if self.path.exists() and not _is_fields_file(self.path):
+            raise OutputExistsError(f"{self.path} exists and is not a fields file written by granel; "
+                                    "overwrite replaces only fields files, so choose another output file")
         if not self.path.parent.exists():
             raise MissingInputError(f"the folder of {self.path} does not exist; create it first")
-        self.part = self.path.with_name(self.path.name + ".part")
+        self._overwrite = overwrite
+        self.part: Path | None = None
         self._attrs = {k: _attr_value(v) for k, v in (attrs or {}).items()}
         self._nc = None
         self.n_records = 0
 
     def _create(self, ds: xr.Dataset):
+        self.part = temporary_beside(self.path)
         nc = netCDF4.Dataset(self.part, "w", format="NETCDF4")
         # the measurement's own settings (element size after fitting to the period, d and rho_s of I0, ...)
         measured = {k: _attr_value(v) for k, v in ds.attrs.items() if k not in ("time", "time_first", "time_last")}
-        nc.setncatts({**measured, **self._attrs, "Conventions": "CF-1.8", "source": "granel measure"})
+        nc.setncatts({**measured, **self._attrs, "Conventions": "CF-1.8", "source": SOURCE, "complete": 0})
         nc.createDimension("time", None)
         for dim in ("x", "y", "z"):
             nc.createDimension(dim, ds.sizes[dim])
@@ -93,9 +121,10 @@ class FieldsWriter:
         """Finish the file and move it to its final name; returns the path."""
         if self._nc is None:
             raise InputError(f"no fields were written to {self.path}: the frame selection was empty")
+        self._nc.setncattr("complete", 1)
         self._nc.close()
         self._nc = None
-        os.replace(self.part, self.path)
+        publish(self.part, self.path, self._overwrite)
         return self.path
 
     def abort(self) -> None:
@@ -125,9 +154,71 @@ def _attr_value(v):
     return v
 
 
+def _is_fields_file(path: Path) -> bool:
+    try:
+        with netCDF4.Dataset(path, "r") as nc:
+            return getattr(nc, "source", None) == SOURCE
+    except OSError:
+        return False
+
+
 def load_fields(path) -> xr.Dataset:
-    """Open a fields file written by ``granel measure`` (lazily, with xarray)."""
+    """Read a fields file written by ``granel measure`` (into memory, with xarray).
+
+    Raises MissingInputError for no such file, and RunFileError for a file
+    that is not netCDF, is damaged, or is the partial file of an interrupted
+    measurement.
+    """
     path = Path(path)
     if not path.exists():
         raise MissingInputError(f"{path}: no such fields file (measure a run into it first: granel.pipeline.measure_run and granel.fieldsfile.FieldsWriter, or the measure command)")
-    return xr.open_dataset(path)
+    if path.is_dir():
+        raise InputError(f"{path} is a directory, not a fields file; give the .nc file itself")
+    try:
+        with xr.open_dataset(path) as lazy:
+            ds = lazy.load()
+    except (OSError, ValueError, RuntimeError, KeyError) as exc:
+        raise RunFileError(f"{path}: cannot read it as a netCDF fields file ({type(exc).__name__}: {exc}); "
+                           "it is damaged or not a fields file; measure the run again") from None
+    if ds.attrs.get("source") == SOURCE and int(ds.attrs.get("complete", 1)) != 1:
+        raise RunFileError(f"{path} is the partial file of an interrupted measurement ({ds.sizes.get('time', 0)} "
+                           "records); measure the run again, or open it with xarray directly to look at them")
+    if "time" not in ds.dims:
+        raise RunFileError(f"{path}: has no time dimension, so it is not a fields file written by granel measure")
+    return ds
+
+
+def check_fields_match_run(fields: xr.Dataset, run, what: str = "fields") -> np.ndarray:
+    """The run frames that the records of ``fields`` were measured from, after checking they belong to ``run``.
+
+    A fields file with provenance (written by ``granel measure`` from a run
+    file) must name this run (its ``run_id``, where both have one) and the
+    index rows of the frames it names must be the run's own (same times,
+    particle and contact counts, boxes). Fields without provenance (built in
+    memory) are matched to frames by time. Raises RunFileError otherwise.
+    """
+    where = fields.encoding.get("source", what)
+    if "run_frames" in fields.attrs:
+        frames = np.atleast_1d(np.asarray(fields.attrs["run_frames"], dtype=np.int64))
+        stored_id = str(fields.attrs.get("run_id", ""))
+        if stored_id and run.run_id and stored_id != run.run_id:
+            raise RunFileError(f"{where} was measured from another run (run_id {stored_id}, from "
+                               f"{fields.attrs.get('run_file', '?')}), not {run.path} (run_id {run.run_id}); "
+                               "measure this run")
+        if frames.size and (frames.min() < 0 or frames.max() >= len(run)):
+            raise RunFileError(f"{where} names frames up to {int(frames.max())}, but {run.path} has {len(run)}; "
+                               "it was measured from another run")
+        if run.index_digest(frames) != str(fields.attrs.get("run_index_sha256", "")):
+            raise RunFileError(f"{where} was measured from a run whose frames differ from those of {run.path} "
+                               f"(times, particle counts or boxes); it comes from another run "
+                               f"({fields.attrs.get('run_file', '?')}): measure this run")
+        return frames
+    times = np.asarray(run.times)
+    idx = []
+    for t in np.asarray(fields.time.values, dtype=np.float64):
+        k = int(np.argmin(np.abs(times - t))) if len(times) else -1
+        if k < 0 or abs(times[k] - t) > 1e-6 * max(1.0, abs(t)):
+            raise RunFileError(f"{where} has a record at t = {t:g} tau with no frame of {run.path} at that time; "
+                               "it was measured from another run, or with a time window")
+        idx.append(k)
+    return np.asarray(idx, dtype=np.int64)

@@ -24,10 +24,12 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import hashlib
 import json
 import math
 import os
 import secrets
+import uuid
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -38,7 +40,9 @@ import numpy as np
 
 from .frame import Box, Contacts, Frame
 
-from .errors import BusyError, InputError, MissingInputError, OutputExistsError, RunFileError
+from .hdf5_safety import check_length, limit_read_attempts
+from .outputs import publish
+from .errors import BusyError, GranelError, InputError, MissingInputError, OutputExistsError, RunFileError
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "Run", "RunView", "RunWriter", "load"]
 
@@ -139,32 +143,77 @@ def _open_swmr_write(path: str) -> h5py.File:
     return h5py.File(fid)
 
 
-def _open_read(path: str) -> h5py.File:
+def _read_fapl() -> h5py.h5p.PropFAID:
+    plist = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    mdc, nslots, _, w0 = plist.get_cache()
+    plist.set_cache(mdc, nslots, _CHUNK_CACHE_BYTES, w0)
+    limit_read_attempts(plist)
+    return plist
+
+
+def _open_read(path: str, tolerate_truncation: bool = False) -> h5py.File:
     """Open ``path`` read-only, as an SWMR reader where the file allows it.
 
     SWMR read mode is what makes a file whose writer is still running, or
     was killed, readable: HDF5 refuses a plain open of such a file ("file is
     already open for write"). Files without SWMR support (not granel runs)
     open the plain way so that the format check can say what they are.
+    A truncated file is refused before HDF5 sees it (an SWMR reader would
+    not notice, see :mod:`granel.hdf5_safety`), unless ``tolerate_truncation``
+    (salvaging what can still be read).
     """
     path = os.fspath(path)
     if not os.path.exists(path):
         raise MissingInputError(f"{path}: no such run file")
     if os.path.isdir(path):
-        raise InputError(f"{path}: is a directory, not a run file")
-    if not h5py.is_hdf5(path):
+        raise InputError(f"{path}: is a directory, not a run file; give the run file (.h5) itself")
+    try:
+        is_hdf5 = h5py.is_hdf5(path)
+        short = check_length(path)
+    except OSError as exc:
+        raise RunFileError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    if not is_hdf5:
         raise RunFileError(
             f"{path}: not an HDF5 file; a granel run file is HDF5 written by granel.runfile.RunWriter"
         )
+    if short and not tolerate_truncation:
+        raise RunFileError(f"{path}: {short}; copy it again from its source, or copy the frames that can "
+                           f"still be read into a new file with `granel check {path} --salvage NEW.h5`")
     try:
-        return h5py.File(path, "r", swmr=True, rdcc_nbytes=_CHUNK_CACHE_BYTES)
+        fid = h5py.h5f.open(os.fsencode(path), h5py.h5f.ACC_RDONLY | h5py.h5f.ACC_SWMR_READ, fapl=_read_fapl())
+        return h5py.File(fid)
     except OSError as swmr_error:
         try:
             return h5py.File(path, "r", rdcc_nbytes=_CHUNK_CACHE_BYTES)
         except OSError as plain_error:
             raise RunFileError(
-                f"{path}: cannot open the HDF5 file ({swmr_error}; plain open: {plain_error})"
+                f"{path}: cannot open the HDF5 file, it is damaged or not a granel run ({swmr_error}; "
+                f"plain open: {plain_error})"
             ) from None
+
+
+def _check_schema(f: h5py.File, path: str, precision: str) -> None:
+    """Every dataset of the schema is there with its dtype and row shape."""
+    groups = dict(_data_schema(precision), frames=_INDEX)
+    for group, fields in groups.items():
+        for fld in fields:
+            where = f"{group}/{fld.name}"
+            try:
+                ds = f.get(where)
+            except (KeyError, OSError, ValueError) as exc:
+                raise RunFileError(f"{path}: dataset {where} cannot be opened ({exc}); the file is damaged") from None
+            if not isinstance(ds, h5py.Dataset):
+                raise RunFileError(
+                    f"{path}: dataset {where} is missing; the file is damaged or was edited by hand "
+                    f"(a granel run holds {', '.join(group + '/' + x.name for x in fields)})"
+                )
+            shape = ds.shape
+            if shape is None or len(shape) != 1 + len(fld.tail) or tuple(shape[1:]) != fld.tail \
+                    or ds.dtype != np.dtype(fld.dtype):
+                raise RunFileError(
+                    f"{path}: dataset {where} has shape {shape} and dtype {ds.dtype}, expected (N,)+{fld.tail} "
+                    f"{np.dtype(fld.dtype)}; the file is damaged or was edited by hand"
+                )
 
 
 def _check_format(f: h5py.File, path: str) -> None:
@@ -223,6 +272,21 @@ def _create_file(path: str, attrs: Mapping, precision: str) -> str:
     return tmp
 
 
+def check_replaceable(path: str) -> None:
+    """Overwriting replaces run files only: refuse a file that is readable and something else."""
+    try:
+        if not h5py.is_hdf5(path):
+            raise OutputExistsError(f"{path} exists and is not a granel run file; overwrite replaces only run "
+                                    "files, so choose another name")
+        with h5py.File(path, "r", locking=False) as f:
+            found = f.attrs.get("format")
+    except OSError:
+        return  # an HDF5 file that cannot be read: a damaged run, which may be replaced
+    if found != FORMAT:
+        raise OutputExistsError(f"{path} exists and is an HDF5 file but not a granel run (a fields file?); "
+                                "overwrite replaces only run files, so choose another name")
+
+
 class _Lock:
     """An advisory ``flock`` on a run file, separate from HDF5's own.
 
@@ -265,44 +329,158 @@ class _Lock:
 class _Index:
     """The complete frames of a run, as read from ``frames/*``.
 
-    ``rows[name]`` holds the index dataset ``name`` for the ``n`` complete
+    ``rows[name]`` holds the index dataset ``name`` for the ``n`` intact
     frames; ``particle_end`` and ``contact_end`` are the first particle and
-    contact rows after the last complete frame.
+    contact rows after the last of them. ``damage`` describes index rows
+    that are damaged (not the unfinished last row of an interrupted append,
+    which is simply not a frame yet); ``n_rows`` counts the rows looked at.
     """
 
     n: int
     rows: dict[str, np.ndarray]
     particle_end: int
     contact_end: int
+    damage: tuple[str, ...] = ()
+    n_rows: int = 0
+
+
+#: above this many index rows a damaged index is resolved greedily rather
+#: than by the longest consistent chain (quadratic in the rows)
+_CHAIN_MAX_ROWS = 20000
+
+
+def _row_problems(rows: dict[str, np.ndarray], n_particle_rows: int, n_contact_rows: int) -> list[str | None]:
+    """For every index row on its own: None if it is a possible frame, else what is wrong with it."""
+    n = len(rows["time"])
+    problems: list[str | None] = [None] * n
+    checks = [
+        (~np.isfinite(rows["time"]), "its time is not a finite number"),
+        (~np.all(np.isfinite(rows["box_lo"]) & np.isfinite(rows["box_hi"]), axis=1), "its box is not finite"),
+        (np.any(rows["box_hi"] <= rows["box_lo"], axis=1), "its box has hi <= lo"),
+    ]
+    for kind, n_data in (("particle", n_particle_rows), ("contact", n_contact_rows)):
+        offset, count = rows[f"{kind}_offset"], rows[f"{kind}_count"]
+        checks.append(((offset < 0) | (count < 0), f"its {kind} offset or count is negative (unwritten)"))
+        checks.append(((offset >= 0) & (count >= 0) & (offset + count > n_data),
+                       f"its {kind} rows end past the {n_data} stored {kind} rows"))
+    for bad, why in checks:
+        for k in np.flatnonzero(bad):
+            if problems[k] is None:
+                problems[k] = why
+    return problems
+
+
+def _has_fill(rows: dict[str, np.ndarray], k: int) -> bool:
+    """Whether index row ``k`` still holds a fill value somewhere (its append was cut short)."""
+    return any(np.any(np.isnan(v[k])) if v.dtype.kind == "f" else np.any(v[k] == np.iinfo(v.dtype).min)
+               for v in rows.values())
+
+
+def _consistent_chain(rows: dict[str, np.ndarray], usable: np.ndarray) -> np.ndarray:
+    """The longest run of usable rows, in file order, whose times increase and
+    whose particle and contact row ranges come one after the other."""
+    time = rows["time"]
+    p_off, c_off = rows["particle_offset"], rows["contact_offset"]
+    p_end, c_end = p_off + rows["particle_count"], c_off + rows["contact_count"]
+    n = len(time)
+    if n > _CHAIN_MAX_ROWS:  # greedy: keep a row when it follows the last one kept
+        kept, last = [], None
+        for k in np.flatnonzero(usable):
+            if last is None or (time[last] < time[k] and p_end[last] <= p_off[k] and c_end[last] <= c_off[k]):
+                kept.append(k)
+                last = k
+        return np.asarray(kept, dtype=np.int64)
+    length = np.zeros(n, dtype=np.int64)
+    before = np.full(n, -1, dtype=np.int64)
+    for k in np.flatnonzero(usable):
+        fits = usable[:k] & (time[:k] < time[k]) & (p_end[:k] <= p_off[k]) & (c_end[:k] <= c_off[k])
+        if fits.any():
+            candidates = np.where(fits, length[:k], 0)
+            j = int(np.argmax(candidates))
+            length[k], before[k] = length[j] + 1, j
+        else:
+            length[k] = 1
+    if not length.any():
+        return np.zeros(0, dtype=np.int64)
+    chain = [int(np.argmax(length))]
+    while before[chain[-1]] >= 0:
+        chain.append(int(before[chain[-1]]))
+    return np.asarray(chain[::-1], dtype=np.int64)
+
+
+def _ranges(numbers) -> str:
+    """'0-4, 6, 8-10' for [0, 1, 2, 3, 4, 6, 8, 9, 10]."""
+    numbers = [int(k) for k in numbers]
+    parts, start = [], None
+    for a, b in zip(numbers, numbers[1:] + [None]):
+        start = a if start is None else start
+        if b != a + 1:
+            parts.append(str(start) if start == a else f"{start}-{a}")
+            start = None
+    return ", ".join(parts) if parts else "none"
 
 
 def _scan_index(f: h5py.File) -> _Index:
-    """Find the complete frames: the longest prefix of index rows that every
-    index dataset holds, that contains no fill value, whose row ranges come
-    one after the other and whose rows exist in every data dataset."""
+    """Find the complete frames and any damage in the index.
+
+    A frame is an index row that every index dataset holds, with no fill
+    value, whose particle and contact rows exist, and which follows the
+    previous frame (later time, later rows). The last row may be an append
+    cut short (a fill value left in it, or not yet in every dataset): that is
+    not a frame and not damage. Any other row that fails is damage: the
+    frames are then the longest consistent sequence of rows, and the others
+    are described in ``damage``.
+    """
     frames = f["frames"]
     n = min(frames[fld.name].shape[0] for fld in _INDEX)
     rows = {fld.name: frames[fld.name][:n] for fld in _INDEX}
     n_particle_rows = min(ds.shape[0] for ds in f["particles"].values())
     n_contact_rows = min(ds.shape[0] for ds in f["contacts"].values())
-    good = np.isfinite(rows["time"]) & np.all(np.isfinite(rows["box_lo"]) & np.isfinite(rows["box_hi"]), axis=1)
-    for kind, n_rows in (("particle", n_particle_rows), ("contact", n_contact_rows)):
-        offset, count = rows[f"{kind}_offset"], rows[f"{kind}_count"]
-        previous_end = np.concatenate([[0], (offset + count)[:-1]])
-        good &= (count >= 0) & (offset >= previous_end) & (offset + count <= n_rows)
-    good[1:] &= np.diff(rows["time"]) > 0
-    n = int(np.argmin(good)) if not good.all() else n
-    rows = {name: value[:n] for name, value in rows.items()}
+    problems = _row_problems(rows, n_particle_rows, n_contact_rows)
+    if n and problems[-1] is not None and _has_fill(rows, n - 1):
+        n -= 1  # the last append was cut short
+        rows = {name: value[:n] for name, value in rows.items()}
+        problems = problems[:n]
+    usable = np.array([p is None for p in problems], dtype=bool)
+    p_end = rows["particle_offset"] + rows["particle_count"]
+    c_end = rows["contact_offset"] + rows["contact_count"]
+    in_order = np.ones(n, dtype=bool)
+    in_order[1:] = ((rows["time"][1:] > rows["time"][:-1]) & (rows["particle_offset"][1:] >= p_end[:-1])
+                    & (rows["contact_offset"][1:] >= c_end[:-1]))
+    damage: tuple[str, ...] = ()
+    if usable.all() and in_order.all():
+        keep = np.arange(n)
+    else:
+        keep = _consistent_chain(rows, usable)
+        dropped = np.setdiff1d(np.arange(n), keep)
+        reasons: dict[str, list[int]] = {}
+        for k in dropped:
+            why = problems[k] or "its time or row ranges are out of order with the frames around it"
+            reasons.setdefault(why, []).append(int(k))
+        damage = tuple(f"index rows {_ranges(ks)}: {why}" for why, ks in reasons.items())
+    rows = {name: np.ascontiguousarray(value[keep]) for name, value in rows.items()}
     for value in rows.values():
         value.flags.writeable = False
-    if n == 0:
-        return _Index(0, rows, 0, 0)
+    n_frames = len(keep)
+    if n_frames == 0:
+        return _Index(0, rows, 0, 0, damage, n)
     return _Index(
-        n,
+        n_frames,
         rows,
-        int(rows["particle_offset"][-1] + rows["particle_count"][-1]),
-        int(rows["contact_offset"][-1] + rows["contact_count"][-1]),
+        int(np.max(rows["particle_offset"] + rows["particle_count"])),
+        int(np.max(rows["contact_offset"] + rows["contact_count"])),
+        damage,
+        n,
     )
+
+
+_SALVAGE = "`granel check RUN.h5 --salvage NEW.h5` copies the frames that can still be read into a new run file"
+
+
+def _damage_report(path: str, index: _Index) -> str:
+    return (f"{path} is damaged: {'; '.join(index.damage)}. {index.n} of its {index.n_rows} frames are intact "
+            f"(granel.load(path, damaged='skip') reads them; `granel check {path} --salvage NEW.h5` copies "
+            "them into a new run file)")
 
 
 # ---------------------------------------------------------------------------
@@ -396,9 +574,14 @@ class RunWriter:
         self._contact_end = 0
         self._last_time = -math.inf
         self._periodic: np.ndarray | None = None
+        #: names this run in the files made from it (fields, tracers, checkpoints); a run
+        #: continued with mode="a" keeps its own (None for runs written before granel stored one)
+        self.run_id: str | None = uuid.uuid4().hex
         directory = os.path.dirname(os.path.abspath(self.path))
         if not os.path.isdir(directory):
             raise MissingInputError(f"{self.path}: directory {directory} does not exist")
+        if os.path.isdir(self.path):
+            raise InputError(f"{self.path}: is a directory; give a file name for the run (e.g. {self.path}/run.h5)")
         if mode == "a" and os.path.exists(self.path):
             self._open_existing(precision)
         else:
@@ -407,6 +590,8 @@ class RunWriter:
                     f"{self.path} already exists; pass overwrite=True to replace it, "
                     "or mode='a' to append to it"
                 )
+            if mode == "w" and os.path.exists(self.path):
+                check_replaceable(self.path)
             self.precision = precision or "mixed"
 
     # -- opening -----------------------------------------------------------
@@ -431,7 +616,13 @@ class RunWriter:
             stored_toml = f.attrs.get("scenario_toml")
             if self._scenario_toml is not None and self._scenario_toml != stored_toml:
                 raise RunFileError(f"{self.path}: scenario_toml differs from the one the run was started with")
+            _check_schema(f, self.path, self.precision)
             index = _scan_index(f)
+            if index.damage:
+                raise RunFileError(_damage_report(self.path, index) + "; appending would drop the frames that "
+                                   "follow the damage, so the run is left as it is")
+            run_id = f.attrs.get("run_id")
+            self.run_id = None if run_id is None else str(run_id)
         except BaseException:
             f.close()
             raise
@@ -457,7 +648,11 @@ class RunWriter:
             lock.acquire(exclusive=False)
             with _open_read(self.path) as src:
                 _check_format(src, self.path)
+                _check_schema(src, self.path, str(src.attrs.get("precision", "")))
                 index = _scan_index(src)
+                if index.damage:
+                    raise RunFileError(_damage_report(self.path, index) + "; appending would drop the frames "
+                                       "that follow the damage, so the run is left as it is")
                 attrs = dict(src.attrs)
                 attrs["recovered"] = (
                     f"{datetime.now(timezone.utc).isoformat(timespec='seconds')}: "
@@ -472,6 +667,10 @@ class RunWriter:
                         for name, ds in src["frames"].items():
                             _copy_rows(ds, dst["frames"][name], index.n)
                     os.replace(tmp, self.path)
+                except OSError as exc:
+                    os.unlink(tmp)
+                    raise RunFileError(f"{self.path}: cannot rebuild the run after its writer was killed "
+                                       f"({exc}); {_SALVAGE}") from None
                 except BaseException:
                     os.unlink(tmp)
                     raise
@@ -498,11 +697,17 @@ class RunWriter:
             "precision": self.precision,
             "periodic": np.asarray(periodic, dtype=bool),
             "metadata": self._metadata_json,
+            "run_id": self.run_id,
         }
         if self._scenario_toml is not None:
             attrs["scenario_toml"] = self._scenario_toml
         tmp = _create_file(self.path, attrs, self.precision)
-        os.replace(tmp, self.path)
+        try:
+            publish(tmp, self.path, self._overwrite)
+        except OutputExistsError:
+            os.unlink(tmp)
+            raise OutputExistsError(f"{self.path} was created by another writer after this one started; "
+                                    "not replacing it") from None
         self._attach(_open_swmr_write(self.path))
 
     def _attach(self, f: h5py.File) -> None:
@@ -729,25 +934,54 @@ class Run(_Frames):
     newer ones.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, damaged: str = "raise"):
+        if damaged not in ("raise", "skip"):
+            raise InputError(f"damaged: expected 'raise' or 'skip', got {damaged!r}")
         self.path = os.fspath(path)
-        self._file = _open_read(self.path)
+        self._damaged = damaged
+        self._file = _open_read(self.path, tolerate_truncation=damaged == "skip")
         try:
             _check_format(self._file, self.path)
             attrs = self._file.attrs
             self.precision = str(attrs["precision"])
-            self.periodic = np.asarray(attrs["periodic"], dtype=bool)
+            if self.precision not in PRECISIONS:
+                raise RunFileError(f"{self.path}: root attribute precision is {self.precision!r}, not one of {PRECISIONS}")
+            self.periodic = np.asarray(attrs["periodic"], dtype=bool).reshape(-1)
+            if self.periodic.shape != (3,):
+                raise RunFileError(f"{self.path}: root attribute periodic holds {self.periodic.size} flags, not 3")
             self.periodic.flags.writeable = False
             self._metadata_json = str(attrs["metadata"])
+            json.loads(self._metadata_json)
             toml = attrs.get("scenario_toml")
             self.scenario_toml = None if toml is None else str(toml)
             self.granel_version = str(attrs["granel_version"])
             self.created = str(attrs["created"])
+            run_id = attrs.get("run_id")
+            self.run_id = None if run_id is None else str(run_id)
+            _check_schema(self._file, self.path, self.precision)
             self._datasets = {group: dict(self._file[group].items()) for group in ("particles", "contacts", "frames")}
             self._index = _scan_index(self._file)
+        except GranelError:
+            self._file.close()
+            raise
+        except (KeyError, OSError, ValueError, TypeError) as exc:
+            self._file.close()
+            raise RunFileError(f"{self.path}: the run's header cannot be read ({type(exc).__name__}: {exc}); "
+                               "the file is damaged") from None
         except BaseException:
             self._file.close()
             raise
+        if self._index.damage:
+            if damaged == "raise":
+                self._file.close()
+                raise RunFileError(_damage_report(self.path, self._index))
+            warnings.warn(_damage_report(self.path, self._index), RuntimeWarning, stacklevel=3)
+
+    @property
+    def damage(self) -> tuple[str, ...]:
+        """What is damaged in the index (empty for an intact run); only a run
+        opened with ``damaged='skip'`` can have any."""
+        return self._index.damage
 
     @property
     def _run(self) -> "Run":
@@ -761,6 +995,17 @@ class Run(_Frames):
     def metadata(self) -> dict:
         return json.loads(self._metadata_json)
 
+    def index_digest(self, frames=None) -> str:
+        """SHA-256 (hex) of the index rows of ``frames`` (default all): their times,
+        particle and contact counts and boxes. Files made from a run store it, so
+        that they can be checked against the run they are given with."""
+        rows = self._index.rows
+        frames = np.arange(self._index.n) if frames is None else np.asarray(frames, dtype=np.int64)
+        digest = hashlib.sha256()
+        for name in ("time", "particle_count", "contact_count", "box_lo", "box_hi"):
+            digest.update(np.ascontiguousarray(rows[name][frames]).tobytes())
+        return digest.hexdigest()
+
     def refresh(self) -> int:
         """Pick up frames completed since the run was opened (or last
         refreshed) by a writer in another process; returns the new length."""
@@ -768,13 +1013,28 @@ class Run(_Frames):
             for group in self._datasets.values():
                 for ds in group.values():
                     ds.refresh()
-        self._index = _scan_index(self._file)
+        index = _scan_index(self._file)
+        if index.damage and self._damaged == "raise":
+            raise RunFileError(_damage_report(self.path, index))
+        self._index = index
         return self._index.n
 
     def _read(self, k: int) -> Frame:
         """Frame number ``k`` (0 <= k < len), read from the file."""
         if not self._file:
             raise RunFileError(f"{self.path}: the run is closed")
+        try:
+            return self._read_rows(k)
+        except GranelError as exc:
+            raise RunFileError(f"{self.path}: frame {k} holds invalid data ({exc}); {self._salvage_hint()}") from None
+        except (OSError, KeyError, ValueError, TypeError, IndexError) as exc:
+            raise RunFileError(f"{self.path}: frame {k} cannot be read ({exc}); {self._salvage_hint()}") from None
+
+    def _salvage_hint(self) -> str:
+        return (f"the file is damaged: `granel check {self.path}` lists the frames that can be read and "
+                "--salvage NEW.h5 copies them into a new run file")
+
+    def _read_rows(self, k: int) -> Frame:
         rows = self._index.rows
         p = slice(int(rows["particle_offset"][k]), int(rows["particle_offset"][k] + rows["particle_count"][k]))
         c = slice(int(rows["contact_offset"][k]), int(rows["contact_offset"][k] + rows["contact_count"][k]))
@@ -841,10 +1101,14 @@ class RunView(_Frames):
         return f"RunView({self._run.path!r}, frames {self._positions})"
 
 
-def load(path) -> Run:
+def load(path, damaged: str = "raise") -> Run:
     """Open the run file ``path`` for reading (see :class:`Run`).
 
-    Raises FileNotFoundError if there is no such file, and ValueError if it
-    is not HDF5 or not a granel run.
+    Raises :class:`~granel.errors.MissingInputError` (a FileNotFoundError) if
+    there is no such file, and :class:`~granel.errors.RunFileError` (a
+    ValueError) if it is not HDF5, not a granel run, or damaged. With
+    ``damaged="skip"`` a damaged run (a damaged index, a truncated file) opens
+    with its intact frames only and a warning; ``run.damage`` says what was
+    left out. A frame whose data is damaged raises RunFileError when read.
     """
-    return Run(path)
+    return Run(path, damaged=damaged)

@@ -45,7 +45,8 @@ from pathlib import Path
 
 from .errors import EngineError, InputError, MissingInputError, OutputExistsError
 from .measurement import bulk_packing_fraction
-from .runfile import RunWriter, load
+from .outputs import refuse_inputs_as_outputs
+from .runfile import RunWriter, check_replaceable, load
 from .scenario import Scenario
 
 __all__ = ["FillReport", "Periodic", "RunSummary", "simulate"]
@@ -346,6 +347,16 @@ class _Driver:
         return frames
 
 
+def output_paths(out: Path, filling: bool = True) -> dict[str, Path]:
+    """The files a run writes, by the name the user knows them by: the run file and,
+    beside it, its checkpoint, checkpoint state and (when it fills) its packing."""
+    paths = _paths(Path(out))
+    files = {"--out": Path(out), "the checkpoint": paths["restart"], "the checkpoint state": paths["state"]}
+    if filling:
+        files["the packing file"] = paths["packing"]
+    return files
+
+
 def _check_arguments(scenario, out: Path, paths: dict, until: float, resume: bool, overwrite: bool, packing):
     if not isinstance(scenario, Scenario):
         raise InputError(f"simulate: expected a granel.Scenario, got {type(scenario).__name__}")
@@ -366,6 +377,12 @@ def _check_arguments(scenario, out: Path, paths: dict, until: float, resume: boo
         raise OutputExistsError(f"{out} exists; resume it, or overwrite it to start again")
     if packing is not None and not Path(packing).is_file():
         raise MissingInputError(f"packing {packing}: no such file (a run writes RUN.h5.packing after its fill)")
+    if out.is_dir():
+        raise InputError(f"{out} is a directory; give a file name for the run (e.g. {out}/run.h5)")
+    if not resume:
+        refuse_inputs_as_outputs(output_paths(out, filling=packing is None), {"the packing": packing})
+        if out.exists():
+            check_replaceable(str(out))
 
 
 def simulate(scenario: Scenario, engine, out, *, until: float | None = None, resume: bool = False,

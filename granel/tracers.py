@@ -28,6 +28,7 @@ than ``min_particles`` of its particles remain.
 
 from __future__ import annotations
 
+import math
 import sys
 
 import numpy as np
@@ -37,8 +38,12 @@ from tqdm.auto import tqdm
 from .strain import fit_deformation, hencky_strain, polar_decomposition, strain_norm, unwrap_step
 
 from .errors import InputError
+from .fieldsfile import check_fields_match_run
 
 __all__ = ["Tracers", "bilinear"]
+
+#: most tracers one computation seeds (a spacing far below a cell gives millions)
+MAX_TRACERS = 100_000
 
 SAMPLED = ("phi", "mu", "p", "D0_norm", "I0")
 
@@ -100,8 +105,10 @@ class Tracers:
     """
 
     def __init__(self, spacing=5.0, start=0, element=(5.0, 5.0), min_particles=8, min_phi=0.5, window=1):
-        if spacing <= 0:
-            raise InputError(f"spacing must be > 0 d, got {spacing}")
+        if not (isinstance(spacing, (int, float, np.number)) and math.isfinite(spacing) and spacing > 0):
+            raise InputError(f"spacing must be a finite number of d > 0, got {spacing!r}")
+        if isinstance(start, bool) or not isinstance(start, (int, np.integer)):
+            raise InputError(f"start must be a record number (an integer), got {start!r}")
         if min_particles < 4:
             raise InputError(f"min_particles must be at least 4 (a 3D affine fit), got {min_particles}")
         if window < 1:
@@ -121,23 +128,32 @@ class Tracers:
         return self._history
 
     def _frame_indices(self, run, fields):
-        times = np.asarray(run.times)
-        ft = fields.time.values
-        idx = []
-        for t in ft:
-            k = int(np.argmin(np.abs(times - t)))
-            if abs(times[k] - t) > 1e-6 * max(1.0, abs(t)):
-                raise InputError(
-                    f"the fields file has a record at t = {t:g} tau with no frame of the run at that time: measure "
-                    "the run without a time window (tracers need the fields of every snapshot they visit)"
-                )
-            idx.append(k)
-        return np.array(idx)
+        """The run frame of every fields record, after checking the fields are this run's, one per snapshot."""
+        frames = check_fields_match_run(fields, run)
+        windowed = int(np.asarray(fields.attrs.get("window", 1)).ravel()[0]) != 1
+        if "time_first" in fields and "time_last" in fields:
+            windowed |= not np.array_equal(fields.time_first.values, fields.time_last.values)
+        if windowed or len(frames) != fields.sizes["time"]:
+            raise InputError(
+                "the fields were measured with a time window (window = "
+                f"{fields.attrs.get('window', '?')}): tracers need the fields of every snapshot they visit; "
+                "measure the run without --window (Tracers(window=N) averages along the tracers instead)"
+            )
+        if len(frames) > 1 and np.any(np.diff(frames) <= 0):
+            raise InputError("the fields' records are not in the order of the run's frames; measure the run again")
+        return frames
 
     def compute(self, run, fields: xr.Dataset, progress: bool = False) -> "Tracers":
         """Follow the tracers through ``run`` (a granel Run) using ``fields`` (from ``granel measure``)."""
         if "time" not in fields.dims:
             raise InputError("fields must have a time dimension (a fields file written by `granel measure`)")
+        missing = [name for name in ("v0", "phi", "x", "z") if name not in fields.variables]
+        if missing:
+            raise InputError(f"the fields lack {', '.join(missing)}; give fields measured by `granel measure`")
+        if fields.sizes.get("x", 0) < 2 or fields.sizes.get("z", 0) < 2:
+            raise InputError(f"tracers need a grid of at least 2 x 2 cells in x and z, the fields have "
+                             f"{fields.sizes.get('x', 0)} x {fields.sizes.get('z', 0)}; measure with smaller cells")
+        self._run_id = getattr(run, "run_id", None)
         frames = self._frame_indices(run, fields)
         n_t = len(frames)
         if not 0 <= self.start < n_t:
@@ -150,6 +166,11 @@ class Tracers:
         sampled = {k: v.transpose("time", "x", "z").values for k, v in sampled.items()}
 
         # seeds: a lattice over the grid where the packing is, at the start
+        n_seeds = math.ceil((xc[-1] - xc[0] + (xc[1] - xc[0])) / self.spacing) * \
+            math.ceil((zc[-1] - zc[0] + (zc[1] - zc[0])) / self.spacing)
+        if n_seeds > MAX_TRACERS:
+            raise InputError(f"spacing {self.spacing:g} d would seed {n_seeds:,} tracers on this grid, more than the "
+                             f"limit of {MAX_TRACERS:,}; use a larger spacing (the study's is 5 d)")
         lo_x, hi_x = xc[0] - (xc[1] - xc[0]) / 2, xc[-1] + (xc[1] - xc[0]) / 2
         lo_z, hi_z = zc[0] - (zc[1] - zc[0]) / 2, zc[-1] + (zc[1] - zc[0]) / 2
         gx = np.arange(lo_x + self.spacing / 2, hi_x, self.spacing)
@@ -289,5 +310,6 @@ def _history_dataset(out, times, sx, sz, tracers) -> xr.Dataset:
         "min_particles": tracers.min_particles,
         "window": tracers.window,
         "source": "granel tracers",
+        "run_id": getattr(tracers, "_run_id", None) or "",
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -50,6 +50,33 @@ class ElementSums:
         return self.volume.shape
 
 
+#: most sphere-cell overlaps (periodic images included) one frame may ask the exact packing fraction
+#: for: the study's cells and particles need about 5 per particle, 1e5 particles 5e5
+MAX_OVERLAPS = 100_000_000
+
+
+def _check_overlap_work(frame: Frame, grid: CellGrid) -> None:
+    """Refuse a frame whose particles are so large against the cells (or the period) that the exact
+    packing fraction would intersect an absurd number of sphere-cell pairs."""
+    if len(frame) == 0:
+        return
+    box = frame.box
+    diameter = 2.0 * frame.radius
+    work = np.ones(len(frame))
+    for ax in range(3):
+        cells = np.minimum(grid.shape[ax], np.ceil(diameter / grid.cell[ax]) + 1.0)
+        images = np.ceil((diameter + grid.shape[ax] * grid.cell[ax]) / box.lengths[ax]) + 1.0 if box.periodic[ax] else 1.0
+        work *= cells * images
+    total = float(work.sum())
+    if total > MAX_OVERLAPS:
+        raise InputError(
+            f"the largest particle (radius {frame.radius.max():.3g} d) against cells of {grid.cell.tolist()} d "
+            f"makes about {total:.3g} sphere-cell overlaps to compute, more than the limit of {MAX_OVERLAPS:.0e}; "
+            "lengths are in particle diameters d (radius 0.5 for the study's particles): convert the frame's "
+            "units, or use larger cells"
+        )
+
+
 def cell_sums(frame: Frame, grid: CellGrid) -> ElementSums:
     """The extensive sums of every cell of ``grid`` for one frame."""
     box = frame.box
@@ -61,6 +88,7 @@ def cell_sums(frame: Frame, grid: CellGrid) -> ElementSums:
             )
     shape = np.asarray(grid.shape, dtype=np.int64)
     n_cells = grid.n_cells
+    _check_overlap_work(frame, grid)
     args = (grid.lo, grid.cell, shape, box.lo, box.lengths, box.periodic)
     particle_volume = deposit_volumes(frame.x, frame.radius, *args)
     cell_of, offset = assign_cells(frame.x, grid.lo, grid.cell, shape, box.lengths, box.periodic)
@@ -86,6 +114,20 @@ def cell_sums(frame: Frame, grid: CellGrid) -> ElementSums:
     )
 
 
+def _cell_counts(name: str, value) -> tuple[int, int, int]:
+    """3 positive whole numbers of cells, refusing fractions (1.5), bools and strings."""
+    try:
+        items = list(value)
+    except TypeError:
+        raise InputError(f"{name}: expected 3 positive whole numbers of cells, got {value!r}") from None
+    ok = len(items) == 3 and all(
+        not isinstance(b, (bool, np.bool_, str)) and isinstance(b, (int, float, np.integer, np.floating))
+        and float(b).is_integer() and b >= 1 for b in items)
+    if not ok:
+        raise InputError(f"{name}: expected 3 positive whole numbers of cells, got {value!r}")
+    return tuple(int(b) for b in items)
+
+
 def block_sums(sums: ElementSums, block=(2, 1, 2), stride=None) -> ElementSums:
     """Combine blocks of ``block`` cells into larger elements.
 
@@ -100,13 +142,9 @@ def block_sums(sums: ElementSums, block=(2, 1, 2), stride=None) -> ElementSums:
         gives overlapping elements centred on every interior cell vertex.
         Cells beyond the last whole block along an axis are left out.
     """
-    block = tuple(int(b) for b in block)
-    stride = block if stride is None else tuple(int(s) for s in stride)
+    block = _cell_counts("block", block)
+    stride = block if stride is None else _cell_counts("block stride", stride)
     shape = sums.shape
-    if len(block) != 3 or any(b < 1 for b in block):
-        raise InputError(f"block: expected 3 positive cell counts, got {block}")
-    if len(stride) != 3 or any(s < 1 for s in stride):
-        raise InputError(f"block stride: expected 3 positive cell counts, got {stride}")
     if any(b > n for b, n in zip(block, shape)):
         raise InputError(f"block {block} is larger than the grid {shape}")
     n_out = tuple((n - b) // s + 1 for n, b, s in zip(shape, block, stride))

@@ -8,11 +8,13 @@ from ..frame import Box
 
 from ..errors import InputError
 
-__all__ = ["CellGrid", "DEFAULT_CELL"]
+__all__ = ["CellGrid", "DEFAULT_CELL", "MAX_CELLS"]
 
 #: The study's granular element: 2.5d x 8d x 2.5d (x, y, z); with the 8d
 #: periodic depth a cell spans the whole depth in y.
 DEFAULT_CELL = (2.5, 8.0, 2.5)
+#: most cells a grid may have: 1e7 cells of 8-byte tensors are gigabytes of fields per frame
+MAX_CELLS = 10_000_000
 
 
 class CellGrid:
@@ -47,6 +49,12 @@ class CellGrid:
         if np.any(hi <= lo):
             raise InputError(f"CellGrid: hi must exceed lo on every axis, got lo={lo.tolist()} hi={hi.tolist()}")
         counts = (hi - lo) / cell
+        if float(np.prod(np.maximum(counts, 1.0))) > MAX_CELLS:
+            raise InputError(
+                f"CellGrid: cells of {cell.tolist()} d over a region of {(hi - lo).tolist()} d make "
+                f"{float(np.prod(np.maximum(counts, 1.0))):.3g} cells, more than the limit of {MAX_CELLS:.0e}; "
+                "use larger cells (lengths are in particle diameters d; the study's cell is 2.5 x 8 x 2.5)"
+            )
         shape = np.rint(counts).astype(np.int64)
         if np.any(np.abs(counts - shape) > 1e-9 * np.maximum(counts, 1)) or np.any(shape < 1):
             axis = "xyz"[int(np.argmax(np.abs(counts - shape) > 1e-9 * np.maximum(counts, 1)))]
@@ -77,7 +85,7 @@ class CellGrid:
         the silo's centre line) instead of at ``box.lo``.
         """
         cell = np.asarray(cell, dtype=np.float64).reshape(-1)
-        if cell.shape != (3,) or np.any(cell <= 0):
+        if cell.shape != (3,) or not np.all(np.isfinite(cell)) or np.any(cell <= 0):
             raise InputError(f"CellGrid.for_box cell: expected 3 positive edge lengths, got {cell.tolist()}")
         lo = np.array(box.lo, dtype=np.float64)
         hi = np.array(box.hi, dtype=np.float64)
@@ -85,13 +93,13 @@ class CellGrid:
         new_cell = cell.copy()
         for ax in range(3):
             if box.periodic[ax]:
-                n = max(1, int(np.rint(L[ax] / cell[ax])))
+                n = max(1, int(min(np.rint(L[ax] / cell[ax]), 2.0**62)))
                 new_cell[ax] = L[ax] / n
             else:
                 origin = lo[ax] if align is None else float(align[ax])
                 k0 = np.floor((lo[ax] - origin) / cell[ax] + 1e-9)
                 lo[ax] = origin + k0 * cell[ax]
-                n = max(1, int(np.ceil((hi[ax] - lo[ax]) / cell[ax] - 1e-9)))
+                n = max(1, int(min(np.ceil((hi[ax] - lo[ax]) / cell[ax] - 1e-9), 2.0**62)))
                 hi[ax] = lo[ax] + n * cell[ax]
         return cls(lo, hi, new_cell)
 

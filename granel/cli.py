@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from pathlib import Path
 
 from .errors import InputError, MissingInputError, OutputExistsError
@@ -396,7 +397,9 @@ def main(argv=None) -> int:
         return 2
     args.argv = argv
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return args.func(args)
     except GranelError as exc:
         return _fail(f"granel: error: {exc}", 2)
     except KeyboardInterrupt:
@@ -415,6 +418,12 @@ def main(argv=None) -> int:
 
 #: set to see the traceback of an internal error
 DEBUG_VARIABLE = "GRANEL_DEBUG"
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings reach the user as one line each, like errors (no source line)."""
+    if launcher_rank() == 0:
+        print(f"granel: warning: {message}", file=sys.stderr)
 
 
 def _fail(message: str, status: int) -> int:

@@ -33,24 +33,60 @@ def _float_array(name: str, value, shape_tail: tuple[int, ...], n: int | None = 
     if n is not None and arr.shape[0] != n:
         raise FrameError(f"{name}: expected {n} rows (one per particle/contact), got {arr.shape[0]}")
     if not np.all(np.isfinite(arr)):
-        bad = int(np.argwhere(~np.isfinite(arr.reshape(arr.shape[0], -1)).any(axis=1))[0, 0])
+        bad = int(np.flatnonzero((~np.isfinite(arr.reshape(arr.shape[0], -1))).any(axis=1))[0])
         raise FrameError(f"{name}: non-finite value (NaN or inf) in row {bad}")
     arr.flags.writeable = False
     return arr
 
 
+_INT64_MAX = np.iinfo(np.int64).max
+
+
 def _int_array(name: str, value, n: int | None = None) -> np.ndarray:
-    arr = np.asarray(value)
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise FrameError(f"{name}: cannot be read as integers ({exc})") from None
     if arr.ndim != 1:
         raise FrameError(f"{name}: expected a 1-D array, got shape {arr.shape}")
-    if arr.size and not np.issubdtype(arr.dtype, np.integer):
-        if not np.all(np.equal(np.mod(arr, 1), 0)):
-            raise FrameError(f"{name}: expected integers, got dtype {arr.dtype}")
-    arr = np.ascontiguousarray(arr, dtype=np.int64)
+    if arr.size and arr.dtype.kind not in "iuf" and arr.dtype != object:
+        raise FrameError(f"{name}: expected integers, got dtype {arr.dtype}")
+    if arr.size and arr.dtype.kind == "u" and int(arr.max()) > _INT64_MAX:
+        raise FrameError(f"{name}: value {int(arr.max())} does not fit in a signed 64-bit integer (granel stores int64)")
+    if arr.size and arr.dtype.kind in "fO":
+        try:
+            as_float = arr.astype(np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise FrameError(f"{name}: expected integers") from None
+        if not np.all(np.isfinite(as_float)) or not np.all(np.equal(np.mod(as_float, 1), 0)):
+            raise FrameError(f"{name}: expected integers, got non-integral or non-finite values")
+        if np.any(np.abs(as_float) >= 2.0**63):
+            raise FrameError(f"{name}: a value does not fit in a signed 64-bit integer (granel stores int64)")
+    try:
+        arr = np.ascontiguousarray(arr, dtype=np.int64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise FrameError(f"{name}: cannot be stored as 64-bit integers ({exc})") from None
     if n is not None and arr.shape[0] != n:
         raise FrameError(f"{name}: expected {n} entries, got {arr.shape[0]}")
     arr.flags.writeable = False
     return arr
+
+
+def _one_row(name: str, value) -> np.ndarray:
+    try:
+        return np.reshape(np.asarray(value, dtype=float), (1, -1))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise FrameError(f"{name}: expected 3 numbers (x, y, z) in d ({exc})") from None
+
+
+def _bool_flags(name: str, value) -> np.ndarray:
+    """Flags given as bools (or 0 and 1); strings such as "no" are refused, not read as True."""
+    arr = np.asarray(value)
+    if arr.dtype == bool:
+        return arr.reshape(-1)
+    if arr.dtype.kind in "iuf" and np.all(np.isin(arr, (0, 1))):
+        return arr.astype(bool).reshape(-1)
+    raise FrameError(f"{name}: expected 3 flags True/False (or 1/0) for x, y, z, got {np.asarray(value).tolist()!r}")
 
 
 @dataclass(frozen=True)
@@ -70,9 +106,9 @@ class Box:
     periodic: np.ndarray = field(default_factory=lambda: np.array([False, True, False]))
 
     def __post_init__(self):
-        lo = _float_array("box.lo", np.reshape(np.asarray(self.lo, dtype=float), (1, -1)), (3,))[0]
-        hi = _float_array("box.hi", np.reshape(np.asarray(self.hi, dtype=float), (1, -1)), (3,))[0]
-        periodic = np.asarray(self.periodic, dtype=bool).reshape(-1)
+        lo = _float_array("box.lo", _one_row("box.lo", self.lo), (3,))[0]
+        hi = _float_array("box.hi", _one_row("box.hi", self.hi), (3,))[0]
+        periodic = _bool_flags("box.periodic", self.periodic)
         if periodic.shape != (3,):
             raise FrameError(f"box.periodic: expected 3 flags (x, y, z), got {periodic.shape}")
         if np.any(hi <= lo):

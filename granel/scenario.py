@@ -40,6 +40,16 @@ FILLS = ("pour", "rain")
 SIZES = ("paper", "quick", "demo")
 
 
+#: largest scenario seed: a pour uses seed, seed + 1, ... per batch, and LAMMPS's seeds are below 2^31
+MAX_SEED = 2_000_000_000
+#: longest container length (d) and fastest push (d/tau) a scenario may ask for
+MAX_LENGTH = 1e6
+#: most time steps a run may be set up for (settling at most plus the flow; the paper's runs are ~3e6)
+MAX_STEPS = 1e10
+#: most particles a scenario may ask for (the study's largest flow has 100,000)
+MAX_PARTICLES = 100_000_000
+
+
 class ScenarioError(InputError):
     """An invalid scenario; the message names the key (``section.key``) and the fix."""
 
@@ -74,9 +84,16 @@ class Geometry:
     def validate(self):
         for name in ("width", "depth", "fill_top", "frozen_below", "push_speed"):
             _positive("geometry", name, getattr(self, name))
+        for name in ("width", "depth", "fill_top", "frozen_below", "orifice_width", "push_speed"):
+            if getattr(self, name) > MAX_LENGTH:
+                raise ScenarioError(f"geometry.{name}: {getattr(self, name)!r} is more than the limit of "
+                                    f"{MAX_LENGTH:g} (lengths are in particle diameters d, speeds in d/tau)")
         _positive("geometry", "orifice_width", self.orifice_width, allow_zero=True)
         if not isinstance(self.n_particles, int) or isinstance(self.n_particles, bool) or self.n_particles < 1:
             raise ScenarioError(f"geometry.n_particles: expected a positive whole number, got {self.n_particles!r}")
+        if self.n_particles > MAX_PARTICLES:
+            raise ScenarioError(f"geometry.n_particles: {self.n_particles:,} is more than the limit of "
+                                f"{MAX_PARTICLES:,} (the study's largest flow has 100,000)")
         if self.orifice_width >= self.width:
             raise ScenarioError(
                 f"geometry.orifice_width: the slit ({self.orifice_width} d) must be narrower than the base "
@@ -99,6 +116,11 @@ class Geometry:
         return self.n_particles * (math.pi / 6.0) / (phi * self.width * self.depth)
 
 
+#: the range of every material parameter (and the particle mass): in granel's units the study's
+#: values are all within 1e-4 .. 2e5, and this keeps every product and square of them finite
+MATERIAL_MIN, MATERIAL_MAX = 1e-12, 1e12
+
+
 @dataclass(frozen=True)
 class Material:
     """Contact law of docs/physics.md (LAMMPS ``pair gran/hooke/history``; defaults: the study's, those of
@@ -119,6 +141,18 @@ class Material:
             _positive("material", name, getattr(self, name))
         for name in ("gamma_n", "gamma_t", "mu_particles", "mu_walls"):
             _positive("material", name, getattr(self, name), allow_zero=True)
+        # every quantity the contact law and the time step are built from must stay a finite, normal
+        # float: a value near the float limits overflows (or underflows) in m, m_eff, kn/m or gamma^2
+        for name in ("kn", "kt", "gamma_n", "gamma_t", "diameter", "density", "dt"):
+            value = getattr(self, name)
+            if value != 0 and not MATERIAL_MIN <= value <= MATERIAL_MAX:
+                raise ScenarioError(f"material.{name}: {value!r} is outside the range {MATERIAL_MIN:g} to "
+                                    f"{MATERIAL_MAX:g} that granel's units allow (d = m = g = 1: the study has "
+                                    "k_n = 2e5, gamma_n = 50, dt = 1e-4)")
+        if not MATERIAL_MIN <= self.mass <= MATERIAL_MAX:
+            raise ScenarioError(f"material.density, material.diameter: the particle mass {self.mass:g} m is outside "
+                                f"{MATERIAL_MIN:g} to {MATERIAL_MAX:g}; granel's unit of mass is the particle's "
+                                "(density 6/pi for diameter 1)")
         tc = self.collision_time()
         if self.dt > tc / 20.0:
             step = 10.0 ** (math.floor(math.log10(tc / 20.0)) - 1)
@@ -212,14 +246,23 @@ class Scenario:
     def __post_init__(self):
         if not isinstance(self.name, str):
             raise ScenarioError(f"name: expected a string, got {self.name!r}")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 1:
-            raise ScenarioError(f"seed: expected a positive whole number, got {self.seed!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or not 1 <= self.seed <= MAX_SEED:
+            raise ScenarioError(f"seed: expected a whole number from 1 to {MAX_SEED:,} (pouring counts up from "
+                                f"it, and the engines take 32-bit seeds), got {self.seed!r}")
         for section in ("geometry", "material", "protocol", "output"):
             value = getattr(self, section)
             if not isinstance(value, _SECTIONS[section]):
                 raise ScenarioError(f"{section}: expected a {_SECTIONS[section].__name__}, got {type(value).__name__}")
             value.validate()
         dt_out = self.output.snapshot_interval / self.material.dt
+        if dt_out < 1 - 1e-9:
+            raise ScenarioError(f"output.snapshot_interval: {self.output.snapshot_interval} tau is shorter than "
+                                f"one time step ({self.material.dt} tau)")
+        steps = (self.protocol.max_settle_time + self.protocol.flow_time) / self.material.dt
+        if steps > MAX_STEPS:
+            raise ScenarioError(f"protocol.max_settle_time + protocol.flow_time: {steps:.3g} time steps of "
+                                f"{self.material.dt:g} tau, more than the limit of {MAX_STEPS:.0e}; shorten them "
+                                "(the study's flows run 25-40 tau)")
         if abs(dt_out - round(dt_out)) > 1e-6 * dt_out:
             raise ScenarioError(
                 f"output.snapshot_interval: {self.output.snapshot_interval} tau is not a whole number of time steps "

@@ -43,7 +43,7 @@ import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from .errors import EngineError, InputError, MissingInputError, OutputExistsError
+from .errors import EngineError, InputError, MissingInputError, OutputExistsError, RunFileError
 from .measurement import bulk_packing_fraction
 from .outputs import refuse_inputs_as_outputs
 from .runfile import RunWriter, check_replaceable, load
@@ -74,7 +74,8 @@ class FillReport:
 
     def __str__(self):
         text = (
-            f"filled {self.n_particles} particles, settled in {self.settle_time:.1f} tau "
+            f"filled {self.n_particles} particles, {'settled in' if self.settled else 'stopped settling after'} "
+            f"{self.settle_time:.1f} tau "
             f"({self.wall_seconds:.0f} s): packing {self.height:.1f} d high, bulk phi = {self.bulk_phi:.3f}"
         )
         return text if self.settled else text + " (NOT settled: kinetic energy above protocol.settle_ke)"
@@ -245,33 +246,45 @@ class _Driver:
         t0 = time.perf_counter()
         self.build()
         self.engine.set_friction(p.settle_friction, p.settle_friction)
-        second = max(2.0, 0.1 * p.max_settle_time)
         pour_estimate = s.geometry.n_particles / p.pour_rate if p.fill == "pour" else 0.0
-        bar = _Progress(self.show, pour_estimate + p.max_settle_time + second, "fill+settle")
+        bar = _Progress(self.show, pour_estimate + p.max_settle_time + self.second_settle_time, "fill+settle")
         try:
             poured = 0.0
             if p.fill == "rain":
                 self.rain()
             else:
                 poured = self.pour(bar)
-            t, settled = self.settle(p.max_settle_time, bar, poured, f"settling, friction {p.settle_friction:g}")
-            self.engine.quench()
-            self.engine.set_friction(self.law.mu_particles, self.law.mu_walls)
-            # with friction the packing barely moves; rolling rattlers (no rolling resistance in this model)
-            # keep a small kinetic energy, so this phase is short and ends with a quench
-            t2, _ = self.settle(second, bar, poured + t, "settling, study's friction")
+            t, settled = self.settle_then_restore_friction(bar, poured)
         finally:
             bar.close()
-        self.engine.quench()
-        self.engine.refresh()
-        report = self.report(poured + t + t2, t0, settled)
+        report = self.report(poured + t, t0, settled)
         if not settled:
             warnings.warn(
                 f"the packing did not settle within protocol.max_settle_time = {p.max_settle_time} tau (kinetic "
-                f"energy per particle above protocol.settle_ke = {p.settle_ke}); raise max_settle_time",
+                f"energy per particle above protocol.settle_ke = {p.settle_ke}); the run goes on from it. To settle "
+                "it further, run again with --packing RUN.h5.packing and a larger protocol.max_settle_time",
                 stacklevel=3,
             )
         return report
+
+    def settle_then_restore_friction(self, bar: _Progress, t_offset: float) -> tuple[float, bool]:
+        """Settle with ``protocol.settle_friction``, then restore the law's friction and let the packing
+        come to rest again; returns (time taken, whether the first phase settled)."""
+        p = self.s.protocol
+        self.engine.set_friction(p.settle_friction, p.settle_friction)
+        t, settled = self.settle(p.max_settle_time, bar, t_offset, f"settling, friction {p.settle_friction:g}")
+        self.engine.quench()
+        self.engine.set_friction(self.law.mu_particles, self.law.mu_walls)
+        # with friction the packing barely moves; rolling rattlers (no rolling resistance in this model)
+        # keep a small kinetic energy, so this phase is short and ends with a quench
+        t2, _ = self.settle(self.second_settle_time, bar, t_offset + t, "settling, study's friction")
+        self.engine.quench()
+        self.engine.refresh()
+        return t + t2, settled
+
+    @property
+    def second_settle_time(self) -> float:
+        return max(2.0, 0.1 * self.s.protocol.max_settle_time)
 
     def report(self, settle_time: float, t0: float, settled: bool = True) -> FillReport:
         frame = self.engine.snapshot(0.0, contacts=False)
@@ -284,7 +297,18 @@ class _Driver:
         n, want = self.engine.n_particles(), self.s.geometry.n_particles
         if n != want:
             raise EngineError(f"packing {packing}: {n} particles, but the scenario has {want}")
-        return self.report(0.0, t0)
+        if _packing_settled(packing):
+            return self.report(0.0, t0)
+        # the fill that wrote it stopped at max_settle_time: go on settling from where it stopped
+        bar = _Progress(self.show, self.s.protocol.max_settle_time + self.second_settle_time, "settle")
+        try:
+            t, settled = self.settle_then_restore_friction(bar, 0.0)
+        finally:
+            bar.close()
+        if not settled:
+            warnings.warn(f"the packing from {packing} did not settle within protocol.max_settle_time = "
+                          f"{self.s.protocol.max_settle_time} tau either; the run goes on from it", stacklevel=3)
+        return self.report(t, t0, settled)
 
     # ------------------------------------------------------------------ flow
 
@@ -347,6 +371,49 @@ class _Driver:
         return frames
 
 
+def _packing_record(packing: Path) -> Path:
+    """The fill report written beside a packing (``RUN.h5.packing.json``)."""
+    return packing.with_name(packing.name + ".json")
+
+
+def _packing_settled(packing: Path) -> bool:
+    """Whether the fill that wrote ``packing`` settled (True where it left no record)."""
+    try:
+        return bool(json.loads(_packing_record(packing).read_text())["fill_report"]["settled"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return True
+
+
+_STATE_KEYS = ("scenario_toml", "fill_report", "flow_step0", "flow_started", "engine_state")
+
+
+def _read_state(path: Path) -> dict:
+    """The checkpoint state written beside a run, checked for the keys a resume needs."""
+    try:
+        state = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise RunFileError(f"{path}: the checkpoint state cannot be read ({exc}); the checkpoint is damaged, "
+                           "so the run cannot be resumed: start it afresh with --overwrite") from None
+    missing = [key for key in _STATE_KEYS if not isinstance(state, dict) or key not in state]
+    if missing:
+        raise RunFileError(f"{path}: the checkpoint state lacks {', '.join(missing)}; it is damaged or not "
+                           "granel's, so the run cannot be resumed: start it afresh with --overwrite")
+    return state
+
+
+def _check_checkpoint_is_the_runs(run, state: dict, state_path: Path) -> None:
+    """The checkpoint beside a run file must be that run's: same run, same scenario."""
+    if run.scenario_toml is not None and run.scenario_toml != state["scenario_toml"]:
+        raise RunFileError(f"cannot resume {run.path}: the checkpoint beside it ({state_path.name}) is of another "
+                           "simulation (its scenario differs from the run file's); resuming would append a "
+                           "different simulation. Start afresh with --overwrite, or move the foreign checkpoint away")
+    checkpoint_id = state.get("run_id")
+    if checkpoint_id and run.run_id and checkpoint_id != run.run_id:
+        raise RunFileError(f"cannot resume {run.path}: the checkpoint beside it ({state_path.name}) belongs to "
+                           f"another run (run_id {checkpoint_id}, the file's is {run.run_id}); resuming would "
+                           "append a different simulation. Start afresh with --overwrite")
+
+
 def output_paths(out: Path, filling: bool = True) -> dict[str, Path]:
     """The files a run writes, by the name the user knows them by: the run file and,
     beside it, its checkpoint, checkpoint state and (when it fills) its packing."""
@@ -354,6 +421,7 @@ def output_paths(out: Path, filling: bool = True) -> dict[str, Path]:
     files = {"--out": Path(out), "the checkpoint": paths["restart"], "the checkpoint state": paths["state"]}
     if filling:
         files["the packing file"] = paths["packing"]
+        files["the packing record"] = _packing_record(paths["packing"])
     return files
 
 
@@ -409,14 +477,15 @@ def simulate(scenario: Scenario, engine, out, *, until: float | None = None, res
     writer = None
     try:
         if resume:
-            state = json.loads(paths["state"].read_text())
-            if state.get("scenario_toml") != scenario.to_toml():
+            state = _read_state(paths["state"])
+            if state["scenario_toml"] != scenario.to_toml():
                 raise InputError(f"cannot resume {out}: the scenario differs from the one it was started with "
                                  f"({paths['state'].name})")
             if state.get("engine", "lammps") != engine.name:
                 raise InputError(f"cannot resume {out}: it was run by engine {state.get('engine')!r}, "
                                  f"not {engine.name!r}")
             with load(out) as done:  # every rank reads it before the root opens it for appending
+                _check_checkpoint_is_the_runs(done, state, paths["state"])
                 last_written = float(done.times[-1]) if len(done) else None
             engine.restore(paths["restart"], d.container, d.law, dt=d.dt, gravity=1.0, state=state["engine_state"])
             d.deleted = int(state.get("deleted", 0))
@@ -428,6 +497,8 @@ def simulate(scenario: Scenario, engine, out, *, until: float | None = None, res
             report = d.fill() if packing is None else d.from_packing(Path(packing))
             if packing is None:
                 engine.save(paths["packing"])  # kept for reuse
+                if engine.is_root:
+                    _write_json_atomic(_packing_record(paths["packing"]), {"fill_report": asdict(report)})
             if engine.is_root:
                 for stale in (paths["restart"], paths["state"]):
                     stale.unlink(missing_ok=True)
@@ -445,7 +516,8 @@ def simulate(scenario: Scenario, engine, out, *, until: float | None = None, res
                                    precision=scenario.output.precision, overwrite=overwrite)
             last_written = None
             state = {"scenario_toml": scenario.to_toml(), "engine": engine.name, "fill_report": asdict(report),
-                     "flow_step0": engine.step, "flow_started": False}
+                     "flow_step0": engine.step, "flow_started": False,
+                     "run_id": writer.run_id if writer is not None else None}
             d.checkpoint(state)
             d.start_flow()
         # forces anew now that the slit is open or the pusher defined, before the t = 0 snapshot

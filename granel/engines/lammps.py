@@ -45,6 +45,8 @@ from .lammps_library import lammps_versions, new_lammps
 __all__ = ["LammpsEngine"]
 
 _SKIN = 0.2  # neighbour skin, d
+#: create_atoms random takes a seed that fits a C int and is positive (LAMMPS's Park-Miller generator)
+LAMMPS_MAX_SEED = 2**31 - 1
 
 
 def _quoted(path) -> str:
@@ -238,6 +240,8 @@ class LammpsEngine:
         """
         if n <= 0:
             return np.zeros(0, np.int64)
+        if not 1 <= int(seed) <= LAMMPS_MAX_SEED:
+            raise InputError(f"insert_random: seed {seed} is outside LAMMPS's range 1..{LAMMPS_MAX_SEED}")
         before = self._tag_max()
         if before < self._max_id:
             raise EngineError(

@@ -15,7 +15,7 @@ import importlib.util
 import os
 import sys
 
-from ..errors import EngineUnavailableError
+from ..errors import EngineError, EngineUnavailableError
 
 __all__ = ["import_lammps", "new_lammps", "lammps_versions"]
 
@@ -91,11 +91,39 @@ def import_lammps():
     return lammps
 
 
+class GuardedLammps:
+    """A LAMMPS instance whose input commands raise :class:`~granel.errors.EngineError`, naming the
+    command and LAMMPS's own message, instead of LAMMPS's bare ``Exception``; everything else is
+    the ``lammps.lammps`` object's own."""
+
+    _COMMANDS = ("command", "commands_list", "commands_string")
+
+    def __init__(self, lmp):
+        object.__setattr__(self, "_lmp", lmp)
+
+    def __getattr__(self, name):
+        attr = getattr(self._lmp, name)
+        if name not in self._COMMANDS:
+            return attr
+
+        def guarded(text, *args, **kwargs):
+            try:
+                return attr(text, *args, **kwargs)
+            except Exception as exc:  # LAMMPS raises Exception (or its MPIAbortException) with "ERROR: ..."
+                if isinstance(exc, EngineError):
+                    raise
+                shown = text if isinstance(text, str) else "; ".join(map(str, text))
+                shown = shown if len(shown) < 300 else shown[:300] + " ..."
+                raise EngineError(f"LAMMPS refused the command {shown!r}: {str(exc).strip()}") from None
+
+        return guarded
+
+
 def new_lammps(cmdargs=(), quiet: bool = True):
-    """A new in-process LAMMPS instance; ``quiet`` adds ``-log none -screen none``."""
+    """A new in-process LAMMPS instance (a :class:`GuardedLammps`); ``quiet`` adds ``-log none -screen none``."""
     lammps = import_lammps()
     args = (["-log", "none", "-screen", "none"] if quiet else []) + list(cmdargs)
-    return lammps.lammps(cmdargs=args)
+    return GuardedLammps(lammps.lammps(cmdargs=args))
 
 
 

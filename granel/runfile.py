@@ -129,6 +129,7 @@ def _fapl() -> h5py.h5p.PropFAID:
     plist.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
     mdc, nslots, _, w0 = plist.get_cache()
     plist.set_cache(mdc, nslots, _CHUNK_CACHE_BYTES, w0)
+    limit_read_attempts(plist)  # an SWMR writer retries damaged metadata as a reader does
     return plist
 
 
@@ -598,7 +599,13 @@ class RunWriter:
 
     def _open_existing(self, precision: str | None) -> None:
         """Open an existing run for appending, recovering it if a killed
-        writer left it unopenable."""
+        writer left it unopenable.
+
+        The file is first read as a reader would (``Run``): a damaged file is
+        refused before it is opened for writing, which HDF5 would mark in its
+        superblock.
+        """
+        Run(self.path).close()
         try:
             f = _open_swmr_write(self.path)
         except OSError as exc:
@@ -623,6 +630,12 @@ class RunWriter:
                                    "follow the damage, so the run is left as it is")
             run_id = f.attrs.get("run_id")
             self.run_id = None if run_id is None else str(run_id)
+        except GranelError:
+            f.close()
+            raise
+        except (KeyError, OSError, ValueError, TypeError) as exc:
+            f.close()
+            raise RunFileError(f"{self.path}: cannot append, the run cannot be read ({exc}); {_SALVAGE}") from None
         except BaseException:
             f.close()
             raise
@@ -757,6 +770,17 @@ class RunWriter:
         if len(frame) >= 2**31:
             raise RunFileError(f"a frame of {len(frame)} particles is too large (contact rows are int32)")
         data = self._rows(frame)
+        try:
+            self._append_rows(frame, data)
+        except (OSError, RuntimeError) as exc:
+            if getattr(exc, "errno", None) is not None:
+                raise  # the operating system's (no space, no permission): its own message says it
+            raise RunFileError(
+                f"{self.path}: cannot write the frame at t = {frame.time:g} tau ({exc}); the frames before it are "
+                f"as they were. If the file is damaged, {_SALVAGE}"
+            ) from None
+
+    def _append_rows(self, frame: Frame, data: dict) -> None:
         if self._file is None:
             self._create(frame.box.periodic)
         n_p, n_c = len(frame), len(frame.contacts)

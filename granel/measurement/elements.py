@@ -51,8 +51,9 @@ class ElementSums:
 
 
 #: most sphere-cell overlaps (periodic images included) one frame may ask the exact packing fraction
-#: for: the study's cells and particles need about 5 per particle, 1e5 particles 5e5
-MAX_OVERLAPS = 100_000_000
+#: for (an upper bound, periodic images included; about 2.5 us each): the study's cells and particles
+#: count about 12 per particle, 1.2e6 for 1e5 particles; 1d cells about 8e6
+MAX_OVERLAPS = 20_000_000
 
 
 def _check_overlap_work(frame: Frame, grid: CellGrid) -> None:

@@ -276,12 +276,16 @@ def _create_file(path: str, attrs: Mapping, precision: str) -> str:
 def check_replaceable(path: str) -> None:
     """Overwriting replaces run files only: refuse a file that is readable and something else."""
     try:
-        if not h5py.is_hdf5(path):
-            raise OutputExistsError(f"{path} exists and is not a granel run file; overwrite replaces only run "
-                                    "files, so choose another name")
+        is_hdf5 = h5py.is_hdf5(path)
+    except OSError:
+        is_hdf5 = False
+    if not is_hdf5:
+        raise OutputExistsError(f"{path} exists and is not a granel run file; overwrite replaces only run "
+                                "files, so choose another name")
+    try:
         with h5py.File(path, "r", locking=False) as f:
             found = f.attrs.get("format")
-    except OSError:
+    except (OSError, KeyError):
         return  # an HDF5 file that cannot be read: a damaged run, which may be replaced
     if found != FORMAT:
         raise OutputExistsError(f"{path} exists and is an HDF5 file but not a granel run (a fields file?); "
@@ -605,7 +609,11 @@ class RunWriter:
         refused before it is opened for writing, which HDF5 would mark in its
         superblock.
         """
-        Run(self.path).close()
+        try:
+            Run(self.path).close()
+        except RunFileError as exc:
+            raise RunFileError(f"cannot append: {exc}. The run is left as it is: appending to a damaged run "
+                               "could drop the frames that follow the damage") from None
         try:
             f = _open_swmr_write(self.path)
         except OSError as exc:
@@ -772,6 +780,8 @@ class RunWriter:
         data = self._rows(frame)
         try:
             self._append_rows(frame, data)
+        except GranelError:
+            raise
         except (OSError, RuntimeError) as exc:
             if getattr(exc, "errno", None) is not None:
                 raise  # the operating system's (no space, no permission): its own message says it

@@ -428,7 +428,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 def _fail(message: str, status: int) -> int:
     if launcher_rank() == 0:
-        print(message, file=sys.stderr)
+        print(" ".join(message.split()), file=sys.stderr)  # one line, whatever a library's message held
     return status
 
 

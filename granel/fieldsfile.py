@@ -174,8 +174,12 @@ def load_fields(path) -> xr.Dataset:
         raise MissingInputError(f"{path}: no such fields file (measure a run into it first: granel.pipeline.measure_run and granel.fieldsfile.FieldsWriter, or the measure command)")
     if path.is_dir():
         raise InputError(f"{path} is a directory, not a fields file; give the .nc file itself")
+    with open(path, "rb") as f:
+        magic = f.read(8)
+    if not (magic.startswith(b"CDF") or magic == b"\x89HDF\r\n\x1a\n"):
+        raise RunFileError(f"{path}: not a netCDF file, so not a fields file (granel measure writes them)")
     try:
-        with xr.open_dataset(path) as lazy:
+        with xr.open_dataset(path, engine="netcdf4") as lazy:
             ds = lazy.load()
     except (OSError, ValueError, RuntimeError, KeyError) as exc:
         raise RunFileError(f"{path}: cannot read it as a netCDF fields file ({type(exc).__name__}: {exc}); "

@@ -72,6 +72,14 @@ def _int_array(name: str, value, n: int | None = None) -> np.ndarray:
     return arr
 
 
+def _rows_of_3(name: str, value) -> np.ndarray:
+    """An empty (0, 3) array from an empty input of any shape; anything else is an error for no rows."""
+    try:
+        return np.reshape(np.asarray(value, dtype=np.float64), (-1, 3))
+    except (TypeError, ValueError) as exc:
+        raise FrameError(f"{name}: expected an (N, 3) array of numbers, N the number of rows ({exc})") from None
+
+
 def _one_row(name: str, value) -> np.ndarray:
     try:
         return np.reshape(np.asarray(value, dtype=float), (1, -1))
@@ -176,8 +184,8 @@ class Contacts:
         self.i = _int_array("contacts.i", i)
         n = self.i.shape[0]
         self.j = _int_array("contacts.j", j, n)
-        self.point = _float_array("contacts.point", np.reshape(point, (-1, 3)) if np.size(point) == 0 else point, (3,), n)
-        self.force = _float_array("contacts.force", np.reshape(force, (-1, 3)) if np.size(force) == 0 else force, (3,), n)
+        self.point = _float_array("contacts.point", _rows_of_3("contacts.point", point) if n == 0 else point, (3,), n)
+        self.force = _float_array("contacts.force", _rows_of_3("contacts.force", force) if n == 0 else force, (3,), n)
 
     @classmethod
     def empty(cls) -> "Contacts":
@@ -244,9 +252,9 @@ class Frame:
             raise FrameError(f"time: must be finite, got {self.time}")
         self.ids = _int_array("ids", ids)
         n = self.ids.shape[0]
-        self.x = _float_array("x", np.reshape(x, (0, 3)) if n == 0 else x, (3,), n)
-        self.v = _float_array("v", np.reshape(v, (0, 3)) if n == 0 else v, (3,), n)
-        self.omega = _float_array("omega", np.reshape(omega, (0, 3)) if n == 0 else omega, (3,), n)
+        self.x = _float_array("x", _rows_of_3("x", x) if n == 0 else x, (3,), n)
+        self.v = _float_array("v", _rows_of_3("v", v) if n == 0 else v, (3,), n)
+        self.omega = _float_array("omega", _rows_of_3("omega", omega) if n == 0 else omega, (3,), n)
         self.radius = _float_array("radius", radius, (), n)
         self.mass = _float_array("mass", mass, (), n)
         if n and self.radius.min() <= 0:

@@ -84,11 +84,11 @@ class Geometry:
     def validate(self):
         for name in ("width", "depth", "fill_top", "frozen_below", "push_speed"):
             _positive("geometry", name, getattr(self, name))
+        _positive("geometry", "orifice_width", self.orifice_width, allow_zero=True)
         for name in ("width", "depth", "fill_top", "frozen_below", "orifice_width", "push_speed"):
             if getattr(self, name) > MAX_LENGTH:
                 raise ScenarioError(f"geometry.{name}: {getattr(self, name)!r} is more than the limit of "
                                     f"{MAX_LENGTH:g} (lengths are in particle diameters d, speeds in d/tau)")
-        _positive("geometry", "orifice_width", self.orifice_width, allow_zero=True)
         if not isinstance(self.n_particles, int) or isinstance(self.n_particles, bool) or self.n_particles < 1:
             raise ScenarioError(f"geometry.n_particles: expected a positive whole number, got {self.n_particles!r}")
         if self.n_particles > MAX_PARTICLES:
@@ -358,7 +358,21 @@ class Scenario:
         path = Path(path)
         if not path.exists():
             raise MissingInputError(f"{path}: no such scenario file (or give a preset: {', '.join(PRESETS)})")
-        return cls.from_toml(path.read_text())
+        if path.is_dir():
+            raise ScenarioError(f"{path} is a directory, not a scenario TOML file")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ScenarioError(f"{path}: not a text file, so not a scenario TOML file "
+                                "(write one with granel run PRESET --save-scenario FILE.toml)") from None
+        if not any(line.strip() and not line.strip().startswith("#") for line in text.splitlines()):
+            raise ScenarioError(f"{path}: the scenario file is empty; an empty scenario would be the paper-size "
+                                "defaults. Write one with granel run PRESET --save-scenario FILE.toml, or give "
+                                "at least name = \"...\"")
+        try:
+            return cls.from_toml(text)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{path}: {exc}") from None
 
     def save(self, path) -> Path:
         path = Path(path)

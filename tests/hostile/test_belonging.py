@@ -1,0 +1,124 @@
+"""Files that do not belong together: fields from another run or with a time window, a foreign
+checkpoint beside a run, the partial file of an interrupted measurement."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+import granel
+from granel.errors import GranelError, RunFileError
+from granel.runfile import RunWriter
+from granel.scenario import preset
+
+from .conftest import Unchanged, assert_api_refused, assert_refused, cli, isolated
+
+
+@pytest.mark.parametrize("fields", ["foreign_fields", "windowed"])
+def test_tracers_refuse_fields_of_another_run_or_window(work, assets, fields):
+    given = work / assets[fields].name
+    kept = Unchanged(work / "run.h5", given)
+    outcome = cli("tracers", work / "run.h5", "--fields", given, "--out", work / "t.nc", "-q")
+    line = assert_refused(outcome)
+    assert ("another run" in line) if fields == "foreign_fields" else ("window" in line), line
+    assert not (work / "t.nc").exists()
+    kept.check()
+
+
+@pytest.mark.parametrize("window", ["2", "3", "5"])
+def test_tracers_refuse_any_window(work, window):
+    """Odd windows centre on a frame time, so matching times is not enough: the file says its window."""
+    fields = work / f"w{window}.nc"
+    assert cli("measure", work / "run.h5", "--out", fields, "--window", window, "--window-stride", "1",
+               "-q").status == 0
+    outcome = cli("tracers", work / "run.h5", "--fields", fields, "--out", work / "t.nc", "-q")
+    assert_refused(outcome, "window")
+
+
+def test_tracers_refuse_fields_of_a_run_whose_times_match_api(work):
+    """Through the API too: load_fields keeps the provenance, so Tracers.compute refuses fields of a run
+    whose times happen to agree. (Fields built in memory carry none and are matched by time.)"""
+    from granel.fieldsfile import load_fields
+    from granel.tracers import Tracers
+
+    def compute():
+        fields = load_fields(work / "foreign-fields.nc")
+        with granel.load(work / "run.h5") as run:
+            Tracers().compute(run, fields)
+
+    assert_api_refused(isolated(compute), RunFileError, "another run")
+
+
+def test_fields_remember_their_run(work):
+    from granel.fieldsfile import load_fields
+
+    ds = load_fields(work / "fields.nc")
+    with granel.load(work / "run.h5") as run:
+        assert ds.attrs["run_id"] == (run.run_id or "")
+        assert ds.attrs["run_index_sha256"] == run.index_digest(ds.attrs["run_frames"])
+        assert list(ds.attrs["run_frames"]) == list(range(len(run)))
+
+
+@pytest.mark.parametrize("command", ["tracers", "plot"])
+def test_partial_fields_file_refused_as_input(work, command):
+    import netCDF4
+
+    part = work / "fields.nc.1234-abcd.part"
+    shutil.copy(work / "fields.nc", part)
+    with netCDF4.Dataset(part, "a") as nc:
+        nc.setncattr("complete", 0)  # what an interrupted measurement leaves
+    argv = {"tracers": ("tracers", work / "run.h5", "--fields", part, "--out", work / "t.nc", "-q"),
+            "plot": ("plot", part, "--out", work / "p.png")}[command]
+    assert_refused(cli(*argv), "interrupted")
+
+
+# ---------------------------------------------------------------------------
+# --resume with a checkpoint that is not the run's
+# ---------------------------------------------------------------------------
+
+
+class _NoEngine:
+    """Stands in for an engine: a resume must be refused before the engine is asked anything."""
+
+    name = "lammps"
+    is_root = True
+
+    def close(self):
+        pass
+
+    def __getattr__(self, name):
+        raise AssertionError(f"the engine was asked for {name} before the checkpoint was checked")
+
+
+def _resume_case(work, case):
+    scenario = preset("tall-silo", "demo")
+    out = work / "r.h5"
+    with granel.load(work / "run.h5") as source:
+        frame = source[0]
+    own_toml = {"other-scenario": preset("wide-silo", "demo").to_toml()}.get(case, scenario.to_toml())
+    with RunWriter(out, scenario_toml=own_toml) as writer:
+        writer.append(frame)
+    state = {"scenario_toml": scenario.to_toml(), "engine": "lammps", "fill_report": {}, "flow_step0": 0,
+             "flow_started": True, "engine_state": {}, "run_id": "0" * 32 if case == "other-run" else writer.run_id}
+    (work / "r.h5.state.json").write_text("{ not json" if case == "damaged-state" else json.dumps(state))
+    (work / "r.h5.restart").write_bytes(b"a checkpoint")
+    return scenario, out
+
+
+@pytest.mark.parametrize("case", ["other-scenario", "other-run", "damaged-state"])
+def test_resume_refuses_a_foreign_checkpoint(work, case):
+    from granel.simulate import simulate
+
+    scenario, out = _resume_case(work, case)
+    kept = Unchanged(out, work / "r.h5.state.json", work / "r.h5.restart")
+    outcome = isolated(lambda: simulate(scenario, _NoEngine(), out, resume=True) and None)
+    message = assert_api_refused(outcome, GranelError)
+    assert {"other-scenario": "another simulation", "other-run": "another run",
+            "damaged-state": "damaged"}[case] in message
+    kept.check()
+    toml = work / "s.toml"
+    scenario.save(toml)
+    assert_refused(cli("run", toml, "--out", out, "--resume", "-q"))
+    kept.check()

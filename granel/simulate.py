@@ -43,7 +43,7 @@ import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from .errors import EngineError, InputError, MissingInputError, OutputExistsError, RunFileError
+from .errors import BusyError, EngineError, InputError, MissingInputError, OutputExistsError, RunFileError
 from .measurement import bulk_packing_fraction
 from .outputs import refuse_inputs_as_outputs
 from .runfile import RunWriter, check_replaceable, load
@@ -418,7 +418,8 @@ def output_paths(out: Path, filling: bool = True) -> dict[str, Path]:
     """The files a run writes, by the name the user knows them by: the run file and,
     beside it, its checkpoint, checkpoint state and (when it fills) its packing."""
     paths = _paths(Path(out))
-    files = {"--out": Path(out), "the checkpoint": paths["restart"], "the checkpoint state": paths["state"]}
+    files = {"--out": Path(out), "the checkpoint": paths["restart"], "the checkpoint state": paths["state"],
+             "the run's lock": Path(out).with_name(Path(out).name + ".lock")}
     if filling:
         files["the packing file"] = paths["packing"]
         files["the packing record"] = _packing_record(paths["packing"])
@@ -473,6 +474,42 @@ def simulate(scenario: Scenario, engine, out, *, until: float | None = None, res
     until = scenario.protocol.flow_time if until is None and isinstance(scenario, Scenario) else until
     paths = _paths(out)
     _check_arguments(scenario, out, paths, until, resume, overwrite, packing)
+    try:
+        lock = _OutputLock(out) if engine.is_root else None
+    except BaseException:
+        engine.close()
+        raise
+    try:
+        return _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, progress)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+class _OutputLock:
+    """An exclusive lock on ``RUN.h5.lock`` for the whole run: a second run writing the same run file
+    (and its checkpoint) is refused at once instead of interleaving with the first."""
+
+    def __init__(self, out: Path):
+        import fcntl
+
+        self.path = out.with_name(out.name + ".lock")
+        self._fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self._fd)
+            raise BusyError(f"{out}: another granel run is writing this run file (it holds {self.path.name}); "
+                            "wait for it, or choose another --out") from None
+        os.ftruncate(self._fd, 0)
+        os.write(self._fd, f"{os.getpid()}\n".encode())
+
+    def release(self):
+        self.path.unlink(missing_ok=True)
+        os.close(self._fd)
+
+
+def _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, progress) -> RunSummary:
     d = _Driver(scenario, engine, progress, paths)
     writer = None
     try:

@@ -235,3 +235,29 @@ def test_unfinished_last_append_is_not_damage(work):
             f["frames"][name].resize(n + 1, axis=0)  # resized, value not yet written: the fill value
     with granel.load(work / "cut.h5") as run:
         assert len(run) == n and not run.damage
+
+
+def test_second_run_of_the_same_output_is_refused(work):
+    """Two `granel run` of one --out would interleave their checkpoints: the second is refused at once."""
+    import fcntl
+
+    from granel.simulate import simulate
+
+    out = work / "r.h5"
+    fd = os.open(work / "r.h5.lock", os.O_CREAT | os.O_RDWR)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # what a running `granel run --out r.h5` holds
+
+    class Engine:
+        name, is_root, closed = "stub", True, False
+
+        def close(self):
+            Engine.closed = True
+
+    try:
+        from granel.errors import BusyError
+
+        with pytest.raises(BusyError, match="another granel run"):
+            simulate(granel.preset("tall-silo", "demo"), Engine(), out)
+        assert Engine.closed and not out.exists()
+    finally:
+        os.close(fd)

@@ -154,8 +154,9 @@ def _write_json_atomic(path: Path, data: dict):
 
 
 class _Driver:
-    def __init__(self, scenario: Scenario, engine, progress: bool, paths: dict):
+    def __init__(self, scenario: Scenario, engine, progress: bool, paths: dict, lock=None):
         self.s = scenario
+        self.lock = lock
         self.paths = paths
         self.max_id = 0  # the largest particle id handed out so far
         self.engine = engine
@@ -176,9 +177,15 @@ class _Driver:
 
     # ------------------------------------------------------------------ fill and settle
 
+    def engine_ready(self):
+        """The engine is built (and knows its MPI rank): the root takes the run's lock."""
+        if self.lock is not None and self.engine.is_root:
+            self.lock.acquire()
+
     def build(self):
         g = self.s.geometry
         self.engine.build(self.container, self.law, dt=self.dt, gravity=1.0, bottom=BOX_BOTTOM, top=g.fill_top + 2.0)
+        self.engine_ready()
 
     def _insert(self, block, n, seed, velocity, max_tries):
         m = self.s.material
@@ -294,12 +301,19 @@ class _Driver:
     def from_packing(self, packing: Path) -> FillReport:
         t0 = time.perf_counter()
         self.engine.restore(packing, self.container, self.law, dt=self.dt, gravity=1.0, state=None)
+        self.engine_ready()
         n, want = self.engine.n_particles(), self.s.geometry.n_particles
         if n != want:
             raise EngineError(f"packing {packing}: {n} particles, but the scenario has {want}")
-        if _packing_settled(packing):
-            return self.report(0.0, t0)
-        # the fill that wrote it stopped at max_settle_time: go on settling from where it stopped
+        if not _settle_further(packing, self.s.protocol.max_settle_time):
+            settled = _packing_record_settled(packing)
+            if not settled:
+                warnings.warn(f"the packing {packing} did not settle when it was made (its record says so); the "
+                              "run goes on from it. A larger protocol.max_settle_time settles it further",
+                              stacklevel=3)
+            return self.report(0.0, t0, settled)
+        # the fill that wrote it stopped at its max_settle_time, and this scenario allows longer:
+        # go on settling from where it stopped
         bar = _Progress(self.show, self.s.protocol.max_settle_time + self.second_settle_time, "settle")
         try:
             t, settled = self.settle_then_restore_friction(bar, 0.0)
@@ -376,12 +390,23 @@ def _packing_record(packing: Path) -> Path:
     return packing.with_name(packing.name + ".json")
 
 
-def _packing_settled(packing: Path) -> bool:
+def _packing_record_settled(packing: Path) -> bool:
     """Whether the fill that wrote ``packing`` settled (True where it left no record)."""
     try:
         return bool(json.loads(_packing_record(packing).read_text())["fill_report"]["settled"])
     except (OSError, ValueError, KeyError, TypeError):
         return True
+
+
+def _settle_further(packing: Path, max_settle_time: float) -> bool:
+    """Whether a run from ``packing`` should settle it further: the fill that wrote it did not settle
+    and this run allows a longer ``max_settle_time`` than that fill had (False where it left no record,
+    so that a packing is otherwise used exactly as it was saved)."""
+    try:
+        record = json.loads(_packing_record(packing).read_text())
+        return not record["fill_report"]["settled"] and max_settle_time > float(record["max_settle_time"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
 
 
 _STATE_KEYS = ("scenario_toml", "fill_report", "flow_step0", "flow_started", "engine_state")
@@ -474,16 +499,11 @@ def simulate(scenario: Scenario, engine, out, *, until: float | None = None, res
     until = scenario.protocol.flow_time if until is None and isinstance(scenario, Scenario) else until
     paths = _paths(out)
     _check_arguments(scenario, out, paths, until, resume, overwrite, packing)
+    lock = _OutputLock(out)
     try:
-        lock = _OutputLock(out) if engine.is_root else None
-    except BaseException:
-        engine.close()
-        raise
-    try:
-        return _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, progress)
+        return _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, progress, lock)
     finally:
-        if lock is not None:
-            lock.release()
+        lock.release()
 
 
 class _OutputLock:
@@ -491,26 +511,34 @@ class _OutputLock:
     (and its checkpoint) is refused at once instead of interleaving with the first."""
 
     def __init__(self, out: Path):
+        self.out = out
+        self.path = out.with_name(out.name + ".lock")
+        self._fd = -1
+
+    def acquire(self):
+        """Take the lock (on the root rank only: call once the engine knows its rank)."""
         import fcntl
 
-        self.path = out.with_name(out.name + ".lock")
-        self._fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
+        fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
         try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            os.close(self._fd)
-            raise BusyError(f"{out}: another granel run is writing this run file (it holds {self.path.name}); "
-                            "wait for it, or choose another --out") from None
-        os.ftruncate(self._fd, 0)
-        os.write(self._fd, f"{os.getpid()}\n".encode())
+            os.close(fd)
+            raise BusyError(f"{self.out}: another granel run is writing this run file (it holds "
+                            f"{self.path.name}); wait for it, or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
 
     def release(self):
-        self.path.unlink(missing_ok=True)
-        os.close(self._fd)
+        if self._fd >= 0:
+            self.path.unlink(missing_ok=True)
+            os.close(self._fd)
+            self._fd = -1
 
 
-def _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, progress) -> RunSummary:
-    d = _Driver(scenario, engine, progress, paths)
+def _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, progress, lock) -> RunSummary:
+    d = _Driver(scenario, engine, progress, paths, lock)
     writer = None
     try:
         if resume:
@@ -525,6 +553,7 @@ def _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, p
                 _check_checkpoint_is_the_runs(done, state, paths["state"])
                 last_written = float(done.times[-1]) if len(done) else None
             engine.restore(paths["restart"], d.container, d.law, dt=d.dt, gravity=1.0, state=state["engine_state"])
+            d.engine_ready()
             d.deleted = int(state.get("deleted", 0))
             report = FillReport(**state["fill_report"])
             writer = RunWriter(out, mode="a") if engine.is_root else None
@@ -535,7 +564,8 @@ def _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, p
             if packing is None:
                 engine.save(paths["packing"])  # kept for reuse
                 if engine.is_root:
-                    _write_json_atomic(_packing_record(paths["packing"]), {"fill_report": asdict(report)})
+                    _write_json_atomic(_packing_record(paths["packing"]), {"fill_report": asdict(report),
+                                         "max_settle_time": scenario.protocol.max_settle_time})
             if engine.is_root:
                 for stale in (paths["restart"], paths["state"]):
                     stale.unlink(missing_ok=True)

@@ -248,7 +248,15 @@ def test_second_run_of_the_same_output_is_refused(work):
     fcntl.flock(fd, fcntl.LOCK_EX)  # what a running `granel run --out r.h5` holds
 
     class Engine:
+        """Builds nothing; the driver takes the lock once the engine is built."""
+
         name, is_root, closed = "stub", True, False
+
+        def build(self, *args, **kwargs):
+            pass
+
+        def set_friction(self, *args):
+            raise AssertionError("the fill went on although another run holds the lock")
 
         def close(self):
             Engine.closed = True

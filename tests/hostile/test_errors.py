@@ -113,7 +113,7 @@ def test_ctrl_c_is_one_line_and_leaves_inputs(work):
     """SIGINT during a measurement: exit 130, one line, no traceback, the run untouched, no output."""
     kept = Unchanged(work / "run.h5")
     cmd = [sys.executable, "-m", "granel.cli", "measure", str(work / "run.h5"), "--out", str(work / "o.nc"),
-           "--cell", "0.5", "8", "0.5", "--frames", "0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0"]
+           "--cell", "0.5", "8", "0.5", "--frames", ",".join(["0"] * 200)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:  # wait for the progress bar: the measurement has started
@@ -124,7 +124,7 @@ def test_ctrl_c_is_one_line_and_leaves_inputs(work):
             break
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
-    assert proc.returncode in (130, 0), err
+    assert proc.returncode == 130, err  # the measurement takes far longer than the wait
     assert "Traceback" not in err
     if proc.returncode == 130:
         assert "granel: interrupted" in err

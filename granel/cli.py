@@ -42,12 +42,6 @@ def _add_run(sub):
     p.set_defaults(func=_cmd_run)
 
 
-def _presets():
-    from .scenario import PRESETS
-
-    return PRESETS
-
-
 def _scenario_from_args(args):
     from .scenario import PRESETS, Scenario, preset
 
@@ -99,12 +93,11 @@ def _cmd_run(args) -> int:
 
     from .engines import make_engine
     from .errors import EngineError
-    from .simulate import simulate
+    from .scenario import PRESETS
+    from .simulate import output_paths, simulate
 
     scenario = _scenario_from_args(args)
-    scenario_file = None if args.scenario in _presets() else Path(args.scenario)
-    from .simulate import output_paths
-
+    scenario_file = None if args.scenario in PRESETS else Path(args.scenario)
     out_files = {"--save-scenario": args.save_scenario}
     if not args.resume:  # a resumed run reads its own files, then appends to them
         out_files.update(output_paths(args.out, filling=args.packing is None))
@@ -180,9 +173,8 @@ def _cmd_measure(args) -> int:
     from .fieldsfile import FieldsWriter
     from .figures import field_maps
     from .pipeline import measure_run, parse_frames, window_groups
-    from .runfile import load
-
     from .fieldsfile import provenance
+    from .runfile import load
 
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {args.plot}: the figure is written as PNG; give a name ending in .png")
@@ -247,15 +239,15 @@ def _add_tracers(sub):
 
 
 def _cmd_tracers(args) -> int:
-    from .fieldsfile import load_fields
+    from .fieldsfile import check_replaceable_netcdf, load_fields
+    from .outputs import publish, temporary_beside
     from .runfile import load
     from .tracers import Tracers
-
-    from .outputs import publish, temporary_beside
 
     refuse_inputs_as_outputs({"--out": args.out}, {"the run file": args.run, "--fields": args.fields})
     if args.out.exists() and not args.overwrite:
         raise OutputExistsError(f"{args.out} exists; choose another --out or pass --overwrite")
+    check_replaceable_netcdf(args.out, "granel tracers")
     if args.out.is_dir():
         raise InputError(f"--out {args.out} is a directory; give a file name (e.g. {args.out}/tracers.nc)")
     if not args.out.parent.is_dir():

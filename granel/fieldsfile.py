@@ -26,7 +26,7 @@ import xarray as xr
 from .errors import InputError, MissingInputError, OutputExistsError, RunFileError
 from .outputs import publish, temporary_beside
 
-__all__ = ["FieldsWriter", "load_fields", "provenance", "check_fields_match_run"]
+__all__ = ["FieldsWriter", "load_fields", "provenance", "check_fields_match_run", "check_replaceable_netcdf"]
 
 SOURCE = "granel measure"
 
@@ -58,9 +58,7 @@ class FieldsWriter:
             raise InputError(f"{self.path} is a directory; give a file name for the fields (e.g. {self.path}/fields.nc)")
         if self.path.exists() and not overwrite:
             raise OutputExistsError(f"{self.path} exists; choose another output file or overwrite it")
-        if self.path.exists() and not _is_fields_file(self.path):
-            raise OutputExistsError(f"{self.path} exists and is not a fields file written by granel; "
-                                    "overwrite replaces only fields files, so choose another output file")
+        check_replaceable_netcdf(self.path, SOURCE)
         if not self.path.parent.exists():
             raise MissingInputError(f"the folder of {self.path} does not exist; create it first")
         self._overwrite = overwrite
@@ -154,12 +152,21 @@ def _attr_value(v):
     return v
 
 
-def _is_fields_file(path: Path) -> bool:
+def netcdf_source(path) -> str | None:
+    """The global ``source`` attribute of the netCDF file ``path`` ("granel measure", "granel tracers"),
+    or None for a file that is not netCDF or has none."""
     try:
         with netCDF4.Dataset(path, "r") as nc:
-            return getattr(nc, "source", None) == SOURCE
+            return getattr(nc, "source", None)
     except OSError:
-        return False
+        return None
+
+
+def check_replaceable_netcdf(path, source: str) -> None:
+    """Overwriting replaces only files of the same kind: refuse an existing ``path`` not written by ``source``."""
+    if Path(path).exists() and netcdf_source(path) != source:
+        raise OutputExistsError(f"{path} exists and is not a file written by {source}; overwrite replaces only "
+                                "such files, so choose another output file")
 
 
 def load_fields(path) -> xr.Dataset:

@@ -86,12 +86,8 @@ def test_overwrite_replaces_only_files_of_its_kind(work, command):
     argv = {"measure": ("measure", work / "run.h5", "--out", victim, "--overwrite", "-q"),
             "tracers": ("tracers", work / "run.h5", "--fields", work / "fields.nc", "--out", victim, "--overwrite", "-q"),
             "salvage": ("check", work / "run.h5", "--salvage", victim, "--overwrite", "-q")}[command]
-    outcome = cli(*argv)
-    if command == "tracers":  # a tracers file replaces what the user named, after checking it is not an input
-        assert_no_traceback(outcome)
-    else:
-        assert_refused(outcome, "not")
-        kept.check()
+    assert_refused(cli(*argv), "not")
+    kept.check()
 
 
 def test_measure_refuses_to_overwrite_a_run_file_via_the_api(work):

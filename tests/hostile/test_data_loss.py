@@ -96,7 +96,7 @@ def test_measure_refuses_to_overwrite_a_run_file_via_the_api(work):
     def write():
         FieldsWriter(work / "run.h5", overwrite=True)
 
-    assert_api_refused(isolated(write), GranelError, "not a fields file")
+    assert_api_refused(isolated(write), GranelError, "not a file written by granel measure")
 
 
 # ---------------------------------------------------------------------------

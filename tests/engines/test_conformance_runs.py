@@ -171,3 +171,16 @@ def test_paths_with_spaces_and_symbols(engine_name, drain, tmp_path):
     with granel.load(out) as run:
         assert np.allclose(run.times, [0.0, 0.2, 0.4, 0.6])
     assert out.with_name(out.name + ".restart").is_file()
+
+
+def test_drain_has_a_steady_discharge(drain):
+    """granel.steady finds the steady discharge of a real drainage (1000 particles, 6 d slit, 3 tau):
+    a rate constant within 20 % over windows of 3 frames (0.6 tau)."""
+    from granel.steady import discharge, steady_window
+
+    with granel.load(drain["out"]) as run:
+        times, gone = discharge(run)
+    assert gone[-1] > 0
+    found = steady_window(times, gone, tolerance=0.2, window=3)
+    assert found is not None, (times.tolist(), gone.tolist())
+    assert found.mean_rate > 0 and found.n_frames >= 6

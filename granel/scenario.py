@@ -191,6 +191,8 @@ class Protocol:
         frictionless packing's slow creep leaves it; its packing fraction no
         longer changes there (the 2,000-particle demo tall silo: 0.636 at 1e-5, 0.637 at 1e-6).
     flow_time : how long the drainage or pushing runs after t = 0 (tau).
+    arrest_time : when the flow is arrested (tau; default inf, never): the slit closes or the pusher
+        stops, and the packing settles while snapshots go on until flow_time (the study's fig. S4).
     """
 
     flow: str = "drain"
@@ -200,6 +202,7 @@ class Protocol:
     settle_ke: float = 1.0e-5
     max_settle_time: float = 200.0
     flow_time: float = 20.0
+    arrest_time: float = math.inf
 
     def validate(self):
         if self.flow not in FLOWS:
@@ -209,6 +212,9 @@ class Protocol:
         for name in ("pour_rate", "settle_ke", "max_settle_time", "flow_time"):
             _positive("protocol", name, getattr(self, name))
         _positive("protocol", "settle_friction", self.settle_friction, allow_zero=True)
+        if not isinstance(self.arrest_time, (int, float)) or isinstance(self.arrest_time, bool) or \
+                math.isnan(self.arrest_time) or self.arrest_time <= 0:
+            raise ScenarioError(f"protocol.arrest_time: expected a time > 0 tau (inf: never), got {self.arrest_time!r}")
 
 
 @dataclass(frozen=True)

@@ -335,6 +335,18 @@ class _Driver:
             self.engine.move(pusher.moving, pusher.velocity)
             self.engine.freeze(pusher.frozen)
 
+    def arrest(self, state: dict):
+        """Stop the flow (protocol.arrest_time): close the slit or stop the pusher; the packing then
+        settles under gravity while snapshots go on. Particles in the opening when it closes are
+        removed, as if they had left (a closing gate cannot overlap them)."""
+        if self.s.protocol.flow == "drain":
+            if self.container.has_slit:
+                self.deleted += self.engine.close_slit()
+        else:
+            self.engine.stop_moving()
+        self.engine.refresh()
+        state["arrested"] = True
+
     def checkpoint(self, state: dict):
         paths = self.paths
         state["engine_state"] = self.engine.save(paths["restart"])
@@ -351,12 +363,17 @@ class _Driver:
         per_checkpoint = Periodic(s.steps_per_snapshot * every, phase=step0)
         last_step = step0 + int(math.floor(until / s.output.snapshot_interval + 1e-9)) * s.steps_per_snapshot
         step = self.engine.step
+        arrest_step = None
+        if math.isfinite(s.protocol.arrest_time):
+            arrest_step = step0 + int(round(s.protocol.arrest_time / s.output.snapshot_interval)) * s.steps_per_snapshot
         bar = _Progress(self.show, until, "flow", initial=(step - step0) * self.dt)
         t_start = time.perf_counter()
         frames = 0
         try:
             while True:
                 t = (step - step0) * self.dt
+                if arrest_step is not None and step >= arrest_step and not state.get("arrested"):
+                    self.arrest(state)
                 if per_frame(step):
                     if last_written is None or t > last_written + 0.5 * self.dt:
                         frame = self.engine.snapshot(t, contacts=s.output.contacts)

@@ -92,6 +92,14 @@ class Engine(Protocol):
     def open_slit(self) -> None:
         """Remove the base under the slit of the container."""
 
+    def close_slit(self) -> int:
+        """Put the base back under the slit (arresting a drainage). Particles whose centres lie in the
+        opening below one radius above the base are deleted first (the wall would overlap them);
+        returns how many."""
+
+    def stop_moving(self) -> None:
+        """The rigidly moved particles stop and stay where they are (arresting a push)."""
+
     def freeze(self, block: Block) -> None:
         """Hold the particles now in ``block`` where they are, from now on."""
 

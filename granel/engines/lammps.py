@@ -19,6 +19,7 @@ an insertion that would reuse the id of a deleted particle).
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import tempfile
@@ -179,11 +180,8 @@ class LammpsEngine:
             lmp.command(f"fix gravity all gravity {self.gravity!r} vector 0 0 -1")
         lmp.commands_list(wall_commands(self.container, self.law, st["mu_walls"], slit_open=st["slit_open"]))
         for k, g in enumerate(st["groups"]):  # after gravity and walls: a frozen particle feels nothing
-            if g["kind"] == "freeze":
-                lmp.command(f"fix granel_freeze{k} {g['name']} freeze")
-            else:
-                vx, vy, vz = g["velocity"]
-                lmp.command(f"fix granel_move{k} {g['name']} move linear {vx!r} {vy!r} {vz!r}")
+            if self._hold_fix(k, g) is not None:
+                lmp.command(self._hold_fix(k, g))
         if not lmp.has_id("compute", "gpair"):
             define_contact_computes(lmp, "gpair")
         if not lmp.has_id("compute", "granel_ke"):
@@ -199,6 +197,64 @@ class LammpsEngine:
         if not self.state["slit_open"]:
             self.lmp.command("unfix base_slit")
             self.state["slit_open"] = True
+
+    def close_slit(self) -> int:
+        if not self.container.has_slit:
+            raise EngineError("close_slit: this container's base has no slit (slit_width = 0)")
+        if not self.state["slit_open"]:
+            return 0
+        from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR  # noqa: PLC0415
+
+        n_before = self.n_particles()
+        w = 0.5 * self.container.slit_width
+        if not self.lmp.has_id("compute", "granel_rmax"):
+            self.lmp.command("variable granel_radius atom radius")
+            self.lmp.command("compute granel_rmax all reduce max v_granel_radius")
+        r_max = float(self.lmp.extract_compute("granel_rmax", LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR))
+        if self.lmp.has_id("region", "granel_plug"):
+            self.lmp.command("region granel_plug delete")
+        self.lmp.command(block_region("granel_plug", Block((-w, -math.inf, -math.inf), (w, math.inf, r_max))))
+        self.lmp.command("delete_atoms region granel_plug compress no")
+        # only the slit's wall is added (redefining the others would drop their shear histories); the
+        # freeze and move fixes are redefined after it, so that held particles still feel nothing
+        self.lmp.commands_list([c for c in wall_commands(self.container, self.law, self.state["mu_walls"])
+                                if c.startswith("fix base_slit ")])
+        self.state["slit_open"] = False
+        for k, g in enumerate(self.state["groups"]):
+            if self._hold_fix(k, g) is not None:
+                self.lmp.command(f"unfix granel_{g['kind']}{k}")
+                self.lmp.command(self._hold_fix(k, g))
+        return n_before - self.n_particles()
+
+    def stop_moving(self) -> None:
+        """LAMMPS allows one ``fix freeze``: a stopped group joins the frozen group (a fix acts on its
+        group's members as they are each step), or becomes the frozen group if there is none."""
+        groups = self.state["groups"]
+        frozen = next((g for g in groups if g["kind"] == "freeze"), None)
+        for k, g in enumerate(groups):
+            if g["kind"] != "move":
+                continue
+            self.lmp.command(f"unfix granel_move{k}")
+            self.lmp.command(f"velocity {g['name']} set 0.0 0.0 0.0 units box")
+            g.pop("velocity", None)
+            if frozen is None:
+                g["kind"] = "freeze"
+                frozen = g
+                self.lmp.command(self._hold_fix(k, g))
+            else:
+                g["kind"] = "stopped"
+                self.lmp.command(f"group {frozen['name']} union {frozen['name']} {g['name']}")
+
+    @staticmethod
+    def _hold_fix(k: int, group: dict) -> str | None:
+        """The fix that holds group number ``k``: frozen, moved rigidly at its velocity, or none for a
+        stopped group (its particles belong to the frozen group)."""
+        if group["kind"] == "freeze":
+            return f"fix granel_freeze{k} {group['name']} freeze"
+        if group["kind"] == "stopped":
+            return None
+        vx, vy, vz = group["velocity"]
+        return f"fix granel_move{k} {group['name']} move linear {vx!r} {vy!r} {vz!r}"
 
     def _hold(self, kind: str, block: Block, velocity=None) -> None:
         """Put the particles now in ``block`` (and not already held) in a new static group, frozen or moved."""

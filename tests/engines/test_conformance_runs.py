@@ -184,3 +184,37 @@ def test_drain_has_a_steady_discharge(drain):
     found = steady_window(times, gone, tolerance=0.2, window=3)
     assert found is not None, (times.tolist(), gone.tolist())
     assert found.mean_rate > 0 and found.n_frames >= 6
+
+
+def test_arrest_closes_the_slit(engine_name, drain, tmp_path):
+    """protocol.arrest_time on a drainage: the slit closes, the packing stops losing particles once those
+    already below the base have fallen out, and it rests on the base's middle piece again."""
+    scenario = tiny_drain(protocol__arrest_time=2.4, protocol__flow_time=5.0)
+    out = tmp_path / "arrest.h5"
+    summary = simulate(scenario, make_engine(engine_name), out, packing=drain["packing"])
+    with granel.load(out) as run:
+        times = run.times
+        counts = [len(run[k]) for k in range(len(run))]
+        last = run[-1]
+    late = times >= 2.4 + 2.2  # a particle just below the base at the arrest has fallen 2 d by then
+    assert counts[0] > counts[-1] and summary.deleted == counts[0] - counts[-1]
+    assert len(set(np.asarray(counts)[late])) == 1, counts
+    c = last.contacts
+    on_slit = c.is_wall & (np.abs(c.point[:, 0]) < 0.5 * scenario.geometry.orifice_width - 0.5) & \
+        (np.abs(c.point[:, 2]) < 1e-6)
+    assert on_slit.sum() > 5, "particles rest on the closed slit"
+    assert np.all(last.x[:, 2] > 0), "nobody left below the base"
+
+
+def test_arrest_stops_the_pusher(engine_name, tmp_path):
+    """protocol.arrest_time on a push: the moved half of the frozen layer stops where it is."""
+    scenario = tiny_push(protocol__arrest_time=0.4, protocol__flow_time=1.0)
+    out = tmp_path / "arrest-push.h5"
+    simulate(scenario, make_engine(engine_name), out)
+    with granel.load(out) as run:
+        frames = {round(float(t), 6): run[k] for k, t in enumerate(run.times)}
+    x0, xa, x1 = (frames[t].x[np.argsort(frames[t].ids)] for t in (0.0, 0.4, 1.0))
+    low, right = x0[:, 2] < 7.5, x0[:, 0] >= 0
+    assert np.allclose(xa[low & right, 2] - x0[low & right, 2], 0.2 * 0.4, atol=1e-9), "moved until the arrest"
+    assert np.allclose(x1[low], xa[low], atol=1e-12), "then held where it stopped"
+    assert np.all(np.abs(frames[1.0].v[np.argsort(frames[1.0].ids)][low]) < 1e-12)

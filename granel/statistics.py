@@ -10,6 +10,7 @@ the series holds (its length over twice that time).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
@@ -96,7 +97,12 @@ def block_bootstrap(series, statistic: Callable[[np.ndarray], float] = np.mean, 
     if not 0.0 < level < 1.0:
         raise InputError(f"block_bootstrap: level must be in (0, 1), got {level}")
     n = data.shape[0]
-    row_means = np.nanmean(data.reshape(n, -1), axis=1) if data.ndim > 1 else data
+    if data.ndim > 1:
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a frame with no selected cell: NaN, dropped below
+            row_means = np.nanmean(data.reshape(n, -1), axis=1)
+    else:
+        row_means = data
     finite = row_means[np.isfinite(row_means)]
     tau = integrated_autocorrelation_time(finite) if finite.size >= 4 else 0.5
     if block_length is None:

@@ -113,7 +113,7 @@ def test_ctrl_c_is_one_line_and_leaves_inputs(work):
     """SIGINT during a measurement: exit 130, one line, no traceback, the run untouched, no output."""
     kept = Unchanged(work / "run.h5")
     cmd = [sys.executable, "-m", "granel.cli", "measure", str(work / "run.h5"), "--out", str(work / "o.nc"),
-           "--cell", "0.5", "8", "0.5", "--frames", ",".join(["0"] * 200)]
+           "--cell", "0.5", "8", "0.5"]  # 11 frames of about 5 s each
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:  # wait for the progress bar: the measurement has started

@@ -1,0 +1,138 @@
+"""The study's tests of continuum postulates, as numbers with honest intervals, from measured fields.
+
+Each function takes fields (from :func:`granel.measure` over a run's frames, with a ``time``
+dimension) restricted to the frames to use (a steady window, :mod:`granel.steady`), and returns
+:class:`~granel.statistics.Estimate` values whose intervals come from a block bootstrap over time
+(:func:`~granel.statistics.block_bootstrap`): frames and neighbouring cells are correlated, so whole
+frames are resampled, in blocks longer than the correlation time.
+
+* :func:`mu_inside` — is mu constant inside the packing (incipient yield everywhere)? Its median and
+  5-95 % range (study: 0.2 to 0.6).
+* :func:`mean_coaxiality` — the mean T0-D0 principal-direction angle above a |D0| threshold
+  (study: about 12 degrees instantaneous, 6.7 with a 20-snapshot window, on 5d boxes).
+* :func:`codirectionality` — the angle between T0 and D0 as tensors, arccos(T0:D0/(|T0||D0|)).
+* :func:`phi_I0_fit` — phi against |I0| across flows: slope and intercept of phi = a + b |I0|, for a
+  chosen norm of D0, and which reading of the study's printed fit the slope supports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import xarray as xr
+
+from .errors import InputError
+from .statistics import Estimate, block_bootstrap, fit_line, tensor_angle
+from .study import STUDY
+
+__all__ = ["mu_inside", "mean_coaxiality", "codirectionality", "PhiI0Fit", "phi_I0_fit"]
+
+#: cells count as inside the packing above this packing fraction
+INSIDE_PHI = 0.5
+
+
+def _frames(values: xr.DataArray) -> np.ndarray:
+    """(n_time, n_cells) array of a field, time first."""
+    if "time" not in values.dims:
+        raise InputError("findings: expected fields with a time dimension (several frames)")
+    other = [d for d in values.dims if d != "time"]
+    return values.transpose("time", *other).values.reshape(values.sizes["time"], -1)
+
+
+def _inside(fields: xr.Dataset, min_phi: float) -> np.ndarray:
+    return _frames(fields["phi"]) > min_phi
+
+
+def mu_inside(fields: xr.Dataset, min_phi: float = INSIDE_PHI, n_boot: int = 1000, seed: int = 0) -> dict:
+    """Median and 5 %, 95 % quantiles of mu over the cells inside the packing (phi > ``min_phi``), all
+    frames pooled, each with a block-bootstrap interval."""
+    mu = np.where(_inside(fields, min_phi), _frames(fields["mu"]), np.nan)
+
+    def quantile(q):
+        return lambda rows: float(np.nanquantile(rows, q)) if np.isfinite(rows).any() else np.nan
+
+    return {name: block_bootstrap(mu, quantile(q), n_boot=n_boot, seed=seed)
+            for name, q in (("q05", 0.05), ("median", 0.5), ("q95", 0.95))}
+
+
+def mean_coaxiality(fields: xr.Dataset, threshold: float, plane: str = "3d", n_boot: int = 1000,
+                    seed: int = 0) -> Estimate:
+    """Mean T0-D0 principal-direction angle (degrees) over the elements with |D0| > ``threshold`` (1/tau)."""
+    name = "coaxiality_angle" if plane == "3d" else "coaxiality_angle_xz"
+    if plane not in ("3d", "xz"):
+        raise InputError(f"plane must be '3d' or 'xz', got {plane!r}")
+    angle = np.where(_frames(fields["D0_norm"]) > threshold, _frames(fields[name]), np.nan)
+    return block_bootstrap(angle, lambda rows: float(np.nanmean(rows)) if np.isfinite(rows).any() else np.nan,
+                           n_boot=n_boot, seed=seed)
+
+
+def codirectionality(fields: xr.Dataset, threshold: float, n_boot: int = 1000, seed: int = 0) -> dict:
+    """Mean and standard deviation of arccos(T0:D0 / (|T0| |D0|)) (degrees, 0 to 180) over the elements
+    with |D0| > ``threshold``, with block-bootstrap intervals."""
+    t0 = fields["T0"].transpose("time", ..., "i", "j").values
+    d0 = fields["D0"].transpose("time", ..., "i", "j").values
+    angle = tensor_angle(t0, d0).reshape(fields.sizes["time"], -1)
+    angle = np.where(_frames(fields["D0_norm"]) > threshold, angle, np.nan)
+
+    def mean(rows):
+        return float(np.nanmean(rows)) if np.isfinite(rows).any() else np.nan
+
+    def spread(rows):
+        return float(np.nanstd(rows)) if np.isfinite(rows).any() else np.nan
+
+    return {"mean": block_bootstrap(angle, mean, n_boot=n_boot, seed=seed),
+            "std": block_bootstrap(angle, spread, n_boot=n_boot, seed=seed)}
+
+
+@dataclass(frozen=True)
+class PhiI0Fit:
+    """phi = intercept + slope |I0| over the cells inside the packing of several flows.
+
+    ``norm``: "frobenius" (|I0| from |D0|) or "gamma_dot" (from sqrt(2 D0:D0)). ``reading``: which
+    reading of the study's printed fit, |I0| = 0.123 (phi - 0.635), the slope is closer to (in log
+    ratio): "phi = 0.635 - 0.123 |I0|" (slope -0.123) or "|I0| = 0.123 (0.635 - phi)" (slope
+    -1/0.123 = -8.13).
+    """
+
+    norm: str
+    slope: Estimate
+    intercept: Estimate
+    n_cells: int
+    reading: str
+
+
+def phi_I0_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: float = INSIDE_PHI,
+               n_boot: int = 1000, seed: int = 0) -> PhiI0Fit:
+    """Fit phi against |I0| over the cells inside the packing of all ``flows`` together (fields of the
+    same number of frames each, e.g. their steady windows); frames are resampled jointly across flows."""
+    if norm not in ("frobenius", "gamma_dot"):
+        raise InputError(f"norm must be 'frobenius' or 'gamma_dot', got {norm!r}")
+    field = "I0" if norm == "frobenius" else "I0_gamma"
+    if not flows:
+        raise InputError("phi_I0_fit: no flows given")
+    n_t = min(f.sizes["time"] for f in flows)
+    phis, i0s = [], []
+    for f in flows:
+        inside = _inside(f, min_phi)[:n_t]
+        phis.append(np.where(inside, _frames(f["phi"])[:n_t], np.nan))
+        i0s.append(np.where(inside, _frames(f[field])[:n_t], np.nan))
+    stacked = np.stack([np.concatenate(phis, axis=1), np.concatenate(i0s, axis=1)], axis=-1)  # (t, cells, 2)
+
+    def slope(rows):
+        return fit_line(rows[..., 1], rows[..., 0])[0]
+
+    def intercept(rows):
+        return fit_line(rows[..., 1], rows[..., 0])[1]
+
+    b = block_bootstrap(stacked, slope, n_boot=n_boot, seed=seed)
+    a = block_bootstrap(stacked, intercept, n_boot=n_boot, seed=seed)
+    printed = STUDY["phi_I0_slope"].value
+    readings = {"phi = 0.635 - 0.123 |I0|": -printed, "|I0| = 0.123 (0.635 - phi)": -1.0 / printed}
+    if np.isfinite(b.value) and b.value < 0:
+        reading = min(readings, key=lambda r: abs(np.log(b.value / readings[r])))
+    else:
+        reading = "neither (the fitted slope is not negative)"
+    n_cells = int(np.isfinite(stacked[..., 0] + stacked[..., 1]).sum())
+    return PhiI0Fit(norm, b, a, n_cells, reading)

@@ -9,7 +9,7 @@ import xarray as xr
 
 from .errors import InputError
 
-__all__ = ["field_maps"]
+__all__ = ["field_maps", "phi_I0_figure", "coaxiality_figure"]
 
 #: Default maps: (variable, label with units, colour map).
 MAPS = {
@@ -72,3 +72,78 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
     path = Path(path)
     fig.savefig(path, dpi=120)
     return path
+
+
+def _finite_pairs(x, y):
+    x = np.asarray(x, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    ok = np.isfinite(x) & np.isfinite(y)
+    return x[ok], y[ok]
+
+
+def phi_I0_figure(flows: dict, fit, path, title: str | None = None, min_phi: float = 0.5):
+    """phi against |I0| for the cells inside the packing of each flow (one colour each), with the
+    fitted line and its equation (the study's fig. 5). ``flows`` maps a flow's name to its fields (a
+    ``time`` dimension, e.g. its steady window); ``fit`` is a :class:`granel.findings.PhiI0Fit`.
+    Returns the matplotlib Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    field = "I0" if fit.norm == "frobenius" else "I0_gamma"
+    fig = Figure(figsize=(6.2, 4.6), layout="constrained")
+    ax = fig.subplots()
+    top = 0.0
+    for name, fields in flows.items():
+        inside = fields["phi"] > min_phi
+        i0, phi = _finite_pairs(fields[field].where(inside).values, fields["phi"].where(inside).values)
+        if i0.size == 0:
+            raise InputError(f"phi_I0_figure: flow {name!r} has no cell inside the packing with a finite |I0|")
+        ax.scatter(i0, phi, s=4, alpha=0.35, label=f"{name} ({i0.size} cells)", rasterized=True)
+        top = max(top, float(np.quantile(i0, 0.99)))
+    line = np.linspace(0.0, top, 50)
+    b, a = fit.slope, fit.intercept
+    ax.plot(line, a.value + b.value * line, "k-", lw=2,
+            label=f"fit: $\\phi$ = {a.value:.3f} {'-' if b.value < 0 else '+'} {abs(b.value):.3f} |I$_0$|\n"
+                  f"slope 95% [{b.low:.3f}, {b.high:.3f}]")
+    norm_label = "|D$_0$| d $\\sqrt{\\rho_s/p}$" if fit.norm == "frobenius" else "$\\dot\\gamma$ d $\\sqrt{\\rho_s/p}$"
+    ax.set_xlabel(f"|I$_0$| = {norm_label} (dimensionless)")
+    ax.set_ylabel("packing fraction $\\phi$ (dimensionless)")
+    ax.set_xlim(0.0, top * 1.05 if top > 0 else 1.0)
+    ax.legend(fontsize=8, markerscale=3)
+    ax.set_title(title or f"$\\phi$ against |I$_0$|, cells inside the packing ({fit.n_cells} cell-frames)")
+    fig.savefig(path, dpi=120)
+    return fig
+
+
+def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, plane: str = "3d"):
+    """The T0-D0 principal-direction angle: its distribution for each entry of ``fields`` (e.g.
+    "instantaneous" and "20-snapshot window") above the first threshold, and the mean angle against
+    the |D0| threshold. Returns the Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    from .measurement import coaxiality_vs_threshold
+
+    thresholds = [float(t) for t in thresholds]
+    if not thresholds:
+        raise InputError("coaxiality_figure: give at least one |D0| threshold")
+    fig = Figure(figsize=(10.5, 4.2), layout="constrained")
+    hist_ax, mean_ax = fig.subplots(1, 2)
+    for name, ds in fields.items():
+        stats = coaxiality_vs_threshold(ds, thresholds, plane=plane)
+        first = stats[0]
+        if first.n_elements == 0:
+            raise InputError(f"coaxiality_figure: {name!r} has no element with |D0| > {thresholds[0]:g} /tau")
+        density = first.histogram / first.histogram.sum() / np.diff(first.bin_edges)
+        hist_ax.stairs(density, first.bin_edges, label=f"{name}: mean {first.mean:.1f} deg ({first.n_elements} elements)")
+        mean_ax.plot(thresholds, [s.mean for s in stats], "o-", label=name)
+    hist_ax.set_xlabel("angle between the principal directions of $T_0$ and $D_0$ (degree)")
+    hist_ax.set_ylabel("probability density (1/degree)")
+    hist_ax.set_title(f"|D$_0$| > {thresholds[0]:g} /$\\tau$")
+    hist_ax.set_xlim(0, 90)
+    hist_ax.legend(fontsize=8)
+    mean_ax.set_xlabel("threshold on |D$_0$| (1/$\\tau$)")
+    mean_ax.set_ylabel("mean angle (degree)")
+    mean_ax.set_title("dependence on the threshold")
+    mean_ax.legend(fontsize=8)
+    fig.suptitle(title or "coaxiality of stress and deformation rate")
+    fig.savefig(path, dpi=120)
+    return fig

@@ -9,7 +9,7 @@ import xarray as xr
 
 from .errors import InputError
 
-__all__ = ["field_maps", "phi_I0_figure", "coaxiality_figure"]
+__all__ = ["field_maps", "phi_I0_figure", "coaxiality_figure", "element_figure", "lode_figure"]
 
 #: Default maps: (variable, label with units, colour map).
 MAPS = {
@@ -145,5 +145,77 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, 
     mean_ax.set_title("dependence on the threshold")
     mean_ax.legend(fontsize=8)
     fig.suptitle(title or "coaxiality of stress and deformation rate")
+    fig.savefig(path, dpi=120)
+    return fig
+
+
+def element_figure(frame, lo, hi, path, title: str | None = None):
+    """One granular element (the study's fig. 1): the particles whose centres lie in the cuboid
+    [lo, hi] (d) drawn in 3D as spheres of their radius, coloured by height, with the cell's edges.
+    Returns the Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    x = frame.box.wrap(frame.x)
+    inside = np.all((x >= lo) & (x < hi), axis=1)
+    if not inside.any():
+        raise InputError(f"element_figure: no particle centre lies in the cell {lo.tolist()} to {hi.tolist()} d")
+    fig = Figure(figsize=(5.6, 5.6), layout="constrained")
+    ax = fig.add_subplot(projection="3d")
+    u, v = np.mgrid[0 : 2 * np.pi : 16j, 0 : np.pi : 9j]
+    sphere = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)])
+    from matplotlib import colormaps
+
+    cmap = colormaps["viridis"]
+    for centre, r in zip(x[inside], frame.radius[inside]):
+        colour = cmap(float((centre[2] - lo[2]) / max(hi[2] - lo[2], 1e-12)))
+        ax.plot_surface(*(centre[:, None, None] + r * sphere), color=colour, linewidth=0, shade=True)
+    corners = np.array([[lo[0], hi[0]], [lo[1], hi[1]], [lo[2], hi[2]]])
+    for a in range(3):  # the twelve edges of the cell
+        b, c = [k for k in range(3) if k != a]
+        for vb in corners[b]:
+            for vc in corners[c]:
+                edge = np.zeros((3, 2))
+                edge[a], edge[b], edge[c] = corners[a], vb, vc
+                ax.plot(*edge, color="k", lw=0.8)
+    ax.set_xlabel("x (d)")
+    ax.set_ylabel("y (d)")
+    ax.set_zlabel("z (d)")
+    ax.set_box_aspect(hi - lo)
+    for axis, a, b in ((ax.xaxis, lo[0], hi[0]), (ax.yaxis, lo[1], hi[1]), (ax.zaxis, lo[2], hi[2])):
+        axis.set_ticks([a, 0.5 * (a + b), b])  # three ticks: the cell's faces and centre
+    ax.set_title(title or f"a granular element: {int(inside.sum())} particles in "
+                 f"{hi[0] - lo[0]:g} x {hi[1] - lo[1]:g} x {hi[2] - lo[2]:g} d, t = {frame.time:.2f} $\\tau$")
+    fig.savefig(path, dpi=120)
+    return fig
+
+
+def lode_figure(fields, path, threshold: float, title: str | None = None, min_phi: float = 0.5):
+    """The Lode parameter b = (sigma_2 - sigma_3)/(sigma_1 - sigma_3) of the stress (sigma the
+    eigenvalues of -sym(T)) in cells inside the packing, flowing (|D0| > ``threshold``) against static.
+    Returns the Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    from .statistics import lode_parameter
+
+    stress = -fields["T"].transpose(..., "i", "j").values
+    b = lode_parameter(stress).ravel()
+    inside = (fields["phi"] > min_phi).transpose(*fields["T"].dims[:-2]).values.ravel()
+    rate = fields["D0_norm"].transpose(*fields["T"].dims[:-2]).values.ravel()
+    fig = Figure(figsize=(6.2, 4.4), layout="constrained")
+    ax = fig.subplots()
+    edges = np.linspace(0.0, 1.0, 21)
+    for name, select in (("flowing", inside & (rate > threshold)), ("static", inside & (rate <= threshold))):
+        values = b[select & np.isfinite(b)]
+        if values.size:
+            ax.hist(values, bins=edges, density=True, histtype="step", lw=1.8,
+                    label=f"{name}: {values.size} cells, median b = {np.median(values):.2f}")
+    if not ax.patches:
+        raise InputError("lode_figure: no cell inside the packing has a finite Lode parameter")
+    ax.set_xlabel("Lode parameter b = ($\\sigma_2-\\sigma_3$)/($\\sigma_1-\\sigma_3$) (dimensionless)")
+    ax.set_ylabel("probability density")
+    ax.legend(fontsize=8)
+    ax.set_title(title or f"intermediate principal stress (flowing: |D$_0$| > {threshold:g} /$\\tau$)")
     fig.savefig(path, dpi=120)
     return fig

@@ -55,3 +55,28 @@ def test_coaxiality_figure(boxes, tmp_path):
     _panels_with_data(fig)
     assert len(fig.axes[1].get_lines()) == 2 and len(fig.axes[1].get_lines()[0].get_xdata()) == 3
     assert (tmp_path / "coax.png").stat().st_size > 10_000
+
+
+def test_element_figure(tmp_path):
+    from granel.figures import element_figure
+
+    with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
+        with granel.load(path) as run:
+            frame = run[0]
+    lo = np.array([-2.5, frame.box.lo[1], 10.0])
+    hi = lo + [2.5, 8.0, 2.5]
+    fig = element_figure(frame, lo, hi, tmp_path / "element.png")
+    x = frame.box.wrap(frame.x)
+    n_inside = int(np.all((x >= lo) & (x < hi), axis=1).sum())
+    ax = fig.axes[0]
+    assert n_inside > 10 and len(ax.collections) == n_inside  # one sphere per particle of the cell
+    assert ax.get_zlabel() == "z (d)" and f"{n_inside} particles" in ax.get_title()
+
+
+def test_lode_figure(boxes, tmp_path):
+    from granel.figures import lode_figure
+
+    fields, _ = boxes
+    fig = lode_figure(fields, tmp_path / "lode.png", threshold=0.01)
+    _panels_with_data(fig)
+    assert len(fig.axes[0].get_legend().get_texts()) == 2  # flowing and static both present

@@ -1,0 +1,85 @@
+"""Stage reuse and resume (granel.stages): reused while the inputs are unchanged and the products
+intact, recomputed otherwise, resumed after a kill mid-stage (in a forked child, killed for real)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+from granel.errors import InputError
+from granel.stages import StageStore
+
+
+class Counter:
+    """A stage that writes one product and counts its calls (and whether it was asked to resume)."""
+
+    def __init__(self, text="x"):
+        self.calls, self.resumes, self.text = 0, [], text
+
+    def __call__(self, folder, resume):
+        self.calls += 1
+        self.resumes.append(resume)
+        (folder / "out.txt").write_text(self.text)
+        return ["out.txt"]
+
+
+def test_reused_while_inputs_are_unchanged(tmp_path):
+    store, stage = StageStore(tmp_path), Counter()
+    first = store.run("measure", {"cell": [2.5, 8, 2.5]}, stage)
+    again = store.run("measure", {"cell": [2.5, 8, 2.5]}, stage)
+    assert stage.calls == 1 and not first.reused and again.reused
+    assert again.path("out.txt").read_text() == "x" and again.digest == first.digest
+    store.run("measure", {"cell": [5.0, 8, 5.0]}, stage)  # another input: computed again
+    assert stage.calls == 2
+
+
+@pytest.mark.parametrize("damage", ["delete", "edit"])
+def test_damaged_products_are_recomputed(tmp_path, damage):
+    store, stage = StageStore(tmp_path), Counter()
+    result = store.run("s", {"a": 1}, stage)
+    if damage == "delete":
+        result.path("out.txt").unlink()
+    else:
+        result.path("out.txt").write_text("y")
+    assert not store.run("s", {"a": 1}, stage).reused and stage.calls == 2
+
+
+def test_resumes_after_a_kill_mid_stage(tmp_path):
+    """A child runs the stage and is killed with SIGKILL half-way; the next run is asked to resume."""
+    store = StageStore(tmp_path)
+
+    def slow(folder, resume):
+        (folder / "checkpoint").write_text("half")
+        time.sleep(60)
+        return []
+
+    pid = os.fork()
+    if pid == 0:
+        try:
+            store.run("simulate", {"n": 1}, slow)
+        finally:
+            os._exit(0)
+    deadline = time.monotonic() + 20
+    while not (tmp_path / "simulate" / "checkpoint").exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    stage = Counter()
+    result = store.run("simulate", {"n": 1}, stage)
+    assert stage.resumes == [True] and not result.reused
+    assert (tmp_path / "simulate" / "checkpoint").read_text() == "half"  # the partial work was kept
+    assert store.run("simulate", {"n": 2}, Counter()).folder.joinpath("out.txt").exists()
+    assert not (tmp_path / "simulate" / "checkpoint").exists()  # other inputs: started afresh
+
+
+def test_bad_stage_definitions(tmp_path):
+    store = StageStore(tmp_path)
+    with pytest.raises(InputError, match="JSON"):
+        store.run("s", {"a": {1, 2}}, Counter())  # a set: no stable JSON form
+    with pytest.raises(InputError, match="not a file"):
+        store.run("t", {}, lambda folder, resume: ["missing.txt"])
+    with pytest.raises(InputError, match="plain folder name"):
+        store.run("../x", {}, Counter())

@@ -101,7 +101,8 @@ def _cmd_run(args) -> int:
     out_files = {"--save-scenario": args.save_scenario}
     if not args.resume:  # a resumed run reads its own files, then appends to them
         out_files.update(output_paths(args.out, filling=args.packing is None))
-    refuse_inputs_as_outputs(out_files, {"the scenario file": scenario_file, "--packing": args.packing,
+    # simulate() checks its own outputs against --packing; the scenario file and --save-scenario are the CLI's
+    refuse_inputs_as_outputs(out_files, {"the scenario file": scenario_file,
                                          **({"--out": args.out} if args.resume else {})})
     if args.np < 1:
         raise InputError(f"--np must be at least 1, got {args.np}")
@@ -181,8 +182,6 @@ def _cmd_measure(args) -> int:
     if args.block_stride is not None and args.block is None:
         raise InputError("--block-stride steps between blocks, so it needs --block BX BY BZ (the block size in cells)")
     refuse_inputs_as_outputs({"--out": args.out, "--plot": args.plot}, {"the run file": args.run})
-    if args.out.exists() and not args.overwrite:
-        raise OutputExistsError(f"{args.out} exists; choose another --out or pass --overwrite")
     run = load(args.run)
     frames = parse_frames(args.frames, len(run))
     groups = window_groups(frames, args.window, args.window_stride)
@@ -201,7 +200,7 @@ def _cmd_measure(args) -> int:
         "min_particles": args.min_particles,
     }
     last = None
-    with FieldsWriter(args.out, attrs=attrs, overwrite=args.overwrite) as writer:
+    with FieldsWriter(args.out, attrs=attrs, overwrite=args.overwrite) as writer:  # refuses an existing --out
         for ds in measure_run(
             run, cell=tuple(args.cell), frames=frames, window=args.window, window_stride=args.window_stride,
             progress=not args.quiet, block=args.block, block_stride=args.block_stride, min_particles=args.min_particles,
@@ -344,9 +343,6 @@ def _cmd_check(args) -> int:
     from .runcheck import check_run, salvage_run
 
     if args.salvage is not None:
-        refuse_inputs_as_outputs({"--salvage": args.salvage}, {"the run file": args.run})
-        if args.salvage.exists() and not args.overwrite:
-            raise OutputExistsError(f"{args.salvage} exists; choose another --salvage or pass --overwrite")
         report = salvage_run(args.run, args.salvage, overwrite=args.overwrite, progress=not args.quiet)
         print(report)
         print(f"wrote {args.salvage}: the {len(report.readable)} readable frames")

@@ -41,6 +41,11 @@ def _frames(values: xr.DataArray) -> np.ndarray:
     return values.transpose("time", *other).values.reshape(values.sizes["time"], -1)
 
 
+def _over_finite(reduce):
+    """``reduce`` of the finite values of some frames' rows, NaN where there is none."""
+    return lambda rows: float(reduce(rows)) if np.isfinite(rows).any() else np.nan
+
+
 def _inside(fields: xr.Dataset, min_phi: float) -> np.ndarray:
     return _frames(fields["phi"]) > min_phi
 
@@ -51,7 +56,7 @@ def mu_inside(fields: xr.Dataset, min_phi: float = INSIDE_PHI, n_boot: int = 100
     mu = np.where(_inside(fields, min_phi), _frames(fields["mu"]), np.nan)
 
     def quantile(q):
-        return lambda rows: float(np.nanquantile(rows, q)) if np.isfinite(rows).any() else np.nan
+        return _over_finite(lambda rows: np.nanquantile(rows, q))
 
     return {name: block_bootstrap(mu, quantile(q), n_boot=n_boot, seed=seed)
             for name, q in (("q05", 0.05), ("median", 0.5), ("q95", 0.95))}
@@ -60,12 +65,11 @@ def mu_inside(fields: xr.Dataset, min_phi: float = INSIDE_PHI, n_boot: int = 100
 def mean_coaxiality(fields: xr.Dataset, threshold: float, plane: str = "3d", n_boot: int = 1000,
                     seed: int = 0) -> Estimate:
     """Mean T0-D0 principal-direction angle (degrees) over the elements with |D0| > ``threshold`` (1/tau)."""
-    name = "coaxiality_angle" if plane == "3d" else "coaxiality_angle_xz"
     if plane not in ("3d", "xz"):
         raise InputError(f"plane must be '3d' or 'xz', got {plane!r}")
+    name = "coaxiality_angle" if plane == "3d" else "coaxiality_angle_xz"
     angle = np.where(_frames(fields["D0_norm"]) > threshold, _frames(fields[name]), np.nan)
-    return block_bootstrap(angle, lambda rows: float(np.nanmean(rows)) if np.isfinite(rows).any() else np.nan,
-                           n_boot=n_boot, seed=seed)
+    return block_bootstrap(angle, _over_finite(np.nanmean), n_boot=n_boot, seed=seed)
 
 
 def codirectionality(fields: xr.Dataset, threshold: float, n_boot: int = 1000, seed: int = 0) -> dict:
@@ -76,14 +80,8 @@ def codirectionality(fields: xr.Dataset, threshold: float, n_boot: int = 1000, s
     angle = tensor_angle(t0, d0).reshape(fields.sizes["time"], -1)
     angle = np.where(_frames(fields["D0_norm"]) > threshold, angle, np.nan)
 
-    def mean(rows):
-        return float(np.nanmean(rows)) if np.isfinite(rows).any() else np.nan
-
-    def spread(rows):
-        return float(np.nanstd(rows)) if np.isfinite(rows).any() else np.nan
-
-    return {"mean": block_bootstrap(angle, mean, n_boot=n_boot, seed=seed),
-            "std": block_bootstrap(angle, spread, n_boot=n_boot, seed=seed)}
+    return {"mean": block_bootstrap(angle, _over_finite(np.nanmean), n_boot=n_boot, seed=seed),
+            "std": block_bootstrap(angle, _over_finite(np.nanstd), n_boot=n_boot, seed=seed)}
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ frames that can be read into a new run file. ``granel check RUN.h5
 
 from __future__ import annotations
 
+import os
 import sys
 import warnings
 from dataclasses import dataclass, field
@@ -16,7 +17,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from .errors import RunFileError
+from .errors import OutputExistsError, RunFileError
 from .hdf5_safety import check_length
 from .outputs import refuse_inputs_as_outputs
 from .runfile import RunWriter, _ranges, load
@@ -82,7 +83,7 @@ def check_run(path, progress: bool = False) -> RunCheck:
             try:
                 run[k]
             except RunFileError as exc:
-                report.unreadable.append((k, str(exc).split("; the file is damaged")[0].split(": ", 1)[-1]))
+                report.unreadable.append((k, getattr(exc, "reason", str(exc))))
             else:
                 report.readable.append(k)
     return report
@@ -95,7 +96,9 @@ def salvage_run(path, out, overwrite: bool = False, progress: bool = False) -> R
     its metadata (``salvaged_from``) where it came from and what was left
     out. Returns the check of ``path``.
     """
-    refuse_inputs_as_outputs({"--salvage": out}, {"run file": path})
+    refuse_inputs_as_outputs({"--salvage": out}, {"the run file": path})
+    if os.path.exists(out) and not overwrite:  # before reading every frame
+        raise OutputExistsError(f"{out} exists; choose another --salvage or pass --overwrite")
     report = check_run(path, progress=progress)
     if not report.readable:
         raise RunFileError(f"{path}: no frame can be read, so there is nothing to salvage")

@@ -479,7 +479,8 @@ def _scan_index(f: h5py.File) -> _Index:
     )
 
 
-_SALVAGE = "`granel check RUN.h5 --salvage NEW.h5` copies the frames that can still be read into a new run file"
+def _salvage_advice(path: str) -> str:
+    return f"`granel check {path} --salvage NEW.h5` copies the frames that can still be read into a new run file"
 
 
 def _damage_report(path: str, index: _Index) -> str:
@@ -618,8 +619,7 @@ class RunWriter:
             f = _open_swmr_write(self.path)
         except OSError as exc:
             f = self._recover(exc)
-        try:
-            _check_format(f, self.path)
+        try:  # format, schema and index were checked by the read above
             self.precision = str(f.attrs["precision"])
             if precision is not None and precision != self.precision:
                 raise RunFileError(
@@ -631,11 +631,7 @@ class RunWriter:
             stored_toml = f.attrs.get("scenario_toml")
             if self._scenario_toml is not None and self._scenario_toml != stored_toml:
                 raise RunFileError(f"{self.path}: scenario_toml differs from the one the run was started with")
-            _check_schema(f, self.path, self.precision)
             index = _scan_index(f)
-            if index.damage:
-                raise RunFileError(_damage_report(self.path, index) + "; appending would drop the frames that "
-                                   "follow the damage, so the run is left as it is")
             run_id = f.attrs.get("run_id")
             self.run_id = None if run_id is None else str(run_id)
         except GranelError:
@@ -643,7 +639,8 @@ class RunWriter:
             raise
         except (KeyError, OSError, ValueError, TypeError) as exc:
             f.close()
-            raise RunFileError(f"{self.path}: cannot append, the run cannot be read ({exc}); {_SALVAGE}") from None
+            raise RunFileError(f"{self.path}: cannot append, the run cannot be read ({exc}); "
+                               f"{_salvage_advice(self.path)}") from None
         except BaseException:
             f.close()
             raise
@@ -667,13 +664,8 @@ class RunWriter:
             # No other process has the file open, so its writer is dead.
             # Downgrade, so that HDF5's own shared lock below is granted.
             lock.acquire(exclusive=False)
-            with _open_read(self.path) as src:
-                _check_format(src, self.path)
-                _check_schema(src, self.path, str(src.attrs.get("precision", "")))
+            with _open_read(self.path) as src:  # checked by _open_existing's read: a granel run, intact
                 index = _scan_index(src)
-                if index.damage:
-                    raise RunFileError(_damage_report(self.path, index) + "; appending would drop the frames "
-                                       "that follow the damage, so the run is left as it is")
                 attrs = dict(src.attrs)
                 attrs["recovered"] = (
                     f"{datetime.now(timezone.utc).isoformat(timespec='seconds')}: "
@@ -691,7 +683,7 @@ class RunWriter:
                 except OSError as exc:
                     os.unlink(tmp)
                     raise RunFileError(f"{self.path}: cannot rebuild the run after its writer was killed "
-                                       f"({exc}); {_SALVAGE}") from None
+                                       f"({exc}); {_salvage_advice(self.path)}") from None
                 except BaseException:
                     os.unlink(tmp)
                     raise
@@ -787,7 +779,7 @@ class RunWriter:
                 raise  # the operating system's (no space, no permission): its own message says it
             raise RunFileError(
                 f"{self.path}: cannot write the frame at t = {frame.time:g} tau ({exc}); the frames before it are "
-                f"as they were. If the file is damaged, {_SALVAGE}"
+                f"as they were. If the file is damaged, {_salvage_advice(self.path)}"
             ) from None
 
     def _append_rows(self, frame: Frame, data: dict) -> None:
@@ -932,13 +924,21 @@ class _Frames(Sequence):
         for k in self._positions:
             yield self._run._read(k)
 
+    def _index_column(self, name: str) -> np.ndarray:
+        pos = self._positions
+        column = self._run._index.rows[name][np.arange(pos.start, pos.stop, pos.step)]
+        column.flags.writeable = False
+        return column
+
     @property
     def times(self) -> np.ndarray:
         """(n_frames,) float64: the frames' times, in tau."""
-        pos = self._positions
-        times = self._run._index.rows["time"][np.arange(pos.start, pos.stop, pos.step)]
-        times.flags.writeable = False
-        return times
+        return self._index_column("time")
+
+    @property
+    def particle_counts(self) -> np.ndarray:
+        """(n_frames,) int64: the frames' particle counts, from the index (no frame is read)."""
+        return self._index_column("particle_count")
 
 
 class Run(_Frames):
@@ -1060,13 +1060,13 @@ class Run(_Frames):
         try:
             return self._read_rows(k)
         except GranelError as exc:
-            raise RunFileError(f"{self.path}: frame {k} holds invalid data ({exc}); {self._salvage_hint()}") from None
+            reason = f"holds invalid data ({exc})"
         except (OSError, KeyError, ValueError, TypeError, IndexError) as exc:
-            raise RunFileError(f"{self.path}: frame {k} cannot be read ({exc}); {self._salvage_hint()}") from None
-
-    def _salvage_hint(self) -> str:
-        return (f"the file is damaged: `granel check {self.path}` lists the frames that can be read and "
-                "--salvage NEW.h5 copies them into a new run file")
+            reason = f"cannot be read ({exc})"
+        error = RunFileError(f"{self.path}: frame {k} {reason}; the file is damaged: "
+                             f"{_salvage_advice(self.path)} (`granel check` alone lists them)")
+        error.reason = reason  # for granel check's report
+        raise error
 
     def _read_rows(self, k: int) -> Frame:
         rows = self._index.rows

@@ -407,22 +407,31 @@ def _packing_record(packing: Path) -> Path:
     return packing.with_name(packing.name + ".json")
 
 
+def _read_packing_record(packing: Path, *keys: str):
+    """The value at ``keys`` in the record a fill left beside ``packing`` (None where there is none)."""
+    try:
+        value = json.loads(_packing_record(packing).read_text())
+        for key in keys:
+            value = value[key]
+        return value
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def _packing_record_settled(packing: Path) -> bool:
     """Whether the fill that wrote ``packing`` settled (True where it left no record)."""
-    try:
-        return bool(json.loads(_packing_record(packing).read_text())["fill_report"]["settled"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return True
+    settled = _read_packing_record(packing, "fill_report", "settled")
+    return True if settled is None else bool(settled)
 
 
 def _settle_further(packing: Path, max_settle_time: float) -> bool:
     """Whether a run from ``packing`` should settle it further: the fill that wrote it did not settle
     and this run allows a longer ``max_settle_time`` than that fill had (False where it left no record,
     so that a packing is otherwise used exactly as it was saved)."""
+    earlier = _read_packing_record(packing, "max_settle_time")
     try:
-        record = json.loads(_packing_record(packing).read_text())
-        return not record["fill_report"]["settled"] and max_settle_time > float(record["max_settle_time"])
-    except (OSError, ValueError, KeyError, TypeError):
+        return not _packing_record_settled(packing) and earlier is not None and max_settle_time > float(earlier)
+    except (TypeError, ValueError):
         return False
 
 

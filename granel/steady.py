@@ -49,9 +49,8 @@ class SteadyWindow:
 def discharge(run) -> tuple[np.ndarray, np.ndarray]:
     """(times, particles gone since the first frame) of a run (a :class:`granel.Run` or a sequence of Frames)."""
     times = np.asarray(run.times, dtype=np.float64)
-    rows = getattr(run, "_index", None)
-    if rows is not None and len(times) == len(rows.rows["particle_count"]):
-        counts = np.asarray(rows.rows["particle_count"], dtype=np.float64)
+    if hasattr(run, "particle_counts"):  # a run file: from its index, without reading the frames
+        counts = np.asarray(run.particle_counts, dtype=np.float64)
     else:
         counts = np.array([len(frame) for frame in run], dtype=np.float64)
     return times, counts[0] - counts if len(counts) else counts

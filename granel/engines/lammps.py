@@ -180,8 +180,9 @@ class LammpsEngine:
             lmp.command(f"fix gravity all gravity {self.gravity!r} vector 0 0 -1")
         lmp.commands_list(wall_commands(self.container, self.law, st["mu_walls"], slit_open=st["slit_open"]))
         for k, g in enumerate(st["groups"]):  # after gravity and walls: a frozen particle feels nothing
-            if self._hold_fix(k, g) is not None:
-                lmp.command(self._hold_fix(k, g))
+            hold = self._hold_fix(k, g)
+            if hold is not None:
+                lmp.command(hold)
         if not lmp.has_id("compute", "gpair"):
             define_contact_computes(lmp, "gpair")
         if not lmp.has_id("compute", "granel_ke"):
@@ -221,9 +222,10 @@ class LammpsEngine:
                                 if c.startswith("fix base_slit ")])
         self.state["slit_open"] = False
         for k, g in enumerate(self.state["groups"]):
-            if self._hold_fix(k, g) is not None:
+            hold = self._hold_fix(k, g)
+            if hold is not None:
                 self.lmp.command(f"unfix granel_{g['kind']}{k}")
-                self.lmp.command(self._hold_fix(k, g))
+                self.lmp.command(hold)
         return n_before - self.n_particles()
 
     def stop_moving(self) -> None:

@@ -352,6 +352,55 @@ def _cmd_check(args) -> int:
     return 0 if report.intact else 1
 
 
+def _add_reproduce(sub):
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the study: simulate its three flows, measure, track, test its postulates, report",
+        description=(
+            "Simulate the tall-silo drainage, the wide-silo drainage and the push (from the wide packing), "
+            "arrest them, measure 2.5d cells and 5d boxes, follow Lagrangian elements, test the study's "
+            "continuum postulates with block-bootstrap intervals, and write DIR/report.html (self-contained), "
+            "DIR/report.md, DIR/numbers.json and the figures as PNG. Each stage is kept in DIR and reused "
+            "while its inputs are unchanged; --resume continues an interrupted stage from its checkpoint."
+        ),
+        epilog="example: granel reproduce --size demo --out repro --np 2",
+    )
+    p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo",
+                   help="demo (about 15 min on 2 cores), quick (about 1 hour), paper (the study's sizes: many hours)")
+    p.add_argument("--out", "-o", type=Path, required=True, help="folder for the stages, figures and report")
+    p.add_argument("--np", type=int, default=1, metavar="N", help="MPI ranks for the simulations (default 1)")
+    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted stage (a simulation from its last checkpoint) instead of redoing it")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress")
+    p.set_defaults(func=_cmd_reproduce)
+
+
+def _cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
+                       progress=not args.quiet)
+    print(f"wrote {report}")
+    return 0
+
+
+def _add_figures(sub):
+    p = sub.add_parser("figures", help="redraw the figures and the report of a reproduction from its stored data",
+                       description="Redraw every figure and the report of `granel reproduce` from the data stored "
+                                   "in its folder, without simulating or measuring.")
+    p.add_argument("dir", type=Path, help="the folder of a reproduction (granel reproduce --out DIR)")
+    p.set_defaults(func=_cmd_figures)
+
+
+def _cmd_figures(args) -> int:
+    from .reproduce import redraw
+
+    report = redraw(args.dir)
+    print(f"wrote {report}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -371,6 +420,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_tracers(sub)
     _add_plot(sub)
     _add_check(sub)
+    _add_reproduce(sub)
+    _add_figures(sub)
     return parser
 
 

@@ -9,7 +9,9 @@ import xarray as xr
 
 from .errors import InputError
 
-__all__ = ["field_maps", "phi_I0_figure", "coaxiality_figure", "element_figure", "lode_figure"]
+__all__ = ["field_maps", "phi_I0_figure", "coaxiality_figure", "element_figure", "lode_figure", "flow_maps",
+           "principal_figure", "lagrangian_figure", "coaxiality_detail_figure", "element_size_figure", "mu_I_figure",
+           "steady_figure"]
 
 #: Default maps: (variable, label with units, colour map).
 MAPS = {
@@ -194,15 +196,20 @@ def element_figure(frame, lo, hi, path, title: str | None = None):
 def lode_figure(fields, path, threshold: float, title: str | None = None, min_phi: float = 0.5):
     """The Lode parameter b = (sigma_2 - sigma_3)/(sigma_1 - sigma_3) of the stress (sigma the
     eigenvalues of -sym(T)) in cells inside the packing, flowing (|D0| > ``threshold``) against static.
+    ``fields``: one Dataset, or several (e.g. the steady windows of every flow) pooled.
     Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
     from .statistics import lode_parameter
 
-    stress = -fields["T"].transpose(..., "i", "j").values
-    b = lode_parameter(stress).ravel()
-    inside = (fields["phi"] > min_phi).transpose(*fields["T"].dims[:-2]).values.ravel()
-    rate = fields["D0_norm"].transpose(*fields["T"].dims[:-2]).values.ravel()
+    parts = [fields] if isinstance(fields, xr.Dataset) else list(fields)  # one Dataset, or several (flows)
+    b, inside, rate = [], [], []
+    for ds in parts:
+        dims = ds["T"].dims[:-2]
+        b.append(lode_parameter(-ds["T"].transpose(..., "i", "j").values).ravel())
+        inside.append((ds["phi"] > min_phi).transpose(*dims).values.ravel())
+        rate.append(ds["D0_norm"].transpose(*dims).values.ravel())
+    b, inside, rate = (np.concatenate(v) for v in (b, inside, rate))
     fig = Figure(figsize=(6.2, 4.4), layout="constrained")
     ax = fig.subplots()
     edges = np.linspace(0.0, 1.0, 21)
@@ -218,4 +225,425 @@ def lode_figure(fields, path, threshold: float, title: str | None = None, min_ph
     ax.legend(fontsize=8)
     ax.set_title(title or f"intermediate principal stress (flowing: |D$_0$| > {threshold:g} /$\\tau$)")
     fig.savefig(path, dpi=120)
+    return fig
+
+
+FLOW_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
+
+
+def _xz(da: xr.DataArray) -> np.ndarray:
+    """A field of one time as (z, x), averaged over y."""
+    return (da.mean("y", skipna=True) if "y" in da.dims else da).transpose("z", "x").values
+
+
+def _extent(ds: xr.Dataset):
+    x, z = ds.x.values, ds.z.values
+    dx = x[1] - x[0] if len(x) > 1 else 1.0
+    dz = z[1] - z[0] if len(z) > 1 else 1.0
+    return (x[0] - dx / 2, x[-1] + dx / 2, z[0] - dz / 2, z[-1] + dz / 2)
+
+
+def _map_norm(name, values):
+    from matplotlib.colors import LogNorm, Normalize
+
+    finite = values[np.isfinite(values)]
+    if name == "phi":
+        return Normalize(0.5, 0.68)
+    if name == "mu":
+        return Normalize(0.0, 0.8)
+    if name in ("D0_norm", "I0") and finite.size and np.nanmax(finite) > 0:
+        top = float(np.nanquantile(finite, 0.99))
+        return LogNorm(max(top * 1e-3, 1e-6), max(top, 2e-6))
+    return None
+
+
+def _cell_values_at(ds: xr.Dataset, name: str, x, z) -> np.ndarray:
+    """The y-averaged value of field ``name`` in the cell holding each point (x, z)."""
+    values = _xz(ds[name])
+    x0, x1, z0, z1 = _extent(ds)
+    ix = np.floor((x - x0) / (x1 - x0) * ds.sizes["x"]).astype(int)
+    iz = np.floor((z - z0) / (z1 - z0) * ds.sizes["z"]).astype(int)
+    ok = (ix >= 0) & (ix < ds.sizes["x"]) & (iz >= 0) & (iz < ds.sizes["z"])
+    out = np.full(len(x), np.nan)
+    out[ok] = values[iz[ok], ix[ok]]
+    return out
+
+
+def flow_maps(panels: dict, path, variables=("mu", "phi", "D0_norm"), frames: dict | None = None, title=None):
+    """Maps of fields in the x-z plane, one row per flow (the study's figs. 2 and 3).
+
+    ``panels`` maps a row title (flow and time) to one time of measured fields. With ``frames`` (the
+    same keys, each the run frame at that time) the particles are drawn, projected onto x-z and coloured
+    by their cell's value, as the study draws them; without, the cells themselves.
+    Returns the Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    if not panels:
+        raise InputError("flow_maps: no flow to draw")
+    heights = []
+    for ds in panels.values():
+        x0, x1, z0, z1 = _extent(ds)
+        top = _top_of_packing(ds)
+        heights.append((x1 - x0, max(top, 5.0)))
+    widest = max(w for w, _ in heights)
+    tallest = max(h for _, h in heights)
+    n_rows, n_cols = len(panels), len(variables)
+    panel_w = 4.2
+    panel_h = max(1.6, min(5.5, panel_w * tallest / widest)) + 0.6
+    fig = Figure(figsize=(panel_w * n_cols + 1.0, panel_h * n_rows), layout="constrained")
+    axes = fig.subplots(n_rows, n_cols, squeeze=False)
+    for r, (label, ds) in enumerate(panels.items()):
+        top = _top_of_packing(ds)
+        for c, name in enumerate(variables):
+            ax = axes[r, c]
+            cbar_label, cmap = MAPS.get(name, (f"{name} ({ds[name].attrs.get('units', '')})", "viridis"))
+            da = ds[name] if name == "phi" else ds[name].where(ds.n_particles > 0)
+            values = _xz(da)
+            norm = _map_norm(name, values)
+            if frames is None:
+                im = ax.imshow(values, origin="lower", extent=_extent(ds), cmap=cmap, norm=norm,
+                               interpolation="nearest", aspect="equal")
+            else:
+                frame = frames[label]
+                x = frame.box.wrap(frame.x)
+                colour = _cell_values_at(ds.assign({name: da}), name, x[:, 0], x[:, 2])
+                order = np.argsort(x[:, 1])  # front particles last
+                size = (72.0 * panel_w / widest * 0.8) ** 2 * 0.25
+                im = ax.scatter(x[order, 0], x[order, 2], c=colour[order], s=size, cmap=cmap, norm=norm,
+                                linewidths=0, rasterized=True)
+                ax.set_aspect("equal")
+                ax.set_facecolor("0.92")
+            x0, x1, z0, z1 = _extent(ds)
+            ax.set_xlim(x0, x1)
+            ax.set_ylim(max(z0, -1.0), top + 1.0)
+            ax.set_xlabel("x (d)")
+            ax.set_ylabel("z (d)")
+            ax.set_title(f"{label}: {name}", fontsize=9)
+            fig.colorbar(im, ax=ax, label=cbar_label, shrink=0.9)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    return fig
+
+
+def _top_of_packing(ds: xr.Dataset) -> float:
+    filled = np.flatnonzero((ds.n_particles > 0).any([d for d in ds.n_particles.dims if d != "z"]).values)
+    if filled.size == 0:
+        return float(ds.z.values[-1])
+    x0, x1, z0, z1 = _extent(ds)
+    return float(z0 + (filled[-1] + 1) * (z1 - z0) / ds.sizes["z"])
+
+
+def _principal_xz(tensors: np.ndarray):
+    """Eigenvalues (descending) and eigenvectors (columns) of symmetric tensors (..., 3, 3)."""
+    ok = np.all(np.isfinite(tensors), axis=(-2, -1))
+    vals = np.full(tensors.shape[:-1], np.nan)
+    vecs = np.full(tensors.shape, np.nan)
+    if ok.any():
+        sym = 0.5 * (tensors[ok] + np.swapaxes(tensors[ok], -1, -2))
+        w, v = np.linalg.eigh(sym)
+        vals[ok], vecs[ok] = w[..., ::-1], v[..., ::-1]
+    return vals, vecs
+
+
+def _segments(ax, x, z, vectors, lengths, **style):
+    """Undirected segments centred on (x, z) along the x-z part of ``vectors``, of ``lengths``."""
+    from matplotlib.collections import LineCollection
+
+    dx, dz = vectors[:, 0] * lengths / 2, vectors[:, 2] * lengths / 2
+    ok = np.isfinite(dx) & np.isfinite(dz)
+    lines = np.stack([np.stack([x - dx, z - dz], -1), np.stack([x + dx, z + dz], -1)], 1)[ok]
+    ax.add_collection(LineCollection(lines, **style))
+    return int(ok.sum())
+
+
+def principal_figure(states: dict, threshold: float, path, network=None, title: str | None = None):
+    """Principal directions on 5d boxes (the study's fig. 4 and S1-S4), one panel per state.
+
+    ``states`` maps a panel title (e.g. "before flow, t = 0") to one time of box fields. Each box shows
+    the eigenvectors of the deviatoric stress T0 in the x-z plane, of length proportional to the square
+    root of the eigenvalue's magnitude (the maximal one, most tensile, in red); where |D0| >
+    ``threshold`` (1/tau) the maximal (blue) and minimal (green) D0 directions. ``network``: (frame,
+    (x0, x1, z0, z1)) adds a detail of the contact-force network in that region, line width
+    proportional to the force. Returns the Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    if not states:
+        raise InputError("principal_figure: no state to draw")
+    n = len(states) + (network is not None)
+    first = next(iter(states.values()))
+    x0, x1, z0, z1 = _extent(first)
+    top = max(_top_of_packing(ds) for ds in states.values())
+    aspect = (top - max(z0, 0.0)) / (x1 - x0)
+    panel_w = 4.6
+    fig = Figure(figsize=(panel_w * n, max(2.8, min(7.5, panel_w * aspect)) + 1.0), layout="constrained")
+    axes = fig.subplots(1, n, squeeze=False)[0]
+    for ax, (label, ds) in zip(axes, states.items()):
+        x, z = np.meshgrid(ds.x.values, ds.z.values, indexing="ij")
+        t0 = ds["T0"].mean("y").transpose("x", "z", "i", "j").values.reshape(-1, 3, 3)
+        d0 = ds["D0"].mean("y").transpose("x", "z", "i", "j").values.reshape(-1, 3, 3)
+        rate = ds["D0_norm"].mean("y").transpose("x", "z").values.ravel()
+        filled = (ds["phi"].mean("y").transpose("x", "z").values.ravel() > 0.3)
+        x, z = x.ravel(), z.ravel()
+        box = min(ds.x.values[1] - ds.x.values[0], ds.z.values[1] - ds.z.values[0]) if ds.sizes["x"] > 1 else 5.0
+        w, v = _principal_xz(t0)
+        scale = np.sqrt(np.abs(w))
+        top_scale = np.nanmax(scale[filled]) if np.isfinite(scale[filled]).any() else 1.0
+        drawn = 0
+        for k, style in ((2, dict(colors="0.45", linewidths=1.0)), (1, dict(colors="0.45", linewidths=1.0)),
+                         (0, dict(colors="tab:red", linewidths=2.0))):
+            lengths = np.where(filled, 0.9 * box * scale[:, k] / top_scale, np.nan)
+            drawn += _segments(ax, x, z, v[:, :, k], lengths, **style)
+        flowing = filled & (rate > threshold)
+        if flowing.any():
+            _, dv = _principal_xz(d0)
+            for k, colour in ((0, "tab:blue"), (2, "tab:green")):
+                lengths = np.where(flowing, 0.6 * box, np.nan)
+                _segments(ax, x, z, dv[:, :, k], lengths, colors=colour, linewidths=1.4, linestyles="dashed")
+        if drawn == 0:
+            raise InputError(f"principal_figure: {label!r} has no box with a finite stress")
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(max(z0, -1.0), top + 1.0)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (d)")
+        ax.set_ylabel("z (d)")
+        ax.set_title(f"{label}\n{int(flowing.sum())} boxes with |D$_0$| > {threshold:g}/$\\tau$", fontsize=9)
+    axes[0].legend(handles=[Line2D([], [], color="tab:red", lw=2, label="T$_0$ maximal (length $\\propto\\sqrt{|\\lambda|}$)"),
+                            Line2D([], [], color="0.45", lw=1, label="T$_0$ other eigenvectors"),
+                            Line2D([], [], color="tab:blue", lw=1.4, ls="--", label="D$_0$ maximal"),
+                            Line2D([], [], color="tab:green", lw=1.4, ls="--", label="D$_0$ minimal")],
+                   fontsize=7, loc="upper right")
+    if network is not None:
+        frame, region = network
+        _force_network(axes[-1], frame, region)
+    fig.suptitle(title or "principal directions of stress and deformation rate, 5d x 8d x 5d boxes")
+    fig.savefig(path, dpi=110)
+    return fig
+
+
+def _force_network(ax, frame, region):
+    """Contact forces in ``region`` (x0, x1, z0, z1): lines between touching centres (to the wall
+    point for a wall contact), width proportional to |F|."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Rectangle
+
+    x0, x1, z0, z1 = region
+    c = frame.contacts
+    if c is None or len(c.i) == 0:
+        raise InputError("principal_figure: the frame has no contacts for the force-network detail")
+    pos = frame.box.wrap(frame.x)
+    a = pos[c.i]
+    wall = np.asarray(c.is_wall, bool)
+    b = np.where(wall[:, None], c.point, pos[np.maximum(c.j, 0)])  # only x and z are drawn
+    mid = 0.5 * (a + b)
+    inside = (mid[:, 0] >= x0) & (mid[:, 0] <= x1) & (mid[:, 2] >= z0) & (mid[:, 2] <= z1)
+    force = np.linalg.norm(c.force, axis=1)
+    if not inside.any():
+        raise InputError(f"principal_figure: no contact in the region x {x0:g}-{x1:g}, z {z0:g}-{z1:g} d")
+    f = force[inside]
+    widths = 3.0 * f / np.quantile(f, 0.99)
+    lines = np.stack([a[inside][:, [0, 2]], b[inside][:, [0, 2]]], 1)
+    ax.add_collection(LineCollection(lines, linewidths=np.clip(widths, 0.05, 5.0), colors="k"))
+    near = (pos[:, 0] > x0 - 1) & (pos[:, 0] < x1 + 1) & (pos[:, 2] > z0 - 1) & (pos[:, 2] < z1 + 1)
+    ax.scatter(pos[near, 0], pos[near, 2], s=2, c="0.6", linewidths=0)
+    ax.add_patch(Rectangle((x0, z0), x1 - x0, z1 - z0, fill=False, ec="tab:red", lw=0.8))
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(z0, z1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (d)")
+    ax.set_ylabel("z (d)")
+    ax.set_title(f"contact forces, t = {frame.time:.1f} $\\tau$ ({int(inside.sum())} contacts;\n"
+                 f"line width $\\propto$ |F|, 99th percentile {np.quantile(f, 0.99):.3g} mg)", fontsize=9)
+
+
+def lagrangian_figure(histories: dict, path, arrest_time: float = np.inf, title: str | None = None):
+    """Lagrangian elements (the study's fig. 6), one colour per flow: tracer paths in (phi, mu), and
+    phi against the Hencky strain |E|, up to the arrest. Returns the Figure (also saved at ``path``)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 4.4), layout="constrained")
+    path_ax, strain_ax = fig.subplots(1, 2)
+    for colour, (name, h) in zip(FLOW_COLOURS, histories.items()):
+        keep = h.time.values < arrest_time - 1e-9
+        phi = h.phi.values[:, keep]
+        mu = h.mu.rolling(time=3, center=True, min_periods=1).mean().values[:, keep]
+        e = h.E_norm.values[:, keep]
+        n = 0
+        for k in range(phi.shape[0]):
+            ok = np.isfinite(phi[k]) & np.isfinite(mu[k])
+            if ok.sum() >= 2:
+                path_ax.plot(phi[k, ok], mu[k, ok], color=colour, lw=0.6, alpha=0.5)
+                n += 1
+        if n == 0:
+            raise InputError(f"lagrangian_figure: flow {name!r} has no tracer with a history of phi and mu")
+        path_ax.plot([], [], color=colour, label=f"{name} ({n} tracers)")
+        ee, pp = _finite_pairs(e, phi)
+        strain_ax.scatter(ee, pp, s=3, alpha=0.3, color=colour, label=name, rasterized=True)
+    path_ax.set_xlabel("packing fraction $\\phi$ (dimensionless)")
+    path_ax.set_ylabel("$\\mu$ (3-snapshot running mean, dimensionless)")
+    path_ax.set_title("tracer paths in ($\\phi$, $\\mu$)")
+    path_ax.legend(fontsize=8)
+    strain_ax.set_xlabel("Hencky strain |E| = $\\sqrt{E:E}$ (dimensionless)")
+    strain_ax.set_ylabel("packing fraction $\\phi$ (dimensionless)")
+    strain_ax.set_title("$\\phi$ against |E|")
+    strain_ax.legend(fontsize=8, markerscale=3)
+    fig.suptitle(title or "Lagrangian granular elements (5d x 8d x 5d, from t = 0)")
+    fig.savefig(path, dpi=110)
+    return fig
+
+
+def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold: float, title: str | None = None):
+    """The mean T0-D0 angle against the window length (``by_window``: flow -> [(window, mean angle)])
+    and the distribution of the codirectionality angle arccos(T0:D0/(|T0||D0|)) (``codirection``: flow
+    -> angles in degrees). Returns the Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10.5, 4.2), layout="constrained")
+    win_ax, codir_ax = fig.subplots(1, 2)
+    drawn = 0
+    for colour, (name, rows) in zip(FLOW_COLOURS, by_window.items()):
+        rows = [(w, m) for w, m in rows if m is not None and np.isfinite(m)]
+        if rows:
+            w, m = zip(*rows)
+            win_ax.plot(w, m, "o-", color=colour, label=name)
+            drawn += 1
+    if drawn == 0:
+        raise InputError("coaxiality_detail_figure: no flow has a mean angle at any window length")
+    win_ax.set_xlabel("window length (snapshots of 0.2 $\\tau$)")
+    win_ax.set_ylabel("mean angle $T_0$-$D_0$ (degree)")
+    win_ax.set_title(f"time averaging, |D$_0$| > {threshold:g}/$\\tau$")
+    win_ax.legend(fontsize=8)
+    edges = np.linspace(0, 180, 37)
+    for colour, (name, angles) in zip(FLOW_COLOURS, codirection.items()):
+        angles = np.asarray(angles, dtype=np.float64)
+        angles = angles[np.isfinite(angles)]
+        if angles.size == 0:
+            raise InputError(f"coaxiality_detail_figure: flow {name!r} has no codirectionality angle")
+        codir_ax.hist(angles, bins=edges, density=True, histtype="step", color=colour, lw=1.6,
+                      label=f"{name}: mean {angles.mean():.1f} deg ({angles.size})")
+    codir_ax.set_xlabel("arccos($T_0$:$D_0$ / |$T_0$||$D_0$|) (degree)")
+    codir_ax.set_ylabel("probability density (1/degree)")
+    codir_ax.set_title("codirectionality of the tensors (instantaneous)")
+    codir_ax.legend(fontsize=8)
+    fig.suptitle(title or "coaxiality on 5d boxes: window length and codirectionality")
+    fig.savefig(path, dpi=110)
+    return fig
+
+
+def element_size_figure(sizes: dict, path, title: str | None = None):
+    """The element-size study: spread of mu, phi and the coaxiality angle, and the fraction of
+    degenerate cells, against the cell size (``sizes``: sizes.json of the reproduction)."""
+    from matplotlib.figure import Figure
+
+    rows = [r for r in sizes["sizes"] if r["n_cells"]]
+    if not rows:
+        raise InputError("element_size_figure: no element size has cells inside the packing")
+    s = np.array([r["size"] for r in rows])
+    get = lambda key, stat: np.array([np.nan if r[key][stat] is None else r[key][stat] for r in rows])  # noqa: E731
+    fig = Figure(figsize=(13, 3.8), layout="constrained")
+    axes = fig.subplots(1, 4)
+    for ax, key, label in ((axes[0], "mu", "$\\mu$"), (axes[1], "phi", "$\\phi$"),
+                           (axes[2], "coaxiality_angle", "angle $T_0$-$D_0$ (degree)")):
+        ax.plot(s, get(key, "std"), "o-", label="standard deviation")
+        ax.plot(s, get(key, "iqr"), "s--", label="interquartile range")
+        ax.set_xlabel("element size (d; cells s x 8 x s)")
+        ax.set_ylabel(f"spread of {label}")
+        ax.axvspan(3, 5, color="0.9", zorder=0, label="the study's 3-5 d")
+        ax.legend(fontsize=7)
+    axes[3].plot(s, 100 * np.array([r["degenerate_fraction"] or 0.0 for r in rows]), "o-", color="tab:red")
+    axes[3].set_xlabel("element size (d; cells s x 8 x s)")
+    axes[3].set_ylabel("degenerate cells (% of those inside)")
+    axes[3].axvspan(3, 5, color="0.9", zorder=0)
+    for ax in axes:
+        ax.set_xscale("log")
+        ax.set_xticks(s, [f"{v:g}" for v in s], fontsize=7)
+    fig.suptitle(title or f"element size: spread over steady frames of {', '.join(sizes['flows'])}")
+    fig.savefig(path, dpi=110)
+    return fig
+
+
+def mu_I_figure(flows: dict, fit: dict, path, residual_map=None, title: str | None = None, min_phi: float = 0.5):
+    """A test of local mu(I) rheology: mu against I = gamma_dot d sqrt(rho_s/p) for the cells inside the
+    packing of each flow, the fitted Jop-Forterre-Pouliquen form and the published glass-bead one;
+    the residual against I; and, with ``residual_map`` ((label, fields of one flow)), where in the
+    flow the fit fails. Returns the Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    from .statistics import mu_of_I
+
+    params = [fit["parameters"][k]["value"] for k in ("mu_s", "mu_2", "I_0")]
+    jfp = [fit["jop_forterre_pouliquen_2006"][k] for k in ("mu_s", "mu_2", "I_0")]
+    n = 3 if residual_map is not None else 2
+    fig = Figure(figsize=(5.0 * n, 4.4), layout="constrained")
+    axes = fig.subplots(1, n)
+    lo, hi = np.inf, 0.0
+    for colour, (name, ds) in zip(FLOW_COLOURS, flows.items()):
+        inside = ds.phi > min_phi
+        i, mu = _finite_pairs(ds.I0_gamma.where(inside).values, ds.mu.where(inside).values)
+        keep = i > 0
+        i, mu = i[keep], mu[keep]
+        if i.size == 0:
+            raise InputError(f"mu_I_figure: flow {name!r} has no cell with I > 0 and a finite mu")
+        axes[0].scatter(i, mu, s=3, alpha=0.3, color=colour, label=f"{name} ({i.size})", rasterized=True)
+        lo, hi = min(lo, float(np.quantile(i, 0.01))), max(hi, float(i.max()))
+        if all(p is not None for p in params):
+            r = mu - mu_of_I(i, *params)
+            axes[1].scatter(i, r, s=3, alpha=0.3, color=colour, rasterized=True)
+    grid = np.logspace(np.log10(max(lo, 1e-6)), np.log10(max(hi, 1e-5)), 100)
+    if all(p is not None for p in params):
+        axes[0].plot(grid, mu_of_I(grid, *params), "k-", lw=2,
+                     label=f"fit: $\\mu_s$={params[0]:.2f}, $\\mu_2$={params[1]:.2f}, $I_0$={params[2]:.3g}")
+    axes[0].plot(grid, mu_of_I(grid, *jfp), "k--", lw=1.2, label="glass beads (Jop et al. 2006)")
+    for ax in axes[:2]:
+        ax.set_xscale("log")
+        ax.set_xlabel("I = $\\dot\\gamma$ d $\\sqrt{\\rho_s/p}$ (dimensionless)")
+    axes[0].set_ylabel("$\\mu$ (dimensionless)")
+    axes[0].set_ylim(0, 1.2)
+    axes[0].legend(fontsize=7, markerscale=3)
+    axes[0].set_title("$\\mu$ against I, cells inside the packing, steady flow")
+    axes[1].axhline(0, color="k", lw=0.8)
+    axes[1].set_ylabel("$\\mu$ - fit (dimensionless)")
+    axes[1].set_title(f"residual (rms {fit['rms_residual'] or float('nan'):.3f})")
+    if residual_map is not None:
+        label, ds = residual_map
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = ds.mu - mu_of_I(ds.I0_gamma.where(ds.phi > min_phi), *params)
+        mean_r = r.mean("time", skipna=True) if "time" in r.dims else r
+        values = _xz(mean_r)
+        top = _top_of_packing(ds.isel(time=0) if "time" in ds.dims else ds)
+        im = axes[2].imshow(values, origin="lower", extent=_extent(ds), cmap="RdBu_r", vmin=-0.3, vmax=0.3,
+                            interpolation="nearest")
+        axes[2].set_ylim(max(_extent(ds)[2], -1.0), top + 1.0)
+        axes[2].set_xlabel("x (d)")
+        axes[2].set_ylabel("z (d)")
+        axes[2].set_title(f"where it fails: mean residual, {label}", fontsize=9)
+        fig.colorbar(im, ax=axes[2], label="$\\mu$ - fit")
+    fig.suptitle(title or "local $\\mu(I)$ rheology")
+    fig.savefig(path, dpi=110)
+    return fig
+
+
+def steady_figure(series: dict, path, title: str | None = None):
+    """The flow of each run against time, with its detected steady window and the arrest
+    (``series``: flow -> dict of times, values, quantity, steady (t_start, t_stop) or None, arrest_time)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4.2 * len(series), 3.6), layout="constrained")
+    axes = fig.subplots(1, len(series), squeeze=False)[0]
+    for ax, (name, s) in zip(axes, series.items()):
+        t, v = np.asarray(s["times"]), np.asarray(s["values"])
+        if t.size == 0:
+            raise InputError(f"steady_figure: flow {name!r} has no frame")
+        ax.plot(t, v, "o-", ms=2)
+        if s.get("steady"):
+            ax.axvspan(*s["steady"], color="tab:green", alpha=0.2, label="steady window")
+        if np.isfinite(s.get("arrest_time", np.inf)):
+            ax.axvline(s["arrest_time"], color="tab:red", ls="--", label="arrest")
+        ax.set_xlabel("t ($\\tau$)")
+        ax.set_ylabel(s["quantity"])
+        ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=7)
+    fig.suptitle(title or "steady flow, detected from each run")
+    fig.savefig(path, dpi=110)
     return fig

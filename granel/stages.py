@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from .errors import InputError, RunFileError
+from .errors import InputError, MissingInputError, RunFileError
 
 __all__ = ["StageResult", "StageStore", "inputs_digest"]
 
@@ -97,9 +97,24 @@ class StageStore:
                 return False
         return True
 
-    def run(self, name: str, inputs: dict, compute: Callable[..., list[str]]) -> StageResult:
+    def load(self, name: str) -> StageResult:
+        """The finished stage ``name`` as it is stored (no digest check); an error naming what to run when
+        it is missing or its products are not intact."""
+        folder = self.root / name
+        manifest = self._manifest(folder) if folder.is_dir() else None
+        if manifest is None:
+            raise MissingInputError(f"{folder}: the stage {name} has not finished; run the computation that makes it "
+                                    "first")
+        if not self._intact(folder, manifest):
+            raise RunFileError(f"{folder}: a product of the stage {name} is missing or changed since it was made; "
+                               "run the computation again to remake it")
+        return StageResult(name, folder, tuple(manifest["products"]), manifest["digest"], True, 0.0,
+                           float(manifest.get("seconds", 0.0)))
+
+    def run(self, name: str, inputs: dict, compute: Callable[..., list[str]], resume: bool = True) -> StageResult:
         """Run (or reuse) the stage ``name``: ``compute(folder, resume=bool)`` writes its products into
-        ``folder`` and returns their names."""
+        ``folder`` and returns their names. ``resume=False``: a stage that started with the same inputs
+        and did not finish is started afresh instead of continued."""
         if not name or "/" in name or name.startswith("."):
             raise InputError(f"stage name {name!r}: expected a plain folder name")
         folder = self.root / name
@@ -109,7 +124,7 @@ class StageStore:
             return StageResult(name, folder, tuple(manifest["products"]), digest, True, 0.0,
                                float(manifest.get("seconds", 0.0)))
         started = folder / STARTED
-        resume = started.is_file() and started.read_text().strip() == digest and manifest is None
+        resume = resume and started.is_file() and started.read_text().strip() == digest and manifest is None
         if not resume and folder.exists():
             shutil.rmtree(folder)
         folder.mkdir(parents=True, exist_ok=True)

@@ -80,3 +80,112 @@ def test_lode_figure(boxes, tmp_path):
     fig = lode_figure(fields, tmp_path / "lode.png", threshold=0.01)
     _panels_with_data(fig)
     assert len(fig.axes[0].get_legend().get_texts()) == 2  # flowing and static both present
+
+
+@pytest.fixture(scope="module")
+def example():
+    """The bundled run, its 2.5d cells and 5d boxes over every frame, and its tracers."""
+    from granel.tracers import Tracers
+
+    with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
+        run = granel.load(path)
+        grid = CellGrid.for_box(run[0].box)
+        cells = xr.concat([granel.measure(f, grid) for f in run], dim="time")
+        boxes = xr.concat([granel.measure(f, grid, block=(2, 1, 2)) for f in run], dim="time")
+        cells = cells.assign_coords(time=run.times)
+        boxes = boxes.assign_coords(time=run.times)
+        frames = [run[k] for k in range(len(run))]
+        yield {"run": run, "cells": cells, "boxes": boxes, "frames": frames}
+        run.close()
+
+
+def _image_or_points(ax) -> int:
+    n = sum(int(np.isfinite(np.asarray(im.get_array(), dtype=float)).sum()) for im in ax.images)
+    n += sum(len(c.get_offsets()) if len(c.get_offsets()) else len(c.get_segments()) if hasattr(c, "get_segments") else 0
+             for c in ax.collections)
+    return n
+
+
+def test_flow_maps_cells_and_particles(example, tmp_path):
+    from granel.figures import flow_maps
+
+    cells, frames = example["cells"], example["frames"]
+    panels = {"push, t = 0.0 tau": cells.isel(time=0), "push, t = 2.0 tau": cells.isel(time=-1)}
+    fig = flow_maps(panels, tmp_path / "cells.png")
+    maps = [ax for ax in fig.axes if ax.get_xlabel() == "x (d)"]
+    assert len(maps) == 6 and all(ax.images and _image_or_points(ax) > 20 for ax in maps)
+    fig = flow_maps(panels, tmp_path / "particles.png",
+                    frames={"push, t = 0.0 tau": frames[0], "push, t = 2.0 tau": frames[-1]})
+    maps = [ax for ax in fig.axes if ax.get_xlabel() == "x (d)"]
+    scatter = maps[0].collections[0]
+    assert len(scatter.get_offsets()) == len(frames[0])  # every particle drawn
+    colours = np.asarray(scatter.get_array(), dtype=float)
+    assert np.isfinite(colours).mean() > 0.9  # coloured by its cell's mu
+    assert all(ax.get_ylabel() == "z (d)" and ax.get_title() for ax in maps)
+
+
+def test_principal_figure_draws_every_box_and_the_force_network(example, tmp_path):
+    from granel.figures import principal_figure
+
+    boxes, frames = example["boxes"], example["frames"]
+    states = {"before": boxes.isel(time=0), "during": boxes.isel(time=-1)}
+    fig = principal_figure(states, 0.01, tmp_path / "principal.png", network=(frames[-1], (-4.0, 4.0, 2.0, 10.0)))
+    filled = int((boxes.phi.isel(time=0).mean("y") > 0.3).sum())
+    before = fig.axes[0]
+    segments = sum(len(c.get_segments()) for c in before.collections)
+    assert segments >= 3 * filled - 3  # three T0 eigenvectors per filled box
+    red = [c for c in before.collections if np.allclose(c.get_colors()[0][:3], (0.839, 0.153, 0.157), atol=0.01)]
+    assert red and len(red[0].get_segments()) >= filled - 1  # the maximal direction, highlighted
+    during = fig.axes[1]
+    assert len(during.collections) == 5  # 3 T0 + D0 maximal and minimal where it deforms
+    network = fig.axes[2]
+    widths = network.collections[0].get_linewidths()
+    assert len(network.collections[0].get_segments()) > 50 and np.ptp(widths) > 0  # width follows the force
+    assert "contact forces" in network.get_title()
+
+
+def test_lagrangian_figure(example, tmp_path):
+    from granel.figures import lagrangian_figure
+    from granel.tracers import Tracers
+
+    history = Tracers(spacing=5.0).compute(example["run"], example["cells"]).history
+    fig = lagrangian_figure({"push": history, "push again": history}, tmp_path / "lagrangian.png")
+    _panels_with_data(fig)
+    paths = [line for line in fig.axes[0].get_lines() if len(line.get_xdata())]
+    assert len(paths) == 2 * int((np.isfinite(history.phi).sum("time") >= 2).sum())
+    assert len(fig.axes[1].collections) == 2
+
+
+def test_coaxiality_detail_figure(example, tmp_path):
+    from granel.figures import coaxiality_detail_figure
+
+    fig = coaxiality_detail_figure({"push": [(1, 30.0), (2, 25.0), (5, None), (10, 18.0)]},
+                                   {"push": np.array([20.0, 40.0, np.nan, 70.0])}, tmp_path / "w.png", 0.02)
+    _panels_with_data(fig)
+    assert list(fig.axes[0].get_lines()[0].get_xdata()) == [1, 2, 10]  # the missing window left out
+    assert len(fig.axes[1].patches) == 1  # one distribution per flow
+    assert "(3)" in fig.axes[1].get_legend().get_texts()[0].get_text()  # of the 3 finite angles
+
+
+def test_element_size_mu_I_and_steady_figures(example, tmp_path):
+    from granel.analysis import inside_from, mu_I_fit, size_statistics
+    from granel.figures import element_size_figure, mu_I_figure, steady_figure
+    from granel.measurement import CellGrid
+
+    frame, cells = example["frames"][-1], example["cells"]
+    rows = []
+    for size in (1.5, 2.5, 5.0):
+        ds = granel.measure(frame, CellGrid.for_box(frame.box, (size, 8.0, size), align=(frame.box.lo[0], 0, 0)))
+        rows.append({"size": size, **size_statistics([(ds, inside_from(cells.isel(time=-1), ds))], 0.01)})
+    assert rows[0]["degenerate_fraction"] >= rows[-1]["degenerate_fraction"]
+    assert rows[0]["phi"]["std"] > rows[-1]["phi"]["std"]  # small cells: phi scatters more
+    fig = element_size_figure({"flows": ["push"], "sizes": rows}, tmp_path / "sizes.png")
+    _panels_with_data(fig)
+    fit = mu_I_fit([cells], n_boot=20)
+    fig = mu_I_figure({"push": cells}, fit, tmp_path / "muI.png", residual_map=("push", cells))
+    for ax in fig.axes[:2]:
+        assert _image_or_points(ax) > 20
+    assert fig.axes[2].images and _image_or_points(fig.axes[2]) > 10
+    fig = steady_figure({"push": {"times": [0, 1, 2], "values": [0.1, 0.2, 0.2], "quantity": "speed (d/tau)",
+                                  "steady": (1, 2), "arrest_time": 1.5}}, tmp_path / "steady.png")
+    _panels_with_data(fig)

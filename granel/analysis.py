@@ -1,0 +1,366 @@
+"""The reproduction's numbers, from its stored products (runs, fields, tracers, the size study).
+
+Pure computation on data already measured: no simulation, no figure. :func:`analyse` returns one
+JSON-able dict, ``numbers.json``, holding every number of the report (each with its interval and what
+it was measured on) and the series the figures draw beyond the stored fields (the mean coaxiality
+against the window length and the threshold, the steady windows, the times shown).
+
+Choices the study leaves open (docs/reproduce.md):
+
+* **Steady flow** is detected from each run: for a drain the discharge rate (particles leaving per
+  tau), for the push the mean particle speed, measured over windows of ``plan.steady_window`` tau and
+  constant within ``plan.steady_tolerance`` over the longest interval before the arrest
+  (:func:`granel.steady.steady_window`).
+* **Times shown**: the study's (25, 40, 25 tau after the flow starts) where the run's steady window
+  reaches them, else the steady frame nearest to them.
+* **Inside the packing**: cells with phi > 0.5.
+* **Deforming**: |D0| above the plan's threshold (1/tau) for the coaxiality statistics.
+* **Failing Lagrangian elements**: tracers whose phi falls 0.01 below its value at the start; their
+  dilation mu is the largest mu (3-snapshot running mean) before that fall.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import xarray as xr
+
+from .errors import InputError
+from .findings import INSIDE_PHI, codirectionality, mean_coaxiality, mu_inside, phi_I0_fit
+from .statistics import Estimate, block_bootstrap, fit_mu_of_I, lode_parameter, mu_of_I
+from .steady import SteadyWindow, discharge, mean_speed, steady_window
+from .study import JOP_FORTERRE_POULIQUEN_2006, STUDY
+
+__all__ = ["analyse", "steady_of", "shown_frame", "windowed", "estimate_dict", "DILATION_DROP", "NEAR_CRITICAL"]
+
+#: |D0| thresholds (1/tau) of the coaxiality's dependence on the threshold
+THRESHOLDS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
+#: a tracer fails (dilates) once its phi has fallen this far below its value at the start
+DILATION_DROP = 0.01
+#: cells with |mu - STUDY dilation mu| below this count as near the study's critical value
+NEAR_CRITICAL = 0.05
+
+
+def estimate_dict(e: Estimate) -> dict:
+    return {"value": _num(e.value), "low": _num(e.low), "high": _num(e.high), "level": e.level,
+            "block_length": e.block_length, "n_independent": _num(e.n_independent)}
+
+
+def _num(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def steady_of(run, flow: str, plan) -> tuple[SteadyWindow | None, dict]:
+    """The steady window of a run before its arrest (``plan.arrest_time``), and the series it was
+    detected on: rates over ``plan.steady_window`` tau constant within ``plan.steady_tolerance``."""
+    if flow == "push":
+        times, values = mean_speed(run)
+        cumulative, quantity = False, "mean particle speed (d/tau)"
+    else:
+        times, values = discharge(run)
+        cumulative, quantity = True, "particles discharged"
+    before = times < plan.arrest_time - 1e-9
+    dt = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
+    frames = max(1, int(round(plan.steady_window / dt)))
+    window = steady_window(times[before], values[before], tolerance=plan.steady_tolerance, window=frames,
+                           cumulative=cumulative, min_frames=frames + 4)
+    return window, {"times": times.tolist(), "values": values.tolist(), "quantity": quantity,
+                    "cumulative": cumulative}
+
+
+def shown_frame(times, window: SteadyWindow | None, study_time: float) -> int:
+    """The frame shown for a flow: the one nearest the study's time within the steady window."""
+    times = np.asarray(times)
+    lo, hi = (window.start, window.stop) if window is not None else (0, len(times))
+    k = lo + int(np.argmin(np.abs(times[lo:hi] - study_time)))
+    return k
+
+
+def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | None:
+    """Time averages of ``window`` consecutive records (tensors first), a new one every ``stride``."""
+    from .measurement import time_average
+
+    n = fields.sizes["time"]
+    if window > n:
+        return None
+    if window == 1:
+        return fields
+    records = [fields.isel(time=k) for k in range(n)]
+    for r in records:
+        r.attrs["time"] = float(r.time)
+    averaged = [time_average(records[s : s + window]) for s in range(0, n - window + 1, stride)]
+    return xr.concat(averaged, dim="time", coords="minimal", compat="override", combine_attrs="drop_conflicts")
+
+
+def _stack(fields: Sequence[xr.Dataset], name: str, n_t: int) -> np.ndarray:
+    """(n_t, cells of all flows) of one variable, each flow's first ``n_t`` records."""
+    rows = []
+    for f in fields:
+        v = f[name].transpose("time", ...).values[:n_t]
+        rows.append(v.reshape(n_t, -1))
+    return np.concatenate(rows, axis=1)
+
+
+def mu_I_fit(flows: Sequence[xr.Dataset], min_phi: float = INSIDE_PHI, n_boot: int = 200, seed: int = 0) -> dict:
+    """Fit mu(I) = mu_s + (mu_2 - mu_s)/(I_0/I + 1) to mu against I = gamma_dot d sqrt(rho_s/p) over the
+    cells inside the packing of every flow (frames resampled jointly in blocks)."""
+    n_t = min(f.sizes["time"] for f in flows)
+    inside = _stack(flows, "phi", n_t) > min_phi
+    inertial = np.where(inside, _stack(flows, "I0_gamma", n_t), np.nan)
+    mu = np.where(inside, _stack(flows, "mu", n_t), np.nan)
+    data = np.stack([inertial, mu], axis=-1)
+    # block_bootstrap draws the same resamples for the same seed: fit each resample once, for all three
+    fits: list = []
+    calls = [0, 0, 0]
+
+    def parameter(k):
+        def stat(rows):
+            j = calls[k]
+            calls[k] += 1
+            if j == len(fits):
+                fits.append(fit_mu_of_I(rows[..., 0], rows[..., 1]))
+            return fits[j][k]
+        return stat
+
+    estimates = {name: block_bootstrap(data, parameter(k), n_boot=n_boot, seed=seed)
+                 for k, name in enumerate(("mu_s", "mu_2", "I_0"))}
+    params = tuple(estimates[n].value for n in ("mu_s", "mu_2", "I_0"))
+    residual = mu - mu_of_I(inertial, *params)
+    ok = np.isfinite(residual) & np.isfinite(inertial) & (inertial > 0)
+    edges = np.logspace(-5, 0, 11)
+    binned = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        sel = ok & (inertial >= a) & (inertial < b)
+        binned.append({"I_low": a, "I_high": b, "n": int(sel.sum()),
+                       "rms_residual": _num(np.sqrt(np.mean(residual[sel] ** 2))) if sel.any() else None,
+                       "mean_residual": _num(np.mean(residual[sel])) if sel.any() else None})
+    return {"parameters": {k: estimate_dict(v) for k, v in estimates.items()},
+            "rms_residual": _num(np.sqrt(np.mean(residual[ok] ** 2))) if ok.any() else None,
+            "n_cells": int(ok.sum()), "by_I": binned,
+            "jop_forterre_pouliquen_2006": {k: v.value for k, v in JOP_FORTERRE_POULIQUEN_2006.items()}}
+
+
+def lagrangian(tracers: dict, arrest_time: float) -> dict:
+    """Dilation mu of failing elements, and the spread of the phi-|E| collapse across flows."""
+    peaks, per_flow = [], {}
+    curves = {}
+    edges = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0])
+    for key, history in tracers.items():
+        t = history.time.values
+        before = t < arrest_time - 1e-9
+        phi = history.phi.values[:, before]
+        mu = history.mu.rolling(time=3, center=True, min_periods=1).mean().values[:, before]
+        flow_peaks = []
+        for e in range(phi.shape[0]):
+            ok = np.isfinite(phi[e])
+            if ok.sum() < 3 or not np.isfinite(phi[e, 0]):
+                continue
+            fallen = np.flatnonzero(ok & (phi[e] < phi[e, 0] - DILATION_DROP))
+            if fallen.size == 0 or fallen[0] < 1:
+                continue
+            before_fall = mu[e, : fallen[0] + 1]
+            if np.isfinite(before_fall).any():
+                flow_peaks.append(float(np.nanmax(before_fall)))
+        per_flow[key] = {"failing": len(flow_peaks), "tracers": int(phi.shape[0]),
+                         "median_dilation_mu": _num(np.median(flow_peaks)) if flow_peaks else None}
+        peaks += flow_peaks
+        e_norm = history.E_norm.values[:, before].ravel()
+        phis = history.phi.values[:, before].ravel()
+        ok = np.isfinite(e_norm) & np.isfinite(phis)
+        means = []
+        for a, b in zip(edges[:-1], edges[1:]):
+            sel = ok & (e_norm >= a) & (e_norm < b)
+            means.append(float(np.mean(phis[sel])) if sel.sum() >= 5 else np.nan)
+        curves[key] = means
+    table = np.array(list(curves.values()))
+    with np.errstate(invalid="ignore"), _quiet():
+        spread = np.nanstd(table, axis=0) if table.size else np.array([])
+    counted = np.sum(np.isfinite(table), axis=0) >= 2 if table.size else np.array([], bool)
+    dilation = None
+    if len(peaks) >= 2:
+        rng = np.random.default_rng(0)
+        boots = [np.median(rng.choice(peaks, len(peaks))) for _ in range(1000)]
+        dilation = {"value": float(np.median(peaks)), "low": float(np.quantile(boots, 0.025)),
+                    "high": float(np.quantile(boots, 0.975)), "n": len(peaks)}
+    return {"dilation_mu": dilation, "per_flow": per_flow,
+            "phi_E": {"E_edges": edges.tolist(), "mean_phi": {k: [_num(v) for v in c] for k, c in curves.items()},
+                      "spread_across_flows": [_num(s) if c else None for s, c in zip(spread, counted)],
+                      "mean_spread": _num(np.nanmean(spread[counted])) if counted.any() else None}}
+
+
+class _quiet:
+    def __enter__(self):
+        import warnings
+
+        self._w = warnings.catch_warnings()
+        self._w.__enter__()
+        warnings.simplefilter("ignore", RuntimeWarning)
+
+    def __exit__(self, *exc):
+        self._w.__exit__(*exc)
+
+
+def lode(fields: Sequence[xr.Dataset], threshold: float, min_phi: float = INSIDE_PHI) -> dict:
+    out = {}
+    for label, flowing in (("flowing", True), ("static", False)):
+        values = []
+        for f in fields:
+            b = lode_parameter(-f["T"].transpose(..., "i", "j").values).ravel()
+            dims = f["T"].dims[:-2]
+            inside = (f["phi"] > min_phi).transpose(*dims).values.ravel()
+            rate = f["D0_norm"].transpose(*dims).values.ravel()
+            sel = inside & ((rate > threshold) if flowing else (rate <= threshold)) & np.isfinite(b)
+            values.append(b[sel])
+        v = np.concatenate(values) if values else np.array([])
+        out[label] = {"n": int(v.size), "median": _num(np.median(v)) if v.size else None,
+                      "q25": _num(np.quantile(v, 0.25)) if v.size else None,
+                      "q75": _num(np.quantile(v, 0.75)) if v.size else None}
+    return out
+
+
+def analyse(flows: dict, plan, sizes: dict | None = None) -> dict:
+    """Every number of the report.
+
+    ``flows`` maps a flow key to a dict with ``run`` (an open :class:`granel.Run`), ``cells`` and
+    ``boxes`` (fields of every frame), ``tracers`` (histories), ``label`` and ``study_time``.
+    """
+    threshold = plan.coaxiality_threshold
+    out: dict = {"size": plan.size, "threshold": threshold, "flows": {}, "study": {}}
+    for key, p in STUDY.items():
+        out["study"][key] = {"value": p.value, "units": p.units, "source": p.source, "note": p.note}
+    steady_cells, steady_boxes = {}, {}
+    for key, f in flows.items():
+        run = f["run"]
+        window, series = steady_of(run, key, plan)
+        times = np.asarray(run.times)
+        shown = shown_frame(times, window, f["study_time"])
+        fill = run.metadata.get("fill", {})
+        after = int(np.flatnonzero(times >= plan.arrest_time - 1e-9)[-1]) if times[-1] >= plan.arrest_time else None
+        record = {
+            "label": f["label"], "n_frames": len(run), "t_end": float(times[-1]),
+            "n_particles_start": int(run.particle_counts[0]), "n_particles_end": int(run.particle_counts[-1]),
+            "bulk_phi": _num(fill.get("bulk_phi", math.nan)), "settle_time": _num(fill.get("settle_time", math.nan)),
+            "steady": None if window is None else {
+                "start": window.start, "stop": window.stop, "t_start": window.t_start, "t_stop": window.t_stop,
+                "mean_rate": window.mean_rate, "max_deviation": window.max_deviation, "tolerance": window.tolerance},
+            "steady_series": series,
+            "study_time": f["study_time"], "shown_frame": shown, "shown_time": float(times[shown]),
+            "before_frame": 0, "after_frame": after, "arrest_time": plan.arrest_time,
+        }
+        out["flows"][key] = record
+        if window is None:
+            continue
+        sel = slice(window.start, window.stop)
+        cells, boxes = f["cells"].isel(time=sel), f["boxes"].isel(time=sel)
+        steady_cells[key], steady_boxes[key] = cells, boxes
+        record["mu_inside"] = {k: estimate_dict(v) for k, v in mu_inside(cells, n_boot=plan.n_boot).items()}
+        mu = np.where(cells.phi.values > INSIDE_PHI, cells.mu.values, np.nan)
+        near = np.abs(mu - STUDY["dilation_mu"].value) < NEAR_CRITICAL
+        record["near_critical_fraction"] = _num(near.sum() / max(np.isfinite(mu).sum(), 1))
+        record["coaxiality"] = _coaxiality(boxes, plan)
+    out["steady_flows"] = sorted(steady_cells)
+    missing = [k for k in flows if k not in steady_cells]
+    out["no_steady_window"] = missing
+    if steady_cells:
+        pooled = {"cells": steady_cells, "boxes": steady_boxes}
+        out["pooled"] = _pooled(pooled, plan, threshold)
+    if flows and all(f.get("tracers") is not None for f in flows.values()):
+        out["lagrangian"] = lagrangian({k: f["tracers"] for k, f in flows.items()}, plan.arrest_time)
+    if sizes is not None:
+        out["element_size"] = sizes
+    return out
+
+
+def _coaxiality(boxes: xr.Dataset, plan) -> dict:
+    threshold = plan.coaxiality_threshold
+    n = boxes.sizes["time"]
+    res = {"instantaneous": estimate_dict(mean_coaxiality(boxes, threshold, n_boot=plan.n_boot)),
+           "instantaneous_xz": estimate_dict(mean_coaxiality(boxes, threshold, plane="xz", n_boot=plan.n_boot)),
+           "codirectionality": {k: estimate_dict(v) for k, v in
+                                codirectionality(boxes, threshold, n_boot=plan.n_boot).items()},
+           "n_steady_frames": n}
+    w20 = windowed(boxes, 20)
+    res["window20"] = None if w20 is None or w20.sizes["time"] < 2 else \
+        estimate_dict(mean_coaxiality(w20, threshold, n_boot=plan.n_boot))
+    by_window = []
+    for w in plan.windows:
+        avg = windowed(boxes, w, stride=max(1, w // 4))
+        if avg is None:
+            by_window.append({"window": w, "mean": None, "n_windows": 0})
+            continue
+        deforming = avg.D0_norm.values > threshold
+        angles = avg.coaxiality_angle.values[deforming]
+        by_window.append({"window": w, "mean": _num(np.nanmean(angles)) if angles.size else None,
+                          "n_windows": int(avg.sizes["time"]), "n_elements": int(np.isfinite(angles).sum())})
+    res["by_window"] = by_window
+    res["by_threshold"] = []
+    for t in THRESHOLDS:
+        row = {"threshold": t}
+        for name, ds in (("instantaneous", boxes), ("window20", w20)):
+            if ds is None:
+                row[name] = None
+                continue
+            angles = ds.coaxiality_angle.values[ds.D0_norm.values > t]
+            row[name] = _num(np.nanmean(angles)) if np.isfinite(angles).any() else None
+            row[f"n_{name}"] = int(np.isfinite(angles).sum())
+        res["by_threshold"].append(row)
+    return res
+
+
+def _pooled(steady: dict, plan, threshold: float) -> dict:
+    cells = list(steady["cells"].values())
+    boxes = list(steady["boxes"].values())
+    out = {"phi_I0": {}}
+    for norm in ("frobenius", "gamma_dot"):
+        fit = phi_I0_fit(cells, norm=norm, n_boot=plan.n_boot)
+        out["phi_I0"][norm] = {"slope": estimate_dict(fit.slope), "intercept": estimate_dict(fit.intercept),
+                               "n_cells": fit.n_cells, "reading": fit.reading,
+                               "n_frames_per_flow": min(c.sizes["time"] for c in cells)}
+    out["mu_I"] = mu_I_fit(cells, n_boot=min(plan.n_boot, 200))
+    out["lode"] = lode(cells, threshold)
+    out["lode_boxes"] = lode(boxes, threshold)
+    return out
+
+
+def inside_from(reference: xr.Dataset, fields: xr.Dataset, min_phi: float = INSIDE_PHI) -> np.ndarray:
+    """Cells of ``fields`` (one time) whose centre lies in a cell of ``reference`` (the 2.5d cells of
+    the same frame) inside the packing: one region for every element size, however noisy phi is in
+    small cells. Shape (x, z)."""
+    ref = (reference.phi.mean("y") > min_phi).transpose("x", "z").values
+    rx, rz = reference.x.values, reference.z.values
+    hx, hz = (rx[1] - rx[0]) / 2, (rz[1] - rz[0]) / 2
+    ix = np.clip(np.round((fields.x.values - rx[0]) / (2 * hx)).astype(int), 0, len(rx) - 1)
+    iz = np.clip(np.round((fields.z.values - rz[0]) / (2 * hz)).astype(int), 0, len(rz) - 1)
+    within = ((fields.x.values >= rx[0] - hx) & (fields.x.values <= rx[-1] + hx))[:, None] & \
+        ((fields.z.values >= rz[0] - hz) & (fields.z.values <= rz[-1] + hz))[None, :]
+    return ref[np.ix_(ix, iz)] & within
+
+
+def size_statistics(samples: Sequence[tuple[xr.Dataset, np.ndarray]], threshold: float) -> dict:
+    """Spread of mu, phi and the coaxiality angle over the cells inside the packing of several
+    measurements at one element size (each with its inside mask, (x, z)), and the fraction of those
+    cells that are degenerate (no velocity-gradient fit, or no finite mu)."""
+    mu, phi, angle, degenerate, n = [], [], [], 0, 0
+    for ds, inside in samples:
+        sel = np.broadcast_to(inside[:, None, :], (ds.sizes["x"], ds.sizes["y"], ds.sizes["z"]))
+        d = lambda name: ds[name].transpose("x", "y", "z").values[sel]  # noqa: E731
+        m, valid = d("mu"), d("kinematics_valid").astype(bool)
+        n += m.size
+        degenerate += int(np.sum(~valid | ~np.isfinite(m)))
+        mu.append(m[np.isfinite(m)])
+        phi.append(d("phi"))
+        a, rate = d("coaxiality_angle"), d("D0_norm")
+        angle.append(a[np.isfinite(a) & (rate > threshold)])
+    mu, phi, angle = (np.concatenate(v) if v else np.array([]) for v in (mu, phi, angle))
+
+    def spread(v):
+        if v.size < 2:
+            return {"n": int(v.size), "median": None, "iqr": None, "std": None}
+        q25, q50, q75 = np.quantile(v, [0.25, 0.5, 0.75])
+        return {"n": int(v.size), "median": float(q50), "iqr": float(q75 - q25), "std": float(np.std(v))}
+
+    return {"n_cells": n, "degenerate_fraction": _num(degenerate / n) if n else None,
+            "mu": spread(mu), "phi": spread(phi), "coaxiality_angle": spread(angle)}

@@ -1,0 +1,650 @@
+"""``granel reproduce``: the study's three flows, simulated, measured, tracked, analysed and reported.
+
+The reproduction is a chain of stages (:mod:`granel.stages`) under one output folder::
+
+    DIR/sim-tall-drain/   run.h5, scenario.toml, the packing      (granel run, a subprocess)
+    DIR/sim-wide-drain/   run.h5, scenario.toml, the packing
+    DIR/sim-push/         run.h5, scenario.toml                   (from the wide packing)
+    DIR/measure-FLOW/     cells.nc (2.5d cells), boxes.nc (5d boxes), every frame, instantaneous
+    DIR/tracers-FLOW/     tracers.nc (Lagrangian elements from t = 0)
+    DIR/sizes/            sizes.json (the element-size study, 1d to 10d cells)
+    DIR/analysis/         numbers.json, series.nc (what the figures draw beyond the stored fields)
+    DIR/figures/          every figure as PNG
+    DIR/report/           report.html (self-contained), report.md, numbers.json
+
+and ``DIR/report.html``, ``DIR/report.md``, ``DIR/numbers.json`` copied out of ``DIR/report``. Each
+stage is reused while its inputs (scenario, options, granel's version, the stages it reads) are
+unchanged; an interrupted reproduction continues where it stopped (a simulation from its last
+checkpoint). ``granel figures DIR`` redraws the figures and the report from the stored data.
+
+What the study leaves open is decided here, in :data:`PLANS` and :class:`Plan` (docs/reproduce.md):
+how long each flow runs at each size, when it is arrested, how long it settles after, the |D0|
+threshold of the coaxiality statistics, the tolerance of the steady-flow detection.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import EngineError, InputError, MissingInputError
+from .scenario import Scenario, preset
+from .stages import StageResult, StageStore
+
+__all__ = ["Flow", "FLOWS", "Plan", "PLANS", "reproduce", "redraw", "estimate_seconds"]
+
+
+@dataclass(frozen=True)
+class Flow:
+    """One of the study's flows: its key, its preset, the flow whose packing it starts from, and the
+    time at which the study shows it (tau after the flow starts)."""
+
+    key: str
+    preset: str
+    label: str
+    study_time: float
+    packing_from: str | None = None
+
+
+FLOWS = (
+    Flow("tall-drain", "tall-silo", "tall silo drainage", 25.0),
+    Flow("wide-drain", "wide-silo", "wide silo drainage", 40.0),
+    Flow("push", "wide-push", "wide silo pushing", 25.0, packing_from="wide-drain"),
+)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What ``reproduce`` does at one size.
+
+    arrest_time : the slit closes / the pusher stops at this time (tau after the flow starts).
+    settle_after : snapshots go on for this long after the arrest (tau), the study's fig. S4.
+    steady_tolerance, steady_window : the discharge rate (drains) or mean speed (push), measured over
+        windows of ``steady_window`` tau, is constant within this relative tolerance over the steady
+        window (a 6d slit discharges about 60 particles per tau, so counting noise alone is about 10 %
+        over 1.5 tau).
+    coaxiality_threshold : |D0| (1/tau) above which an element counts as deforming in the coaxiality
+        statistics (the study gives none; the report shows the dependence on it). 0.02/tau is about ten
+        times the least-squares noise of a 5d box of particles whose velocities scatter by 0.03 d/tau,
+        and a tenth of the push's nominal rate (0.2 d/tau over 5d).
+    size_frames : steady frames of each flow measured at every element size of the size study.
+    scenario_changes : ``Scenario.replace`` changes applied to every flow's preset (for tests and
+        variants, e.g. ``(("geometry__n_particles", 500),)``); none in :data:`PLANS`.
+    """
+
+    size: str
+    arrest_time: float
+    settle_after: float
+    steady_tolerance: float = 0.2
+    steady_window: float = 1.5
+    coaxiality_threshold: float = 0.02
+    windows: tuple[int, ...] = (1, 2, 3, 5, 8, 10, 15, 20, 25, 30, 40)
+    element_sizes: tuple[float, ...] = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+    size_frames: int = 6
+    n_boot: int = 1000
+    scenario_changes: tuple[tuple[str, object], ...] = ()
+
+    @property
+    def flow_time(self) -> float:
+        return self.arrest_time + self.settle_after
+
+
+PLANS = {
+    "demo": Plan("demo", arrest_time=4.0, settle_after=1.6, size_frames=4, n_boot=500),
+    "quick": Plan("quick", arrest_time=12.0, settle_after=3.0),
+    "paper": Plan("paper", arrest_time=40.0, settle_after=5.0),
+}
+
+#: measured here (2 cores, the LAMMPS engine): particle-steps per second per MPI rank in a dense flow,
+#: and the simulated time a rained fill takes to settle, per d of fall height (see docs/reproduce.md)
+RATE_PER_RANK = 3.3e6
+FILL_TAU_PER_HEIGHT = 0.5
+
+
+def flow_scenario(flow: Flow, plan: Plan) -> Scenario:
+    """The preset of ``flow`` at the plan's size, flowing until ``plan.flow_time`` and arrested at
+    ``plan.arrest_time``."""
+    return preset(flow.preset, plan.size).replace(
+        name=f"reproduce/{flow.key}/{plan.size}",
+        protocol__flow_time=plan.flow_time,
+        protocol__arrest_time=plan.arrest_time,
+        **dict(plan.scenario_changes),
+    )
+
+
+def estimate_seconds(plan: Plan, ranks: int) -> dict[str, float]:
+    """Rough seconds for each simulation stage at ``ranks`` MPI ranks (from :data:`RATE_PER_RANK`)."""
+    rate = RATE_PER_RANK * max(1, ranks) ** 0.9
+    out = {}
+    for flow in FLOWS:
+        s = flow_scenario(flow, plan)
+        n = s.geometry.n_particles
+        steps_per_tau = 1.0 / s.material.dt
+        fill = 0.0 if flow.packing_from else FILL_TAU_PER_HEIGHT * s.geometry.fill_top
+        out[f"sim-{flow.key}"] = n * steps_per_tau * (fill + s.protocol.flow_time) / rate
+    return out
+
+
+@dataclass
+class Options:
+    size: str = "demo"
+    out: Path = Path("reproduction")
+    np: int = 1
+    engine: str = "lammps"
+    progress: bool = True
+    resume: bool = False
+
+
+#: the file that marks a folder as a reproduction's (stages are only ever cleared inside such a folder)
+MARKER = "reproduction.json"
+
+
+def open_folder(out: Path, size: str | None) -> dict:
+    """Check (or create) the reproduction folder ``out``; returns its marker. ``size=None``: the folder
+    must already hold a reproduction (``granel figures``)."""
+    marker = out / MARKER
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} is a file; give a folder for the reproduction")
+    if marker.is_file():
+        try:
+            record = json.loads(marker.read_text())
+        except (OSError, ValueError) as exc:
+            raise InputError(f"{marker} cannot be read ({exc}); it is not a reproduction's folder, or it is "
+                             "damaged: choose another --out") from None
+        if size is not None and record.get("size") != size:
+            raise InputError(f"{out} holds a reproduction at size {record.get('size')!r}, not {size!r}; choose "
+                             "another --out (or delete that folder)")
+        return record
+    if size is None:
+        raise MissingInputError(f"{out} is not a reproduction's folder (no {MARKER}); run granel reproduce "
+                                f"--out {out} first")
+    if out.is_dir() and any(out.iterdir()):
+        raise InputError(f"--out {out} is a folder that holds other files and no reproduction; give a new or "
+                         "empty folder (reproduce clears and rewrites its stage folders there)")
+    if not out.parent.is_dir():
+        raise MissingInputError(f"--out {out}: the folder {out.parent} does not exist; create it first")
+    out.mkdir(exist_ok=True)
+    record = {"size": size, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    marker.write_text(json.dumps(record, indent=1))
+    return record
+
+
+class _Reporter:
+    """Stage-by-stage progress on stderr: which stage, reused or run, how long it took."""
+
+    def __init__(self, enabled: bool, total: int):
+        self.enabled, self.total, self.k = enabled, total, 0
+
+    def start(self, name: str, note: str = ""):
+        self.k += 1
+        if self.enabled:
+            print(f"[{self.k}/{self.total}] {name}{': ' + note if note else ''}", file=sys.stderr, flush=True)
+
+    def done(self, result: StageResult):
+        if self.enabled:
+            what = (f"reused (it took {result.recorded_seconds:.0f} s when it ran)" if result.reused
+                    else f"done in {result.seconds:.0f} s")
+            print(f"      {result.name} {what}", file=sys.stderr, flush=True)
+
+
+def _run_granel(args: list[str], what: str) -> None:
+    """Run ``python -m granel.cli ARGS`` (progress on this terminal); a failure is an EngineError."""
+    cmd = [sys.executable, "-m", "granel.cli", *args]
+    result = subprocess.run(cmd)
+    if result.returncode != 0:
+        raise EngineError(f"{what} failed (exit status {result.returncode}); its messages are above. "
+                          "Rerun the same reproduce command to continue from the last checkpoint")
+
+
+def _simulate_stage(flow: Flow, scenario: Scenario, options: Options, packing: Path | None):
+    """The compute function of a simulation stage: ``granel run`` on the stage's scenario file."""
+
+    def compute(folder: Path, resume: bool) -> list[str]:
+        run = folder / "run.h5"
+        toml = folder / "scenario.toml"
+        restart, state = folder / "run.h5.restart", folder / "run.h5.state.json"
+        args = ["run", str(toml), "--out", str(run), "--engine", options.engine, "--np", str(options.np)]
+        if not options.progress:
+            args.append("--quiet")
+        if resume and run.is_file() and restart.is_file() and state.is_file() and toml.is_file():
+            args.append("--resume")
+            if options.progress:
+                print(f"      {folder.name}: continuing from its last checkpoint", file=sys.stderr, flush=True)
+        else:  # nothing to resume from (killed during the fill): start the stage afresh
+            for child in folder.iterdir():
+                if child.name not in ("stage.started",):
+                    child.unlink() if child.is_file() else shutil.rmtree(child)
+            scenario.save(toml)
+            if packing is not None:
+                args += ["--packing", str(packing)]
+        _run_granel(args, f"the simulation of the {flow.label}")
+        products = ["run.h5", "scenario.toml"]
+        if packing is None:
+            products += ["run.h5.packing", "run.h5.packing.json"]
+        return products
+
+    return compute
+
+
+def simulate_flows(store: StageStore, plan: Plan, options: Options, reporter: _Reporter) -> dict[str, StageResult]:
+    """The three simulation stages; the push starts from the wide drain's packing."""
+    results: dict[str, StageResult] = {}
+    for flow in FLOWS:
+        scenario = flow_scenario(flow, plan)
+        packing = None
+        inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
+        if flow.packing_from is not None:
+            source = results[f"sim-{flow.packing_from}"]
+            packing = source.path("run.h5.packing")
+            inputs["packing_stage"] = source.digest
+        reporter.start(f"sim-{flow.key}", f"{scenario.geometry.n_particles} particles, "
+                       f"{'from the ' + flow.packing_from + ' packing' if packing else 'fill and settle'}, "
+                       f"flow {plan.arrest_time:g} tau, arrested, {plan.settle_after:g} tau more")
+        result = store.run(f"sim-{flow.key}", inputs, _simulate_stage(flow, scenario, options, packing),
+                           resume=options.resume)
+        reporter.done(result)
+        results[result.name] = result
+    return results
+
+
+#: the study's larger elements: 2 x 1 x 2 cells of 2.5d x 8d x 2.5d
+BOX_BLOCK = (2, 1, 2)
+
+
+def _measure_stage(run_path: Path):
+    """Measure every frame of a run on 2.5d cells and on 5d boxes (instantaneous), in one pass."""
+
+    def compute(folder: Path, resume: bool) -> list[str]:
+        from tqdm.auto import tqdm
+
+        from .fieldsfile import FieldsWriter, provenance
+        from .measurement import CellGrid, measure
+        from .runfile import load
+
+        with load(run_path) as run:
+            frames = list(range(len(run)))
+            grid = CellGrid.for_box(run[0].box)
+            attrs = {**provenance(run, frames), "cell": [2.5, 8.0, 2.5], "window": 1, "window_stride": 1,
+                     "min_particles": 4}
+            cells = FieldsWriter(folder / "cells.nc", attrs={**attrs, "block": ""}, overwrite=True)
+            boxes = FieldsWriter(folder / "boxes.nc", attrs={**attrs, "block": list(BOX_BLOCK)}, overwrite=True)
+            bar = tqdm(total=len(frames), unit="frame", desc=f"measure {run_path.parent.name}", file=sys.stderr,
+                       dynamic_ncols=True)
+            try:
+                for k in frames:
+                    frame = run[k]
+                    cells.append(measure(frame, grid))
+                    boxes.append(measure(frame, grid, block=BOX_BLOCK))
+                    bar.update(1)
+                    bar.set_postfix_str(f"t = {frame.time:.2f} tau")
+                cells.close()
+                boxes.close()
+            except BaseException:
+                cells.abort()
+                boxes.abort()
+                raise
+            finally:
+                bar.close()
+        return ["cells.nc", "boxes.nc"]
+
+    return compute
+
+
+def _tracers_stage(run_path: Path, cells_path: Path):
+    """Lagrangian elements on a 5d lattice from t = 0, over the whole run."""
+
+    def compute(folder: Path, resume: bool) -> list[str]:
+        from .fieldsfile import load_fields
+        from .runfile import load
+        from .tracers import Tracers
+
+        with load(run_path) as run:
+            history = Tracers(spacing=5.0, start=0).compute(run, load_fields(cells_path), progress=True).history
+        history.to_netcdf(folder / "tracers.nc")
+        return ["tracers.nc"]
+
+    return compute
+
+
+def measure_flows(store, sims, options, reporter) -> tuple[dict, dict]:
+    measured, tracked = {}, {}
+    for flow in FLOWS:
+        sim = sims[f"sim-{flow.key}"]
+        reporter.start(f"measure-{flow.key}", "2.5d cells and 5d boxes, every frame")
+        result = store.run(f"measure-{flow.key}", {"run": sim.digest, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
+                           _measure_stage(sim.path("run.h5")), resume=options.resume)
+        reporter.done(result)
+        measured[flow.key] = result
+        reporter.start(f"tracers-{flow.key}", "5d lattice from t = 0")
+        result = store.run(f"tracers-{flow.key}", {"run": sim.digest, "fields": result.digest, "spacing": 5.0},
+                           _tracers_stage(sim.path("run.h5"), result.path("cells.nc")), resume=options.resume)
+        reporter.done(result)
+        tracked[flow.key] = result
+    return measured, tracked
+
+
+def _sizes_stage(flows: dict, plan: Plan):
+    """The element-size study: a few steady frames of every flow, measured on cells of 1d to 10d."""
+
+    def compute(folder: Path, resume: bool) -> list[str]:
+        from tqdm.auto import tqdm
+
+        from .analysis import inside_from, size_statistics, steady_of
+        from .fieldsfile import load_fields
+        from .measurement import CellGrid, measure
+        from .runfile import load
+
+        chosen = {}
+        for key, (run_path, cells_path) in flows.items():
+            with load(run_path) as run:
+                window, _ = steady_of(run, key, plan)
+            if window is not None:
+                chosen[key] = np.unique(np.linspace(window.start, window.stop - 1, plan.size_frames).round().astype(int))
+        bar = tqdm(total=len(plan.element_sizes) * sum(len(v) for v in chosen.values()), unit="measurement",
+                   desc="element sizes", file=sys.stderr, dynamic_ncols=True)
+        samples = {size: [] for size in plan.element_sizes}
+        try:
+            for key, frames in chosen.items():
+                run_path, cells_path = flows[key]
+                reference = load_fields(cells_path)
+                with load(run_path) as run:
+                    for k in frames:
+                        frame = run[int(k)]
+                        for size in plan.element_sizes:
+                            grid = CellGrid.for_box(frame.box, (size, 8.0, size), align=(frame.box.lo[0], 0.0, 0.0))
+                            ds = measure(frame, grid)
+                            samples[size].append((ds, inside_from(reference.isel(time=int(k)), ds)))
+                            bar.update(1)
+        finally:
+            bar.close()
+        result = {"flows": {k: v.tolist() for k, v in chosen.items()}, "threshold": plan.coaxiality_threshold,
+                  "sizes": [{"size": size, **size_statistics(samples[size], plan.coaxiality_threshold)}
+                            for size in plan.element_sizes]}
+        (folder / "sizes.json").write_text(json.dumps(result, indent=1))
+        return ["sizes.json"]
+
+    return compute
+
+
+def _open_flows(sims: dict, measured: dict, tracked: dict) -> dict:
+    """Everything the analysis and the figures read, opened: runs, fields, tracers."""
+    import xarray as xr
+
+    from .fieldsfile import load_fields
+    from .runfile import load
+
+    flows = {}
+    for flow in FLOWS:
+        flows[flow.key] = {
+            "run": load(sims[f"sim-{flow.key}"].path("run.h5")),
+            "cells": load_fields(measured[flow.key].path("cells.nc")),
+            "boxes": load_fields(measured[flow.key].path("boxes.nc")),
+            "tracers": xr.load_dataset(tracked[flow.key].path("tracers.nc")),
+            "label": flow.label, "study_time": flow.study_time,
+        }
+    return flows
+
+
+def _close_flows(flows: dict) -> None:
+    for f in flows.values():
+        f["run"].close()
+
+
+def _analysis_stage(sims, measured, tracked, sizes, plan):
+    def compute(folder: Path, resume: bool) -> list[str]:
+        from .analysis import analyse
+
+        flows = _open_flows(sims, measured, tracked)
+        try:
+            numbers = analyse(flows, plan, json.loads(sizes.path("sizes.json").read_text()))
+        finally:
+            _close_flows(flows)
+        (folder / "numbers.json").write_text(json.dumps(numbers, indent=1))
+        return ["numbers.json"]
+
+    return compute
+
+
+def analyse_flows(store, sims, measured, tracked, plan, options, reporter):
+    flows = {f.key: (sims[f"sim-{f.key}"].path("run.h5"), measured[f.key].path("cells.nc")) for f in FLOWS}
+    reporter.start("sizes", f"cells of {plan.element_sizes[0]:g}d to {plan.element_sizes[-1]:g}d on steady frames")
+    sizes = store.run("sizes", {"measured": [measured[f.key].digest for f in FLOWS], "plan": asdict(plan)},
+                      _sizes_stage(flows, plan), resume=options.resume)
+    reporter.done(sizes)
+    reporter.start("analysis", "steady windows, postulates, fits, intervals")
+    inputs = {"measured": [measured[f.key].digest for f in FLOWS], "tracked": [tracked[f.key].digest for f in FLOWS],
+              "sizes": sizes.digest, "plan": asdict(plan)}
+    analysis = store.run("analysis", inputs, _analysis_stage(sims, measured, tracked, sizes, plan),
+                         resume=options.resume)
+    reporter.done(analysis)
+    return sizes, analysis
+
+
+def _estimate(d: dict):
+    from .statistics import Estimate
+
+    return Estimate(*(math.nan if d[k] is None else d[k] for k in ("value", "low", "high")), d["level"],
+                    d["block_length"], math.nan if d["n_independent"] is None else d["n_independent"])
+
+
+def _title(flow: dict, t: float) -> str:
+    return f"{flow['label']}, t = {t:.1f} tau"
+
+
+def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan) -> list[str]:
+    """Every figure of the report, from opened stage products and the analysis' numbers."""
+    from . import figures as fg
+    from .findings import PhiI0Fit
+    from .statistics import tensor_angle
+
+    folder = Path(folder)
+    made: list[str] = []
+    threshold = numbers["threshold"]
+    info = numbers["flows"]
+
+    def save(name, draw):
+        draw(folder / name)
+        made.append(name)
+
+    steady = {k: (f["cells"].isel(time=slice(info[k]["steady"]["start"], info[k]["steady"]["stop"])),
+                  f["boxes"].isel(time=slice(info[k]["steady"]["start"], info[k]["steady"]["stop"])))
+              for k, f in flows.items() if info[k]["steady"]}
+    labels = {k: f["label"] for k, f in flows.items()}
+
+    # fig. 1: one granular element, in the flowing region above the slit of the first flow
+    first = next(iter(flows))
+    run, k = flows[first]["run"], info[first]["shown_frame"]
+    frame = run[k]
+    z_mid = 2.5 * round(0.4 * float(np.quantile(frame.x[:, 2], 0.95)) / 2.5)
+    save("01_element.png", lambda p: fg.element_figure(frame, (0.0, frame.box.lo[1], z_mid),
+                                                       (2.5, frame.box.hi[1], z_mid + 2.5), p))
+
+    # figs. 2 and 3: maps at the times shown, as cells and as particles coloured by their cell's value
+    panels, frames = {}, {}
+    for key, f in flows.items():
+        t = info[key]["shown_time"]
+        ds = f["cells"].isel(time=info[key]["shown_frame"])
+        panels[_title(f, t)] = ds
+        frames[_title(f, t)] = f["run"][info[key]["shown_frame"]]
+    save("02_maps_cells.png", lambda p: fg.flow_maps(panels, p, title="cells 2.5d x 8d x 2.5d at the times shown"))
+    save("03_maps_particles.png", lambda p: fg.flow_maps(panels, p, frames=frames,
+                                                         title="particles coloured by their cell's value"))
+
+    # fig. 4 and S1-S4: principal directions before the flow, during it, after the arrest
+    for key, f in flows.items():
+        states = {f"before the flow, t = {float(f['boxes'].time[0]):.1f} tau": f["boxes"].isel(time=0),
+                  f"during the flow, t = {info[key]['shown_time']:.1f} tau": f["boxes"].isel(time=info[key]["shown_frame"])}
+        if info[key]["after_frame"] is not None:
+            a = info[key]["after_frame"]
+            states[f"after the arrest (at {plan.arrest_time:g}), t = {float(f['boxes'].time[a]):.1f} tau"] = \
+                f["boxes"].isel(time=a)
+        during = f["run"][info[key]["shown_frame"]]
+        half = min(6.0, 0.4 * (during.box.hi[0] - during.box.lo[0]))
+        top = float(np.quantile(during.x[:, 2], 0.95))
+        z0 = max(0.0, min(7.5 if key == "push" else 1.0, top - 2 * half))
+        region = (-half, half, z0, z0 + 2 * half)
+        save(f"04_principal_{key}.png", lambda p: fg.principal_figure(
+            states, threshold, p, network=(during, region), title=f"{f['label']}: principal directions, 5d boxes"))
+
+    # fig. 5: phi against |I0| during steady flow
+    if steady:
+        for norm, suffix in (("frobenius", ""), ("gamma_dot", "_gamma")):
+            rec = numbers["pooled"]["phi_I0"][norm]
+            fit = PhiI0Fit(norm, _estimate(rec["slope"]), _estimate(rec["intercept"]), rec["n_cells"], rec["reading"])
+            n_t = rec["n_frames_per_flow"]
+            save(f"05_phi_I0{suffix}.png", lambda p: fg.phi_I0_figure(
+                {labels[k]: c.isel(time=slice(0, n_t)) for k, (c, _) in steady.items()}, fit, p))
+
+    # fig. 6: Lagrangian elements
+    save("06_lagrangian.png", lambda p: fg.lagrangian_figure({labels[k]: f["tracers"] for k, f in flows.items()}, p,
+                                                            arrest_time=plan.arrest_time))
+
+    # coaxiality: distributions (instantaneous, 20-snapshot window), threshold, window length, codirectionality
+    if steady:
+        from .analysis import THRESHOLDS, windowed
+
+        distributions = {}
+        for key, (_, boxes) in steady.items():
+            distributions[f"{labels[key]}, instantaneous"] = boxes
+            w20 = windowed(boxes, 20)
+            if w20 is not None:
+                distributions[f"{labels[key]}, 20-snapshot window"] = w20
+        thresholds = [threshold] + [t for t in THRESHOLDS if t > threshold]
+        save("07_coaxiality.png", lambda p: fg.coaxiality_figure(distributions, thresholds, p))
+        by_window = {labels[k]: [(r["window"], r["mean"]) for r in info[k]["coaxiality"]["by_window"]] for k in steady}
+        codir = {}
+        for key, (_, boxes) in steady.items():
+            angle = tensor_angle(boxes["T0"].transpose(..., "i", "j").values, boxes["D0"].transpose(..., "i", "j").values)
+            codir[labels[key]] = angle[boxes["D0_norm"].transpose(*boxes["T0"].dims[:-2]).values > threshold]
+        save("08_coaxiality_windows.png", lambda p: fg.coaxiality_detail_figure(by_window, codir, p, threshold))
+
+    # beyond the study: element size, intermediate principal stress, mu(I)
+    if numbers.get("element_size") and any(r["n_cells"] for r in numbers["element_size"]["sizes"]):
+        save("09_element_size.png", lambda p: fg.element_size_figure(numbers["element_size"], p))
+    if steady:
+        save("10_lode.png", lambda p: fg.lode_figure([c for c, _ in steady.values()], p, threshold))
+        widest = max(steady, key=lambda k: steady[k][0].sizes["x"])
+        save("11_mu_I.png", lambda p: fg.mu_I_figure({labels[k]: c for k, (c, _) in steady.items()},
+                                                     numbers["pooled"]["mu_I"], p,
+                                                     residual_map=(labels[widest], steady[widest][0])))
+    series = {labels[k]: {**info[k]["steady_series"], "arrest_time": plan.arrest_time,
+                          "steady": (info[k]["steady"]["t_start"], info[k]["steady"]["t_stop"]) if info[k]["steady"] else None}
+              for k in flows}
+    save("12_steady.png", lambda p: fg.steady_figure(series, p))
+    return made
+
+
+def _figures_stage(sims, measured, tracked, analysis, plan):
+    def compute(folder: Path, resume: bool) -> list[str]:
+        numbers = json.loads(analysis.path("numbers.json").read_text())
+        flows = _open_flows(sims, measured, tracked)
+        try:
+            return draw_figures(flows, numbers, folder, plan)
+        finally:
+            _close_flows(flows)
+
+    return compute
+
+
+def write_report(out: Path, numbers: dict, figures: StageResult, results: list[StageResult]) -> Path:
+    """DIR/report.html (self-contained), DIR/report.md and DIR/numbers.json, written atomically."""
+    from .report import report_blocks, write_html, write_markdown
+
+    times = [(r.name, r.recorded_seconds, r.reused) for r in results]
+    blocks = report_blocks(numbers, [p for p in figures.products if p.endswith(".png")], times)
+    written = {}
+    for name, write in (("report.md", lambda p: write_markdown(blocks, p, figure_dir=figures.folder.name)),
+                        ("report.html", lambda p: write_html(blocks, p, figures.folder)),
+                        ("numbers.json", lambda p: p.write_text(json.dumps({**numbers, "stage_seconds": {
+                            n: t for n, t, _ in times}}, indent=1)))):
+        tmp = out / f".{name}.{os.getpid()}.tmp"
+        write(tmp)
+        os.replace(tmp, out / name)
+        written[name] = out / name
+    return written["report.html"]
+
+
+def _stored(store: StageStore) -> dict:
+    """The finished stages of a reproduction folder, for ``granel figures``."""
+    names = [f"sim-{f.key}" for f in FLOWS] + [f"{kind}-{f.key}" for f in FLOWS for kind in ("measure", "tracers")]
+    return {name: store.load(name) for name in names + ["sizes", "analysis"]}
+
+
+def _plan_from(record: dict) -> Plan:
+    stored = record.get("plan")
+    if not stored:
+        return PLANS[record["size"]]
+    fields = {k: tuple(tuple(x) if isinstance(x, list) else x for x in v) if isinstance(v, list) else v
+              for k, v in stored.items()}
+    return Plan(**fields)
+
+
+def redraw(out) -> Path:
+    """Redraw every figure and the report of the reproduction in ``out`` from its stored data."""
+    out = Path(out)
+    record = open_folder(out, None)
+    plan = _plan_from(record)
+    store = StageStore(out)
+    stored = _stored(store)
+    sims = {k: v for k, v in stored.items() if k.startswith("sim-")}
+    measured = {f.key: stored[f"measure-{f.key}"] for f in FLOWS}
+    tracked = {f.key: stored[f"tracers-{f.key}"] for f in FLOWS}
+    figures = store.run("figures", {"analysis": stored["analysis"].digest, "redrawn": time.time()},
+                        _figures_stage(sims, measured, tracked, stored["analysis"], plan))
+    numbers = json.loads(stored["analysis"].path("numbers.json").read_text())
+    return write_report(out, numbers, figures, [*stored.values(), figures])
+
+
+def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: str = "lammps",
+              resume: bool = False, progress: bool = True, plan: Plan | None = None) -> Path:
+    """Run (or continue) the reproduction at ``size`` into the folder ``out``; returns the report's path.
+    ``plan`` replaces :data:`PLANS` [size] (its ``size`` must be ``size``)."""
+    if size not in PLANS:
+        raise InputError(f"size {size!r}: expected one of {', '.join(PLANS)}")
+    if np < 1:
+        raise InputError(f"--np must be at least 1, got {np}")
+    plan = PLANS[size] if plan is None else plan
+    if plan.size != size:
+        raise InputError(f"the plan is for size {plan.size!r}, not {size!r}")
+    options = Options(size, Path(out), np, engine, progress, resume)
+    record = open_folder(options.out, size)
+    if record.get("plan") != json.loads(json.dumps(asdict(plan))):
+        record["plan"] = asdict(plan)
+        tmp = options.out / f".{MARKER}.{os.getpid()}.tmp"
+        tmp.write_text(json.dumps(record, indent=1))
+        os.replace(tmp, options.out / MARKER)
+    store = StageStore(options.out)
+    if progress:
+        estimate = estimate_seconds(plan, np)
+        done = [name for name in estimate if (options.out / name / "stage.json").is_file()]
+        left = sum(v for k, v in estimate.items() if k not in done)
+        print(f"granel reproduce --size {size}: three flows ({', '.join(f.key for f in FLOWS)}); estimated "
+              f"{left / 60:.0f} min of simulation on {np} rank{'s' if np > 1 else ''}"
+              + (f" ({len(done)} simulation stage{'s' if len(done) > 1 else ''} already done)" if done else "")
+              + ", then the analysis", file=sys.stderr, flush=True)
+    reporter = _Reporter(progress, 3 * len(FLOWS) + 4)
+    sims = simulate_flows(store, plan, options, reporter)
+    measured, tracked = measure_flows(store, sims, options, reporter)
+    sizes, analysis = analyse_flows(store, sims, measured, tracked, plan, options, reporter)
+    reporter.start("figures", "every figure as PNG")
+    inputs = {"analysis": analysis.digest, "runs": [sims[f"sim-{f.key}"].digest for f in FLOWS]}
+    figures = store.run("figures", inputs, _figures_stage(sims, measured, tracked, analysis, plan))
+    reporter.done(figures)
+    reporter.start("report", "report.html, report.md, numbers.json")
+    numbers = json.loads(analysis.path("numbers.json").read_text())
+    results = [*sims.values(), *measured.values(), *tracked.values(), sizes, analysis, figures]
+    report = write_report(options.out, numbers, figures, results)
+    if progress:
+        total = sum(r.seconds for r in results)
+        print(f"      reproduction finished: {total:.0f} s in this run ({sum(r.reused for r in results)} of "
+              f"{len(results)} stages reused)", file=sys.stderr)
+    return report

@@ -22,6 +22,7 @@ Choices the study leaves open (docs/reproduce.md):
 from __future__ import annotations
 
 import math
+import sys
 from typing import Sequence
 
 import numpy as np
@@ -221,7 +222,7 @@ def lode(fields: Sequence[xr.Dataset], threshold: float, min_phi: float = INSIDE
     return out
 
 
-def analyse(flows: dict, plan, sizes: dict | None = None) -> dict:
+def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False) -> dict:
     """Every number of the report.
 
     ``flows`` maps a flow key to a dict with ``run`` (an open :class:`granel.Run`), ``cells`` and
@@ -232,7 +233,13 @@ def analyse(flows: dict, plan, sizes: dict | None = None) -> dict:
     for key, p in STUDY.items():
         out["study"][key] = {"value": p.value, "units": p.units, "source": p.source, "note": p.note}
     steady_cells, steady_boxes = {}, {}
+
+    def say(text):
+        if progress:
+            print(f"      analysis: {text}", file=sys.stderr, flush=True)
+
     for key, f in flows.items():
+        say(f"{key}: steady window, mu, coaxiality")
         run = f["run"]
         window, series = steady_of(run, key, plan)
         times = np.asarray(run.times)
@@ -265,9 +272,11 @@ def analyse(flows: dict, plan, sizes: dict | None = None) -> dict:
     missing = [k for k in flows if k not in steady_cells]
     out["no_steady_window"] = missing
     if steady_cells:
+        say("all flows: phi-|I0| fits, mu(I), Lode parameter")
         pooled = {"cells": steady_cells, "boxes": steady_boxes}
         out["pooled"] = _pooled(pooled, plan, threshold)
     if flows and all(f.get("tracers") is not None for f in flows.values()):
+        say("Lagrangian elements")
         out["lagrangian"] = lagrangian({k: f["tracers"] for k, f in flows.items()}, plan.arrest_time)
     if sizes is not None:
         out["element_size"] = sizes

@@ -76,6 +76,16 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
     return path
 
 
+def _label(ax, xlabel: str, ylabel: str, title: str | None = None, legend: bool = False, **legend_kw):
+    """Axis labels (with units), a title, and a legend of what was drawn."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if title is not None:
+        ax.set_title(title)
+    if legend:
+        ax.legend(**{"fontsize": 8, **legend_kw})
+
+
 def _finite_pairs(x, y):
     x = np.asarray(x, dtype=np.float64).ravel()
     y = np.asarray(y, dtype=np.float64).ravel()
@@ -137,15 +147,10 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, 
         density = first.histogram / first.histogram.sum() / np.diff(first.bin_edges)
         hist_ax.stairs(density, first.bin_edges, label=f"{name}: mean {first.mean:.1f} deg ({first.n_elements} elements)")
         mean_ax.plot(thresholds, [s.mean for s in stats], "o-", label=name)
-    hist_ax.set_xlabel("angle between the principal directions of $T_0$ and $D_0$ (degree)")
-    hist_ax.set_ylabel("probability density (1/degree)")
-    hist_ax.set_title(f"|D$_0$| > {thresholds[0]:g} /$\\tau$")
     hist_ax.set_xlim(0, 90)
-    hist_ax.legend(fontsize=8)
-    mean_ax.set_xlabel("threshold on |D$_0$| (1/$\\tau$)")
-    mean_ax.set_ylabel("mean angle (degree)")
-    mean_ax.set_title("dependence on the threshold")
-    mean_ax.legend(fontsize=8)
+    _label(hist_ax, "angle between the principal directions of $T_0$ and $D_0$ (degree)",
+           "probability density (1/degree)", f"|D$_0$| > {thresholds[0]:g} /$\\tau$", legend=True)
+    _label(mean_ax, "threshold on |D$_0$| (1/$\\tau$)", "mean angle (degree)", "dependence on the threshold", legend=True)
     fig.suptitle(title or "coaxiality of stress and deformation rate")
     fig.savefig(path, dpi=120)
     return fig
@@ -480,14 +485,10 @@ def lagrangian_figure(histories: dict, path, arrest_time: float = np.inf, title:
         path_ax.plot([], [], color=colour, label=f"{name} ({n} tracers)")
         ee, pp = _finite_pairs(e, phi)
         strain_ax.scatter(ee, pp, s=3, alpha=0.3, color=colour, label=name, rasterized=True)
-    path_ax.set_xlabel("packing fraction $\\phi$ (dimensionless)")
-    path_ax.set_ylabel("$\\mu$ (3-snapshot running mean, dimensionless)")
-    path_ax.set_title("tracer paths in ($\\phi$, $\\mu$)")
-    path_ax.legend(fontsize=8)
-    strain_ax.set_xlabel("Hencky strain |E| = $\\sqrt{E:E}$ (dimensionless)")
-    strain_ax.set_ylabel("packing fraction $\\phi$ (dimensionless)")
-    strain_ax.set_title("$\\phi$ against |E|")
-    strain_ax.legend(fontsize=8, markerscale=3)
+    _label(path_ax, "packing fraction $\\phi$ (dimensionless)", "$\\mu$ (3-snapshot running mean, dimensionless)",
+           "tracer paths in ($\\phi$, $\\mu$)", legend=True)
+    _label(strain_ax, "Hencky strain |E| = $\\sqrt{E:E}$ (dimensionless)", "packing fraction $\\phi$ (dimensionless)",
+           "$\\phi$ against |E|", legend=True, markerscale=3)
     fig.suptitle(title or "Lagrangian granular elements (5d x 8d x 5d, from t = 0)")
     fig.savefig(path, dpi=110)
     return fig
@@ -510,10 +511,8 @@ def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold
             drawn += 1
     if drawn == 0:
         raise InputError("coaxiality_detail_figure: no flow has a mean angle at any window length")
-    win_ax.set_xlabel("window length (snapshots of 0.2 $\\tau$)")
-    win_ax.set_ylabel("mean angle $T_0$-$D_0$ (degree)")
-    win_ax.set_title(f"time averaging, |D$_0$| > {threshold:g}/$\\tau$")
-    win_ax.legend(fontsize=8)
+    _label(win_ax, "window length (snapshots of 0.2 $\\tau$)", "mean angle $T_0$-$D_0$ (degree)",
+           f"time averaging, |D$_0$| > {threshold:g}/$\\tau$", legend=True)
     edges = np.linspace(0, 180, 37)
     for colour, (name, angles) in zip(FLOW_COLOURS, codirection.items()):
         angles = np.asarray(angles, dtype=np.float64)
@@ -522,10 +521,8 @@ def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold
             raise InputError(f"coaxiality_detail_figure: flow {name!r} has no codirectionality angle")
         codir_ax.hist(angles, bins=edges, density=True, histtype="step", color=colour, lw=1.6,
                       label=f"{name}: mean {angles.mean():.1f} deg ({angles.size})")
-    codir_ax.set_xlabel("arccos($T_0$:$D_0$ / |$T_0$||$D_0$|) (degree)")
-    codir_ax.set_ylabel("probability density (1/degree)")
-    codir_ax.set_title("codirectionality of the tensors (instantaneous)")
-    codir_ax.legend(fontsize=8)
+    _label(codir_ax, "arccos($T_0$:$D_0$ / |$T_0$||$D_0$|) (degree)", "probability density (1/degree)",
+           "codirectionality of the tensors (instantaneous)", legend=True)
     fig.suptitle(title or "coaxiality on 5d boxes: window length and codirectionality")
     fig.savefig(path, dpi=110)
     return fig

@@ -104,9 +104,11 @@ PLANS = {
     "paper": Plan("paper", arrest_time=40.0, settle_after=5.0),
 }
 
-#: measured here (2 cores, the LAMMPS engine): particle-steps per second per MPI rank in a dense flow,
-#: and the simulated time a rained fill takes to settle, per d of fall height (see docs/reproduce.md)
-RATE_PER_RANK = 3.3e6
+#: measured here (2 cores, 2 ranks, the LAMMPS engine, the quick tall silo): particle-steps per second per
+#: MPI rank while filling and settling, and in the flow (snapshots with contacts written every 0.2 tau);
+#: and the simulated time a rained fill takes to settle, per d of fall height (49 tau from 100 d)
+RATE_PER_RANK_FILL = 2.7e6
+RATE_PER_RANK_FLOW = 2.0e6
 FILL_TAU_PER_HEIGHT = 0.5
 
 
@@ -122,15 +124,24 @@ def flow_scenario(flow: Flow, plan: Plan) -> Scenario:
 
 
 def estimate_seconds(plan: Plan, ranks: int) -> dict[str, float]:
-    """Rough seconds for each simulation stage at ``ranks`` MPI ranks (from :data:`RATE_PER_RANK`)."""
-    rate = RATE_PER_RANK * max(1, ranks) ** 0.9
+    """Rough seconds for each simulation stage at ``ranks`` MPI ranks, from the measured rates: a rained
+    fill settles in about :data:`FILL_TAU_PER_HEIGHT` tau per d of ``fill_top`` with every particle
+    present; a pour runs n/pour_rate tau with half the particles present on average, then settles."""
+    scale = max(1, ranks) ** 0.9
     out = {}
     for flow in FLOWS:
         s = flow_scenario(flow, plan)
         n = s.geometry.n_particles
         steps_per_tau = 1.0 / s.material.dt
-        fill = 0.0 if flow.packing_from else FILL_TAU_PER_HEIGHT * s.geometry.fill_top
-        out[f"sim-{flow.key}"] = n * steps_per_tau * (fill + s.protocol.flow_time) / rate
+        fill = 0.0
+        if flow.packing_from is None:
+            settle = FILL_TAU_PER_HEIGHT * s.geometry.fill_top
+            if s.protocol.fill == "pour":
+                fill = 0.5 * n * n / s.protocol.pour_rate + n * 0.5 * settle
+            else:
+                fill = n * settle
+        seconds = (fill / RATE_PER_RANK_FILL + n * s.protocol.flow_time / RATE_PER_RANK_FLOW) * steps_per_tau / scale
+        out[f"sim-{flow.key}"] = seconds
     return out
 
 
@@ -399,13 +410,13 @@ def _close_flows(flows: dict) -> None:
         f["run"].close()
 
 
-def _analysis_stage(sims, measured, tracked, sizes, plan):
+def _analysis_stage(sims, measured, tracked, sizes, plan, progress=True):
     def compute(folder: Path, resume: bool) -> list[str]:
         from .analysis import analyse
 
         flows = _open_flows(sims, measured, tracked)
         try:
-            numbers = analyse(flows, plan, json.loads(sizes.path("sizes.json").read_text()))
+            numbers = analyse(flows, plan, json.loads(sizes.path("sizes.json").read_text()), progress=progress)
         finally:
             _close_flows(flows)
         (folder / "numbers.json").write_text(json.dumps(numbers, indent=1))
@@ -423,7 +434,7 @@ def analyse_flows(store, sims, measured, tracked, plan, options, reporter):
     reporter.start("analysis", "steady windows, postulates, fits, intervals")
     inputs = {"measured": [measured[f.key].digest for f in FLOWS], "tracked": [tracked[f.key].digest for f in FLOWS],
               "sizes": sizes.digest, "plan": asdict(plan)}
-    analysis = store.run("analysis", inputs, _analysis_stage(sims, measured, tracked, sizes, plan),
+    analysis = store.run("analysis", inputs, _analysis_stage(sims, measured, tracked, sizes, plan, options.progress),
                          resume=options.resume)
     reporter.done(analysis)
     return sizes, analysis
@@ -440,7 +451,7 @@ def _title(flow: dict, t: float) -> str:
     return f"{flow['label']}, t = {t:.1f} tau"
 
 
-def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan) -> list[str]:
+def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress: bool = False) -> list[str]:
     """Every figure of the report, from opened stage products and the analysis' numbers."""
     from . import figures as fg
     from .findings import PhiI0Fit
@@ -452,8 +463,11 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan) -> list[s
     info = numbers["flows"]
 
     def save(name, draw):
+        t0 = time.perf_counter()
         draw(folder / name)
         made.append(name)
+        if progress:
+            print(f"      drew {name} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
 
     steady = {k: (f["cells"].isel(time=slice(info[k]["steady"]["start"], info[k]["steady"]["stop"])),
                   f["boxes"].isel(time=slice(info[k]["steady"]["start"], info[k]["steady"]["stop"])))
@@ -543,12 +557,12 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan) -> list[s
     return made
 
 
-def _figures_stage(sims, measured, tracked, analysis, plan):
+def _figures_stage(sims, measured, tracked, analysis, plan, progress=True):
     def compute(folder: Path, resume: bool) -> list[str]:
         numbers = json.loads(analysis.path("numbers.json").read_text())
         flows = _open_flows(sims, measured, tracked)
         try:
-            return draw_figures(flows, numbers, folder, plan)
+            return draw_figures(flows, numbers, folder, plan, progress)
         finally:
             _close_flows(flows)
 
@@ -637,7 +651,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     sizes, analysis = analyse_flows(store, sims, measured, tracked, plan, options, reporter)
     reporter.start("figures", "every figure as PNG")
     inputs = {"analysis": analysis.digest, "runs": [sims[f"sim-{f.key}"].digest for f in FLOWS]}
-    figures = store.run("figures", inputs, _figures_stage(sims, measured, tracked, analysis, plan))
+    figures = store.run("figures", inputs, _figures_stage(sims, measured, tracked, analysis, plan, progress))
     reporter.done(figures)
     reporter.start("report", "report.html, report.md, numbers.json")
     numbers = json.loads(analysis.path("numbers.json").read_text())

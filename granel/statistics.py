@@ -87,7 +87,8 @@ def block_bootstrap(series, statistic: Callable[[np.ndarray], float] = np.mean, 
     and ``t`` Student's quantile with (number of blocks - 1) degrees of freedom, which widens it where
     few blocks fit. Measured coverage of the nominal 95 % interval of the mean of AR(1) series with
     tau_int = 9.5 (tests/test_statistics.py): 90 % at 1,000 frames (about 50 independent samples),
-    against 32 % for an interval that resamples frames independently.
+    against 32 % for an interval that resamples frames independently. Where fewer than two blocks fit
+    in the series, the interval is NaN: every resample would hold the whole series.
     """
     from scipy import stats
 
@@ -115,7 +116,7 @@ def block_bootstrap(series, statistic: Callable[[np.ndarray], float] = np.mean, 
     values = np.array([statistic(data[rows]) for rows in index], dtype=np.float64)
     values = values[np.isfinite(values)]
     value = float(statistic(data))
-    if values.size < 2:
+    if values.size < 2 or n_blocks < 2:  # one block is the whole (circular) series: no honest interval
         return Estimate(value, math.nan, math.nan, level, block_length, n / (2.0 * tau))
     half = float(stats.t.ppf(0.5 + level / 2, max(n_blocks - 1, 1))) * float(np.std(values, ddof=1))
     return Estimate(value, value - half, value + half, level, block_length, n / (2.0 * tau))

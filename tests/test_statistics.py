@@ -100,3 +100,14 @@ def test_fit_mu_of_I_recovers_known_parameters():
     mu = mu_of_I(inertial, 0.3, 0.7, 0.2) + rng.normal(scale=0.01, size=inertial.size)
     mu_s, mu_2, i_0 = fit_mu_of_I(inertial, mu)
     assert (mu_s, mu_2, i_0) == pytest.approx((0.3, 0.7, 0.2), rel=0.05)
+
+
+def test_no_interval_where_one_block_is_the_whole_series():
+    from granel.statistics import block_bootstrap
+
+    trend = np.linspace(0.0, 1.0, 12)
+    e = block_bootstrap(trend, n_boot=200, block_length=12)  # one block holds every frame
+    assert e.value == pytest.approx(0.5) and e.block_length == 12
+    assert np.isnan(e.low) and np.isnan(e.high)
+    two = block_bootstrap(trend, n_boot=200, block_length=6)  # two blocks: an interval, and a wide one
+    assert two.low < 0.5 < two.high and two.high - two.low > 0.5

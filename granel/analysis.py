@@ -29,7 +29,7 @@ import numpy as np
 import xarray as xr
 
 from .errors import InputError
-from .findings import INSIDE_PHI, codirectionality, mean_coaxiality, mu_inside, phi_I0_fit
+from .findings import INSIDE_PHI, I0_phi_fit, codirectionality, mean_coaxiality, mu_inside, phi_I0_fit
 from .statistics import Estimate, block_bootstrap, fit_mu_of_I, lode_parameter, mu_of_I
 from .steady import SteadyWindow, discharge, mean_speed, steady_window
 from .study import JOP_FORTERRE_POULIQUEN_2006, STUDY
@@ -325,8 +325,10 @@ def _pooled(steady: dict, plan, threshold: float) -> dict:
     out = {"phi_I0": {}}
     for norm in ("frobenius", "gamma_dot"):
         fit = phi_I0_fit(cells, norm=norm, n_boot=plan.n_boot)
+        inverse = I0_phi_fit(cells, norm=norm, n_boot=plan.n_boot)
         out["phi_I0"][norm] = {"slope": estimate_dict(fit.slope), "intercept": estimate_dict(fit.intercept),
                                "n_cells": fit.n_cells, "reading": fit.reading,
+                               "second_reading": {k: estimate_dict(v) for k, v in inverse.items()},
                                "n_frames_per_flow": min(c.sizes["time"] for c in cells)}
     out["mu_I"] = mu_I_fit(cells, n_boot=min(plan.n_boot, 200))
     out["lode"] = lode(cells, threshold)

@@ -12,7 +12,8 @@ frames are resampled, in blocks longer than the correlation time.
   (study: about 12 degrees instantaneous, 6.7 with a 20-snapshot window, on 5d boxes).
 * :func:`codirectionality` — the angle between T0 and D0 as tensors, arccos(T0:D0/(|T0||D0|)).
 * :func:`phi_I0_fit` — phi against |I0| across flows: slope and intercept of phi = a + b |I0|, for a
-  chosen norm of D0, and which reading of the study's printed fit the slope supports.
+  chosen norm of D0, and which reading of the study's printed fit the slope supports;
+  :func:`I0_phi_fit` fits the other reading, |I0| = k (phi_0 - phi), as it is written.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from .errors import InputError
 from .statistics import Estimate, block_bootstrap, fit_line, tensor_angle
 from .study import STUDY
 
-__all__ = ["mu_inside", "mean_coaxiality", "codirectionality", "PhiI0Fit", "phi_I0_fit"]
+__all__ = ["mu_inside", "mean_coaxiality", "codirectionality", "PhiI0Fit", "phi_I0_fit", "I0_phi_fit"]
 
 #: cells count as inside the packing above this packing fraction
 INSIDE_PHI = 0.5
@@ -101,10 +102,8 @@ class PhiI0Fit:
     reading: str
 
 
-def phi_I0_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: float = INSIDE_PHI,
-               n_boot: int = 1000, seed: int = 0) -> PhiI0Fit:
-    """Fit phi against |I0| over the cells inside the packing of all ``flows`` together (fields of the
-    same number of frames each, e.g. their steady windows); frames are resampled jointly across flows."""
+def _phi_I0_rows(flows: Sequence[xr.Dataset], norm: str, min_phi: float) -> np.ndarray:
+    """(frames, cells of every flow, 2): phi and |I0| of the cells inside the packing (NaN elsewhere)."""
     if norm not in ("frobenius", "gamma_dot"):
         raise InputError(f"norm must be 'frobenius' or 'gamma_dot', got {norm!r}")
     field = "I0" if norm == "frobenius" else "I0_gamma"
@@ -116,7 +115,14 @@ def phi_I0_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: fl
         inside = _inside(f, min_phi)[:n_t]
         phis.append(np.where(inside, _frames(f["phi"])[:n_t], np.nan))
         i0s.append(np.where(inside, _frames(f[field])[:n_t], np.nan))
-    stacked = np.stack([np.concatenate(phis, axis=1), np.concatenate(i0s, axis=1)], axis=-1)  # (t, cells, 2)
+    return np.stack([np.concatenate(phis, axis=1), np.concatenate(i0s, axis=1)], axis=-1)
+
+
+def phi_I0_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: float = INSIDE_PHI,
+               n_boot: int = 1000, seed: int = 0) -> PhiI0Fit:
+    """Fit phi against |I0| over the cells inside the packing of all ``flows`` together (fields of the
+    same number of frames each, e.g. their steady windows); frames are resampled jointly across flows."""
+    stacked = _phi_I0_rows(flows, norm, min_phi)
 
     def slope(rows):
         return fit_line(rows[..., 1], rows[..., 0])[0]
@@ -134,3 +140,22 @@ def phi_I0_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: fl
         reading = "neither (the fitted slope is not negative)"
     n_cells = int(np.isfinite(stacked[..., 0] + stacked[..., 1]).sum())
     return PhiI0Fit(norm, b, a, n_cells, reading)
+
+
+def I0_phi_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: float = INSIDE_PHI,
+               n_boot: int = 1000, seed: int = 0) -> dict:
+    """The second reading of the study's fit as a regression of its own: |I0| = k (phi_0 - phi), |I0|
+    regressed on phi over the same cells as :func:`phi_I0_fit`. Returns ``k`` and ``phi_0`` with
+    block-bootstrap intervals (the two regressions differ where the data scatter: each reading is
+    fitted the way it is written)."""
+    stacked = _phi_I0_rows(flows, norm, min_phi)
+
+    def k(rows):
+        return -fit_line(rows[..., 0], rows[..., 1])[0]
+
+    def phi_0(rows):
+        e, c = fit_line(rows[..., 0], rows[..., 1])
+        return -c / e if e else np.nan
+
+    return {"k": block_bootstrap(stacked, k, n_boot=n_boot, seed=seed),
+            "phi_0": block_bootstrap(stacked, phi_0, n_boot=n_boot, seed=seed)}

@@ -139,6 +139,12 @@ def numbers_table(numbers: dict) -> list[list[str]]:
             rows.append([f"phi-|I0| fit with {name}: slope (phi = a + b |I0|)",
                          "-0.123 (reading phi = 0.635 - 0.123 |I0|) or -8.13 (reading |I0| = 0.123 (0.635 - phi))",
                          _interval(b), f"supports the reading {fit['reading']}", "as above"])
+            second = fit.get("second_reading")
+            if second:
+                rows.append([f"second reading fitted as written, {name}: |I0| = k (phi_0 - phi), k; phi_0",
+                             "0.123; 0.635", f"{_interval(second['k'])}; {_interval(second['phi_0'])}",
+                             _verdict(_inside(second["k"], 0.123), "the data do not follow this reading"),
+                             "|I0| regressed on phi, same cells"])
         mi = pooled["mu_I"]
         for k in ("mu_s", "mu_2", "I_0"):
             rows.append([f"mu(I) fit: {k}", f"{JOP_FORTERRE_POULIQUEN_2006[k].value:g} (glass beads, Jop et al. "

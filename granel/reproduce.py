@@ -473,6 +473,9 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
                   f["boxes"].isel(time=slice(info[k]["steady"]["start"], info[k]["steady"]["stop"])))
               for k, f in flows.items() if info[k]["steady"]}
     labels = {k: f["label"] for k, f in flows.items()}
+    during = "steady flow: " + "; ".join(
+        f"{labels[k]} t = {info[k]['steady']['t_start']:.1f}-{info[k]['steady']['t_stop']:.1f} tau" for k in steady)
+    during_lines = during.replace(": ", ":\n", 1).replace("; ", "\n")  # for narrow figures
 
     # fig. 1: one granular element, in the flowing region above the slit of the first flow
     first = next(iter(flows))
@@ -516,11 +519,13 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
             fit = PhiI0Fit(norm, _estimate(rec["slope"]), _estimate(rec["intercept"]), rec["n_cells"], rec["reading"])
             n_t = rec["n_frames_per_flow"]
             save(f"05_phi_I0{suffix}.png", lambda p: fg.phi_I0_figure(
-                {labels[k]: c.isel(time=slice(0, n_t)) for k, (c, _) in steady.items()}, fit, p))
+                {labels[k]: c.isel(time=slice(0, n_t)) for k, (c, _) in steady.items()}, fit, p,
+                title=f"phi against |I0|, 2.5d cells inside the packing,\nthe first {n_t} frames of each {during_lines}"))
 
     # fig. 6: Lagrangian elements
-    save("06_lagrangian.png", lambda p: fg.lagrangian_figure({labels[k]: f["tracers"] for k, f in flows.items()}, p,
-                                                            arrest_time=plan.arrest_time))
+    save("06_lagrangian.png", lambda p: fg.lagrangian_figure(
+        {labels[k]: f["tracers"] for k, f in flows.items()}, p, arrest_time=plan.arrest_time,
+        title=f"Lagrangian elements (5d x 8d x 5d) from t = 0 to the arrest at {plan.arrest_time:g} tau"))
 
     # coaxiality: distributions (instantaneous, 20-snapshot window), threshold, window length, codirectionality
     if steady:
@@ -533,23 +538,28 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
             if w20 is not None:
                 distributions[f"{labels[key]}, 20-snapshot window"] = w20
         thresholds = [threshold] + [t for t in THRESHOLDS if t > threshold]
-        save("07_coaxiality.png", lambda p: fg.coaxiality_figure(distributions, thresholds, p))
+        save("07_coaxiality.png", lambda p: fg.coaxiality_figure(
+            distributions, thresholds, p, title=f"coaxiality of T0 and D0 on 5d boxes, {during}"))
         by_window = {labels[k]: [(r["window"], r["mean"]) for r in info[k]["coaxiality"]["by_window"]] for k in steady}
         codir = {}
         for key, (_, boxes) in steady.items():
             angle = tensor_angle(boxes["T0"].transpose(..., "i", "j").values, boxes["D0"].transpose(..., "i", "j").values)
             codir[labels[key]] = angle[boxes["D0_norm"].transpose(*boxes["T0"].dims[:-2]).values > threshold]
-        save("08_coaxiality_windows.png", lambda p: fg.coaxiality_detail_figure(by_window, codir, p, threshold))
+        save("08_coaxiality_windows.png", lambda p: fg.coaxiality_detail_figure(
+            by_window, codir, p, threshold, title=f"5d boxes, window length and codirectionality, {during}"))
 
     # beyond the study: element size, intermediate principal stress, mu(I)
     if numbers.get("element_size") and any(r["n_cells"] for r in numbers["element_size"]["sizes"]):
         save("09_element_size.png", lambda p: fg.element_size_figure(numbers["element_size"], p))
     if steady:
-        save("10_lode.png", lambda p: fg.lode_figure([c for c, _ in steady.values()], p, threshold))
+        save("10_lode.png", lambda p: fg.lode_figure(
+            [c for c, _ in steady.values()], p, threshold,
+            title=f"intermediate principal stress, 2.5d cells,\n{during_lines}"))
         widest = max(steady, key=lambda k: steady[k][0].sizes["x"])
         save("11_mu_I.png", lambda p: fg.mu_I_figure({labels[k]: c for k, (c, _) in steady.items()},
                                                      numbers["pooled"]["mu_I"], p,
-                                                     residual_map=(labels[widest], steady[widest][0])))
+                                                     residual_map=(labels[widest], steady[widest][0]),
+                                                     title=f"local mu(I) rheology, 2.5d cells, {during}"))
     series = {labels[k]: {**info[k]["steady_series"], "arrest_time": plan.arrest_time,
                           "steady": (info[k]["steady"]["t_start"], info[k]["steady"]["t_stop"]) if info[k]["steady"] else None}
               for k in flows}

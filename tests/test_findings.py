@@ -68,6 +68,24 @@ def test_phi_I0_fit_recovers_the_line_and_names_the_reading(slope, reading):
     assert gamma.slope.value == pytest.approx(slope / np.sqrt(2), rel=0.03)
 
 
+def test_I0_phi_fit_recovers_the_second_reading():
+    from granel.findings import I0_phi_fit
+
+    rng = np.random.default_rng(4)
+    flows = []
+    for _ in range(2):  # |I0| = 0.123 (0.635 - phi) + noise, the second reading exactly as written
+        f = _fields(rng)
+        phi = rng.uniform(0.55, 0.635, size=f.phi.shape)
+        phi[..., -1] = 0.1
+        i0 = 0.123 * (0.635 - phi) + rng.normal(scale=2e-4, size=phi.shape)
+        flows.append(f.assign(phi=(f.phi.dims, phi), I0=(f.phi.dims, i0)))
+    found = I0_phi_fit(flows, n_boot=200)
+    assert found["k"].value == pytest.approx(0.123, rel=0.02) and found["k"].low <= 0.123 <= found["k"].high
+    assert found["phi_0"].value == pytest.approx(0.635, abs=0.002)
+    other = phi_I0_fit(flows, n_boot=100)  # the first reading's regression of the same data: a different slope
+    assert other.reading == "|I0| = 0.123 (0.635 - phi)"
+
+
 def test_findings_on_a_real_run():
     """The bundled pushing flow (LAMMPS): every number is finite, on 5d boxes."""
     from importlib import resources

@@ -13,10 +13,12 @@ Choices the study leaves open (docs/reproduce.md):
   (:func:`granel.steady.steady_window`).
 * **Times shown**: the study's (25, 40, 25 tau after the flow starts) where the run's steady window
   reaches them, else the steady frame nearest to them.
-* **Inside the packing**: cells with phi > 0.5.
+* **Inside the packing**: cells with phi > 0.5; in the push, not the cells that overlap the frozen
+  layer or the moving block (:func:`without_pusher`).
 * **Deforming**: |D0| above the plan's threshold (1/tau) for the coaxiality statistics.
-* **Failing Lagrangian elements**: tracers whose phi falls 0.01 below its value at the start; their
-  dilation mu is the largest mu (3-snapshot running mean) before that fall.
+* **Failing Lagrangian elements**: tracers whose phi (3-snapshot running mean) falls 0.01 below its
+  value at the start; their dilation mu is the largest mu (3-snapshot running mean) before that fall.
+  Tracers count while they are inside the packing (:func:`material_tracers`).
 """
 
 from __future__ import annotations
@@ -96,6 +98,17 @@ def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | N
     return xr.concat(averaged, dim="time", coords="minimal", compat="override", combine_attrs="drop_conflicts")
 
 
+def without_pusher(fields: xr.Dataset, frozen_below: float, speed: float, arrest_time: float) -> xr.Dataset:
+    """The fields with every element that overlaps the push's frozen layer or its moving block blanked
+    (NaN): elements whose bottom lies below frozen_below + speed min(t, arrest_time), the block's top at
+    that time. The pusher is a boundary, not the granular material the statistics are about."""
+    dz = float(fields.z.values[1] - fields.z.values[0]) if fields.sizes["z"] > 1 else 0.0
+    top = frozen_below + speed * np.minimum(fields.time.values, arrest_time)
+    keep = (fields.z.values[None, :] - dz / 2) >= top[:, None]
+    mask = xr.DataArray(keep, dims=("time", "z"), coords={"time": fields.time, "z": fields.z})
+    return fields.where(mask)
+
+
 def _stack(fields: Sequence[xr.Dataset], name: str, n_t: int) -> np.ndarray:
     """(n_t, cells of all flows) of one variable, each flow's first ``n_t`` records."""
     rows = []
@@ -144,16 +157,33 @@ def mu_I_fit(flows: Sequence[xr.Dataset], min_phi: float = INSIDE_PHI, n_boot: i
             "jop_forterre_pouliquen_2006": {k: v.value for k, v in JOP_FORTERRE_POULIQUEN_2006.items()}}
 
 
+def material_tracers(history: xr.Dataset, arrest_time: float, frozen_below: float | None = None,
+                     min_phi: float = INSIDE_PHI) -> xr.Dataset:
+    """Tracer histories restricted to the granular material while it flows: up to the arrest, up to the
+    tracer's first sample outside the packing (phi <= ``min_phi``: it has left through the slit or
+    reached the free surface), and without the tracers seeded in a push's frozen layer or pusher
+    (``z_start < frozen_below``). Excluded samples are NaN; excluded tracers are dropped."""
+    if frozen_below is not None:
+        history = history.isel(tracer=np.flatnonzero(history.z_start.values >= frozen_below))
+    phi = history.phi.values
+    outside = ~(phi > min_phi)  # NaN counts as outside
+    left = np.cumsum(outside, axis=1) > 0
+    keep = ~left & (history.time.values < arrest_time - 1e-9)[None, :]
+    mask = xr.DataArray(keep, dims=("tracer", "time"))
+    return history.where(mask)
+
+
 def lagrangian(tracers: dict, arrest_time: float) -> dict:
-    """Dilation mu of failing elements, and the spread of the phi-|E| collapse across flows."""
+    """Dilation mu of failing elements, and the spread of the phi-|E| collapse across flows, from
+    histories already restricted to the material (:func:`material_tracers`)."""
     peaks, per_flow = [], {}
     curves = {}
     edges = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0])
     for key, history in tracers.items():
         t = history.time.values
         before = t < arrest_time - 1e-9
-        phi = history.phi.values[:, before]
-        mu = history.mu.rolling(time=3, center=True, min_periods=1).mean().values[:, before]
+        smooth = lambda name: history[name].rolling(time=3, center=True, min_periods=1).mean().values[:, before]  # noqa: E731
+        phi, mu = smooth("phi"), smooth("mu")  # 3-snapshot running means: a fluctuation is not a fall
         flow_peaks = []
         for e in range(phi.shape[0]):
             ok = np.isfinite(phi[e])
@@ -262,6 +292,9 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
             continue
         sel = slice(window.start, window.stop)
         cells, boxes = f["cells"].isel(time=sel), f["boxes"].isel(time=sel)
+        if f.get("pusher") is not None:  # (frozen_below, speed): statistics of the material only
+            cells, boxes = (without_pusher(ds, *f["pusher"], plan.arrest_time) for ds in (cells, boxes))
+            record["pusher_excluded"] = {"frozen_below": f["pusher"][0], "speed": f["pusher"][1]}
         steady_cells[key], steady_boxes[key] = cells, boxes
         record["mu_inside"] = {k: estimate_dict(v) for k, v in mu_inside(cells, n_boot=plan.n_boot).items()}
         mu = np.where(cells.phi.values > INSIDE_PHI, cells.mu.values, np.nan)
@@ -277,7 +310,9 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         out["pooled"] = _pooled(pooled, plan, threshold)
     if flows and all(f.get("tracers") is not None for f in flows.values()):
         say("Lagrangian elements")
-        out["lagrangian"] = lagrangian({k: f["tracers"] for k, f in flows.items()}, plan.arrest_time)
+        out["lagrangian"] = lagrangian({k: material_tracers(f["tracers"], plan.arrest_time,
+                                                            (f.get("pusher") or (None,))[0])
+                                        for k, f in flows.items()}, plan.arrest_time)
     if sizes is not None:
         out["element_size"] = sizes
     return out

@@ -67,10 +67,33 @@ def _inside(e: dict | None, value: float) -> bool | None:
     return e["low"] <= value <= e["high"]
 
 
-def _verdict(agrees: bool | None, why: str) -> str:
+def _verdict(agrees: bool | None, why: str, estimate: dict | None = None) -> str:
+    """"agrees" when the study's value lies in granel's interval ("consistent, within a wide interval"
+    when that interval is wider than the value itself), else "differs" with the likely reason."""
     if agrees is None:
         return "cannot tell (no interval)"
-    return "agrees" if agrees else f"differs: {why}"
+    if not agrees:
+        return f"differs: {why}"
+    if estimate and estimate.get("low") is not None and \
+            estimate["high"] - estimate["low"] > abs(estimate["value"] or 0.0):
+        n = estimate.get("n_independent")
+        return (f"consistent, but only within a wide interval ({'~%.0f' % n if n else 'few'} independent samples): "
+                "not a test")
+    return "agrees"
+
+
+def _slope_verdict(b: dict, reading: str) -> str:
+    if b.get("value") is None:
+        return "cannot tell"
+    text = f"closer to the reading {reading}"
+    if not reading.startswith("phi ="):
+        return text
+    inside = _inside(b, -0.123)
+    if inside is None:
+        return text + " (no interval)"
+    return text + ("; its slope agrees" if inside else
+                   f"; but the interval excludes -0.123 (slope {b['value'] / -0.123:.1f} times the study's): "
+                   "small flows, few independent samples, cells near walls and the free surface")
 
 
 def numbers_table(numbers: dict) -> list[list[str]]:
@@ -114,13 +137,13 @@ def numbers_table(numbers: dict) -> list[list[str]]:
             rows.append([f"mean T0-D0 angle, instantaneous, {f['label']}", "about 12 deg", _interval(inst) + " deg",
                          _verdict(_inside(inst, STUDY["coaxiality_instantaneous"].value),
                                   f"noisier least-squares gradients in a small flow; the threshold |D0| > {thr:g}/tau "
-                                  "(the study states none)"),
+                                  "(the study states none)", inst),
                          f"5d boxes, |D0| > {thr:g}/tau, {where}"])
             w20 = co["window20"]
             rows.append([f"mean T0-D0 angle, 20-snapshot window, {f['label']}", "6.7 deg",
                          _interval(w20) + " deg" if w20 else "n/a (steady window shorter than 21 frames)",
                          "-" if not w20 else _verdict(_inside(w20, STUDY["coaxiality_window20"].value),
-                                                     "a short steady window and a small flow; threshold"),
+                                                     "a short steady window and a small flow; threshold", w20),
                          f"5d boxes, overlapping windows, |D0| > {thr:g}/tau, {where}"])
             cd = co["codirectionality"]
             rows.append([f"codirectionality arccos(T0:D0/|T0||D0|), {f['label']}: mean, sd", "not given",
@@ -134,16 +157,17 @@ def numbers_table(numbers: dict) -> list[list[str]]:
             a, b = fit["intercept"], fit["slope"]
             rows.append([f"phi-|I0| fit with {name}: intercept", "0.635", _interval(a),
                          _verdict(_inside(a, 0.635), "the small containers' packings are looser near walls and "
-                                  "the free surface"),
+                                  "the free surface", a),
                          f"2.5d cells, phi > 0.5, steady windows of {flows} ({fit['n_cells']} cell-frames)"])
             rows.append([f"phi-|I0| fit with {name}: slope (phi = a + b |I0|)",
                          "-0.123 (reading phi = 0.635 - 0.123 |I0|) or -8.13 (reading |I0| = 0.123 (0.635 - phi))",
-                         _interval(b), f"supports the reading {fit['reading']}", "as above"])
+                         _interval(b), _slope_verdict(b, fit["reading"]), "as above"])
             second = fit.get("second_reading")
             if second:
                 rows.append([f"second reading fitted as written, {name}: |I0| = k (phi_0 - phi), k; phi_0",
                              "0.123; 0.635", f"{_interval(second['k'])}; {_interval(second['phi_0'])}",
-                             _verdict(_inside(second["k"], 0.123), "the data do not follow this reading"),
+                             _verdict(_inside(second["k"], 0.123), "the data do not follow this reading",
+                                      second["k"]),
                              "|I0| regressed on phi, same cells"])
         mi = pooled["mu_I"]
         for k in ("mu_s", "mu_2", "I_0"):

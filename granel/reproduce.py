@@ -104,12 +104,13 @@ PLANS = {
     "paper": Plan("paper", arrest_time=40.0, settle_after=5.0),
 }
 
-#: measured here (2 cores, 2 ranks, the LAMMPS engine, the quick tall silo): particle-steps per second per
-#: MPI rank while filling and settling, and in the flow (snapshots with contacts written every 0.2 tau);
-#: and the simulated time a rained fill takes to settle, per d of fall height (49 tau from 100 d)
-RATE_PER_RANK_FILL = 2.7e6
-RATE_PER_RANK_FLOW = 2.0e6
-FILL_TAU_PER_HEIGHT = 0.5
+#: measured here (2 cores, 2 ranks, the LAMMPS engine, the quick silos): particle-steps per second per MPI
+#: rank while filling and settling (5.0e6 and 5.7e6 on 2 ranks), and in the flow with snapshots and
+#: contacts written every 0.2 tau (3.8e6 and 6.6e6); and the simulated time a rained fill takes to
+#: settle, per d of fall height (49 tau from 100 d, 58 tau from 90 d)
+RATE_PER_RANK_FILL = 2.9e6
+RATE_PER_RANK_FLOW = 2.8e6
+FILL_TAU_PER_HEIGHT = 0.6
 
 
 def flow_scenario(flow: Flow, plan: Plan) -> Scenario:
@@ -402,6 +403,9 @@ def _open_flows(sims: dict, measured: dict, tracked: dict) -> dict:
             "tracers": xr.load_dataset(tracked[flow.key].path("tracers.nc")),
             "label": flow.label, "study_time": flow.study_time,
         }
+        scenario = Scenario.from_toml(sims[f"sim-{flow.key}"].path("scenario.toml").read_text())
+        if scenario.protocol.flow == "push":
+            flows[flow.key]["pusher"] = (scenario.geometry.frozen_below, scenario.geometry.push_speed)
     return flows
 
 
@@ -469,9 +473,16 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
         if progress:
             print(f"      drew {name} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
 
-    steady = {k: (f["cells"].isel(time=slice(info[k]["steady"]["start"], info[k]["steady"]["stop"])),
-                  f["boxes"].isel(time=slice(info[k]["steady"]["start"], info[k]["steady"]["stop"])))
-              for k, f in flows.items() if info[k]["steady"]}
+    from .analysis import without_pusher
+
+    steady = {}  # the fields of each flow's steady window, as the numbers use them
+    for k, f in flows.items():
+        if info[k]["steady"]:
+            sel = slice(info[k]["steady"]["start"], info[k]["steady"]["stop"])
+            pair = (f["cells"].isel(time=sel), f["boxes"].isel(time=sel))
+            if f.get("pusher") is not None:
+                pair = tuple(without_pusher(ds, *f["pusher"], plan.arrest_time) for ds in pair)
+            steady[k] = pair
     labels = {k: f["label"] for k, f in flows.items()}
     during = "steady flow: " + "; ".join(
         f"{labels[k]} t = {info[k]['steady']['t_start']:.1f}-{info[k]['steady']['t_stop']:.1f} tau" for k in steady)
@@ -523,8 +534,12 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
                 title=f"phi against |I0|, 2.5d cells inside the packing,\nthe first {n_t} frames of each {during_lines}"))
 
     # fig. 6: Lagrangian elements
+    from .analysis import material_tracers
+
+    material = {labels[k]: material_tracers(f["tracers"], plan.arrest_time, (f.get("pusher") or (None,))[0])
+                for k, f in flows.items()}
     save("06_lagrangian.png", lambda p: fg.lagrangian_figure(
-        {labels[k]: f["tracers"] for k, f in flows.items()}, p, arrest_time=plan.arrest_time,
+        material, p, arrest_time=plan.arrest_time,
         title=f"Lagrangian elements (5d x 8d x 5d) from t = 0 to the arrest at {plan.arrest_time:g} tau"))
 
     # coaxiality: distributions (instantaneous, 20-snapshot window), threshold, window length, codirectionality

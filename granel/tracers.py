@@ -52,12 +52,16 @@ def bilinear(xc, zc, values, px, pz):
     """Bilinear interpolation of ``values`` (nx, nz, ...) given at cell centres (xc, zc) at points (px, pz).
 
     Corners whose values are NaN are left out and the weights of the others
-    renormalised; NaN where no corner is finite or the point is outside the
-    centres' hull by more than half a cell.
+    renormalised; NaN where no corner is finite, the point is outside the
+    centres' hull by more than half a cell, or the point itself is not finite
+    (a tracer whose velocity could not be interpolated).
     """
     values = np.asarray(values, dtype=np.float64)
     px = np.asarray(px, dtype=np.float64)
     pz = np.asarray(pz, dtype=np.float64)
+    lost = ~(np.isfinite(px) & np.isfinite(pz))
+    if lost.any():
+        px, pz = np.where(lost, xc[0], px), np.where(lost, zc[0], pz)
     dx = xc[1] - xc[0] if len(xc) > 1 else 1.0
     dz = zc[1] - zc[0] if len(zc) > 1 else 1.0
     fx = np.clip((px - xc[0]) / dx, 0.0, max(len(xc) - 1, 0))
@@ -80,7 +84,7 @@ def bilinear(xc, zc, values, px, pz):
         den += w
     den = den.reshape(den.shape + (1,) * len(tail))
     outside = (
-        (px < xc[0] - dx / 2) | (px > xc[-1] + dx / 2) | (pz < zc[0] - dz / 2) | (pz > zc[-1] + dz / 2)
+        lost | (px < xc[0] - dx / 2) | (px > xc[-1] + dx / 2) | (pz < zc[0] - dz / 2) | (pz > zc[-1] + dz / 2)
     ).reshape(px.shape + (1,) * len(tail))
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.where((den > 1e-12) & ~outside, num / np.where(den > 0, den, 1.0), np.nan)

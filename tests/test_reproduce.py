@@ -167,3 +167,23 @@ def test_study_times_and_sizes():
             assert s.protocol.arrest_time == plan.arrest_time < s.protocol.flow_time
         assert all(v > 0 for v in estimate_seconds(plan, 2).values())
     assert flow_scenario(FLOWS[2], PLANS["demo"]).geometry == flow_scenario(FLOWS[1], PLANS["demo"]).geometry
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--np", "0"], "--np must be at least 1"),
+    (["--size", "huge"], "invalid choice"),
+])
+def test_reproduce_bad_options_are_one_line_errors(tmp_path, args, message):
+    result = subprocess.run([sys.executable, "-m", "granel.cli", "reproduce", "--out", str(tmp_path / "r"), *args],
+                            capture_output=True, text=True)
+    assert result.returncode == 2 and message in result.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_reproduce_refuses_a_file_as_its_folder(tmp_path):
+    target = tmp_path / "run.h5"
+    target.write_bytes(b"precious")
+    result = subprocess.run([sys.executable, "-m", "granel.cli", "reproduce", "--out", str(target)],
+                            capture_output=True, text=True)
+    assert result.returncode == 2 and "is a file" in result.stderr
+    assert target.read_bytes() == b"precious"

@@ -61,6 +61,15 @@ def test_bilinear_is_exact_for_linear_fields():
     assert np.isnan(bilinear(xc, zc, f, np.array([9.0]), np.array([1.0]))[0])  # outside
 
 
+def test_bilinear_of_a_lost_point_is_nan():
+    # a tracer whose velocity could not be interpolated has a NaN position; found on the quick
+    # reproduction's push, where it crashed the tracers with an out-of-bounds index
+    xc, zc = np.arange(5) + 0.5, np.arange(4) + 0.5
+    f = np.ones((5, 4, 2))
+    out = bilinear(xc, zc, f, np.array([np.nan, 1.0, 2.0]), np.array([1.0, np.inf, 2.0]))
+    assert np.isnan(out[:2]).all() and np.allclose(out[2], 1.0)
+
+
 def test_uniform_flow_advects_exactly():
     times = np.arange(0, 2.01, 0.2)
     xc = np.arange(-18.75, 20, 2.5)

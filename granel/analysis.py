@@ -308,11 +308,14 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         say("all flows: phi-|I0| fits, mu(I), Lode parameter")
         pooled = {"cells": steady_cells, "boxes": steady_boxes}
         out["pooled"] = _pooled(pooled, plan, threshold)
-    if flows and all(f.get("tracers") is not None for f in flows.values()):
+    tracked = {k: f["tracers"] for k, f in flows.items()
+               if f.get("tracers") is not None and f["tracers"].sizes.get("tracer", 0)}
+    out["no_tracers"] = {k: str(f["tracers"].attrs.get("no_tracers", "no tracers")) for k, f in flows.items()
+                         if k not in tracked}
+    if tracked:
         say("Lagrangian elements")
-        out["lagrangian"] = lagrangian({k: material_tracers(f["tracers"], plan.arrest_time,
-                                                            (f.get("pusher") or (None,))[0])
-                                        for k, f in flows.items()}, plan.arrest_time)
+        out["lagrangian"] = lagrangian({k: material_tracers(h, plan.arrest_time, (flows[k].get("pusher") or (None,))[0])
+                                        for k, h in tracked.items()}, plan.arrest_time)
     if sizes is not None:
         out["element_size"] = sizes
     return out

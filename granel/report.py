@@ -226,6 +226,8 @@ def report_blocks(numbers: dict, figures: list[str], stage_times: list[tuple[str
     if numbers.get("no_steady_window"):
         blocks.append(("p", f"No steady window was found for {', '.join(numbers['no_steady_window'])}: their "
                             "statistics are missing from the table, not estimated from an unsteady flow."))
+    for key, why in (numbers.get("no_tracers") or {}).items():
+        blocks.append(("p", f"No Lagrangian element could be followed in the {numbers['flows'][key]['label']} ({why})."))
     blocks.append(("h2", "Numbers: the study against granel"))
     blocks.append(("table", ["quantity", "study", "granel (95 % interval)", "verdict", "measured on"],
                    numbers_table(numbers)))

@@ -319,8 +319,14 @@ def _tracers_stage(run_path: Path, cells_path: Path):
         from .runfile import load
         from .tracers import Tracers
 
+        from .errors import InputError as _InputError
+        import xarray as xr
+
         with load(run_path) as run:
-            history = Tracers(spacing=5.0, start=0).compute(run, load_fields(cells_path), progress=True).history
+            try:
+                history = Tracers(spacing=5.0, start=0).compute(run, load_fields(cells_path), progress=True).history
+            except _InputError as exc:  # a packing too shallow for one 5d element: no tracer, and the report says why
+                history = xr.Dataset(attrs={"no_tracers": str(exc)})
         history.to_netcdf(folder / "tracers.nc")
         return ["tracers.nc"]
 
@@ -537,10 +543,11 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
     from .analysis import material_tracers
 
     material = {labels[k]: material_tracers(f["tracers"], plan.arrest_time, (f.get("pusher") or (None,))[0])
-                for k, f in flows.items()}
-    save("06_lagrangian.png", lambda p: fg.lagrangian_figure(
-        material, p, arrest_time=plan.arrest_time,
-        title=f"Lagrangian elements (5d x 8d x 5d) from t = 0 to the arrest at {plan.arrest_time:g} tau"))
+                for k, f in flows.items() if f["tracers"].sizes.get("tracer", 0)}
+    if material:
+        save("06_lagrangian.png", lambda p: fg.lagrangian_figure(
+            material, p, arrest_time=plan.arrest_time,
+            title=f"Lagrangian elements (5d x 8d x 5d) from t = 0 to the arrest at {plan.arrest_time:g} tau"))
 
     # coaxiality: distributions (instantaneous, 20-snapshot window), threshold, window length, codirectionality
     if steady:

@@ -1,6 +1,6 @@
 """granel reproduce end to end on a tiny plan (real LAMMPS runs), its resume after a kill, the report.
 
-The tiny plan keeps the study's flows, material and slit but fills 400 particles and settles to a
+The tiny plan keeps the study's flows, material and slit but fills 700 particles and settles to a
 looser kinetic-energy criterion, so that the three simulations and the whole analysis take about a
 minute. The figures' data and the numbers of the real sizes are tested in test_study_figures.py and
 test_findings.py; here the chain: stages, reuse, resume, report, figures redrawn.
@@ -38,7 +38,7 @@ import sys
 from granel.reproduce import Plan, reproduce
 plan = Plan("demo", arrest_time=3.0, settle_after=0.6, size_frames=2, n_boot=50, windows=(1, 2, 5),
             element_sizes=(2.5, 5.0),
-            scenario_changes=(("geometry__n_particles", 400), ("geometry__fill_top", 25.0),
+            scenario_changes=(("geometry__n_particles", 700), ("geometry__fill_top", 25.0),
                               ("geometry__width", 12.0), ("geometry__frozen_below", 2.0),
                               ("protocol__settle_ke", 1e-3), ("output__checkpoint_interval", 0.4)))
 print(reproduce("demo", sys.argv[1], plan=plan, resume="--resume" in sys.argv, progress=True))

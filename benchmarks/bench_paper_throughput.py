@@ -9,7 +9,8 @@ from the same saved packing and simulate the same ``--flow-time`` tau of it, wit
 * granel: ``granel run tall-silo --size paper --packing P --until T --np N`` (snapshots with contacts
   every 0.2 tau written to the run file, deletion below the base, progress, checkpoints);
 * plain LAMMPS: the same LAMMPS input granel builds (``LammpsEngine.restore`` of the packing, the slit
-  opened), advanced by one ``run`` command: no snapshot, no output, no Python in the loop.
+  opened), advanced as a LAMMPS input loop would be: ``run`` 0.2 tau, delete the particles that fell
+  out, again; no snapshot, no output, no contacts extracted.
 
     python benchmarks/bench_paper_throughput.py [--np 2] [--flow-time 2] [--workdir bench-paper]
 
@@ -70,14 +71,21 @@ def plain_lammps(packing: Path, flow_time: float) -> None:
     engine = make_engine("lammps")
     engine.restore(packing, s.container(), s.contact_law(), dt=s.material.dt, gravity=1.0, state=None)
     engine.open_slit()
-    n_steps = int(round(flow_time / s.material.dt))
+    from granel.simulate import BELOW_BASE
+
+    chunk = int(round(s.output.snapshot_interval / s.material.dt))
+    n_chunks = int(round(flow_time / s.output.snapshot_interval))
     n0 = engine.n_particles()
+    particle_steps = 0
     t0 = time.perf_counter()
-    engine.advance(n_steps)
+    for _ in range(n_chunks):  # as a LAMMPS input loop would: run, delete what fell out, run again
+        particle_steps += engine.n_particles() * chunk
+        engine.advance(chunk)
+        engine.delete_below(-BELOW_BASE)
     wall = time.perf_counter() - t0
     n1 = engine.n_particles()
     if engine.is_root:
-        print(json.dumps({"wall": wall, "particle_steps": 0.5 * (n0 + n1) * n_steps, "n0": n0, "n1": n1}), flush=True)
+        print(json.dumps({"wall": wall, "particle_steps": particle_steps, "n0": n0, "n1": n1}), flush=True)
     engine.close()
 
 

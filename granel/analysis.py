@@ -70,8 +70,29 @@ def steady_of(run, flow: str, plan) -> tuple[SteadyWindow | None, dict]:
     frames = max(1, int(round(plan.steady_window / dt)))
     window = steady_window(times[before], values[before], tolerance=plan.steady_tolerance, window=frames,
                            cumulative=cumulative, min_frames=frames + 4)
+    if window is not None:
+        window = _after_start_up(window, times, values, cumulative, plan.steady_tolerance, frames)
     return window, {"times": times.tolist(), "values": values.tolist(), "quantity": quantity,
                     "cumulative": cumulative}
+
+
+def _after_start_up(window: SteadyWindow, times, values, cumulative: bool, tolerance: float, frames: int):
+    """The steady window without the flow's start-up, which a window-averaged rate can hide: a drain is
+    steady only once particles have left; a push once every snapshot's speed, for ``frames`` snapshots
+    on, lies within the tolerance of the mean."""
+    start = window.start
+    if cumulative:
+        gone = np.flatnonzero(np.asarray(values) > 0)
+        start = max(start, int(gone[0]) if gone.size else window.stop)
+    else:
+        ok = np.abs(np.asarray(values) - window.mean_rate) <= tolerance * abs(window.mean_rate)
+        while start < window.stop and not ok[start : min(start + frames, window.stop)].all():
+            start += 1
+    if window.stop - start < frames + 4:
+        return None
+    from dataclasses import replace
+
+    return replace(window, start=start, t_start=float(times[start]))
 
 
 def shown_frame(times, window: SteadyWindow | None, study_time: float) -> int:

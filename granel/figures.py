@@ -367,7 +367,8 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
 
     ``states`` maps a panel title (e.g. "before flow, t = 0") to one time of box fields. Each box shows
     the eigenvectors of the deviatoric stress T0 in the x-z plane, of length proportional to the square
-    root of the eigenvalue's magnitude (the maximal one, most tensile, in red); where |D0| >
+    root of the eigenvalue's magnitude (the maximal one, most tensile, in red; capped at 1.1 box
+    where the stress concentrates); where |D0| >
     ``threshold`` (1/tau) the maximal (blue) and minimal (green) D0 directions. ``network``: (frame,
     (x0, x1, z0, z1)) adds a detail of the contact-force network in that region, line width
     proportional to the force. Returns the Figure (also saved as a PNG at ``path``)."""
@@ -394,11 +395,14 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
         box = min(ds.x.values[1] - ds.x.values[0], ds.z.values[1] - ds.z.values[0]) if ds.sizes["x"] > 1 else 5.0
         w, v = _principal_xz(t0)
         scale = np.sqrt(np.abs(w))
-        top_scale = np.nanmax(scale[filled]) if np.isfinite(scale[filled]).any() else 1.0
+        # lengths relative to the 90th percentile (capped), so that a few boxes at a wall or the pusher's
+        # edge, where the stress concentrates, do not shrink every other box to a dot
+        finite = scale[filled][np.isfinite(scale[filled])]
+        top_scale = float(np.quantile(finite, 0.9)) if finite.size and np.quantile(finite, 0.9) > 0 else 1.0
         drawn = 0
         for k, style in ((2, dict(colors="0.45", linewidths=1.0)), (1, dict(colors="0.45", linewidths=1.0)),
                          (0, dict(colors="tab:red", linewidths=2.0))):
-            lengths = np.where(filled, 0.9 * box * scale[:, k] / top_scale, np.nan)
+            lengths = np.where(filled, np.minimum(0.8 * box * scale[:, k] / top_scale, 1.1 * box), np.nan)
             drawn += _segments(ax, x, z, v[:, :, k], lengths, **style)
         flowing = filled & (rate > threshold)
         if flowing.any():

@@ -197,6 +197,13 @@ def numbers_table(numbers: dict) -> list[list[str]]:
         rows.append(["smallest element with under 5 % degenerate cells", "3-5 d (claimed)",
                      f"{good[0]:g} d" if good else "none", "-",
                      f"cells s x 8 x s d, {len(sizes['flows'])} flows, a few steady frames each"])
+        spreads = [(r["phi"]["std"], r["size"]) for r in sizes["sizes"] if r["phi"]["std"] is not None]
+        if spreads:
+            best, at = min(spreads)
+            rows.append(["element size where phi scatters least (noise falls, gradients grow with size)",
+                         "3-5 d (claimed)", f"{at:g} d (sd of phi {best:.3f})",
+                         "agrees" if 3.0 <= at <= 5.0 else "differs: small containers, few frames",
+                         "as above, cells inside the packing"])
     return rows
 
 

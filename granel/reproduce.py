@@ -521,13 +521,13 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
             a = info[key]["after_frame"]
             states[f"after the arrest (at {plan.arrest_time:g}), t = {float(f['boxes'].time[a]):.1f} tau"] = \
                 f["boxes"].isel(time=a)
-        during = f["run"][info[key]["shown_frame"]]
-        half = min(6.0, 0.4 * (during.box.hi[0] - during.box.lo[0]))
-        top = float(np.quantile(during.x[:, 2], 0.95))
+        during_frame = f["run"][info[key]["shown_frame"]]
+        half = min(6.0, 0.4 * (during_frame.box.hi[0] - during_frame.box.lo[0]))
+        top = float(np.quantile(during_frame.x[:, 2], 0.95))
         z0 = max(0.0, min(7.5 if key == "push" else 1.0, top - 2 * half))
         region = (-half, half, z0, z0 + 2 * half)
         save(f"04_principal_{key}.png", lambda p: fg.principal_figure(
-            states, threshold, p, network=(during, region), title=f"{f['label']}: principal directions, 5d boxes"))
+            states, threshold, p, network=(during_frame, region), title=f"{f['label']}: principal directions, 5d boxes"))
 
     # fig. 5: phi against |I0| during steady flow
     if steady:
@@ -561,14 +561,14 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
                 distributions[f"{labels[key]}, 20-snapshot window"] = w20
         thresholds = [threshold] + [t for t in THRESHOLDS if t > threshold]
         save("07_coaxiality.png", lambda p: fg.coaxiality_figure(
-            distributions, thresholds, p, title=f"coaxiality of T0 and D0 on 5d boxes, {during}"))
+            distributions, thresholds, p, title=f"coaxiality of T0 and D0 on 5d boxes, {during_lines}"))
         by_window = {labels[k]: [(r["window"], r["mean"]) for r in info[k]["coaxiality"]["by_window"]] for k in steady}
         codir = {}
         for key, (_, boxes) in steady.items():
             angle = tensor_angle(boxes["T0"].transpose(..., "i", "j").values, boxes["D0"].transpose(..., "i", "j").values)
             codir[labels[key]] = angle[boxes["D0_norm"].transpose(*boxes["T0"].dims[:-2]).values > threshold]
         save("08_coaxiality_windows.png", lambda p: fg.coaxiality_detail_figure(
-            by_window, codir, p, threshold, title=f"5d boxes, window length and codirectionality, {during}"))
+            by_window, codir, p, threshold, title=f"5d boxes, window length and codirectionality, {during_lines}"))
 
     # beyond the study: element size, intermediate principal stress, mu(I)
     if numbers.get("element_size") and any(r["n_cells"] for r in numbers["element_size"]["sizes"]):
@@ -581,7 +581,7 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
         save("11_mu_I.png", lambda p: fg.mu_I_figure({labels[k]: c for k, (c, _) in steady.items()},
                                                      numbers["pooled"]["mu_I"], p,
                                                      residual_map=(labels[widest], steady[widest][0]),
-                                                     title=f"local mu(I) rheology, 2.5d cells, {during}"))
+                                                     title=f"local mu(I) rheology, 2.5d cells, {during_lines}"))
     series = {labels[k]: {**info[k]["steady_series"], "arrest_time": plan.arrest_time,
                           "steady": (info[k]["steady"]["t_start"], info[k]["steady"]["t_stop"]) if info[k]["steady"] else None}
               for k in flows}

@@ -366,7 +366,7 @@ def _add_reproduce(sub):
         epilog="example: granel reproduce --size demo --out repro --np 2",
     )
     p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo",
-                   help="demo (about 15 min on 2 cores), quick (about 1 hour), paper (the study's sizes: many hours)")
+                   help="demo (about 12.5 min on 2 cores with --np 2), quick (about 40 min), paper (the study's sizes: about 23 h)")
     p.add_argument("--out", "-o", type=Path, required=True, help="folder for the stages, figures and report")
     p.add_argument("--np", type=int, default=1, metavar="N", help="MPI ranks for the simulations (default 1)")
     p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps)")
@@ -379,6 +379,9 @@ def _add_reproduce(sub):
 def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
+    if _under_launcher():
+        raise InputError("granel reproduce starts its own mpiexec for each simulation; do not start it under an "
+                         "MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
     report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
                        progress=not args.quiet)
     print(f"wrote {report}")

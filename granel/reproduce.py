@@ -99,7 +99,9 @@ class Plan:
 
 
 PLANS = {
-    "demo": Plan("demo", arrest_time=4.0, settle_after=1.6, size_frames=4, n_boot=500),
+    # demo: a particle leaving through the slit is counted once 2d below the base, about 2 tau after the
+    # slit opens, so 6 tau leave a steady window of about 4 tau before the arrest
+    "demo": Plan("demo", arrest_time=6.0, settle_after=1.6, size_frames=4, n_boot=500),
     "quick": Plan("quick", arrest_time=12.0, settle_after=3.0),
     "paper": Plan("paper", arrest_time=40.0, settle_after=5.0),
 }
@@ -553,22 +555,28 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
     if steady:
         from .analysis import THRESHOLDS, windowed
 
-        distributions = {}
+        def deforming(ds) -> bool:
+            return ds is not None and bool((np.isfinite(ds.coaxiality_angle) & (ds.D0_norm > threshold)).any())
+
+        distributions = {}  # the distributions that have an element above the threshold
         for key, (_, boxes) in steady.items():
-            distributions[f"{labels[key]}, instantaneous"] = boxes
-            w20 = windowed(boxes, 20)
-            if w20 is not None:
-                distributions[f"{labels[key]}, 20-snapshot window"] = w20
+            for name, ds in (("instantaneous", boxes), ("20-snapshot window", windowed(boxes, 20))):
+                if deforming(ds):
+                    distributions[f"{labels[key]}, {name}"] = ds
         thresholds = [threshold] + [t for t in THRESHOLDS if t > threshold]
-        save("07_coaxiality.png", lambda p: fg.coaxiality_figure(
-            distributions, thresholds, p, title=f"coaxiality of T0 and D0 on 5d boxes, {during_lines}"))
+        if distributions:
+            save("07_coaxiality.png", lambda p: fg.coaxiality_figure(
+                distributions, thresholds, p, title=f"coaxiality of T0 and D0 on 5d boxes, {during_lines}"))
         by_window = {labels[k]: [(r["window"], r["mean"]) for r in info[k]["coaxiality"]["by_window"]] for k in steady}
         codir = {}
         for key, (_, boxes) in steady.items():
             angle = tensor_angle(boxes["T0"].transpose(..., "i", "j").values, boxes["D0"].transpose(..., "i", "j").values)
-            codir[labels[key]] = angle[boxes["D0_norm"].transpose(*boxes["T0"].dims[:-2]).values > threshold]
-        save("08_coaxiality_windows.png", lambda p: fg.coaxiality_detail_figure(
-            by_window, codir, p, threshold, title=f"5d boxes, window length and codirectionality, {during_lines}"))
+            angle = angle[boxes["D0_norm"].transpose(*boxes["T0"].dims[:-2]).values > threshold]
+            if np.isfinite(angle).any():
+                codir[labels[key]] = angle
+        if codir and any(m is not None for rows in by_window.values() for _, m in rows):
+            save("08_coaxiality_windows.png", lambda p: fg.coaxiality_detail_figure(
+                by_window, codir, p, threshold, title=f"5d boxes, window length and codirectionality, {during_lines}"))
 
     # beyond the study: element size, intermediate principal stress, mu(I)
     if numbers.get("element_size") and any(r["n_cells"] for r in numbers["element_size"]["sizes"]):

@@ -180,6 +180,13 @@ def test_reproduce_bad_options_are_one_line_errors(tmp_path, args, message):
     assert not (tmp_path / "r").exists()
 
 
+def test_reproduce_refuses_to_run_under_an_mpi_launcher(tmp_path):
+    env = {**os.environ, "PMI_RANK": "0"}
+    result = subprocess.run([sys.executable, "-m", "granel.cli", "reproduce", "--out", str(tmp_path / "r")],
+                            capture_output=True, text=True, env=env)
+    assert result.returncode == 2 and "MPI launcher" in result.stderr and not (tmp_path / "r").exists()
+
+
 def test_reproduce_refuses_a_file_as_its_folder(tmp_path):
     target = tmp_path / "run.h5"
     target.write_bytes(b"precious")

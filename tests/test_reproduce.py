@@ -131,6 +131,21 @@ def test_numbers_name_the_flows_and_the_times_used(killed_and_resumed):
     assert "Stage times" in report and "time shown" in report
 
 
+@requires_lammps
+def test_figures_refuses_a_changed_product(killed_and_resumed):
+    out, _ = killed_and_resumed
+    numbers = out / "analysis" / "numbers.json"
+    kept = numbers.read_bytes()
+    report = (out / "report.html").read_bytes()
+    try:
+        numbers.write_bytes(kept.replace(b'"size"', b'"Size"', 1))  # edited by hand: no longer what the stage made
+        result = subprocess.run([sys.executable, "-m", "granel.cli", "figures", str(out)], capture_output=True, text=True)
+        assert result.returncode == 2 and "changed since it was made" in result.stderr
+        assert (out / "report.html").read_bytes() == report  # the report is not rewritten from it
+    finally:
+        numbers.write_bytes(kept)
+
+
 def test_reproduce_refuses_a_folder_of_other_files(tmp_path):
     from granel.errors import InputError
     from granel.reproduce import reproduce

@@ -8,11 +8,11 @@ The reproduction is a chain of stages (:mod:`granel.stages`) under one output fo
     DIR/measure-FLOW/     cells.nc (2.5d cells), boxes.nc (5d boxes), every frame, instantaneous
     DIR/tracers-FLOW/     tracers.nc (Lagrangian elements from t = 0)
     DIR/sizes/            sizes.json (the element-size study, 1d to 10d cells)
-    DIR/analysis/         numbers.json, series.nc (what the figures draw beyond the stored fields)
+    DIR/analysis/         numbers.json (every number, and what the figures draw beyond the stored fields)
     DIR/figures/          every figure as PNG
-    DIR/report/           report.html (self-contained), report.md, numbers.json
 
-and ``DIR/report.html``, ``DIR/report.md``, ``DIR/numbers.json`` copied out of ``DIR/report``. Each
+and, written afresh by every run, ``DIR/report.html`` (self-contained), ``DIR/report.md`` and
+``DIR/numbers.json`` (the analysis' numbers with each stage's time). Each
 stage is reused while its inputs (scenario, options, granel's version, the stages it reads) are
 unchanged; an interrupted reproduction continues where it stopped (a simulation from its last
 checkpoint). ``granel figures DIR`` redraws the figures and the report from the stored data.
@@ -317,17 +317,16 @@ def _tracers_stage(run_path: Path, cells_path: Path):
     """Lagrangian elements on a 5d lattice from t = 0, over the whole run."""
 
     def compute(folder: Path, resume: bool) -> list[str]:
+        import xarray as xr
+
         from .fieldsfile import load_fields
         from .runfile import load
         from .tracers import Tracers
 
-        from .errors import InputError as _InputError
-        import xarray as xr
-
         with load(run_path) as run:
             try:
                 history = Tracers(spacing=5.0, start=0).compute(run, load_fields(cells_path), progress=True).history
-            except _InputError as exc:  # a packing too shallow for one 5d element: no tracer, and the report says why
+            except InputError as exc:  # a packing too shallow for one 5d element: no tracer, and the report says why
                 history = xr.Dataset(attrs={"no_tracers": str(exc)})
         history.to_netcdf(folder / "tracers.nc")
         return ["tracers.nc"]
@@ -609,6 +608,11 @@ def _figures_stage(sims, measured, tracked, analysis, plan, progress=True):
     return compute
 
 
+def _figures_inputs(analysis: StageResult, sims: dict) -> dict:
+    """What the figures depend on: the numbers and the runs (whose frames some figures draw)."""
+    return {"analysis": analysis.digest, "runs": [sims[f"sim-{f.key}"].digest for f in FLOWS]}
+
+
 def write_report(out: Path, numbers: dict, figures: StageResult, results: list[StageResult]) -> Path:
     """DIR/report.html (self-contained), DIR/report.md and DIR/numbers.json, written atomically."""
     from .report import report_blocks, write_html, write_markdown
@@ -652,8 +656,8 @@ def redraw(out) -> Path:
     sims = {k: v for k, v in stored.items() if k.startswith("sim-")}
     measured = {f.key: stored[f"measure-{f.key}"] for f in FLOWS}
     tracked = {f.key: stored[f"tracers-{f.key}"] for f in FLOWS}
-    figures = store.run("figures", {"analysis": stored["analysis"].digest, "redrawn": time.time()},
-                        _figures_stage(sims, measured, tracked, stored["analysis"], plan))
+    figures = store.run("figures", _figures_inputs(stored["analysis"], sims),
+                        _figures_stage(sims, measured, tracked, stored["analysis"], plan), force=True)
     numbers = json.loads(stored["analysis"].path("numbers.json").read_text())
     return write_report(out, numbers, figures, [*stored.values(), figures])
 
@@ -690,8 +694,8 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     measured, tracked = measure_flows(store, sims, options, reporter)
     sizes, analysis = analyse_flows(store, sims, measured, tracked, plan, options, reporter)
     reporter.start("figures", "every figure as PNG")
-    inputs = {"analysis": analysis.digest, "runs": [sims[f"sim-{f.key}"].digest for f in FLOWS]}
-    figures = store.run("figures", inputs, _figures_stage(sims, measured, tracked, analysis, plan, progress))
+    figures = store.run("figures", _figures_inputs(analysis, sims),
+                        _figures_stage(sims, measured, tracked, analysis, plan, progress))
     reporter.done(figures)
     reporter.start("report", "report.html, report.md, numbers.json")
     numbers = json.loads(analysis.path("numbers.json").read_text())

@@ -111,16 +111,18 @@ class StageStore:
         return StageResult(name, folder, tuple(manifest["products"]), manifest["digest"], True, 0.0,
                            float(manifest.get("seconds", 0.0)))
 
-    def run(self, name: str, inputs: dict, compute: Callable[..., list[str]], resume: bool = True) -> StageResult:
+    def run(self, name: str, inputs: dict, compute: Callable[..., list[str]], resume: bool = True,
+            force: bool = False) -> StageResult:
         """Run (or reuse) the stage ``name``: ``compute(folder, resume=bool)`` writes its products into
         ``folder`` and returns their names. ``resume=False``: a stage that started with the same inputs
-        and did not finish is started afresh instead of continued."""
+        and did not finish is started afresh instead of continued. ``force=True``: run it even where
+        it could be reused (e.g. to redraw figures after granel's figure code changed)."""
         if not name or "/" in name or name.startswith("."):
             raise InputError(f"stage name {name!r}: expected a plain folder name")
         folder = self.root / name
         digest = inputs_digest(inputs)
         manifest = self._manifest(folder) if folder.is_dir() else None
-        if manifest is not None and manifest.get("digest") == digest and self._intact(folder, manifest):
+        if not force and manifest is not None and manifest.get("digest") == digest and self._intact(folder, manifest):
             return StageResult(name, folder, tuple(manifest["products"]), digest, True, 0.0,
                                float(manifest.get("seconds", 0.0)))
         started = folder / STARTED

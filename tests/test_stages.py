@@ -36,6 +36,15 @@ def test_reused_while_inputs_are_unchanged(tmp_path):
     assert stage.calls == 2
 
 
+def test_force_runs_a_reusable_stage_and_keeps_its_digest(tmp_path):
+    store, stage = StageStore(tmp_path), Counter()
+    first = store.run("figures", {"analysis": "abc"}, stage)
+    forced = store.run("figures", {"analysis": "abc"}, stage, force=True)
+    assert stage.calls == 2 and not forced.reused and forced.digest == first.digest
+    assert store.run("figures", {"analysis": "abc"}, stage).reused  # reusable again after it
+    assert stage.calls == 2
+
+
 @pytest.mark.parametrize("damage", ["delete", "edit"])
 def test_damaged_products_are_recomputed(tmp_path, damage):
     store, stage = StageStore(tmp_path), Counter()

@@ -25,14 +25,15 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from typing import Sequence
 
 import numpy as np
 import xarray as xr
 
 from .errors import InputError
-from .findings import INSIDE_PHI, I0_phi_fit, codirectionality, mean_coaxiality, mu_inside, phi_I0_fit
-from .statistics import Estimate, block_bootstrap, fit_mu_of_I, lode_parameter, mu_of_I
+from .findings import INSIDE_PHI, I0_phi_fit, _frames, codirectionality, lode_by_state, mean_coaxiality, mu_inside, phi_I0_fit
+from .statistics import Estimate, block_bootstrap, fit_mu_of_I, mu_of_I
 from .steady import SteadyWindow, discharge, mean_speed, steady_window
 from .study import JOP_FORTERRE_POULIQUEN_2006, STUDY
 
@@ -107,6 +108,8 @@ def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | N
     """Time averages of ``window`` consecutive records (tensors first), a new one every ``stride``."""
     from .measurement import time_average
 
+    from .pipeline import window_groups
+
     n = fields.sizes["time"]
     if window > n:
         return None
@@ -115,7 +118,7 @@ def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | N
     records = [fields.isel(time=k) for k in range(n)]
     for r in records:
         r.attrs["time"] = float(r.time)
-    averaged = [time_average(records[s : s + window]) for s in range(0, n - window + 1, stride)]
+    averaged = [time_average([records[k] for k in group]) for group in window_groups(range(n), window, stride)]
     return xr.concat(averaged, dim="time", coords="minimal", compat="override", combine_attrs="drop_conflicts")
 
 
@@ -132,11 +135,7 @@ def without_pusher(fields: xr.Dataset, frozen_below: float, speed: float, arrest
 
 def _stack(fields: Sequence[xr.Dataset], name: str, n_t: int) -> np.ndarray:
     """(n_t, cells of all flows) of one variable, each flow's first ``n_t`` records."""
-    rows = []
-    for f in fields:
-        v = f[name].transpose("time", ...).values[:n_t]
-        rows.append(v.reshape(n_t, -1))
-    return np.concatenate(rows, axis=1)
+    return np.concatenate([_frames(f[name])[:n_t] for f in fields], axis=1)
 
 
 def mu_I_fit(flows: Sequence[xr.Dataset], min_phi: float = INSIDE_PHI, n_boot: int = 200, seed: int = 0) -> dict:
@@ -194,6 +193,28 @@ def material_tracers(history: xr.Dataset, arrest_time: float, frozen_below: floa
     return history.where(mask)
 
 
+def flow_tracers(flow: dict, arrest_time: float) -> xr.Dataset | None:
+    """A flow's tracers restricted to its material (:func:`material_tracers`; a push's frozen layer
+    left out), or None where no tracer could be seeded."""
+    history = flow.get("tracers")
+    if history is None or not history.sizes.get("tracer", 0):
+        return None
+    return material_tracers(history, arrest_time, (flow.get("pusher") or (None,))[0])
+
+
+def steady_fields(flow: dict, steady: dict | None, arrest_time: float) -> tuple[xr.Dataset, xr.Dataset] | None:
+    """A flow's cells and boxes over its steady window (``steady``: the window's record in
+    numbers.json, or None), the push's pusher blanked (:func:`without_pusher`): what every statistic
+    of a flowing state, and its figure, uses."""
+    if not steady:
+        return None
+    sel = slice(steady["start"], steady["stop"])
+    pair = (flow["cells"].isel(time=sel), flow["boxes"].isel(time=sel))
+    if flow.get("pusher") is not None:  # (frozen_below, speed): statistics of the material only
+        pair = tuple(without_pusher(ds, *flow["pusher"], arrest_time) for ds in pair)
+    return pair
+
+
 def lagrangian(tracers: dict, arrest_time: float) -> dict:
     """Dilation mu of failing elements, and the spread of the phi-|E| collapse across flows, from
     histories already restricted to the material (:func:`material_tracers`)."""
@@ -228,7 +249,8 @@ def lagrangian(tracers: dict, arrest_time: float) -> dict:
             means.append(float(np.mean(phis[sel])) if sel.sum() >= 5 else np.nan)
         curves[key] = means
     table = np.array(list(curves.values()))
-    with np.errstate(invalid="ignore"), _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a bin no flow reaches: NaN, left out below
         spread = np.nanstd(table, axis=0) if table.size else np.array([])
     counted = np.sum(np.isfinite(table), axis=0) >= 2 if table.size else np.array([], bool)
     dilation = None
@@ -243,30 +265,10 @@ def lagrangian(tracers: dict, arrest_time: float) -> dict:
                       "mean_spread": _num(np.nanmean(spread[counted])) if counted.any() else None}}
 
 
-class _quiet:
-    def __enter__(self):
-        import warnings
-
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
-        warnings.simplefilter("ignore", RuntimeWarning)
-
-    def __exit__(self, *exc):
-        self._w.__exit__(*exc)
-
-
 def lode(fields: Sequence[xr.Dataset], threshold: float, min_phi: float = INSIDE_PHI) -> dict:
+    """Median and quartiles of the Lode parameter, flowing (|D0| > ``threshold``) and static cells."""
     out = {}
-    for label, flowing in (("flowing", True), ("static", False)):
-        values = []
-        for f in fields:
-            b = lode_parameter(-f["T"].transpose(..., "i", "j").values).ravel()
-            dims = f["T"].dims[:-2]
-            inside = (f["phi"] > min_phi).transpose(*dims).values.ravel()
-            rate = f["D0_norm"].transpose(*dims).values.ravel()
-            sel = inside & ((rate > threshold) if flowing else (rate <= threshold)) & np.isfinite(b)
-            values.append(b[sel])
-        v = np.concatenate(values) if values else np.array([])
+    for label, v in lode_by_state(fields, threshold, min_phi).items():
         out[label] = {"n": int(v.size), "median": _num(np.median(v)) if v.size else None,
                       "q25": _num(np.quantile(v, 0.25)) if v.size else None,
                       "q75": _num(np.quantile(v, 0.75)) if v.size else None}
@@ -311,10 +313,8 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         out["flows"][key] = record
         if window is None:
             continue
-        sel = slice(window.start, window.stop)
-        cells, boxes = f["cells"].isel(time=sel), f["boxes"].isel(time=sel)
-        if f.get("pusher") is not None:  # (frozen_below, speed): statistics of the material only
-            cells, boxes = (without_pusher(ds, *f["pusher"], plan.arrest_time) for ds in (cells, boxes))
+        cells, boxes = steady_fields(f, record["steady"], plan.arrest_time)
+        if f.get("pusher") is not None:
             record["pusher_excluded"] = {"frozen_below": f["pusher"][0], "speed": f["pusher"][1]}
         steady_cells[key], steady_boxes[key] = cells, boxes
         record["mu_inside"] = {k: estimate_dict(v) for k, v in mu_inside(cells, n_boot=plan.n_boot).items()}
@@ -329,20 +329,21 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         say("all flows: phi-|I0| fits, mu(I), Lode parameter")
         pooled = {"cells": steady_cells, "boxes": steady_boxes}
         out["pooled"] = _pooled(pooled, plan, threshold)
-    tracked = {k: f["tracers"] for k, f in flows.items()
-               if f.get("tracers") is not None and f["tracers"].sizes.get("tracer", 0)}
+    material = {k: flow_tracers(f, plan.arrest_time) for k, f in flows.items()}
+    tracked = {k: h for k, h in material.items() if h is not None}
     out["no_tracers"] = {k: str(f["tracers"].attrs.get("no_tracers", "no tracers")) for k, f in flows.items()
                          if k not in tracked}
     if tracked:
         say("Lagrangian elements")
-        out["lagrangian"] = lagrangian({k: material_tracers(h, plan.arrest_time, (flows[k].get("pusher") or (None,))[0])
-                                        for k, h in tracked.items()}, plan.arrest_time)
+        out["lagrangian"] = lagrangian(tracked, plan.arrest_time)
     if sizes is not None:
         out["element_size"] = sizes
     return out
 
 
 def _coaxiality(boxes: xr.Dataset, plan) -> dict:
+    from .measurement import coaxiality
+
     threshold = plan.coaxiality_threshold
     n = boxes.sizes["time"]
     res = {"instantaneous": estimate_dict(mean_coaxiality(boxes, threshold, n_boot=plan.n_boot)),
@@ -359,10 +360,9 @@ def _coaxiality(boxes: xr.Dataset, plan) -> dict:
         if avg is None:
             by_window.append({"window": w, "mean": None, "n_windows": 0})
             continue
-        deforming = avg.D0_norm.values > threshold
-        angles = avg.coaxiality_angle.values[deforming]
-        by_window.append({"window": w, "mean": _num(np.nanmean(angles)) if angles.size else None,
-                          "n_windows": int(avg.sizes["time"]), "n_elements": int(np.isfinite(angles).sum())})
+        stats = coaxiality(avg, threshold)
+        by_window.append({"window": w, "mean": _num(stats.mean), "n_windows": int(avg.sizes["time"]),
+                          "n_elements": stats.n_elements})
     res["by_window"] = by_window
     res["by_threshold"] = []
     for t in THRESHOLDS:
@@ -371,9 +371,8 @@ def _coaxiality(boxes: xr.Dataset, plan) -> dict:
             if ds is None:
                 row[name] = None
                 continue
-            angles = ds.coaxiality_angle.values[ds.D0_norm.values > t]
-            row[name] = _num(np.nanmean(angles)) if np.isfinite(angles).any() else None
-            row[f"n_{name}"] = int(np.isfinite(angles).sum())
+            stats = coaxiality(ds, t)
+            row[name], row[f"n_{name}"] = _num(stats.mean), stats.n_elements
         res["by_threshold"].append(row)
     return res
 

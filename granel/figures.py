@@ -40,10 +40,7 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
         filled = np.flatnonzero((ds.n_particles > 0).any([d for d in ds.n_particles.dims if d != "z"]).values)
         if filled.size:  # and below the lowest particle (the box may reach below the base)
             ds = ds.isel(z=slice(filled[0], min(ds.sizes["z"], filled[-1] + 2)))
-    x, z = ds.x.values, ds.z.values
-    dx = x[1] - x[0] if len(x) > 1 else 1.0
-    dz = z[1] - z[0] if len(z) > 1 else 1.0
-    extent = (x[0] - dx / 2, x[-1] + dx / 2, z[0] - dz / 2, z[-1] + dz / 2)
+    extent = _extent(ds)
     width = (extent[1] - extent[0]) / (extent[3] - extent[2])
     n = len(variables)
     panel = min(4.5, max(2.8, 1.4 + 3.2 * width))
@@ -205,21 +202,12 @@ def lode_figure(fields, path, threshold: float, title: str | None = None, min_ph
     Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
-    from .statistics import lode_parameter
+    from .findings import lode_by_state
 
-    parts = [fields] if isinstance(fields, xr.Dataset) else list(fields)  # one Dataset, or several (flows)
-    b, inside, rate = [], [], []
-    for ds in parts:
-        dims = ds["T"].dims[:-2]
-        b.append(lode_parameter(-ds["T"].transpose(..., "i", "j").values).ravel())
-        inside.append((ds["phi"] > min_phi).transpose(*dims).values.ravel())
-        rate.append(ds["D0_norm"].transpose(*dims).values.ravel())
-    b, inside, rate = (np.concatenate(v) for v in (b, inside, rate))
     fig = Figure(figsize=(6.2, 4.4), layout="constrained")
     ax = fig.subplots()
     edges = np.linspace(0.0, 1.0, 21)
-    for name, select in (("flowing", inside & (rate > threshold)), ("static", inside & (rate <= threshold))):
-        values = b[select & np.isfinite(b)]
+    for name, values in lode_by_state(fields, threshold, min_phi).items():
         if values.size:
             ax.hist(values, bins=edges, density=True, histtype="step", lw=1.8,
                     label=f"{name}: {values.size} cells, median b = {np.median(values):.2f}")

@@ -28,7 +28,8 @@ from .errors import InputError
 from .statistics import Estimate, block_bootstrap, fit_line, tensor_angle
 from .study import STUDY
 
-__all__ = ["mu_inside", "mean_coaxiality", "codirectionality", "PhiI0Fit", "phi_I0_fit", "I0_phi_fit"]
+__all__ = ["mu_inside", "mean_coaxiality", "codirectionality", "PhiI0Fit", "phi_I0_fit", "I0_phi_fit",
+           "lode_by_state"]
 
 #: cells count as inside the packing above this packing fraction
 INSIDE_PHI = 0.5
@@ -159,3 +160,21 @@ def I0_phi_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: fl
 
     return {"k": block_bootstrap(stacked, k, n_boot=n_boot, seed=seed),
             "phi_0": block_bootstrap(stacked, phi_0, n_boot=n_boot, seed=seed)}
+
+
+def lode_by_state(fields, threshold: float, min_phi: float = INSIDE_PHI) -> dict[str, np.ndarray]:
+    """The finite Lode parameters b of the stress (:func:`granel.statistics.lode_parameter` of -sym(T))
+    in the elements inside the packing of one Dataset or several pooled, split into "flowing"
+    (|D0| > ``threshold``, 1/tau) and "static"."""
+    from .statistics import lode_parameter
+
+    parts = [fields] if isinstance(fields, xr.Dataset) else list(fields)
+    b, inside, rate = [], [], []
+    for ds in parts:
+        dims = ds["T"].dims[:-2]
+        b.append(lode_parameter(-ds["T"].transpose(..., "i", "j").values).ravel())
+        inside.append((ds["phi"] > min_phi).transpose(*dims).values.ravel())
+        rate.append(ds["D0_norm"].transpose(*dims).values.ravel())
+    b, inside, rate = (np.concatenate(v) for v in (b, inside, rate))
+    inside &= np.isfinite(b)
+    return {"flowing": b[inside & (rate > threshold)], "static": b[inside & (rate <= threshold)]}

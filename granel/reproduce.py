@@ -480,16 +480,10 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
         if progress:
             print(f"      drew {name} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
 
-    from .analysis import without_pusher
+    from .analysis import flow_tracers, steady_fields
 
-    steady = {}  # the fields of each flow's steady window, as the numbers use them
-    for k, f in flows.items():
-        if info[k]["steady"]:
-            sel = slice(info[k]["steady"]["start"], info[k]["steady"]["stop"])
-            pair = (f["cells"].isel(time=sel), f["boxes"].isel(time=sel))
-            if f.get("pusher") is not None:
-                pair = tuple(without_pusher(ds, *f["pusher"], plan.arrest_time) for ds in pair)
-            steady[k] = pair
+    steady = {k: steady_fields(f, info[k]["steady"], plan.arrest_time) for k, f in flows.items()}
+    steady = {k: pair for k, pair in steady.items() if pair is not None}  # as the numbers use them
     labels = {k: f["label"] for k, f in flows.items()}
     during = "steady flow: " + "; ".join(
         f"{labels[k]} t = {info[k]['steady']['t_start']:.1f}-{info[k]['steady']['t_stop']:.1f} tau" for k in steady)
@@ -541,10 +535,8 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
                 title=f"phi against |I0|, 2.5d cells inside the packing,\nthe first {n_t} frames of each {during_lines}"))
 
     # fig. 6: Lagrangian elements
-    from .analysis import material_tracers
-
-    material = {labels[k]: material_tracers(f["tracers"], plan.arrest_time, (f.get("pusher") or (None,))[0])
-                for k, f in flows.items() if f["tracers"].sizes.get("tracer", 0)}
+    material = {labels[k]: flow_tracers(f, plan.arrest_time) for k, f in flows.items()}
+    material = {k: h for k, h in material.items() if h is not None}
     if material:
         save("06_lagrangian.png", lambda p: fg.lagrangian_figure(
             material, p, arrest_time=plan.arrest_time,
@@ -553,14 +545,12 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
     # coaxiality: distributions (instantaneous, 20-snapshot window), threshold, window length, codirectionality
     if steady:
         from .analysis import THRESHOLDS, windowed
-
-        def deforming(ds) -> bool:
-            return ds is not None and bool((np.isfinite(ds.coaxiality_angle) & (ds.D0_norm > threshold)).any())
+        from .measurement import coaxiality
 
         distributions = {}  # the distributions that have an element above the threshold
         for key, (_, boxes) in steady.items():
             for name, ds in (("instantaneous", boxes), ("20-snapshot window", windowed(boxes, 20))):
-                if deforming(ds):
+                if ds is not None and coaxiality(ds, threshold).n_elements:
                     distributions[f"{labels[key]}, {name}"] = ds
         thresholds = [threshold] + [t for t in THRESHOLDS if t > threshold]
         if distributions:

@@ -105,3 +105,17 @@ def publish(tmp, path, overwrite: bool) -> None:
         os.replace(tmp, path)
         return
     os.unlink(tmp)
+
+
+def write_atomically(path, write) -> Path:
+    """Replace ``path`` with what ``write(tmp)`` writes to an exclusive temporary beside it, in one
+    rename: a reader (or a kill) sees the old file or the new one, never part of one. The temporary
+    is removed when ``write`` fails."""
+    tmp = temporary_beside(path, ".tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return Path(path)

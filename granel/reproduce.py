@@ -26,17 +26,17 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .errors import EngineError, InputError, MissingInputError
+from .outputs import write_atomically
 from .scenario import Scenario, preset
 from .stages import StageResult, StageStore
 
@@ -188,8 +188,12 @@ def open_folder(out: Path, size: str | None) -> dict:
         raise MissingInputError(f"--out {out}: the folder {out.parent} does not exist; create it first")
     out.mkdir(exist_ok=True)
     record = {"size": size, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    marker.write_text(json.dumps(record, indent=1))
+    _write_marker(out, record)
     return record
+
+
+def _write_marker(out: Path, record: dict) -> None:
+    write_atomically(out / MARKER, lambda tmp: tmp.write_text(json.dumps(record, indent=1)))
 
 
 class _Reporter:
@@ -609,16 +613,11 @@ def write_report(out: Path, numbers: dict, figures: StageResult, results: list[S
 
     times = [(r.name, r.recorded_seconds, r.reused) for r in results]
     blocks = report_blocks(numbers, [p for p in figures.products if p.endswith(".png")], times)
-    written = {}
-    for name, write in (("report.md", lambda p: write_markdown(blocks, p, figure_dir=figures.folder.name)),
-                        ("report.html", lambda p: write_html(blocks, p, figures.folder)),
-                        ("numbers.json", lambda p: p.write_text(json.dumps({**numbers, "stage_seconds": {
-                            n: t for n, t, _ in times}}, indent=1)))):
-        tmp = out / f".{name}.{os.getpid()}.tmp"
-        write(tmp)
-        os.replace(tmp, out / name)
-        written[name] = out / name
-    return written["report.html"]
+    seconds = {n: t for n, t, _ in times}
+    write_atomically(out / "report.md", lambda p: write_markdown(blocks, p, figure_dir=figures.folder.name))
+    write_atomically(out / "numbers.json", lambda p: p.write_text(json.dumps({**numbers, "stage_seconds": seconds},
+                                                                             indent=1)))
+    return write_atomically(out / "report.html", lambda p: write_html(blocks, p, figures.folder))
 
 
 def _stored(store: StageStore) -> dict:
@@ -667,9 +666,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     record = open_folder(options.out, size)
     if record.get("plan") != json.loads(json.dumps(asdict(plan))):
         record["plan"] = asdict(plan)
-        tmp = options.out / f".{MARKER}.{os.getpid()}.tmp"
-        tmp.write_text(json.dumps(record, indent=1))
-        os.replace(tmp, options.out / MARKER)
+        _write_marker(options.out, record)
     store = StageStore(options.out)
     if progress:
         estimate = estimate_seconds(plan, np)

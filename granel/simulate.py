@@ -45,7 +45,7 @@ from pathlib import Path
 
 from .errors import BusyError, EngineError, InputError, MissingInputError, OutputExistsError, RunFileError
 from .measurement import bulk_packing_fraction
-from .outputs import refuse_inputs_as_outputs
+from .outputs import refuse_inputs_as_outputs, write_atomically
 from .runfile import RunWriter, check_replaceable, load
 from .scenario import Scenario
 
@@ -148,9 +148,7 @@ def _paths(out: Path) -> dict:
 
 
 def _write_json_atomic(path: Path, data: dict):
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+    write_atomically(path, lambda tmp: tmp.write_text(json.dumps(data, indent=1)))
 
 
 class _Driver:

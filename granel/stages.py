@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import time
 from dataclasses import dataclass
@@ -28,6 +27,7 @@ from pathlib import Path
 from typing import Callable
 
 from .errors import InputError, MissingInputError, RunFileError
+from .outputs import write_atomically
 
 __all__ = ["StageResult", "StageStore", "inputs_digest"]
 
@@ -143,8 +143,6 @@ class StageStore:
             records[product] = {"size": path.stat().st_size, "sha256": _file_sha256(path)}
         record = {"stage": name, "digest": digest, "inputs": inputs, "products": records, "seconds": seconds,
                   "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-        tmp = folder / f".{MANIFEST}.{os.getpid()}.tmp"
-        tmp.write_text(json.dumps(record, indent=1, sort_keys=True))
-        os.replace(tmp, folder / MANIFEST)
+        write_atomically(folder / MANIFEST, lambda tmp: tmp.write_text(json.dumps(record, indent=1, sort_keys=True)))
         started.unlink(missing_ok=True)
         return StageResult(name, folder, tuple(records), digest, False, seconds, seconds)

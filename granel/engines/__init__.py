@@ -20,8 +20,14 @@ def _lammps(**options):
     return LammpsEngine(**options)
 
 
+def _native(**options):
+    from .native import NativeEngine  # noqa: PLC0415
+
+    return NativeEngine(**options)
+
+
 #: name -> factory(**options) of an Engine
-ENGINES = {"lammps": _lammps}
+ENGINES = {"lammps": _lammps, "native": _native}
 
 
 def make_engine(name: str = "lammps", **options) -> Engine:

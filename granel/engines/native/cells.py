@@ -1,0 +1,32 @@
+"""The cell grid of a neighbour rebuild: cells at least one cut-off wide over the particles' extent."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: cells per particle at most (a particle far above the packing makes the cells taller, not more)
+MAX_CELLS_PER_PARTICLE = 8
+
+
+def cell_grid(x: np.ndarray, radius: np.ndarray, half_width: float, period: float, skin: float):
+    """(lo, inv_cell, n_cells, cut) for particles ``x``: cells at least ``cut`` = 2 R_max + skin wide;
+    y periodic (one column when the period holds fewer than 3 cells)."""
+    cut = 2.0 * float(radius.max(initial=0.5)) + skin
+    xlo = min(-half_width, float(x[:, 0].min(initial=0.0))) - 1e-9
+    xhi = max(half_width, float(x[:, 0].max(initial=0.0))) + 1e-9
+    zlo = float(x[:, 2].min(initial=0.0)) - 1e-9
+    zhi = float(x[:, 2].max(initial=0.0)) + 1e-9
+    nx = max(1, int((xhi - xlo) / cut))
+    ny = int(period / cut)
+    ny = ny if ny >= 3 else 1
+    nz = max(1, int((zhi - zlo) / cut))
+    limit = MAX_CELLS_PER_PARTICLE * max(len(x), 1) + 64
+    if nx * ny * nz > limit:
+        nz = max(1, limit // (nx * ny))
+    lo = np.array([xlo, 0.0, zlo])
+    inv = np.array([nx / (xhi - xlo), ny / period, nz / (zhi - zlo)])
+    if not all(math.isfinite(v) for v in inv):
+        raise ValueError("cell grid: non-finite extent")
+    return lo, inv, np.array([nx, ny, nz], np.int64), cut

@@ -1,0 +1,94 @@
+"""Random insertion without overlap (``create_atoms random ... overlap``), deterministic for a seed."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _cell(p, glo, gap, nc):
+    c0 = int((p[0] - glo[0]) / gap)
+    c1 = int((p[1] - glo[1]) / gap)
+    c2 = int((p[2] - glo[2]) / gap)
+    if c0 < 0 or c1 < 0 or c2 < 0 or c0 >= nc[0] or c1 >= nc[1] or c2 >= nc[2]:
+        return -1
+    return (c2 * nc[1] + c1) * nc[0] + c0
+
+
+@numba.njit(cache=True)
+def _add(p, pts, nxt, head, count, glo, gap, nc, period):
+    """Put p, and its images one period away in y when they fall in the hash, into the hash."""
+    for shift in (0.0, period, -period):
+        q = p.copy()
+        q[1] += shift
+        k = _cell(q, glo, gap, nc)
+        if k < 0:
+            continue
+        m = count[0]
+        pts[m] = q
+        nxt[m] = head[k]
+        head[k] = m
+        count[0] = m + 1
+
+
+@numba.njit(cache=True)
+def _free(p, pts, nxt, head, glo, gap, nc):
+    c0 = int((p[0] - glo[0]) / gap)
+    c1 = int((p[1] - glo[1]) / gap)
+    c2 = int((p[2] - glo[2]) / gap)
+    for cz in range(c2 - 1, c2 + 2):
+        for cy in range(c1 - 1, c1 + 2):
+            for cx in range(c0 - 1, c0 + 2):
+                if cx < 0 or cy < 0 or cz < 0 or cx >= nc[0] or cy >= nc[1] or cz >= nc[2]:
+                    continue
+                q = head[(cz * nc[1] + cy) * nc[0] + cx]
+                while q >= 0:
+                    d0 = p[0] - pts[q, 0]
+                    d1 = p[1] - pts[q, 1]
+                    d2 = p[2] - pts[q, 2]
+                    if d0 * d0 + d1 * d1 + d2 * d2 < gap * gap:
+                        return False
+                    q = nxt[q]
+    return True
+
+
+@numba.njit(cache=True)
+def _place(existing, lo, hi, n, gap, max_tries, seed, period):
+    np.random.seed(seed)
+    size = hi - lo
+    glo = lo - gap
+    nc = np.empty(3, np.int64)
+    for a in range(3):
+        nc[a] = max(1, int((size[a] + 2 * gap) / gap) + 1)
+    head = np.full(nc[0] * nc[1] * nc[2], -1, np.int64)
+    m_max = 3 * (existing.shape[0] + n)
+    nxt = np.full(m_max, -1, np.int64)
+    pts = np.empty((m_max, 3))
+    count = np.zeros(1, np.int64)
+    for i in range(existing.shape[0]):
+        p = existing[i].copy()
+        p[1] = p[1] - period * np.floor(p[1] / period)
+        _add(p, pts, nxt, head, count, glo, gap, nc, period)
+    out = np.empty((n, 3))
+    placed = 0
+    p = np.empty(3)
+    for _ in range(n):
+        for _try in range(max_tries):
+            for a in range(3):
+                p[a] = lo[a] + np.random.random() * size[a]
+            if _free(p, pts, nxt, head, glo, gap, nc):
+                _add(p, pts, nxt, head, count, glo, gap, nc, period)
+                out[placed] = p
+                placed += 1
+                break
+    return out[:placed]
+
+
+def random_positions(existing: np.ndarray, lo, hi, n: int, gap: float, max_tries: int, seed: int,
+                     period: float) -> np.ndarray:
+    """Up to ``n`` points uniform in the box ``lo``-``hi`` (y within one period from 0), each at least
+    ``gap`` from every other and from ``existing`` (minimum image in y); deterministic for ``seed``."""
+    existing = np.ascontiguousarray(existing, dtype=np.float64).reshape(-1, 3)
+    return _place(existing, np.asarray(lo, float), np.asarray(hi, float), int(n), float(gap), int(max_tries),
+                  int(seed) % (2**32), float(period))

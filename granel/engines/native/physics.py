@@ -1,0 +1,225 @@
+"""The native engine's physics, written once as scalar functions (compiled for the CPU and for CUDA).
+
+Each function takes and returns plain floats (tuples of them), so that the
+same source compiles with ``numba.njit`` (:mod:`.cpu`) and as a CUDA device
+function (:mod:`.cuda`); only the loops that map them over particles and
+pairs differ between the targets. The formulas are LAMMPS 22 Jul 2025's
+(docs/lammps.md, docs/physics.md), in LAMMPS's order of operations, so that
+the two engines agree to round-off from the same state:
+
+* :func:`pair_contact`: ``pair gran/hooke/history`` (the classic form: the
+  history is incremented, then projected onto the tangent plane without
+  keeping its length; the Coulomb rescale includes the damping term);
+* :func:`wall_contact`: the ``granular hooke ... tangential linear_history
+  ... damping mass_velocity`` walls (the history is first rotated into the
+  tangent plane keeping its length, then incremented; the effective mass is
+  the particle's);
+* :func:`plane_gap`, :func:`block_gap`: the contact geometry of LAMMPS's
+  ``xplane``/``zplane`` walls (only the nearer of two planes acts) and of a
+  ``block`` region with ``side out`` (the nearest point of the block: a face,
+  an edge or a corner);
+* :func:`kick`, :func:`drift`: ``fix nve/sphere``'s half steps.
+
+Sign conventions: ``d = x_i - x_j`` (minimum image), forces are on ``i``.
+"""
+
+from __future__ import annotations
+
+import math
+
+#: LAMMPS's granular tangential models rotate the history only when its normal part exceeds this
+#: fraction of the Coulomb limit (gran_sub_mod_tangential.cpp)
+ROTATE_EPSILON = 1e-10
+#: moment of inertia of a solid sphere over m R^2
+SPHERE_INERTIA = 0.4
+
+
+def pair_contact(dx, dy, dz, vr1, vr2, vr3, oi1, oi2, oi3, oj1, oj2, oj3, radi, radj, meff,
+                 s1, s2, s3, kn, kt, gamman, gammat, xmu, dt, update):
+    """One particle pair of ``pair gran/hooke/history`` (dampflag 1), seen from particle i.
+
+    ``d`` = x_i - x_j, ``vr`` = v_i - v_j, ``oi``/``oj`` the spins, ``s`` the pair's shear history
+    (as i holds it; j holds its negative). ``update``: increment and project the history (LAMMPS skips
+    that in the force evaluation that starts each run). Returns ``(touching, fx, fy, fz, t1, t2, t3,
+    s1, s2, s3)``: the force on i, ``t`` = (d x F_t) / r with torque_i -= R_i t and torque_j -= R_j t,
+    and the new history (zero when the pair does not touch).
+    """
+    rsq = dx * dx + dy * dy + dz * dz
+    radsum = radi + radj
+    if rsq >= radsum * radsum:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    r = math.sqrt(rsq)
+    rinv = 1.0 / r
+    rsqinv = 1.0 / rsq
+
+    vnnr = vr1 * dx + vr2 * dy + vr3 * dz
+    vn1 = dx * vnnr * rsqinv
+    vn2 = dy * vnnr * rsqinv
+    vn3 = dz * vnnr * rsqinv
+    vt1 = vr1 - vn1
+    vt2 = vr2 - vn2
+    vt3 = vr3 - vn3
+    wr1 = (radi * oi1 + radj * oj1) * rinv
+    wr2 = (radi * oi2 + radj * oj2) * rinv
+    wr3 = (radi * oi3 + radj * oj3) * rinv
+
+    damp = meff * gamman * vnnr * rsqinv
+    ccel = kn * (radsum - r) * rinv - damp
+
+    vtr1 = vt1 - (dz * wr2 - dy * wr3)
+    vtr2 = vt2 - (dx * wr3 - dz * wr1)
+    vtr3 = vt3 - (dy * wr1 - dx * wr2)
+
+    if update:
+        s1 += vtr1 * dt
+        s2 += vtr2 * dt
+        s3 += vtr3 * dt
+    shrmag = math.sqrt(s1 * s1 + s2 * s2 + s3 * s3)
+    rsht = (s1 * dx + s2 * dy + s3 * dz) * rsqinv
+    if update:
+        s1 -= rsht * dx
+        s2 -= rsht * dy
+        s3 -= rsht * dz
+
+    fs1 = -(kt * s1 + meff * gammat * vtr1)
+    fs2 = -(kt * s2 + meff * gammat * vtr2)
+    fs3 = -(kt * s3 + meff * gammat * vtr3)
+    fs = math.sqrt(fs1 * fs1 + fs2 * fs2 + fs3 * fs3)
+    fn = xmu * math.fabs(ccel * r)
+    if fs > fn:
+        if shrmag != 0.0:
+            ratio = fn / fs
+            s1 = ratio * (s1 + meff * gammat * vtr1 / kt) - meff * gammat * vtr1 / kt
+            s2 = ratio * (s2 + meff * gammat * vtr2 / kt) - meff * gammat * vtr2 / kt
+            s3 = ratio * (s3 + meff * gammat * vtr3 / kt) - meff * gammat * vtr3 / kt
+            fs1 *= ratio
+            fs2 *= ratio
+            fs3 *= ratio
+        else:
+            fs1 = 0.0
+            fs2 = 0.0
+            fs3 = 0.0
+
+    fx = dx * ccel + fs1
+    fy = dy * ccel + fs2
+    fz = dz * ccel + fs3
+    t1 = rinv * (dy * fs3 - dz * fs2)
+    t2 = rinv * (dz * fs1 - dx * fs3)
+    t3 = rinv * (dx * fs2 - dy * fs1)
+    return True, fx, fy, fz, t1, t2, t3, s1, s2, s3
+
+
+def wall_contact(dx, dy, dz, r, v1, v2, v3, o1, o2, o3, radi, meff, h1, h2, h3,
+                 kn, kt, gamman, xgammat, mu, dt, update):
+    """One flat-wall contact of LAMMPS's ``granular hooke ... linear_history ... mass_velocity`` walls.
+
+    ``d`` = x_i - (the touching point of the wall), ``r`` = |d| < R_i; ``v``, ``o``: the particle's
+    velocity and spin (the wall is at rest); ``h`` the contact's history. Returns ``(fx, fy, fz,
+    tx, ty, tz, h1, h2, h3)``: force and torque on the particle and the new history.
+    """
+    rinv = 1.0 / r
+    delta = radi - r
+    n1 = dx * rinv
+    n2 = dy * rinv
+    n3 = dz * rinv
+
+    vnnr = v1 * n1 + v2 * n2 + v3 * n3
+    vt1 = v1 - vnnr * n1
+    vt2 = v2 - vnnr * n2
+    vt3 = v3 - vnnr * n3
+    wr1 = radi * o1
+    wr2 = radi * o2
+    wr3 = radi * o3
+    vtr1 = vt1 - (wr2 * n3 - wr3 * n2)
+    vtr2 = vt2 - (wr3 * n1 - wr1 * n3)
+    vtr3 = vt3 - (wr1 * n2 - wr2 * n1)
+
+    fnormal = kn * delta
+    damp_prefactor = gamman * meff
+    fntot = fnormal - damp_prefactor * vnnr
+    fscrit = math.fabs(fntot) * mu
+    damp = xgammat * damp_prefactor
+
+    if update:
+        rsht = h1 * n1 + h2 * n2 + h3 * n3
+        if math.fabs(rsht) * kt > ROTATE_EPSILON * fscrit:
+            shrmag = math.sqrt(h1 * h1 + h2 * h2 + h3 * h3)
+            h1 -= rsht * n1
+            h2 -= rsht * n2
+            h3 -= rsht * n3
+            prjmag = math.sqrt(h1 * h1 + h2 * h2 + h3 * h3)
+            scale = shrmag / prjmag if prjmag > 0 else 0.0
+            h1 *= scale
+            h2 *= scale
+            h3 *= scale
+        h1 += dt * vtr1
+        h2 += dt * vtr2
+        h3 += dt * vtr3
+
+    fs1 = -kt * h1 - damp * vtr1
+    fs2 = -kt * h2 - damp * vtr2
+    fs3 = -kt * h3 - damp * vtr3
+    magfs = math.sqrt(fs1 * fs1 + fs2 * fs2 + fs3 * fs3)
+    if magfs > fscrit:
+        shrmag = math.sqrt(h1 * h1 + h2 * h2 + h3 * h3)
+        if shrmag != 0.0:
+            ratio = fscrit / magfs
+            h1 = -(ratio * fs1 + damp * vtr1) / kt
+            h2 = -(ratio * fs2 + damp * vtr2) / kt
+            h3 = -(ratio * fs3 + damp * vtr3) / kt
+            fs1 *= ratio
+            fs2 *= ratio
+            fs3 *= ratio
+        else:
+            fs1 = 0.0
+            fs2 = 0.0
+            fs3 = 0.0
+
+    fx = fntot * n1 + fs1
+    fy = fntot * n2 + fs2
+    fz = fntot * n3 + fs3
+    tx = -radi * (n2 * fs3 - n3 * fs2)
+    ty = -radi * (n3 * fs1 - n1 * fs3)
+    tz = -radi * (n1 * fs2 - n2 * fs1)
+    return fx, fy, fz, tx, ty, tz, h1, h2, h3
+
+
+def plane_gap(x, lo, hi, has_lo, has_hi):
+    """Signed offset of a coordinate from the nearer of the planes ``lo``/``hi`` (LAMMPS's xplane/zplane).
+
+    Returns ``x - lo`` when the lower plane is nearer (or the only one), ``-(hi - x)`` otherwise.
+    """
+    if has_lo and has_hi:
+        del1 = x - lo
+        del2 = hi - x
+        if del1 < del2:
+            return del1
+        return -del2
+    if has_lo:
+        return x - lo
+    return -(hi - x)
+
+
+def block_gap(x, y, z, xlo, xhi, zlo, zhi):
+    """Contact geometry of a block region with ``side out``, unbounded in y (LAMMPS's region_block.cpp).
+
+    Returns ``(outside, dx, dy, dz, r)``: d = the point minus the nearest point of the block; ``outside``
+    is False for a point inside or on the block, which gets no contact.
+    """
+    if xlo <= x <= xhi and zlo <= z <= zhi:
+        return False, 0.0, 0.0, 0.0, 0.0
+    px = xlo if x < xlo else (xhi if x > xhi else x)  # the nearest point of the block (no helper calls:
+    pz = zlo if z < zlo else (zhi if z > zhi else z)  # this function compiles for CPU and CUDA alike)
+    dx = x - px
+    dz = z - pz
+    return True, dx, 0.0, dz, math.sqrt(dx * dx + dz * dz)
+
+
+def kick(v, f, dtfm):
+    """Half a velocity-Verlet kick of one component: v + dtf f / m (``dtfm`` = dtf / m)."""
+    return v + dtfm * f
+
+
+def drift(x, v, dt):
+    """One position update of one component."""
+    return x + dt * v

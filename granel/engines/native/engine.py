@@ -152,7 +152,7 @@ class NativeEngine:
             s.wall_geom[1] = (1.0, -inf, -w, -inf, 0.0)
             s.wall_geom[2] = (1.0, -w, w, -inf, 0.0)
             s.wall_geom[3] = (1.0, w, inf, -inf, 0.0)
-            s.wall_active[:] = (True, not self.slit_open, True, True)
+            s.wall_active[:] = (True, True, not self.slit_open, True)
         else:
             s.wall_geom[1] = (0.0, 0.0, 0.0, 0.0, 0.0)
             s.wall_active[:] = True

@@ -94,7 +94,7 @@ def test_thousand_steps_agree_to_1e6_including_histories():
             assert _relative(a[name], b[name]) < 1e-6, (name, _relative(a[name], b[name]))
         # forces at the full step from the stored histories, neither engine changing them
         lammps.refresh()
-        native._k.evaluate(native.s, update=False, record=True)
+        native._k.evaluate(native.s, update=False)
         a, b = _native_arrays(native), _lammps_arrays(lammps)
         for name in ("f", "torque"):
             assert _relative(a[name], b[name]) < 1e-6, (name, _relative(a[name], b[name]))

@@ -1,10 +1,13 @@
 """CPU loops of the native engine: ``numba.njit(parallel=True)`` maps over particles and their neighbours.
 
 Arrays in, arrays out; the physics is :mod:`.physics`'s (compiled here with
-``njit``). Each particle gathers its own contacts from a full neighbour list
-(both partners of a pair hold it, with histories of opposite sign that
-evolve identically), so no force is accumulated by two threads and a run is
-bitwise reproducible for any number of threads.
+``njit``). Neighbours are a half list in CSR form (``pair_start``,
+``pair_j``: each pair once, at its lower row; ``rev_start``/``rev_pair``: the
+pairs a particle is the partner of). A force evaluation is two passes: every
+pair computes its force and history once (one thread owns each pair), then
+every particle gathers its pairs' forces in a fixed order. No force is
+accumulated by two threads, so a run is bitwise reproducible for any number
+of threads.
 
 Wall slots (per particle, ``wall_slot``): 0 the side walls (``xplane``: the
 nearer one acts), then the base: one ``zplane`` at z = 0 (no slit), or the
@@ -23,7 +26,8 @@ from numba import prange
 
 from . import physics
 
-__all__ = ["advance_block", "build_neighbours", "evaluate_forces", "final_kick", "kinetic_energy", "sort_into_cells"]
+__all__ = ["advance_block", "count_neighbours", "evaluate_forces", "fill_neighbours", "final_kick", "kinetic_energy",
+           "reverse_pairs", "sort_into_cells"]
 
 _jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
 pair_contact = _jit(physics.pair_contact)
@@ -45,19 +49,57 @@ def _minimum_image(dy, period):
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def evaluate_forces(x, v, omega, radius, mass, kind, nbr, nnbr, hist, whist, wall_geom, wall_active,
-                    params, update, record, cforce, ctouch, wforce, wtouch, f, torque):
-    """Forces and torques on every particle from its contacts, gravity and the walls (one evaluation).
+def pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update):
+    """Pass 1: every listed pair once (i the lower row), its force on i, its torque term and its history.
 
     ``params`` = (kn, kt, gamma_n, gamma_t, mu_particles, mu_walls, xgamma_t, dt, gravity, period_y).
-    ``wall_geom`` (n_walls, 5): slot 0 (lo, hi) of the side planes; slot 1 either a plane (kind 0, lo)
-    or blocks (kind 1, xlo, xhi): columns (kind, a, b, zlo, zhi). ``update``: increment histories
-    (False: re-evaluate at the present state, as LAMMPS does when a run starts). ``record``: keep each
-    contact's force (``cforce``/``ctouch`` per neighbour slot, ``wforce``/``wtouch`` per wall slot).
+    ``update``: increment the histories (False: re-evaluate at the present state, as LAMMPS does when a
+    run starts).
     """
-    kn, kt, gamman, gammat, mup, muw, xgt, dt, grav, period = (params[0], params[1], params[2], params[3],
-                                                                 params[4], params[5], params[6], params[7],
-                                                                 params[8], params[9])
+    kn, kt, gamman, gammat, mup, dt, period = params[0], params[1], params[2], params[3], params[4], params[7], params[9]
+    n = x.shape[0]
+    for i in prange(n):
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+        oi0, oi1, oi2 = omega[i, 0], omega[i, 1], omega[i, 2]
+        radi, mi = radius[i], mass[i]
+        frozen_i = kind[i] == FROZEN
+        for p in range(pair_start[i], pair_start[i + 1]):
+            j = pair_j[p]
+            dx = xi0 - x[j, 0]
+            dy = _minimum_image(xi1 - x[j, 1], period)
+            dz = xi2 - x[j, 2]
+            mj = mass[j]
+            meff = mi * mj / (mi + mj)
+            if frozen_i:
+                meff = mj
+            if kind[j] == FROZEN:
+                meff = mi
+            touching, pfx, pfy, pfz, t1, t2, t3, s1, s2, s3 = pair_contact(
+                dx, dy, dz, vi0 - v[j, 0], vi1 - v[j, 1], vi2 - v[j, 2],
+                oi0, oi1, oi2, omega[j, 0], omega[j, 1], omega[j, 2],
+                radi, radius[j], meff, hist[p, 0], hist[p, 1], hist[p, 2],
+                kn, kt, gamman, gammat, mup, dt, update)
+            hist[p, 0] = s1
+            hist[p, 1] = s2
+            hist[p, 2] = s3
+            ptouch[p] = touching
+            pforce[p, 0] = pfx
+            pforce[p, 1] = pfy
+            pforce[p, 2] = pfz
+            ptorque[p, 0] = t1
+            ptorque[p, 1] = t2
+            ptorque[p, 2] = t3
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, whist,
+                  wall_geom, wall_active, params, update, wforce, wtouch, f, torque):
+    """Pass 2: each particle sums its pairs (as i: +F, as j: -F; torque -R t either way), gravity and its
+    walls, in a fixed order (no two threads add to one particle). ``wall_geom`` (n_walls, 5): slot 0 the
+    side planes (lo, hi); then a plane (kind 0, z) or blocks (kind 1, xlo, xhi, zlo, zhi). Each wall
+    contact's force is kept in ``wforce``/``wtouch``; a frozen particle's force and torque are zeroed."""
+    kn, kt, gamman, muw, xgt, dt, grav = params[0], params[1], params[2], params[5], params[6], params[7], params[8]
     n = x.shape[0]
     n_walls = wall_geom.shape[0]
     for i in prange(n):
@@ -69,37 +111,21 @@ def evaluate_forces(x, v, omega, radius, mass, kind, nbr, nnbr, hist, whist, wal
         tx = 0.0
         ty = 0.0
         tz = 0.0
-        for k in range(nnbr[i]):
-            j = nbr[i, k]
-            dx = xi0 - x[j, 0]
-            dy = _minimum_image(xi1 - x[j, 1], period)
-            dz = xi2 - x[j, 2]
-            mj = mass[j]
-            meff = mi * mj / (mi + mj)
-            if kind[i] == FROZEN:
-                meff = mj
-            if kind[j] == FROZEN:
-                meff = mi
-            touching, pfx, pfy, pfz, t1, t2, t3, s1, s2, s3 = pair_contact(
-                dx, dy, dz, v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2],
-                omega[i, 0], omega[i, 1], omega[i, 2], omega[j, 0], omega[j, 1], omega[j, 2],
-                radi, radius[j], meff, hist[i, k, 0], hist[i, k, 1], hist[i, k, 2],
-                kn, kt, gamman, gammat, mup, dt, update)
-            hist[i, k, 0] = s1
-            hist[i, k, 1] = s2
-            hist[i, k, 2] = s3
-            if touching:
-                fx += pfx
-                fy += pfy
-                fz += pfz
-                tx -= radi * t1
-                ty -= radi * t2
-                tz -= radi * t3
-            if record:
-                ctouch[i, k] = touching
-                cforce[i, k, 0] = pfx
-                cforce[i, k, 1] = pfy
-                cforce[i, k, 2] = pfz
+        for p in range(pair_start[i], pair_start[i + 1]):
+            fx += pforce[p, 0]
+            fy += pforce[p, 1]
+            fz += pforce[p, 2]
+            tx -= radi * ptorque[p, 0]
+            ty -= radi * ptorque[p, 1]
+            tz -= radi * ptorque[p, 2]
+        for q in range(rev_start[i], rev_start[i + 1]):
+            p = rev_pair[q]
+            fx -= pforce[p, 0]
+            fy -= pforce[p, 1]
+            fz -= pforce[p, 2]
+            tx -= radi * ptorque[p, 0]
+            ty -= radi * ptorque[p, 1]
+            tz -= radi * ptorque[p, 2]
         fz -= mi * grav
         for w in range(n_walls):
             touching = False
@@ -141,11 +167,10 @@ def evaluate_forces(x, v, omega, radius, mass, kind, nbr, nnbr, hist, whist, wal
                 whist[i, w, 0] = 0.0
                 whist[i, w, 1] = 0.0
                 whist[i, w, 2] = 0.0
-            if record:
-                wtouch[i, w] = touching
-                wforce[i, w, 0] = wx
-                wforce[i, w, 1] = wy
-                wforce[i, w, 2] = wz
+            wtouch[i, w] = touching
+            wforce[i, w, 0] = wx
+            wforce[i, w, 1] = wy
+            wforce[i, w, 2] = wz
         if kind[i] == FROZEN:
             fx = 0.0
             fy = 0.0
@@ -159,6 +184,15 @@ def evaluate_forces(x, v, omega, radius, mass, kind, nbr, nnbr, hist, whist, wal
         torque[i, 0] = tx
         torque[i, 1] = ty
         torque[i, 2] = tz
+
+
+@numba.njit(cache=True, error_model="numpy")
+def evaluate_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, rev_start,
+                    rev_pair, whist, wall_geom, wall_active, params, update, wforce, wtouch, f, torque):
+    """One force evaluation: :func:`pair_forces`, then :func:`gather_forces`."""
+    pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update)
+    gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, whist,
+                  wall_geom, wall_active, params, update, wforce, wtouch, f, torque)
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -208,27 +242,27 @@ def final_kick(v, omega, f, torque, radius, mass, kind, dt):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _steps(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, nbr, nnbr, hist, whist, wall_geom,
-           wall_active, params, cforce, ctouch, wforce, wtouch, n_steps, first_has_final, record_last, half_skin_sq):
+def _steps(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, pair_start, pair_j, hist, pforce, ptorque,
+           ptouch, rev_start, rev_pair, whist, wall_geom, wall_active, params, wforce, wtouch, n_steps,
+           first_has_final, half_skin_sq):
     dt = params[7]
     for k in range(n_steps):
         moved = _kick_drift(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt,
                             first_has_final or k > 0, half_skin_sq)
         if moved:
             return k, True
-        record = record_last and k == n_steps - 1
-        evaluate_forces(x, v, omega, radius, mass, kind, nbr, nnbr, hist, whist, wall_geom, wall_active, params,
-                        True, record, cforce, ctouch, wforce, wtouch, f, torque)
+        evaluate_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch,
+                        rev_start, rev_pair, whist, wall_geom, wall_active, params, True, wforce, wtouch, f, torque)
     return n_steps, False
 
 
-def advance_block(s, n_steps: int, first_has_final: bool, record_last: bool) -> tuple[int, bool]:
+def advance_block(s, n_steps: int, first_has_final: bool) -> tuple[int, bool]:
     """Up to ``n_steps`` steps without the final half kick of the last one; stops early, before the
     force evaluation, when the neighbour list must be rebuilt. Returns (steps taken, rebuild needed)."""
-    k, rebuild = _steps(s.x, s.v, s.omega, s.f, s.torque, s.radius, s.mass, s.kind, s.vhold, s.x_built, s.nbr,
-                        s.nnbr, s.hist, s.whist, s.wall_geom, s.wall_active, s.params, s.cforce, s.ctouch,
-                        s.wforce, s.wtouch, int(n_steps), bool(first_has_final), bool(record_last),
-                        (0.5 * s.skin) ** 2)
+    k, rebuild = _steps(s.x, s.v, s.omega, s.f, s.torque, s.radius, s.mass, s.kind, s.vhold, s.x_built,
+                        s.pair_start, s.pair_j, s.hist, s.pforce, s.ptorque, s.ptouch, s.rev_start, s.rev_pair,
+                        s.whist, s.wall_geom, s.wall_active, s.params, s.wforce, s.wtouch, int(n_steps),
+                        bool(first_has_final), (0.5 * s.skin) ** 2)
     return int(k), bool(rebuild)
 
 
@@ -267,56 +301,105 @@ def sort_into_cells(x, lo, inv_cell, n_cells, period):
     return order, start
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def build_neighbours(x, radius, ids, lo, inv_cell, n_cells, period, skin, cap,
-                     old_row, old_nbr, old_nnbr, old_hist, old_ids, cell_start, nbr, nnbr, hist):
-    """Full neighbour lists (every partner closer than R_i + R_j + skin), in a fixed order, with each
-    pair's history carried over from the old lists by partner id (``old_row[i]`` is particle i's row in
-    them, -1 for a new particle). Particles must be in cell order (:func:`sort_into_cells`). Returns
-    the largest number of neighbours found (above ``cap``: the lists overflowed, build again larger)."""
-    n = x.shape[0]
+@numba.njit(cache=True, error_model="numpy")
+def _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
     nx, ny, nz = n_cells[0], n_cells[1], n_cells[2]
-    dys = np.array([-1, 0, 1]) if ny >= 3 else np.array([0])
-    most = 0
-    for i in prange(n):
-        y = x[i, 1] - period * np.floor(x[i, 1] / period)
-        cx = min(max(int((x[i, 0] - lo[0]) * inv_cell[0]), 0), nx - 1)
-        cy = min(max(int(y * inv_cell[1]), 0), ny - 1)
-        cz = min(max(int((x[i, 2] - lo[2]) * inv_cell[2]), 0), nz - 1)
-        count = 0
-        for oz in range(-1, 2):
-            z = cz + oz
-            if z < 0 or z >= nz:
+    y = x[i, 1] - period * np.floor(x[i, 1] / period)
+    cx = min(max(int((x[i, 0] - lo[0]) * inv_cell[0]), 0), nx - 1)
+    cy = min(max(int(y * inv_cell[1]), 0), ny - 1)
+    cz = min(max(int((x[i, 2] - lo[2]) * inv_cell[2]), 0), nz - 1)
+    cells = np.empty(27, np.int64)
+    m = 0
+    for oz in range(-1, 2):
+        z = cz + oz
+        if z < 0 or z >= nz:
+            continue
+        for oy in range(-1, 2):
+            if ny < 3 and oy != 0:
                 continue
-            for oy in dys:
-                yy = (cy + oy) % ny
-                for ox in range(-1, 2):
-                    xx = cx + ox
-                    if xx < 0 or xx >= nx:
-                        continue
-                    c = (z * ny + yy) * nx + xx
-                    for j in range(cell_start[c], cell_start[c + 1]):
-                        if j == i:
-                            continue
-                        dx = x[i, 0] - x[j, 0]
-                        dy = _minimum_image(x[i, 1] - x[j, 1], period)
-                        dz = x[i, 2] - x[j, 2]
-                        cut = radius[i] + radius[j] + skin
-                        if dx * dx + dy * dy + dz * dz < cut * cut:
-                            if count < cap:
-                                nbr[i, count] = j
-                                hist[i, count, 0] = 0.0
-                                hist[i, count, 1] = 0.0
-                                hist[i, count, 2] = 0.0
-                                p = old_row[i]
-                                if p >= 0:
-                                    for k in range(old_nnbr[p]):
-                                        if old_ids[old_nbr[p, k]] == ids[j]:
-                                            hist[i, count, 0] = old_hist[p, k, 0]
-                                            hist[i, count, 1] = old_hist[p, k, 1]
-                                            hist[i, count, 2] = old_hist[p, k, 2]
-                                            break
-                            count += 1
-        nnbr[i] = min(count, cap)
-        most = max(most, count)
-    return most
+            yy = (cy + oy) % ny
+            for ox in range(-1, 2):
+                xx = cx + ox
+                if xx < 0 or xx >= nx:
+                    continue
+                cells[m] = (z * ny + yy) * nx + xx
+                m += 1
+    return cells[:m]
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def count_neighbours(x, radius, lo, inv_cell, n_cells, period, skin, cell_start, counts):
+    """Partners j > i closer than R_i + R_j + skin, per particle (particles in cell order)."""
+    for i in prange(x.shape[0]):
+        count = 0
+        for c in _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
+            for j in range(max(cell_start[c], i + 1), cell_start[c + 1]):
+                dx = x[i, 0] - x[j, 0]
+                dy = _minimum_image(x[i, 1] - x[j, 1], period)
+                dz = x[i, 2] - x[j, 2]
+                cut = radius[i] + radius[j] + skin
+                if dx * dx + dy * dy + dz * dz < cut * cut:
+                    count += 1
+        counts[i] = count
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def fill_neighbours(x, radius, ids, lo, inv_cell, n_cells, period, skin, cell_start, pair_start, pair_j, hist,
+                    old_row, old_pair_start, old_pair_j, old_hist, old_rev_start, old_rev_pair, old_owner, old_ids):
+    """The half list (each pair once, at its lower row, partners in a fixed order) with each pair's
+    history carried over by partner id from the old lists (``old_row[i]``: particle i's row there, -1 for
+    a new particle; a history found on the partner's side is negated)."""
+    for i in prange(x.shape[0]):
+        m = pair_start[i]
+        p_old = old_row[i]
+        for c in _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
+            for j in range(max(cell_start[c], i + 1), cell_start[c + 1]):
+                dx = x[i, 0] - x[j, 0]
+                dy = _minimum_image(x[i, 1] - x[j, 1], period)
+                dz = x[i, 2] - x[j, 2]
+                cut = radius[i] + radius[j] + skin
+                if dx * dx + dy * dy + dz * dz < cut * cut:
+                    pair_j[m] = j
+                    hist[m, 0] = 0.0
+                    hist[m, 1] = 0.0
+                    hist[m, 2] = 0.0
+                    if p_old >= 0:
+                        found = False
+                        for q in range(old_pair_start[p_old], old_pair_start[p_old + 1]):
+                            if old_ids[old_pair_j[q]] == ids[j]:
+                                hist[m, 0] = old_hist[q, 0]
+                                hist[m, 1] = old_hist[q, 1]
+                                hist[m, 2] = old_hist[q, 2]
+                                found = True
+                                break
+                        if not found:
+                            for r in range(old_rev_start[p_old], old_rev_start[p_old + 1]):
+                                q = old_rev_pair[r]
+                                if old_ids[old_owner[q]] == ids[j]:
+                                    hist[m, 0] = -old_hist[q, 0]
+                                    hist[m, 1] = -old_hist[q, 1]
+                                    hist[m, 2] = -old_hist[q, 2]
+                                    break
+                    m += 1
+
+
+@numba.njit(cache=True, error_model="numpy")
+def reverse_pairs(n, pair_start, pair_j):
+    """For each particle, the pairs in which it is the partner j, in pair order: (rev_start, rev_pair),
+    and each pair's owner row."""
+    n_pairs = pair_j.shape[0]
+    rev_start = np.zeros(n + 1, np.int64)
+    owner = np.empty(n_pairs, np.int32)
+    for i in range(n):
+        for p in range(pair_start[i], pair_start[i + 1]):
+            owner[p] = i
+            rev_start[pair_j[p] + 1] += 1
+    for i in range(n):
+        rev_start[i + 1] += rev_start[i]
+    fill = rev_start[:-1].copy()
+    rev_pair = np.empty(n_pairs, np.int64)
+    for p in range(n_pairs):
+        j = pair_j[p]
+        rev_pair[fill[j]] = p
+        fill[j] += 1
+    return rev_start, rev_pair, owner

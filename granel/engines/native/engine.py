@@ -38,15 +38,16 @@ from ...frame import Box, Contacts, Frame
 __all__ = ["NativeEngine"]
 
 MOBILE, FROZEN, MOVING = 0, 1, 2
-_FORMAT = "granel-native-1"
-_PER_PARTICLE = ("ids", "x", "v", "omega", "f", "torque", "radius", "mass", "kind", "vhold", "whist", "list_row")
-_LISTS = ("nbr", "nnbr", "hist", "list_ids")
+_FORMAT = "granel-native-2"
+_PER_PARTICLE = ("ids", "x", "v", "omega", "f", "torque", "radius", "mass", "kind", "vhold", "whist", "wforce", "wtouch",
+                 "list_row")
+_LISTS = ("pair_start", "pair_j", "hist", "pforce", "ptorque", "ptouch", "rev_start", "rev_pair", "owner", "list_ids")
 
 
 class _State:
     """Every array of one simulation (host numpy arrays), plus the scalars the kernels take."""
 
-    def __init__(self, n_walls: int, cap: int):
+    def __init__(self, n_walls: int):
         z3 = np.zeros((0, 3))
         self.ids = np.zeros(0, np.int64)
         self.x, self.v, self.omega, self.f, self.torque, self.vhold = (z3.copy() for _ in range(6))
@@ -54,11 +55,17 @@ class _State:
         self.mass = np.zeros(0)
         self.kind = np.zeros(0, np.int8)
         self.whist = np.zeros((0, n_walls, 3))
+        self.wforce = np.zeros((0, n_walls, 3))  # each wall contact's force in the last evaluation
+        self.wtouch = np.zeros((0, n_walls), np.bool_)
         self.list_row = np.zeros(0, np.int64)  # row of each particle in the neighbour lists (-1: not in them)
-        self.cap = cap
-        self.nbr = np.zeros((0, cap), np.int32)
-        self.nnbr = np.zeros(0, np.int32)
-        self.hist = np.zeros((0, cap, 3))
+        # the half neighbour list (CSR) and, per pair, history, last force on i, torque term, touching
+        self.pair_start = np.zeros(1, np.int64)
+        self.pair_j = np.zeros(0, np.int32)
+        self.hist, self.pforce, self.ptorque = (z3.copy() for _ in range(3))
+        self.ptouch = np.zeros(0, np.bool_)
+        self.rev_start = np.zeros(1, np.int64)
+        self.rev_pair = np.zeros(0, np.int64)
+        self.owner = np.zeros(0, np.int32)
         self.list_ids = np.zeros(0, np.int64)
         self.x_built = z3.copy()
         self.params = np.zeros(10)
@@ -66,10 +73,6 @@ class _State:
         self.wall_active = np.zeros(n_walls, np.bool_)
         self.skin = 0.2
         self.dt = 1e-4
-        self.cforce = np.zeros((1, 1, 3))
-        self.ctouch = np.zeros((1, 1), np.bool_)
-        self.wforce = np.zeros((1, n_walls, 3))
-        self.wtouch = np.zeros((1, n_walls), np.bool_)
 
     @property
     def n(self) -> int:
@@ -85,7 +88,8 @@ class _State:
         k = len(ids)
         add = {"ids": ids, "x": x, "v": v, "omega": omega, "f": np.zeros((k, 3)), "torque": np.zeros((k, 3)),
                "radius": radius, "mass": mass, "kind": np.zeros(k, np.int8), "vhold": np.zeros((k, 3)),
-               "whist": np.zeros((k,) + self.whist.shape[1:]), "list_row": np.full(k, -1, np.int64)}
+               "whist": np.zeros((k,) + self.whist.shape[1:]), "wforce": np.zeros((k,) + self.whist.shape[1:]),
+               "wtouch": np.zeros((k, self.whist.shape[1]), np.bool_), "list_row": np.full(k, -1, np.int64)}
         for name in _PER_PARTICLE:
             old = getattr(self, name)
             setattr(self, name, np.ascontiguousarray(np.concatenate([old, np.asarray(add[name], old.dtype)])))
@@ -101,13 +105,12 @@ class NativeEngine:
         numba-cuda; ``pip install granel[cuda]``).
     threads : CPU threads (default: numba's, all cores).
     skin : Verlet skin (d); the lists are rebuilt when a particle has moved half of it.
-    capacity : initial neighbour slots per particle; grown when a list overflows.
     """
 
     name = "native"
     is_root = True
 
-    def __init__(self, device: str = "cpu", threads: int | None = None, skin: float = 0.2, capacity: int = 16):
+    def __init__(self, device: str = "cpu", threads: int | None = None, skin: float = 0.2):
         if device not in ("cpu", "cuda"):
             raise InputError(f"native engine: device must be 'cpu' or 'cuda', got {device!r}")
         if threads is not None and (not isinstance(threads, int) or threads < 1):
@@ -117,13 +120,11 @@ class NativeEngine:
         self.device = device
         self.threads = threads
         self.skin = float(skin)
-        self.capacity = int(capacity)
         self.s: _State | None = None
         self._step = 0
         self._max_id = 0
         self._stale = True  # forces do not describe the present state
         self._lists_stale = True  # the neighbour lists do not describe the present particles
-        self._recorded = False  # the record buffers hold the last evaluation's contact forces
         self.rebuilds = 0
         if device == "cuda":
             from .cuda import CudaKernels  # noqa: PLC0415 - numba-cuda is an optional extra
@@ -166,7 +167,8 @@ class NativeEngine:
               bottom: float = -10.0, top: float) -> None:
         """An empty container with the law at its own friction, the slit closed."""
         self._configure(container, law, dt, gravity)
-        self.s = _State(self.n_walls, self.capacity)
+        self.bottom, self.top = float(bottom), float(top)
+        self.s = _State(self.n_walls)
         self.mu_particles, self.mu_walls, self.slit_open = law.mu_particles, law.mu_walls, False
         self._step, self._max_id = 0, 0
         self._geometry()
@@ -179,9 +181,10 @@ class NativeEngine:
         path = Path(path)
         arrays = {name: getattr(s, name) for name in _PER_PARTICLE + _LISTS + ("x_built",)}
         meta = {"format": _FORMAT, "step": self._step, "max_id": self._max_id, "stale": self._stale,
-                "lists_stale": self._lists_stale, "cap": s.cap, "mu_particles": self.mu_particles,
+                "lists_stale": self._lists_stale, "mu_particles": self.mu_particles,
                 "mu_walls": self.mu_walls, "slit_open": self.slit_open, "width": self.container.width,
-                "depth": self.container.depth, "slit_width": self.container.slit_width, "device": self.device}
+                "depth": self.container.depth, "slit_width": self.container.slit_width, "device": self.device,
+                "bottom": self.bottom, "top": self.top}
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as fh:
             np.savez(fh, meta=np.array(repr(meta)), **arrays)
@@ -213,14 +216,17 @@ class NativeEngine:
             raise EngineError(f"{path}: a {meta['width']:g} x {meta['depth']:g} d container, but the scenario's is "
                               f"{container.width:g} x {container.depth:g} d")
         self._configure(container, law, dt, gravity)
+        self.bottom, self.top = float(meta.get("bottom", -10.0)), float(meta.get("top", 0.0))
         saved_walls = 4 if meta["slit_width"] > 0 else 2
-        self.s = s = _State(self.n_walls, int(meta["cap"]))
+        self.s = s = _State(self.n_walls)
         for name, value in arrays.items():
             setattr(s, name, np.ascontiguousarray(value))
         if saved_walls != self.n_walls:  # a packing made with another base: the base's histories restart
-            whist = np.zeros((s.n, self.n_walls, 3))
-            whist[:, 0] = s.whist[:, 0]
-            s.whist = whist
+            for name, dtype in (("whist", float), ("wforce", float), ("wtouch", np.bool_)):
+                old = getattr(s, name)
+                new = np.zeros((s.n, self.n_walls) + old.shape[2:], dtype)
+                new[:, 0] = old[:, 0]
+                setattr(s, name, new)
         self._step, self._max_id = int(meta["step"]), int(meta["max_id"])
         self._lists_stale = bool(meta["lists_stale"]) or saved_walls != self.n_walls
         if state is None:
@@ -402,11 +408,10 @@ class NativeEngine:
     def refresh(self) -> None:
         """Forces anew at the present state (no history increment), only if something changed since the
         last evaluation; otherwise the last evaluation already describes this instant."""
-        if self._stale or not self._recorded:
+        if self._stale:
             self._ensure_lists()
-            self._k.evaluate(self.s, update=False, record=True)
+            self._k.evaluate(self.s, update=False)
             self._stale = False
-            self._recorded = True
 
     def advance(self, n_steps: int) -> None:
         n_steps = int(n_steps)
@@ -414,22 +419,22 @@ class NativeEngine:
             return
         if self._stale:
             self._ensure_lists()
-            self._k.evaluate(self.s, update=False, record=False)
+            self._k.evaluate(self.s, update=False)
             self._stale = False
         self._ensure_lists()
         self.rebuilds += self._k.advance(self.s, n_steps)
         self._step += n_steps
-        self._recorded = True
 
     # ------------------------------------------------------------------ output
 
     def snapshot(self, time: float, contacts: bool = True) -> Frame:
         """The state as a Frame; contact forces are those of the last evaluation (the applied ones)."""
         self.refresh()
-        self._k.download(self.s, record=contacts)
+        self._k.download(self.s)
         s, c = self.s, self.container
-        box = Box(lo=(-c.half_width, 0.0, float(np.min(s.x[:, 2], initial=0.0)) - 1.0),
-                  hi=(c.half_width, c.depth, float(np.max(s.x[:, 2], initial=0.0)) + 1.0),
+        # the box of the LAMMPS engine: from ``bottom``, and at least to ``top`` (growing like LAMMPS's fm)
+        box = Box(lo=(-c.half_width, 0.0, min(self.bottom, float(np.min(s.x[:, 2], initial=0.0)) - 1.0)),
+                  hi=(c.half_width, c.depth, max(self.top, float(np.max(s.x[:, 2], initial=0.0)) + 1.0)),
                   periodic=(False, True, False))
         x = s.x.copy()
         x[:, 1] -= c.depth * np.floor(x[:, 1] / c.depth)
@@ -439,20 +444,18 @@ class NativeEngine:
 
     def _contacts(self, x) -> Contacts:
         s, c = self.s, self.container
-        n, cap = s.nnbr.shape[0], s.nbr.shape[1]
-        slot = np.arange(cap)[None, :] < s.nnbr[:, None]
-        ii, kk = np.nonzero(slot & s.ctouch[:n, :cap])
-        jj = s.nbr[ii, kk].astype(np.int64)
-        once = s.ids[ii] < s.ids[jj]
-        ii, kk, jj = ii[once], kk[once], jj[once]
+        counts = np.diff(s.pair_start)
+        owner = np.repeat(np.arange(len(counts)), counts)
+        touching = np.flatnonzero(s.ptouch)
+        ii, jj = owner[touching], s.pair_j[touching].astype(np.int64)
         d = x[ii] - x[jj]
         d[:, 1] -= c.depth * np.round(d[:, 1] / c.depth)
         r = np.linalg.norm(d, axis=1)
         delta = s.radius[ii] + s.radius[jj] - r
         point = x[ii] - d / r[:, None] * (s.radius[ii] - 0.5 * delta)[:, None]
-        ci, cj, cp, cf = [ii], [jj], [point], [s.cforce[ii, kk]]
+        ci, cj, cp, cf = [ii], [jj], [point], [s.pforce[touching]]
         for w in range(self.n_walls):
-            rows = np.flatnonzero(s.wtouch[:n, w])
+            rows = np.flatnonzero(s.wtouch[:, w])
             p = x[rows].copy()
             g = s.wall_geom[w]
             if w == 0:

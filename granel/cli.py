@@ -29,7 +29,10 @@ def _add_run(sub):
     p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo", help="preset size (default demo)")
     p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps; granel.engines.ENGINES lists them)")
     p.add_argument("--np", type=int, default=1, metavar="N", help="MPI ranks: start the bundled mpiexec -n N (or launch granel run with your own mpirun/srun); default 1")
-    p.add_argument("--threads", type=int, default=1, metavar="T", help="OpenMP threads per rank (LAMMPS OPENMP package)")
+    p.add_argument("--threads", type=int, default=None, metavar="T",
+                   help="lammps: OpenMP threads per rank (OPENMP package; default 1); native: CPU threads (default: all cores)")
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
+                   help="native engine: run on the CPU (numba, all cores) or on an NVIDIA GPU (numba-cuda); default cpu")
     p.add_argument("--until", type=float, metavar="T", help="stop the flow at t = T tau (default: the scenario's flow_time)")
     p.add_argument("--seed", type=int, help="override the scenario's random seed")
     p.add_argument("--out", "-o", type=Path, required=True, help="run file to write (HDF5)")
@@ -106,6 +109,11 @@ def _cmd_run(args) -> int:
                                          **({"--out": args.out} if args.resume else {})})
     if args.np < 1:
         raise InputError(f"--np must be at least 1, got {args.np}")
+    if args.engine != "lammps" and (args.np > 1 or _under_launcher()):
+        raise InputError(f"engine {args.engine} runs in one process (all CPU cores with --threads, or a GPU with "
+                         "--device cuda); drop --np and the MPI launcher")
+    if args.device != "cpu" and args.engine != "native":
+        raise InputError(f"--device {args.device} is for --engine native; engine {args.engine} runs on the CPU")
     if args.np > 1:
         if _under_launcher():
             raise InputError("--np starts its own mpiexec, but this process was already started by an MPI launcher; "
@@ -113,7 +121,7 @@ def _cmd_run(args) -> int:
         from .engines.mpi import mpiexec_path
 
         cmd = [mpiexec_path(), "-n", str(args.np), sys.executable, "-m", "granel.cli", *_without_np(args.argv)]
-        result = subprocess.run(cmd, env={**os.environ, "OMP_NUM_THREADS": str(args.threads)})
+        result = subprocess.run(cmd, env={**os.environ, "OMP_NUM_THREADS": str(1 if args.threads is None else args.threads)})
         if result.returncode == 2:  # granel's own error, already printed by rank 0
             return 2
         if result.returncode != 0:
@@ -123,7 +131,12 @@ def _cmd_run(args) -> int:
     root = launcher_rank() == 0
     if args.save_scenario is not None and root:
         scenario.save(args.save_scenario)
-    options = {"threads": args.threads} if args.engine == "lammps" else {}
+    if args.engine == "lammps":
+        options = {"threads": 1 if args.threads is None else args.threads}
+    elif args.engine == "native":
+        options = {"threads": args.threads, "device": args.device}
+    else:
+        options = {}
     engine = make_engine(args.engine, **options)
     summary = simulate(scenario, engine, args.out, until=args.until, resume=args.resume, overwrite=args.overwrite,
                        packing=args.packing, progress=not args.quiet)

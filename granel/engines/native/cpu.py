@@ -26,8 +26,8 @@ from numba import prange
 
 from . import physics
 
-__all__ = ["advance_block", "count_neighbours", "evaluate_forces", "fill_neighbours", "final_kick", "kinetic_energy",
-           "reverse_pairs", "sort_into_cells"]
+__all__ = ["advance_block", "count_neighbours", "evaluate_forces", "fill_neighbours", "final_kick", "kick_drift",
+           "kinetic_energy", "reverse_pairs", "sort_into_cells"]
 
 _jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
 pair_contact = _jit(physics.pair_contact)
@@ -94,14 +94,20 @@ def pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforc
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, whist,
-                  wall_geom, wall_active, params, update, wforce, wtouch, f, torque):
+                  wall_geom, wall_active, params, update, wforce, wtouch, f, torque, integrate, vhold, x_built,
+                  half_skin_sq):
     """Pass 2: each particle sums its pairs (as i: +F, as j: -F; torque -R t either way), gravity and its
     walls, in a fixed order (no two threads add to one particle). ``wall_geom`` (n_walls, 5): slot 0 the
     side planes (lo, hi); then a plane (kind 0, z) or blocks (kind 1, xlo, xhi, zlo, zhi). Each wall
-    contact's force is kept in ``wforce``/``wtouch``; a frozen particle's force and torque are zeroed."""
+    contact's force is kept in ``wforce``/``wtouch``; a frozen particle's force and torque are zeroed.
+
+    ``integrate`` 1: then the particle's final half kick of this step; 2: that, and the next step's half
+    kick and drift (a particle's gather reads only its own state, so it may move on at once); 0: neither.
+    Returns how many particles have moved more than half the skin since the lists were built."""
     kn, kt, gamman, muw, xgt, dt, grav = params[0], params[1], params[2], params[5], params[6], params[7], params[8]
     n = x.shape[0]
     n_walls = wall_geom.shape[0]
+    moved = 0
     for i in prange(n):
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         radi, mi = radius[i], mass[i]
@@ -184,6 +190,39 @@ def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pa
         torque[i, 0] = tx
         torque[i, 1] = ty
         torque[i, 2] = tz
+        if integrate > 0:
+            moved += _integrate_one(i, x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt,
+                                    True, integrate == 2, half_skin_sq)
+    return moved
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _integrate_one(i, x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt, final, initial, half_skin_sq):
+    """``fix nve/sphere`` for one particle: the final half kick (``final``), then the next step's half
+    kick and drift (``initial``); frozen particles stay, moved ones go at their velocity. Returns 1 when
+    it has moved more than half the skin since the lists were built."""
+    dtf = 0.5 * dt
+    if kind[i] == MOBILE:
+        dtfm = dtf / mass[i]
+        dtirotate = dtf / physics.SPHERE_INERTIA / (radius[i] * radius[i] * mass[i])
+        for a in range(3):
+            if final:
+                v[i, a] += dtfm * f[i, a]
+                omega[i, a] += dtirotate * torque[i, a]
+            if initial:
+                v[i, a] += dtfm * f[i, a]
+                x[i, a] += dt * v[i, a]
+                omega[i, a] += dtirotate * torque[i, a]
+    elif kind[i] == MOVING and initial:
+        for a in range(3):
+            v[i, a] = vhold[i, a]
+            x[i, a] += dt * vhold[i, a]
+    if not initial:
+        return 0
+    d0 = x[i, 0] - x_built[i, 0]
+    d1 = x[i, 1] - x_built[i, 1]
+    d2 = x[i, 2] - x_built[i, 2]
+    return 1 if d0 * d0 + d1 * d1 + d2 * d2 > half_skin_sq else 0
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -192,77 +231,50 @@ def evaluate_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, p
     """One force evaluation: :func:`pair_forces`, then :func:`gather_forces`."""
     pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update)
     gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, whist,
-                  wall_geom, wall_active, params, update, wforce, wtouch, f, torque)
+                  wall_geom, wall_active, params, update, wforce, wtouch, f, torque, 0, f, f, 0.0)
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def _kick_drift(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt, final_first, half_skin_sq):
-    """``fix nve/sphere``'s half kick (after the previous step's forces, when ``final_first``), then the
-    next step's half kick and drift; held particles: frozen stay, moved ones go at their velocity.
-    Returns how many particles moved more than half the skin since the neighbour list was built."""
-    dtf = 0.5 * dt
-    dtfrotate = dtf / physics.SPHERE_INERTIA
-    n = x.shape[0]
+def kick_drift(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt, half_skin_sq):
+    """The first half kick and drift of a step (from a full-step state); returns how many particles have
+    moved more than half the skin since the lists were built."""
     moved = 0
-    for i in prange(n):
-        if kind[i] == MOBILE:
-            dtfm = dtf / mass[i]
-            dtirotate = dtfrotate / (radius[i] * radius[i] * mass[i])
-            for a in range(3):
-                if final_first:
-                    v[i, a] += dtfm * f[i, a]
-                    omega[i, a] += dtirotate * torque[i, a]
-                v[i, a] += dtfm * f[i, a]
-                x[i, a] += dt * v[i, a]
-                omega[i, a] += dtirotate * torque[i, a]
-        elif kind[i] == MOVING:
-            for a in range(3):
-                v[i, a] = vhold[i, a]
-                x[i, a] += dt * vhold[i, a]
-        d0 = x[i, 0] - x_built[i, 0]
-        d1 = x[i, 1] - x_built[i, 1]
-        d2 = x[i, 2] - x_built[i, 2]
-        if d0 * d0 + d1 * d1 + d2 * d2 > half_skin_sq:
-            moved += 1
+    for i in prange(x.shape[0]):
+        moved += _integrate_one(i, x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt, False, True,
+                                half_skin_sq)
     return moved
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def final_kick(v, omega, f, torque, radius, mass, kind, dt):
     """The second half kick of the last step: velocities and spins at the full step."""
-    dtf = 0.5 * dt
-    dtfrotate = dtf / physics.SPHERE_INERTIA
     for i in prange(v.shape[0]):
-        if kind[i] == MOBILE:
-            dtfm = dtf / mass[i]
-            dtirotate = dtfrotate / (radius[i] * radius[i] * mass[i])
-            for a in range(3):
-                v[i, a] += dtfm * f[i, a]
-                omega[i, a] += dtirotate * torque[i, a]
+        _integrate_one(i, v, v, omega, f, torque, radius, mass, kind, v, v, dt, True, False, 0.0)
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _steps(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, pair_start, pair_j, hist, pforce, ptorque,
-           ptouch, rev_start, rev_pair, whist, wall_geom, wall_active, params, wforce, wtouch, n_steps,
-           first_has_final, half_skin_sq):
-    dt = params[7]
+           ptouch, rev_start, rev_pair, whist, wall_geom, wall_active, params, wforce, wtouch, n_steps, half_skin_sq):
+    """Force evaluations each followed by the next step's drift, from a drifted state: after step k's
+    forces, the final kick of k and the kick and drift of k + 1 (the last step: its final kick only).
+    Stops after a drift that needs new lists; returns (force evaluations done, lists needed)."""
     for k in range(n_steps):
-        moved = _kick_drift(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt,
-                            first_has_final or k > 0, half_skin_sq)
-        if moved:
-            return k, True
-        evaluate_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch,
-                        rev_start, rev_pair, whist, wall_geom, wall_active, params, True, wforce, wtouch, f, torque)
+        pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, True)
+        moved = gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque,
+                              whist, wall_geom, wall_active, params, True, wforce, wtouch, f, torque,
+                              1 if k == n_steps - 1 else 2, vhold, x_built, half_skin_sq)
+        if moved and k < n_steps - 1:
+            return k + 1, True
     return n_steps, False
 
 
-def advance_block(s, n_steps: int, first_has_final: bool) -> tuple[int, bool]:
-    """Up to ``n_steps`` steps without the final half kick of the last one; stops early, before the
-    force evaluation, when the neighbour list must be rebuilt. Returns (steps taken, rebuild needed)."""
+def advance_block(s, n_steps: int) -> tuple[int, bool]:
+    """From a drifted state, up to ``n_steps`` force evaluations (see :func:`_steps`); returns (steps
+    completed, whether the lists must be rebuilt before the next evaluation)."""
     k, rebuild = _steps(s.x, s.v, s.omega, s.f, s.torque, s.radius, s.mass, s.kind, s.vhold, s.x_built,
                         s.pair_start, s.pair_j, s.hist, s.pforce, s.ptorque, s.ptouch, s.rev_start, s.rev_pair,
                         s.whist, s.wall_geom, s.wall_active, s.params, s.wforce, s.wtouch, int(n_steps),
-                        bool(first_has_final), (0.5 * s.skin) ** 2)
+                        (0.5 * s.skin) ** 2)
     return int(k), bool(rebuild)
 
 
@@ -275,6 +287,16 @@ def kinetic_energy(v, mass):
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _cell_of(x, i, lo, inv_cell, n_cells, period):
+    """Grid cell (cx, cy, cz) of particle i, y wrapped into the period, clamped to the grid."""
+    y = x[i, 1] - period * np.floor(x[i, 1] / period)
+    cx = min(max(int((x[i, 0] - lo[0]) * inv_cell[0]), 0), n_cells[0] - 1)
+    cy = min(max(int(y * inv_cell[1]), 0), n_cells[1] - 1)
+    cz = min(max(int((x[i, 2] - lo[2]) * inv_cell[2]), 0), n_cells[2] - 1)
+    return cx, cy, cz
+
+
+@numba.njit(cache=True, error_model="numpy")
 def sort_into_cells(x, lo, inv_cell, n_cells, period):
     """Cell of every particle (x, y wrapped, z) on a grid from ``lo`` with ``n_cells`` per axis, and the
     particles in cell order (a counting sort: stable, so deterministic). Returns (order, cell_start)."""
@@ -282,10 +304,7 @@ def sort_into_cells(x, lo, inv_cell, n_cells, period):
     nx, ny, nz = n_cells[0], n_cells[1], n_cells[2]
     cell = np.empty(n, np.int64)
     for i in range(n):
-        y = x[i, 1] - period * np.floor(x[i, 1] / period)
-        cx = min(max(int((x[i, 0] - lo[0]) * inv_cell[0]), 0), nx - 1)
-        cy = min(max(int(y * inv_cell[1]), 0), ny - 1)
-        cz = min(max(int((x[i, 2] - lo[2]) * inv_cell[2]), 0), nz - 1)
+        cx, cy, cz = _cell_of(x, i, lo, inv_cell, n_cells, period)
         cell[i] = (cz * ny + cy) * nx + cx
     n_total = nx * ny * nz
     start = np.zeros(n_total + 1, np.int64)
@@ -304,10 +323,7 @@ def sort_into_cells(x, lo, inv_cell, n_cells, period):
 @numba.njit(cache=True, error_model="numpy")
 def _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
     nx, ny, nz = n_cells[0], n_cells[1], n_cells[2]
-    y = x[i, 1] - period * np.floor(x[i, 1] / period)
-    cx = min(max(int((x[i, 0] - lo[0]) * inv_cell[0]), 0), nx - 1)
-    cy = min(max(int(y * inv_cell[1]), 0), ny - 1)
-    cz = min(max(int((x[i, 2] - lo[2]) * inv_cell[2]), 0), nz - 1)
+    cx, cy, cz = _cell_of(x, i, lo, inv_cell, n_cells, period)
     cells = np.empty(27, np.int64)
     m = 0
     for oz in range(-1, 2):

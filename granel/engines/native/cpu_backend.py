@@ -76,18 +76,17 @@ class CpuKernels:
         """``n_steps`` velocity-Verlet steps from a full-step state to a full-step state; returns how many
         times the lists were rebuilt."""
         self._threads()
-        done, rebuilds, first_has_final = 0, 0, False
+        half_skin_sq = (0.5 * s.skin) ** 2
+        rebuilds = 0
+        moved = cpu.kick_drift(s.x, s.v, s.omega, s.f, s.torque, s.radius, s.mass, s.kind, s.vhold, s.x_built,
+                               s.dt, half_skin_sq)
+        done = 0
         while done < n_steps:
-            k, rebuild = cpu.advance_block(s, n_steps - done, first_has_final)
-            if rebuild:  # step k has drifted; rebuild, then its force evaluation
+            if moved:
                 rebuild_lists(s)
                 rebuilds += 1
-                self.evaluate(s, update=True)
-                done += k + 1
-            else:
-                done += k
-            first_has_final = True
-        cpu.final_kick(s.v, s.omega, s.f, s.torque, s.radius, s.mass, s.kind, s.dt)
+            k, moved = cpu.advance_block(s, n_steps - done)
+            done += k
         return rebuilds
 
     def kinetic_energy(self, s) -> float:

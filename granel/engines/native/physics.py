@@ -89,9 +89,10 @@ def pair_contact(dx, dy, dz, vr1, vr2, vr3, oi1, oi2, oi3, oj1, oj2, oj3, radi, 
     if fs > fn:
         if shrmag != 0.0:
             ratio = fn / fs
-            s1 = ratio * (s1 + meff * gammat * vtr1 / kt) - meff * gammat * vtr1 / kt
-            s2 = ratio * (s2 + meff * gammat * vtr2 / kt) - meff * gammat * vtr2 / kt
-            s3 = ratio * (s3 + meff * gammat * vtr3 / kt) - meff * gammat * vtr3 / kt
+            g = meff * gammat / kt  # LAMMPS divides each component by kt: the same to round-off
+            s1 = ratio * (s1 + g * vtr1) - g * vtr1
+            s2 = ratio * (s2 + g * vtr2) - g * vtr2
+            s3 = ratio * (s3 + g * vtr3) - g * vtr3
             fs1 *= ratio
             fs2 *= ratio
             fs3 *= ratio

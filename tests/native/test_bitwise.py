@@ -1,0 +1,64 @@
+"""The native engine is bitwise deterministic: across runs, thread counts, split advances and a resume."""
+
+from __future__ import annotations
+
+from importlib.resources import files
+
+import numpy as np
+
+import granel
+from granel.contact_law import HookeanHistory
+from granel.containers import SlitSilo
+from granel.engines.native import NativeEngine
+
+
+def _engine(threads=1):
+    with granel.load(files("granel") / "data/example-push.h5") as run:
+        frame = run[0]
+    rng = np.random.default_rng(5)
+    engine = NativeEngine(threads=threads)
+    engine.build(SlitSilo(width=10.0, depth=8.0, slit_width=6.0), HookeanHistory(), dt=1e-4, bottom=-10.0, top=60.0)
+    engine.insert(frame.x, 0.3 * rng.standard_normal(frame.x.shape), rng.standard_normal(frame.x.shape),
+                  diameter=1.0, density=6.0 / np.pi)
+    engine.open_slit()
+    return engine
+
+
+def _state(engine):
+    s = engine.s
+    order = np.argsort(s.ids)
+    return np.concatenate([s.x[order], s.v[order], s.omega[order], s.f[order], s.torque[order]], axis=1)
+
+
+def test_two_runs_and_thread_counts_are_bitwise_equal():
+    states = []
+    for threads in (1, 1, 2):
+        engine = _engine(threads)
+        engine.advance(600)
+        assert engine.rebuilds >= 2, "the lists were rebuilt (history carried) during the run"
+        states.append(_state(engine))
+        engine.close()
+    assert np.array_equal(states[0], states[1])
+    assert np.array_equal(states[0], states[2])
+
+
+def test_split_advance_and_resume_are_bitwise_equal(tmp_path):
+    whole = _engine()
+    whole.advance(600)
+    split = _engine()
+    split.advance(250)
+    split.delete_below(-100.0)  # deletes nothing: changes nothing
+    saved = split.save(tmp_path / "state.npz")
+    split.close()
+    resumed = NativeEngine(threads=1)
+    resumed.restore(tmp_path / "state.npz", SlitSilo(width=10.0, depth=8.0, slit_width=6.0), HookeanHistory(),
+                    dt=1e-4, state=saved)
+    resumed.refresh()  # nothing changed since the last evaluation: a no-op
+    resumed.advance(100)
+    resumed.advance(250)
+    assert resumed.step == whole.step == 600
+    assert np.array_equal(_state(resumed), _state(whole))
+    a, b = resumed.snapshot(0.06), whole.snapshot(0.06)
+    ka = np.lexsort((a.ids[a.contacts.j], a.ids[a.contacts.i]))
+    kb = np.lexsort((b.ids[b.contacts.j], b.ids[b.contacts.i]))
+    assert np.array_equal(a.contacts.force[ka], b.contacts.force[kb])

@@ -84,16 +84,17 @@ def pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforc
             hist[p, 1] = s2
             hist[p, 2] = s3
             ptouch[p] = touching
-            pforce[p, 0] = pfx
-            pforce[p, 1] = pfy
-            pforce[p, 2] = pfz
-            ptorque[p, 0] = t1
-            ptorque[p, 1] = t2
-            ptorque[p, 2] = t3
+            if touching:  # the gather reads a pair's force and torque only where it touches
+                pforce[p, 0] = pfx
+                pforce[p, 1] = pfy
+                pforce[p, 2] = pfz
+                ptorque[p, 0] = t1
+                ptorque[p, 1] = t2
+                ptorque[p, 2] = t3
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, whist,
+def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, ptouch, whist,
                   wall_geom, wall_active, params, update, wforce, wtouch, f, torque, integrate, vhold, x_built,
                   half_skin_sq):
     """Pass 2: each particle sums its pairs (as i: +F, as j: -F; torque -R t either way), gravity and its
@@ -118,6 +119,8 @@ def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pa
         ty = 0.0
         tz = 0.0
         for p in range(pair_start[i], pair_start[i + 1]):
+            if not ptouch[p]:
+                continue
             fx += pforce[p, 0]
             fy += pforce[p, 1]
             fz += pforce[p, 2]
@@ -126,6 +129,8 @@ def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pa
             tz -= radi * ptorque[p, 2]
         for q in range(rev_start[i], rev_start[i + 1]):
             p = rev_pair[q]
+            if not ptouch[p]:
+                continue
             fx -= pforce[p, 0]
             fy -= pforce[p, 1]
             fz -= pforce[p, 2]
@@ -152,7 +157,7 @@ def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pa
                     dx = 0.0
                     dy = 0.0
                     r = abs(dz)
-                else:
+                elif xi2 - wall_geom[w, 4] < radi:  # the blocks' tops are at zhi: higher, no contact
                     outside, dx, dy, dz, r = block_gap(xi0, xi1, xi2, wall_geom[w, 1], wall_geom[w, 2],
                                                        wall_geom[w, 3], wall_geom[w, 4])
                     touching = outside and r < radi
@@ -230,7 +235,7 @@ def evaluate_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, p
                     rev_pair, whist, wall_geom, wall_active, params, update, wforce, wtouch, f, torque):
     """One force evaluation: :func:`pair_forces`, then :func:`gather_forces`."""
     pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update)
-    gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, whist,
+    gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, ptouch, whist,
                   wall_geom, wall_active, params, update, wforce, wtouch, f, torque, 0, f, f, 0.0)
 
 
@@ -261,7 +266,7 @@ def _steps(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, pair_star
     for k in range(n_steps):
         pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, True)
         moved = gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque,
-                              whist, wall_geom, wall_active, params, True, wforce, wtouch, f, torque,
+                              ptouch, whist, wall_geom, wall_active, params, True, wforce, wtouch, f, torque,
                               1 if k == n_steps - 1 else 2, vhold, x_built, half_skin_sq)
         if moved and k < n_steps - 1:
             return k + 1, True

@@ -104,13 +104,14 @@ class NativeEngine:
     device : "cpu" (``numba.njit(parallel=True)`` on ``threads`` cores) or "cuda" (one NVIDIA GPU,
         numba-cuda; ``pip install granel[cuda]``).
     threads : CPU threads (default: numba's, all cores).
-    skin : Verlet skin (d); the lists are rebuilt when a particle has moved half of it.
+    skin : Verlet skin (d, default 0.1: fewer listed pairs pay for more rebuilds); the lists are rebuilt when a
+        particle has moved half of it.
     """
 
     name = "native"
     is_root = True
 
-    def __init__(self, device: str = "cpu", threads: int | None = None, skin: float = 0.2):
+    def __init__(self, device: str = "cpu", threads: int | None = None, skin: float = 0.1):
         if device not in ("cpu", "cuda"):
             raise InputError(f"native engine: device must be 'cpu' or 'cuda', got {device!r}")
         if threads is not None and (not isinstance(threads, int) or threads < 1):

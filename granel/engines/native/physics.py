@@ -74,7 +74,7 @@ def pair_contact(dx, dy, dz, vr1, vr2, vr3, oi1, oi2, oi3, oj1, oj2, oj3, radi, 
         s1 += vtr1 * dt
         s2 += vtr2 * dt
         s3 += vtr3 * dt
-    shrmag = math.sqrt(s1 * s1 + s2 * s2 + s3 * s3)
+    shrmag_sq = s1 * s1 + s2 * s2 + s3 * s3  # LAMMPS tests sqrt(this) != 0: the same test
     rsht = (s1 * dx + s2 * dy + s3 * dz) * rsqinv
     if update:
         s1 -= rsht * dx
@@ -84,11 +84,11 @@ def pair_contact(dx, dy, dz, vr1, vr2, vr3, oi1, oi2, oi3, oj1, oj2, oj3, radi, 
     fs1 = -(kt * s1 + meff * gammat * vtr1)
     fs2 = -(kt * s2 + meff * gammat * vtr2)
     fs3 = -(kt * s3 + meff * gammat * vtr3)
-    fs = math.sqrt(fs1 * fs1 + fs2 * fs2 + fs3 * fs3)
+    fs_sq = fs1 * fs1 + fs2 * fs2 + fs3 * fs3
     fn = xmu * math.fabs(ccel * r)
-    if fs > fn:
-        if shrmag != 0.0:
-            ratio = fn / fs
+    if fs_sq > fn * fn:  # |F_t| > F_c, without a square root for the sticking contacts
+        if shrmag_sq != 0.0:
+            ratio = fn / math.sqrt(fs_sq)
             g = meff * gammat / kt  # LAMMPS divides each component by kt: the same to round-off
             s1 = ratio * (s1 + g * vtr1) - g * vtr1
             s2 = ratio * (s2 + g * vtr2) - g * vtr2

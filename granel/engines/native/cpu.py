@@ -49,8 +49,10 @@ def _minimum_image(dy, period):
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update):
-    """Pass 1: every listed pair once (i the lower row), its force on i, its torque term and its history.
+def pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update,
+                f, torque):
+    """Pass 1: every listed pair once (i the lower row), its force on i, its torque term and its history;
+    ``f``/``torque`` of i start as the sum over the pairs it owns (pass 2 adds the rest).
 
     ``params`` = (kn, kt, gamma_n, gamma_t, mu_particles, mu_walls, xgamma_t, dt, gravity, period_y).
     ``update``: increment the histories (False: re-evaluate at the present state, as LAMMPS does when a
@@ -64,6 +66,12 @@ def pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforc
         oi0, oi1, oi2 = omega[i, 0], omega[i, 1], omega[i, 2]
         radi, mi = radius[i], mass[i]
         frozen_i = kind[i] == FROZEN
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
         for p in range(pair_start[i], pair_start[i + 1]):
             j = pair_j[p]
             dx = xi0 - x[j, 0]
@@ -91,14 +99,26 @@ def pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforc
                 ptorque[p, 0] = t1
                 ptorque[p, 1] = t2
                 ptorque[p, 2] = t3
+                fx += pfx
+                fy += pfy
+                fz += pfz
+                tx -= radi * t1
+                ty -= radi * t2
+                tz -= radi * t3
+        f[i, 0] = fx
+        f[i, 1] = fy
+        f[i, 2] = fz
+        torque[i, 0] = tx
+        torque[i, 1] = ty
+        torque[i, 2] = tz
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, ptouch, whist,
                   wall_geom, wall_active, params, update, wforce, wtouch, f, torque, integrate, vhold, x_built,
                   half_skin_sq):
-    """Pass 2: each particle sums its pairs (as i: +F, as j: -F; torque -R t either way), gravity and its
-    walls, in a fixed order (no two threads add to one particle). ``wall_geom`` (n_walls, 5): slot 0 the
+    """Pass 2: each particle adds the pairs it is the partner of (-F; torque -R t) to pass 1's sum, then
+    gravity and its walls, in a fixed order (no two threads add to one particle). ``wall_geom`` (n_walls, 5): slot 0 the
     side planes (lo, hi); then a plane (kind 0, z) or blocks (kind 1, xlo, xhi, zlo, zhi). Each wall
     contact's force is kept in ``wforce``/``wtouch``; a frozen particle's force and torque are zeroed.
 
@@ -112,21 +132,12 @@ def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pa
     for i in prange(n):
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         radi, mi = radius[i], mass[i]
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
-        for p in range(pair_start[i], pair_start[i + 1]):
-            if not ptouch[p]:
-                continue
-            fx += pforce[p, 0]
-            fy += pforce[p, 1]
-            fz += pforce[p, 2]
-            tx -= radi * ptorque[p, 0]
-            ty -= radi * ptorque[p, 1]
-            tz -= radi * ptorque[p, 2]
+        fx = f[i, 0]  # the pairs i owns, summed by pass 1
+        fy = f[i, 1]
+        fz = f[i, 2]
+        tx = torque[i, 0]
+        ty = torque[i, 1]
+        tz = torque[i, 2]
         for q in range(rev_start[i], rev_start[i + 1]):
             p = rev_pair[q]
             if not ptouch[p]:
@@ -234,7 +245,8 @@ def _integrate_one(i, x, v, omega, f, torque, radius, mass, kind, vhold, x_built
 def evaluate_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, rev_start,
                     rev_pair, whist, wall_geom, wall_active, params, update, wforce, wtouch, f, torque):
     """One force evaluation: :func:`pair_forces`, then :func:`gather_forces`."""
-    pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update)
+    pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update,
+                f, torque)
     gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, ptouch, whist,
                   wall_geom, wall_active, params, update, wforce, wtouch, f, torque, 0, f, f, 0.0)
 
@@ -264,7 +276,8 @@ def _steps(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, pair_star
     forces, the final kick of k and the kick and drift of k + 1 (the last step: its final kick only).
     Stops after a drift that needs new lists; returns (force evaluations done, lists needed)."""
     for k in range(n_steps):
-        pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, True)
+        pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, True,
+                    f, torque)
         moved = gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque,
                               ptouch, whist, wall_geom, wall_active, params, True, wforce, wtouch, f, torque,
                               1 if k == n_steps - 1 else 2, vhold, x_built, half_skin_sq)

@@ -26,14 +26,15 @@ from numba import prange
 
 from . import physics
 
-__all__ = ["advance_block", "count_neighbours", "evaluate_forces", "fill_neighbours", "final_kick", "kick_drift",
+__all__ = ["advance_block", "count_neighbours", "evaluate_forces", "fill_neighbours", "kick_drift",
            "kinetic_energy", "reverse_pairs", "sort_into_cells"]
 
 _jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
-pair_contact = _jit(physics.pair_contact)
-wall_contact = _jit(physics.wall_contact)
-plane_gap = _jit(physics.plane_gap)
-block_gap = _jit(physics.block_gap)
+_physics = physics.compiled(_jit)
+pair_contact = _physics.pair_contact
+wall_contact = _physics.wall_contact
+wall_gap = _physics.wall_gap
+nve_sphere = _physics.nve_sphere
 
 MOBILE, FROZEN, MOVING = 0, 1, 2
 
@@ -155,23 +156,8 @@ def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pa
             wy = 0.0
             wz = 0.0
             if wall_active[w]:
-                gkind = wall_geom[w, 0]
-                if w == 0:
-                    dx = plane_gap(xi0, wall_geom[w, 1], wall_geom[w, 2], True, True)
-                    touching = dx * dx < radi * radi
-                    dy = 0.0
-                    dz = 0.0
-                    r = abs(dx)
-                elif gkind == 0.0:
-                    dz = plane_gap(xi2, wall_geom[w, 1], 0.0, True, False)
-                    touching = dz * dz < radi * radi
-                    dx = 0.0
-                    dy = 0.0
-                    r = abs(dz)
-                elif xi2 - wall_geom[w, 4] < radi:  # the blocks' tops are at zhi: higher, no contact
-                    outside, dx, dy, dz, r = block_gap(xi0, xi1, xi2, wall_geom[w, 1], wall_geom[w, 2],
-                                                       wall_geom[w, 3], wall_geom[w, 4])
-                    touching = outside and r < radi
+                touching, dx, dy, dz, r = wall_gap(w, wall_geom[w, 0], wall_geom[w, 1], wall_geom[w, 2],
+                                                   wall_geom[w, 3], wall_geom[w, 4], xi0, xi1, xi2, radi)
             if touching:
                 wx, wy, wz, wtx, wty, wtz, h1, h2, h3 = wall_contact(
                     dx, dy, dz, r, v[i, 0], v[i, 1], v[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],
@@ -222,13 +208,8 @@ def _integrate_one(i, x, v, omega, f, torque, radius, mass, kind, vhold, x_built
         dtfm = dtf / mass[i]
         dtirotate = dtf / physics.SPHERE_INERTIA / (radius[i] * radius[i] * mass[i])
         for a in range(3):
-            if final:
-                v[i, a] += dtfm * f[i, a]
-                omega[i, a] += dtirotate * torque[i, a]
-            if initial:
-                v[i, a] += dtfm * f[i, a]
-                x[i, a] += dt * v[i, a]
-                omega[i, a] += dtirotate * torque[i, a]
+            x[i, a], v[i, a], omega[i, a] = nve_sphere(x[i, a], v[i, a], omega[i, a], f[i, a], torque[i, a], dtfm,
+                                                       dtirotate, dt, final, initial)
     elif kind[i] == MOVING and initial:
         for a in range(3):
             v[i, a] = vhold[i, a]
@@ -260,13 +241,6 @@ def kick_drift(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt, h
         moved += _integrate_one(i, x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt, False, True,
                                 half_skin_sq)
     return moved
-
-
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def final_kick(v, omega, f, torque, radius, mass, kind, dt):
-    """The second half kick of the last step: velocities and spins at the full step."""
-    for i in prange(v.shape[0]):
-        _integrate_one(i, v, v, omega, f, torque, radius, mass, kind, v, v, dt, True, False, 0.0)
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -32,7 +32,7 @@ import numpy as np
 
 from ...contact_law import HookeanHistory
 from ...containers import Block, SlitSilo
-from ...errors import EngineError, EngineUnavailableError, InputError
+from ...errors import EngineError, InputError
 from ...frame import Box, Contacts, Frame
 
 __all__ = ["NativeEngine"]
@@ -128,9 +128,9 @@ class NativeEngine:
         self._lists_stale = True  # the neighbour lists do not describe the present particles
         self.rebuilds = 0
         if device == "cuda":
-            raise EngineUnavailableError(
-                "native engine: the CUDA device is not built yet (the kernels run on the CPU only); use "
-                "--device cpu")
+            from .cuda import CudaKernels  # noqa: PLC0415 - numba-cuda is an optional extra
+
+            self._k = CudaKernels()
         else:
             from .cpu_backend import CpuKernels  # noqa: PLC0415
 

@@ -3,7 +3,8 @@
 Each function takes and returns plain floats (tuples of them), so that the
 same source compiles with ``numba.njit`` (:mod:`.cpu`) and as a CUDA device
 function (:mod:`.cuda`); only the loops that map them over particles and
-pairs differ between the targets. The formulas are LAMMPS 22 Jul 2025's
+pairs differ between the targets. :func:`wall_gap` calls :func:`plane_gap`
+and :func:`block_gap`: :func:`compiled` compiles them together for a target. The formulas are LAMMPS 22 Jul 2025's
 (docs/lammps.md, docs/physics.md), in LAMMPS's order of operations, so that
 the two engines agree to round-off from the same state:
 
@@ -18,7 +19,8 @@ the two engines agree to round-off from the same state:
   ``xplane``/``zplane`` walls (only the nearer of two planes acts) and of a
   ``block`` region with ``side out`` (the nearest point of the block: a face,
   an edge or a corner);
-* :func:`kick`, :func:`drift`: ``fix nve/sphere``'s half steps.
+* :func:`wall_gap`: which of those applies to a slot of the wall table;
+* :func:`nve_sphere`: ``fix nve/sphere``'s half kicks and drift.
 
 Sign conventions: ``d = x_i - x_j`` (minimum image), forces are on ``i``.
 """
@@ -216,11 +218,51 @@ def block_gap(x, y, z, xlo, xhi, zlo, zhi):
     return True, dx, 0.0, dz, math.sqrt(dx * dx + dz * dz)
 
 
-def kick(v, f, dtfm):
-    """Half a velocity-Verlet kick of one component: v + dtf f / m (``dtfm`` = dtf / m)."""
-    return v + dtfm * f
+def wall_gap(w, kind, a, b, zlo, zhi, x, y, z, radius):
+    """Contact geometry of particle (x, y, z) with wall slot ``w`` of the wall table: slot 0 the side
+    planes x = a and x = b (the nearer acts); ``kind`` 0 the plane z = a (the base without a slit);
+    ``kind`` 1 the block a <= x <= b, zlo <= z <= zhi (a piece of the base, ``side out``).
+    Returns ``(touching, dx, dy, dz, r)`` with d = the particle's centre minus the touching point."""
+    if w == 0:
+        dx = plane_gap(x, a, b, True, True)
+        return dx * dx < radius * radius, dx, 0.0, 0.0, math.fabs(dx)
+    if kind == 0.0:
+        dz = plane_gap(z, a, 0.0, True, False)
+        return dz * dz < radius * radius, 0.0, 0.0, dz, math.fabs(dz)
+    if z - zhi >= radius:  # above the block's top by a radius: no contact
+        return False, 0.0, 0.0, 0.0, 0.0
+    outside, dx, dy, dz, r = block_gap(x, y, z, a, b, zlo, zhi)
+    return outside and r < radius, dx, dy, dz, r
 
 
-def drift(x, v, dt):
-    """One position update of one component."""
-    return x + dt * v
+def nve_sphere(x, v, w, f, t, dtfm, dtirotate, dt, final, initial):
+    """``fix nve/sphere`` for one component of one particle: the final half kick of a step (``final``),
+    then the next step's half kick and drift (``initial``). ``dtfm`` = dt / (2 m), ``dtirotate`` =
+    dt / (2 I / (m R^2) m R^2). Returns the new (x, v, w)."""
+    if final:
+        v += dtfm * f
+        w += dtirotate * t
+    if initial:
+        v += dtfm * f
+        x += dt * v
+        w += dtirotate * t
+    return x, v, w
+
+
+def compiled(jit):
+    """The physics compiled by ``jit`` (``numba.njit(...)`` or ``numba.cuda.jit(device=True)``), as a
+    namespace; :func:`wall_gap` calls the compiled :func:`plane_gap` and :func:`block_gap`."""
+    from types import SimpleNamespace  # noqa: PLC0415
+
+    plane, block = jit(plane_gap), jit(block_gap)
+    wall_src = {"plane_gap": plane, "block_gap": block, "math": math}
+    wall = jit(_rebind(wall_gap, wall_src))
+    return SimpleNamespace(pair_contact=jit(pair_contact), wall_contact=jit(wall_contact), plane_gap=plane,
+                           block_gap=block, wall_gap=wall, nve_sphere=jit(nve_sphere))
+
+
+def _rebind(function, names: dict):
+    """``function`` with its globals replaced by ``names`` (so that it calls the compiled helpers)."""
+    import types  # noqa: PLC0415
+
+    return types.FunctionType(function.__code__, names, function.__name__, function.__defaults__)

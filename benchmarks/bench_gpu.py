@@ -1,0 +1,101 @@
+"""The GPU check of the native engine: full-size silos settled and drained on the GPU, against all CPU cores.
+
+For the tall silo (55,000 particles, 50 d) and the wide silo (100,000, 150 d) at paper size: the
+particles start on a jittered cubic lattice (spacing 1.05 d) in the silo, settle under gravity for
+``--settle`` tau on the GPU (the fill), then drain through the 6 d slit for ``--drain`` tau with
+snapshots every 0.2 tau and deletion below the base, as ``granel run`` does. The same settled packing
+is then drained on all CPU cores for ``--cpu-drain`` tau. Printed: particle-steps/s of each phase and
+device, the GPU/CPU ratio, and the GPU memory per particle (the engine's device arrays). Needs only
+numba, numba-cuda, numpy, h5py and granel (no LAMMPS): the GPU machine's environment.
+
+    python benchmarks/bench_gpu.py [--size paper] [--settle 10] [--drain 1] [--cpu-drain 0.05]
+    python benchmarks/bench_gpu.py --size demo --device cpu --settle 0.2 --drain 0.2   # a smoke test anywhere
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from granel.engines.native import NativeEngine
+from granel.scenario import preset
+
+
+def lattice(scenario, spacing=1.05, seed=1):
+    g = scenario.geometry
+    nx, ny = int((g.width - 1.0) / spacing), int(g.depth / spacing)
+    nz = int(np.ceil(g.n_particles / (nx * ny)))
+    i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
+    x = np.stack([-0.5 * g.width + 0.5 + spacing * (i.ravel() + 0.5), spacing * (j.ravel() + 0.5),
+                  0.5 + spacing * (k.ravel() + 0.5)], axis=1)
+    x = x[np.argsort(x[:, 2], kind="stable")][: g.n_particles]
+    rng = np.random.default_rng(seed)
+    return x + rng.uniform(-0.02, 0.02, x.shape)
+
+
+def timed_drain(engine, tau, dt):
+    steps = int(round(0.2 / dt))
+    chunks = max(1, int(round(tau / 0.2)))
+    work, t0 = 0, time.perf_counter()
+    for _ in range(chunks):
+        n = engine.n_particles()
+        engine.advance(steps)
+        work += n * steps
+        engine.snapshot(0.0)
+        engine.delete_below(-2.0)
+    return work / (time.perf_counter() - t0)
+
+
+def device_bytes(engine):
+    """Bytes per particle of the engine's arrays on its device (the GPU's copies, or the host's)."""
+    arrays = getattr(engine._k, "d", None) or {k: v for k, v in vars(engine.s).items() if isinstance(v, np.ndarray)}
+    return sum(a.nbytes for a in arrays.values()) / max(engine.n_particles(), 1)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", default="paper")
+    ap.add_argument("--device", default="cuda")
+    ap.add_argument("--settle", type=float, default=10.0)
+    ap.add_argument("--drain", type=float, default=1.0)
+    ap.add_argument("--cpu-drain", type=float, default=0.05)
+    ap.add_argument("--out", default="bench-gpu")
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    for flow in ("tall-silo", "wide-silo"):
+        s = preset(flow, args.size)
+        m = s.material
+        x = lattice(s)
+        gpu = NativeEngine(device=args.device)
+        gpu.build(s.container(), s.contact_law(), dt=m.dt, bottom=-10.0, top=float(x[:, 2].max()) + 2.0)
+        zeros = np.zeros_like(x)
+        gpu.insert(x, zeros, zeros, diameter=m.diameter, density=m.density)
+        steps = int(round(args.settle / m.dt))
+        t0 = time.perf_counter()
+        gpu.advance(steps)
+        gpu.quench()
+        fill_rate = len(x) * steps / (time.perf_counter() - t0)
+        packing = os.path.join(args.out, f"{flow}.npz")
+        gpu.save(packing)
+        gpu.open_slit()
+        drain_rate = timed_drain(gpu, args.drain, m.dt)
+        memory = device_bytes(gpu)
+        left = gpu.n_particles()
+        gpu.close()
+        cpu = NativeEngine(device="cpu")
+        cpu.restore(packing, s.container(), s.contact_law(), dt=m.dt, state=None)
+        cpu.open_slit()
+        cpu_rate = timed_drain(cpu, args.cpu_drain, m.dt)
+        cores = cpu.versions().get("threads")
+        cpu.close()
+        print(f"{flow} ({len(x)} particles): {args.device} settle {args.settle:g} tau {fill_rate:.3g} particle-steps/s, "
+              f"drain {args.drain:g} tau {drain_rate:.3g} ({len(x) - left} left); cpu ({cores} threads) drain "
+              f"{args.cpu_drain:g} tau {cpu_rate:.3g}; {args.device}/cpu = {drain_rate / cpu_rate:.1f}; "
+              f"device memory {memory:.0f} bytes per particle", flush=True)
+
+
+if __name__ == "__main__":
+    main()

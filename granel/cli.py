@@ -381,8 +381,10 @@ def _add_reproduce(sub):
     p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo",
                    help="demo (about 12.5 min on 2 cores with --np 2), quick (about 40 min), paper (the study's sizes: about 23 h)")
     p.add_argument("--out", "-o", type=Path, required=True, help="folder for the stages, figures and report")
-    p.add_argument("--np", type=int, default=1, metavar="N", help="MPI ranks for the simulations (default 1)")
-    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps)")
+    p.add_argument("--np", type=int, default=1, metavar="N",
+                   help="MPI ranks for the simulations (default 1); with --engine native: CPU threads")
+    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps; or native)")
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="the native engine's device (default cpu)")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted stage (a simulation from its last checkpoint) instead of redoing it")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress")
@@ -396,7 +398,7 @@ def _cmd_reproduce(args) -> int:
         raise InputError("granel reproduce starts its own mpiexec for each simulation; do not start it under an "
                          "MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
     report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
-                       progress=not args.quiet)
+                       progress=not args.quiet, device=args.device)
     print(f"wrote {report}")
     return 0
 

@@ -156,6 +156,14 @@ class Options:
     engine: str = "lammps"
     progress: bool = True
     resume: bool = False
+    device: str = "cpu"
+
+    def engine_args(self) -> list[str]:
+        """``granel run``'s engine options: LAMMPS on ``np`` MPI ranks; another engine (one process) on
+        ``np`` CPU threads, or on its ``device``."""
+        if self.engine == "lammps":
+            return ["--engine", "lammps", "--np", str(self.np)]
+        return ["--engine", self.engine, "--threads", str(self.np), "--device", self.device]
 
 
 #: the file that marks a folder as a reproduction's (stages are only ever cleared inside such a folder)
@@ -230,7 +238,7 @@ def _simulate_stage(flow: Flow, scenario: Scenario, options: Options, packing: P
         run = folder / "run.h5"
         toml = folder / "scenario.toml"
         restart, state = folder / "run.h5.restart", folder / "run.h5.state.json"
-        args = ["run", str(toml), "--out", str(run), "--engine", options.engine, "--np", str(options.np)]
+        args = ["run", str(toml), "--out", str(run), *options.engine_args()]
         if not options.progress:
             args.append("--quiet")
         if resume and run.is_file() and restart.is_file() and state.is_file() and toml.is_file():
@@ -260,6 +268,8 @@ def simulate_flows(store: StageStore, plan: Plan, options: Options, reporter: _R
         scenario = flow_scenario(flow, plan)
         packing = None
         inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
+        if options.engine != "lammps":
+            inputs["device"] = options.device
         if flow.packing_from is not None:
             source = results[f"sim-{flow.packing_from}"]
             packing = source.path("run.h5.packing")
@@ -652,9 +662,10 @@ def redraw(out) -> Path:
 
 
 def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: str = "lammps",
-              resume: bool = False, progress: bool = True, plan: Plan | None = None) -> Path:
+              resume: bool = False, progress: bool = True, plan: Plan | None = None, device: str = "cpu") -> Path:
     """Run (or continue) the reproduction at ``size`` into the folder ``out``; returns the report's path.
-    ``plan`` replaces :data:`PLANS` [size] (its ``size`` must be ``size``)."""
+    ``plan`` replaces :data:`PLANS` [size] (its ``size`` must be ``size``). ``np``: MPI ranks for LAMMPS,
+    CPU threads for the native engine; ``device``: the native engine's (cpu or cuda)."""
     if size not in PLANS:
         raise InputError(f"size {size!r}: expected one of {', '.join(PLANS)}")
     if np < 1:
@@ -662,7 +673,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     plan = PLANS[size] if plan is None else plan
     if plan.size != size:
         raise InputError(f"the plan is for size {plan.size!r}, not {size!r}")
-    options = Options(size, Path(out), np, engine, progress, resume)
+    options = Options(size, Path(out), np, engine, progress, resume, device)
     record = open_folder(options.out, size)
     if record.get("plan") != json.loads(json.dumps(asdict(plan))):
         record["plan"] = asdict(plan)

@@ -89,10 +89,11 @@ def pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforc
                 oi0, oi1, oi2, omega[j, 0], omega[j, 1], omega[j, 2],
                 radi, radius[j], meff, hist[p, 0], hist[p, 1], hist[p, 2],
                 kn, kt, gamman, gammat, mup, dt, update)
-            hist[p, 0] = s1
-            hist[p, 1] = s2
-            hist[p, 2] = s3
-            ptouch[p] = touching
+            if touching or ptouch[p]:  # a pair that did not touch and does not has nothing to write
+                hist[p, 0] = s1
+                hist[p, 1] = s2
+                hist[p, 2] = s3
+                ptouch[p] = touching
             if touching:  # the gather reads a pair's force and torque only where it touches
                 pforce[p, 0] = pfx
                 pforce[p, 1] = pfy
@@ -171,14 +172,15 @@ def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pa
                 tx += wtx
                 ty += wty
                 tz += wtz
-            else:
+            elif wtouch[i, w]:  # the contact just ended (otherwise all is zero already)
                 whist[i, w, 0] = 0.0
                 whist[i, w, 1] = 0.0
                 whist[i, w, 2] = 0.0
-            wtouch[i, w] = touching
-            wforce[i, w, 0] = wx
-            wforce[i, w, 1] = wy
-            wforce[i, w, 2] = wz
+            if touching or wtouch[i, w]:
+                wtouch[i, w] = touching
+                wforce[i, w, 0] = wx
+                wforce[i, w, 1] = wy
+                wforce[i, w, 2] = wz
         if kind[i] == FROZEN:
             fx = 0.0
             fy = 0.0

@@ -35,7 +35,9 @@ def rebuild_lists(s) -> None:
     s.rev_start, s.rev_pair, s.owner = cpu.reverse_pairs(s.n, s.pair_start, s.pair_j)
     s.pforce = np.zeros((n_pairs, 3))
     s.ptorque = np.zeros((n_pairs, 3))
-    s.ptouch = np.zeros(n_pairs, np.bool_)
+    # a pair that brought a history along touched at the last evaluation: marked so, so that the next
+    # evaluation clears its history if it no longer touches (pass 1 writes only pairs that touch or did)
+    s.ptouch = np.any(s.hist != 0.0, axis=1)
     s.list_ids = s.ids.copy()
     s.list_row = np.arange(s.n, dtype=np.int64)
     s.x_built = s.x.copy()

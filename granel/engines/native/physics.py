@@ -1,12 +1,12 @@
 """The native engine's physics, written once as scalar functions (compiled for the CPU and for CUDA).
 
-Each function takes and returns plain floats (tuples of them), so that the
-same source compiles with ``numba.njit`` (:mod:`.cpu`) and as a CUDA device
-function (:mod:`.cuda`); only the loops that map them over particles and
-pairs differ between the targets. :func:`wall_gap` calls :func:`plane_gap`
-and :func:`block_gap`: :func:`compiled` compiles them together for a target. The formulas are LAMMPS 22 Jul 2025's
-(docs/lammps.md, docs/physics.md), in LAMMPS's order of operations, so that
-the two engines agree to round-off from the same state:
+Each function takes and returns plain floats (tuples of them) and calls no
+other function but ``math``'s, so that the same source compiles with
+``numba.njit`` (:mod:`.cpu`) and as a CUDA device function (:mod:`.cuda`):
+:func:`compiled` compiles them for a target. Only the loops that map them
+over particles and pairs differ between the targets. The formulas are LAMMPS
+22 Jul 2025's (docs/lammps.md, docs/physics.md), in LAMMPS's order of
+operations, so that the two engines agree to round-off from the same state:
 
 * :func:`pair_contact`: ``pair gran/hooke/history`` (the classic form: the
   history is incremented, then projected onto the tangent plane without
@@ -15,11 +15,9 @@ the two engines agree to round-off from the same state:
   ... damping mass_velocity`` walls (the history is first rotated into the
   tangent plane keeping its length, then incremented; the effective mass is
   the particle's);
-* :func:`plane_gap`, :func:`block_gap`: the contact geometry of LAMMPS's
-  ``xplane``/``zplane`` walls (only the nearer of two planes acts) and of a
-  ``block`` region with ``side out`` (the nearest point of the block: a face,
-  an edge or a corner);
-* :func:`wall_gap`: which of those applies to a slot of the wall table;
+* :func:`wall_gap`: the contact geometry of LAMMPS's ``xplane``/``zplane``
+  walls (only the nearer of two planes acts) and of a ``block`` region with
+  ``side out`` (the nearest point of the block: a face, an edge or a corner);
 * :func:`nve_sphere`: ``fix nve/sphere``'s half kicks and drift.
 
 Sign conventions: ``d = x_i - x_j`` (minimum image), forces are on ``i``.
@@ -187,52 +185,35 @@ def wall_contact(dx, dy, dz, r, v1, v2, v3, o1, o2, o3, radi, meff, h1, h2, h3,
     return fx, fy, fz, tx, ty, tz, h1, h2, h3
 
 
-def plane_gap(x, lo, hi, has_lo, has_hi):
-    """Signed offset of a coordinate from the nearer of the planes ``lo``/``hi`` (LAMMPS's xplane/zplane).
-
-    Returns ``x - lo`` when the lower plane is nearer (or the only one), ``-(hi - x)`` otherwise.
-    """
-    if has_lo and has_hi:
-        del1 = x - lo
-        del2 = hi - x
-        if del1 < del2:
-            return del1
-        return -del2
-    if has_lo:
-        return x - lo
-    return -(hi - x)
-
-
-def block_gap(x, y, z, xlo, xhi, zlo, zhi):
-    """Contact geometry of a block region with ``side out``, unbounded in y (LAMMPS's region_block.cpp).
-
-    Returns ``(outside, dx, dy, dz, r)``: d = the point minus the nearest point of the block; ``outside``
-    is False for a point inside or on the block, which gets no contact.
-    """
-    if xlo <= x <= xhi and zlo <= z <= zhi:
-        return False, 0.0, 0.0, 0.0, 0.0
-    px = xlo if x < xlo else (xhi if x > xhi else x)  # the nearest point of the block (no helper calls:
-    pz = zlo if z < zlo else (zhi if z > zhi else z)  # this function compiles for CPU and CUDA alike)
-    dx = x - px
-    dz = z - pz
-    return True, dx, 0.0, dz, math.sqrt(dx * dx + dz * dz)
-
-
 def wall_gap(w, kind, a, b, zlo, zhi, x, y, z, radius):
-    """Contact geometry of particle (x, y, z) with wall slot ``w`` of the wall table: slot 0 the side
-    planes x = a and x = b (the nearer acts); ``kind`` 0 the plane z = a (the base without a slit);
-    ``kind`` 1 the block a <= x <= b, zlo <= z <= zhi (a piece of the base, ``side out``).
-    Returns ``(touching, dx, dy, dz, r)`` with d = the particle's centre minus the touching point."""
+    """Contact geometry of particle (x, y, z) with slot ``w`` of the wall table:
+
+    * slot 0: the side planes x = a and x = b (``xplane a b``: only the nearer plane acts);
+    * ``kind`` 0: the plane z = a, particles above it (``zplane a NULL``, the base without a slit);
+    * ``kind`` 1: the block a <= x <= b, zlo <= z <= zhi, unbounded in y, with ``side out`` (a piece of
+      the base): the nearest point of the block, on a face, an edge or a corner (region_block.cpp); a
+      point inside or on the block gets no contact.
+
+    Returns ``(touching, dx, dy, dz, r)``: d = the centre minus the touching point, r = |d|.
+    """
     if w == 0:
-        dx = plane_gap(x, a, b, True, True)
+        del1 = x - a
+        del2 = b - x
+        dx = del1 if del1 < del2 else -del2
         return dx * dx < radius * radius, dx, 0.0, 0.0, math.fabs(dx)
     if kind == 0.0:
-        dz = plane_gap(z, a, 0.0, True, False)
+        dz = z - a
         return dz * dz < radius * radius, 0.0, 0.0, dz, math.fabs(dz)
     if z - zhi >= radius:  # above the block's top by a radius: no contact
         return False, 0.0, 0.0, 0.0, 0.0
-    outside, dx, dy, dz, r = block_gap(x, y, z, a, b, zlo, zhi)
-    return outside and r < radius, dx, dy, dz, r
+    if a <= x <= b and zlo <= z <= zhi:
+        return False, 0.0, 0.0, 0.0, 0.0
+    px = a if x < a else (b if x > b else x)
+    pz = zlo if z < zlo else (zhi if z > zhi else z)
+    dx = x - px
+    dz = z - pz
+    r = math.sqrt(dx * dx + dz * dz)
+    return r < radius, dx, 0.0, dz, r
 
 
 def nve_sphere(x, v, w, f, t, dtfm, dtirotate, dt, final, initial):
@@ -250,19 +231,8 @@ def nve_sphere(x, v, w, f, t, dtfm, dtirotate, dt, final, initial):
 
 
 def compiled(jit):
-    """The physics compiled by ``jit`` (``numba.njit(...)`` or ``numba.cuda.jit(device=True)``), as a
-    namespace; :func:`wall_gap` calls the compiled :func:`plane_gap` and :func:`block_gap`."""
+    """The physics compiled by ``jit`` (``numba.njit(...)`` or ``numba.cuda.jit(device=True)``), as a namespace."""
     from types import SimpleNamespace  # noqa: PLC0415
 
-    plane, block = jit(plane_gap), jit(block_gap)
-    wall_src = {"plane_gap": plane, "block_gap": block, "math": math}
-    wall = jit(_rebind(wall_gap, wall_src))
-    return SimpleNamespace(pair_contact=jit(pair_contact), wall_contact=jit(wall_contact), plane_gap=plane,
-                           block_gap=block, wall_gap=wall, nve_sphere=jit(nve_sphere))
-
-
-def _rebind(function, names: dict):
-    """``function`` with its globals replaced by ``names`` (so that it calls the compiled helpers)."""
-    import types  # noqa: PLC0415
-
-    return types.FunctionType(function.__code__, names, function.__name__, function.__defaults__)
+    return SimpleNamespace(pair_contact=jit(pair_contact), wall_contact=jit(wall_contact), wall_gap=jit(wall_gap),
+                           nve_sphere=jit(nve_sphere))

@@ -50,20 +50,18 @@ def pair_contact(dx, dy, dz, vr1, vr2, vr3, oi1, oi2, oi3, oj1, oj2, oj3, radi, 
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     r = math.sqrt(rsq)
     rinv = 1.0 / r
-    rsqinv = 1.0 / rsq
+    rsqinv = rinv * rinv  # LAMMPS divides again: the same to an ulp
 
     vnnr = vr1 * dx + vr2 * dy + vr3 * dz
-    vn1 = dx * vnnr * rsqinv
-    vn2 = dy * vnnr * rsqinv
-    vn3 = dz * vnnr * rsqinv
-    vt1 = vr1 - vn1
-    vt2 = vr2 - vn2
-    vt3 = vr3 - vn3
+    vnr = vnnr * rsqinv
+    vt1 = vr1 - dx * vnr
+    vt2 = vr2 - dy * vnr
+    vt3 = vr3 - dz * vnr
     wr1 = (radi * oi1 + radj * oj1) * rinv
     wr2 = (radi * oi2 + radj * oj2) * rinv
     wr3 = (radi * oi3 + radj * oj3) * rinv
 
-    damp = meff * gamman * vnnr * rsqinv
+    damp = meff * gamman * vnr
     ccel = kn * (radsum - r) * rinv - damp
 
     vtr1 = vt1 - (dz * wr2 - dy * wr3)

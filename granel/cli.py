@@ -365,6 +365,67 @@ def _cmd_check(args) -> int:
     return 0 if report.intact else 1
 
 
+def _add_import(sub):
+    p = sub.add_parser(
+        "import",
+        help="import another program's DEM output (LAMMPS dumps) into a run file that measure and tracers take",
+        description=(
+            "Read LAMMPS dumps: dump custom particle files (plain or .gz; columns by their header names), "
+            "dump local contact files (compute property/local patom1 patom2 with compute pair/local p1 p2 p3 "
+            "fx fy fz of a granular pair style) and the contacts columns of wall/gran fixes (f_ID[1..8], in the "
+            "particle dump or in --walls dumps). Snapshots are matched by timestep. docs/import.md."
+        ),
+        epilog=("example: granel import lammps --particles 'part.*.dump.gz' --pairs pair.dump "
+                "--columns patom1=c_ids[1] patom2=c_ids[2] p1=c_pl[1] p2=c_pl[2] p3=c_pl[3] fx=c_pl[4] fy=c_pl[5] "
+                "fz=c_pl[6] --dt 1e-4 --out run.h5"),
+    )
+    p.add_argument("source", choices=("lammps",), help="the program that wrote the files")
+    p.add_argument("--particles", required=True, nargs="+", metavar="FILES",
+                   help="dump custom files: paths or glob patterns (quote them)")
+    p.add_argument("--pairs", nargs="+", metavar="FILES", help="dump local files of the particle contacts")
+    p.add_argument("--walls", nargs="+", metavar="FILES", help="per-atom dumps of wall fixes' contacts columns")
+    p.add_argument("--out", "-o", type=Path, required=True, help="the run file to write (HDF5)")
+    p.add_argument("--columns", nargs="+", default=[], metavar="NAME=COLUMN",
+                   help="which dump column holds a quantity granel reads (id x y z radius diameter mass density vx "
+                        "vy vz omegax omegay omegaz patom1 patom2 p1 p2 p3 fx fy fz)")
+    p.add_argument("--dt", type=float, help="time step, turning timesteps into times (when the dumps have no ITEM: TIME)")
+    p.add_argument("--skip-bad", action="store_true", help="skip bad snapshots (and damaged files) and list them at the end")
+    p.add_argument("--precision", choices=("mixed", "double"), default="mixed", help="run-file precision (default mixed)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run file")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress")
+    p.set_defaults(func=_cmd_import)
+
+
+def _cmd_import(args) -> int:
+    from .io import import_run
+    from .io.lammps import dump_files
+
+    columns = {}
+    for item in args.columns:
+        name, sep, column = item.partition("=")
+        if not sep or not name or not column:
+            raise InputError(f"--columns {item}: expected NAME=COLUMN, e.g. patom1=c_ids[1]")
+        columns[name] = column
+    if args.dt is not None and not args.dt > 0:
+        raise InputError(f"--dt must be a positive time step, got {args.dt}")
+    inputs = {}
+    for option, spec in (("--particles", args.particles), ("--pairs", args.pairs), ("--walls", args.walls)):
+        if spec:
+            for k, path in enumerate(dump_files(spec)):
+                inputs[f"{option} file {k + 1}"] = path
+    refuse_inputs_as_outputs({"--out": args.out}, inputs)
+    summary = import_run(args.out, args.particles, args.pairs, args.walls, columns=columns, dt=args.dt,
+                         skip_bad=args.skip_bad, overwrite=args.overwrite, precision=args.precision,
+                         progress=not args.quiet, source=args.source)
+    lo, hi = summary.particles
+    print(f"wrote {args.out}: {summary.frames} frames of {lo}{'' if lo == hi else f' to {hi}'} particles")
+    if summary.skipped:
+        print(f"skipped {len(summary.skipped)} bad snapshot(s):")
+        for message in summary.skipped:
+            print(f"  {message}")
+    return 0
+
+
 def _add_reproduce(sub):
     p = sub.add_parser(
         "reproduce",
@@ -438,6 +499,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_tracers(sub)
     _add_plot(sub)
     _add_check(sub)
+    _add_import(sub)
     _add_reproduce(sub)
     _add_figures(sub)
     return parser

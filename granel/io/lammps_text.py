@@ -1,0 +1,217 @@
+"""LAMMPS text dumps (``dump custom``, ``dump local``; plain or ``.gz``), snapshot by snapshot.
+
+A snapshot is the block that starts at ``ITEM: TIMESTEP`` (or at ``ITEM:
+TIME``, which ``dump_modify time yes`` writes before it). Read here:
+``TIMESTEP``, ``TIME``, ``NUMBER OF ATOMS`` / ``NUMBER OF ENTRIES``, ``BOX
+BOUNDS`` with its boundary flags (``pp ff fm``; a triclinic box, ``xy xz
+yz``, is refused), and the ``ATOMS`` / ``ENTRIES`` rows with their column
+names; other ``ITEM:`` lines (``UNITS``...) are skipped. Every error names
+the file and the line.
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["DumpError", "DumpSnapshot", "iter_dump", "first_timestep"]
+
+
+class DumpError(InputError):
+    """A dump file cannot be read as LAMMPS wrote it; the message names the file and the line."""
+
+
+@dataclass
+class DumpSnapshot:
+    """One snapshot of a dump: ``data`` (n, len(columns)) float64, rows in the file's order."""
+
+    path: Path
+    line: int  # 1-based line of the snapshot's first ITEM
+    timestep: int
+    time: float | None
+    columns: list[str]
+    data: np.ndarray
+    box_lo: np.ndarray | None = None
+    box_hi: np.ndarray | None = None
+    boundary: tuple[str, str, str] | None = None
+    kind: str = "atoms"  # "atoms" (dump custom) or "entries" (dump local)
+    extra: dict = field(default_factory=dict)
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[:, self.columns.index(name)]
+
+
+def _open(path: Path):
+    raw = open(path, "rb")  # noqa: SIM115 - closed by the wrapper
+    magic = raw.read(2)
+    raw.seek(0)
+    if magic == b"\x1f\x8b":
+        return io.TextIOWrapper(gzip.GzipFile(fileobj=raw), encoding="ascii", errors="strict")
+    return io.TextIOWrapper(raw, encoding="ascii", errors="strict")
+
+
+class _Lines:
+    """Lines of a file with their numbers; errors say where."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.fh = _open(path)
+        self.number = 0
+
+    def next(self) -> str | None:
+        try:
+            line = self.fh.readline()
+        except (OSError, EOFError, UnicodeDecodeError, gzip.BadGzipFile) as exc:
+            raise DumpError(f"{self.path}: line {self.number + 1}: cannot be read ({exc}); the file is corrupt "
+                            "or truncated") from None
+        if line == "":
+            return None
+        self.number += 1
+        return line
+
+    def need(self, what: str) -> str:
+        line = self.next()
+        if line is None:
+            raise DumpError(f"{self.path}: ends after line {self.number} where {what} should follow: the file is "
+                            "truncated")
+        return line
+
+    def error(self, message: str) -> DumpError:
+        return DumpError(f"{self.path}: line {self.number}: {message}")
+
+    def close(self):
+        self.fh.close()
+
+
+def _number(lines: _Lines, text: str, kind, what: str):
+    try:
+        return kind(text.split()[0])
+    except (ValueError, IndexError):
+        raise lines.error(f"{what}: expected a number, got {text.strip()!r}") from None
+
+
+def iter_dump(path) -> Iterator[DumpSnapshot]:
+    """Every snapshot of the dump at ``path``, in the file's order."""
+    path = Path(path)
+    if not path.is_file():
+        raise DumpError(f"{path}: no such file")
+    lines = _Lines(path)
+    try:
+        header: dict = {}
+        start = None
+        while True:
+            line = lines.next()
+            if line is None:
+                if header:
+                    raise DumpError(f"{path}: ends inside the snapshot that starts at line {start}: truncated")
+                return
+            if not line.strip():
+                continue
+            if not line.startswith("ITEM:"):
+                raise lines.error(f"expected an 'ITEM:' line, got {line.strip()[:60]!r}; not a LAMMPS text dump "
+                                  "(or a dump with the wrong number of rows in the snapshot before)")
+            item = line[5:].strip()
+            if start is None:
+                start = lines.number
+            if item == "TIME":
+                header["time"] = _number(lines, lines.need("the time"), float, "ITEM: TIME")
+            elif item == "TIMESTEP":
+                header["timestep"] = _number(lines, lines.need("the timestep"), int, "ITEM: TIMESTEP")
+            elif item in ("NUMBER OF ATOMS", "NUMBER OF ENTRIES"):
+                n = _number(lines, lines.need("the count"), int, f"ITEM: {item}")
+                if n < 0:
+                    raise lines.error(f"ITEM: {item}: negative count {n}")
+                header["n"] = n
+            elif item.startswith("BOX BOUNDS"):
+                flags = item.split()[2:]
+                if any(f in ("xy", "xz", "yz") for f in flags) or item.startswith("BOX BOUNDS abc"):
+                    raise lines.error("a triclinic box: granel's frames are orthogonal boxes; write the dump from an "
+                                      "orthogonal box")
+                lo, hi = [], []
+                for axis in "xyz":
+                    bounds = lines.need(f"the {axis} bounds").split()
+                    try:
+                        lo.append(float(bounds[0]))
+                        hi.append(float(bounds[1]))
+                    except (ValueError, IndexError):
+                        raise lines.error(f"box bounds of {axis}: expected two numbers, got {bounds!r}") from None
+                if len(flags) != 3:
+                    raise DumpError(f"{path}: line {start}: BOX BOUNDS without the three boundary flags (pp ff fm...)")
+                header["box"] = (np.array(lo), np.array(hi), tuple(flags))
+            elif item.startswith("ATOMS") or item.startswith("ENTRIES"):
+                kind = "atoms" if item.startswith("ATOMS") else "entries"
+                columns = item.split()[1:]
+                if "timestep" not in header or "n" not in header:
+                    raise lines.error(f"ITEM: {item.split()[0]} before the TIMESTEP and NUMBER lines of its snapshot")
+                if len(set(columns)) != len(columns):
+                    raise lines.error(f"a column appears twice: {columns}")
+                yield _rows(lines, header, columns, kind, start)
+                header, start = {}, None
+            else:  # UNITS and anything newer: a value line follows
+                lines.need(f"the value of ITEM: {item}")
+    finally:
+        lines.close()
+
+
+def _rows(lines: _Lines, header: dict, columns: list[str], kind: str, start: int) -> DumpSnapshot:
+    n, ncols = header["n"], len(columns)
+    first = lines.number + 1
+    text = []
+    for k in range(n):
+        line = lines.next()
+        if line is None:
+            raise DumpError(f"{lines.path}: snapshot at line {start} (timestep {header['timestep']}) announces {n} "
+                            f"rows but the file ends after {k}: truncated, or the NUMBER line disagrees with the rows")
+        if line.startswith("ITEM:"):
+            raise lines.error(f"snapshot at line {start} (timestep {header['timestep']}) announces {n} rows but has "
+                              f"{k}: the NUMBER line disagrees with the rows")
+        text.append(line)
+    try:
+        values = np.array(" ".join(text).split(), dtype=np.float64)
+    except ValueError:
+        bad = next(k for k, t in enumerate(text) if not _all_numbers(t))
+        raise DumpError(f"{lines.path}: line {first + bad}: not numbers: {text[bad].strip()[:80]!r}") from None
+    if values.size != n * ncols:
+        bad = next((k for k, t in enumerate(text) if len(t.split()) != ncols), 0)
+        raise DumpError(f"{lines.path}: line {first + bad}: {len(text[bad].split())} values where the header names "
+                        f"{ncols} columns ({' '.join(columns)})")
+    box = header.get("box")
+    return DumpSnapshot(lines.path, start, header["timestep"], header.get("time"), columns,
+                        values.reshape(n, ncols), *(box if box else (None, None, None)), kind=kind,
+                        extra={"row_line": first})
+
+
+def _all_numbers(text: str) -> bool:
+    try:
+        [float(v) for v in text.split()]
+    except ValueError:
+        return False
+    return True
+
+
+def first_timestep(path) -> int:
+    """The timestep of a dump's first snapshot (to order files by time)."""
+    for snap in iter_dump_headers(path):
+        return snap
+    raise DumpError(f"{path}: no snapshot in the file")
+
+
+def iter_dump_headers(path) -> Iterator[int]:
+    """The timesteps of a dump, reading only as far as each one."""
+    lines = _Lines(Path(path))
+    try:
+        while True:
+            line = lines.next()
+            if line is None:
+                return
+            if line.startswith("ITEM: TIMESTEP"):
+                yield _number(lines, lines.need("the timestep"), int, "ITEM: TIMESTEP")
+    finally:
+        lines.close()

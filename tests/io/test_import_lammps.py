@@ -1,0 +1,120 @@
+"""Import of dumps written by LAMMPS itself (tests/data/lammps_dumps/in.granel-dumps): the imported frames
+equal granel's in-process frames of the same run, and the stress summed over the box equals LAMMPS's own
+``compute stress/atom`` (pair part) summed the same way."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import granel
+from granel.io import import_run, read_lammps
+from granel.measurement import CellGrid
+
+from helpers import skip_without_lammps
+
+pytestmark = pytest.mark.lammps
+
+SCRIPT = Path(__file__).resolve().parents[1] / "data" / "lammps_dumps" / "in.granel-dumps"
+#: LAMMPS's names of the contact dump's columns -> granel's
+PAIR_COLUMNS = {"patom1": "c_pid[1]", "patom2": "c_pid[2]", "p1": "c_pl[1]", "p2": "c_pl[2]", "p3": "c_pl[3]",
+                "fx": "c_pl[4]", "fy": "c_pl[5]", "fz": "c_pl[6]"}
+DT = 1e-4
+
+
+@pytest.fixture(scope="module")
+def lammps_run(tmp_path_factory):
+    """Run the script; after each later dump step, granel's in-process frame of the same instant."""
+    skip_without_lammps()
+    from granel.engines.lammps_extract import define_contact_computes, frame_from_lammps
+    from granel.engines.lammps_library import new_lammps
+
+    folder = tmp_path_factory.mktemp("dumps")
+    lmp = new_lammps()
+    lmp.command(f'variable dir string "{folder}"')
+    lmp.command("variable seed equal 7")
+    lmp.file(str(SCRIPT))
+    define_contact_computes(lmp, "gpair")
+    frames = {}
+    for _ in range(3):
+        lmp.command("run 2000 post no")
+        step = int(lmp.extract_global("ntimestep"))
+        frames[step] = frame_from_lammps(lmp, time=step * DT, pair_compute="gpair", wall_fixes=["walls", "left", "right"])
+    # a quenched state for the stress: forces at rest, as compute pair/local evaluates them
+    lmp.commands_list(["undump parts", "undump pairs", "velocity all set 0 0 0", "set group all omega 0 0 0",
+                       "compute sa all stress/atom NULL pair",
+                       "compute ssum all reduce sum c_sa[1] c_sa[2] c_sa[3] c_sa[4] c_sa[5] c_sa[6]",
+                       "thermo_style custom step c_ssum[1] c_ssum[2] c_ssum[3] c_ssum[4] c_ssum[5] c_ssum[6]",
+                       "run 0 post no"])
+    from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR
+
+    stress = np.array([lmp.extract_compute("ssum", LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR)[k] for k in range(6)])
+    rest = folder / "rest"
+    rest.mkdir()
+    lmp.command(f"write_dump all custom {rest}/part.dump id radius mass x y z vx vy vz omegax omegay omegaz "
+                "modify format float %.17g")
+    lmp.command(f"write_dump all local {rest}/pair.dump c_pid[1] c_pid[2] c_pl[1] c_pl[2] c_pl[3] c_pl[4] c_pl[5] "
+                "c_pl[6] modify format float %.17g")
+    lmp.close()
+    return {"folder": folder, "frames": frames, "stress": stress, "rest": rest}
+
+
+def _by_id(frame):
+    return np.argsort(frame.ids)
+
+
+def _contacts_by_pair(frame):
+    c = frame.contacts
+    keys, forces = [], []
+    for i, j, f in zip(c.i, c.j, c.force):
+        a = int(frame.ids[i])
+        b = -1 if j < 0 else int(frame.ids[j])
+        if b >= 0 and b < a:
+            a, b, f = b, a, -f
+        keys.append((a, b, tuple(np.round(frame.x[i if b < 0 else i], 6))) if b < 0 else (a, b))
+        forces.append(f)
+    return dict(zip(keys, forces))
+
+
+def test_imported_frames_equal_the_in_process_frames(lammps_run, tmp_path):
+    folder = lammps_run["folder"]
+    frames = list(read_lammps(str(folder / "part.*.dump.gz"), pairs=folder / "pair.dump", columns=PAIR_COLUMNS,
+                              dt=DT))
+    assert [round(f.time / DT) for f in frames] == [80000, 82000, 84000, 86000]
+    for frame in frames[1:]:
+        ref = lammps_run["frames"][round(frame.time / DT)]
+        a, b = _by_id(frame), _by_id(ref)
+        assert np.array_equal(frame.ids[a], ref.ids[b])
+        for name in ("x", "v", "omega", "radius", "mass"):
+            assert np.array_equal(getattr(frame, name)[a], getattr(ref, name)[b]), name
+        assert frame.box == ref.box
+        got, want = _contacts_by_pair(frame), _contacts_by_pair(ref)
+        assert got.keys() == want.keys() and len(got) > 200
+        assert sum(1 for k in got if k[1] == -1) > 20, "wall contacts, from the 8- and the 7-column fixes"
+        for k in want:
+            assert np.allclose(got[k], want[k], rtol=0, atol=1e-12 * np.abs(want[k]).max() + 1e-300), k
+    # the run file: what measure and tracers read
+    summary = import_run(tmp_path / "run.h5", str(folder / "part.*.dump.gz"), pairs=folder / "pair.dump",
+                         columns=PAIR_COLUMNS, dt=DT, precision="double")
+    assert summary.frames == 4
+    with granel.load(tmp_path / "run.h5") as run:
+        assert len(run) == 4 and np.allclose(run.times, np.array([80000, 82000, 84000, 86000]) * DT)
+        assert np.array_equal(run[2].x, frames[2].x)
+
+
+def test_stress_summed_over_the_box_equals_lammps_stress_atom(lammps_run):
+    rest = lammps_run["rest"]
+    (frame,) = read_lammps(rest / "part.dump", pairs=rest / "pair.dump", columns=PAIR_COLUMNS, dt=DT)
+    # granel's measurement on one cell that is the whole box: T V is the sum over particles of
+    # (contact point - centre) x (force on it); the dump has no wall columns, so pairs only
+    size = tuple(float(v) for v in frame.box.hi - frame.box.lo)
+    grid = CellGrid.for_box(frame.box, size)
+    assert grid.shape == (1, 1, 1)
+    total = granel.measure(frame, grid).T.values.reshape(3, 3) * grid.cell_volume
+    # LAMMPS's stress/atom is (stress x volume) per atom, tension positive like granel's: -(r_ij F_ij)
+    # tallied as xx yy zz, then x*Fy, x*Fz, y*Fz (ev_tally_xyz: not symmetrised)
+    want = lammps_run["stress"]
+    got = np.array([total[0, 0], total[1, 1], total[2, 2], total[0, 1], total[0, 2], total[1, 2]])
+    assert np.all(np.abs(got - want) <= 1e-9 * np.abs(want).max()), (got, want)

@@ -118,3 +118,23 @@ def test_stress_summed_over_the_box_equals_lammps_stress_atom(lammps_run):
     want = lammps_run["stress"]
     got = np.array([total[0, 0], total[1, 1], total[2, 2], total[0, 1], total[0, 2], total[1, 2]])
     assert np.all(np.abs(got - want) <= 1e-9 * np.abs(want).max()), (got, want)
+
+
+def test_cli_import_then_measure_and_tracers(lammps_run, tmp_path, capsys):
+    from granel.cli import main
+
+    folder = lammps_run["folder"]
+    columns = [f"{k}={v}" for k, v in PAIR_COLUMNS.items()]
+    run = tmp_path / "imported.h5"
+    assert main(["import", "lammps", "--particles", str(folder / "part.*.dump.gz"), "--pairs", str(folder / "pair.dump"),
+                 "--columns", *columns, "--dt", str(DT), "--out", str(run), "--quiet"]) == 0
+    assert "4 frames" in capsys.readouterr().out
+    fields = tmp_path / "fields.nc"
+    assert main(["measure", str(run), "--out", str(fields), "--plot", str(tmp_path / "maps.png"), "--quiet"]) == 0
+    import xarray as xr
+
+    with xr.open_dataset(fields) as ds:
+        inside = ds.phi.values > 0.5
+        assert inside.sum() > 5 and np.all(np.isfinite(ds.p.values[inside]))
+        assert np.nanmedian(ds.p.values[inside]) > 0, "a packing under gravity is compressed"
+    assert main(["tracers", str(run), "--fields", str(fields), "--out", str(tmp_path / "tracers.nc"), "--quiet"]) == 0

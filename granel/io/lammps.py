@@ -38,7 +38,7 @@ import numpy as np
 from ..engines.lammps_convert import CONTACT_COLUMNS, LammpsFrameError, build_frame
 from ..errors import InputError
 from ..frame import Box, Frame
-from .lammps_text import DumpError, DumpSnapshot, first_timestep, iter_dump
+from .lammps_text import DumpError, DumpSnapshot, first_timestep, iter_dump, location
 
 __all__ = ["read_lammps", "dump_files", "PARTICLE_NAMES", "PAIR_NAMES"]
 
@@ -80,7 +80,7 @@ class _ParticleColumns:
 
 
 def _where(snap: DumpSnapshot) -> str:
-    return f"{snap.path}: line {snap.line} (timestep {snap.timestep})"
+    return location(snap)
 
 
 def _particle_columns(snap: DumpSnapshot, overrides: dict) -> _ParticleColumns:
@@ -235,7 +235,7 @@ class _Follower:
                 return snap
             if self.ahead.timestep > timestep:
                 raise DumpError(f"{where}: the {self.what} dump has no snapshot at timestep {timestep} (its next is "
-                                f"{self.ahead.timestep} at {self.ahead.path}: line {self.ahead.line}): particle and "
+                                f"{self.ahead.timestep} at {location(self.ahead)}): particle and "
                                 f"{self.what} timesteps do not match")
             self.ahead = None  # an earlier timestep than any particle snapshot: not ours
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["DumpError", "DumpSnapshot", "iter_dump", "first_timestep"]
+__all__ = ["DumpError", "DumpSnapshot", "iter_dump", "first_timestep", "location"]
 
 
 class DumpError(InputError):
@@ -46,6 +46,12 @@ class DumpSnapshot:
 
     def column(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
+
+
+def location(snap: DumpSnapshot) -> str:
+    """Where a snapshot starts: file and line (text) or byte offset (binary), and its timestep."""
+    at = f"byte {snap.extra['offset']}" if "offset" in snap.extra else f"line {snap.line}"
+    return f"{snap.path}: {at} (timestep {snap.timestep})"
 
 
 def _open(path: Path):
@@ -98,10 +104,15 @@ def _number(lines: _Lines, text: str, kind, what: str):
 
 
 def iter_dump(path) -> Iterator[DumpSnapshot]:
-    """Every snapshot of the dump at ``path``, in the file's order."""
+    """Every snapshot of the dump at ``path``, in the file's order (binary for a name ending in .bin)."""
     path = Path(path)
     if not path.is_file():
         raise DumpError(f"{path}: no such file")
+    if path.suffix == ".bin":
+        from .lammps_binary import iter_binary_dump  # noqa: PLC0415
+
+        yield from iter_binary_dump(path)
+        return
     lines = _Lines(path)
     try:
         header: dict = {}
@@ -198,8 +209,11 @@ def _all_numbers(text: str) -> bool:
 
 def first_timestep(path) -> int:
     """The timestep of a dump's first snapshot (to order files by time)."""
-    for snap in iter_dump_headers(path):
-        return snap
+    if Path(path).suffix == ".bin":
+        for snap in iter_dump(path):
+            return snap.timestep
+    for step in iter_dump_headers(path):
+        return step
     raise DumpError(f"{path}: no snapshot in the file")
 
 

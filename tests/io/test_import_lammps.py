@@ -66,22 +66,23 @@ def _by_id(frame):
 
 
 def _contacts_by_pair(frame):
+    """Contact forces keyed by (id, id) for pairs (force on the smaller id) and (id, -1, contact point) for walls."""
     c = frame.contacts
-    keys, forces = [], []
-    for i, j, f in zip(c.i, c.j, c.force):
+    out = {}
+    for k, (i, j, f) in enumerate(zip(c.i, c.j, c.force)):
         a = int(frame.ids[i])
-        b = -1 if j < 0 else int(frame.ids[j])
-        if b >= 0 and b < a:
-            a, b, f = b, a, -f
-        keys.append((a, b, tuple(np.round(frame.x[i if b < 0 else i], 6))) if b < 0 else (a, b))
-        forces.append(f)
-    return dict(zip(keys, forces))
+        if j < 0:
+            out[(a, -1, tuple(np.round(c.point[k], 6)))] = f
+            continue
+        b = int(frame.ids[j])
+        out[(a, b) if a < b else (b, a)] = f if a < b else -f
+    return out
 
 
 def test_imported_frames_equal_the_in_process_frames(lammps_run, tmp_path):
     folder = lammps_run["folder"]
-    frames = list(read_lammps(str(folder / "part.*.dump.gz"), pairs=folder / "pair.dump", columns=PAIR_COLUMNS,
-                              dt=DT))
+    frames = list(read_lammps(str(folder / "part.*.dump.gz"), pairs=folder / "pair.dump",
+                              walls=str(folder / "walls.*.dump"), columns=PAIR_COLUMNS, dt=DT))
     assert [round(f.time / DT) for f in frames] == [80000, 82000, 84000, 86000]
     for frame in frames[1:]:
         ref = lammps_run["frames"][round(frame.time / DT)]
@@ -93,15 +94,28 @@ def test_imported_frames_equal_the_in_process_frames(lammps_run, tmp_path):
         got, want = _contacts_by_pair(frame), _contacts_by_pair(ref)
         assert got.keys() == want.keys() and len(got) > 200
         assert sum(1 for k in got if k[1] == -1) > 20, "wall contacts, from the 8- and the 7-column fixes"
+        base = [key[2] for key in got if key[1] == -1 and key[2][2] <= 1e-6]
+        assert any(p[0] >= 2 for p in base) and any(p[0] <= -2 for p in base), "both base pieces (one from --walls)"
         for k in want:
             assert np.allclose(got[k], want[k], rtol=0, atol=1e-12 * np.abs(want[k]).max() + 1e-300), k
     # the run file: what measure and tracers read
     summary = import_run(tmp_path / "run.h5", str(folder / "part.*.dump.gz"), pairs=folder / "pair.dump",
-                         columns=PAIR_COLUMNS, dt=DT, precision="double")
+                         walls=str(folder / "walls.*.dump"), columns=PAIR_COLUMNS, dt=DT, precision="double")
     assert summary.frames == 4
     with granel.load(tmp_path / "run.h5") as run:
         assert len(run) == 4 and np.allclose(run.times, np.array([80000, 82000, 84000, 86000]) * DT)
         assert np.array_equal(run[2].x, frames[2].x)
+
+
+def test_binary_dumps_read_as_the_text_ones(lammps_run):
+    folder = lammps_run["folder"]
+    text = list(read_lammps(str(folder / "part.*.dump.gz"), dt=DT))
+    binary = list(read_lammps(str(folder / "part.*.bin"), dt=DT))
+    assert len(binary) == len(text) == 4
+    for a, b in zip(binary, text):
+        assert a.time == b.time and a.box == b.box
+        for name in ("ids", "x", "v", "omega", "radius", "mass"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
 def test_stress_summed_over_the_box_equals_lammps_stress_atom(lammps_run):
@@ -138,3 +152,14 @@ def test_cli_import_then_measure_and_tracers(lammps_run, tmp_path, capsys):
         assert inside.sum() > 5 and np.all(np.isfinite(ds.p.values[inside]))
         assert np.nanmedian(ds.p.values[inside]) > 0, "a packing under gravity is compressed"
     assert main(["tracers", str(run), "--fields", str(fields), "--out", str(tmp_path / "tracers.nc"), "--quiet"]) == 0
+
+
+def test_truncated_binary_dump_names_the_byte(lammps_run, tmp_path):
+    from granel.io import DumpError
+
+    source = sorted(lammps_run["folder"].glob("part.*.bin"))[0]
+    data = source.read_bytes()
+    cut = tmp_path / "cut.bin"
+    cut.write_bytes(data[: len(data) - 100])
+    with pytest.raises(DumpError, match=r"cut.bin: byte \d+: the file ends inside a chunk .*truncated"):
+        list(read_lammps(cut, dt=DT))

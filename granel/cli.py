@@ -178,6 +178,8 @@ def _add_measure(sub):
                         "write a selection that starts with '-' as --frames=-10:")
     p.add_argument("--min-particles", type=int, default=4, help="fewest particles for a velocity-gradient fit (default 4)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="also draw maps of phi, p, mu and |D0| of the last record")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="measure frames in N processes (results identical to one process); default 1")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_measure)
@@ -192,6 +194,8 @@ def _cmd_measure(args) -> int:
 
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {args.plot}: the figure is written as PNG; give a name ending in .png")
+    if args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
     if args.block_stride is not None and args.block is None:
         raise InputError("--block-stride steps between blocks, so it needs --block BX BY BZ (the block size in cells)")
     refuse_inputs_as_outputs({"--out": args.out, "--plot": args.plot}, {"the run file": args.run})
@@ -216,7 +220,8 @@ def _cmd_measure(args) -> int:
     with FieldsWriter(args.out, attrs=attrs, overwrite=args.overwrite) as writer:  # refuses an existing --out
         for ds in measure_run(
             run, cell=tuple(args.cell), frames=frames, window=args.window, window_stride=args.window_stride,
-            progress=not args.quiet, block=args.block, block_stride=args.block_stride, min_particles=args.min_particles,
+            progress=not args.quiet, workers=args.workers, block=args.block, block_stride=args.block_stride,
+            min_particles=args.min_particles,
         ):
             writer.append(ds)
             last = ds

@@ -67,6 +67,7 @@ def measure_run(
     window: int = 1,
     window_stride: int | None = None,
     progress: bool = False,
+    workers: int = 1,
     **measure_kwargs,
 ) -> Iterator[xr.Dataset]:
     """Measure frames of ``run`` (a sequence of Frames), yielding one Dataset per window.
@@ -79,6 +80,9 @@ def measure_run(
     window, window_stride : average ``window`` consecutive selected frames,
         a new window every ``window_stride`` frames (default: no overlap).
     progress : show a progress bar (simulated time, frames per second, ETA) on stderr.
+    workers : measure windows in this many processes (each opens the run file itself: ``run`` must be a
+        :class:`granel.runfile.Run`); the results, in order, are bitwise those of one process, and each
+        worker holds one window's frames at a time.
     measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles).
     """
     indices = list(range(len(run))) if frames is None else [int(k) for k in frames]
@@ -87,6 +91,9 @@ def measure_run(
         return
     if grid is None:
         grid = CellGrid.for_box(run[groups[0][0]].box, cell)
+    if workers > 1:
+        yield from _measure_in_workers(run, grid, groups, workers, progress, window, measure_kwargs)
+        return
     needed = sorted({k for g in groups for k in g})
     cache: dict = {}  # frame index -> dataset, for frames the next window shares
     bar = tqdm(total=len(needed), unit="frame", desc="measure", disable=not progress, file=sys.stderr, dynamic_ncols=True)
@@ -105,3 +112,53 @@ def measure_run(
             yield measured[0] if window == 1 else time_average(measured)
     finally:
         bar.close()
+
+
+def _measure_in_workers(run, grid, groups, workers, progress, window, measure_kwargs):
+    """Windows measured by a pool of ``workers`` processes, yielded in order; at most two windows per
+    worker are in flight, so memory stays a few windows' frames per worker."""
+    import multiprocessing  # noqa: PLC0415
+    from collections import deque  # noqa: PLC0415
+    from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
+
+    path = getattr(run, "path", None)
+    if path is None:
+        raise InputError("measuring in several workers needs a run file (each worker opens it); got frames in memory")
+    if not isinstance(workers, int) or workers < 1:
+        raise InputError(f"workers must be a whole number >= 1, got {workers!r}")
+    bar = tqdm(total=len(groups), unit="window" if window > 1 else "frame", desc=f"measure ({workers} workers)",
+               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    context = multiprocessing.get_context("spawn")  # no HDF5 handle or thread state crosses a fork
+    try:
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_open, initargs=(path,)) as pool:
+            pending: deque = deque()
+            todo = iter(groups)
+            for group in todo:
+                pending.append(pool.submit(_worker_measure, group, grid, measure_kwargs))
+                if len(pending) >= 2 * workers:
+                    break
+            while pending:
+                ds = pending.popleft().result()
+                group = next(todo, None)
+                if group is not None:
+                    pending.append(pool.submit(_worker_measure, group, grid, measure_kwargs))
+                bar.update(1)
+                bar.set_postfix_str(f"t = {ds.attrs.get('time', float('nan')):.2f} tau")
+                yield ds
+    finally:
+        bar.close()
+
+
+_WORKER_RUN = None
+
+
+def _worker_open(path):
+    global _WORKER_RUN  # noqa: PLW0603 - one open run file per worker process
+    from .runfile import load  # noqa: PLC0415
+
+    _WORKER_RUN = load(path)
+
+
+def _worker_measure(group, grid, measure_kwargs):
+    measured = [measure(_WORKER_RUN[k], grid, **measure_kwargs) for k in group]
+    return measured[0] if len(measured) == 1 else time_average(measured)

@@ -288,7 +288,7 @@ def simulate_flows(store: StageStore, plan: Plan, options: Options, reporter: _R
 BOX_BLOCK = (2, 1, 2)
 
 
-def _measure_stage(run_path: Path):
+def _measure_stage(run_path: Path, progress: bool = True):
     """Measure every frame of a run on 2.5d cells and on 5d boxes (instantaneous), in one pass."""
 
     def compute(folder: Path, resume: bool) -> list[str]:
@@ -306,7 +306,7 @@ def _measure_stage(run_path: Path):
             cells = FieldsWriter(folder / "cells.nc", attrs={**attrs, "block": ""}, overwrite=True)
             boxes = FieldsWriter(folder / "boxes.nc", attrs={**attrs, "block": list(BOX_BLOCK)}, overwrite=True)
             bar = tqdm(total=len(frames), unit="frame", desc=f"measure {run_path.parent.name}", file=sys.stderr,
-                       dynamic_ncols=True)
+                       dynamic_ncols=True, disable=not progress)
             try:
                 for k in frames:
                     frame = run[k]
@@ -327,7 +327,7 @@ def _measure_stage(run_path: Path):
     return compute
 
 
-def _tracers_stage(run_path: Path, cells_path: Path):
+def _tracers_stage(run_path: Path, cells_path: Path, progress: bool = True):
     """Lagrangian elements on a 5d lattice from t = 0, over the whole run."""
 
     def compute(folder: Path, resume: bool) -> list[str]:
@@ -339,7 +339,7 @@ def _tracers_stage(run_path: Path, cells_path: Path):
 
         with load(run_path) as run:
             try:
-                history = Tracers(spacing=5.0, start=0).compute(run, load_fields(cells_path), progress=True).history
+                history = Tracers(spacing=5.0, start=0).compute(run, load_fields(cells_path), progress=progress).history
             except InputError as exc:  # a packing too shallow for one 5d element: no tracer, and the report says why
                 history = xr.Dataset(attrs={"no_tracers": str(exc)})
         history.to_netcdf(folder / "tracers.nc")
@@ -354,18 +354,19 @@ def measure_flows(store, sims, options, reporter) -> tuple[dict, dict]:
         sim = sims[f"sim-{flow.key}"]
         reporter.start(f"measure-{flow.key}", "2.5d cells and 5d boxes, every frame")
         result = store.run(f"measure-{flow.key}", {"run": sim.digest, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
-                           _measure_stage(sim.path("run.h5")), resume=options.resume)
+                           _measure_stage(sim.path("run.h5"), options.progress), resume=options.resume)
         reporter.done(result)
         measured[flow.key] = result
         reporter.start(f"tracers-{flow.key}", "5d lattice from t = 0")
         result = store.run(f"tracers-{flow.key}", {"run": sim.digest, "fields": result.digest, "spacing": 5.0},
-                           _tracers_stage(sim.path("run.h5"), result.path("cells.nc")), resume=options.resume)
+                           _tracers_stage(sim.path("run.h5"), result.path("cells.nc"), options.progress),
+                           resume=options.resume)
         reporter.done(result)
         tracked[flow.key] = result
     return measured, tracked
 
 
-def _sizes_stage(flows: dict, plan: Plan):
+def _sizes_stage(flows: dict, plan: Plan, progress: bool = True):
     """The element-size study: a few steady frames of every flow, measured on cells of 1d to 10d."""
 
     def compute(folder: Path, resume: bool) -> list[str]:
@@ -383,7 +384,7 @@ def _sizes_stage(flows: dict, plan: Plan):
             if window is not None:
                 chosen[key] = np.unique(np.linspace(window.start, window.stop - 1, plan.size_frames).round().astype(int))
         bar = tqdm(total=len(plan.element_sizes) * sum(len(v) for v in chosen.values()), unit="measurement",
-                   desc="element sizes", file=sys.stderr, dynamic_ncols=True)
+                   desc="element sizes", file=sys.stderr, dynamic_ncols=True, disable=not progress)
         samples = {size: [] for size in plan.element_sizes}
         try:
             for key, frames in chosen.items():
@@ -454,7 +455,7 @@ def analyse_flows(store, sims, measured, tracked, plan, options, reporter):
     flows = {f.key: (sims[f"sim-{f.key}"].path("run.h5"), measured[f.key].path("cells.nc")) for f in FLOWS}
     reporter.start("sizes", f"cells of {plan.element_sizes[0]:g}d to {plan.element_sizes[-1]:g}d on steady frames")
     sizes = store.run("sizes", {"measured": [measured[f.key].digest for f in FLOWS], "plan": asdict(plan)},
-                      _sizes_stage(flows, plan), resume=options.resume)
+                      _sizes_stage(flows, plan, options.progress), resume=options.resume)
     reporter.done(sizes)
     reporter.start("analysis", "steady windows, postulates, fits, intervals")
     inputs = {"measured": [measured[f.key].digest for f in FLOWS], "tracked": [tracked[f.key].digest for f in FLOWS],

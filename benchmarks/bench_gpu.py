@@ -2,13 +2,13 @@
 
 For the tall silo (55,000 particles, 50 d) and the wide silo (100,000, 150 d) at paper size: the
 particles start on a jittered cubic lattice (spacing 1.05 d) in the silo, settle under gravity for
-``--settle`` tau on the GPU (the fill), then drain through the 6 d slit for ``--drain`` tau with
+``--settle`` tau on the GPU (the fill; a 150 d column needs about 20 tau to land), then drain through the 6 d slit for ``--drain`` tau with
 snapshots every 0.2 tau and deletion below the base, as ``granel run`` does. The same settled packing
 is then drained on all CPU cores for ``--cpu-drain`` tau. Printed: particle-steps/s of each phase and
 device, the GPU/CPU ratio, and the GPU memory per particle (the engine's device arrays). Needs only
 numba, numba-cuda, numpy, h5py and granel (no LAMMPS): the GPU machine's environment.
 
-    python benchmarks/bench_gpu.py [--size paper] [--settle 10] [--drain 1] [--cpu-drain 0.05]
+    python benchmarks/bench_gpu.py [--size paper] [--settle 20] [--drain 1] [--cpu-drain 0.05]
     python benchmarks/bench_gpu.py --size demo --device cpu --settle 0.2 --drain 0.2   # a smoke test anywhere
 """
 
@@ -59,7 +59,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", default="paper")
     ap.add_argument("--device", default="cuda")
-    ap.add_argument("--settle", type=float, default=10.0)
+    ap.add_argument("--settle", type=float, default=20.0)
     ap.add_argument("--drain", type=float, default=1.0)
     ap.add_argument("--cpu-drain", type=float, default=0.05)
     ap.add_argument("--out", default="bench-gpu")

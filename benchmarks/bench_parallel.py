@@ -5,7 +5,7 @@ its own seed), then measures it on the study's 2.5d x 8d x 2.5d grid with 1 work
 with 2 (spawned processes; their start-up and compilation included), checks that the two results are
 bitwise equal, and prints frames/s and the speed-up.
 
-    python benchmarks/bench_parallel.py [--particles 100000] [--frames 24] [--workers 2]
+    python benchmarks/bench_parallel.py [--particles 100000] [--frames 96] [--workers 2]
 """
 
 import argparse
@@ -27,7 +27,7 @@ from granel.runfile import RunWriter  # noqa: E402
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--particles", type=int, default=100_000)
-    ap.add_argument("--frames", type=int, default=24)
+    ap.add_argument("--frames", type=int, default=96)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="granel-bench-parallel-"))

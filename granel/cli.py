@@ -431,6 +431,30 @@ def _cmd_import(args) -> int:
     return 0
 
 
+def _add_export(sub):
+    p = sub.add_parser("export", help="write fields (and tracers) as VTK files for ParaView",
+                       description="Write a fields file as a time series of VTK rectilinear grids (.vtr, cell data "
+                                   "with granel's names; tensors as 9 components) with a .pvd collection, and "
+                                   "tracers as .vtp polylines. docs/export.md.",
+                       epilog="example: granel export vtk fields.nc --tracers tracers.nc --out paraview/")
+    p.add_argument("format", choices=("vtk",), help="the format to write")
+    p.add_argument("fields", type=Path, help="fields file (netCDF, written by granel measure)")
+    p.add_argument("--tracers", type=Path, help="tracers file (written by granel tracers)")
+    p.add_argument("--out", "-o", type=Path, required=True, help="folder for the files (created)")
+    p.set_defaults(func=_cmd_export)
+
+
+def _cmd_export(args) -> int:
+    from .export import fields_to_vtk
+
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError(f"--out {args.out}: not a folder; the export writes several files into a folder")
+    refuse_inputs_as_outputs({"--out": args.out}, {"the fields file": args.fields, "--tracers": args.tracers})
+    files = fields_to_vtk(args.fields, args.out, tracers=args.tracers)
+    print(f"wrote {len(files)} files to {args.out} (open {args.out / 'fields.pvd'} in ParaView)")
+    return 0
+
+
 def _add_reproduce(sub):
     p = sub.add_parser(
         "reproduce",
@@ -505,6 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plot(sub)
     _add_check(sub)
     _add_import(sub)
+    _add_export(sub)
     _add_reproduce(sub)
     _add_figures(sub)
     return parser

@@ -432,25 +432,39 @@ def _cmd_import(args) -> int:
 
 
 def _add_export(sub):
-    p = sub.add_parser("export", help="write fields (and tracers) as VTK files for ParaView",
+    p = sub.add_parser("export", help="write fields (and tracers) as VTK files for ParaView, or particles for OVITO",
                        description="Write a fields file as a time series of VTK rectilinear grids (.vtr, cell data "
                                    "with granel's names; tensors as 9 components) with a .pvd collection, and "
                                    "tracers as .vtp polylines. docs/export.md.",
-                       epilog="example: granel export vtk fields.nc --tracers tracers.nc --out paraview/")
-    p.add_argument("format", choices=("vtk",), help="the format to write")
-    p.add_argument("fields", type=Path, help="fields file (netCDF, written by granel measure)")
-    p.add_argument("--tracers", type=Path, help="tracers file (written by granel tracers)")
-    p.add_argument("--out", "-o", type=Path, required=True, help="folder for the files (created)")
+                       epilog="examples: granel export vtk fields.nc --tracers tracers.nc --out paraview/; "
+                              "granel export particles run.h5 --fields fields.nc --out particles.dump")
+    p.add_argument("format", choices=("vtk", "particles"),
+                   help="vtk: fields (and tracers) for ParaView; particles: a LAMMPS dump for OVITO whose particles "
+                        "carry their cell's fields and their own stress (then SOURCE is the run file and --fields "
+                        "is needed)")
+    p.add_argument("source", type=Path, help="vtk: the fields file; particles: the run file")
+    p.add_argument("--fields", type=Path, help="particles: the fields file measured on the run")
+    p.add_argument("--tracers", type=Path, help="vtk: tracers file (written by granel tracers)")
+    p.add_argument("--out", "-o", type=Path, required=True, help="vtk: folder for the files (created); particles: the dump")
     p.set_defaults(func=_cmd_export)
 
 
 def _cmd_export(args) -> int:
-    from .export import fields_to_vtk
+    from .export import fields_to_vtk, particles_dump
 
+    if args.format == "particles":
+        if args.fields is None:
+            raise InputError("export particles needs --fields FIELDS.nc (the fields measured on the run)")
+        if args.tracers is not None:
+            raise InputError("--tracers is for export vtk")
+        refuse_inputs_as_outputs({"--out": args.out}, {"the run file": args.source, "--fields": args.fields})
+        n = particles_dump(args.source, args.fields, args.out)
+        print(f"wrote {n} snapshots to {args.out} (open it in OVITO)")
+        return 0
     if args.out.exists() and not args.out.is_dir():
         raise InputError(f"--out {args.out}: not a folder; the export writes several files into a folder")
-    refuse_inputs_as_outputs({"--out": args.out}, {"the fields file": args.fields, "--tracers": args.tracers})
-    files = fields_to_vtk(args.fields, args.out, tracers=args.tracers)
+    refuse_inputs_as_outputs({"--out": args.out}, {"the fields file": args.source, "--tracers": args.tracers})
+    files = fields_to_vtk(args.source, args.out, tracers=args.tracers)
     print(f"wrote {len(files)} files to {args.out} (open {args.out / 'fields.pvd'} in ParaView)")
     return 0
 

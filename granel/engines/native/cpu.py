@@ -337,6 +337,31 @@ def _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
     return cells[:m]
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _listed(x, radius, i, j, period, skin):
+    """Whether j belongs in i's neighbour list: closer than R_i + R_j + skin (minimum image in y)."""
+    dx = x[i, 0] - x[j, 0]
+    dy = _minimum_image(x[i, 1] - x[j, 1], period)
+    dz = x[i, 2] - x[j, 2]
+    cut = radius[i] + radius[j] + skin
+    return dx * dx + dy * dy + dz * dz < cut * cut
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _carried_history(partner_id, p_old, old_pair_start, old_pair_j, old_hist, old_rev_start, old_rev_pair,
+                     old_owner, old_ids):
+    """The history the old lists held for the pair of old row ``p_old`` with ``partner_id`` (negated when
+    the partner owned it there); zero for a pair they did not hold."""
+    for q in range(old_pair_start[p_old], old_pair_start[p_old + 1]):
+        if old_ids[old_pair_j[q]] == partner_id:
+            return old_hist[q, 0], old_hist[q, 1], old_hist[q, 2]
+    for r in range(old_rev_start[p_old], old_rev_start[p_old + 1]):
+        q = old_rev_pair[r]
+        if old_ids[old_owner[q]] == partner_id:
+            return -old_hist[q, 0], -old_hist[q, 1], -old_hist[q, 2]
+    return 0.0, 0.0, 0.0
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def count_neighbours(x, radius, lo, inv_cell, n_cells, period, skin, cell_start, counts):
     """Partners j > i closer than R_i + R_j + skin, per particle (particles in cell order)."""
@@ -344,11 +369,7 @@ def count_neighbours(x, radius, lo, inv_cell, n_cells, period, skin, cell_start,
         count = 0
         for c in _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
             for j in range(max(cell_start[c], i + 1), cell_start[c + 1]):
-                dx = x[i, 0] - x[j, 0]
-                dy = _minimum_image(x[i, 1] - x[j, 1], period)
-                dz = x[i, 2] - x[j, 2]
-                cut = radius[i] + radius[j] + skin
-                if dx * dx + dy * dy + dz * dz < cut * cut:
+                if _listed(x, radius, i, j, period, skin):
                     count += 1
         counts[i] = count
 
@@ -356,41 +377,25 @@ def count_neighbours(x, radius, lo, inv_cell, n_cells, period, skin, cell_start,
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def fill_neighbours(x, radius, ids, lo, inv_cell, n_cells, period, skin, cell_start, pair_start, pair_j, hist,
                     old_row, old_pair_start, old_pair_j, old_hist, old_rev_start, old_rev_pair, old_owner, old_ids):
-    """The half list (each pair once, at its lower row, partners in a fixed order) with each pair's
-    history carried over by partner id from the old lists (``old_row[i]``: particle i's row there, -1 for
-    a new particle; a history found on the partner's side is negated)."""
+    """The half list (each pair once, at its lower row, partners in the order :func:`count_neighbours`
+    counted them) with each pair's history carried over by partner id from the old lists (``old_row[i]``:
+    particle i's row there, -1 for a new particle)."""
     for i in prange(x.shape[0]):
         m = pair_start[i]
         p_old = old_row[i]
         for c in _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
             for j in range(max(cell_start[c], i + 1), cell_start[c + 1]):
-                dx = x[i, 0] - x[j, 0]
-                dy = _minimum_image(x[i, 1] - x[j, 1], period)
-                dz = x[i, 2] - x[j, 2]
-                cut = radius[i] + radius[j] + skin
-                if dx * dx + dy * dy + dz * dz < cut * cut:
-                    pair_j[m] = j
-                    hist[m, 0] = 0.0
-                    hist[m, 1] = 0.0
-                    hist[m, 2] = 0.0
-                    if p_old >= 0:
-                        found = False
-                        for q in range(old_pair_start[p_old], old_pair_start[p_old + 1]):
-                            if old_ids[old_pair_j[q]] == ids[j]:
-                                hist[m, 0] = old_hist[q, 0]
-                                hist[m, 1] = old_hist[q, 1]
-                                hist[m, 2] = old_hist[q, 2]
-                                found = True
-                                break
-                        if not found:
-                            for r in range(old_rev_start[p_old], old_rev_start[p_old + 1]):
-                                q = old_rev_pair[r]
-                                if old_ids[old_owner[q]] == ids[j]:
-                                    hist[m, 0] = -old_hist[q, 0]
-                                    hist[m, 1] = -old_hist[q, 1]
-                                    hist[m, 2] = -old_hist[q, 2]
-                                    break
-                    m += 1
+                if not _listed(x, radius, i, j, period, skin):
+                    continue
+                pair_j[m] = j
+                h1, h2, h3 = 0.0, 0.0, 0.0
+                if p_old >= 0:
+                    h1, h2, h3 = _carried_history(ids[j], p_old, old_pair_start, old_pair_j, old_hist,
+                                                  old_rev_start, old_rev_pair, old_owner, old_ids)
+                hist[m, 0] = h1
+                hist[m, 1] = h2
+                hist[m, 2] = h3
+                m += 1
 
 
 @numba.njit(cache=True, error_model="numpy")

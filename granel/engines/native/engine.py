@@ -234,12 +234,12 @@ class NativeEngine:
             self.mu_particles, self.mu_walls, self.slit_open = law.mu_particles, law.mu_walls, False
             s.kind[:] = MOBILE
             s.vhold[:] = 0.0
-            self._geometry()
         else:
             self.mu_particles, self.mu_walls = float(state["mu_particles"]), float(state["mu_walls"])
             self.slit_open = bool(state["slit_open"])
             self._max_id = max(self._max_id, int(state.get("max_id", 0)))
-            self._geometry()
+        self._geometry()  # marks the forces stale: right for a packing, whose friction may have changed
+        if state is not None:
             self._stale = bool(meta["stale"])
         self._k.upload(self.s)
 
@@ -418,10 +418,7 @@ class NativeEngine:
         n_steps = int(n_steps)
         if n_steps <= 0 or self.s is None:
             return
-        if self._stale:
-            self._ensure_lists()
-            self._k.evaluate(self.s, update=False)
-            self._stale = False
+        self.refresh()  # the first step's half kick needs forces of the present state
         self._ensure_lists()
         self.rebuilds += self._k.advance(self.s, n_steps)
         self._step += n_steps
@@ -439,35 +436,30 @@ class NativeEngine:
                   periodic=(False, True, False))
         x = s.x.copy()
         x[:, 1] -= c.depth * np.floor(x[:, 1] / c.depth)
-        frame_contacts = self._contacts(x) if contacts else Contacts.empty()
+        frame_contacts = self._contacts(x, box) if contacts else Contacts.empty()
         return Frame(time, s.ids.copy(), x, s.v.copy(), s.omega.copy(), s.radius.copy(), s.mass.copy(), box,
                      frame_contacts)
 
-    def _contacts(self, x) -> Contacts:
-        s, c = self.s, self.container
-        counts = np.diff(s.pair_start)
-        owner = np.repeat(np.arange(len(counts)), counts)
+    def _contacts(self, x, box: Box) -> Contacts:
+        """The last evaluation's contacts: each touching pair once (at the middle of its overlap), then
+        every wall contact at the touching point that :func:`.physics.wall_gap` finds."""
+        from .physics import wall_gap  # noqa: PLC0415 - the kernels' own geometry, run here in Python
+
+        s = self.s
         touching = np.flatnonzero(s.ptouch)
-        ii, jj = owner[touching], s.pair_j[touching].astype(np.int64)
-        d = x[ii] - x[jj]
-        d[:, 1] -= c.depth * np.round(d[:, 1] / c.depth)
+        ii = np.repeat(np.arange(s.n), np.diff(s.pair_start))[touching]
+        jj = s.pair_j[touching].astype(np.int64)
+        d = box.minimum_image(x[ii] - x[jj])
         r = np.linalg.norm(d, axis=1)
         delta = s.radius[ii] + s.radius[jj] - r
         point = x[ii] - d / r[:, None] * (s.radius[ii] - 0.5 * delta)[:, None]
         ci, cj, cp, cf = [ii], [jj], [point], [s.pforce[touching]]
         for w in range(self.n_walls):
             rows = np.flatnonzero(s.wtouch[:, w])
-            p = x[rows].copy()
             g = s.wall_geom[w]
-            if w == 0:
-                p[:, 0] = np.where(p[:, 0] - g[1] < g[2] - p[:, 0], g[1], g[2])
-            elif g[0] == 0.0:
-                p[:, 2] = g[1]
-            else:
-                p[:, 0] = np.clip(p[:, 0], g[1], g[2])
-                p[:, 2] = np.clip(p[:, 2], g[3], g[4])
+            gaps = [wall_gap(w, *g, *x[i], s.radius[i])[1:4] for i in rows]
             ci.append(rows)
             cj.append(np.full(len(rows), -1, np.int64))
-            cp.append(p)
+            cp.append(x[rows] - np.asarray(gaps, dtype=np.float64).reshape(-1, 3))
             cf.append(s.wforce[rows, w])
         return Contacts(np.concatenate(ci), np.concatenate(cj), np.concatenate(cp), np.concatenate(cf))

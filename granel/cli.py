@@ -403,7 +403,7 @@ def _add_import(sub):
 
 def _cmd_import(args) -> int:
     from .io import import_run
-    from .io.lammps import dump_files
+    from .io.lammps import expand
 
     columns = {}
     for item in args.columns:
@@ -416,7 +416,7 @@ def _cmd_import(args) -> int:
     inputs = {}
     for option, spec in (("--particles", args.particles), ("--pairs", args.pairs), ("--walls", args.walls)):
         if spec:
-            for k, path in enumerate(dump_files(spec)):
+            for k, path in enumerate(expand(spec)):
                 inputs[f"{option} file {k + 1}"] = path
     refuse_inputs_as_outputs({"--out": args.out}, inputs)
     summary = import_run(args.out, args.particles, args.pairs, args.walls, columns=columns, dt=args.dt,

@@ -31,11 +31,25 @@ from ..errors import EngineError
 from ..frame import Contacts, Frame
 from .lammps_input import CONTACT_COLUMNS
 
-__all__ = ["CONTACT_COLUMNS", "LammpsFrameError", "build_frame"]
+__all__ = ["CONTACT_COLUMNS", "LammpsFrameError", "build_frame", "rows_of_ids"]
 
 
 class LammpsFrameError(EngineError):
     """The LAMMPS state cannot be converted faithfully; the message says why."""
+
+
+def rows_of_ids(ids: np.ndarray, atom_ids: np.ndarray, who: str = "contact", order: np.ndarray | None = None
+                ) -> np.ndarray:
+    """Rows of ``ids`` holding each of ``atom_ids`` (``order``: ``argsort(ids)``, if already at hand);
+    an id that is not there is an error naming it and ``who`` asked for it."""
+    order = np.argsort(ids, kind="stable") if order is None else order
+    sorted_ids = ids[order]
+    n = len(ids)
+    k = np.clip(np.searchsorted(sorted_ids, atom_ids), 0, max(n - 1, 0))
+    missing = np.ones(len(atom_ids), bool) if n == 0 else sorted_ids[k] != atom_ids
+    if np.any(missing):
+        raise LammpsFrameError(f"{who} names atom id {int(atom_ids[missing][0])}, which is not a local atom")
+    return order[k]
 
 
 def build_frame(time, ids, x, v, omega, radius, mass, box, pair_ids=None, pair_values=None, walls=None,
@@ -45,23 +59,16 @@ def build_frame(time, ids, x, v, omega, radius, mass, box, pair_ids=None, pair_v
     Shared by :func:`frame_from_lammps` (in process) and the reader of LAMMPS
     dump files written under MPI. ``pair_ids`` (P, 2): atom ids of each
     pair row; ``pair_values`` (P, 7): the columns ``CONTACT_COLUMNS`` of
-    ``compute pair/local``; ``walls``: fix id -> (N, 8) ``contacts`` array with
-    rows in the order of ``ids``. ``x`` is wrapped into ``box`` here.
+    ``compute pair/local`` (a ``dist`` of NaN: not known, so not checked against the
+    positions); ``walls``: fix id -> (N, 8) ``contacts`` array with rows in the order of
+    ``ids``. ``x`` is wrapped into ``box`` here.
     """
     pair_compute, ids_compute = names
-    n = len(ids)
     x = box.wrap(x)
-
-    rows = np.argsort(ids, kind="stable")
-    sorted_ids = ids[rows]
+    order = np.argsort(ids, kind="stable")
 
     def row_of(atom_ids: np.ndarray) -> np.ndarray:
-        k = np.searchsorted(sorted_ids, atom_ids)
-        k = np.clip(k, 0, n - 1)
-        if n == 0 or np.any(sorted_ids[k] != atom_ids):
-            bad = atom_ids[(n == 0) | (sorted_ids[k] != atom_ids)][0]
-            raise LammpsFrameError(f"contact names atom id {int(bad)}, which is not a local atom")
-        return rows[k]
+        return rows_of_ids(ids, atom_ids, order=order)
 
     ci, cj, cpoint, cforce = [], [], [], []
 
@@ -88,7 +95,7 @@ def build_frame(time, ids, x, v, omega, radius, mass, box, pair_ids=None, pair_v
             ft_mag = np.linalg.norm(ft, axis=1)
             scale = fn_mag + ft_mag + 1e-300
             bad = (
-                (np.abs(r - dist) > 1e-8 * np.maximum(1.0, dist))
+                (np.isfinite(dist) & (np.abs(r - dist) > 1e-8 * np.maximum(1.0, dist)))
                 | (np.linalg.norm(np.cross(fn, nvec), axis=1) > 1e-8 * scale)
                 | (np.abs(np.einsum("ij,ij->i", ft, nvec)) > 1e-8 * scale)
             )

@@ -9,7 +9,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ..runfile import RunWriter
-from .lammps import dump_files, read_lammps
+from .lammps import dump_files, frames_of
 
 __all__ = ["ImportSummary", "import_run"]
 
@@ -33,17 +33,19 @@ def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None,
     """
     out = Path(out)
     files = dump_files(particles)
+    pair_files = None if pairs is None else dump_files(pairs)
+    wall_files = None if walls is None else dump_files(walls)
     skipped: list[str] | None = [] if skip_bad else None
     metadata = {"engine": f"import:{source}", "imported_from": {"particles": [str(p) for p in files],
-                "pairs": None if pairs is None else [str(p) for p in dump_files(pairs)],
-                "walls": None if walls is None else [str(p) for p in dump_files(walls)],
+                "pairs": None if pair_files is None else [str(p) for p in pair_files],
+                "walls": None if wall_files is None else [str(p) for p in wall_files],
                 "columns": dict(columns or {}), "dt": dt}}
     frames, counts = 0, []
     bar = tqdm(unit="frame", desc=f"import from {len(files)} file(s)", disable=not progress, file=sys.stderr,
                dynamic_ncols=True)
     with RunWriter(out, metadata=metadata, precision=precision, overwrite=overwrite) as writer:
         try:
-            for frame in read_lammps(files, pairs, walls, columns=columns, dt=dt, skipped=skipped):
+            for frame in frames_of(files, pair_files, wall_files, columns=columns, dt=dt, skipped=skipped):
                 writer.append(frame)
                 frames += 1
                 counts.append(len(frame))

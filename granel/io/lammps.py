@@ -35,12 +35,12 @@ from typing import Iterator
 
 import numpy as np
 
-from ..engines.lammps_convert import CONTACT_COLUMNS, LammpsFrameError, build_frame
+from ..engines.lammps_convert import CONTACT_COLUMNS, LammpsFrameError, build_frame, rows_of_ids
 from ..errors import InputError
 from ..frame import Box, Frame
 from .lammps_text import DumpError, DumpSnapshot, first_timestep, iter_dump, location
 
-__all__ = ["read_lammps", "dump_files", "PARTICLE_NAMES", "PAIR_NAMES"]
+__all__ = ["read_lammps", "frames_of", "dump_files", "expand", "PARTICLE_NAMES", "PAIR_NAMES"]
 
 #: what granel reads from a particle dump, and the header names it looks for
 PARTICLE_NAMES = ("id", "x", "y", "z", "radius", "diameter", "mass", "density", "vx", "vy", "vz",
@@ -51,8 +51,8 @@ _POSITIONS = (("x", "y", "z"), ("xu", "yu", "zu"), ("xs", "ys", "zs"), ("xsu", "
 _WALL_COLUMN = re.compile(r"^f_(.+)\[([1-8])\]$")
 
 
-def dump_files(spec) -> list[Path]:
-    """Files named by ``spec`` (a path, a glob pattern, or a list of them), ordered by first timestep."""
+def expand(spec) -> list[Path]:
+    """Files named by ``spec`` (a path, a glob pattern, or a list of them), each checked to exist."""
     specs = [spec] if isinstance(spec, (str, Path)) else list(spec)
     paths: list[Path] = []
     for item in specs:
@@ -64,7 +64,12 @@ def dump_files(spec) -> list[Path]:
     for p in paths:
         if not p.is_file():
             raise InputError(f"{p}: no such file")
-    return sorted(paths, key=first_timestep)
+    return paths
+
+
+def dump_files(spec) -> list[Path]:
+    """The files of :func:`expand`, ordered by their first timestep (each file's head is read)."""
+    return sorted(expand(spec), key=first_timestep)
 
 
 def _snapshots(files: list[Path]) -> Iterator[DumpSnapshot]:
@@ -221,7 +226,6 @@ class _Follower:
         self.what, self.files = what, files
         self.it = _snapshots(files)
         self.ahead: DumpSnapshot | None = None
-        self.done = False
 
     def at(self, timestep: int, where: str) -> DumpSnapshot:
         while True:
@@ -259,14 +263,20 @@ def read_lammps(particles, pairs=None, walls=None, *, columns: dict | None = Non
     step, when the dumps carry no ``ITEM: TIME``. ``skipped``: a list; when given, a bad snapshot is
     skipped and its error appended to it, instead of raised.
     """
+    return frames_of(dump_files(particles), None if pairs is None else dump_files(pairs),
+                     None if walls is None else dump_files(walls), columns=columns, dt=dt, skipped=skipped)
+
+
+def frames_of(files: list[Path], pair_files: list[Path] | None, wall_files: list[Path] | None, *,
+              columns: dict | None = None, dt: float | None = None, skipped: list | None = None) -> Iterator[Frame]:
+    """:func:`read_lammps` on files already ordered by :func:`dump_files`."""
     overrides = dict(columns or {})
     unknown = set(overrides) - set(PARTICLE_NAMES) - set(PAIR_NAMES) - {"dist"}
     if unknown:
         raise InputError(f"--columns: unknown names {', '.join(sorted(unknown))}; granel reads "
                          f"{', '.join(PARTICLE_NAMES + PAIR_NAMES)}")
-    pair_stream = _Follower(dump_files(pairs), "contact") if pairs is not None else None
-    wall_stream = _Follower(dump_files(walls), "wall") if walls is not None else None
-    files = dump_files(particles)
+    pair_stream = _Follower(pair_files, "contact") if pair_files is not None else None
+    wall_stream = _Follower(wall_files, "wall") if wall_files is not None else None
     for path in files:
         try:
             for snap in iter_dump(path):
@@ -295,14 +305,10 @@ def _frame(snap, overrides, dt, pair_stream, wall_stream) -> Frame:
         extra = _wall_columns(ws)
         if "id" not in ws.columns or not extra:
             raise DumpError(f"{_where(ws)}: a wall dump needs id and f_ID[1..7] columns; found {' '.join(ws.columns)}")
-        wids = np.rint(ws.column("id")).astype(np.int64)
-        order = np.argsort(ids)
-        k = np.searchsorted(ids[order], wids)
-        k = np.clip(k, 0, len(ids) - 1)
-        if len(ids) == 0 or np.any(ids[order][k] != wids):
-            bad = wids[(ids[order][k] != wids)][0] if len(ids) else wids[0]
-            raise DumpError(f"{_where(ws)}: names atom id {int(bad)}, which is not in the particle dump ({where})")
-        rows = order[k]
+        try:
+            rows = rows_of_ids(ids, np.rint(ws.column("id")).astype(np.int64), who=_where(ws))
+        except LammpsFrameError as exc:
+            raise DumpError(f"{exc} in the particle dump ({where})") from None
         for fix, arr in _walls_of(ws, extra, radius[rows]).items():
             full = np.zeros((len(ids), 8))
             full[:, 7] = radius
@@ -321,10 +327,8 @@ def _frame(snap, overrides, dt, pair_stream, wall_stream) -> Frame:
             raise DumpError(f"{ps.path}: line {ps.extra['row_line'] + row}: the contact names atom id {bad}, which is not in the "
                             f"particle dump at timestep {snap.timestep} ({snap.path})")
         ft, fn = data[:, pcols[2:5]], data[:, pcols[5:8]]
-        if pcols[8] is not None:
-            dist = data[:, pcols[8]]
-        else:
-            dist = _distances(ids, x, box, pair_ids)
+        # without a dist column the distance is not known, and build_frame does not check it
+        dist = data[:, pcols[8]] if pcols[8] is not None else np.full(len(data), np.nan)
         pair_values = np.concatenate([ft, fn, dist[:, None]], axis=1)
         assert pair_values.shape[1] == len(CONTACT_COLUMNS)
     try:
@@ -332,11 +336,3 @@ def _frame(snap, overrides, dt, pair_stream, wall_stream) -> Frame:
                            pair_values=pair_values, walls=wall_arrays, names=("pair dump", "pair dump ids"))
     except LammpsFrameError as exc:
         raise DumpError(f"{where}: {exc}") from None
-
-
-def _distances(ids, x, box, pair_ids) -> np.ndarray:
-    order = np.argsort(ids)
-    rows = order[np.searchsorted(ids[order], np.rint(pair_ids).astype(np.int64))]
-    wrapped = box.wrap(x)
-    return np.linalg.norm(box.minimum_image(wrapped[rows[:, 0]] - wrapped[rows[:, 1]]), axis=1)
-

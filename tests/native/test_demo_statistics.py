@@ -29,8 +29,6 @@ from granel.measurement import CellGrid
 from granel.pipeline import measure_run
 from granel.reproduce import FLOWS, PLANS, flow_scenario
 
-BLOCKS = 4
-
 
 def _fields(run, grid, frames):
     frames = list(frames)
@@ -38,15 +36,6 @@ def _fields(run, grid, frames):
     phi = np.stack([r[0] for r in rows])
     mu = np.stack([r[1] for r in rows])
     return phi, mu
-
-
-def _mean_and_error(series):
-    """Per-cell mean over the window and its standard error from BLOCKS batch means."""
-    blocks = np.array_split(series, BLOCKS, axis=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        means = np.stack([np.nanmean(b, axis=0) for b in blocks])
-        return np.nanmean(series, axis=0), np.nanstd(means, axis=0, ddof=1) / np.sqrt(BLOCKS)
 
 
 def _maps(path, frames, grid):

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..measurement.kernels import assign_cells
+from .vtk import cell_edges
 
 __all__ = ["CELL_COLUMNS", "CELL_FIELDS", "particles_dump", "particle_stress"]
 
@@ -45,14 +46,11 @@ def particle_stress(frame) -> np.ndarray:
 
 
 def _grid_of(ds):
-    size = np.asarray(ds.attrs.get("element_size", [2.5, 8.0, 2.5]), dtype=np.float64).reshape(3)
-    centres = [np.asarray(ds[a].values, dtype=np.float64) for a in "xyz"]
-    for a, (c, s) in enumerate(zip(centres, size)):
-        if len(c) > 1 and not np.allclose(np.diff(c), s, rtol=1e-9, atol=1e-9):
-            raise InputError(f"the fields' elements overlap along {'xyz'[a]} (measured with --block-stride): a "
-                             "particle would lie in several; export fields of adjacent cells")
-    lo = np.array([c[0] - 0.5 * s for c, s in zip(centres, size)])
-    return lo, size, np.array([len(c) for c in centres], dtype=np.int64)
+    """(lo, cell, shape) of the fields' grid, for :func:`assign_cells`."""
+    edges = cell_edges(ds)
+    lo = np.array([e[0] for e in edges])
+    size = np.array([e[1] - e[0] for e in edges])
+    return lo, size, np.array([len(e) - 1 for e in edges], dtype=np.int64)
 
 
 def _rows(frame, ds, k, lo, size, shape) -> tuple[list[str], np.ndarray]:

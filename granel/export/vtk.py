@@ -24,15 +24,22 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["fields_to_vtk"]
+__all__ = ["cell_edges", "fields_to_vtk"]
 
 
-def _edges(centres: np.ndarray, size: float, name: str) -> np.ndarray:
-    if len(centres) > 1 and not np.allclose(np.diff(centres), size, rtol=1e-9, atol=1e-9):
-        raise InputError(f"the elements overlap or leave gaps along {name} (centres {np.diff(centres)[0]:g} d apart, "
-                         f"elements {size:g} d): only a grid of adjacent cells is a VTK grid; measure without "
-                         "--block-stride to export")
-    return np.concatenate([centres - 0.5 * size, [centres[-1] + 0.5 * size]]).astype(np.float64)
+def cell_edges(ds) -> list[np.ndarray]:
+    """The faces of a fields file's elements along x, y, z (from their centres and ``element_size``);
+    elements that overlap or leave gaps (blocks measured with a stride) are refused."""
+    size = np.asarray(ds.attrs.get("element_size", [2.5, 8.0, 2.5]), dtype=np.float64).reshape(3)
+    edges = []
+    for name, s in zip("xyz", size):
+        centres = np.asarray(ds[name].values, dtype=np.float64)
+        if len(centres) > 1 and not np.allclose(np.diff(centres), s, rtol=1e-9, atol=1e-9):
+            raise InputError(f"the elements overlap or leave gaps along {name} (centres {np.diff(centres)[0]:g} d "
+                             f"apart, elements {s:g} d): only adjacent cells can be exported; measure without "
+                             "--block-stride to export")
+        edges.append(np.concatenate([centres - 0.5 * s, [centres[-1] + 0.5 * s]]))
+    return edges
 
 
 def _cell_arrays(ds, k: int) -> dict:
@@ -159,8 +166,7 @@ def fields_to_vtk(fields, out, tracers=None) -> list[Path]:
     ds = load_fields(fields) if not isinstance(fields, xr.Dataset) else fields
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    size = np.asarray(ds.attrs.get("element_size", [2.5, 8.0, 2.5]), dtype=np.float64).reshape(3)
-    edges = [_edges(np.asarray(ds[a].values, dtype=np.float64), float(s), a) for a, s in zip("xyz", size)]
+    edges = cell_edges(ds)
     written, entries = [], []
     for k, t in enumerate(np.asarray(ds.time.values, dtype=np.float64)):
         path = _write_grid(out / f"fields_{k:04d}.vtr", edges, _cell_arrays(ds, k))

@@ -35,18 +35,9 @@ pair_contact = _physics.pair_contact
 wall_contact = _physics.wall_contact
 wall_gap = _physics.wall_gap
 nve_sphere = _physics.nve_sphere
+minimum_image = _physics.minimum_image
 
 MOBILE, FROZEN, MOVING = 0, 1, 2
-
-
-@_jit
-def _minimum_image(dy, period):
-    half = 0.5 * period
-    if dy > half:
-        return dy - period
-    if dy < -half:
-        return dy + period
-    return dy
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -76,7 +67,7 @@ def pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforc
         for p in range(pair_start[i], pair_start[i + 1]):
             j = pair_j[p]
             dx = xi0 - x[j, 0]
-            dy = _minimum_image(xi1 - x[j, 1], period)
+            dy = minimum_image(xi1 - x[j, 1], period)
             dz = xi2 - x[j, 2]
             mj = mass[j]
             meff = mi * mj / (mi + mj)
@@ -341,7 +332,7 @@ def _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
 def _listed(x, radius, i, j, period, skin):
     """Whether j belongs in i's neighbour list: closer than R_i + R_j + skin (minimum image in y)."""
     dx = x[i, 0] - x[j, 0]
-    dy = _minimum_image(x[i, 1] - x[j, 1], period)
+    dy = minimum_image(x[i, 1] - x[j, 1], period)
     dz = x[i, 2] - x[j, 2]
     cut = radius[i] + radius[j] + skin
     return dx * dx + dy * dy + dz * dz < cut * cut

@@ -40,16 +40,7 @@ pair_contact = _physics.pair_contact
 wall_contact = _physics.wall_contact
 wall_gap = _physics.wall_gap
 nve_sphere = _physics.nve_sphere
-
-
-@_dev
-def _minimum_image(dy, period):
-    half = 0.5 * period
-    if dy > half:
-        return dy - period
-    if dy < -half:
-        return dy + period
-    return dy
+minimum_image = _physics.minimum_image
 
 
 @cuda.jit
@@ -70,7 +61,7 @@ def _pair_kernel(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pfor
     for p in range(pair_start[i], pair_start[i + 1]):
         j = pair_j[p]
         dx = x[i, 0] - x[j, 0]
-        dy = _minimum_image(x[i, 1] - x[j, 1], period)
+        dy = minimum_image(x[i, 1] - x[j, 1], period)
         dz = x[i, 2] - x[j, 2]
         mj = mass[j]
         meff = mi * mj / (mi + mj)

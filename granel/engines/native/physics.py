@@ -18,6 +18,7 @@ operations, so that the two engines agree to round-off from the same state:
 * :func:`wall_gap`: the contact geometry of LAMMPS's ``xplane``/``zplane``
   walls (only the nearer of two planes acts) and of a ``block`` region with
   ``side out`` (the nearest point of the block: a face, an edge or a corner);
+* :func:`minimum_image`: the periodic separation along y;
 * :func:`nve_sphere`: ``fix nve/sphere``'s half kicks and drift.
 
 Sign conventions: ``d = x_i - x_j`` (minimum image), forces are on ``i``.
@@ -214,6 +215,17 @@ def wall_gap(w, kind, a, b, zlo, zhi, x, y, z, radius):
     return r < radius, dx, 0.0, dz, r
 
 
+def minimum_image(d, period):
+    """A separation along the periodic axis folded into [-period/2, period/2], symmetrically (so that
+    the two partners of a pair see exactly opposite separations)."""
+    half = 0.5 * period
+    if d > half:
+        return d - period
+    if d < -half:
+        return d + period
+    return d
+
+
 def nve_sphere(x, v, w, f, t, dtfm, dtirotate, dt, final, initial):
     """``fix nve/sphere`` for one component of one particle: the final half kick of a step (``final``),
     then the next step's half kick and drift (``initial``). ``dtfm`` = dt / (2 m), ``dtirotate`` =
@@ -233,4 +245,4 @@ def compiled(jit):
     from types import SimpleNamespace  # noqa: PLC0415
 
     return SimpleNamespace(pair_contact=jit(pair_contact), wall_contact=jit(wall_contact), wall_gap=jit(wall_gap),
-                           nve_sphere=jit(nve_sphere))
+                           minimum_image=jit(minimum_image), nve_sphere=jit(nve_sphere))

@@ -1,9 +1,11 @@
 """Cost of measuring one 100,000-particle frame on the 2.5d x 8d x 2.5d grid.
 
 Prints the compile time (first call, numba cache cleared or not), the time
-per frame for all fields after compilation, the time of each stage, and the
-peak memory of one measurement. Target (issue 2): < 0.2 s per frame on 2
-cores, < 1 GB.
+per frame for all fields after compilation on 1 thread and on every core
+(side by side, with the ratio, and a check that both give the same bits), the
+time of each stage, and the peak memory of one measurement. Targets: < 0.2 s
+per frame on 2 cores, < 1 GB (issue 2); < 50 ms per frame on 2 cores
+(issue 11).
 
     python benchmarks/bench_measure.py [--particles N] [--repeat R]
 """
@@ -24,6 +26,7 @@ if "--cold" in sys.argv:  # compile from scratch: point numba at an empty cache 
 import granel  # noqa: E402
 from granel.measurement.elements import block_sums, cell_sums, intensive_fields  # noqa: E402
 from granel.measurement.principal import derive  # noqa: E402
+from granel.measurement.threads import available_cores  # noqa: E402
 from synthetic import synthetic_silo_frame  # noqa: E402
 
 
@@ -54,17 +57,27 @@ def main():
     granel.measure(frame, grid)
     print(f"first call ({'compilation, empty numba cache' if args.cold else 'numba cache load, or compilation if cold'}): {time.perf_counter() - t0:.2f} s")
 
-    best, median = best_of(lambda: granel.measure(frame, grid), args.repeat)
-    print(f"measure, all fields, 2.5 x 8 x 2.5 cells: best {best * 1e3:.1f} ms, median {median * 1e3:.1f} ms per frame (target < 200 ms)")
+    cores = available_cores()
+    one = granel.measure(frame, grid, threads=1)
+    every = granel.measure(frame, grid, threads=cores)
+    same = all(np.array_equal(one[v].values, every[v].values, equal_nan=one[v].dtype.kind == "f") for v in one.data_vars)
+    print(f"1 thread and {cores} threads give bitwise the same fields: {same}")
+    best1, median1 = best_of(lambda: granel.measure(frame, grid, threads=1), args.repeat)
+    best, median = best_of(lambda: granel.measure(frame, grid, threads=cores), args.repeat)
+    print(f"measure, all fields, 2.5 x 8 x 2.5 cells, 1 thread:   best {best1 * 1e3:.1f} ms, median {median1 * 1e3:.1f} ms per frame")
+    print(f"measure, all fields, 2.5 x 8 x 2.5 cells, {cores} threads:  best {best * 1e3:.1f} ms, median {median * 1e3:.1f} ms per frame "
+          f"(speed-up {best1 / best:.2f}; targets < 200 ms, < 50 ms on 2 cores)")
     best_b, median_b = best_of(lambda: granel.measure(frame, grid, block=(2, 1, 2), block_stride=(1, 1, 1)), args.repeat)
-    print(f"measure, overlapping 5 x 8 x 5 boxes:      best {best_b * 1e3:.1f} ms, median {median_b * 1e3:.1f} ms per frame")
+    print(f"measure, overlapping 5 x 8 x 5 boxes, {cores} threads: best {best_b * 1e3:.1f} ms, median {median_b * 1e3:.1f} ms per frame")
 
     # stages
     sums = cell_sums(frame, grid)
+    primary = intensive_fields(sums)
     stages = {
-        "cell sums (phi, stress, moments)": lambda: cell_sums(frame, grid),
+        "cell sums, 1 thread": lambda: cell_sums(frame, grid, threads=1),
+        f"cell sums, {cores} threads": lambda: cell_sums(frame, grid, threads=cores),
         "intensive fields (fit L)": lambda: intensive_fields(sums),
-        "derived (eigen, mu, angles)": lambda: derive(intensive_fields(sums)["T"], intensive_fields(sums)["L"], 1.0, 6 / np.pi),
+        "derived (eigen, mu, angles)": lambda: derive(primary["T"], primary["L"], 1.0, 6 / np.pi),
         "block sums 2x1x2 stride 1": lambda: block_sums(sums, (2, 1, 2), (1, 1, 1)),
     }
     for name, fn in stages.items():

@@ -13,6 +13,7 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from .measurement import DEFAULT_CELL, CellGrid, measure, time_average
+from .measurement.threads import available_cores
 
 from .errors import InputError
 
@@ -83,7 +84,8 @@ def measure_run(
     workers : measure windows in this many processes (each opens the run file itself: ``run`` must be a
         :class:`granel.runfile.Run`); the results, in order, are bitwise those of one process, and each
         worker holds one window's frames at a time.
-    measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles).
+    measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles,
+        threads). With several workers, ``threads`` defaults to the cores shared out among them.
     """
     indices = list(range(len(run))) if frames is None else [int(k) for k in frames]
     groups = window_groups(indices, window, window_stride)
@@ -92,6 +94,8 @@ def measure_run(
     if grid is None:
         grid = CellGrid.for_box(run[groups[0][0]].box, cell)
     if workers > 1:
+        if measure_kwargs.get("threads") is None:
+            measure_kwargs["threads"] = max(1, available_cores() // workers)
         yield from _measure_in_workers(run, grid, groups, workers, progress, window, measure_kwargs)
         return
     needed = sorted({k for g in groups for k in g})

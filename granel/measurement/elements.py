@@ -15,9 +15,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..frame import Frame
+from .eigen import sym_eigvalsh3
 from .grid import CellGrid
-from .kernels import assign_cells, contact_stress_sums, particle_moments
-from .packing import deposit_volumes
+from .kernels import assign_cells_range, contact_stress_into, particle_moments_into
+from .packing import add_pieces, count_pieces, fill_pieces, overlap_bound
+from .threads import resolve_threads, run_ranges, split_by_weight, split_evenly
 
 from ..errors import InputError
 
@@ -51,8 +53,8 @@ class ElementSums:
 
 
 #: most sphere-cell overlaps (periodic images included) one frame may ask the exact packing fraction
-#: for (an upper bound, periodic images included; about 2.5 us each): the study's cells and particles
-#: count about 12 per particle, 1.2e6 for 1e5 particles; 1d cells about 8e6
+#: for (an upper bound, periodic images included; a few hundred ns each): the study's cells and
+#: particles count about 12 per particle, 1.2e6 for 1e5 particles; 1d cells about 8e6
 MAX_OVERLAPS = 20_000_000
 
 
@@ -62,13 +64,7 @@ def _check_overlap_work(frame: Frame, grid: CellGrid) -> None:
     if len(frame) == 0:
         return
     box = frame.box
-    diameter = 2.0 * frame.radius
-    work = np.ones(len(frame))
-    for ax in range(3):
-        cells = np.minimum(grid.shape[ax], np.ceil(diameter / grid.cell[ax]) + 1.0)
-        images = np.ceil((diameter + grid.shape[ax] * grid.cell[ax]) / box.lengths[ax]) + 1.0 if box.periodic[ax] else 1.0
-        work *= cells * images
-    total = float(work.sum())
+    total = overlap_bound(frame.radius, grid.cell, np.asarray(grid.shape, dtype=np.int64), box.lengths, box.periodic)
     if total > MAX_OVERLAPS:
         raise InputError(
             f"the largest particle (radius {frame.radius.max():.3g} d) against cells of {grid.cell.tolist()} d "
@@ -78,8 +74,30 @@ def _check_overlap_work(frame: Frame, grid: CellGrid) -> None:
         )
 
 
-def cell_sums(frame: Frame, grid: CellGrid) -> ElementSums:
-    """The extensive sums of every cell of ``grid`` for one frame."""
+def _particle_volumes(frame: Frame, grid: CellGrid, ranges) -> np.ndarray:
+    """Exact sphere volume in each cell (packing.py): the spheres' pieces counted and computed by
+    ranges of spheres in threads, then added into the cells in sphere order."""
+    box = frame.box
+    args = (frame.x, frame.radius, grid.lo, grid.cell, np.asarray(grid.shape, dtype=np.int64), box.lo, box.lengths,
+            box.periodic)
+    n = len(frame)
+    counts = np.empty(n, np.int64)
+    run_ranges(lambda a, b: count_pieces(*args, a, b, counts), ranges)
+    first = np.zeros(n, np.int64)
+    np.cumsum(counts[:-1], out=first[1:])
+    total = int(first[-1] + counts[-1]) if n else 0
+    piece_cell = np.empty(total, np.int64)
+    piece_volume = np.empty(total)
+    run_ranges(lambda a, b: fill_pieces(*args, a, b, first, piece_cell, piece_volume), ranges)
+    return add_pieces(piece_cell, piece_volume, grid.n_cells).reshape(grid.shape)
+
+
+def cell_sums(frame: Frame, grid: CellGrid, threads: int | None = None) -> ElementSums:
+    """The extensive sums of every cell of ``grid`` for one frame.
+
+    ``threads`` (default: every available core) splits the work; the sums are bitwise the same for
+    any number of threads (threads.py).
+    """
     box = frame.box
     for ax in np.flatnonzero(box.periodic):
         if grid.hi[ax] - grid.lo[ax] > box.lengths[ax] * (1 + 1e-12):
@@ -87,15 +105,29 @@ def cell_sums(frame: Frame, grid: CellGrid) -> ElementSums:
                 f"the grid spans {grid.hi[ax] - grid.lo[ax]:g} d along the periodic axis {'xyz'[ax]}, "
                 f"longer than the period {box.lengths[ax]:g} d; use CellGrid.for_box(box, cell)"
             )
+    threads = resolve_threads(threads)
     shape = np.asarray(grid.shape, dtype=np.int64)
     n_cells = grid.n_cells
     _check_overlap_work(frame, grid)
-    args = (grid.lo, grid.cell, shape, box.lo, box.lengths, box.periodic)
-    particle_volume = deposit_volumes(frame.x, frame.radius, *args)
-    cell_of, offset = assign_cells(frame.x, grid.lo, grid.cell, shape, box.lengths, box.periodic)
+    n = len(frame)
+    particle_ranges = split_evenly(n, threads)
+    particle_volume = _particle_volumes(frame, grid, particle_ranges)
+    cell_of = np.empty(n, np.int64)
+    offset = np.empty((n, 3))
+    run_ranges(lambda a, b: assign_cells_range(frame.x, grid.lo, grid.cell, shape, box.lengths, box.periodic, a, b,
+                                               cell_of, offset), particle_ranges)
+    # cells split so that each thread gets about as many particles (and so contacts)
+    cell_ranges = split_by_weight(np.bincount(cell_of[cell_of >= 0], minlength=n_cells), threads)
     c = frame.contacts
-    stress = contact_stress_sums(cell_of, frame.x, c.i, c.j, c.point, c.force, box.lengths, box.periodic, n_cells)
-    moments = particle_moments(cell_of, offset, frame.v, frame.mass, n_cells)
+    stress = np.zeros((n_cells, 3, 3))
+    moments = (np.zeros(n_cells), np.zeros((n_cells, 3)), np.zeros((n_cells, 3)), np.zeros((n_cells, 3, 3)),
+               np.zeros((n_cells, 3, 3)), np.zeros(n_cells), np.zeros((n_cells, 3)), np.zeros((n_cells, 3, 3)))
+
+    def stress_and_moments(k0, k1):
+        contact_stress_into(cell_of, frame.x, c.i, c.j, c.point, c.force, box.lengths, box.periodic, k0, k1, stress)
+        particle_moments_into(cell_of, offset, frame.v, frame.mass, k0, k1, *moments)
+
+    run_ranges(stress_and_moments, cell_ranges)
     g = grid.shape
     count, s_x, s_v, s_xx, s_vx, s_m, s_mv, s_mvv = (m.reshape(g + m.shape[1:]) for m in moments)
     return ElementSums(
@@ -213,7 +245,7 @@ def intensive_fields(sums: ElementSums, min_particles: int = 4, rank_tol: float 
         c_xx = sums.s_xx - n[..., None, None] * xbar[..., :, None] * xbar[..., None, :]
         c_vx = sums.s_vx - n[..., None, None] * v0[..., :, None] * xbar[..., None, :]
         c_xx = 0.5 * (c_xx + np.swapaxes(c_xx, -1, -2))
-        eig = np.linalg.eigvalsh(c_xx)
+        eig = sym_eigvalsh3(c_xx)
         valid = (n >= min_particles) & (eig[..., 0] > rank_tol * eig[..., 2]) & (eig[..., 2] > 0)
         L = np.full(n.shape + (3, 3), np.nan)
         if np.any(valid):

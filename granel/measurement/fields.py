@@ -62,7 +62,8 @@ def _material_scales(frame: Frame, diameter, rho_s):
     if diameter is None:
         diameter = 2.0 * float(np.mean(frame.radius)) if len(frame) else 1.0
     if rho_s is None:
-        rho_s = float(np.mean(frame.mass / (4.0 / 3.0 * np.pi * frame.radius**3))) if len(frame) else 6.0 / np.pi
+        r = frame.radius
+        rho_s = float(np.mean(frame.mass / (r * r * r))) * 3.0 / (4.0 * np.pi) if len(frame) else 6.0 / np.pi
     if not (np.isfinite(diameter) and diameter > 0):
         raise InputError(f"diameter must be a positive number of d, got {diameter}")
     if not (np.isfinite(rho_s) and rho_s > 0):
@@ -102,6 +103,7 @@ def measure(
     diameter: float | None = None,
     rho_s: float | None = None,
     min_particles: int = 4,
+    threads: int | None = None,
 ) -> xr.Dataset:
     """Measure the granular elements of one frame.
 
@@ -123,6 +125,9 @@ def measure(
         default: the frame's mean diameter and mean particle density.
     min_particles : int
         Fewest particles for a velocity-gradient fit (at least 4).
+    threads : int, optional
+        Threads for the per-cell sums (default: every core this process may use). The result is
+        bitwise the same for any number.
 
     Returns
     -------
@@ -135,7 +140,7 @@ def measure(
     if not isinstance(grid, CellGrid):
         raise TypeError(f"measure: expected a granel.CellGrid, got {type(grid).__name__}")
     diameter, rho_s = _material_scales(frame, diameter, rho_s)
-    sums = cell_sums(frame, grid)
+    sums = cell_sums(frame, grid, threads=threads)
     if block is not None:
         sums = block_sums(sums, block, block_stride)
     primary = intensive_fields(sums, min_particles=min_particles)

@@ -13,10 +13,47 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["assign_cells", "contact_stress_sums", "particle_moments"]
+__all__ = [
+    "assign_cells", "assign_cells_range", "contact_stress_sums", "contact_stress_into", "particle_moments",
+    "particle_moments_into",
+]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
+def assign_cells_range(x, grid_lo, cell, shape, box_len, periodic, start, stop, cell_of, offset):
+    """:func:`assign_cells` for particles ``start .. stop - 1``, into ``cell_of`` and ``offset``."""
+    for p in range(start, stop):
+        inside = True
+        kx = ky = kz = 0
+        for ax in range(3):
+            c = x[p, ax]
+            if periodic[ax]:
+                # the image of the centre inside [grid_lo, grid_lo + period); fmod can round up to the end
+                c = grid_lo[ax] + (c - grid_lo[ax]) % box_len[ax]
+                if c >= grid_lo[ax] + box_len[ax]:
+                    c -= box_len[ax]
+            f = (c - grid_lo[ax]) / cell[ax]
+            kk = int(math.floor(f))
+            if kk < 0 or kk >= shape[ax]:
+                inside = False
+                break
+            if ax == 0:
+                kx = kk
+            elif ax == 1:
+                ky = kk
+            else:
+                kz = kk
+            offset[p, ax] = (f - kk - 0.5) * cell[ax]
+        if inside:
+            cell_of[p] = (kx * shape[1] + ky) * shape[2] + kz
+        else:
+            cell_of[p] = -1
+            offset[p, 0] = 0.0
+            offset[p, 1] = 0.0
+            offset[p, 2] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
 def assign_cells(x, grid_lo, cell, shape, box_len, periodic):
     """Flat index of the cell holding each particle centre, -1 if outside the grid.
 
@@ -30,58 +67,49 @@ def assign_cells(x, grid_lo, cell, shape, box_len, periodic):
     offset : (N, 3) float64, centre minus the centre of its cell (d), 0 for -1.
     """
     n = x.shape[0]
-    cell_of = np.full(n, -1, np.int64)
-    offset = np.zeros((n, 3))
-    k = np.empty(3, np.int64)
-    for p in range(n):
-        inside = True
-        for ax in range(3):
-            c = x[p, ax]
-            if periodic[ax]:
-                # the image of the centre inside [grid_lo, grid_lo + period); fmod can round up to the end
-                c = grid_lo[ax] + (c - grid_lo[ax]) % box_len[ax]
-                if c >= grid_lo[ax] + box_len[ax]:
-                    c -= box_len[ax]
-            f = (c - grid_lo[ax]) / cell[ax]
-            kk = int(math.floor(f))
-            if kk < 0 or kk >= shape[ax]:
-                inside = False
-                break
-            k[ax] = kk
-            offset[p, ax] = (f - kk - 0.5) * cell[ax]
-        if inside:
-            cell_of[p] = (k[0] * shape[1] + k[1]) * shape[2] + k[2]
-        else:
-            offset[p, 0] = 0.0
-            offset[p, 1] = 0.0
-            offset[p, 2] = 0.0
+    cell_of = np.empty(n, np.int64)
+    offset = np.empty((n, 3))
+    assign_cells_range(x, grid_lo, cell, shape, box_len, periodic, 0, n, cell_of, offset)
     return cell_of, offset
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always")
 def _min_image(d, length, periodic):
     if periodic:
         d -= length * math.floor(d / length + 0.5)
     return d
 
 
-@nb.njit(cache=True, inline="always")
-def _add_arm_force(out, k, point, centre, force, sign, box_len, periodic):
-    """out[k] += (point - centre) (outer) (sign * force), minimum image for the arm."""
-    for a in range(3):
-        arm = _min_image(point[a] - centre[a], box_len[a], periodic[a])
-        for b in range(3):
-            out[k, a, b] += sign * arm * force[b]
-
-
-@nb.njit(cache=True)
-def contact_stress_sums(cell_of, x, ci, cj, point, force, box_len, periodic, n_cells):
-    """Sum over each cell's particles and their contacts of dx (outer) F.
+@nb.njit(cache=True, nogil=True)
+def contact_stress_into(cell_of, x, ci, cj, point, force, box_len, periodic, cell_lo, cell_hi, out):
+    """Add to ``out[k]`` (k in [cell_lo, cell_hi)) dx (outer) F of every contact of the particles in
+    cell k, in contact order: cells split among threads give the sums of one loop, bitwise.
 
     dx is the vector from the particle centre to the contact point (minimum
     image across periodic axes), F the force of the contact on that
     particle: ``force`` on particle ``ci``, ``-force`` on ``cj`` (``cj = -1``
     for a wall contact, which counts for ``ci`` only).
+    """
+    for c in range(ci.shape[0]):
+        for side in range(2):
+            p = ci[c] if side == 0 else cj[c]
+            if p < 0:
+                continue
+            k = cell_of[p]
+            if k < cell_lo or k >= cell_hi:
+                continue
+            sign = 1.0 if side == 0 else -1.0
+            for a in range(3):
+                arm = _min_image(point[c, a] - x[p, a], box_len[a], periodic[a])
+                for b in range(3):
+                    out[k, a, b] += sign * arm * force[c, b]
+
+
+@nb.njit(cache=True, nogil=True)
+def contact_stress_sums(cell_of, x, ci, cj, point, force, box_len, periodic, n_cells):
+    """Sum over each cell's particles and their contacts of dx (outer) F (one thread).
+
+    See :func:`contact_stress_into`.
 
     Returns
     -------
@@ -89,19 +117,34 @@ def contact_stress_sums(cell_of, x, ci, cj, point, force, box_len, periodic, n_c
     contact stress (tension positive).
     """
     out = np.zeros((n_cells, 3, 3))
-    for c in range(ci.shape[0]):
-        i = ci[c]
-        j = cj[c]
-        if cell_of[i] >= 0:
-            _add_arm_force(out, cell_of[i], point[c], x[i], force[c], 1.0, box_len, periodic)
-        if j >= 0 and cell_of[j] >= 0:
-            _add_arm_force(out, cell_of[j], point[c], x[j], force[c], -1.0, box_len, periodic)
+    contact_stress_into(cell_of, x, ci, cj, point, force, box_len, periodic, 0, n_cells, out)
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
+def particle_moments_into(cell_of, offset, v, mass, cell_lo, cell_hi, count, s_x, s_v, s_xx, s_vx, s_m, s_mv, s_mvv):
+    """Add the moments of :func:`particle_moments` of the particles in cells [cell_lo, cell_hi), in
+    particle order (cells split among threads give the sums of one loop, bitwise)."""
+    for p in range(cell_of.shape[0]):
+        k = cell_of[p]
+        if k < cell_lo or k >= cell_hi:
+            continue
+        m = mass[p]
+        count[k] += 1.0
+        s_m[k] += m
+        for a in range(3):
+            s_x[k, a] += offset[p, a]
+            s_v[k, a] += v[p, a]
+            s_mv[k, a] += m * v[p, a]
+            for b in range(3):
+                s_xx[k, a, b] += offset[p, a] * offset[p, b]
+                s_vx[k, a, b] += v[p, a] * offset[p, b]
+                s_mvv[k, a, b] += m * v[p, a] * v[p, b]
+
+
+@nb.njit(cache=True, nogil=True)
 def particle_moments(cell_of, offset, v, mass, n_cells):
-    """Moments of positions and velocities per cell, about the cell centre.
+    """Moments of positions and velocities per cell, about the cell centre (one thread).
 
     Returns
     -------
@@ -122,19 +165,5 @@ def particle_moments(cell_of, offset, v, mass, n_cells):
     s_m = np.zeros(n_cells)
     s_mv = np.zeros((n_cells, 3))
     s_mvv = np.zeros((n_cells, 3, 3))
-    for p in range(cell_of.shape[0]):
-        k = cell_of[p]
-        if k < 0:
-            continue
-        m = mass[p]
-        count[k] += 1.0
-        s_m[k] += m
-        for a in range(3):
-            s_x[k, a] += offset[p, a]
-            s_v[k, a] += v[p, a]
-            s_mv[k, a] += m * v[p, a]
-            for b in range(3):
-                s_xx[k, a, b] += offset[p, a] * offset[p, b]
-                s_vx[k, a, b] += v[p, a] * offset[p, b]
-                s_mvv[k, a, b] += m * v[p, a] * v[p, b]
+    particle_moments_into(cell_of, offset, v, mass, 0, n_cells, count, s_x, s_v, s_xx, s_vx, s_m, s_mv, s_mvv)
     return count, s_x, s_v, s_xx, s_vx, s_m, s_mv, s_mvv

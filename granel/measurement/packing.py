@@ -26,17 +26,17 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["sphere_cuboid_volume", "deposit_volumes"]
+__all__ = ["sphere_cuboid_volume", "deposit_volumes", "count_pieces", "fill_pieces", "add_pieces"]
 
 _PI = math.pi
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always")
 def _clip1(t):
     return -1.0 if t < -1.0 else (1.0 if t > 1.0 else t)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _asin_term(a, z, s):
     """Q(a, z) = integral of (1 - z^2) asin(a / sqrt(1 - z^2)) dz.
 
@@ -53,7 +53,7 @@ def _asin_term(a, z, s):
     return by_parts - rest
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _sqrt_term(a, z, s):
     """a * integral of sqrt(1 - a^2 - z^2) dz, with s = sqrt(1 - a^2 - z^2)."""
     if a == 0.0:
@@ -61,7 +61,7 @@ def _sqrt_term(a, z, s):
     return a * 0.5 * (z * s + (1.0 - a * a) * math.atan2(z, s))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _corner_primitive(a, b, z, sa, sb):
     """Antiderivative in z of the quadrant area E(sqrt(1 - z^2); a, b).
 
@@ -75,7 +75,7 @@ def _corner_primitive(a, b, z, sa, sb):
     )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _corner(a, b, c):
     """W(a, b, c) = vol{x > a, y > b, z > c} of the unit ball, a, b, c >= 0."""
     if a * a + b * b + c * c >= 1.0:
@@ -87,7 +87,7 @@ def _corner(a, b, c):
     return top - bottom
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _above(a, b, c):
     """vol{x > a, y > b, z > c} of the unit ball for any a, b, c in [-1, 1].
 
@@ -113,13 +113,13 @@ def _above(a, b, c):
     return total
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _below(a, b, c):
     """vol{x < a, y < b, z < c} of the unit ball (reflection of _above)."""
     return _above(-a, -b, -c)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _unit_ball_in_cuboid(x0, x1, y0, y1, z0, z1):
     """Volume of the unit ball inside [x0,x1]x[y0,y1]x[z0,z1] (offsets clipped to [-1, 1])."""
     xs = (_clip1(x1), _clip1(x0))
@@ -142,7 +142,7 @@ def _unit_ball_in_cuboid(x0, x1, y0, y1, z0, z1):
     return total
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def sphere_cuboid_volume(centre, radius, lo, hi):
     """Exact volume of the sphere (centre (3,), radius) inside the cuboid [lo, hi], in d^3."""
     r3 = radius * radius * radius
@@ -156,7 +156,7 @@ def sphere_cuboid_volume(centre, radius, lo, hi):
     )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _image_range(c, r, lo, length, period, periodic):
     """Image shifts (first, count) of a sphere along one axis that touch [lo, lo+length]."""
     if not periodic:
@@ -167,9 +167,214 @@ def _image_range(c, r, lo, length, period, periodic):
     return first, max(0, last - first + 1)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True, inline="always")
+def _slab(t0, t1):
+    """vol{t0 < x < t1} of the unit ball: pi [(t1 - t1^3/3) - (t0 - t0^3/3)], offsets clipped to [-1, 1]."""
+    t0 = _clip1(t0)
+    t1 = _clip1(t1)
+    if t1 <= t0:
+        return 0.0
+    return _PI * ((t1 - t0) - (t1 * t1 * t1 - t0 * t0 * t0) / 3.0)
+
+
+@nb.njit(cache=True, nogil=True)
+def _lower_left(a, b, c):
+    """vol{x < a, y < b, z < c} of the unit ball, offsets clipped to [-1, 1].
+
+    The cheap cases first: an offset at -1 (nothing), all three at 1 (the ball), two at 1 (a cap, a
+    polynomial); the rest takes the corner formula.
+    """
+    if a <= -1.0 or b <= -1.0 or c <= -1.0:
+        return 0.0
+    n_free = int(a >= 1.0) + int(b >= 1.0) + int(c >= 1.0)
+    if n_free == 3:
+        return 4.0 / 3.0 * _PI
+    if n_free == 2:
+        t = a if a < 1.0 else (b if b < 1.0 else c)
+        return _slab(-1.0, t)
+    if n_free == 1:
+        if a >= 1.0:
+            return _quadrant(b, c)
+        if b >= 1.0:
+            return _quadrant(a, c)
+        return _quadrant(a, b)
+    return _below(a, b, c)
+
+
+@nb.njit(cache=True, nogil=True)
+def _quadrant(a, c):
+    """vol{x < a, z < c} of the unit ball, the third axis free, a and c in (-1, 1).
+
+    By reflection this is vol{x > u, z > w} with u = -a, w = -c; offsets of either sign reduce, by
+    complements, to one corner W(|u|, 0, |w|) (doubled: both halves of the free axis) and caps.
+    """
+    u = -a
+    w = -c
+    both = 2.0 * _corner(abs(u), 0.0, abs(w))
+    if u >= 0.0 and w >= 0.0:
+        return both
+    if u < 0.0 and w >= 0.0:
+        return _slab(w, 1.0) - both
+    if u >= 0.0:
+        return _slab(u, 1.0) - both
+    return 4.0 / 3.0 * _PI - _slab(-1.0, u) - _slab(-1.0, w) + both
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _wrap(c, lo, length, periodic):
+    """The image of c in [lo, lo + length) along a periodic axis (c itself along others). A centre
+    already inside skips the floating modulo, which gives the same value there."""
+    if not periodic:
+        return c
+    t = c - lo
+    if t < 0.0 or t >= length:
+        t = t % length
+    return lo + t
+
+
+@nb.njit(cache=True, nogil=True)
+def _pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, start, stop, write, counts, first,
+            piece_cell, piece_volume):
+    """Visit the (image, cell) pieces of spheres ``start .. stop - 1`` in a fixed order: sphere, image
+    shifts x, y, z, then cells kx, ky, kz. Without ``write``, count them into ``counts[p]``; with it,
+    store sphere p's pieces (flat cell index, volume in d^3) at rows ``first[p], first[p] + 1, ...``.
+
+    The volumes are differences of the lower-left volume F(a, b, c) = vol{x < a, y < b, z < c} at the
+    faces of the cells the sphere meets: piece (i, j, k) is the sum over the 8 corners of its cell of
+    +-F. F is evaluated once per face crossing, not once per piece, and a face outside the ball
+    (offset clipped to +-1) makes F a quadrant, a cap or the ball, so a sphere cut by one x face and
+    one z face costs one corner evaluation, not four. A sphere cut along one axis only is a row of
+    slabs (polynomials), one inside a cell the ball's volume.
+
+    (One loop over the spheres, no array-valued helpers: numba reference-counts every array it binds
+    to a new name, and a call per sphere made half the time atomic counting.)
+    """
+    if stop <= start:
+        return
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    # face offsets along each axis and F at their crossings, for the widest sphere of the range
+    m = int(math.floor(2.0 * radius[start:stop].max() / cell.min())) + 2
+    faces = np.empty((3, m + 1))
+    lower_left = np.empty((m + 1, m + 1, m + 1))
+    for p in range(start, stop):
+        k = first[p] if write else 0
+        r = radius[p]
+        c0 = _wrap(x[p, 0], box_lo[0], box_len[0], periodic[0])
+        c1 = _wrap(x[p, 1], box_lo[1], box_len[1], periodic[1])
+        c2 = _wrap(x[p, 2], box_lo[2], box_len[2], periodic[2])
+        fx, cx = _image_range(c0, r, grid_lo[0], nx * cell[0], box_len[0], periodic[0])
+        fy, cy = _image_range(c1, r, grid_lo[1], ny * cell[1], box_len[1], periodic[1])
+        fz, cz = _image_range(c2, r, grid_lo[2], nz * cell[2], box_len[2], periodic[2])
+        r3 = r * r * r
+        inv_r = 1.0 / r
+        for sx in range(fx, fx + cx):
+            px = c0 + sx * box_len[0]
+            kx0 = max(0, int(math.floor((px - r - grid_lo[0]) / cell[0])))
+            kx1 = min(nx - 1, int(math.floor((px + r - grid_lo[0]) / cell[0])))
+            for sy in range(fy, fy + cy):
+                py = c1 + sy * box_len[1]
+                ky0 = max(0, int(math.floor((py - r - grid_lo[1]) / cell[1])))
+                ky1 = min(ny - 1, int(math.floor((py + r - grid_lo[1]) / cell[1])))
+                for sz in range(fz, fz + cz):
+                    pz = c2 + sz * box_len[2]
+                    kz0 = max(0, int(math.floor((pz - r - grid_lo[2]) / cell[2])))
+                    kz1 = min(nz - 1, int(math.floor((pz + r - grid_lo[2]) / cell[2])))
+                    mx, my, mz = kx1 - kx0 + 1, ky1 - ky0 + 1, kz1 - kz0 + 1
+                    if mx <= 0 or my <= 0 or mz <= 0:
+                        continue
+                    if not write:
+                        k += mx * my * mz
+                        continue
+                    for q in range(mx + 1):
+                        faces[0, q] = _clip1((grid_lo[0] + (kx0 + q) * cell[0] - px) * inv_r)
+                    for q in range(my + 1):
+                        faces[1, q] = _clip1((grid_lo[1] + (ky0 + q) * cell[1] - py) * inv_r)
+                    for q in range(mz + 1):
+                        faces[2, q] = _clip1((grid_lo[2] + (kz0 + q) * cell[2] - pz) * inv_r)
+                    # an axis is cut if a face lies inside the ball along it
+                    cut_x = mx > 1 or faces[0, 0] > -1.0 or faces[0, 1] < 1.0
+                    cut_y = my > 1 or faces[1, 0] > -1.0 or faces[1, 1] < 1.0
+                    cut_z = mz > 1 or faces[2, 0] > -1.0 or faces[2, 1] < 1.0
+                    n_cut = int(cut_x) + int(cut_y) + int(cut_z)
+                    base = (kx0 * ny + ky0) * nz + kz0
+                    if n_cut <= 1:
+                        # the whole ball in one cell, or slabs along the one cut axis
+                        if cut_y:
+                            axis, n_slabs, stride = 1, my, nz
+                        elif cut_z:
+                            axis, n_slabs, stride = 2, mz, 1
+                        else:
+                            axis, n_slabs, stride = 0, mx, ny * nz
+                        for q in range(n_slabs):
+                            piece_cell[k] = base + q * stride
+                            if n_cut == 0:
+                                piece_volume[k] = 4.0 / 3.0 * _PI * r3
+                            else:
+                                piece_volume[k] = _slab(faces[axis, q], faces[axis, q + 1]) * r3
+                            k += 1
+                        continue
+                    for i in range(mx + 1):
+                        for j in range(my + 1):
+                            for q in range(mz + 1):
+                                lower_left[i, j, q] = _lower_left(faces[0, i], faces[1, j], faces[2, q])
+                    for i in range(mx):
+                        for j in range(my):
+                            for q in range(mz):
+                                v = (lower_left[i + 1, j + 1, q + 1] - lower_left[i, j + 1, q + 1]
+                                     - lower_left[i + 1, j, q + 1] - lower_left[i + 1, j + 1, q]
+                                     + lower_left[i, j, q + 1] + lower_left[i, j + 1, q] + lower_left[i + 1, j, q]
+                                     - lower_left[i, j, q])
+                                piece_cell[k] = base + (i * ny + j) * nz + q
+                                # a difference of volumes near 4/3 pi: a piece that only grazes its
+                                # cell can come out a round-off below zero (1e-16 of the ball)
+                                piece_volume[k] = max(v, 0.0) * r3
+                                k += 1
+        if not write:
+            counts[p] = k
+
+
+@nb.njit(cache=True, nogil=True)
+def count_pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, start, stop, counts):
+    """counts[p] = number of (image, cell) pieces of sphere p, for p in [start, stop)."""
+    _pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, start, stop, False, counts, counts,
+            np.empty(0, np.int64), np.empty(0))
+
+
+@nb.njit(cache=True, nogil=True)
+def fill_pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, start, stop, first, piece_cell, piece_volume):
+    """Pieces of spheres [start, stop): sphere p's go to rows first[p], first[p] + 1, ... (d^3)."""
+    _pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, start, stop, True, first, first,
+            piece_cell, piece_volume)
+
+
+@nb.njit(cache=True, nogil=True)
+def overlap_bound(radius, cell, shape, box_len, periodic):
+    """An upper bound on the (image, cell) pieces of all spheres, computed without visiting them: per
+    axis, cells met (diameter / cell + 1, at most the grid) times images met (periodic axes)."""
+    total = 0.0
+    for p in range(radius.shape[0]):
+        d = 2.0 * radius[p]
+        work = 1.0
+        for ax in range(3):
+            cells = min(float(shape[ax]), math.ceil(d / cell[ax]) + 1.0)
+            images = math.ceil((d + shape[ax] * cell[ax]) / box_len[ax]) + 1.0 if periodic[ax] else 1.0
+            work *= cells * images
+        total += work
+    return total
+
+
+@nb.njit(cache=True, nogil=True)
+def add_pieces(piece_cell, piece_volume, n_cells):
+    """Sum the pieces into their cells, in row order (the order of a plain loop over spheres)."""
+    out = np.zeros(n_cells)
+    for k in range(piece_cell.shape[0]):
+        out[piece_cell[k]] += piece_volume[k]
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
 def deposit_volumes(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic):
-    """Sum of sphere volumes inside each grid cell, periodic images included.
+    """Sum of sphere volumes inside each grid cell, periodic images included (one thread).
 
     Parameters
     ----------
@@ -184,46 +389,18 @@ def deposit_volumes(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic):
     -------
     (nx, ny, nz) float64: particle volume in each cell, d^3. Parts of
     spheres outside the grid (beyond a wall, say) are not counted.
+    ``granel.measurement.elements`` runs the same three steps (count, fill,
+    add) with the spheres split among threads; the sums are bitwise the same.
     """
-    nx, ny, nz = shape[0], shape[1], shape[2]
-    out = np.zeros((nx, ny, nz))
-    glen = np.empty(3)
-    for ax in range(3):
-        glen[ax] = shape[ax] * cell[ax]
-    for p in range(x.shape[0]):
-        r = radius[p]
-        c = np.empty(3)
-        for ax in range(3):
-            c[ax] = x[p, ax]
-            if periodic[ax]:
-                c[ax] = box_lo[ax] + (c[ax] - box_lo[ax]) % box_len[ax]
-        fx, cx = _image_range(c[0], r, grid_lo[0], glen[0], box_len[0], periodic[0])
-        fy, cy = _image_range(c[1], r, grid_lo[1], glen[1], box_len[1], periodic[1])
-        fz, cz = _image_range(c[2], r, grid_lo[2], glen[2], box_len[2], periodic[2])
-        for sx in range(fx, fx + cx):
-            px = c[0] + sx * box_len[0]
-            kx0 = max(0, int(math.floor((px - r - grid_lo[0]) / cell[0])))
-            kx1 = min(nx - 1, int(math.floor((px + r - grid_lo[0]) / cell[0])))
-            for sy in range(fy, fy + cy):
-                py = c[1] + sy * box_len[1]
-                ky0 = max(0, int(math.floor((py - r - grid_lo[1]) / cell[1])))
-                ky1 = min(ny - 1, int(math.floor((py + r - grid_lo[1]) / cell[1])))
-                for sz in range(fz, fz + cz):
-                    pz = c[2] + sz * box_len[2]
-                    kz0 = max(0, int(math.floor((pz - r - grid_lo[2]) / cell[2])))
-                    kz1 = min(nz - 1, int(math.floor((pz + r - grid_lo[2]) / cell[2])))
-                    for kx in range(kx0, kx1 + 1):
-                        ax0 = (grid_lo[0] + kx * cell[0] - px) / r
-                        ax1 = (grid_lo[0] + (kx + 1) * cell[0] - px) / r
-                        for ky in range(ky0, ky1 + 1):
-                            ay0 = (grid_lo[1] + ky * cell[1] - py) / r
-                            ay1 = (grid_lo[1] + (ky + 1) * cell[1] - py) / r
-                            for kz in range(kz0, kz1 + 1):
-                                az0 = (grid_lo[2] + kz * cell[2] - pz) / r
-                                az1 = (grid_lo[2] + (kz + 1) * cell[2] - pz) / r
-                                if ax0 <= -1.0 and ax1 >= 1.0 and ay0 <= -1.0 and ay1 >= 1.0 and az0 <= -1.0 and az1 >= 1.0:
-                                    v = 4.0 / 3.0 * _PI
-                                else:
-                                    v = _unit_ball_in_cuboid(ax0, ax1, ay0, ay1, az0, az1)
-                                out[kx, ky, kz] += v * r * r * r
-    return out
+    n = x.shape[0]
+    counts = np.zeros(n, np.int64)
+    count_pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, 0, n, counts)
+    first = np.zeros(n, np.int64)
+    total = 0
+    for p in range(n):
+        first[p] = total
+        total += counts[p]
+    piece_cell = np.empty(total, np.int64)
+    piece_volume = np.empty(total)
+    fill_pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, 0, n, first, piece_cell, piece_volume)
+    return add_pieces(piece_cell, piece_volume, shape[0] * shape[1] * shape[2]).reshape((shape[0], shape[1], shape[2]))

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .eigen import sym_eigh3, sym_eigvalsh3
+
 __all__ = ["derive", "mohr_coulomb_mu", "principal_direction", "axis_angle_deg", "in_plane_angle_deg"]
 
 
@@ -32,7 +34,7 @@ def mohr_coulomb_mu(T):
     ok = np.all(np.isfinite(T), axis=(-1, -2))
     sig = np.full(T.shape[:-1], np.nan)
     if np.any(ok):
-        sig[ok] = np.linalg.eigvalsh(-_sym(T[ok]))  # ascending: sigma_3, sigma_2, sigma_1
+        sig[ok] = sym_eigvalsh3(-_sym(T[ok]))  # ascending: sigma_3, sigma_2, sigma_1
     s1, s3 = sig[..., 2], sig[..., 0]
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(s1 + s3 > 0, (s1 - s3) / (s1 + s3), np.nan)
@@ -48,7 +50,7 @@ def principal_direction(A):
     out = np.full(A.shape[:-1], np.nan)
     ok = np.all(np.isfinite(A), axis=(-1, -2)) & (_frob(A) > 0)
     if np.any(ok):
-        _, vecs = np.linalg.eigh(_sym(A[ok]))
+        _, vecs = sym_eigh3(_sym(A[ok]))
         e = vecs[..., :, 2]
         big = np.take_along_axis(e, np.argmax(np.abs(e), axis=-1)[..., None], axis=-1)
         out[ok] = e * np.sign(big)

@@ -378,27 +378,43 @@ def _cmd_check(args) -> int:
 def _add_import(sub):
     p = sub.add_parser(
         "import",
-        help="import another program's DEM output (LAMMPS dumps) into a run file that measure and tracers take",
+        help="import another program's DEM output (LAMMPS or LIGGGHTS dumps) into a run file that measure and tracers take",
         description=(
-            "Read LAMMPS dumps: dump custom particle files (plain or .gz; columns by their header names), "
-            "dump local contact files (compute property/local patom1 patom2 with compute pair/local p1 p2 p3 "
-            "fx fy fz of a granular pair style) and the contacts columns of wall/gran fixes (f_ID[1..8], in the "
-            "particle dump or in --walls dumps). Snapshots are matched by timestep. docs/import.md."
+            "Read LAMMPS or LIGGGHTS dumps into a run file. Particles: dump custom files (plain or .gz; columns "
+            "by their header names). LAMMPS contacts: dump local files of compute property/local patom1 patom2 "
+            "with compute pair/local p1 p2 p3 fx fy fz of a granular pair style, and the contacts columns of "
+            "wall/gran fixes (f_ID[1..8], in the particle dump or in --walls dumps). LIGGGHTS contacts: dump "
+            "local files of compute pair/gran/local (--pairs) and of compute wall/gran/local (--walls, once "
+            "per wall compute). Snapshots are matched by timestep. docs/import.md."
         ),
-        epilog=("example: granel import lammps --particles 'part.*.dump.gz' --pairs pair.dump "
+        epilog=("examples: granel import lammps --particles 'part.*.dump.gz' --pairs pair.dump "
                 "--columns patom1=c_ids[1] patom2=c_ids[2] p1=c_pl[1] p2=c_pl[2] p3=c_pl[3] fx=c_pl[4] fy=c_pl[5] "
-                "fz=c_pl[6] --dt 1e-4 --out run.h5"),
+                "fz=c_pl[6] --dt 1e-4 --out run.h5;  granel import liggghts --particles 'post/part*.dump' "
+                "--pairs 'post/pair*.dump' --pair-keywords 'pos id force delta' --walls 'post/wall*.dump' "
+                "--wall-keywords 'pos id force delta' --dt 1e-5 --out run.h5"),
     )
-    p.add_argument("source", choices=("lammps",), help="the program that wrote the files")
+    p.add_argument("source", choices=("lammps", "liggghts"), help="the program that wrote the files")
     p.add_argument("--particles", required=True, nargs="+", metavar="FILES",
                    help="dump custom files: paths or glob patterns (quote them)")
     p.add_argument("--pairs", nargs="+", metavar="FILES", help="dump local files of the particle contacts")
-    p.add_argument("--walls", nargs="+", metavar="FILES", help="per-atom dumps of wall fixes' contacts columns")
+    p.add_argument("--walls", nargs="+", action="append", metavar="FILES",
+                   help="lammps: per-atom dumps of wall fixes' contacts columns; liggghts: dump local files of one "
+                        "compute wall/gran/local (give --walls again for each further wall compute)")
     p.add_argument("--out", "-o", type=Path, required=True, help="the run file to write (HDF5)")
     p.add_argument("--columns", nargs="+", default=[], metavar="NAME=COLUMN",
                    help="which dump column holds a quantity granel reads (id x y z radius diameter mass density vx "
-                        "vy vz omegax omegay omegaz patom1 patom2 p1 p2 p3 fx fy fz)")
-    p.add_argument("--dt", type=float, help="time step, turning timesteps into times (when the dumps have no ITEM: TIME)")
+                        "vy vz omegax omegay omegaz; lammps also patom1 patom2 p1 p2 p3 fx fy fz)")
+    p.add_argument("--pair-keywords", metavar="'KW ...'",
+                   help="liggghts: the keywords compute pair/gran/local was defined with (default: none, i.e. "
+                        "LIGGGHTS's default pos vel id force torque history contactArea)")
+    p.add_argument("--wall-keywords", metavar="'KW ...'",
+                   help="liggghts: the keywords of compute wall/gran/local (default: LIGGGHTS's default)")
+    p.add_argument("--history-width", type=int, metavar="N",
+                   help="liggghts: history columns of the pair compute, when the dump leaves out its last columns "
+                        "(default: found from the highest column c_ID[k] in the dump)")
+    p.add_argument("--compute", metavar="ID", help="liggghts: the pair compute's ID, if the contact dump holds several")
+    p.add_argument("--dt", type=float, help="time step, turning timesteps into times (when the dumps have no ITEM: TIME; "
+                                            "LIGGGHTS's never have)")
     p.add_argument("--skip-bad", action="store_true", help="skip bad snapshots (and damaged files) and list them at the end")
     p.add_argument("--precision", choices=("mixed", "double"), default="mixed", help="run-file precision (default mixed)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run file")
@@ -418,15 +434,26 @@ def _cmd_import(args) -> int:
         columns[name] = column
     if args.dt is not None and not args.dt > 0:
         raise InputError(f"--dt must be a positive time step, got {args.dt}")
+    liggghts = {name: value for name, value in (
+        ("pair_keywords", args.pair_keywords), ("wall_keywords", args.wall_keywords),
+        ("history_width", args.history_width), ("compute", args.compute)) if value is not None}
+    if liggghts and args.source != "liggghts":
+        options = ", ".join("--" + name.replace("_", "-") for name in liggghts)
+        raise InputError(f"{options}: options of LIGGGHTS's contact computes; LAMMPS contacts are mapped with --columns")
+    if args.history_width is not None and args.history_width < 0:
+        raise InputError(f"--history-width must be 0 or more columns, got {args.history_width}")
+    wall_groups = args.walls or []
+    walls = (wall_groups if args.source == "liggghts" else [f for group in wall_groups for f in group]) or None
     inputs = {}
-    for option, spec in (("--particles", args.particles), ("--pairs", args.pairs), ("--walls", args.walls)):
+    for option, spec in (("--particles", args.particles), ("--pairs", args.pairs),
+                         ("--walls", [f for group in wall_groups for f in group])):
         if spec:
             for k, path in enumerate(expand(spec)):
                 inputs[f"{option} file {k + 1}"] = path
     refuse_inputs_as_outputs({"--out": args.out}, inputs)
-    summary = import_run(args.out, args.particles, args.pairs, args.walls, columns=columns, dt=args.dt,
+    summary = import_run(args.out, args.particles, args.pairs, walls, columns=columns, dt=args.dt,
                          skip_bad=args.skip_bad, overwrite=args.overwrite, precision=args.precision,
-                         progress=not args.quiet, source=args.source)
+                         progress=not args.quiet, source=args.source, liggghts=liggghts or None)
     lo, hi = summary.particles
     print(f"wrote {args.out}: {summary.frames} frames of {lo}{'' if lo == hi else f' to {hi}'} particles")
     if summary.skipped:

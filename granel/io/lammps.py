@@ -40,7 +40,8 @@ from ..errors import InputError
 from ..frame import Box, Frame
 from .lammps_text import DumpError, DumpSnapshot, first_timestep, iter_dump, location
 
-__all__ = ["read_lammps", "frames_of", "dump_files", "expand", "PARTICLE_NAMES", "PAIR_NAMES"]
+__all__ = ["read_lammps", "frames_of", "frame_stream", "dump_files", "expand", "Follower", "particle_columns",
+           "particle_arrays", "snapshot_time", "PARTICLE_NAMES", "PAIR_NAMES"]
 
 #: what granel reads from a particle dump, and the header names it looks for
 PARTICLE_NAMES = ("id", "x", "y", "z", "radius", "diameter", "mass", "density", "vx", "vy", "vz",
@@ -88,7 +89,7 @@ def _where(snap: DumpSnapshot) -> str:
     return location(snap)
 
 
-def _particle_columns(snap: DumpSnapshot, overrides: dict) -> _ParticleColumns:
+def particle_columns(snap: DumpSnapshot, overrides: dict) -> _ParticleColumns:
     cols = snap.columns
     index = {}
 
@@ -183,7 +184,7 @@ def _box(snap: DumpSnapshot) -> Box:
     return Box(snap.box_lo, snap.box_hi, periodic)
 
 
-def _particles(snap: DumpSnapshot, pc: _ParticleColumns):
+def particle_arrays(snap: DumpSnapshot, pc: _ParticleColumns):
     d, ix = snap.data, pc.index
     box = _box(snap)
     ids = np.rint(d[:, ix["id"]]).astype(np.int64)
@@ -219,7 +220,7 @@ def _walls_of(snap: DumpSnapshot, walls: dict, radius: np.ndarray) -> dict:
     return out
 
 
-class _Follower:
+class Follower:
     """A second stream of snapshots (contacts, walls) taken in step with the particles' timesteps."""
 
     def __init__(self, files, what: str):
@@ -244,7 +245,7 @@ class _Follower:
             self.ahead = None  # an earlier timestep than any particle snapshot: not ours
 
 
-def _time(snap: DumpSnapshot, dt: float | None) -> float:
+def snapshot_time(snap: DumpSnapshot, dt: float | None) -> float:
     if snap.time is not None:
         return float(snap.time)
     if dt is None:
@@ -275,13 +276,19 @@ def frames_of(files: list[Path], pair_files: list[Path] | None, wall_files: list
     if unknown:
         raise InputError(f"--columns: unknown names {', '.join(sorted(unknown))}; granel reads "
                          f"{', '.join(PARTICLE_NAMES + PAIR_NAMES)}")
-    pair_stream = _Follower(pair_files, "contact") if pair_files is not None else None
-    wall_stream = _Follower(wall_files, "wall") if wall_files is not None else None
+    pair_stream = Follower(pair_files, "contact") if pair_files is not None else None
+    wall_stream = Follower(wall_files, "wall") if wall_files is not None else None
+    yield from frame_stream(files, lambda snap: _frame(snap, overrides, dt, pair_stream, wall_stream), skipped)
+
+
+def frame_stream(files: list[Path], make_frame, skipped: list | None) -> Iterator[Frame]:
+    """``make_frame(snapshot)`` for every snapshot of the particle ``files``, in order. With ``skipped``
+    (a list), a bad snapshot, or the rest of a damaged file, is skipped and its error appended."""
     for path in files:
         try:
             for snap in iter_dump(path):
                 try:
-                    yield _frame(snap, overrides, dt, pair_stream, wall_stream)
+                    yield make_frame(snap)
                 except (DumpError, LammpsFrameError) as exc:
                     if skipped is None:
                         raise
@@ -296,8 +303,8 @@ def _frame(snap, overrides, dt, pair_stream, wall_stream) -> Frame:
     if snap.kind != "atoms":
         raise DumpError(f"{_where(snap)}: a dump local file given as particles (ITEM: ENTRIES); particles come from "
                         "dump custom")
-    pc = _particle_columns(snap, overrides)
-    ids, x, v, omega, radius, mass, box = _particles(snap, pc)
+    pc = particle_columns(snap, overrides)
+    ids, x, v, omega, radius, mass, box = particle_arrays(snap, pc)
     where = _where(snap)
     wall_arrays = _walls_of(snap, pc.walls, radius)
     if wall_stream is not None:
@@ -332,7 +339,7 @@ def _frame(snap, overrides, dt, pair_stream, wall_stream) -> Frame:
         pair_values = np.concatenate([ft, fn, dist[:, None]], axis=1)
         assert pair_values.shape[1] == len(CONTACT_COLUMNS)
     try:
-        return build_frame(_time(snap, dt), ids, x, v, omega, radius, mass, box, pair_ids=pair_ids,
+        return build_frame(snapshot_time(snap, dt), ids, x, v, omega, radius, mass, box, pair_ids=pair_ids,
                            pair_values=pair_values, walls=wall_arrays, names=("pair dump", "pair dump ids"))
     except LammpsFrameError as exc:
         raise DumpError(f"{where}: {exc}") from None

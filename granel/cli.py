@@ -182,7 +182,11 @@ def _add_measure(sub):
                    help="measure frames in N processes (results identical to one process); default 1")
     p.add_argument("--threads", type=int, metavar="T",
                    help="threads per process for the per-cell sums (results identical for any T); "
-                        "default: the cores this process may use, shared out among the --workers")
+                        "default: the cores this process may use, shared out among the --workers (1 per task "
+                        "with --scheduler)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="measure on a Dask cluster: the scheduler's address, e.g. tcp://host:8786 (needs "
+                        "pip install 'granel[dask]'; every worker must see the run file at the same path)")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_measure)
@@ -201,6 +205,8 @@ def _cmd_measure(args) -> int:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     if args.threads is not None and args.threads < 1:
         raise InputError(f"--threads must be at least 1, got {args.threads}")
+    if args.scheduler is not None and args.workers > 1:
+        raise InputError("--scheduler measures on a Dask cluster and --workers in local processes: give one of them")
     if args.block_stride is not None and args.block is None:
         raise InputError("--block-stride steps between blocks, so it needs --block BX BY BZ (the block size in cells)")
     refuse_inputs_as_outputs({"--out": args.out, "--plot": args.plot}, {"the run file": args.run})
@@ -226,7 +232,7 @@ def _cmd_measure(args) -> int:
         for ds in measure_run(
             run, cell=tuple(args.cell), frames=frames, window=args.window, window_stride=args.window_stride,
             progress=not args.quiet, workers=args.workers, block=args.block, block_stride=args.block_stride,
-            min_particles=args.min_particles, threads=args.threads,
+            min_particles=args.min_particles, threads=args.threads, scheduler=args.scheduler,
         ):
             writer.append(ds)
             last = ds

@@ -6,6 +6,7 @@ source (run file) -> measure (per frame) -> time windows -> fields file.
 from __future__ import annotations
 
 import sys
+import threading
 from typing import Iterator, Sequence
 
 import numpy as np
@@ -69,6 +70,7 @@ def measure_run(
     window_stride: int | None = None,
     progress: bool = False,
     workers: int = 1,
+    scheduler=None,
     **measure_kwargs,
 ) -> Iterator[xr.Dataset]:
     """Measure frames of ``run`` (a sequence of Frames), yielding one Dataset per window.
@@ -84,6 +86,11 @@ def measure_run(
     workers : measure windows in this many processes (each opens the run file itself: ``run`` must be a
         :class:`granel.runfile.Run`); the results, in order, are bitwise those of one process, and each
         worker holds one window's frames at a time.
+    scheduler : measure windows on a Dask cluster instead: the address of its scheduler
+        (``tcp://host:8786``) or a ``distributed.Client``. Every worker opens the run file by its path
+        (a file system they share); the results are yielded in order, bitwise those of one process.
+        Each task measures with ``threads`` threads (default 1: a Dask worker runs as many tasks at
+        once as it has threads).
     measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles,
         threads). With several workers, ``threads`` defaults to the cores shared out among them.
     """
@@ -93,6 +100,13 @@ def measure_run(
         return
     if grid is None:
         grid = CellGrid.for_box(run[groups[0][0]].box, cell)
+    if scheduler is not None:
+        if workers > 1:
+            raise InputError("measure on a Dask cluster (scheduler) or in local worker processes (workers), not both")
+        if measure_kwargs.get("threads") is None:
+            measure_kwargs["threads"] = 1
+        yield from _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwargs)
+        return
     if workers > 1:
         if measure_kwargs.get("threads") is None:
             measure_kwargs["threads"] = max(1, available_cores() // workers)
@@ -151,6 +165,81 @@ def _measure_in_workers(run, grid, groups, workers, progress, window, measure_kw
                 yield ds
     finally:
         bar.close()
+
+
+def _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwargs):
+    """Windows measured as tasks on a Dask cluster, yielded in order; at most two tasks per worker
+    thread are in flight."""
+    from collections import deque  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    try:
+        import distributed  # noqa: PLC0415
+    except ImportError:
+        raise InputError("measuring on a Dask cluster needs the distributed package: pip install 'granel[dask]' "
+                         "(or pip install distributed)") from None
+    path = getattr(run, "path", None)
+    if path is None:
+        raise InputError("measuring on a Dask cluster needs a run file (each worker opens it); got frames in memory")
+    path = str(Path(path).resolve())
+    own_client = not isinstance(scheduler, distributed.Client)
+    if own_client:
+        try:
+            client = distributed.Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {scheduler}: {exc}. Start one (dask scheduler; "
+                             "dask worker ADDRESS on each machine) and give its address, tcp://host:8786") from None
+    else:
+        client = scheduler
+    bar = tqdm(total=len(groups), unit="window" if window > 1 else "frame", desc="measure (dask)",
+               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    try:
+        threads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()) or 1
+        pending: deque = deque()
+        todo = iter(groups)
+
+        def submit(group):
+            pending.append(client.submit(_dask_measure, path, group, grid, measure_kwargs, pure=False))
+
+        for group in todo:
+            submit(group)
+            if len(pending) >= 2 * threads:
+                break
+        while pending:
+            future = pending.popleft()
+            try:
+                ds = future.result()
+            except (OSError, KeyError) as exc:
+                raise InputError(f"a Dask worker could not read {path} ({exc}); every worker must see the run file "
+                                 "at that path (a shared file system)") from None
+            group = next(todo, None)
+            if group is not None:
+                submit(group)
+            bar.update(1)
+            bar.set_postfix_str(f"t = {ds.attrs.get('time', float('nan')):.2f} tau")
+            yield ds
+    finally:
+        bar.close()
+        if own_client:
+            client.close()
+
+
+_DASK_RUNS: dict = {}  # path -> open run file, in each Dask worker process
+_DASK_LOCK = threading.Lock()
+
+
+def _dask_measure(path, group, grid, measure_kwargs):
+    """One window on a Dask worker: the run file is opened once per worker process; its frames are
+    read under a lock (a worker's threads share the file), then measured."""
+    from .runfile import load  # noqa: PLC0415
+
+    with _DASK_LOCK:
+        run = _DASK_RUNS.get(path)
+        if run is None:
+            run = _DASK_RUNS[path] = load(path)
+        frames = [run[k] for k in group]
+    measured = [measure(frame, grid, **measure_kwargs) for frame in frames]
+    return measured[0] if len(measured) == 1 else time_average(measured)
 
 
 _WORKER_RUN = None

@@ -41,3 +41,34 @@ def test_cli_workers(tmp_path, capsys):
             assert np.array_equal(a[name].values, b[name].values, equal_nan=a[name].dtype.kind == "f"), name
     assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "x.nc"), "--workers", "0"]) == 2
     assert "--workers must be at least 1" in capsys.readouterr().err
+
+
+def test_dask_cluster_equals_one_process_bitwise(tmp_path, capsys):
+    """measure_run(scheduler=...) and granel measure --scheduler on a local distributed cluster of two
+    worker processes give, in order, bitwise the serial fields."""
+    distributed = __import__("pytest").importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with granel.load(EXAMPLE) as run:
+            for kwargs in ({}, {"window": 2}):
+                serial = list(measure_run(run, **kwargs))
+                with distributed.Client(cluster) as client:
+                    on_dask = list(measure_run(run, scheduler=client, **kwargs))
+                assert len(serial) == len(on_dask) > 1
+                for a, b in zip(serial, on_dask):
+                    _same(a, b)
+        assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "one.nc"), "--quiet"]) == 0
+        assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "dask.nc"), "--scheduler",
+                     cluster.scheduler_address, "--quiet"]) == 0
+    with xr.open_dataset(tmp_path / "one.nc") as a, xr.open_dataset(tmp_path / "dask.nc") as b:
+        for name in a.data_vars:
+            assert np.array_equal(a[name].values, b[name].values, equal_nan=a[name].dtype.kind == "f"), name
+
+
+def test_dask_errors(tmp_path, capsys):
+    __import__("pytest").importorskip("distributed")
+    assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "x.nc"), "--scheduler", "tcp://127.0.0.1:1",
+                 "--quiet"]) == 2
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in capsys.readouterr().err
+    assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "y.nc"), "--scheduler", "tcp://127.0.0.1:1",
+                 "--workers", "2"]) == 2
+    assert "give one of them" in capsys.readouterr().err

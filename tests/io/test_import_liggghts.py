@@ -263,6 +263,11 @@ def test_liggghts_writes_the_same_files_again(tmp_path):
         shutil.copy(DATA / name, folder)
     env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
            "OMPI_MCA_plm": "isolated", "OMPI_MCA_btl_vader_single_copy_mechanism": "none"}
+    (folder / "hello.in").write_text('print "liggghts starts"\n')
+    hello = subprocess.run(["liggghts", "-in", "hello.in", "-log", "none"], cwd=folder, env=env, capture_output=True,
+                           text=True, timeout=120)
+    if "liggghts starts" not in hello.stdout:  # the program or its MPI cannot start here: not granel's to test
+        pytest.skip(f"liggghts is installed but does not start here: {(hello.stdout + hello.stderr)[-300:]}")
     done = subprocess.run(["liggghts", "-in", "in.granel-dumps", "-log", "log.liggghts"], cwd=folder, env=env,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]

@@ -31,7 +31,7 @@ from ..errors import EngineError
 from ..frame import Contacts, Frame
 from .lammps_input import CONTACT_COLUMNS
 
-__all__ = ["CONTACT_COLUMNS", "LammpsFrameError", "build_frame", "rows_of_ids"]
+__all__ = ["CONTACT_COLUMNS", "LammpsFrameError", "build_frame", "has_repeated_pair", "rows_of_ids"]
 
 
 class LammpsFrameError(EngineError):
@@ -50,6 +50,13 @@ def rows_of_ids(ids: np.ndarray, atom_ids: np.ndarray, who: str = "contact", ord
     if np.any(missing):
         raise LammpsFrameError(f"{who} names atom id {int(atom_ids[missing][0])}, which is not a local atom")
     return order[k]
+
+
+def has_repeated_pair(ii: np.ndarray, jj: np.ndarray, n: int) -> bool:
+    """Whether an unordered pair of rows (ii[k], jj[k]) appears twice: one sort of a 1-D key."""
+    lo, hi = np.minimum(ii, jj).astype(np.int64), np.maximum(ii, jj).astype(np.int64)
+    key = np.sort(lo * max(n, 1) + hi)
+    return bool(np.any(key[1:] == key[:-1]))
 
 
 def build_frame(time, ids, x, v, omega, radius, mass, box, pair_ids=None, pair_values=None, walls=None,
@@ -106,8 +113,7 @@ def build_frame(time, ids, x, v, omega, radius, mass, box, pair_ids=None, pair_v
                     f"atoms {int(p[k, 0])}, {int(p[k, 1])} at distance {r[k]:.6g}, compute says {dist[k]:.6g}); "
                     f"pair_compute must be `pair/local {' '.join(CONTACT_COLUMNS)} cutoff radius`"
                 )
-            key = np.sort(np.stack([ii, jj], 1), axis=1)
-            if np.unique(key, axis=0).shape[0] != key.shape[0]:
+            if has_repeated_pair(ii, jj, len(ids)):
                 raise LammpsFrameError(
                     "a particle pair appears twice in the contact computes (box period below two "
                     "diameters, or newton off across ranks)"

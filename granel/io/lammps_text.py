@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -81,6 +83,16 @@ class _Lines:
             return None
         self.number += 1
         return line
+
+    def take(self, n: int) -> list[str]:
+        """The next ``n`` lines (fewer at the end of the file)."""
+        try:
+            text = list(itertools.islice(self.fh, n))
+        except (OSError, EOFError, UnicodeDecodeError, gzip.BadGzipFile) as exc:
+            raise DumpError(f"{self.path}: after line {self.number}: cannot be read ({exc}); the file is corrupt "
+                            "or truncated") from None
+        self.number += len(text)
+        return text
 
     def need(self, what: str) -> str:
         line = self.next()
@@ -174,29 +186,59 @@ def iter_dump(path) -> Iterator[DumpSnapshot]:
 def _rows(lines: _Lines, header: dict, columns: list[str], kind: str, start: int) -> DumpSnapshot:
     n, ncols = header["n"], len(columns)
     first = lines.number + 1
-    text = []
-    for k in range(n):
-        line = lines.next()
-        if line is None:
-            raise DumpError(f"{lines.path}: snapshot at line {start} (timestep {header['timestep']}) announces {n} "
-                            f"rows but the file ends after {k}: truncated, or the NUMBER line disagrees with the rows")
-        if line.startswith("ITEM:"):
-            raise lines.error(f"snapshot at line {start} (timestep {header['timestep']}) announces {n} rows but has "
-                              f"{k}: the NUMBER line disagrees with the rows")
-        text.append(line)
-    try:
-        values = np.array(" ".join(text).split(), dtype=np.float64)
-    except ValueError:
-        bad = next(k for k, t in enumerate(text) if not _all_numbers(t))
-        raise DumpError(f"{lines.path}: line {first + bad}: not numbers: {text[bad].strip()[:80]!r}") from None
-    if values.size != n * ncols:
-        bad = next((k for k, t in enumerate(text) if len(t.split()) != ncols), 0)
-        raise DumpError(f"{lines.path}: line {first + bad}: {len(text[bad].split())} values where the header names "
-                        f"{ncols} columns ({' '.join(columns)})")
+    text = lines.take(n)
+    if len(text) < n:
+        raise DumpError(f"{lines.path}: snapshot at line {start} (timestep {header['timestep']}) announces {n} "
+                        f"rows but the file ends after {len(text)}: truncated, or the NUMBER line disagrees with the rows")
+    block = "".join(text)
+    if "ITEM:" in block:
+        k = next(k for k, t in enumerate(text) if t.startswith("ITEM:"))
+        raise DumpError(f"{lines.path}: line {first + k}: snapshot at line {start} (timestep {header['timestep']}) "
+                        f"announces {n} rows but has {k}: the NUMBER line disagrees with the rows")
+    values = _parse_rows(block, n, ncols)
+    if values is None:  # find the first bad line, for the message
+        for k, t in enumerate(text):
+            if not _all_numbers(t):
+                raise DumpError(f"{lines.path}: line {first + k}: not numbers: {t.strip()[:80]!r}")
+            if len(t.split()) != ncols:
+                raise DumpError(f"{lines.path}: line {first + k}: {len(t.split())} values where the header names "
+                                f"{ncols} columns ({' '.join(columns)})")
+        raise DumpError(f"{lines.path}: line {first}: the rows of the snapshot at line {start} cannot be read as "
+                        f"{ncols} numbers each")
     box = header.get("box")
     return DumpSnapshot(lines.path, start, header["timestep"], header.get("time"), columns,
                         values.reshape(n, ncols), *(box if box else (None, None, None)), kind=kind,
                         extra={"row_line": first})
+
+
+def _parse_rows(block: str, n: int, ncols: int) -> np.ndarray | None:
+    """The ``n`` rows of ``ncols`` numbers in ``block`` as an (n, ncols) array, or None if a row is not
+    ``ncols`` numbers.
+
+    pandas's C reader (at about 140 MB/s, three times ``numpy.loadtxt``) with its round-trip float
+    conversion, so that every value is the double nearest to its text, as Python's ``float`` gives.
+    A short row comes back padded with NaN: a NaN sends the block to a count of its values.
+    """
+    if n == 0:
+        return np.zeros((0, ncols))
+    import pandas as pd  # noqa: PLC0415 - xarray's dependency; loaded when a dump is read
+
+    options = dict(sep=r"\s+", header=None, dtype=np.float64, engine="c")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # pandas 3 marks float_precision deprecated
+            try:
+                table = pd.read_csv(io.StringIO(block), float_precision="round_trip", **options)
+            except TypeError:  # a pandas that dropped the option: its default conversion
+                table = pd.read_csv(io.StringIO(block), **options)
+    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        return None
+    values = table.to_numpy(dtype=np.float64)
+    if values.shape != (n, ncols):
+        return None
+    if np.isnan(values).any() and sum(len(t.split()) for t in block.splitlines()) != n * ncols:
+        return None
+    return np.ascontiguousarray(values)
 
 
 def _all_numbers(text: str) -> bool:

@@ -35,7 +35,7 @@ from typing import Iterator
 
 import numpy as np
 
-from ..engines.lammps_convert import LammpsFrameError, rows_of_ids
+from ..engines.lammps_convert import LammpsFrameError, has_repeated_pair, rows_of_ids
 from ..errors import InputError
 from ..frame import Contacts, Frame
 from .lammps import PARTICLE_NAMES, Follower, dump_files, frame_stream, particle_columns, particle_arrays, snapshot_time
@@ -206,8 +206,7 @@ def _pair_contacts(ps: DumpSnapshot, cols: _LocalColumns, snap: DumpSnapshot, id
                 f"{r[k]:.6g} apart in the particle dump, but the contact's delta {delta[k, 0]:.6g} says "
                 f"{radius[ii[k]] + radius[jj[k]] - delta[k, 0]:.6g}: the contact and particle files do not belong "
                 "together (or --pair-keywords does not match the compute)")
-    key = np.sort(np.stack([ii, jj], 1), axis=1)
-    if np.unique(key, axis=0).shape[0] != key.shape[0]:
+    if has_repeated_pair(ii, jj, len(ids)):
         raise DumpError(f"{location(ps)}: a particle pair appears twice in the contact dump")
     n = d / r[:, None]
     overlap = radius[ii] + radius[jj] - r

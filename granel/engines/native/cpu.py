@@ -20,11 +20,21 @@ group's velocity.
 
 from __future__ import annotations
 
+import os
+
 import numba
 import numpy as np
 from numba import prange
 
 from . import physics
+
+# The engine launches a few short parallel loops per time step, so the cost of waking the threads
+# matters: OpenMP's layer takes 4 us per loop on this project's 2-core machine, TBB's 107 us (which
+# made a 1,000-particle drain 3 times slower on 2 threads than on 1). numba prefers TBB where
+# libtbb is installed (Debian's liggghts brings it), so granel asks for OpenMP first, unless the
+# user chose a layer (NUMBA_THREADING_LAYER or NUMBA_THREADING_LAYER_PRIORITY).
+if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
 
 __all__ = ["advance_block", "count_neighbours", "evaluate_forces", "fill_neighbours", "kick_drift",
            "kinetic_energy", "reverse_pairs", "sort_into_cells"]

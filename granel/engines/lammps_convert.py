@@ -31,7 +31,8 @@ from ..errors import EngineError
 from ..frame import Contacts, Frame
 from .lammps_input import CONTACT_COLUMNS
 
-__all__ = ["CONTACT_COLUMNS", "LammpsFrameError", "build_frame", "has_repeated_pair", "rows_of_ids"]
+__all__ = ["CONTACT_COLUMNS", "LammpsFrameError", "build_frame", "has_repeated_pair", "overlap_midpoints",
+           "rows_of_ids"]
 
 
 class LammpsFrameError(EngineError):
@@ -50,6 +51,13 @@ def rows_of_ids(ids: np.ndarray, atom_ids: np.ndarray, who: str = "contact", ord
     if np.any(missing):
         raise LammpsFrameError(f"{who} names atom id {int(atom_ids[missing][0])}, which is not a local atom")
     return order[k]
+
+
+def overlap_midpoints(x, radius, ii, jj, n, r):
+    """Contact points in the middle of the overlap of spheres ii and jj: n the unit vector from j to i
+    (minimum image), r their distance."""
+    overlap = radius[ii] + radius[jj] - r
+    return x[ii] - n * (radius[ii] - 0.5 * overlap)[:, None]
 
 
 def has_repeated_pair(ii: np.ndarray, jj: np.ndarray, n: int) -> bool:
@@ -118,10 +126,9 @@ def build_frame(time, ids, x, v, omega, radius, mass, box, pair_ids=None, pair_v
                     "a particle pair appears twice in the contact computes (box period below two "
                     "diameters, or newton off across ranks)"
                 )
-            delta = radius[ii] + radius[jj] - r
             ci.append(ii)
             cj.append(jj)
-            cpoint.append(x[ii] - nvec * (radius[ii] - 0.5 * delta)[:, None])
+            cpoint.append(overlap_midpoints(x, radius, ii, jj, nvec, r))
             cforce.append(fn + ft)
 
     # --- wall contacts ----------------------------------------------------

@@ -35,7 +35,7 @@ from typing import Iterator
 
 import numpy as np
 
-from ..engines.lammps_convert import LammpsFrameError, has_repeated_pair, rows_of_ids
+from ..engines.lammps_convert import LammpsFrameError, has_repeated_pair, overlap_midpoints, rows_of_ids
 from ..errors import InputError
 from ..frame import Contacts, Frame
 from .lammps import PARTICLE_NAMES, Follower, dump_files, frame_stream, particle_columns, particle_arrays, snapshot_time
@@ -208,10 +208,7 @@ def _pair_contacts(ps: DumpSnapshot, cols: _LocalColumns, snap: DumpSnapshot, id
                 "together (or --pair-keywords does not match the compute)")
     if has_repeated_pair(ii, jj, len(ids)):
         raise DumpError(f"{location(ps)}: a particle pair appears twice in the contact dump")
-    n = d / r[:, None]
-    overlap = radius[ii] + radius[jj] - r
-    point = x[ii] - n * (radius[ii] - 0.5 * overlap)[:, None]
-    return ii, jj, point, force
+    return ii, jj, overlap_midpoints(x, radius, ii, jj, d / r[:, None], r), force
 
 
 def _wall_contacts(ws: DumpSnapshot, cols: _LocalColumns, snap: DumpSnapshot, ids, order):

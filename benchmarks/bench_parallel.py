@@ -1,9 +1,10 @@
 """Frames measured per second by ``granel measure`` in 1 and 2 worker processes, on a 100,000-particle run.
 
 Writes a run of ``--frames`` synthetic 100,000-particle silo frames (benchmarks/synthetic.py, each with
-its own seed), then measures it on the study's 2.5d x 8d x 2.5d grid with 1 worker (in process) and
-with 2 (spawned processes; their start-up and compilation included), checks that the two results are
-bitwise equal, and prints frames/s and the speed-up.
+its own seed), then measures it on the study's 2.5d x 8d x 2.5d grid with 1 worker (in process, on
+every core) and with 2 (spawned processes, the cores shared out among them; their start-up and
+compilation included), checks that the two results are bitwise equal, and prints frames/s and the
+speed-up.
 
     python benchmarks/bench_parallel.py [--particles 100000] [--frames 96] [--workers 2]
 """
@@ -20,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from synthetic import synthetic_silo_frame  # noqa: E402
 
 import granel  # noqa: E402
+from granel.measurement.threads import available_cores  # noqa: E402
 from granel.pipeline import measure_run  # noqa: E402
 from granel.runfile import RunWriter  # noqa: E402
 
@@ -45,8 +47,10 @@ def main():
         t_parallel = time.perf_counter() - t0
     same = all(np.array_equal(a[v].values, b[v].values, equal_nan=a[v].dtype.kind == "f")
                for a, b in zip(serial, parallel) for v in a.data_vars)
-    print(f"{args.frames} frames of {args.particles} particles: 1 worker {args.frames / t_serial:.2f} frames/s, "
-          f"{args.workers} workers {args.frames / t_parallel:.2f} frames/s (start-up included); speed-up "
+    cores = available_cores()
+    print(f"{args.frames} frames of {args.particles} particles: 1 worker ({cores} threads) "
+          f"{args.frames / t_serial:.2f} frames/s, {args.workers} workers ({max(1, cores // args.workers)} thread(s) "
+          f"each) {args.frames / t_parallel:.2f} frames/s (start-up included); speed-up "
           f"{t_serial / t_parallel:.2f}; results bitwise equal: {same}")
 
 

@@ -4,8 +4,8 @@
    ``compute chunk/atom bin/2d`` (2.5d x 2.5d in x-z, the whole 8d period in y) and ``fix ave/chunk``,
    evaluated by ``run 0``. Timed here: ``run 0`` without those commands (neighbour list and forces
    only), ``run 0`` with them, and granel's measurement of the same state (every field: exact packing
-   fraction, stress, velocity gradient, mu, I0...) on 1 thread and on every core, after taking the
-   frame from LAMMPS. The per-cell stress sums of the two are compared (equal radii: LAMMPS's half of
+   fraction, stress, velocity gradient, mu, I0...) on 1 thread and on every core, and its contact
+   stress alone (the same job as LAMMPS's), after taking the frame from LAMMPS. The per-cell stress sums of the two are compared (equal radii: LAMMPS's half of
    r_ij F_ij per atom is granel's arm to the middle of the overlap).
 2. **Import.** A 100,000-particle ``dump custom`` file and its ``dump local`` contacts (three
    snapshots), read into Frames by ``granel.io.read_lammps`` (with every check), against a plain
@@ -28,6 +28,7 @@ import numpy as np
 
 import granel
 from granel.io import read_lammps
+from granel.measurement.kernels import assign_cells, contact_stress_sums
 from granel.measurement.threads import available_cores
 from synthetic import synthetic_silo_frame
 
@@ -90,6 +91,16 @@ def stress_part(args):
     one = best(lambda: granel.measure(frame, grid, threads=1), args.repeat)
     every = best(lambda: granel.measure(frame, grid, threads=cores), args.repeat)
 
+    def stress_alone():  # the same job as LAMMPS's: each particle's cell, then the contact stress sums
+        box = frame.box
+        cell_of, _ = assign_cells(frame.x, grid.lo, grid.cell, np.asarray(grid.shape, np.int64), box.lengths,
+                                  box.periodic)
+        c = frame.contacts
+        contact_stress_sums(cell_of, frame.x, c.i, c.j, c.point, c.force, box.lengths, box.periodic, grid.n_cells)
+
+    stress_alone()
+    alone = best(stress_alone, args.repeat)
+
     # the same sums: LAMMPS's bin mean x count against granel's T x cell volume
     ds = granel.measure(frame, grid)
     volume = grid.volume_in_box(frame.box)[:, 0, :]
@@ -109,6 +120,8 @@ def stress_part(args):
     print(f"LAMMPS run 0 with stress/atom + chunk/atom + ave/chunk:           {binned * 1e3:8.1f} ms "
           f"(the stress binning: {(binned - plain) * 1e3:.1f} ms)")
     print(f"granel: frame from LAMMPS (positions, contacts through pair/local): {extract * 1e3:8.1f} ms")
+    print(f"granel, the contact stress per cell alone, 1 thread:              {alone * 1e3:8.1f} ms "
+          f"({alone / (binned - plain):.2f} x LAMMPS's stress binning)")
     print(f"granel measure, every field, 1 thread:                            {one * 1e3:8.1f} ms "
           f"({one / (binned - plain):.2f} x LAMMPS's stress binning, {one / binned:.2f} x its whole run 0)")
     print(f"granel measure, every field, {cores} threads:                           {every * 1e3:8.1f} ms "

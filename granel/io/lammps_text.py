@@ -191,7 +191,7 @@ def _rows(lines: _Lines, header: dict, columns: list[str], kind: str, start: int
         raise DumpError(f"{lines.path}: snapshot at line {start} (timestep {header['timestep']}) announces {n} "
                         f"rows but the file ends after {len(text)}: truncated, or the NUMBER line disagrees with the rows")
     block = "".join(text)
-    if "ITEM:" in block:
+    if block.startswith("ITEM:") or "\nITEM:" in block:  # the next snapshot's header among the rows
         k = next(k for k, t in enumerate(text) if t.startswith("ITEM:"))
         raise DumpError(f"{lines.path}: line {first + k}: snapshot at line {start} (timestep {header['timestep']}) "
                         f"announces {n} rows but has {k}: the NUMBER line disagrees with the rows")

@@ -183,3 +183,74 @@ def test_fuzz_run_file_damage(work, how):
         assert outcome.value["granel"], outcome.value
     else:
         assert outcome.status == 0, outcome.stderr
+
+
+# ---------------------------------------------------------------------------
+# Dump damage (import)
+# ---------------------------------------------------------------------------
+
+_DUMPS = os.path.join(os.path.dirname(__file__), "..", "data", "liggghts_dumps")
+
+dump_damage = st.tuples(
+    st.sampled_from(["part", "pair", "wall"]),
+    st.sampled_from(["truncate", "flip", "delete line", "duplicate line", "token"]),
+    st.floats(0.0, 1.0),
+    st.sampled_from(["x", "nan", "1e999", "-", "", "1.5.3", "0x10", "ITEM:", "1_000", "9" * 30]),
+)
+
+
+def _damage_dump(folder, how):
+    """Copy the LIGGGHTS dumps of step 6000 into ``folder`` with one of them damaged."""
+    import gzip
+
+    which, kind, where, token = how
+    texts = {"part": gzip.open(os.path.join(_DUMPS, "part.6000.dump.gz"), "rt").read(),
+             "pair": open(os.path.join(_DUMPS, "pair.6000.dump")).read(),
+             "wall": open(os.path.join(_DUMPS, "wall.6000.dump")).read()}
+    text = texts[which]
+    lines = text.splitlines(keepends=True)
+    k = min(len(lines) - 1, int(where * len(lines)))
+    if kind == "truncate":
+        text = text[: int(where * len(text))]
+    elif kind == "flip":
+        at = min(len(text) - 1, int(where * len(text)))
+        text = text[:at] + chr((ord(text[at]) + 37) % 127 or 1) + text[at + 1:]
+    elif kind == "delete line":
+        text = "".join(lines[:k] + lines[k + 1:])
+    elif kind == "duplicate line":
+        text = "".join(lines[: k + 1] + lines[k:])
+    else:
+        values = lines[k].split(" ")
+        values[min(len(values) - 1, int(where * 7) % max(len(values), 1))] = token
+        text = "".join(lines[:k] + [" ".join(values)] + lines[k + 1:])
+    texts[which] = text
+    for name, body in texts.items():
+        with open(os.path.join(folder, f"{name}.6000.dump"), "w") as fh:
+            fh.write(body)
+    return folder
+
+
+def _import_damaged(folder):
+    """What a user does with dumps: read them as LIGGGHTS's, and the particles as LAMMPS's."""
+    from granel.io import read_lammps, read_liggghts
+
+    frames = list(read_liggghts(os.path.join(folder, "part.6000.dump"), pairs=os.path.join(folder, "pair.6000.dump"),
+                                walls=os.path.join(folder, "wall.6000.dump"), dt=1e-4,
+                                pair_keywords="pos vel id force force_normal force_tangential torque history "
+                                              "contactArea delta", wall_keywords="pos id force delta"))
+    frames += list(read_lammps(os.path.join(folder, "part.6000.dump"), dt=1e-4))
+    return [len(f) for f in frames]
+
+
+@FUZZ_FILES
+@given(dump_damage)
+def test_fuzz_dump_damage(work, how):
+    folder = work / "dumps"
+    folder.mkdir(exist_ok=True)
+    _damage_dump(str(folder), how)
+    outcome = isolated(_import_damaged, str(folder), timeout=30)
+    assert_no_traceback(outcome)
+    if isinstance(outcome.value, dict):
+        assert outcome.value["granel"], outcome.value
+    else:
+        assert outcome.status == 0, outcome.stderr

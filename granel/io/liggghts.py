@@ -67,7 +67,9 @@ def _keywords(keywords, what: str) -> tuple[str, ...]:
 
 def local_layout(keywords, n_columns: int, history_width: int | None = None) -> dict[str, tuple[int, int]]:
     """0-based [start, stop) of each block the compute writes, for its ``keywords`` (None: the
-    defaults) and its total column count (which fixes the history width when it is not given)."""
+    defaults) and the highest column k of ``c_ID[k]`` in the dump. Without ``history_width`` the
+    history is as wide as makes that the compute's last column; a dump may otherwise leave out
+    trailing columns, but not hold more than the keywords make."""
     words = set(_keywords(keywords, "compute"))
     fixed = sum(width for name, width in BLOCKS if name in words and width is not None)
     if "history" in words:
@@ -84,7 +86,7 @@ def local_layout(keywords, n_columns: int, history_width: int | None = None) -> 
             w = dnum if name == "history" else width
             layout[name] = (k, k + w)
             k += w
-    if history_width is None and k != n_columns:
+    if k < n_columns:  # fewer is fine: a dump may leave out the compute's last columns
         raise InputError(f"the compute's keywords ({' '.join(sorted(words))}) make {k} columns, but the dump's highest "
                          f"column is c_ID[{n_columns}]; give the keywords the compute was defined with")
     return layout

@@ -137,6 +137,8 @@ def test_default_keywords_and_a_pair_compute_without_vel():
     assert local_layout("delta id force pos", 13) == {"pos": (0, 6), "id": (6, 9), "force": (9, 12), "delta": (12, 13)}
     with pytest.raises(granel.errors.InputError, match="make 12 columns, but the dump's highest column is c_ID\\[32\\]"):
         local_layout("pos id force", 32)
+    # a dump that leaves out the last columns (here delta) of a compute without history
+    assert local_layout("pos id force delta", 12)["force"] == (9, 12)
     with pytest.raises(granel.errors.InputError, match="unknown shear"):
         local_layout("pos id shear", 10)
 

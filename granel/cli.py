@@ -418,6 +418,8 @@ def _add_import(sub):
     p.add_argument("--history-width", type=int, metavar="N",
                    help="liggghts: history columns of the pair compute, when the dump leaves out its last columns "
                         "(default: found from the highest column c_ID[k] in the dump)")
+    p.add_argument("--wall-history-width", type=int, metavar="N",
+                   help="liggghts: the same for the wall computes")
     p.add_argument("--compute", metavar="ID", help="liggghts: the pair compute's ID, if the contact dump holds several")
     p.add_argument("--dt", type=float, help="time step, turning timesteps into times (when the dumps have no ITEM: TIME; "
                                             "LIGGGHTS's never have)")
@@ -442,12 +444,14 @@ def _cmd_import(args) -> int:
         raise InputError(f"--dt must be a positive time step, got {args.dt}")
     liggghts = {name: value for name, value in (
         ("pair_keywords", args.pair_keywords), ("wall_keywords", args.wall_keywords),
-        ("history_width", args.history_width), ("compute", args.compute)) if value is not None}
+        ("history_width", args.history_width), ("wall_history_width", args.wall_history_width),
+        ("compute", args.compute)) if value is not None}
     if liggghts and args.source != "liggghts":
         options = ", ".join("--" + name.replace("_", "-") for name in liggghts)
         raise InputError(f"{options}: options of LIGGGHTS's contact computes; LAMMPS contacts are mapped with --columns")
-    if args.history_width is not None and args.history_width < 0:
-        raise InputError(f"--history-width must be 0 or more columns, got {args.history_width}")
+    for option, width in (("--history-width", args.history_width), ("--wall-history-width", args.wall_history_width)):
+        if width is not None and width < 0:
+            raise InputError(f"{option} must be 0 or more columns, got {width}")
     wall_groups = args.walls or []
     walls = (wall_groups if args.source == "liggghts" else [f for group in wall_groups for f in group]) or None
     inputs = {}

@@ -193,9 +193,14 @@ def _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwa
         client = scheduler
     bar = tqdm(total=len(groups), unit="window" if window > 1 else "frame", desc="measure (dask)",
                disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    pending: deque = deque()
     try:
-        threads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()) or 1
-        pending: deque = deque()
+        info = client.scheduler_info()
+        workers = info.get("workers", {})
+        if not workers:
+            raise InputError(f"the Dask scheduler at {info.get('address', scheduler)} has no workers: start some "
+                             "(dask worker ADDRESS) before measuring")
+        threads = sum(w.get("nthreads", 1) for w in workers.values()) or 1
         todo = iter(groups)
 
         def submit(group):
@@ -209,7 +214,7 @@ def _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwa
             future = pending.popleft()
             try:
                 ds = future.result()
-            except (OSError, KeyError) as exc:
+            except OSError as exc:
                 raise InputError(f"a Dask worker could not read {path} ({exc}); every worker must see the run file "
                                  "at that path (a shared file system)") from None
             group = next(todo, None)
@@ -220,24 +225,33 @@ def _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwa
             yield ds
     finally:
         bar.close()
+        if pending:  # abandoned (an error, or the caller stopped early): no work left behind
+            client.cancel(list(pending))
         if own_client:
             client.close()
 
 
-_DASK_RUNS: dict = {}  # path -> open run file, in each Dask worker process
+_DASK_RUNS: dict = {}  # path -> (the file's identity, its open run), in each Dask worker process
 _DASK_LOCK = threading.Lock()
 
 
 def _dask_measure(path, group, grid, measure_kwargs):
-    """One window on a Dask worker: the run file is opened once per worker process; its frames are
-    read under a lock (a worker's threads share the file), then measured."""
+    """One window on a Dask worker: the run file is opened once per worker process (again if the file
+    at that path was replaced); its frames are read under a lock (a worker's threads share the file),
+    then measured."""
+    import os  # noqa: PLC0415
+
     from .runfile import load  # noqa: PLC0415
 
     with _DASK_LOCK:
-        run = _DASK_RUNS.get(path)
-        if run is None:
-            run = _DASK_RUNS[path] = load(path)
-        frames = [run[k] for k in group]
+        st = os.stat(path)
+        identity = (st.st_ino, st.st_mtime_ns, st.st_size)
+        known = _DASK_RUNS.get(path)
+        if known is None or known[0] != identity:
+            if known is not None:
+                known[1].close()
+            known = _DASK_RUNS[path] = (identity, load(path))
+        frames = [known[1][k] for k in group]
     measured = [measure(frame, grid, **measure_kwargs) for frame in frames]
     return measured[0] if len(measured) == 1 else time_average(measured)
 

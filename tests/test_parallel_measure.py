@@ -72,3 +72,11 @@ def test_dask_errors(tmp_path, capsys):
     assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "y.nc"), "--scheduler", "tcp://127.0.0.1:1",
                  "--workers", "2"]) == 2
     assert "give one of them" in capsys.readouterr().err
+
+
+def test_dask_scheduler_without_workers_is_an_error(tmp_path, capsys):
+    distributed = __import__("pytest").importorskip("distributed")
+    with distributed.LocalCluster(n_workers=0, processes=True, dashboard_address=None) as cluster:
+        assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "x.nc"), "--scheduler",
+                     cluster.scheduler_address, "--quiet"]) == 2
+    assert "has no workers" in capsys.readouterr().err

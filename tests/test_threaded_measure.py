@@ -157,3 +157,37 @@ def test_a_forked_child_measures_after_the_parent_did():
             pytest.fail("the forked child hung measuring")
         time.sleep(0.05)
     assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
+
+
+def test_spheres_whose_cells_rounding_adds_one():
+    """A sphere of diameter 3 cells whose ends' cells round outwards meets 5 cells per axis, one more
+    than its diameter says (0.3 / 0.1 = 2.9999999999999996): every piece is computed, none written past
+    the scratch arrays; and spheres as wide as many cells."""
+    grid_lo, cell, shape = np.zeros(3), np.full(3, 0.1), np.array([10, 10, 10], np.int64)
+    box = (np.zeros(3), np.ones(3), np.zeros(3, bool))
+    for centre, r in (((0.35, 0.35, 0.35), 0.15), ((0.5, 0.5, 0.5), 0.45), ((0.31, 0.52, 0.47), 0.3)):
+        got = deposit_volumes(np.array([centre]), np.array([r]), grid_lo, cell, shape, *box)
+        lo = np.asarray(centre) - r
+        inside = all(0 <= a and a + 2 * r <= 1 for a in lo)
+        if inside:
+            assert got.sum() == pytest.approx(4 / 3 * math.pi * r**3, rel=1e-13)
+        assert got.min() >= 0
+    rng = np.random.default_rng(2)
+    for h in (0.1, 0.3, 0.7):  # lattice-aligned spheres of whole numbers of cells
+        for _ in range(100):
+            n = int(rng.integers(1, 6))
+            r = n * h / 2
+            c = rng.integers(0, 10, 3) * h + r
+            got = deposit_volumes(c[None], np.array([r]), np.full(3, -20 * h), np.full(3, h),
+                                  np.array([40, 40, 40], np.int64), np.zeros(3), np.full(3, 1e9), np.zeros(3, bool))
+            assert got.sum() == pytest.approx(4 / 3 * math.pi * r**3, rel=1e-13)
+
+
+def test_eigen_solver_at_extreme_scales():
+    """Scaled by a power of two first: entries near 1e200 or 1e-170 neither overflow nor underflow."""
+    rng = np.random.default_rng(3)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    for d in ((1e200, 3e199, -1e200), (1e-170, 2e-170, 3e-170), (5e-300, -2e-300, 1e-300)):
+        A = Q @ np.diag(d) @ Q.T
+        w, _ = sym_eigh3(A[None])
+        assert np.allclose(w[0], np.sort(d), rtol=1e-12, atol=0), (d, w)

@@ -11,6 +11,7 @@ the file and the line.
 
 from __future__ import annotations
 
+import csv
 import gzip
 import io
 import itertools
@@ -217,13 +218,17 @@ def _parse_rows(block: str, n: int, ncols: int) -> np.ndarray | None:
 
     pandas's C reader (at about 140 MB/s, three times ``numpy.loadtxt``) with its round-trip float
     conversion, so that every value is the double nearest to its text, as Python's ``float`` gives.
-    A short row comes back padded with NaN: a NaN sends the block to a count of its values.
+    A short row is an empty field, which is not a number; a NaN still sends the block to a count of
+    its values.
     """
     if n == 0:
         return np.zeros((0, ncols))
     import pandas as pd  # noqa: PLC0415 - xarray's dependency; loaded when a dump is read
 
-    options = dict(sep=r"\s+", header=None, dtype=np.float64, engine="c")
+    # no quoting, and NaN only where the text says nan (as printf writes it): pandas's other NA
+    # spellings (NA, NULL, "") are not numbers to Python's float either
+    options = dict(sep=r"\s+", header=None, dtype=np.float64, engine="c", quoting=csv.QUOTE_NONE,
+                   keep_default_na=False, na_values=["nan", "-nan", "NaN", "-NaN"])
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # pandas 3 marks float_precision deprecated

@@ -23,7 +23,8 @@ What is read (docs/import.md; the layout comes from LIGGGHTS-PUBLIC 3.x, src/com
   wall/gran ... type`` planes, cylinders) have no such compute: their contacts are not in any dump.
 
 LIGGGHTS prints compute values with ``%g``: six significant digits. Atom ids from 1,000,000 up come
-out rounded (``1.23457e+06``), which is refused with the fix (``dump_modify format``); forces and
+out rounded (``1.23457e+06``): a rounded id that names no atom, or the wrong one (a "contact" far
+apart), is refused with the fix (``dump_modify ID format``, a format per column); forces and
 positions carry six digits, which is what the stress can be known to.
 """
 
@@ -77,7 +78,8 @@ def local_layout(keywords, n_columns: int, history_width: int | None = None) -> 
         if dnum < 0:
             raise InputError(f"the compute's keywords ({' '.join(sorted(words))}) need {fixed} columns besides the "
                              f"history, more than the {n_columns} found; give the keywords the compute was defined "
-                             "with")
+                             "with, or, if the dump leaves out the compute's last columns, the history's width "
+                             "(--history-width, --wall-history-width)")
     else:
         dnum = 0
     layout, k = {}, 0
@@ -158,16 +160,17 @@ class _LocalColumns:
         return self.need(snap, "force", what)
 
 
+#: what to tell a user whose ids LIGGGHTS's %g may have rounded
+_ROUNDED_IDS = ("; LIGGGHTS prints compute values with %g (6 digits), which rounds atom ids from 1,000,000 up: "
+                "write the dump local with every column in full, dump_modify ID format \"%.10g %.10g ...\" (one "
+                "format per column)")
+
+
 def _atom_ids(values: np.ndarray, snap: DumpSnapshot, what: str) -> np.ndarray:
     ids = np.rint(values).astype(np.int64)
     if not np.array_equal(ids, values):
         raise DumpError(f"{location(snap)}: the {what} dump's id columns hold non-integers; not the id block of a "
                         "pair/gran/local compute (check --pair-keywords/--wall-keywords)")
-    big = ids[ids >= 1_000_000]
-    if big.size and np.all(big % 10 == 0):
-        raise DumpError(f"{location(snap)}: atom ids from 1,000,000 up are all multiples of 10 ({int(big[0])}...): "
-                        "LIGGGHTS prints compute values with %g (6 digits), which rounds them; write the dump with "
-                        "dump_modify format line \"%.10g ...\" so that every id is exact")
     return ids
 
 
@@ -180,7 +183,7 @@ def _rows(ids: np.ndarray, atom_ids: np.ndarray, snap: DumpSnapshot, particles: 
         row = int(np.flatnonzero(~known)[0])
         raise DumpError(f"{snap.path}: line {snap.extra.get('row_line', snap.line) + row}: the {what} names atom id "
                         f"{int(atom_ids[row])}, which is not in the particle dump at timestep {particles.timestep} "
-                        f"({particles.path})") from None
+                        f"({particles.path})" + (_ROUNDED_IDS if atom_ids[row] >= 1_000_000 else "")) from None
 
 
 def _pair_contacts(ps: DumpSnapshot, cols: _LocalColumns, snap: DumpSnapshot, ids, x, radius, box, order):
@@ -196,15 +199,28 @@ def _pair_contacts(ps: DumpSnapshot, cols: _LocalColumns, snap: DumpSnapshot, id
         k = int(np.argmax(r == 0))
         raise DumpError(f"{ps.path}: line {ps.extra.get('row_line', ps.line) + k}: atoms {atoms[k, 0]} and "
                         f"{atoms[k, 1]} sit at the same position")
+    line0 = ps.extra.get("row_line", ps.line)
+    # a contact is a touching pair (a cohesion model may list pairs a little apart): a row 1.5 times
+    # the sum of the radii apart names the wrong atoms (rounded ids) or belongs to other files
+    apart = r > 1.5 * (radius[ii] + radius[jj])
+    if np.any(apart):
+        k = int(np.argmax(apart))
+        raise DumpError(
+            f"{ps.path}: line {line0 + k}: the contact's atoms {atoms[k, 0]} and {atoms[k, 1]} are {r[k]:.6g} apart in "
+            f"the particle dump, {r[k] / (radius[ii[k]] + radius[jj[k]]):.3g} times the sum of their radii: the "
+            "contact and particle files do not belong together"
+            + (_ROUNDED_IDS if atoms[k].max() >= 1_000_000 else ""))
     delta = cols.block(ps, "delta")
     if delta is not None:
-        # six digits of the positions and of delta: a row that is not this pair misses by far more
-        tolerance = 1e-5 * float(np.max(box.lengths)) + 1e-5 * (radius[ii] + radius[jj])
+        # six digits (%g) of the positions, the box and delta: each coordinate is off by up to 5e-6 of
+        # its size; a row that is not this pair misses by far more
+        size = float(max(np.abs(box.lo).max(), np.abs(box.hi).max(), box.lengths.max()))
+        tolerance = 3e-5 * size + 1e-5 * (radius[ii] + radius[jj])
         off = np.abs(radius[ii] + radius[jj] - delta[:, 0] - r) > tolerance
         if np.any(off):
             k = int(np.argmax(off))
             raise DumpError(
-                f"{ps.path}: line {ps.extra.get('row_line', ps.line) + k}: atoms {atoms[k, 0]} and {atoms[k, 1]} are "
+                f"{ps.path}: line {line0 + k}: atoms {atoms[k, 0]} and {atoms[k, 1]} are "
                 f"{r[k]:.6g} apart in the particle dump, but the contact's delta {delta[k, 0]:.6g} says "
                 f"{radius[ii[k]] + radius[jj[k]] - delta[k, 0]:.6g}: the contact and particle files do not belong "
                 "together (or --pair-keywords does not match the compute)")
@@ -223,9 +239,9 @@ def _wall_contacts(ws: DumpSnapshot, cols: _LocalColumns, snap: DumpSnapshot, id
     if delta is not None:
         keep &= delta[:, 0] > 0.0
     atoms = _atom_ids(id_block[:, 2], ws, "wall")
+    every = _rows(ids, atoms, ws, snap, "wall contact", order)  # every row's atom must exist (line numbers)
     rows = np.flatnonzero(keep)
-    ii = _rows(ids, atoms[rows], ws, snap, "wall contact", order) if rows.size else np.zeros(0, np.int64)
-    return ii, point[rows], force[rows]
+    return every[rows], point[rows], force[rows]
 
 
 def read_liggghts(particles, pairs=None, walls=None, *, columns: dict | None = None, dt: float | None = None,

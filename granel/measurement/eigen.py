@@ -22,9 +22,18 @@ def _eigh_all(A, w, V):
     a = np.empty((3, 3))
     v = np.empty((3, 3))
     for n in range(A.shape[0]):
+        # scaled by a power of two near the largest entry (exact), so that the squares below neither
+        # overflow nor underflow
+        big = 0.0
+        for i in range(3):
+            for j in range(i, 3):
+                big = max(big, abs(A[n, i, j]))
+        scale = 1.0
+        if big > 0.0 and big < math.inf:
+            scale = math.ldexp(1.0, math.frexp(big)[1])
         for i in range(3):
             for j in range(3):
-                a[i, j] = A[n, min(i, j), max(i, j)]
+                a[i, j] = A[n, min(i, j), max(i, j)] / scale
                 v[i, j] = 1.0 if i == j else 0.0
         for _sweep in range(32):
             off = a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]
@@ -69,7 +78,7 @@ def _eigh_all(A, w, V):
                 i0, i1 = i1, i0
         for col in range(3):
             src = i0 if col == 0 else (i1 if col == 1 else i2)
-            w[n, col] = a[src, src]
+            w[n, col] = a[src, src] * scale
             for k in range(3):
                 V[n, k, col] = v[k, src]
 

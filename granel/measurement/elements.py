@@ -54,7 +54,7 @@ class ElementSums:
 
 #: most sphere-cell overlaps (periodic images included) one frame may ask the exact packing fraction
 #: for (an upper bound, periodic images included; a few hundred ns each): the study's cells and
-#: particles count about 12 per particle, 1.2e6 for 1e5 particles; 1d cells about 8e6
+#: particles count at most 27 per particle, 2.7e6 for 1e5 particles; 1d cells 81, 8.1e6
 MAX_OVERLAPS = 20_000_000
 
 

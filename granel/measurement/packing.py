@@ -252,10 +252,10 @@ def _pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, start, s
     if stop <= start:
         return
     nx, ny, nz = shape[0], shape[1], shape[2]
-    # face offsets along each axis and F at their crossings, for the widest sphere of the range
-    m = int(math.floor(2.0 * radius[start:stop].max() / cell.min())) + 2
-    faces = np.empty((3, m + 1))
-    lower_left = np.empty((m + 1, m + 1, m + 1))
+    # face offsets along each axis and F at their crossings: scratch, grown (rarely) to the cells the
+    # sphere at hand meets, which rounding can make one more than its diameter suggests
+    faces = np.empty((3, 5))
+    lower_left = np.empty((4, 4, 4))
     for p in range(start, stop):
         k = first[p] if write else 0
         r = radius[p]
@@ -285,6 +285,12 @@ def _pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, start, s
                     if not write:
                         k += mx * my * mz
                         continue
+                    widest = max(mx, my, mz)
+                    if widest + 1 > faces.shape[1]:
+                        faces = np.empty((3, widest + 1))
+                    if mx + 1 > lower_left.shape[0] or my + 1 > lower_left.shape[1] or mz + 1 > lower_left.shape[2]:
+                        lower_left = np.empty((max(mx + 1, lower_left.shape[0]), max(my + 1, lower_left.shape[1]),
+                                               max(mz + 1, lower_left.shape[2])))
                     for q in range(mx + 1):
                         faces[0, q] = _clip1((grid_lo[0] + (kx0 + q) * cell[0] - px) * inv_r)
                     for q in range(my + 1):
@@ -356,7 +362,9 @@ def overlap_bound(radius, cell, shape, box_len, periodic):
         d = 2.0 * radius[p]
         work = 1.0
         for ax in range(3):
-            cells = min(float(shape[ax]), math.ceil(d / cell[ax]) + 1.0)
+            # a segment of length d meets at most ceil(d / h) + 1 cells; rounding of its ends' cells can
+            # add one more
+            cells = min(float(shape[ax]), math.ceil(d / cell[ax]) + 2.0)
             images = math.ceil((d + shape[ax] * cell[ax]) / box_len[ax]) + 1.0 if periodic[ax] else 1.0
             work *= cells * images
         total += work

@@ -74,11 +74,15 @@ def run_ranges(kernel, ranges) -> None:
         except BaseException as exc:  # noqa: BLE001 - handed to the caller below
             errors.append(exc)
 
-    workers = [threading.Thread(target=run, args=r, daemon=True) for r in ranges[1:]]
-    for w in workers:
-        w.start()
-    run(*ranges[0])
-    for w in workers:
-        w.join()
+    started = []
+    try:
+        for r in ranges[1:]:
+            w = threading.Thread(target=run, args=r, daemon=True)
+            w.start()
+            started.append(w)
+        run(*ranges[0])
+    finally:  # never leave a thread writing into arrays the caller has given up on
+        for w in started:
+            w.join()
     if errors:
         raise errors[0]

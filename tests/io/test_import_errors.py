@@ -146,3 +146,22 @@ def test_cli_one_line_error_and_success(tmp_path, capsys):
     assert main(["import", "lammps", "--particles", str(tmp_path / "p.dump"), "--dt", "1", "--out",
                  str(tmp_path / "p.dump")]) == 2
     assert "same file" in capsys.readouterr().err
+
+
+def test_pandas_spellings_of_missing_values_are_not_numbers(tmp_path):
+    """The fast row reader takes only what Python's float takes: NA, NULL, quoted numbers and short
+    rows are errors naming the line; nan and inf (as printf writes them) are numbers."""
+    from granel.io.lammps_text import iter_dump
+
+    head = "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp pp\n0 1\n0 1\n0 1\nITEM: ATOMS id x y\n"
+    for rows, expected in (("1 NA 0.5\n2 0.1 0.2\n", "line 10: not numbers"),
+                           ('1 "0.3" 0.5\n2 0.1 0.2\n', "line 10: not numbers"),
+                           ("1 NULL 0.5\n2 0.1 0.2\n", "line 10: not numbers"),
+                           ("1 0.3 0.5\n2 0.1\n", "line 11: 2 values where the header names 3 columns")):
+        path = tmp_path / "d.dump"
+        path.write_text(head + rows)
+        with pytest.raises(DumpError, match=expected):
+            list(iter_dump(path))
+    path.write_text(head + "1 nan -inf\n2 -nan 1e400\n")
+    (snap,) = list(iter_dump(path))
+    assert np.isnan(snap.data[:, 1]).all() and snap.data[0, 2] == -np.inf and snap.data[1, 2] == np.inf

@@ -206,20 +206,45 @@ def test_errors_name_the_file_and_the_problem(tmp_path):
         _read(folder)
     shutil.copy(DATA / "pair.6000.dump", pair)
 
-    # ids rounded by %g: LIGGGHTS's default format for ids from 1,000,000 up
+    # ids rounded by %g, LIGGGHTS's default format for compute values, once ids pass 1,000,000: the
+    # particle dump (%d) holds the exact ids, the contact dump their 6-digit roundings
+    offset = 1_234_560
+    with gzip.open(DATA / "part.6000.dump.gz", "rt") as fh:
+        lines = fh.read().splitlines(keepends=True)
+    for k in range(9, len(lines)):
+        values = lines[k].split()
+        values[0] = str(int(values[0]) + offset)
+        lines[k] = " ".join(values) + "\n"
+    (folder / "part.6000.dump.gz").unlink()
+    (folder / "part.6000.dump").write_text("".join(lines))
+
     def rounded(lines):
         out = []
         for k, line in enumerate(lines):
             if k >= 9:
                 values = line.split()
-                values[12] = f"{float(values[12]) * 1e6:g}"
-                values[13] = f"{float(values[13]) * 1e6:g}"
+                values[12] = f"{float(values[12]) + offset:g}"
+                values[13] = f"{float(values[13]) + offset:g}"
                 line = " ".join(values) + "\n"
             out.append(line)
         return out
 
     _rewrite(DATA / "pair.6000.dump", pair, rounded)
-    with pytest.raises(DumpError, match="dump_modify format"):
+    with pytest.raises(DumpError, match=r"pair\.6000\.dump: line \d+: .*dump_modify ID format"):
+        list(read_liggghts(folder / "part.6000.dump", pairs=pair, dt=DT, pair_keywords=PAIR_KEYWORDS))
+    (folder / "part.6000.dump").unlink()
+    shutil.copy(DATA / "part.6000.dump.gz", folder)
+    shutil.copy(DATA / "pair.6000.dump", pair)
+
+    # a contact whose atoms exist but are far apart: the files do not belong together
+    def far_apart(lines):
+        values = lines[9].split()
+        values[13] = "216" if values[12] != "216" else "1"
+        lines[9] = " ".join(values) + "\n"
+        return lines
+
+    _rewrite(DATA / "pair.6000.dump", pair, far_apart)
+    with pytest.raises(DumpError, match=r"line 10: the contact's atoms .* times the sum of their radii"):
         _read(folder)
     shutil.copy(DATA / "pair.6000.dump", pair)
     # timesteps that do not match

@@ -18,7 +18,7 @@ from ..frame import Frame
 from .eigen import sym_eigvalsh3
 from .grid import CellGrid
 from .kernels import assign_cells_range, contact_stress_into, particle_moments_into
-from .packing import add_pieces, count_pieces, fill_pieces, overlap_bound
+from .packing import deposit_volumes, overlap_bound
 from .threads import resolve_threads, run_ranges, split_by_weight, split_evenly
 
 from ..errors import InputError
@@ -74,24 +74,6 @@ def _check_overlap_work(frame: Frame, grid: CellGrid) -> None:
         )
 
 
-def _particle_volumes(frame: Frame, grid: CellGrid, ranges) -> np.ndarray:
-    """Exact sphere volume in each cell (packing.py): the spheres' pieces counted and computed by
-    ranges of spheres in threads, then added into the cells in sphere order."""
-    box = frame.box
-    args = (frame.x, frame.radius, grid.lo, grid.cell, np.asarray(grid.shape, dtype=np.int64), box.lo, box.lengths,
-            box.periodic)
-    n = len(frame)
-    counts = np.empty(n, np.int64)
-    run_ranges(lambda a, b: count_pieces(*args, a, b, counts), ranges)
-    first = np.zeros(n, np.int64)
-    np.cumsum(counts[:-1], out=first[1:])
-    total = int(first[-1] + counts[-1]) if n else 0
-    piece_cell = np.empty(total, np.int64)
-    piece_volume = np.empty(total)
-    run_ranges(lambda a, b: fill_pieces(*args, a, b, first, piece_cell, piece_volume), ranges)
-    return add_pieces(piece_cell, piece_volume, grid.n_cells).reshape(grid.shape)
-
-
 def cell_sums(frame: Frame, grid: CellGrid, threads: int | None = None) -> ElementSums:
     """The extensive sums of every cell of ``grid`` for one frame.
 
@@ -110,8 +92,9 @@ def cell_sums(frame: Frame, grid: CellGrid, threads: int | None = None) -> Eleme
     n_cells = grid.n_cells
     _check_overlap_work(frame, grid)
     n = len(frame)
+    particle_volume = deposit_volumes(frame.x, frame.radius, grid.lo, grid.cell, shape, box.lo, box.lengths,
+                                      box.periodic, threads)
     particle_ranges = split_evenly(n, threads)
-    particle_volume = _particle_volumes(frame, grid, particle_ranges)
     cell_of = np.empty(n, np.int64)
     offset = np.empty((n, 3))
     run_ranges(lambda a, b: assign_cells_range(frame.x, grid.lo, grid.cell, shape, box.lengths, box.periodic, a, b,

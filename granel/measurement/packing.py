@@ -26,6 +26,8 @@ import math
 import numba as nb
 import numpy as np
 
+from .threads import run_ranges, split_evenly
+
 __all__ = ["sphere_cuboid_volume", "deposit_volumes", "count_pieces", "fill_pieces", "add_pieces"]
 
 _PI = math.pi
@@ -380,9 +382,8 @@ def add_pieces(piece_cell, piece_volume, n_cells):
     return out
 
 
-@nb.njit(cache=True, nogil=True)
-def deposit_volumes(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic):
-    """Sum of sphere volumes inside each grid cell, periodic images included (one thread).
+def deposit_volumes(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, threads: int = 1) -> np.ndarray:
+    """Sum of sphere volumes inside each grid cell, periodic images included.
 
     Parameters
     ----------
@@ -392,23 +393,25 @@ def deposit_volumes(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic):
     shape : (3,) int64, cells per axis.
     box_lo, box_len : (3,) float64, box corner and edge lengths (the periods), d.
     periodic : (3,) bool.
+    threads : the spheres are split among this many threads (threads.py) to count and compute
+        their pieces; the pieces are then added into the cells in sphere order, so the sums are
+        bitwise the same for any number.
 
     Returns
     -------
     (nx, ny, nz) float64: particle volume in each cell, d^3. Parts of
     spheres outside the grid (beyond a wall, say) are not counted.
-    ``granel.measurement.elements`` runs the same three steps (count, fill,
-    add) with the spheres split among threads; the sums are bitwise the same.
     """
+    args = (x, radius, grid_lo, cell, shape, box_lo, box_len, periodic)
     n = x.shape[0]
-    counts = np.zeros(n, np.int64)
-    count_pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, 0, n, counts)
+    ranges = split_evenly(n, threads)
+    counts = np.empty(n, np.int64)
+    run_ranges(lambda a, b: count_pieces(*args, a, b, counts), ranges)
     first = np.zeros(n, np.int64)
-    total = 0
-    for p in range(n):
-        first[p] = total
-        total += counts[p]
+    np.cumsum(counts[:-1], out=first[1:])
+    total = int(first[-1] + counts[-1]) if n else 0
     piece_cell = np.empty(total, np.int64)
     piece_volume = np.empty(total)
-    fill_pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, 0, n, first, piece_cell, piece_volume)
-    return add_pieces(piece_cell, piece_volume, shape[0] * shape[1] * shape[2]).reshape((shape[0], shape[1], shape[2]))
+    run_ranges(lambda a, b: fill_pieces(*args, a, b, first, piece_cell, piece_volume), ranges)
+    nx, ny, nz = (int(k) for k in shape)
+    return add_pieces(piece_cell, piece_volume, nx * ny * nz).reshape((nx, ny, nz))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import sys
 import threading
+from collections import deque
 from typing import Iterator, Sequence
 
 import numpy as np
@@ -136,7 +137,6 @@ def _measure_in_workers(run, grid, groups, workers, progress, window, measure_kw
     """Windows measured by a pool of ``workers`` processes, yielded in order; at most two windows per
     worker are in flight, so memory stays a few windows' frames per worker."""
     import multiprocessing  # noqa: PLC0415
-    from collections import deque  # noqa: PLC0415
     from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
 
     path = getattr(run, "path", None)
@@ -149,28 +149,34 @@ def _measure_in_workers(run, grid, groups, workers, progress, window, measure_kw
     context = multiprocessing.get_context("spawn")  # no HDF5 handle or thread state crosses a fork
     try:
         with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_open, initargs=(path,)) as pool:
-            pending: deque = deque()
-            todo = iter(groups)
-            for group in todo:
-                pending.append(pool.submit(_worker_measure, group, grid, measure_kwargs))
-                if len(pending) >= 2 * workers:
-                    break
-            while pending:
-                ds = pending.popleft().result()
-                group = next(todo, None)
-                if group is not None:
-                    pending.append(pool.submit(_worker_measure, group, grid, measure_kwargs))
-                bar.update(1)
-                bar.set_postfix_str(f"t = {ds.attrs.get('time', float('nan')):.2f} tau")
-                yield ds
+            yield from _in_order(lambda group: pool.submit(_worker_measure, group, grid, measure_kwargs), groups,
+                                 2 * workers, bar, deque())
     finally:
         bar.close()
+
+
+def _in_order(submit, groups, in_flight: int, bar, pending):
+    """``submit(group)`` for each window (a future), at most ``in_flight`` pending at once (in
+    ``pending``, a deque the caller may cancel), and the results yielded in the windows' order."""
+    todo = iter(groups)
+    for group in todo:
+        pending.append(submit(group))
+        if len(pending) >= in_flight:
+            break
+    while pending:
+        ds = pending[0].result()
+        pending.popleft()
+        group = next(todo, None)
+        if group is not None:
+            pending.append(submit(group))
+        bar.update(1)
+        bar.set_postfix_str(f"t = {ds.attrs.get('time', float('nan')):.2f} tau")
+        yield ds
 
 
 def _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwargs):
     """Windows measured as tasks on a Dask cluster, yielded in order; at most two tasks per worker
     thread are in flight."""
-    from collections import deque  # noqa: PLC0415
     from pathlib import Path  # noqa: PLC0415
 
     try:
@@ -201,28 +207,12 @@ def _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwa
             raise InputError(f"the Dask scheduler at {info.get('address', scheduler)} has no workers: start some "
                              "(dask worker ADDRESS) before measuring")
         threads = sum(w.get("nthreads", 1) for w in workers.values()) or 1
-        todo = iter(groups)
-
-        def submit(group):
-            pending.append(client.submit(_dask_measure, path, group, grid, measure_kwargs, pure=False))
-
-        for group in todo:
-            submit(group)
-            if len(pending) >= 2 * threads:
-                break
-        while pending:
-            future = pending.popleft()
-            try:
-                ds = future.result()
-            except OSError as exc:
-                raise InputError(f"a Dask worker could not read {path} ({exc}); every worker must see the run file "
-                                 "at that path (a shared file system)") from None
-            group = next(todo, None)
-            if group is not None:
-                submit(group)
-            bar.update(1)
-            bar.set_postfix_str(f"t = {ds.attrs.get('time', float('nan')):.2f} tau")
-            yield ds
+        try:
+            yield from _in_order(lambda group: client.submit(_dask_measure, path, group, grid, measure_kwargs,
+                                                             pure=False), groups, 2 * threads, bar, pending)
+        except OSError as exc:
+            raise InputError(f"a Dask worker could not read {path} ({exc}); every worker must see the run file "
+                             "at that path (a shared file system)") from None
     finally:
         bar.close()
         if pending:  # abandoned (an error, or the caller stopped early): no work left behind
@@ -252,6 +242,11 @@ def _dask_measure(path, group, grid, measure_kwargs):
                 known[1].close()
             known = _DASK_RUNS[path] = (identity, load(path))
         frames = [known[1][k] for k in group]
+    return _measure_window(frames, grid, measure_kwargs)
+
+
+def _measure_window(frames, grid, measure_kwargs):
+    """One window of frames measured (and averaged when it holds more than one), in a worker."""
     measured = [measure(frame, grid, **measure_kwargs) for frame in frames]
     return measured[0] if len(measured) == 1 else time_average(measured)
 
@@ -267,5 +262,4 @@ def _worker_open(path):
 
 
 def _worker_measure(group, grid, measure_kwargs):
-    measured = [measure(_WORKER_RUN[k], grid, **measure_kwargs) for k in group]
-    return measured[0] if len(measured) == 1 else time_average(measured)
+    return _measure_window([_WORKER_RUN[k] for k in group], grid, measure_kwargs)

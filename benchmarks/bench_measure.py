@@ -28,15 +28,7 @@ from granel.measurement.elements import block_sums, cell_sums, intensive_fields 
 from granel.measurement.principal import derive  # noqa: E402
 from granel.measurement.threads import available_cores  # noqa: E402
 from synthetic import synthetic_silo_frame  # noqa: E402
-
-
-def best_of(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), float(np.median(times))
+from timing import best_of  # noqa: E402
 
 
 def main():

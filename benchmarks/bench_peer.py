@@ -31,15 +31,11 @@ from granel.io import read_lammps
 from granel.measurement.kernels import assign_cells, contact_stress_sums
 from granel.measurement.threads import available_cores
 from synthetic import synthetic_silo_frame
+from timing import best_of
 
 
 def best(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    return best_of(fn, repeat)[0]
 
 
 def lammps_with(frame):

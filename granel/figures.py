@@ -11,7 +11,7 @@ from .errors import InputError
 
 __all__ = ["field_maps", "phi_I0_figure", "coaxiality_figure", "element_figure", "lode_figure", "flow_maps",
            "principal_figure", "lagrangian_figure", "coaxiality_detail_figure", "element_size_figure", "mu_I_figure",
-           "steady_figure"]
+           "steady_figure", "walls_figure"]
 
 #: Default maps: (variable, label with units, colour map).
 MAPS = {
@@ -123,10 +123,13 @@ def phi_I0_figure(flows: dict, fit, path, title: str | None = None, min_phi: flo
     return fig
 
 
-def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, plane: str = "3d"):
-    """The T0-D0 principal-direction angle: its distribution for each entry of ``fields`` (e.g.
-    "instantaneous" and "20-snapshot window") above the first threshold, and the mean angle against
-    the |D0| threshold. Returns the Figure (also saved as a PNG at ``path``)."""
+def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, plane: str = "3d",
+                      intervals: dict | None = None, references: dict | None = None):
+    """The T0-D0 principal-direction angle (``plane``: "3d" or "xz"): its distribution for each entry of
+    ``fields`` (e.g. "instantaneous" and "20-snapshot window") above the first threshold, and the mean
+    angle against the |D0| threshold. ``intervals`` (optional): entry -> [(low, high) or None per
+    threshold], drawn as error bars; ``references``: label -> angle (degrees), drawn as horizontal
+    lines (e.g. the study's values). Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
     from .measurement import coaxiality_vs_threshold
@@ -143,11 +146,28 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, 
             raise InputError(f"coaxiality_figure: {name!r} has no element with |D0| > {thresholds[0]:g} /tau")
         density = first.histogram / first.histogram.sum() / np.diff(first.bin_edges)
         hist_ax.stairs(density, first.bin_edges, label=f"{name}: mean {first.mean:.1f} deg ({first.n_elements} elements)")
-        mean_ax.plot(thresholds, [s.mean for s in stats], "o-", label=name)
+        means = np.array([s.mean for s in stats])
+        line = mean_ax.plot(thresholds, means, "o-", label=name)[0]
+        bars = (intervals or {}).get(name)
+        if bars is not None:
+            if len(bars) != len(thresholds):
+                raise InputError(f"coaxiality_figure: {len(bars)} intervals for {name!r}, {len(thresholds)} thresholds")
+            lo = np.array([np.nan if b is None or b[0] is None else b[0] for b in bars], dtype=np.float64)
+            hi = np.array([np.nan if b is None or b[1] is None else b[1] for b in bars], dtype=np.float64)
+            ok = np.isfinite(lo) & np.isfinite(hi) & np.isfinite(means)
+            if ok.any():
+                mean_ax.errorbar(np.asarray(thresholds)[ok], means[ok],
+                                 yerr=[np.maximum(means[ok] - lo[ok], 0), np.maximum(hi[ok] - means[ok], 0)],
+                                 fmt="none", ecolor=line.get_color(), capsize=3, lw=1)
+    for (label, value), style in zip((references or {}).items(), (":", "--", "-.")):
+        mean_ax.axhline(value, color="k", ls=style, lw=1, label=label)
+    mean_ax.set_xscale("log")
     hist_ax.set_xlim(0, 90)
-    _label(hist_ax, "angle between the principal directions of $T_0$ and $D_0$ (degree)",
+    where = "in 3D" if plane == "3d" else "in the x-z plane"
+    _label(hist_ax, f"angle between the principal directions of $T_0$ and $D_0$, {where} (degree)",
            "probability density (1/degree)", f"|D$_0$| > {thresholds[0]:g} /$\\tau$", legend=True)
-    _label(mean_ax, "threshold on |D$_0$| (1/$\\tau$)", "mean angle (degree)", "dependence on the threshold", legend=True)
+    _label(mean_ax, "threshold on |D$_0$| (1/$\\tau$)", "mean angle (degree)",
+           "dependence on the threshold" + (" (95 % intervals)" if intervals else ""), legend=True)
     fig.suptitle(title or "coaxiality of stress and deformation rate")
     fig.savefig(path, dpi=120)
     return fig
@@ -327,8 +347,8 @@ def _top_of_packing(ds: xr.Dataset) -> float:
     return float(z0 + (filled[-1] + 1) * (z1 - z0) / ds.sizes["z"])
 
 
-def _principal_xz(tensors: np.ndarray):
-    """Eigenvalues (descending) and eigenvectors (columns) of symmetric tensors (..., 3, 3)."""
+def _eigen(tensors: np.ndarray):
+    """Eigenvalues (descending) and eigenvectors (columns) of the symmetric parts of (..., n, n)."""
     ok = np.all(np.isfinite(tensors), axis=(-2, -1))
     vals = np.full(tensors.shape[:-1], np.nan)
     vecs = np.full(tensors.shape, np.nan)
@@ -336,6 +356,20 @@ def _principal_xz(tensors: np.ndarray):
         sym = 0.5 * (tensors[ok] + np.swapaxes(tensors[ok], -1, -2))
         w, v = np.linalg.eigh(sym)
         vals[ok], vecs[ok] = w[..., ::-1], v[..., ::-1]
+    return vals, vecs
+
+
+def _principal(tensors: np.ndarray, plane: str):
+    """Eigenvalues (descending) and eigenvectors (columns, 3 components) of tensors (..., 3, 3): in 3D,
+    or (``plane="xz"``) of their x-z blocks, the major and minor axes that the in-plane coaxiality angle
+    (``coaxiality_angle_xz``) compares (two of them, with no y component)."""
+    if plane not in ("3d", "xz"):
+        raise InputError(f"plane must be '3d' or 'xz', got {plane!r}")
+    if plane == "3d":
+        return _eigen(tensors)
+    vals, block_vecs = _eigen(tensors[..., [0, 2], :][..., :, [0, 2]])
+    vecs = np.zeros(tensors.shape[:-2] + (3, 2))
+    vecs[..., 0, :], vecs[..., 2, :] = block_vecs[..., 0, :], block_vecs[..., 1, :]
     return vals, vecs
 
 
@@ -350,16 +384,18 @@ def _segments(ax, x, z, vectors, lengths, **style):
     return int(ok.sum())
 
 
-def principal_figure(states: dict, threshold: float, path, network=None, title: str | None = None):
+def principal_figure(states: dict, threshold: float, path, network=None, title: str | None = None,
+                     plane: str = "3d"):
     """Principal directions on 5d boxes (the study's fig. 4 and S1-S4), one panel per state.
 
     ``states`` maps a panel title (e.g. "before flow, t = 0") to one time of box fields. Each box shows
-    the eigenvectors of the deviatoric stress T0 in the x-z plane, of length proportional to the square
-    root of the eigenvalue's magnitude (the maximal one, most tensile, in red; capped at 1.1 box
-    where the stress concentrates); where |D0| >
-    ``threshold`` (1/tau) the maximal (blue) and minimal (green) D0 directions. ``network``: (frame,
-    (x0, x1, z0, z1)) adds a detail of the contact-force network in that region, line width
-    proportional to the force. Returns the Figure (also saved as a PNG at ``path``)."""
+    the principal axes of the deviatoric stress T0, of length proportional to the square root of the
+    eigenvalue's magnitude (the maximal one, most tensile, in red; capped at 1.1 box where the stress
+    concentrates); where |D0| > ``threshold`` (1/tau) the maximal (blue) and minimal (green) D0
+    directions. ``plane``: "xz", the axes of the tensors' x-z blocks (what the in-plane coaxiality angle
+    compares), or "3d", the 3D eigenvectors projected onto x-z (shortened by their y component).
+    ``network``: (frame, (x0, x1, z0, z1)) adds a detail of the contact-force network in that region,
+    line width proportional to the force. Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
@@ -381,21 +417,21 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
         filled = (ds["phi"].mean("y").transpose("x", "z").values.ravel() > 0.3)
         x, z = x.ravel(), z.ravel()
         box = min(ds.x.values[1] - ds.x.values[0], ds.z.values[1] - ds.z.values[0]) if ds.sizes["x"] > 1 else 5.0
-        w, v = _principal_xz(t0)
+        w, v = _principal(t0, plane)
         scale = np.sqrt(np.abs(w))
         # lengths relative to the 90th percentile (capped), so that a few boxes at a wall or the pusher's
         # edge, where the stress concentrates, do not shrink every other box to a dot
         finite = scale[filled][np.isfinite(scale[filled])]
         top_scale = float(np.quantile(finite, 0.9)) if finite.size and np.quantile(finite, 0.9) > 0 else 1.0
         drawn = 0
-        for k, style in ((2, dict(colors="0.45", linewidths=1.0)), (1, dict(colors="0.45", linewidths=1.0)),
-                         (0, dict(colors="tab:red", linewidths=2.0))):
+        others = [(k, dict(colors="0.45", linewidths=1.0)) for k in range(w.shape[-1] - 1, 0, -1)]
+        for k, style in (*others, (0, dict(colors="tab:red", linewidths=2.0))):
             lengths = np.where(filled, np.minimum(0.8 * box * scale[:, k] / top_scale, 1.1 * box), np.nan)
             drawn += _segments(ax, x, z, v[:, :, k], lengths, **style)
         flowing = filled & (rate > threshold)
         if flowing.any():
-            _, dv = _principal_xz(d0)
-            for k, colour in ((0, "tab:blue"), (2, "tab:green")):
+            _, dv = _principal(d0, plane)
+            for k, colour in ((0, "tab:blue"), (dv.shape[-1] - 1, "tab:green")):
                 lengths = np.where(flowing, 0.6 * box, np.nan)
                 _segments(ax, x, z, dv[:, :, k], lengths, colors=colour, linewidths=1.4, linestyles="dashed")
         if drawn == 0:
@@ -407,14 +443,16 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
         ax.set_ylabel("z (d)")
         ax.set_title(f"{label}\n{int(flowing.sum())} boxes with |D$_0$| > {threshold:g}/$\\tau$", fontsize=9)
     axes[0].legend(handles=[Line2D([], [], color="tab:red", lw=2, label="T$_0$ maximal (length $\\propto\\sqrt{|\\lambda|}$)"),
-                            Line2D([], [], color="0.45", lw=1, label="T$_0$ other eigenvectors"),
+                            Line2D([], [], color="0.45", lw=1, label="T$_0$ other axes"),
                             Line2D([], [], color="tab:blue", lw=1.4, ls="--", label="D$_0$ maximal"),
                             Line2D([], [], color="tab:green", lw=1.4, ls="--", label="D$_0$ minimal")],
                    fontsize=7, loc="upper right")
     if network is not None:
         frame, region = network
         _force_network(axes[-1], frame, region)
-    fig.suptitle(title or "principal directions of stress and deformation rate, 5d x 8d x 5d boxes")
+    how = ("x-z plane: the axes of the tensors' x-z blocks" if plane == "xz" else
+           "3D eigenvectors, projected onto the x-z plane")
+    fig.suptitle(f"{title or 'principal directions of stress and deformation rate, 5d x 8d x 5d boxes'} ({how})")
     fig.savefig(path, dpi=110)
     return fig
 
@@ -486,7 +524,8 @@ def lagrangian_figure(histories: dict, path, arrest_time: float = np.inf, title:
     return fig
 
 
-def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold: float, title: str | None = None):
+def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold: float, title: str | None = None,
+                             plane: str = "3d"):
     """The mean T0-D0 angle against the window length (``by_window``: flow -> [(window, mean angle)])
     and the distribution of the codirectionality angle arccos(T0:D0/(|T0||D0|)) (``codirection``: flow
     -> angles in degrees). Returns the Figure (also saved as a PNG at ``path``)."""
@@ -503,7 +542,8 @@ def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold
             drawn += 1
     if drawn == 0:
         raise InputError("coaxiality_detail_figure: no flow has a mean angle at any window length")
-    _label(win_ax, "window length (snapshots of 0.2 $\\tau$)", "mean angle $T_0$-$D_0$ (degree)",
+    _label(win_ax, "window length (snapshots of 0.2 $\\tau$)",
+           f"mean angle $T_0$-$D_0$, {'3D' if plane == '3d' else 'x-z plane'} (degree)",
            f"time averaging, |D$_0$| > {threshold:g}/$\\tau$", legend=True)
     edges = np.linspace(0, 180, 37)
     for colour, (name, angles) in zip(FLOW_COLOURS, codirection.items()):
@@ -634,5 +674,93 @@ def steady_figure(series: dict, path, title: str | None = None):
         ax.set_title(name, fontsize=9)
         ax.legend(fontsize=7)
     fig.suptitle(title or "steady flow, detected from each run")
+    fig.savefig(path, dpi=110)
+    return fig
+
+
+def walls_figure(numbers: dict, path, title: str | None = None):
+    """The wall test (numbers.json's ``away_from_walls``): each headline number against the distance (d)
+    from the side walls, the base and the free surface within which elements are left out (0: all
+    elements), with 95 % intervals and the study's values: mu's 5 %, median and 95 % quantiles, the
+    instantaneous and windowed coaxiality in each plane, and the phi-|I0| slope and intercept (both
+    norms, all flows pooled). Returns the Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    from .study import STUDY
+
+    flows = {k: f for k, f in numbers["flows"].items() if f.get("away_from_walls")}
+    if not flows:
+        raise InputError("walls_figure: no flow has a wall test (flows.*.away_from_walls)")
+
+    def points(record, path_):
+        """[(distance, estimate)]: all elements at 0, then each distance of the wall test."""
+        def get(r):
+            for step in path_:
+                r = r.get(step) if isinstance(r, dict) else None
+                if r is None:
+                    return None
+            return r
+        rows = [(0.0, get(record))] + [(row["distance"], get(row)) for row in
+                                       record["away_from_walls"]["by_distance"]]
+        return [(d, e) for d, e in rows if e and e.get("value") is not None]
+
+    def arrays(series, offset):
+        d = np.array([p[0] for p in series], dtype=np.float64) + offset
+        v = np.array([p[1]["value"] for p in series], dtype=np.float64)
+        lo = np.array([np.nan if p[1].get("low") is None else p[1]["low"] for p in series], dtype=np.float64)
+        hi = np.array([np.nan if p[1].get("high") is None else p[1]["high"] for p in series], dtype=np.float64)
+        return d, v, lo, hi
+
+    fig = Figure(figsize=(16, 4.2), layout="constrained")
+    axes = fig.subplots(1, 5)
+    drawn = [0] * 5
+
+    def plot(k, ax, series, label, colour, marker, offset):
+        if not series:
+            return
+        d, v, lo, hi = arrays(series, offset)
+        ax.plot(d, v, marker=marker, ls="-", color=colour, label=label, ms=4)
+        ok = np.isfinite(lo) & np.isfinite(hi)
+        if ok.any():
+            ax.errorbar(d[ok], v[ok], yerr=[np.maximum(v[ok] - lo[ok], 0), np.maximum(hi[ok] - v[ok], 0)],
+                        fmt="none", ecolor=colour, capsize=2, lw=0.8)
+        drawn[k] += 1
+
+    for n, (colour, (key, f)) in enumerate(zip(FLOW_COLOURS, flows.items())):
+        off = 0.12 * (n - (len(flows) - 1) / 2)
+        for q, marker in (("q05", "v"), ("median", "o"), ("q95", "^")):
+            plot(0, axes[0], points(f, ("mu_inside", q)), f"{f['label']}, {q}" if q != "median" else f["label"],
+                 colour, marker, off)
+        for k, window in ((1, "instantaneous"), (2, "window20_tensors_overlapping")):
+            for plane, marker in (("xz", "o"), ("3d", "s")):
+                plot(k, axes[k], points(f, ("coaxiality", "readings", f"{window}_{plane}", "estimate")),
+                     f"{f['label']}, {'x-z' if plane == 'xz' else '3D'}", colour, marker, off)
+    pooled = numbers.get("pooled") or {}
+    if pooled.get("away_from_walls"):
+        for k, part in ((3, "slope"), (4, "intercept")):
+            for n, (norm, name) in enumerate((("frobenius", "|D$_0$| Frobenius"), ("gamma_dot", "$\\dot\\gamma$"))):
+                plot(k, axes[k], points(pooled, ("phi_I0", norm, part)), name, FLOW_COLOURS[n], "o", 0.1 * n)
+    lo, hi = STUDY["mu_range"].value
+    for value in (lo, hi):
+        axes[0].axhline(value, color="k", ls=":", lw=1)
+    axes[1].axhline(STUDY["coaxiality_instantaneous"].value, color="k", ls=":", lw=1, label="the study")
+    axes[2].axhline(STUDY["coaxiality_window20"].value, color="k", ls=":", lw=1, label="the study")
+    axes[3].axhline(-STUDY["phi_I0_slope"].value, color="k", ls=":", lw=1, label="the study (first reading)")
+    axes[4].axhline(STUDY["phi_I0_intercept"].value, color="k", ls=":", lw=1, label="the study")
+    titles = ("$\\mu$: 5 %, median, 95 % (2.5d cells)\nthe study's 0.2 to 0.6 dotted",
+              "T$_0$-D$_0$ angle, instantaneous (5d boxes)", "T$_0$-D$_0$ angle, 20-snapshot window\n(tensors averaged)",
+              "$\\phi$-|I$_0$| slope b (all flows)", "$\\phi$-|I$_0$| intercept a (all flows)")
+    ylabels = ("$\\mu$ (dimensionless)", "mean angle (degree)", "mean angle (degree)", "b (dimensionless)",
+               "a (dimensionless)")
+    distances = [0.0] + sorted({row["distance"] for f in flows.values() for row in f["away_from_walls"]["by_distance"]})
+    for k, ax in enumerate(axes):
+        ax.set_xlim(-0.6, distances[-1] + 0.6)
+        ax.set_xticks(distances, [f"{d:g}" for d in distances])
+        ax.set_title(titles[k] + ("" if drawn[k] else "\n(no value at any distance)"), fontsize=9)
+        _label(ax, "elements left out within (d) of walls,\nbase and free surface (0: none)", ylabels[k],
+               legend=bool(drawn[k]) or k > 0, fontsize=6)
+    if not any(drawn):
+        raise InputError("walls_figure: the wall test holds no value at any distance")
+    fig.suptitle(title or "the wall test: headline numbers without the elements near the boundaries")
     fig.savefig(path, dpi=110)
     return fig

@@ -523,6 +523,11 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
     save("03_maps_particles.png", lambda p: fg.flow_maps(panels, p, frames=frames,
                                                          title="particles coloured by their cell's value"))
 
+    # the favoured reading of the coaxiality's plane in the main files, the other one in files ending _3d / _xz
+    favoured = (numbers.get("favoured_reading") or {}).get("plane", "xz")
+    other = "3d" if favoured == "xz" else "xz"
+    planes = ((favoured, ""), (other, f"_{other}"))
+
     # fig. 4 and S1-S4: principal directions before the flow, during it, after the arrest
     for key, f in flows.items():
         states = {f"before the flow, t = {float(f['boxes'].time[0]):.1f} tau": f["boxes"].isel(time=0),
@@ -536,8 +541,10 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
         top = float(np.quantile(during_frame.x[:, 2], 0.95))
         z0 = max(0.0, min(7.5 if key == "push" else 1.0, top - 2 * half))
         region = (-half, half, z0, z0 + 2 * half)
-        save(f"04_principal_{key}.png", lambda p: fg.principal_figure(
-            states, threshold, p, network=(during_frame, region), title=f"{f['label']}: principal directions, 5d boxes"))
+        for plane, suffix in planes:
+            save(f"04_principal_{key}{suffix}.png", lambda p: fg.principal_figure(
+                states, threshold, p, network=(during_frame, region), plane=plane,
+                title=f"{f['label']}: principal directions, 5d boxes"))
 
     # fig. 5: phi against |I0| during steady flow
     if steady:
@@ -559,28 +566,49 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
 
     # coaxiality: distributions (instantaneous, 20-snapshot window), threshold, window length, codirectionality
     if steady:
-        from .analysis import THRESHOLDS, windowed
+        from .analysis import THRESHOLDS, WINDOW, reading_name, windowed
         from .measurement import coaxiality
+        from .study import STUDY
 
-        distributions = {}  # the distributions that have an element above the threshold
-        for key, (_, boxes) in steady.items():
-            for name, ds in (("instantaneous", boxes), ("20-snapshot window", windowed(boxes, 20))):
-                if ds is not None and coaxiality(ds, threshold).n_elements:
-                    distributions[f"{labels[key]}, {name}"] = ds
         thresholds = [threshold] + [t for t in THRESHOLDS if t > threshold]
-        if distributions:
-            save("07_coaxiality.png", lambda p: fg.coaxiality_figure(
-                distributions, thresholds, p, title=f"coaxiality of T0 and D0 on 5d boxes, {during_lines}"))
-        by_window = {labels[k]: [(r["window"], r["mean"]) for r in info[k]["coaxiality"]["by_window"]] for k in steady}
+        references = {"the study, instantaneous": STUDY["coaxiality_instantaneous"].value,
+                      f"the study, {WINDOW}-snapshot window": STUDY["coaxiality_window20"].value}
+        for plane, suffix in planes:
+            distributions, intervals = {}, {}  # the distributions that have an element above the threshold
+            for key, (_, boxes) in steady.items():
+                by_threshold = {r["threshold"]: r for r in info[key]["coaxiality"].get("by_threshold", [])}
+                for window, name, ds in ((1, "instantaneous", boxes),
+                                         (WINDOW, f"{WINDOW}-snapshot window", windowed(boxes, WINDOW))):
+                    if ds is None or not coaxiality(ds, threshold, plane=plane).n_elements:
+                        continue
+                    label = f"{labels[key]}, {name}"
+                    distributions[label] = ds
+                    reading = reading_name(window, plane)
+                    bars = []
+                    for t in thresholds:
+                        e = ((by_threshold.get(t, {}).get("readings") or {}).get(reading) or {}).get("estimate")
+                        bars.append(None if not e else (e["low"], e["high"]))
+                    intervals[label] = bars
+            if distributions:
+                save(f"07_coaxiality{suffix}.png", lambda p: fg.coaxiality_figure(
+                    distributions, thresholds, p, plane=plane, intervals=intervals, references=references,
+                    title=f"coaxiality of T0 and D0 on 5d boxes, {'3D' if plane == '3d' else 'x-z plane'}, "
+                          f"{during_lines}"))
         codir = {}
         for key, (_, boxes) in steady.items():
             angle = tensor_angle(boxes["T0"].transpose(..., "i", "j").values, boxes["D0"].transpose(..., "i", "j").values)
             angle = angle[boxes["D0_norm"].transpose(*boxes["T0"].dims[:-2]).values > threshold]
             if np.isfinite(angle).any():
                 codir[labels[key]] = angle
-        if codir and any(m is not None for rows in by_window.values() for _, m in rows):
-            save("08_coaxiality_windows.png", lambda p: fg.coaxiality_detail_figure(
-                by_window, codir, p, threshold, title=f"5d boxes, window length and codirectionality, {during_lines}"))
+        for plane, suffix in planes:
+            column = "mean" if plane == "3d" else "mean_xz"
+            by_window = {labels[k]: [(r["window"], r.get(column)) for r in info[k]["coaxiality"]["by_window"]]
+                         for k in steady}
+            if codir and any(m is not None for rows in by_window.values() for _, m in rows):
+                save(f"08_coaxiality_windows{suffix}.png", lambda p: fg.coaxiality_detail_figure(
+                    by_window, codir, p, threshold, plane=plane,
+                    title=f"5d boxes, window length ({'3D' if plane == '3d' else 'x-z plane'}) and "
+                          f"codirectionality, {during_lines}"))
 
     # beyond the study: element size, intermediate principal stress, mu(I)
     if numbers.get("element_size") and any(r["n_cells"] for r in numbers["element_size"]["sizes"]):
@@ -598,6 +626,11 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
                           "steady": (info[k]["steady"]["t_start"], info[k]["steady"]["t_stop"]) if info[k]["steady"] else None}
               for k in flows}
     save("12_steady.png", lambda p: fg.steady_figure(series, p))
+    # beyond the study: the wall test
+    if any(f.get("away_from_walls") for f in info.values()):
+        save("13_walls.png", lambda p: fg.walls_figure(
+            numbers, p, title="the wall test: headline numbers without the elements near the side walls, the base "
+                              "and the free surface, steady flow"))
     return made
 
 

@@ -53,7 +53,9 @@ def test_every_figure_is_drawn(reproduction):
     out, numbers, figures = reproduction
     expected = {"01_element.png", "02_maps_cells.png", "03_maps_particles.png", "05_phi_I0.png", "06_lagrangian.png",
                 "07_coaxiality.png", "08_coaxiality_windows.png", "10_lode.png", "11_mu_I.png", "12_steady.png",
-                "04_principal_tall-drain.png", "04_principal_wide-drain.png", "04_principal_push.png"}
+                "04_principal_tall-drain.png", "04_principal_wide-drain.png", "04_principal_push.png",
+                # the other reading of the coaxiality's plane, drawn beside the favoured one; the wall test
+                "04_principal_push_3d.png", "07_coaxiality_3d.png", "08_coaxiality_windows_3d.png", "13_walls.png"}
     assert expected <= set(figures)
     assert all((out / "figures" / name).stat().st_size > 10_000 for name in figures)
 
@@ -79,17 +81,139 @@ def test_table_says_plainly_where_granel_differs(reproduction):
 
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
-    inst = changed["flows"]["push"]["coaxiality"]["instantaneous"]
+    inst = changed["flows"]["push"]["coaxiality"]["readings"]["instantaneous_3d"]["estimate"]
+    label = "mean T0-D0 angle, instantaneous, 3D, wide silo pushing"
     inst.update(value=35.0, low=30.0, high=40.0)
     rows = {r[0]: r for r in numbers_table(changed)}
-    row = rows["mean T0-D0 angle, instantaneous, wide silo pushing"]
-    assert row[1] == "about 12 deg" and row[3].startswith("differs:") and "threshold" in row[3]
+    row = rows[label]
+    assert row[1] == "12 deg" and row[4].startswith("differs.") and "thresholds: measured" in row[4]
+    assert "container size: not tested (hypothesis: container size; the size series tests it)" in row[4]
     inst.update(value=12.5, low=9.0, high=16.0)
     rows = {r[0]: r for r in numbers_table(changed)}
-    assert rows["mean T0-D0 angle, instantaneous, wide silo pushing"][3] == "agrees"
+    assert rows[label][4].startswith("agrees")
     inst.update(low=None, high=None)
     rows = {r[0]: r for r in numbers_table(changed)}
-    assert "no interval" in rows["mean T0-D0 angle, instantaneous, wide silo pushing"][2]
+    assert "no interval" in rows[label][2]
+
+
+def test_every_coaxiality_reading_has_its_row(reproduction):
+    from granel.analysis import READINGS
+    from granel.report import numbers_table
+
+    _, numbers, _ = reproduction
+    labels = [r[0] for r in numbers_table(numbers)]
+    push = [lab for lab in labels if lab.startswith("mean T0-D0 angle") and lab.endswith("wide silo pushing")]
+    assert len(push) == len(READINGS) == 10
+    assert sum("(favoured reading)" in lab for lab in push) == 2  # x-z: instantaneous; window of tensors, overlapping
+    assert any("x-z plane" in lab for lab in push) and any("3D" in lab for lab in push)
+
+
+#: reasons the report once gave that nothing measured
+_UNMEASURED = ("far smaller than the study's", "small flows, few independent samples", "noisier least-squares",
+               "looser near walls", "a short steady window and a small flow", "fill protocol (rained")
+
+
+def _differs(rows):
+    return [r for r in rows if "differs" in r[4]]
+
+
+def test_no_verdict_gives_an_unmeasured_reason(reproduction):
+    """Every reason after "Why:" is a measurement of this report, or says "not tested" and names the
+    hypothesis, or says it cannot tell; the old fixed explanations are gone."""
+    from granel.report import numbers_table
+
+    _, numbers, _ = reproduction
+    changed = copy.deepcopy(numbers)
+    for e in (changed["flows"]["push"]["coaxiality"]["readings"]["instantaneous_xz"]["estimate"],
+              changed["pooled"]["phi_I0"]["frobenius"]["intercept"]):
+        e.update(value=e["value"] + 50.0, low=e["value"] + 49.0, high=e["value"] + 51.0)  # far from the study
+    rows = numbers_table(changed)
+    assert len(_differs(rows)) >= 2
+    for row in rows:
+        assert not any(text in row[4] for text in _UNMEASURED), row
+        if row[4].startswith("differs."):
+            assert "Why: " in row[4], row
+            for reason in row[4].split("Why: ", 1)[1].rstrip(".").split(". "):
+                assert any(w in reason for w in ("measured", "not tested", "cannot tell")), (reason, row[0])
+
+
+def test_the_wall_test_is_cited_and_can_refute(reproduction):
+    """A verdict cites the wall test: "explain" where leaving the near-boundary elements out brings the
+    number to the study's value, "refuted" where it does not move."""
+    from granel.report import numbers_table
+
+    _, numbers, _ = reproduction
+    changed = copy.deepcopy(numbers)
+    flow = changed["flows"]["push"]
+    label = "mean T0-D0 angle, instantaneous, x-z plane (favoured reading), wide silo pushing"
+    flow["coaxiality"]["readings"]["instantaneous_xz"]["estimate"].update(value=30.0, low=28.0, high=32.0)
+    row5 = next(r for r in flow["away_from_walls"]["by_distance"] if r["distance"] == 5.0)
+    away = row5["coaxiality"]["readings"]["instantaneous_xz"]["estimate"]
+    away.update(value=12.5, low=10.0, high=15.0)
+    verdict = {r[0]: r for r in numbers_table(changed)}[label][4]
+    assert "walls and free surface: measured, 5d from them 12.5 [10, 15] against 30 [28, 32]" in verdict
+    assert "explain the difference" in verdict
+    away.update(value=30.5, low=26.0, high=35.0)
+    verdict = {r[0]: r for r in numbers_table(changed)}[label][4]
+    assert "the walls explanation is refuted" in verdict
+    away.update(value=None, low=None, high=None)
+    verdict = {r[0]: r for r in numbers_table(changed)}[label][4]
+    assert "walls and free surface: cannot tell at this size" in verdict
+    assert "5d:" in {r[0]: r for r in numbers_table(changed)}[label][3]  # the wall column
+
+
+def test_a_size_series_is_cited_once_it_exists(reproduction):
+    from granel.report import numbers_table, report_blocks
+
+    _, numbers, _ = reproduction
+    changed = copy.deepcopy(numbers)
+    flow = changed["flows"]["push"]
+    flow["coaxiality"]["readings"]["instantaneous_xz"]["estimate"].update(value=30.0, low=28.0, high=32.0)
+    series = []
+    for width, value in ((12.0, 30.0), (24.0, 20.0), (50.0, 13.0)):
+        entry = copy.deepcopy(flow)
+        entry["coaxiality"]["readings"]["instantaneous_xz"]["estimate"].update(value=value, low=value - 2,
+                                                                               high=value + 2)
+        series.append({"width": width, "flows": {"push": entry, "tall-drain": entry}})
+    changed["size_series"] = series
+    label = "mean T0-D0 angle, instantaneous, x-z plane (favoured reading), wide silo pushing"
+    verdict = {r[0]: r for r in numbers_table(changed)}[label][4]
+    assert "container size: measured, 12d: 30 [28, 32]; 24d: 20 [18, 22]; 50d: 13 [11, 15]: the widest agrees" in verdict
+    blocks = report_blocks(changed, [], [])
+    tables = [b for b in blocks if b[0] == "table" and b[1][0] == "width (d)"]
+    assert tables and [r[0] for r in tables[0][2]] == ["12", "24", "50"]
+
+
+def test_verdicts_at_a_glance_come_first(reproduction):
+    from granel.report import report_blocks
+
+    _, numbers, _ = reproduction
+    blocks = report_blocks(numbers, [], [])
+    assert blocks[0][0] == "h1" and blocks[1] == ("h2", "Verdicts at a glance") and blocks[2][0] == "table"
+    rows = blocks[2][2]
+    assert [r[0].split(" (")[0] for r in rows] == ["incipient yield", "coaxiality of T0 and D0",
+                                                   "phi-|I0| collapse onto the study's line",
+                                                   "Lagrangian elements dilate at a critical mu",
+                                                   "a granular element of 3-5 d"]
+    for row in rows:
+        assert row[1].split(" ")[0].rstrip(",:") in ("holds", "fails", "cannot"), row
+    coax = rows[1]
+    assert "x-z plane" in coax[3] and "the other plane" in coax[2]
+    assert [b[1] for b in blocks if b[0] == "h2"].index("Numbers: the study against granel") == 1
+
+
+def test_the_engine_is_the_one_recorded(reproduction):
+    from granel.report import report_blocks
+
+    _, numbers, _ = reproduction
+    text = lambda n, **kw: " ".join(b[1] for b in report_blocks(n, [], [], **kw) if b[0] == "p")  # noqa: E731
+    assert numbers["engine"]["name"] == "lammps" and "(LAMMPS)" in text(numbers)
+    native = copy.deepcopy(numbers)
+    native["engine"] = {"name": "native", "per_flow": {}}
+    assert "(granel's native engine)" in text(native) and "LAMMPS" not in text(native)
+    del native["engine"]
+    assert "(engine not recorded in these numbers)" in text(native)
+    assert "(LIGGGHTS)" in text(native, engine="LIGGGHTS")
 
 
 def test_report_html_is_self_contained(reproduction):
@@ -99,7 +223,8 @@ def test_report_html_is_self_contained(reproduction):
     assert not re.search(r"(src|href)=\"(?!data:)", html), "no external resource"
     md = (out / "report.md").read_text()
     assert all(f"(figures/{name})" in md for name in figures)
-    assert "| quantity | study | granel (95 % interval) | verdict | measured on |" in md
+    assert "| quantity | study | granel (95 % interval) | granel without the elements near walls, base and free " \
+           "surface | verdict | measured on |" in md
 
 
 def _chromium() -> str | None:

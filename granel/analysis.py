@@ -16,6 +16,14 @@ Choices the study leaves open (docs/reproduce.md):
 * **Inside the packing**: cells with phi > 0.5; in the push, not the cells that overlap the frozen
   layer or the moving block (:func:`without_pusher`).
 * **Deforming**: |D0| above the plan's threshold (1/tau) for the coaxiality statistics.
+* **Every reading of the coaxiality** (:data:`READINGS`): the angle in 3D and in the x-z plane,
+  instantaneous and over windows of 20 snapshots, the window averaging the tensors (then the angle) or
+  the snapshots' angles, a new window every snapshot (overlapping) or every 20 (disjoint), each with its
+  own interval (:class:`_Windows`: blocks of overlapping windows span at least the window), at every
+  threshold of :data:`THRESHOLDS` (``threshold_verdicts``: where each verdict holds). The favoured
+  reading (:data:`FAVOURED`, argued in the report) is the x-z plane, tensors averaged, overlapping.
+* **The wall test** (:func:`away_from_walls`): the headline numbers again without the elements within
+  2.5, 5 or 7.5 d of a side wall, the base or the free surface (:data:`EXCLUSION_RULE`).
 * **Failing Lagrangian elements**: tracers whose phi (3-snapshot running mean) falls 0.01 below its
   value at the start; their dilation mu is the largest mu (3-snapshot running mean) before that fall.
   Tracers count while they are inside the packing (:func:`material_tracers`).

@@ -40,7 +40,8 @@ import numpy as np
 import xarray as xr
 
 from .errors import InputError
-from .findings import INSIDE_PHI, I0_phi_fit, _frames, _over_finite, codirectionality, lode_by_state, mu_inside, phi_I0_fit
+from .findings import (INSIDE_PHI, I0_phi_fit, _frames, _over_finite, codirectionality, lode_by_state, mu_inside,
+                       phi_I0_fit)
 from .statistics import Estimate, block_bootstrap, fit_mu_of_I, integrated_autocorrelation_time, mu_of_I
 from .steady import SteadyWindow, discharge, mean_speed, steady_window
 from .study import JOP_FORTERRE_POULIQUEN_2006, STUDY
@@ -336,10 +337,11 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         mu = np.where(cells.phi.values > INSIDE_PHI, cells.mu.values, np.nan)
         near = np.abs(mu - STUDY["dilation_mu"].value) < NEAR_CRITICAL
         record["near_critical_fraction"] = _num(near.sum() / max(np.isfinite(mu).sum(), 1))
-        record["coaxiality"] = _coaxiality(boxes, plan)
+        series = _Windows(boxes)
+        record["coaxiality"] = _coaxiality(boxes, plan, series)
         say(f"{key}: without the elements near walls, the base and the free surface")
         walls, base = _boundaries(run, f, cells, plan.arrest_time)
-        record["away_from_walls"], kept_cells[key] = away_from_walls(cells, boxes, walls, base, plan)
+        record["away_from_walls"], kept_cells[key] = away_from_walls(cells, boxes, walls, base, plan, windows=series)
         record["away_from_walls"]["base"] = "the top of the frozen layer and moving block" \
             if f.get("pusher") is not None else "z = 0"
     out["steady_flows"] = sorted(steady_cells)
@@ -424,10 +426,10 @@ class _Windows:
         self.n_frames = boxes.sizes["time"]
         inst_keep = np.ones(_frames(boxes["D0_norm"]).shape, bool) if keep is None else keep
         self.series = {(1, None, None): self._of(boxes, inst_keep)}
-        self.n_windows = {}
+        self.n_windows, self.groups = {}, {}
         for windows, stride in (("overlapping", 1), ("disjoint", WINDOW)):
             groups = window_groups(range(self.n_frames), WINDOW, stride) if self.n_frames >= WINDOW else []
-            self.n_windows[windows] = len(groups)
+            self.n_windows[windows], self.groups[windows] = len(groups), groups
             if not groups:
                 continue
             keep_w = np.stack([inst_keep[g].all(axis=0) for g in groups])
@@ -439,6 +441,18 @@ class _Windows:
                 mean_angle = {p: np.stack([np.nanmean(angle[p][g], axis=0) for g in groups]) for p in angle}
                 mean_rate = np.stack([np.nanmean(rate[g], axis=0) for g in groups])
             self.series[(WINDOW, "angles", windows)] = (mean_angle, mean_rate, keep_w)
+
+    def kept(self, keep: np.ndarray) -> "_Windows":
+        """The same series with the further selection ``keep`` (frames, elements) instead, without
+        averaging the tensors again."""
+        from copy import copy
+
+        other = copy(self)
+        other.series = {}
+        for (window, averaged, windows), (angle, rate, _) in self.series.items():
+            k = keep if window == 1 else np.stack([keep[g].all(axis=0) for g in self.groups[windows]])
+            other.series[(window, averaged, windows)] = (angle, rate, k)
+        return other
 
     @staticmethod
     def _of(ds: xr.Dataset, keep: np.ndarray):
@@ -540,12 +554,11 @@ def out_of_plane(fields: xr.Dataset, threshold: float) -> dict:
     return out
 
 
-def _coaxiality(boxes: xr.Dataset, plan) -> dict:
+def _coaxiality(boxes: xr.Dataset, plan, series: _Windows) -> dict:
     from .measurement import coaxiality
 
     threshold = plan.coaxiality_threshold
     n = boxes.sizes["time"]
-    series = _Windows(boxes)
     readings = coaxiality_readings(boxes, threshold, plan.n_boot, windows=series)
     est = lambda name: readings[name]["estimate"] if readings[name] else None  # noqa: E731
     res = {"readings": readings,
@@ -654,7 +667,7 @@ def _keep_frames(distance: xr.DataArray, fields: xr.Dataset, e: float) -> np.nda
 
 
 def away_from_walls(cells: xr.Dataset, boxes: xr.Dataset, walls: tuple[float, float], base, plan,
-                    distances=EXCLUSION_DISTANCES) -> tuple[dict, dict]:
+                    distances=EXCLUSION_DISTANCES, windows: _Windows | None = None) -> tuple[dict, dict]:
     """The headline numbers of one flow's steady window without the elements within each distance of
     a side wall, the base or the free surface (:data:`EXCLUSION_RULE`): mu's 5 %, median and 95 %
     (2.5d cells) and every coaxiality reading at the plan's threshold (5d boxes). Returns the record of
@@ -662,6 +675,7 @@ def away_from_walls(cells: xr.Dataset, boxes: xr.Dataset, walls: tuple[float, fl
     cell_distance = boundary_distance(cells, cells, walls, base)
     box_distance = boundary_distance(boxes, cells, walls, base)
     rows, kept_cells = [], {}
+    windows = windows or _Windows(boxes)
     inside_all = int(np.sum(cells["phi"].values > INSIDE_PHI))
     for e in distances:
         kept = cells.where(cell_distance >= e)
@@ -673,7 +687,7 @@ def away_from_walls(cells: xr.Dataset, boxes: xr.Dataset, walls: tuple[float, fl
         rows.append({"distance": e, "n_cell_values": n_cells, "fraction_of_cells": _num(n_cells / inside_all)
                      if inside_all else None, "n_box_values": n_boxes, "mu_inside": mu,
                      "coaxiality": {"readings": coaxiality_readings(boxes, plan.coaxiality_threshold, plan.n_boot,
-                                                                    keep=keep)}})
+                                                                    windows=windows.kept(keep))}})
     return {"rule": EXCLUSION_RULE, "walls_x": [float(walls[0]), float(walls[1])], "headline": EXCLUSION_HEADLINE,
             "distances": list(distances), "by_distance": rows}, kept_cells
 

@@ -125,6 +125,11 @@ def _not_tested(hypothesis: str) -> str:
     return f"{hypothesis}: not tested (hypothesis)"
 
 
+def _wide(e: dict | None) -> bool:
+    """An interval wider than the value itself: consistent with nearly anything, so not a test."""
+    return bool(e and e.get("low") is not None and e["high"] - e["low"] > abs(e["value"] or 0.0))
+
+
 def _half_width(e: dict | None) -> float | None:
     if not e or e.get("low") is None or e.get("high") is None:
         return None
@@ -506,7 +511,8 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
                "fails in some flows, holds in others")
     rows.append(["incipient yield (is mu constant inside the packing?)", verdict, "; ".join(found) or "n/a",
                  "2.5d cells with phi > 0.5, steady flow; fails when the 95 % quantile's interval lies 0.1 or more "
-                 "above the 5 % quantile's", f"fails: mu spans about {lo:g} to {hi:g}"])
+                 "above the 5 % quantile's, holds when both intervals lie within 0.1",
+                 f"fails: mu spans about {lo:g} to {hi:g}"])
     # coaxiality, in the favoured reading
     found, decided, used = [], [], set()
     for k in steady:
@@ -521,8 +527,9 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
         other_e = _get(_readings_of(co), (other, "estimate"))
         found.append(f"{flows[k]['label']}: {_short(e)} deg (study {study:g}; the other plane "
                      f"{_short(other_e)})")
-        decided.append(None if e.get("low") is None else e["low"] <= study)
-    verdict = ("cannot tell at this size (no interval)" if not decided or any(d is None for d in decided) else
+        decided.append(None if e.get("low") is None or (e["low"] <= study and _wide(e)) else e["low"] <= study)
+    verdict = ("cannot tell at this size (no interval, or one wider than the value)" if not decided or
+               any(d is None for d in decided) else
                "holds, as in the study (the mean angle is no larger than the study's)" if all(decided) else
                "fails in every flow (the mean angle is larger than the study's)" if not any(decided) else
                "holds in some flows, fails in others")
@@ -540,10 +547,12 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
         target = -printed if fit["reading"].startswith("phi =") else -1.0 / printed
         checks = [_inside(a, intercept), _inside(b, target)] if fit["reading"] and "neither" not in fit["reading"] \
             else [None]
-        verdict = ("cannot tell at this size (no interval)" if None in checks else
-                   "holds: intercept and slope agree with the study's line" if all(checks) else
-                   "fails: " + " and ".join(w for w, c in (("the intercept", checks[0]), ("the slope", checks[1]))
-                                             if not c) + " differ from the study's line")
+        checks = [None if c and _wide(e) else c for c, e in zip(checks, (a, b))]  # a wide interval is no test
+        verdict = ("fails: " + " and ".join(w for w, c in (("the intercept", checks[0]), ("the slope", checks[1]))
+                                             if c is False) + " differ from the study's line"
+                   if False in checks else
+                   "cannot tell at this size (no interval, or one wider than the value)" if None in checks else
+                   "holds: intercept and slope agree with the study's line")
         rows.append(["phi-|I0| collapse onto the study's line", verdict,
                      f"intercept {_short(a)} (study {intercept:g}); slope {_short(b)} (reading's {target:.3g}); "
                      f"gamma_dot: slope {_short(pooled['phi_I0']['gamma_dot']['slope'])}",

@@ -261,3 +261,16 @@ def test_principal_figure_draws_either_reading(tmp_path):
     (a, b) = red[0].get_segments()[0]
     assert math.degrees(math.atan2(b[1] - a[1], b[0] - a[0])) % 180 == pytest.approx(10.0, abs=1e-6)
     assert "x-z plane" in in_plane.figure._suptitle.get_text() and "3D" in projected.figure._suptitle.get_text()
+
+
+def test_a_selection_keeps_windows_of_elements_kept_in_all_their_snapshots():
+    from granel.analysis import _Windows, coaxiality_readings
+
+    boxes = _alternating(40)
+    keep = np.ones((40, 12), bool)
+    keep[5, :6] = False  # half the boxes left out in one snapshot: out of every window that holds it
+    fresh = coaxiality_readings(boxes, 0.01, n_boot=30, keep=keep)
+    reused = coaxiality_readings(boxes, 0.01, n_boot=30, windows=_Windows(boxes).kept(keep))
+    assert fresh == reused
+    assert fresh["instantaneous_xz"]["n_values"] == 40 * 12 - 6
+    assert fresh["window20_tensors_overlapping_xz"]["n_values"] == 21 * 12 - 6 * 6  # windows 0-5 hold snapshot 5

@@ -544,13 +544,13 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
     if pooled:
         fit = pooled["phi_I0"]["frobenius"]
         a, b = fit["intercept"], fit["slope"]
-        target = -printed if fit["reading"].startswith("phi =") else -1.0 / printed
-        checks = [_inside(a, intercept), _inside(b, target)] if fit["reading"] and "neither" not in fit["reading"] \
-            else [None]
+        # the reading the slope is closer to; where it is not negative, the first reading (the nearer to 0)
+        target = -1.0 / printed if fit["reading"].startswith("|I0|") else -printed
+        checks = [_inside(a, intercept), _inside(b, target)]
         checks = [None if c and _wide(e) else c for c, e in zip(checks, (a, b))]  # a wide interval is no test
-        verdict = ("fails: " + " and ".join(w for w, c in (("the intercept", checks[0]), ("the slope", checks[1]))
-                                             if c is False) + " differ from the study's line"
-                   if False in checks else
+        failed = [w for w, c in (("the intercept", checks[0]), ("the slope", checks[1])) if c is False]
+        verdict = (f"fails: {' and '.join(failed)} {'differ' if len(failed) > 1 else 'differs'} from the study's line"
+                   if failed else
                    "cannot tell at this size (no interval, or one wider than the value)" if None in checks else
                    "holds: intercept and slope agree with the study's line")
         rows.append(["phi-|I0| collapse onto the study's line", verdict,

@@ -35,6 +35,10 @@ def _add_run(sub):
                    help="native engine: run on the CPU (numba, all cores) or on an NVIDIA GPU (numba-cuda); default cpu")
     p.add_argument("--until", type=float, metavar="T", help="stop the flow at t = T tau (default: the scenario's flow_time)")
     p.add_argument("--seed", type=int, help="override the scenario's random seed")
+    p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
+                   help="how the container is filled (default: the scenario's; presets rain at demo and quick "
+                        "sizes and pour at paper size): rain, fast (a denser gas, friction restored sooner; "
+                        "docs/reproduce.md compares them) or pour (as the study)")
     p.add_argument("--out", "-o", type=Path, required=True, help="run file to write (HDF5)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--packing", type=Path, metavar="FILE",
@@ -56,6 +60,8 @@ def _scenario_from_args(args):
         raise InputError(f"{args.scenario!r} is neither a preset ({', '.join(PRESETS)}) nor a scenario TOML file")
     if args.seed is not None:
         scenario = scenario.replace(seed=args.seed)
+    if args.fill is not None:
+        scenario = scenario.replace(protocol__fill=args.fill)
     return scenario
 
 
@@ -533,6 +539,16 @@ def _add_reproduce(sub):
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="the native engine's device (default cpu)")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted stage (a simulation from its last checkpoint) instead of redoing it")
+    p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
+                   help="how every container is filled (default: rain at demo and quick sizes, pour at paper "
+                        "size; fast: a denser gas and friction restored sooner, docs/reproduce.md)")
+    p.add_argument("--size-series", action="store_true",
+                   help="also run the tall drain at several container widths (demo: 8, 12, 16, 24 d; quick: 12 to "
+                        "40 d; paper: 20 to 50 d), each analysed on its own, to test whether granel's differences "
+                        "from the study shrink toward its size (stages series-*, size-series; fig. 14)")
+    p.add_argument("--flows", nargs="+", metavar="FLOW", default=None,
+                   help="run only these flows (tall-drain, wide-drain, push; push needs wide-drain, whose packing "
+                        "it starts from); default all three")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress")
     p.set_defaults(func=_cmd_reproduce)
 
@@ -544,7 +560,8 @@ def _cmd_reproduce(args) -> int:
         raise InputError("granel reproduce starts its own mpiexec for each simulation; do not start it under an "
                          "MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
     report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
-                       progress=not args.quiet, device=args.device)
+                       progress=not args.quiet, device=args.device, flows=args.flows,
+                       fill=args.fill, size_series=args.size_series)
     print(f"wrote {report}")
     return 0
 

@@ -764,3 +764,84 @@ def walls_figure(numbers: dict, path, title: str | None = None):
     fig.suptitle(title or "the wall test: headline numbers without the elements near the boundaries")
     fig.savefig(path, dpi=110)
     return fig
+
+
+def size_series_figure(numbers: dict, path, title: str | None = None):
+    """The size series (numbers.json's ``size_series``): the tall drain's headline numbers against the
+    container width (d), with 95 % intervals, the study's values dotted and its width (50 d) marked:
+    mu's 5 %, median and 95 %; the coaxiality angle instantaneous and windowed, in the x-z plane and
+    in 3D; the phi-|I0| slope and intercept (Frobenius |D0|); the mu at which failing Lagrangian
+    elements dilate. Returns the Figure (also saved as a PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    from .study import STUDY
+
+    series = sorted(numbers.get("size_series") or [], key=lambda e: e["width"])
+    if len(series) < 2:
+        raise InputError("size_series_figure: the size series needs two or more widths (numbers.json size_series)")
+    key = next(iter(series[0]["flows"]))
+
+    def get(record, path_):
+        for step in path_:
+            record = record.get(step) if isinstance(record, dict) else None
+            if record is None:
+                return None
+        return record
+
+    fig = Figure(figsize=(17, 4.2), layout="constrained")
+    axes = fig.subplots(1, 6)
+    drawn = [0] * 6
+
+    def plot(k, path_, label, colour, marker, offset=0.0, source="flow"):
+        pts = []
+        for e in series:
+            record = e["flows"].get(key) if source == "flow" else e.get(source)
+            est = get(record, path_)
+            if est and est.get("value") is not None:
+                pts.append((e["width"] + offset, est))
+        if not pts:
+            return
+        w = np.array([p[0] for p in pts])
+        v = np.array([p[1]["value"] for p in pts], dtype=np.float64)
+        lo = np.array([np.nan if p[1].get("low") is None else p[1]["low"] for p in pts], dtype=np.float64)
+        hi = np.array([np.nan if p[1].get("high") is None else p[1]["high"] for p in pts], dtype=np.float64)
+        axes[k].plot(w, v, marker=marker, ls="-", color=colour, label=label, ms=4)
+        ok = np.isfinite(lo) & np.isfinite(hi)
+        if ok.any():
+            axes[k].errorbar(w[ok], v[ok], yerr=[np.maximum(v[ok] - lo[ok], 0), np.maximum(hi[ok] - v[ok], 0)],
+                             fmt="none", ecolor=colour, capsize=2, lw=0.8)
+        drawn[k] += 1
+
+    for q, marker in (("q05", "v"), ("median", "o"), ("q95", "^")):
+        plot(0, ("mu_inside", q), q, FLOW_COLOURS[0], marker)
+    for k, window in ((1, "instantaneous"), (2, "window20_tensors_overlapping")):
+        for n, (plane, marker) in enumerate((("xz", "o"), ("3d", "s"))):
+            plot(k, ("coaxiality", "readings", f"{window}_{plane}", "estimate"), "x-z plane" if plane == "xz" else "3D",
+                 FLOW_COLOURS[n], marker, offset=0.15 * n)
+    plot(3, ("phi_I0", "frobenius", "slope"), "slope b", FLOW_COLOURS[0], "o", source="pooled")
+    plot(4, ("phi_I0", "frobenius", "intercept"), "intercept a", FLOW_COLOURS[0], "o", source="pooled")
+    plot(5, ("dilation_mu",), "dilation mu", FLOW_COLOURS[0], "o", source="lagrangian")
+    lo, hi = STUDY["mu_range"].value
+    for value in (lo, hi):
+        axes[0].axhline(value, color="k", ls=":", lw=1)
+    axes[1].axhline(STUDY["coaxiality_instantaneous"].value, color="k", ls=":", lw=1, label="the study")
+    axes[2].axhline(STUDY["coaxiality_window20"].value, color="k", ls=":", lw=1, label="the study")
+    axes[3].axhline(-STUDY["phi_I0_slope"].value, color="k", ls=":", lw=1, label="the study (first reading)")
+    axes[4].axhline(STUDY["phi_I0_intercept"].value, color="k", ls=":", lw=1, label="the study")
+    axes[5].axhline(STUDY["dilation_mu"].value, color="k", ls=":", lw=1, label="the study")
+    titles = ("$\\mu$: 5 %, median, 95 % (2.5d cells)", "T$_0$-D$_0$ angle, instantaneous (5d boxes)",
+              "T$_0$-D$_0$ angle, 20-snapshot window", "$\\phi$-|I$_0$| slope b", "$\\phi$-|I$_0$| intercept a",
+              "$\\mu$ where failing tracers dilate")
+    ylabels = ("$\\mu$", "mean angle (degree)", "mean angle (degree)", "b", "a", "$\\mu$")
+    widths = [e["width"] for e in series]
+    study_width = 50.0
+    for k, ax in enumerate(axes):
+        ax.axvline(study_width, color="0.6", ls="--", lw=1)
+        ax.set_xlim(0.0, max(max(widths), study_width) * 1.08)
+        ax.set_title(titles[k] + ("" if drawn[k] else "\n(no value at any width)"), fontsize=9)
+        _label(ax, "container width (d); dashed: the study's 50 d", ylabels[k], legend=bool(drawn[k]), fontsize=6)
+    if not any(drawn):
+        raise InputError("size_series_figure: the size series holds no value at any width")
+    fig.suptitle(title or f"the size series: the tall drain at {', '.join(f'{w:g}' for w in widths)} d, steady flow")
+    fig.savefig(path, dpi=110)
+    return fig

@@ -56,6 +56,8 @@ FIGURES = {
                     "intervals and the study's values.",
     "12_steady.png": "The discharge (drains) and the mean speed (push) against time, with the detected steady window and "
                      "the arrest.",
+    "14_size_series.png": "The size series: the tall drain's headline numbers against the container width, with "
+                          "intervals; the study's values dotted and its 50d width dashed.",
 }
 
 

@@ -40,7 +40,7 @@ from .outputs import write_atomically
 from .scenario import Scenario, preset
 from .stages import StageResult, StageStore
 
-__all__ = ["Flow", "FLOWS", "Plan", "PLANS", "reproduce", "redraw", "estimate_seconds"]
+__all__ = ["Flow", "FLOWS", "Plan", "PLANS", "reproduce", "redraw", "estimate_seconds", "select_flows"]
 
 
 @dataclass(frozen=True)
@@ -60,6 +60,24 @@ FLOWS = (
     Flow("wide-drain", "wide-silo", "wide silo drainage", 40.0),
     Flow("push", "wide-push", "wide silo pushing", 25.0, packing_from="wide-drain"),
 )
+FLOW_KEYS = tuple(f.key for f in FLOWS)
+
+
+def select_flows(keys=None) -> tuple[Flow, ...]:
+    """The flows named by ``keys`` (None: all three), in the study's order; a flow that starts from
+    another's packing needs that flow too."""
+    if keys is None:
+        return FLOWS
+    keys = list(dict.fromkeys(keys))
+    unknown = [k for k in keys if k not in FLOW_KEYS]
+    if unknown or not keys:
+        raise InputError(f"--flows {' '.join(keys)}: expected one or more of {', '.join(FLOW_KEYS)}")
+    chosen = tuple(f for f in FLOWS if f.key in keys)
+    for f in chosen:
+        if f.packing_from is not None and f.packing_from not in keys:
+            raise InputError(f"--flows: {f.key} starts from the {f.packing_from} packing; add {f.packing_from} "
+                             f"(--flows {' '.join(keys + [f.packing_from])})")
+    return chosen
 
 
 @dataclass(frozen=True)
@@ -79,6 +97,9 @@ class Plan:
     size_frames : steady frames of each flow measured at every element size of the size study.
     scenario_changes : ``Scenario.replace`` changes applied to every flow's preset (for tests and
         variants, e.g. ``(("geometry__n_particles", 500),)``); none in :data:`PLANS`.
+    series_widths : container widths (d) of the size series (``reproduce(size_series=True)``): the
+        tall drain again at each width, with the particles scaled so that the packing's height stays,
+        the same protocol, measured and analysed on its own (:func:`size_series`).
     """
 
     size: str
@@ -92,6 +113,7 @@ class Plan:
     size_frames: int = 6
     n_boot: int = 1000
     scenario_changes: tuple[tuple[str, object], ...] = ()
+    series_widths: tuple[float, ...] = ()
 
     @property
     def flow_time(self) -> float:
@@ -101,9 +123,10 @@ class Plan:
 PLANS = {
     # demo: a particle leaving through the slit is counted once 2d below the base, about 2 tau after the
     # slit opens, so 6 tau leave a steady window of about 4 tau before the arrest
-    "demo": Plan("demo", arrest_time=6.0, settle_after=1.6, size_frames=4, n_boot=500),
-    "quick": Plan("quick", arrest_time=12.0, settle_after=3.0),
-    "paper": Plan("paper", arrest_time=40.0, settle_after=5.0),
+    "demo": Plan("demo", arrest_time=6.0, settle_after=1.6, size_frames=4, n_boot=500,
+                 series_widths=(8.0, 12.0, 16.0, 24.0)),
+    "quick": Plan("quick", arrest_time=12.0, settle_after=3.0, series_widths=(12.0, 20.0, 30.0, 40.0)),
+    "paper": Plan("paper", arrest_time=40.0, settle_after=5.0, series_widths=(20.0, 30.0, 50.0)),
 }
 
 #: measured here (2 cores, 2 ranks, the LAMMPS engine, the quick silos): particle-steps per second per MPI
@@ -115,25 +138,40 @@ RATE_PER_RANK_FLOW = 2.8e6
 FILL_TAU_PER_HEIGHT = 0.6
 
 
-def flow_scenario(flow: Flow, plan: Plan) -> Scenario:
+def flow_scenario(flow: Flow, plan: Plan, fill: str | None = None) -> Scenario:
     """The preset of ``flow`` at the plan's size, flowing until ``plan.flow_time`` and arrested at
-    ``plan.arrest_time``."""
+    ``plan.arrest_time``; ``fill`` replaces the preset's fill protocol."""
+    changes = {"protocol__fill": fill} if fill is not None else {}
     return preset(flow.preset, plan.size).replace(
         name=f"reproduce/{flow.key}/{plan.size}",
         protocol__flow_time=plan.flow_time,
         protocol__arrest_time=plan.arrest_time,
+        **changes,
         **dict(plan.scenario_changes),
     )
 
 
-def estimate_seconds(plan: Plan, ranks: int) -> dict[str, float]:
+#: the flow the size series repeats at every width
+SERIES_FLOW = FLOWS[0]
+
+
+def series_scenario(width: float, plan: Plan, fill: str | None = None) -> Scenario:
+    """The tall drain of ``plan`` in a container ``width`` d wide, with as many particles per d of width
+    as the plan's own tall silo (the same packing height)."""
+    base = flow_scenario(SERIES_FLOW, plan, fill)
+    n = int(round(base.geometry.n_particles * width / base.geometry.width))
+    return base.replace(name=f"reproduce/size-series/{plan.size}/{width:g}d", geometry__width=float(width),
+                        geometry__n_particles=n)
+
+
+def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fill_protocol: str | None = None) -> dict[str, float]:
     """Rough seconds for each simulation stage at ``ranks`` MPI ranks, from the measured rates: a rained
     fill settles in about :data:`FILL_TAU_PER_HEIGHT` tau per d of ``fill_top`` with every particle
     present; a pour runs n/pour_rate tau with half the particles present on average, then settles."""
     scale = max(1, ranks) ** 0.9
     out = {}
-    for flow in FLOWS:
-        s = flow_scenario(flow, plan)
+    for flow in flows:
+        s = flow_scenario(flow, plan, fill_protocol)
         n = s.geometry.n_particles
         steps_per_tau = 1.0 / s.material.dt
         fill = 0.0
@@ -157,6 +195,8 @@ class Options:
     progress: bool = True
     resume: bool = False
     device: str = "cpu"
+    flows: tuple[Flow, ...] = FLOWS
+    fill: str | None = None
 
     def engine_args(self) -> list[str]:
         """``granel run``'s engine options: LAMMPS on ``np`` MPI ranks; another engine (one process) on
@@ -264,8 +304,8 @@ def _simulate_stage(flow: Flow, scenario: Scenario, options: Options, packing: P
 def simulate_flows(store: StageStore, plan: Plan, options: Options, reporter: _Reporter) -> dict[str, StageResult]:
     """The three simulation stages; the push starts from the wide drain's packing."""
     results: dict[str, StageResult] = {}
-    for flow in FLOWS:
-        scenario = flow_scenario(flow, plan)
+    for flow in options.flows:
+        scenario = flow_scenario(flow, plan, options.fill)
         packing = None
         inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
         if options.engine != "lammps":
@@ -350,7 +390,7 @@ def _tracers_stage(run_path: Path, cells_path: Path, progress: bool = True):
 
 def measure_flows(store, sims, options, reporter) -> tuple[dict, dict]:
     measured, tracked = {}, {}
-    for flow in FLOWS:
+    for flow in options.flows:
         sim = sims[f"sim-{flow.key}"]
         reporter.start(f"measure-{flow.key}", "2.5d cells and 5d boxes, every frame")
         result = store.run(f"measure-{flow.key}", {"run": sim.digest, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
@@ -418,6 +458,8 @@ def _open_flows(sims: dict, measured: dict, tracked: dict) -> dict:
 
     flows = {}
     for flow in FLOWS:
+        if flow.key not in measured:
+            continue
         flows[flow.key] = {
             "run": load(sims[f"sim-{flow.key}"].path("run.h5")),
             "cells": load_fields(measured[flow.key].path("cells.nc")),
@@ -436,7 +478,7 @@ def _close_flows(flows: dict) -> None:
         f["run"].close()
 
 
-def _analysis_stage(sims, measured, tracked, sizes, plan, progress=True):
+def _analysis_stage(sims, measured, tracked, sizes, plan, progress=True, series: StageResult | None = None):
     def compute(folder: Path, resume: bool) -> list[str]:
         from .analysis import analyse
 
@@ -445,22 +487,98 @@ def _analysis_stage(sims, measured, tracked, sizes, plan, progress=True):
             numbers = analyse(flows, plan, json.loads(sizes.path("sizes.json").read_text()), progress=progress)
         finally:
             _close_flows(flows)
+        if series is not None:
+            numbers["size_series"] = json.loads(series.path("series.json").read_text())["series"]
         (folder / "numbers.json").write_text(json.dumps(numbers, indent=1))
         return ["numbers.json"]
 
     return compute
 
 
-def analyse_flows(store, sims, measured, tracked, plan, options, reporter):
-    flows = {f.key: (sims[f"sim-{f.key}"].path("run.h5"), measured[f.key].path("cells.nc")) for f in FLOWS}
+def _series_stage(widths: list[tuple[float, int, StageResult, StageResult, StageResult]], plan: Plan, progress=True):
+    """The size series' numbers: each width's tall drain analysed on its own, as the main flows are."""
+
+    def compute(folder: Path, resume: bool) -> list[str]:
+        import xarray as xr
+
+        from .analysis import analyse
+        from .fieldsfile import load_fields
+        from .runfile import load
+
+        entries = []
+        for width, n, sim, meas, trac in widths:
+            if progress:
+                print(f"      size series: the tall drain {width:g}d wide ({n} particles)", file=sys.stderr, flush=True)
+            flow = {"run": load(sim.path("run.h5")), "cells": load_fields(meas.path("cells.nc")),
+                    "boxes": load_fields(meas.path("boxes.nc")), "tracers": xr.load_dataset(trac.path("tracers.nc")),
+                    "label": f"{SERIES_FLOW.label}, {width:g}d wide", "study_time": SERIES_FLOW.study_time}
+            try:
+                numbers = analyse({SERIES_FLOW.key: flow}, plan)
+            finally:
+                flow["run"].close()
+            entries.append({"width": width, "n_particles": n, "flows": numbers["flows"],
+                            "pooled": numbers.get("pooled"), "lagrangian": numbers.get("lagrangian")})
+        (folder / "series.json").write_text(json.dumps({"flow": SERIES_FLOW.key, "series": entries}, indent=1))
+        return ["series.json"]
+
+    return compute
+
+
+def size_series(store, plan: Plan, options: Options, reporter, sims: dict, measured: dict, tracked: dict) -> StageResult:
+    """The size series: the tall drain at each of ``plan.series_widths`` (the main tall drain's stages
+    where its width is one of them), each simulated, measured and tracked as the main flows are, then
+    analysed on its own (stage ``size-series``, ``series.json``)."""
+    if len(plan.series_widths) < 2:
+        raise InputError(f"the size series needs two or more widths; the {plan.size} plan has "
+                         f"{list(plan.series_widths)}")
+    main = flow_scenario(SERIES_FLOW, plan, options.fill)
+    widths = []
+    for width in plan.series_widths:
+        scenario = series_scenario(width, plan, options.fill)
+        if scenario.geometry.width == main.geometry.width and f"sim-{SERIES_FLOW.key}" in sims:
+            widths.append((width, scenario.geometry.n_particles, sims[f"sim-{SERIES_FLOW.key}"],
+                           measured[SERIES_FLOW.key], tracked[SERIES_FLOW.key]))
+            continue
+        name = f"series-{width:g}d"
+        inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
+        if options.engine != "lammps":
+            inputs["device"] = options.device
+        label = Flow(SERIES_FLOW.key, SERIES_FLOW.preset, f"{SERIES_FLOW.label} {width:g}d wide", SERIES_FLOW.study_time)
+        reporter.start(f"{name}-sim", f"the tall drain {width:g}d wide, {scenario.geometry.n_particles} particles")
+        sim = store.run(f"{name}-sim", inputs, _simulate_stage(label, scenario, options, None), resume=options.resume)
+        reporter.done(sim)
+        reporter.start(f"{name}-measure", "2.5d cells and 5d boxes, every frame")
+        meas = store.run(f"{name}-measure", {"run": sim.digest, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
+                         _measure_stage(sim.path("run.h5"), options.progress), resume=options.resume)
+        reporter.done(meas)
+        reporter.start(f"{name}-tracers", "5d lattice from t = 0")
+        trac = store.run(f"{name}-tracers", {"run": sim.digest, "fields": meas.digest, "spacing": 5.0},
+                         _tracers_stage(sim.path("run.h5"), meas.path("cells.nc"), options.progress),
+                         resume=options.resume)
+        reporter.done(trac)
+        widths.append((width, scenario.geometry.n_particles, sim, meas, trac))
+    reporter.start("size-series", f"the tall drain at {', '.join(f'{w:g}d' for w in plan.series_widths)}, analysed")
+    result = store.run("size-series", {"widths": [[w, n, m.digest, t.digest] for w, n, _, m, t in widths],
+                                       "plan": asdict(plan)},
+                       _series_stage(widths, plan, options.progress), resume=options.resume)
+    reporter.done(result)
+    return result
+
+
+def analyse_flows(store, sims, measured, tracked, plan, options, reporter, series: StageResult | None = None):
+    chosen = options.flows
+    flows = {f.key: (sims[f"sim-{f.key}"].path("run.h5"), measured[f.key].path("cells.nc")) for f in chosen}
     reporter.start("sizes", f"cells of {plan.element_sizes[0]:g}d to {plan.element_sizes[-1]:g}d on steady frames")
-    sizes = store.run("sizes", {"measured": [measured[f.key].digest for f in FLOWS], "plan": asdict(plan)},
+    sizes = store.run("sizes", {"measured": [measured[f.key].digest for f in chosen], "plan": asdict(plan)},
                       _sizes_stage(flows, plan, options.progress), resume=options.resume)
     reporter.done(sizes)
     reporter.start("analysis", "steady windows, postulates, fits, intervals")
-    inputs = {"measured": [measured[f.key].digest for f in FLOWS], "tracked": [tracked[f.key].digest for f in FLOWS],
+    inputs = {"measured": [measured[f.key].digest for f in chosen], "tracked": [tracked[f.key].digest for f in chosen],
               "sizes": sizes.digest, "plan": asdict(plan)}
-    analysis = store.run("analysis", inputs, _analysis_stage(sims, measured, tracked, sizes, plan, options.progress),
+    if series is not None:
+        inputs["size_series"] = series.digest
+    analysis = store.run("analysis", inputs,
+                         _analysis_stage(sims, measured, tracked, sizes, plan, options.progress, series),
                          resume=options.resume)
     reporter.done(analysis)
     return sizes, analysis
@@ -631,6 +749,9 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
         save("13_walls.png", lambda p: fg.walls_figure(
             numbers, p, title="the wall test: headline numbers without the elements near the side walls, the base "
                               "and the free surface, steady flow"))
+    # beyond the study: the size series
+    if len(numbers.get("size_series") or []) >= 2:
+        save("14_size_series.png", lambda p: fg.size_series_figure(numbers, p))
     return made
 
 
@@ -648,7 +769,7 @@ def _figures_stage(sims, measured, tracked, analysis, plan, progress=True):
 
 def _figures_inputs(analysis: StageResult, sims: dict) -> dict:
     """What the figures depend on: the numbers and the runs (whose frames some figures draw)."""
-    return {"analysis": analysis.digest, "runs": [sims[f"sim-{f.key}"].digest for f in FLOWS]}
+    return {"analysis": analysis.digest, "runs": [sims[f"sim-{f.key}"].digest for f in FLOWS if f"sim-{f.key}" in sims]}
 
 
 def write_report(out: Path, numbers: dict, figures: StageResult, results: list[StageResult]) -> Path:
@@ -664,9 +785,9 @@ def write_report(out: Path, numbers: dict, figures: StageResult, results: list[S
     return write_atomically(out / "report.html", lambda p: write_html(blocks, p, figures.folder))
 
 
-def _stored(store: StageStore) -> dict:
+def _stored(store: StageStore, flows: tuple[Flow, ...] = FLOWS) -> dict:
     """The finished stages of a reproduction folder, for ``granel figures``."""
-    names = [f"sim-{f.key}" for f in FLOWS] + [f"{kind}-{f.key}" for f in FLOWS for kind in ("measure", "tracers")]
+    names = [f"sim-{f.key}" for f in flows] + [f"{kind}-{f.key}" for f in flows for kind in ("measure", "tracers")]
     return {name: store.load(name) for name in names + ["sizes", "analysis"]}
 
 
@@ -685,10 +806,11 @@ def redraw(out) -> Path:
     record = open_folder(out, None)
     plan = _plan_from(record)
     store = StageStore(out)
-    stored = _stored(store)
+    flows = select_flows(record.get("flows"))
+    stored = _stored(store, flows)
     sims = {k: v for k, v in stored.items() if k.startswith("sim-")}
-    measured = {f.key: stored[f"measure-{f.key}"] for f in FLOWS}
-    tracked = {f.key: stored[f"tracers-{f.key}"] for f in FLOWS}
+    measured = {f.key: stored[f"measure-{f.key}"] for f in flows}
+    tracked = {f.key: stored[f"tracers-{f.key}"] for f in flows}
     figures = store.run("figures", _figures_inputs(stored["analysis"], sims),
                         _figures_stage(sims, measured, tracked, stored["analysis"], plan), force=True)
     numbers = json.loads(stored["analysis"].path("numbers.json").read_text())
@@ -696,10 +818,14 @@ def redraw(out) -> Path:
 
 
 def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: str = "lammps",
-              resume: bool = False, progress: bool = True, plan: Plan | None = None, device: str = "cpu") -> Path:
+              resume: bool = False, progress: bool = True, plan: Plan | None = None, device: str = "cpu",
+              flows=None, fill: str | None = None, size_series: bool = False) -> Path:
     """Run (or continue) the reproduction at ``size`` into the folder ``out``; returns the report's path.
     ``plan`` replaces :data:`PLANS` [size] (its ``size`` must be ``size``). ``np``: MPI ranks for LAMMPS,
-    CPU threads for the native engine; ``device``: the native engine's (cpu or cuda)."""
+    CPU threads for the native engine; ``device``: the native engine's (cpu or cuda); ``flows``: the keys
+    of the flows to run (default all three, :data:`FLOW_KEYS`); ``fill``: the fill protocol of every
+    container (default the presets': rain, or pour at paper size); ``size_series``: also the tall drain
+    at every width of ``plan.series_widths`` (:func:`size_series`), cited by the report."""
     if size not in PLANS:
         raise InputError(f"size {size!r}: expected one of {', '.join(PLANS)}")
     if np < 1:
@@ -707,31 +833,38 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     plan = PLANS[size] if plan is None else plan
     if plan.size != size:
         raise InputError(f"the plan is for size {plan.size!r}, not {size!r}")
-    options = Options(size, Path(out), np, engine, progress, resume, device)
+    chosen = select_flows(flows)
+    options = Options(size, Path(out), np, engine, progress, resume, device, chosen, fill)
     record = open_folder(options.out, size)
-    if record.get("plan") != json.loads(json.dumps(asdict(plan))):
+    keys = [f.key for f in chosen]
+    if record.get("plan") != json.loads(json.dumps(asdict(plan))) or record.get("flows", list(FLOW_KEYS)) != keys:
         record["plan"] = asdict(plan)
+        record["flows"] = keys
         _write_marker(options.out, record)
     store = StageStore(options.out)
     if progress:
-        estimate = estimate_seconds(plan, np)
+        estimate = estimate_seconds(plan, np, chosen, fill)
         done = [name for name in estimate if (options.out / name / "stage.json").is_file()]
         left = sum(v for k, v in estimate.items() if k not in done)
-        print(f"granel reproduce --size {size}: three flows ({', '.join(f.key for f in FLOWS)}); estimated "
+        print(f"granel reproduce --size {size}: {len(chosen)} flow{'s' if len(chosen) > 1 else ''} "
+              f"({', '.join(keys)}); estimated "
               f"{left / 60:.0f} min of simulation on {np} rank{'s' if np > 1 else ''}"
               + (f" ({len(done)} simulation stage{'s' if len(done) > 1 else ''} already done)" if done else "")
               + ", then the analysis", file=sys.stderr, flush=True)
-    reporter = _Reporter(progress, 3 * len(FLOWS) + 4)
+    n_series = 3 * sum(1 for w in plan.series_widths) + 1 if size_series else 0
+    reporter = _Reporter(progress, 3 * len(chosen) + 4 + n_series)
     sims = simulate_flows(store, plan, options, reporter)
     measured, tracked = measure_flows(store, sims, options, reporter)
-    sizes, analysis = analyse_flows(store, sims, measured, tracked, plan, options, reporter)
+    series = size_series(store, plan, options, reporter, sims, measured, tracked) if size_series else None
+    sizes, analysis = analyse_flows(store, sims, measured, tracked, plan, options, reporter, series)
     reporter.start("figures", "every figure as PNG")
     figures = store.run("figures", _figures_inputs(analysis, sims),
                         _figures_stage(sims, measured, tracked, analysis, plan, progress))
     reporter.done(figures)
     reporter.start("report", "report.html, report.md, numbers.json")
     numbers = json.loads(analysis.path("numbers.json").read_text())
-    results = [*sims.values(), *measured.values(), *tracked.values(), sizes, analysis, figures]
+    results = [*sims.values(), *measured.values(), *tracked.values(), *([series] if series else []), sizes,
+               analysis, figures]
     report = write_report(options.out, numbers, figures, results)
     if progress:
         total = sum(r.seconds for r in results)

@@ -36,7 +36,7 @@ _STUDY_LAW = HookeanHistory()
 __all__ = ["Geometry", "Material", "Protocol", "Output", "Scenario", "ScenarioError", "PRESETS", "SIZES", "preset"]
 
 FLOWS = ("drain", "push")
-FILLS = ("pour", "rain")
+FILLS = ("pour", "rain", "fast")
 SIZES = ("paper", "quick", "demo")
 
 
@@ -182,7 +182,10 @@ class Protocol:
     flow : "drain" (open the slit at t = 0, remove particles that leave) or
         "push" (freeze z < frozen_below, move the frozen x > 0 upward).
     fill : "pour" (insert from the top at ``pour_rate`` particles per tau, as
-        the study) or "rain" (all particles placed loosely at once).
+        the study), "rain" (all particles placed loosely at once, under
+        ``fill_top``) or "fast" (all at once in a gas at packing fraction 0.22,
+        quenched from its landing, settled on a time step of a 25th of the
+        collision time: docs/reproduce.md compares the three).
     settle_friction : friction used while settling (particles and walls);
         the study's packings (phi = 0.635) are reached by settling
         frictionless and restoring friction before the flow starts.

@@ -5,10 +5,12 @@
 physics:
 
 * **Phases.** Fill (``rain``: every particle at once, at random, in a loose
-  gas; ``pour``: batches at ``protocol.pour_rate`` per tau from a 2d layer
+  gas under ``fill_top``; ``fast``: the same in a gas only as tall as a
+  packing fraction of :data:`FAST_GAS_PHI` needs, whatever ``fill_top``;
+  ``pour``: batches at ``protocol.pour_rate`` per tau from a 2d layer
   under ``fill_top``, falling at 1 d/tau), settle with
   ``protocol.settle_friction`` until the kinetic energy per particle is below
-  ``protocol.settle_ke`` (quenching a landed packing every 2 tau), restore
+  ``protocol.settle_ke``, quenching a landed packing every 2 tau; restore
   the study's friction and settle briefly, quench, report the packing
   (:func:`granel.measurement.bulk_packing_fraction`); then the flow from
   t = 0: open the slit (drain) or freeze the base layer and move its right
@@ -58,6 +60,16 @@ QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench fr
 QUENCH_EVERY = 2.0  #: tau between quenches of a settling packing
 POUR_BATCH = 0.1  #: tau between batches of a pour
 POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
+#: packing fraction of the gas a ``fast`` fill rains from (LAMMPS's create_atoms random places 2,000
+#: spheres without overlap at 0.24, not at 0.30, with 1,000 tries each)
+FAST_GAS_PHI = 0.22
+#: a ``fast`` fill has landed once its kinetic energy is below this fraction of its peak: quench from then
+LANDED_FRACTION = 0.01
+#: a ``fast`` fill integrates on a time step of the collision time over this many steps (the study's
+#: time step resolves a collision in 50; at 25 the head-on restitution is within gamma_n dt (1 + e) / (2 e),
+#: 1.1 %, of the exact one (tests/engines/test_conformance_physics.py), and the
+#: material's own limit is 20), and goes back to the scenario's time step before the flow
+FAST_STEPS_PER_COLLISION = 25
 INSERT_EPS = 1e-3  #: d, gap between an inserted particle and a wall
 
 
@@ -180,9 +192,17 @@ class _Driver:
         if self.lock is not None and self.engine.is_root:
             self.lock.acquire()
 
-    def build(self):
+    @property
+    def gas_top(self) -> float:
+        """Top of the region the particles are rained or poured from (d): ``fill_top``, or for a ``fast``
+        fill the height of a gas at :data:`FAST_GAS_PHI` of the packing's particles."""
         g = self.s.geometry
-        self.engine.build(self.container, self.law, dt=self.dt, gravity=1.0, bottom=BOX_BOTTOM, top=g.fill_top + 2.0)
+        if self.s.protocol.fill != "fast":
+            return g.fill_top
+        return g.settled_height(FAST_GAS_PHI)
+
+    def build(self):
+        self.engine.build(self.container, self.law, dt=self.dt, gravity=1.0, bottom=BOX_BOTTOM, top=self.gas_top + 2.0)
         self.engine_ready()
 
     def _insert(self, block, n, seed, velocity, max_tries):
@@ -197,13 +217,14 @@ class _Driver:
 
     def rain(self):
         g, r = self.s.geometry, self.s.material.diameter / 2.0
-        block = self.container.interior(r + INSERT_EPS, g.fill_top, margin=r + INSERT_EPS)
+        top = self.gas_top
+        block = self.container.interior(r + INSERT_EPS, top, margin=r + INSERT_EPS)
         placed = self._insert(block, g.n_particles, self.s.seed, (0.0, 0.0, 0.0), 1000)
         if placed != g.n_particles:
             raise EngineError(
-                f"rain fill placed {placed} of {g.n_particles} particles without overlap below z = {g.fill_top} d; "
-                "raise geometry.fill_top (a loose gas needs about three times the packing's height) or use "
-                "protocol.fill = 'pour'"
+                f"{self.s.protocol.fill} fill placed {placed} of {g.n_particles} particles without overlap below "
+                f"z = {top:.4g} d; raise geometry.fill_top (a loose gas needs about three times the packing's "
+                "height) or use protocol.fill = 'pour'"
             )
 
     def pour(self, bar: _Progress) -> float:
@@ -222,46 +243,68 @@ class _Driver:
             bar.advance_to(t, f"pouring: {self.engine.n_particles()}/{g.n_particles} particles")
         return t
 
-    def settle(self, max_time: float, bar: _Progress, t_offset: float, label: str) -> tuple[float, bool]:
-        """Run until the kinetic energy per particle is below ``protocol.settle_ke``; returns (time, settled).
+    def settle(self, max_time: float, bar: _Progress, t_offset: float, label: str,
+               tol: float | None = None) -> tuple[float, bool]:
+        """Run until the kinetic energy per particle is below ``tol`` (default ``protocol.settle_ke``);
+        returns (time, settled).
 
-        Once the particles have landed (KE below QUENCH_BELOW) the packing is quenched every QUENCH_EVERY
-        tau: a frictionless packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective
-        rearrangements, and rolling rattlers never stop. The criterion is read at least one chunk after a
-        quench, so a packing out of equilibrium shows its motion again.
+        Once the particles have landed the packing is quenched every QUENCH_EVERY tau: a frictionless
+        packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective rearrangements, and
+        rolling rattlers never stop. Landed: KE below QUENCH_BELOW (``rain``, ``pour``), or below
+        LANDED_FRACTION of the largest KE of this phase (``fast``: its gas is still falling at 1e-1).
+        The criterion is read at least one chunk after a quench, so a packing out of equilibrium shows
+        its motion again.
         """
-        tol = self.s.protocol.settle_ke
-        t, last_quench = 0.0, None
+        tol = self.s.protocol.settle_ke if tol is None else tol
+        relative = self.s.protocol.fill == "fast"
+        t, last_quench, peak = 0.0, None, 0.0
         while True:
             self.engine.advance(self.steps(SETTLE_CHUNK))
             t += SETTLE_CHUNK
             n = self.engine.n_particles()
             ke = self.engine.kinetic_energy() / n if n else 0.0
+            peak = max(peak, ke)
             bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d")
             if ke < tol:
                 return t, True
             if t >= max_time - 1e-9:
                 return t, False
-            if ke < QUENCH_BELOW and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
+            landed = ke < LANDED_FRACTION * peak if relative else ke < QUENCH_BELOW
+            if landed and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
                 self.engine.quench()
                 last_quench = t
+
+    def coarse_timestep(self):
+        """A ``fast`` fill's time step (tau): the collision time over FAST_STEPS_PER_COLLISION, never finer
+        than the scenario's; the scenario's for the other fills."""
+        m = self.s.material
+        if self.s.protocol.fill != "fast":
+            return m.dt
+        return max(m.dt, m.collision_time() / FAST_STEPS_PER_COLLISION)
+
+    def use_timestep(self, dt: float):
+        if dt != self.dt:
+            self.engine.set_timestep(dt)
+            self.dt = dt
 
     def fill(self) -> FillReport:
         s, p = self.s, self.s.protocol
         t0 = time.perf_counter()
         self.build()
+        self.use_timestep(self.coarse_timestep())
         self.engine.set_friction(p.settle_friction, p.settle_friction)
         pour_estimate = s.geometry.n_particles / p.pour_rate if p.fill == "pour" else 0.0
         bar = _Progress(self.show, pour_estimate + p.max_settle_time + self.second_settle_time, "fill+settle")
         try:
             poured = 0.0
-            if p.fill == "rain":
+            if p.fill in ("rain", "fast"):
                 self.rain()
             else:
                 poured = self.pour(bar)
             t, settled = self.settle_then_restore_friction(bar, poured)
         finally:
             bar.close()
+        self.use_timestep(s.material.dt)
         report = self.report(poured + t, t0, settled)
         if not settled:
             warnings.warn(
@@ -313,10 +356,12 @@ class _Driver:
         # the fill that wrote it stopped at its max_settle_time, and this scenario allows longer:
         # go on settling from where it stopped
         bar = _Progress(self.show, self.s.protocol.max_settle_time + self.second_settle_time, "settle")
+        self.use_timestep(self.coarse_timestep())
         try:
             t, settled = self.settle_then_restore_friction(bar, 0.0)
         finally:
             bar.close()
+        self.use_timestep(self.s.material.dt)
         if not settled:
             warnings.warn(f"the packing from {packing} did not settle within protocol.max_settle_time = "
                           f"{self.s.protocol.max_settle_time} tau either; the run goes on from it", stacklevel=3)

@@ -187,6 +187,9 @@ def test_study_times_and_sizes():
 @pytest.mark.parametrize("args, message", [
     (["--np", "0"], "--np must be at least 1"),
     (["--size", "huge"], "invalid choice"),
+    (["--flows", "push"], "starts from the wide-drain packing; add wide-drain"),
+    (["--flows", "tall"], "expected one or more of tall-drain, wide-drain, push"),
+    (["--fill", "drop"], "invalid choice"),
 ])
 def test_reproduce_bad_options_are_one_line_errors(tmp_path, args, message):
     result = subprocess.run([sys.executable, "-m", "granel.cli", "reproduce", "--out", str(tmp_path / "r"), *args],
@@ -209,3 +212,18 @@ def test_reproduce_refuses_a_file_as_its_folder(tmp_path):
                             capture_output=True, text=True)
     assert result.returncode == 2 and "is a file" in result.stderr
     assert target.read_bytes() == b"precious"
+
+
+def test_flows_selection_and_the_size_series_scenarios():
+    from granel.errors import InputError
+    from granel.reproduce import FLOWS, PLANS, select_flows, series_scenario
+
+    assert select_flows(None) == FLOWS
+    assert [f.key for f in select_flows(["push", "wide-drain"])] == ["wide-drain", "push"], "the study's order"
+    with pytest.raises(InputError, match="add wide-drain"):
+        select_flows(["push"])
+    plan = PLANS["demo"]
+    heights = {series_scenario(w, plan).geometry.settled_height() for w in plan.series_widths}
+    assert max(heights) - min(heights) < 0.02, "the same packing height at every width"
+    s = series_scenario(24.0, plan, "fast")
+    assert s.geometry.width == 24.0 and s.protocol.fill == "fast" and s.geometry.n_particles == 4000

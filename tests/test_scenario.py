@@ -447,3 +447,11 @@ def test_doc_lists_every_key_with_its_default():
     for kind in (Geometry, Material, Protocol, Output):
         for f in dataclasses.fields(kind):
             assert f"| `{f.name}` |" in text, f.name
+
+
+def test_fill_protocols():
+    for fill in ("rain", "fast", "pour"):
+        s = preset("tall-silo", "demo").replace(protocol__fill=fill)
+        assert Scenario.from_toml(s.to_toml()) == s
+    with key_error("protocol.fill"):
+        preset("tall-silo", "demo").replace(protocol__fill="drop")

@@ -89,6 +89,9 @@ class Engine(Protocol):
     def set_friction(self, mu_particles: float, mu_walls: float) -> None:
         """Change the friction coefficients of the contact law (particles, walls) from now on."""
 
+    def set_timestep(self, dt: float) -> None:
+        """Integrate with the time step ``dt`` (tau) from now on (a fill may settle on a coarser one)."""
+
     def open_slit(self) -> None:
         """Remove the base under the slit of the container."""
 

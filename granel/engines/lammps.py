@@ -192,6 +192,13 @@ class LammpsEngine:
         self.state.update(mu_particles=float(mu_particles), mu_walls=float(mu_walls))
         self._define_dynamics()
 
+    def set_timestep(self, dt: float) -> None:
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise InputError(f"set_timestep: dt must be a positive number of tau, got {dt!r}")
+        self.dt = dt
+        self.lmp.command(f"timestep {dt!r}")
+
     def open_slit(self) -> None:
         if not self.container.has_slit:
             raise EngineError("open_slit: this container's base has no slit (slit_width = 0)")
@@ -323,11 +330,13 @@ class LammpsEngine:
         return self._give_properties(first, last, diameter, density, velocity)
 
     def _give_properties(self, first: int, last: int, diameter: float, density: float, velocity) -> np.ndarray:
-        """Size, density and one velocity for the new particles with ids first..last; returns their ids."""
+        """Size, density and (unless ``velocity`` is None) one velocity for the new particles with ids
+        first..last; returns their ids."""
         self.lmp.command(f"group granel_new id {first}:{last}")
         self.lmp.commands_list(particle_commands("granel_new", diameter, density))
-        vx, vy, vz = (float(v) for v in velocity)
-        self.lmp.command(f"velocity granel_new set {vx!r} {vy!r} {vz!r} units box")
+        if velocity is not None:
+            vx, vy, vz = (float(v) for v in velocity)
+            self.lmp.command(f"velocity granel_new set {vx!r} {vy!r} {vz!r} units box")
         self.lmp.command("group granel_new delete")
         self._max_id = last
         return np.arange(first, last + 1, dtype=np.int64)
@@ -335,7 +344,9 @@ class LammpsEngine:
     def insert(self, x, v, omega, *, diameter: float, density: float) -> np.ndarray:
         """Particles at given positions (N, 3) with velocities and spins; returns their new ids.
 
-        Meant for small, hand-made states (tests, a few tracer particles): one ``create_atoms single`` each.
+        All at once through the library's ``create_atoms`` (every rank passes the same arrays and keeps
+        the particles in its subdomain), then ``set`` for their size and density; spins one ``set`` per
+        spinning particle.
         """
         x, v, omega = (np.asarray(a, dtype=float).reshape(-1, 3) for a in (x, v, omega))
         if not len(x) == len(v) == len(omega):
@@ -345,14 +356,18 @@ class LammpsEngine:
             raise EngineError("insert: LAMMPS would reuse the id of a deleted particle; insert before deleting")
         if len(x) == 0:
             return np.zeros(0, np.int64)
-        for k, xk in enumerate(x.tolist()):
-            self.lmp.command(f"create_atoms 1 single {xk[0]!r} {xk[1]!r} {xk[2]!r} units box")
-            if self._tag_max() != first + k:
-                raise EngineError(f"insert: particle {k} at {xk} is outside the box; nothing was created")
-        ids = self._give_properties(first, first + len(x) - 1, diameter, density, (0.0, 0.0, 0.0))
-        for tag, vk, wk in zip(ids.tolist(), v.tolist(), omega.tolist()):
-            self.lmp.command(f"set atom {tag} vx {vk[0]!r} vy {vk[1]!r} vz {vk[2]!r} "
-                             f"omega {wk[0]!r} {wk[1]!r} {wk[2]!r}")
+        n, n_before = len(x), self.n_particles()
+        ids = list(range(first, first + n))
+        made = self.lmp.create_atoms(n, ids, [1] * n, x.ravel().tolist(), v.ravel().tolist())
+        if self.n_particles() - n_before != n:
+            lo = self.lmp.extract_box()[0]
+            hi = self.lmp.extract_box()[1]
+            raise EngineError(f"insert: {self.n_particles() - n_before} of {n} particles created ({made} on this "
+                              f"rank): every position must lie inside the box {lo} - {hi}")
+        ids = self._give_properties(first, first + n - 1, diameter, density, None)
+        for tag, wk in zip(ids.tolist(), omega.tolist()):
+            if any(wk):
+                self.lmp.command(f"set atom {tag} omega {wk[0]!r} {wk[1]!r} {wk[2]!r}")
         return ids
 
     def delete_below(self, z: float) -> int:

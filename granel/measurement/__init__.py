@@ -1,6 +1,6 @@
 """Measurement of granular elements on a grid of cells (docs/physics.md, "Measuring a granular element")."""
 
-from .bulk import bulk_packing_fraction
+from .bulk import bulk_packing_fraction, packing_structure
 from .coaxiality import CoaxialityStats, coaxiality, coaxiality_vs_threshold
 from .fields import PRIMARY, VARIABLES, measure, time_average
 from .grid import DEFAULT_CELL, CellGrid
@@ -8,6 +8,7 @@ from .packing import sphere_cuboid_volume
 
 __all__ = [
     "bulk_packing_fraction",
+    "packing_structure",
     "CellGrid",
     "CoaxialityStats",
     "DEFAULT_CELL",

@@ -26,3 +26,38 @@ def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margi
     keep_z = (z - grid.cell[2] / 2 >= margin_cells * grid.cell[2]) & (z + grid.cell[2] / 2 <= height - top_margin)
     sel = ds.phi.isel(x=slice(margin_cells, ds.sizes["x"] - margin_cells)).isel(z=np.flatnonzero(keep_z))
     return (float(sel.mean()) if sel.size else float("nan")), height
+
+
+def packing_structure(frame, wall_margin: float = 2.5, top_margin: float = 5.0, bins: int = 5) -> dict:
+    """What a settled packing is made of, in its bulk: packing fraction, coordination number and the
+    distribution of contact normals.
+
+    The bulk: particles whose centres are at least ``wall_margin`` (d) from the side walls (the box's x
+    limits) and the base (z = 0) and ``top_margin`` below the packing's height (the 99th percentile of
+    the particles' tops). A contact counts when it carries a force; the coordination number ``Z`` is
+    the mean number of particle-particle contacts of a bulk particle, ``rattlers`` the fraction of bulk
+    particles with fewer than 2. The normals are those of contacts between two bulk particles:
+    ``nz2`` and ``nx2`` are the means of n_z^2 and n_x^2 (1/3 each for an isotropic packing), and
+    ``nz_histogram`` the fractions of |n_z| in ``bins`` equal bins over [0, 1] (equal for isotropy).
+    Returns a dict with those keys and ``phi``, ``height`` (d) and ``n_bulk``.
+    """
+    phi, height = bulk_packing_fraction(frame)
+    x = frame.x
+    lo, hi = frame.box.lo, frame.box.hi
+    bulk = ((x[:, 0] > lo[0] + wall_margin) & (x[:, 0] < hi[0] - wall_margin) & (x[:, 2] > wall_margin)
+            & (x[:, 2] < height - top_margin))
+    c = frame.contacts
+    pair = (c.j >= 0) & (np.einsum("ij,ij->i", c.force, c.force) > 0.0)
+    i, j = c.i[pair], c.j[pair]
+    z = np.bincount(i, minlength=len(frame)) + np.bincount(j, minlength=len(frame))
+    both = bulk[i] & bulk[j]
+    d = frame.box.minimum_image(x[j[both]] - x[i[both]])
+    n = d / np.linalg.norm(d, axis=1)[:, None]
+    hist = np.histogram(np.abs(n[:, 2]), bins=bins, range=(0.0, 1.0))[0] / max(len(n), 1)
+    nb = int(bulk.sum())
+    return {"phi": phi, "height": height, "n_bulk": nb,
+            "Z": float(z[bulk].mean()) if nb else float("nan"),
+            "rattlers": float(np.mean(z[bulk] < 2)) if nb else float("nan"),
+            "nz2": float(np.mean(n[:, 2] ** 2)) if len(n) else float("nan"),
+            "nx2": float(np.mean(n[:, 0] ** 2)) if len(n) else float("nan"),
+            "nz_histogram": hist.tolist(), "n_contacts": int(len(n))}

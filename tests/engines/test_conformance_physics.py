@@ -72,6 +72,29 @@ def test_pair_head_on_restitution(engine_name):
     assert v[0, 0] + v[1, 0] == pytest.approx(0.0, abs=1e-12), "momentum is conserved"
 
 
+def test_set_timestep_integrates_on_the_new_step(engine_name):
+    """A fast fill settles on a coarser step: after set_timestep(2 dt), 200 steps are the time 400 steps of
+    dt were, and the collision's restitution is within that step's bound."""
+    v0, coarse = 1.0, 2 * DT
+    eng = make_engine(engine_name)
+    try:
+        eng.build(SlitSilo(20.0, 20.0), LAW, dt=DT, gravity=0.0, bottom=-5.0, top=10.0)
+        eng.insert([(-0.51, 10.0, 5.0), (0.51, 10.0, 5.0)], [(v0 / 2, 0, 0), (-v0 / 2, 0, 0)], np.zeros((2, 3)),
+                   diameter=2 * R, density=DENSITY)
+        eng.set_timestep(coarse)
+        eng.advance(200)
+        frame = eng.snapshot(200 * coarse)
+    finally:
+        eng.close()
+    v = frame.v[np.argsort(frame.ids)]
+    *_, e_exact = _normal(0.5)
+    tol = _restitution_tol(0.5) * coarse / DT
+    assert (v[1, 0] - v[0, 0]) / v0 == pytest.approx(e_exact, rel=tol)
+    assert (v[1, 0] - v[0, 0]) / v0 != pytest.approx(e_exact, rel=1e-6), "the coarse step is not the exact one"
+    # they touch after 0.02 tau and part after about 0.025: 200 steps of dt would end inside the collision
+    assert np.ptp(frame.x[:, 0]) > 1.005, "apart again: 200 coarse steps lasted 0.04 tau"
+
+
 def test_wall_head_on_restitution(engine_name):
     v0 = 1.0
     v, _ = _collide(engine_name, [((0.0, 10.0, 0.51), (0, 0, -v0), (0, 0, 0))], 400)

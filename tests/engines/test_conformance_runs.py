@@ -118,6 +118,22 @@ def test_pour_creates_every_particle_with_fresh_ids(engine_name, tmp_path):
     assert f.x[:, 2].max() < 16.0, "all fell from the pouring layer and came to rest below it"
 
 
+def test_fast_fill_rains_from_a_denser_gas_and_settles(engine_name, tmp_path):
+    from granel.simulate import FAST_GAS_PHI
+
+    scenario = tiny_push(protocol__fill="fast", geometry__n_particles=300, protocol__max_settle_time=40.0)
+    gas_top = scenario.geometry.settled_height(FAST_GAS_PHI)
+    assert gas_top < scenario.geometry.fill_top, "the fast fill's gas is lower than the rain's"
+    summary = simulate(scenario, make_engine(engine_name), tmp_path / "f.h5", until=0.0)
+    assert summary.fill.n_particles == 300 and summary.fill.settled
+    with granel.load(tmp_path / "f.h5") as run:
+        f = run[0]
+        assert run.box.hi[2] <= gas_top + 2.0 + 1e-9, "the box is only as tall as the gas"
+    assert np.unique(f.ids).size == 300 and f.ids.min() >= 1
+    assert f.x[:, 2].max() < scenario.geometry.settled_height() + 3.0, "the gas fell and came to rest"
+    assert float(np.mean(f.v ** 2)) < 1e-3
+
+
 def test_arguments_are_checked_before_any_work(engine_name, tmp_path):
     engine = make_engine(engine_name)
     try:

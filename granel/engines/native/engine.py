@@ -335,6 +335,15 @@ class NativeEngine:
         self._geometry()
         self._changed()
 
+    def set_timestep(self, dt: float) -> None:
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise InputError(f"set_timestep: dt must be a positive number of tau, got {dt!r}")
+        self._k.download(self.s)
+        self.dt = dt
+        self._geometry()
+        self._changed()
+
     def open_slit(self) -> None:
         if not self.container.has_slit:
             raise EngineError("open_slit: this container's base has no slit (slit_width = 0)")

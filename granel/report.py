@@ -19,6 +19,7 @@ import html
 import math
 from pathlib import Path
 
+from .analysis import FAVOURED, READINGS
 from .study import JOP_FORTERRE_POULIQUEN_2006, STUDY
 
 __all__ = ["report_blocks", "numbers_table", "verdicts_at_a_glance", "write_markdown", "write_html"]
@@ -225,20 +226,8 @@ def _reasons(numbers: dict, key: str | None, path, study: float, untested=(), re
 
 # ------------------------------------------------------------------ coaxiality readings
 
-#: readings of the coaxiality angle, in the table's order: key -> (window, averaged, windows, plane)
-_READINGS = {
-    "instantaneous_3d": (1, None, None, "3d"),
-    "instantaneous_xz": (1, None, None, "xz"),
-    "window20_tensors_overlapping_3d": (20, "tensors", "overlapping", "3d"),
-    "window20_tensors_overlapping_xz": (20, "tensors", "overlapping", "xz"),
-    "window20_tensors_disjoint_3d": (20, "tensors", "disjoint", "3d"),
-    "window20_tensors_disjoint_xz": (20, "tensors", "disjoint", "xz"),
-    "window20_angles_overlapping_3d": (20, "angles", "overlapping", "3d"),
-    "window20_angles_overlapping_xz": (20, "angles", "overlapping", "xz"),
-    "window20_angles_disjoint_3d": (20, "angles", "disjoint", "3d"),
-    "window20_angles_disjoint_xz": (20, "angles", "disjoint", "xz"),
-}
-_FAVOURED = {"plane": "xz", "averaged": "tensors", "windows": "overlapping"}
+#: readings of the coaxiality angle, in the table's order, and the one favoured (granel.analysis)
+_READINGS, _FAVOURED = READINGS, FAVOURED
 
 
 def _favoured(numbers: dict) -> dict:

@@ -38,6 +38,7 @@ import numpy as np
 from .errors import EngineError, InputError, MissingInputError
 from .outputs import write_atomically
 from .scenario import Scenario, preset
+from .simulate import FAST_STEPS_PER_COLLISION
 from .stages import StageResult, StageStore
 
 __all__ = ["Flow", "FLOWS", "Plan", "PLANS", "reproduce", "redraw", "estimate_seconds", "select_flows"]
@@ -136,6 +137,9 @@ PLANS = {
 RATE_PER_RANK_FILL = 2.9e6
 RATE_PER_RANK_FLOW = 2.8e6
 FILL_TAU_PER_HEIGHT = 0.6
+#: a fast fill (a gas at phi 0.22) settled in 42 and 51 tau (seeds 1, 2) the 17.2d packing of the demo tall
+#: silo (benchmarks/bench_fill.py): about 2.7 tau per d of packing height, on its coarse time step
+FAST_FILL_TAU_PER_HEIGHT = 2.7
 
 
 def flow_scenario(flow: Flow, plan: Plan, fill: str | None = None) -> Scenario:
@@ -179,6 +183,9 @@ def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fi
             settle = FILL_TAU_PER_HEIGHT * s.geometry.fill_top
             if s.protocol.fill == "pour":
                 fill = 0.5 * n * n / s.protocol.pour_rate + n * 0.5 * settle
+            elif s.protocol.fill == "fast":  # on a coarser step: in units of the scenario's steps
+                coarse = max(s.material.dt, s.material.collision_time() / FAST_STEPS_PER_COLLISION)
+                fill = n * FAST_FILL_TAU_PER_HEIGHT * s.geometry.settled_height() * s.material.dt / coarse
             else:
                 fill = n * settle
         seconds = (fill / RATE_PER_RANK_FILL + n * s.protocol.flow_time / RATE_PER_RANK_FLOW) * steps_per_tau / scale

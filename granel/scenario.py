@@ -183,9 +183,9 @@ class Protocol:
         "push" (freeze z < frozen_below, move the frozen x > 0 upward).
     fill : "pour" (insert from the top at ``pour_rate`` particles per tau, as
         the study), "rain" (all particles placed loosely at once, under
-        ``fill_top``) or "fast" (all at once in a gas at packing fraction 0.22,
-        quenched from its landing, settled on a time step of a 25th of the
-        collision time: docs/reproduce.md compares the three).
+        ``fill_top``) or "fast" (the default: all at once in a gas at packing
+        fraction 0.22, settled on a time step of a 25th of the collision
+        time; docs/reproduce.md compares the three).
     settle_friction : friction used while settling (particles and walls);
         the study's packings (phi = 0.635) are reached by settling
         frictionless and restoring friction before the flow starts.
@@ -199,7 +199,7 @@ class Protocol:
     """
 
     flow: str = "drain"
-    fill: str = "rain"
+    fill: str = "fast"
     pour_rate: float = 123.0
     settle_friction: float = 0.0
     settle_ke: float = 1.0e-5
@@ -438,6 +438,5 @@ def preset(name: str, size: str = "demo") -> Scenario:
     if size not in SIZES:
         raise ScenarioError(f"unknown size {size!r}; sizes are {', '.join(SIZES)}")
     geometry = Geometry(**_GEOMETRY[name][size])
-    fill = "pour" if size == "paper" else "rain"
-    protocol = Protocol(fill=fill, flow_time=_FLOW_TIME[size], **_PROTOCOL[name])
+    protocol = Protocol(flow_time=_FLOW_TIME[size], **_PROTOCOL[name])
     return Scenario(name=f"{name}/{size}", geometry=geometry, protocol=protocol)

@@ -6,7 +6,8 @@ physics:
 
 * **Phases.** Fill (``rain``: every particle at once, at random, in a loose
   gas under ``fill_top``; ``fast``: the same in a gas only as tall as a
-  packing fraction of :data:`FAST_GAS_PHI` needs, whatever ``fill_top``;
+  packing fraction of :data:`FAST_GAS_PHI` needs, whatever ``fill_top``,
+  settled on a time step of a 25th of the collision time;
   ``pour``: batches at ``protocol.pour_rate`` per tau from a 2d layer
   under ``fill_top``, falling at 1 d/tau), settle with
   ``protocol.settle_friction`` until the kinetic energy per particle is below
@@ -63,8 +64,6 @@ POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
 #: packing fraction of the gas a ``fast`` fill rains from (LAMMPS's create_atoms random places 2,000
 #: spheres without overlap at 0.24, not at 0.30, with 1,000 tries each)
 FAST_GAS_PHI = 0.22
-#: a ``fast`` fill has landed once its kinetic energy is below this fraction of its peak: quench from then
-LANDED_FRACTION = 0.01
 #: a ``fast`` fill integrates on a time step of the collision time over this many steps (the study's
 #: time step resolves a collision in 50; at 25 the head-on restitution is within gamma_n dt (1 + e) / (2 e),
 #: 1.1 %, of the exact one (tests/engines/test_conformance_physics.py), and the
@@ -243,34 +242,30 @@ class _Driver:
             bar.advance_to(t, f"pouring: {self.engine.n_particles()}/{g.n_particles} particles")
         return t
 
-    def settle(self, max_time: float, bar: _Progress, t_offset: float, label: str,
-               tol: float | None = None) -> tuple[float, bool]:
-        """Run until the kinetic energy per particle is below ``tol`` (default ``protocol.settle_ke``);
-        returns (time, settled).
+    def settle(self, max_time: float, bar: _Progress, t_offset: float, label: str) -> tuple[float, bool]:
+        """Run until the kinetic energy per particle is below ``protocol.settle_ke``; returns (time, settled).
 
-        Once the particles have landed the packing is quenched every QUENCH_EVERY tau: a frictionless
-        packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective rearrangements, and
-        rolling rattlers never stop. Landed: KE below QUENCH_BELOW (``rain``, ``pour``), or below
-        LANDED_FRACTION of the largest KE of this phase (``fast``: its gas is still falling at 1e-1).
-        The criterion is read at least one chunk after a quench, so a packing out of equilibrium shows
-        its motion again.
+        Once the particles have landed (KE below QUENCH_BELOW) the packing is quenched every QUENCH_EVERY
+        tau: a frictionless packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective
+        rearrangements, and rolling rattlers never stop. (Quenching sooner or more often does not help:
+        quenched every 0.5 tau from its landing, the demo tall silo settled in 38.5 tau instead of 36;
+        the motion that remains is the packing finding its last contacts, at constant phi, and a
+        quench restarts it from rest; docs/reproduce.md.) The criterion is read at least one chunk
+        after a quench, so a packing out of equilibrium shows its motion again.
         """
-        tol = self.s.protocol.settle_ke if tol is None else tol
-        relative = self.s.protocol.fill == "fast"
-        t, last_quench, peak = 0.0, None, 0.0
+        tol = self.s.protocol.settle_ke
+        t, last_quench = 0.0, None
         while True:
             self.engine.advance(self.steps(SETTLE_CHUNK))
             t += SETTLE_CHUNK
             n = self.engine.n_particles()
             ke = self.engine.kinetic_energy() / n if n else 0.0
-            peak = max(peak, ke)
             bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d")
             if ke < tol:
                 return t, True
             if t >= max_time - 1e-9:
                 return t, False
-            landed = ke < LANDED_FRACTION * peak if relative else ke < QUENCH_BELOW
-            if landed and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
+            if ke < QUENCH_BELOW and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
                 self.engine.quench()
                 last_quench = t
 

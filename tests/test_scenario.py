@@ -121,7 +121,7 @@ def test_paper_presets_are_the_studys_three_flows():
     for s in (tall, wide, push):
         assert s.geometry.depth == 8.0 and s.geometry.orifice_width == 6.0
         assert s.geometry.frozen_below == 7.5 and s.geometry.push_speed == 0.2
-        assert s.geometry.fill_top == 160.0 and s.protocol.fill == "pour"
+        assert s.geometry.fill_top == 160.0 and s.protocol.fill == "fast"
         assert s.material == Material() and s.output.snapshot_interval == 0.2
     assert tall.protocol.pour_rate == 123.0
     assert wide.protocol.pour_rate == 379.0 and push.protocol.pour_rate == 379.0
@@ -148,7 +148,7 @@ def test_reduced_sizes_shrink_widths_and_heights_only(name, size):
     assert small.protocol.flow == paper.protocol.flow
     assert g.width < G.width and g.fill_top < G.fill_top and g.n_particles < G.n_particles
     assert g.settled_height() < G.settled_height()
-    assert small.protocol.fill == "rain"
+    assert small.protocol.fill == paper.protocol.fill == "fast"
 
 
 @pytest.mark.parametrize("size", SIZES)
@@ -438,7 +438,7 @@ def test_doc_preset_table_matches_the_code():
         g, p = s.geometry, s.protocol
         assert (float(width), float(depth), int(n.replace(",", ""))) == (g.width, g.depth, g.n_particles)
         assert (float(settled), float(fill_top)) == (round(g.settled_height(), 1), g.fill_top)
-        assert fill == ("rain" if p.fill == "rain" else f"pour, {p.pour_rate:g}/tau")
+        assert fill == (p.fill if p.fill != "pour" else f"pour, {p.pour_rate:g}/tau")
         assert (flow, float(flow_time)) == (p.flow, p.flow_time)
 
 

@@ -11,7 +11,7 @@ from .errors import InputError
 
 __all__ = ["field_maps", "phi_I0_figure", "coaxiality_figure", "element_figure", "lode_figure", "flow_maps",
            "principal_figure", "lagrangian_figure", "coaxiality_detail_figure", "element_size_figure", "mu_I_figure",
-           "steady_figure", "walls_figure"]
+           "steady_figure", "walls_figure", "size_series_figure"]
 
 #: Default maps: (variable, label with units, colour map).
 MAPS = {
@@ -678,6 +678,19 @@ def steady_figure(series: dict, path, title: str | None = None):
     return fig
 
 
+def _study_lines(axes):
+    """The study's values, dotted, on the headline panels: mu's range, the instantaneous and windowed
+    coaxiality, the phi-|I0| slope (first reading) and intercept (panels 0 to 4, in that order)."""
+    from .study import STUDY
+
+    for value in STUDY["mu_range"].value:
+        axes[0].axhline(value, color="k", ls=":", lw=1)
+    axes[1].axhline(STUDY["coaxiality_instantaneous"].value, color="k", ls=":", lw=1, label="the study")
+    axes[2].axhline(STUDY["coaxiality_window20"].value, color="k", ls=":", lw=1, label="the study")
+    axes[3].axhline(-STUDY["phi_I0_slope"].value, color="k", ls=":", lw=1, label="the study (first reading)")
+    axes[4].axhline(STUDY["phi_I0_intercept"].value, color="k", ls=":", lw=1, label="the study")
+
+
 def walls_figure(numbers: dict, path, title: str | None = None):
     """The wall test (numbers.json's ``away_from_walls``): each headline number against the distance (d)
     from the side walls, the base and the free surface within which elements are left out (0: all
@@ -686,7 +699,6 @@ def walls_figure(numbers: dict, path, title: str | None = None):
     norms, all flows pooled). Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
-    from .study import STUDY
 
     flows = {k: f for k, f in numbers["flows"].items() if f.get("away_from_walls")}
     if not flows:
@@ -740,13 +752,7 @@ def walls_figure(numbers: dict, path, title: str | None = None):
         for k, part in ((3, "slope"), (4, "intercept")):
             for n, (norm, name) in enumerate((("frobenius", "|D$_0$| Frobenius"), ("gamma_dot", "$\\dot\\gamma$"))):
                 plot(k, axes[k], points(pooled, ("phi_I0", norm, part)), name, FLOW_COLOURS[n], "o", 0.1 * n)
-    lo, hi = STUDY["mu_range"].value
-    for value in (lo, hi):
-        axes[0].axhline(value, color="k", ls=":", lw=1)
-    axes[1].axhline(STUDY["coaxiality_instantaneous"].value, color="k", ls=":", lw=1, label="the study")
-    axes[2].axhline(STUDY["coaxiality_window20"].value, color="k", ls=":", lw=1, label="the study")
-    axes[3].axhline(-STUDY["phi_I0_slope"].value, color="k", ls=":", lw=1, label="the study (first reading)")
-    axes[4].axhline(STUDY["phi_I0_intercept"].value, color="k", ls=":", lw=1, label="the study")
+    _study_lines(axes)
     titles = ("$\\mu$: 5 %, median, 95 % (2.5d cells)\nthe study's 0.2 to 0.6 dotted",
               "T$_0$-D$_0$ angle, instantaneous (5d boxes)", "T$_0$-D$_0$ angle, 20-snapshot window\n(tensors averaged)",
               "$\\phi$-|I$_0$| slope b (all flows)", "$\\phi$-|I$_0$| intercept a (all flows)")
@@ -821,13 +827,7 @@ def size_series_figure(numbers: dict, path, title: str | None = None):
     plot(3, ("phi_I0", "frobenius", "slope"), "slope b", FLOW_COLOURS[0], "o", source="pooled")
     plot(4, ("phi_I0", "frobenius", "intercept"), "intercept a", FLOW_COLOURS[0], "o", source="pooled")
     plot(5, ("dilation_mu",), "dilation mu", FLOW_COLOURS[0], "o", source="lagrangian")
-    lo, hi = STUDY["mu_range"].value
-    for value in (lo, hi):
-        axes[0].axhline(value, color="k", ls=":", lw=1)
-    axes[1].axhline(STUDY["coaxiality_instantaneous"].value, color="k", ls=":", lw=1, label="the study")
-    axes[2].axhline(STUDY["coaxiality_window20"].value, color="k", ls=":", lw=1, label="the study")
-    axes[3].axhline(-STUDY["phi_I0_slope"].value, color="k", ls=":", lw=1, label="the study (first reading)")
-    axes[4].axhline(STUDY["phi_I0_intercept"].value, color="k", ls=":", lw=1, label="the study")
+    _study_lines(axes)
     axes[5].axhline(STUDY["dilation_mu"].value, color="k", ls=":", lw=1, label="the study")
     titles = ("$\\mu$: 5 %, median, 95 % (2.5d cells)", "T$_0$-D$_0$ angle, instantaneous (5d boxes)",
               "T$_0$-D$_0$ angle, 20-snapshot window", "$\\phi$-|I$_0$| slope b", "$\\phi$-|I$_0$| intercept a",

@@ -306,7 +306,6 @@ def numbers_table(numbers: dict) -> list[list[str]]:
     """Rows of quantity | study | granel (95 % interval) | granel away from the boundaries | verdict |
     measured on."""
     rows = []
-    size = numbers["size"]
     thr = numbers["threshold"]
     for key, f in numbers["flows"].items():
         steady = f.get("steady")

@@ -100,7 +100,7 @@ class Plan:
         variants, e.g. ``(("geometry__n_particles", 500),)``); none in :data:`PLANS`.
     series_widths : container widths (d) of the size series (``reproduce(size_series=True)``): the
         tall drain again at each width, with the particles scaled so that the packing's height stays,
-        the same protocol, measured and analysed on its own (:func:`size_series`).
+        the same protocol, measured and analysed on its own (:func:`run_size_series`).
     """
 
     size: str
@@ -531,7 +531,7 @@ def _series_stage(widths: list[tuple[float, int, StageResult, StageResult, Stage
     return compute
 
 
-def size_series(store, plan: Plan, options: Options, reporter, sims: dict, measured: dict, tracked: dict) -> StageResult:
+def run_size_series(store, plan: Plan, options: Options, reporter, sims: dict, measured: dict, tracked: dict) -> StageResult:
     """The size series: the tall drain at each of ``plan.series_widths`` (the main tall drain's stages
     where its width is one of them), each simulated, measured and tracked as the main flows are, then
     analysed on its own (stage ``size-series``, ``series.json``)."""
@@ -831,8 +831,8 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     ``plan`` replaces :data:`PLANS` [size] (its ``size`` must be ``size``). ``np``: MPI ranks for LAMMPS,
     CPU threads for the native engine; ``device``: the native engine's (cpu or cuda); ``flows``: the keys
     of the flows to run (default all three, :data:`FLOW_KEYS`); ``fill``: the fill protocol of every
-    container (default the presets': rain, or pour at paper size); ``size_series``: also the tall drain
-    at every width of ``plan.series_widths`` (:func:`size_series`), cited by the report."""
+    container (default the presets': fast); ``size_series``: also the tall drain
+    at every width of ``plan.series_widths`` (:func:`run_size_series`), cited by the report."""
     if size not in PLANS:
         raise InputError(f"size {size!r}: expected one of {', '.join(PLANS)}")
     if np < 1:
@@ -862,7 +862,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     reporter = _Reporter(progress, 3 * len(chosen) + 4 + n_series)
     sims = simulate_flows(store, plan, options, reporter)
     measured, tracked = measure_flows(store, sims, options, reporter)
-    series = size_series(store, plan, options, reporter, sims, measured, tracked) if size_series else None
+    series = run_size_series(store, plan, options, reporter, sims, measured, tracked) if size_series else None
     sizes, analysis = analyse_flows(store, sims, measured, tracked, plan, options, reporter, series)
     reporter.start("figures", "every figure as PNG")
     figures = store.run("figures", _figures_inputs(analysis, sims),

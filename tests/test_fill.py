@@ -17,25 +17,14 @@ import pytest
 
 import granel
 from granel.measurement import packing_structure
+from helpers import skip_without_lammps
 
 pytestmark = pytest.mark.slow
 
 
-def _lammps_problem() -> str | None:
-    from granel.engines.lammps_library import import_lammps
-
-    try:
-        import_lammps()
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        return str(exc)
-    return None
-
-
 @pytest.fixture(scope="module")
 def packings(tmp_path_factory):
-    why = _lammps_problem()
-    if why is not None:
-        pytest.skip(f"LAMMPS is not usable here ({why})")
+    skip_without_lammps()
     out = {}
     folder = tmp_path_factory.mktemp("fills")
     for fill in ("rain", "fast"):

@@ -214,11 +214,34 @@ class _Driver:
             self.max_id = int(ids.max())
         return len(ids)
 
+    def _insert_gas(self, block, n: int) -> int:
+        """``n`` spheres at random without overlap in ``block``, placed by granel (granel.engines.insertion:
+        the same positions for every engine and rank count, in time linear in n; LAMMPS's create_atoms
+        random took 0.9 s for 4,000 spheres and 13.8 s for 16,000) and inserted at rest in one call."""
+        import numpy as np
+
+        from .engines.insertion import random_positions
+
+        m = self.s.material
+        lo = np.array([block.lo[0], 0.0, block.lo[2]])
+        hi = np.array([block.hi[0], self.s.geometry.depth, block.hi[2]])
+        x = random_positions(np.zeros((0, 3)), lo, hi, n, m.diameter, 1000, self.s.seed, self.s.geometry.depth)
+        if len(x) == 0:
+            return 0
+        ids = self.engine.insert(x, np.zeros_like(x), np.zeros_like(x), diameter=m.diameter, density=m.density)
+        if ids.min() <= self.max_id:
+            raise EngineError(f"engine {self.engine.name} gave a new particle the used id {int(ids.min())}")
+        self.max_id = int(ids.max())
+        return len(ids)
+
     def rain(self):
         g, r = self.s.geometry, self.s.material.diameter / 2.0
         top = self.gas_top
         block = self.container.interior(r + INSERT_EPS, top, margin=r + INSERT_EPS)
-        placed = self._insert(block, g.n_particles, self.s.seed, (0.0, 0.0, 0.0), 1000)
+        if self.s.protocol.fill == "fast":
+            placed = self._insert_gas(block, g.n_particles)
+        else:
+            placed = self._insert(block, g.n_particles, self.s.seed, (0.0, 0.0, 0.0), 1000)
         if placed != g.n_particles:
             raise EngineError(
                 f"{self.s.protocol.fill} fill placed {placed} of {g.n_particles} particles without overlap below "

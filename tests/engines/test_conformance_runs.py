@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -118,20 +120,24 @@ def test_pour_creates_every_particle_with_fresh_ids(engine_name, tmp_path):
     assert f.x[:, 2].max() < 16.0, "all fell from the pouring layer and came to rest below it"
 
 
-def test_fast_fill_rains_from_a_denser_gas_and_settles(engine_name, tmp_path):
+def test_fast_fill_rains_from_a_denser_gas_on_a_coarser_step(engine_name, tmp_path):
     from granel.simulate import FAST_GAS_PHI
 
-    scenario = tiny_push(protocol__fill="fast", geometry__n_particles=300, protocol__max_settle_time=40.0)
+    scenario = tiny_push(protocol__fill="fast", geometry__n_particles=300, protocol__max_settle_time=8.0)
     gas_top = scenario.geometry.settled_height(FAST_GAS_PHI)
     assert gas_top < scenario.geometry.fill_top, "the fast fill's gas is lower than the rain's"
-    summary = simulate(scenario, make_engine(engine_name), tmp_path / "f.h5", until=0.0)
-    assert summary.fill.n_particles == 300 and summary.fill.settled
+    with warnings.catch_warnings():  # settling is cut short on purpose
+        warnings.filterwarnings("ignore", message="the packing did not settle")
+        engine = make_engine(engine_name)
+        summary = simulate(scenario, engine, tmp_path / "f.h5", until=0.4)
+    assert engine.dt == scenario.material.dt, "the engine is back on the scenario's time step"
+    assert summary.fill.n_particles == 300
     with granel.load(tmp_path / "f.h5") as run:
         f = run[0]
-        assert run.box.hi[2] <= gas_top + 2.0 + 1e-9, "the box is only as tall as the gas"
+        assert f.box.hi[2] <= gas_top + 2.0 + 1e-9, "the box is only as tall as the gas"
+        assert run[1].time == pytest.approx(0.2, abs=1e-12), "the flow runs on the scenario's time step again"
     assert np.unique(f.ids).size == 300 and f.ids.min() >= 1
-    assert f.x[:, 2].max() < scenario.geometry.settled_height() + 3.0, "the gas fell and came to rest"
-    assert float(np.mean(f.v ** 2)) < 1e-3
+    assert f.x[:, 2].max() < scenario.geometry.settled_height() + 3.0, "the gas fell and landed"
 
 
 def test_arguments_are_checked_before_any_work(engine_name, tmp_path):

@@ -290,7 +290,7 @@ class NativeEngine:
                       velocity=(0.0, 0.0, 0.0), min_distance: float | None = None, max_tries: int = 1000) -> np.ndarray:
         """Up to ``n`` spheres at uniformly random points of ``block`` (clipped to the container), each at
         least ``min_distance`` (default: one diameter) from every other; ``max_tries`` draws per sphere."""
-        from .insertion import random_positions  # noqa: PLC0415
+        from ..insertion import random_positions  # noqa: PLC0415
 
         if n <= 0:
             return np.zeros(0, np.int64)

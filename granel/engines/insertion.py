@@ -1,4 +1,6 @@
-"""Random insertion without overlap (``create_atoms random ... overlap``), deterministic for a seed."""
+"""Random insertion without overlap (as ``create_atoms random ... overlap``), deterministic for a seed: the
+native engine's insert_random, and the gas of a ``fast`` fill for every engine (a cell hash: linear in the
+number of spheres, where LAMMPS's create_atoms random checks every placed sphere)."""
 
 from __future__ import annotations
 

@@ -839,9 +839,10 @@ def size_series_figure(numbers: dict, path, title: str | None = None):
         ax.axvline(study_width, color="0.6", ls="--", lw=1)
         ax.set_xlim(0.0, max(max(widths), study_width) * 1.08)
         ax.set_title(titles[k] + ("" if drawn[k] else "\n(no value at any width)"), fontsize=9)
-        _label(ax, "container width (d); dashed: the study's 50 d", ylabels[k], legend=bool(drawn[k]), fontsize=6)
+        _label(ax, "container width (d)", ylabels[k], legend=bool(drawn[k]), fontsize=6)
     if not any(drawn):
         raise InputError("size_series_figure: the size series holds no value at any width")
-    fig.suptitle(title or f"the size series: the tall drain at {', '.join(f'{w:g}' for w in widths)} d, steady flow")
+    fig.suptitle(title or f"the size series: the tall drain at {', '.join(f'{w:g}' for w in widths)} d, steady flow "
+                          f"(dashed: the study's {study_width:g} d; dotted: its values)")
     fig.savefig(path, dpi=110)
     return fig

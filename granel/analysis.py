@@ -364,6 +364,10 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
     return out
 
 
+#: what the analysis computes, for the stage digests of granel reproduce (granel.stages): raise it when
+#: numbers.json changes, so a reproduction made by an older granel recomputes its analysis and figures
+#: instead of reusing them (2: every coaxiality reading, the wall test, the size series)
+ANALYSIS_VERSION = 2
 #: the study's time-averaging window (snapshots)
 WINDOW = 20
 #: the readings of the coaxiality angle: name -> (window, what is averaged, window placement, plane).

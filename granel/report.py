@@ -517,12 +517,16 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
         other_e = _get(_readings_of(co), (other, "estimate"))
         found.append(f"{flows[k]['label']}: {_short(e)} deg (study {study:g}; the other plane "
                      f"{_short(other_e)})")
-        decided.append(None if e.get("low") is None or (e["low"] <= study and _wide(e)) else e["low"] <= study)
+        decided.append((flows[k]["label"], None if e.get("low") is None or (e["low"] <= study and _wide(e))
+                        else e["low"] <= study))
+    outcomes = [d for _, d in decided]
     verdict = ("cannot tell at this size (no interval, or one wider than the value)" if not decided or
-               any(d is None for d in decided) else
-               "holds, as in the study (the mean angle is no larger than the study's)" if all(decided) else
-               "fails in every flow (the mean angle is larger than the study's)" if not any(decided) else
-               "holds in some flows, fails in others")
+               all(d is None for d in outcomes) else
+               "holds, as in the study (the mean angle is no larger than the study's)" if all(outcomes) else
+               "fails in every flow (the mean angle is larger than the study's)" if not any(outcomes) and
+               None not in outcomes else
+               "; ".join(f"{label}: {'cannot tell (interval too wide)' if d is None else 'holds' if d else 'fails'}"
+                         for label, d in decided))
     rows.append(["coaxiality of T0 and D0", verdict, "; ".join(found) or "n/a",
                  f"{' / '.join(sorted(used)) or 'n/a'}; 5d boxes, |D0| > {numbers['threshold']:g}/tau; holds when "
                  "granel's interval reaches down to the study's value",

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .analysis import ANALYSIS_VERSION
 from .errors import EngineError, InputError, MissingInputError
 from .outputs import write_atomically
 from .scenario import Scenario, preset
@@ -566,7 +567,7 @@ def run_size_series(store, plan: Plan, options: Options, reporter, sims: dict, m
         widths.append((width, scenario.geometry.n_particles, sim, meas, trac))
     reporter.start("size-series", f"the tall drain at {', '.join(f'{w:g}d' for w in plan.series_widths)}, analysed")
     result = store.run("size-series", {"widths": [[w, n, m.digest, t.digest] for w, n, _, m, t in widths],
-                                       "plan": asdict(plan)},
+                                       "plan": asdict(plan), "analysis_version": ANALYSIS_VERSION},
                        _series_stage(widths, plan, options.progress), resume=options.resume)
     reporter.done(result)
     return result
@@ -581,7 +582,7 @@ def analyse_flows(store, sims, measured, tracked, plan, options, reporter, serie
     reporter.done(sizes)
     reporter.start("analysis", "steady windows, postulates, fits, intervals")
     inputs = {"measured": [measured[f.key].digest for f in chosen], "tracked": [tracked[f.key].digest for f in chosen],
-              "sizes": sizes.digest, "plan": asdict(plan)}
+              "sizes": sizes.digest, "plan": asdict(plan), "analysis_version": ANALYSIS_VERSION}
     if series is not None:
         inputs["size_series"] = series.digest
     analysis = store.run("analysis", inputs,
@@ -776,7 +777,8 @@ def _figures_stage(sims, measured, tracked, analysis, plan, progress=True):
 
 def _figures_inputs(analysis: StageResult, sims: dict) -> dict:
     """What the figures depend on: the numbers and the runs (whose frames some figures draw)."""
-    return {"analysis": analysis.digest, "runs": [sims[f"sim-{f.key}"].digest for f in FLOWS if f"sim-{f.key}" in sims]}
+    return {"analysis": analysis.digest, "runs": [sims[f"sim-{f.key}"].digest for f in FLOWS if f"sim-{f.key}" in sims],
+            "analysis_version": ANALYSIS_VERSION}
 
 
 def write_report(out: Path, numbers: dict, figures: StageResult, results: list[StageResult]) -> Path:

@@ -1,11 +1,11 @@
-"""The fast fill makes the same packing as the rain fill (demo tall silo, LAMMPS on 2 ranks).
+"""The fast fill makes the same packing as the rain fill (demo tall silo, seed 1, LAMMPS on 2 ranks).
 
 Measured with benchmarks/bench_fill.py (docs/reproduce.md, "Fill protocols"): over seeds 1 and 2, rain
 gave bulk phi 0.6361 and 0.6352, coordination number 6.045 and 6.043, <n_z^2> 0.327 and 0.338; fast
-gave 0.6374 and 0.6361, 6.035 and 6.016, 0.340 and 0.345. The bounds below are the study's phi of
-0.635 +- 0.003 and twice those seed-to-seed spreads (Z 0.02, <n_z^2> 0.011), so a protocol that makes
-a looser, less connected or more anisotropic packing (friction restored while the frictionless packing
-still rearranges: Z 5.4-5.8, docs/reproduce.md) fails.
+gave 0.6348 and 0.6394, 6.016 and 6.013, 0.340 and 0.344. The bounds below are the study's phi of
+0.635 +- 0.003 and about twice the seed-to-seed spreads of Z (0.02) and <n_z^2> (0.011), so a protocol
+that makes a less connected or more anisotropic packing (friction restored while the frictionless
+packing still rearranges: Z 5.4-5.8, docs/reproduce.md) fails.
 """
 
 from __future__ import annotations

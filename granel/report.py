@@ -333,7 +333,8 @@ def numbers_table(numbers: dict) -> list[list[str]]:
                 if shifted:
                     verdict += "; the range differs (" + ", ".join(
                         f"{'5 %' if n == 'q05' else '95 %'} {q['value']:.2f} vs {ref:g}" for n, q, ref in shifted) + \
-                        "). " + " ".join(_reasons(numbers, key, ("mu_inside", n), ref) for n, _, ref in shifted)
+                        "). " + " ".join(f"{'5 %' if n == 'q05' else '95 %'}: " + _reasons(numbers, key, ("mu_inside", n), ref)
+                                         for n, _, ref in shifted)
             rows.append([f"mu inside the packing, {f['label']}: 5 %, median, 95 %", f"{lo:g} to {hi:g}",
                          f"{_interval(mu['q05'])}; {_interval(mu['median'])}; {_interval(mu['q95'])}",
                          "; ".join(f"{name}: {_away_cell(f, ('mu_inside', q))}" for name, q in

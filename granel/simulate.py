@@ -61,8 +61,9 @@ QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench fr
 QUENCH_EVERY = 2.0  #: tau between quenches of a settling packing
 POUR_BATCH = 0.1  #: tau between batches of a pour
 POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
-#: packing fraction of the gas a ``fast`` fill rains from (LAMMPS's create_atoms random places 2,000
-#: spheres without overlap at 0.24, not at 0.30, with 1,000 tries each)
+#: packing fraction of the gas a ``fast`` fill rains from: well below the 0.38 at which random sequential
+#: addition jams (granel.engines.insertion places it; LAMMPS's create_atoms random, which ``rain`` uses,
+#: placed 2,000 spheres at 0.24 but not at 0.30 with 1,000 tries each)
 FAST_GAS_PHI = 0.22
 #: a ``fast`` fill integrates on a time step of the collision time over this many steps (the study's
 #: time step resolves a collision in 50; at 25 the head-on restitution is within gamma_n dt (1 + e) / (2 e),

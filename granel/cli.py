@@ -531,8 +531,8 @@ def _add_reproduce(sub):
         epilog="example: granel reproduce --size demo --out repro --np 2",
     )
     p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo",
-                   help="demo (about 4.5 min on 2 cores with --np 2), quick (about 40 min with the rain fill of earlier "
-                        "versions, not yet measured with the fast fill), paper (the study's sizes: hours; docs/reproduce.md)")
+                   help="demo (about 4.5 min on 2 cores with --np 2), quick (about 21 min), paper (the study's sizes: "
+                        "hours; docs/reproduce.md)")
     p.add_argument("--out", "-o", type=Path, required=True, help="folder for the stages, figures and report")
     p.add_argument("--np", type=int, default=1, metavar="N",
                    help="MPI ranks for the simulations (default 1); with --engine native: CPU threads")

@@ -36,9 +36,9 @@ def _add_run(sub):
     p.add_argument("--until", type=float, metavar="T", help="stop the flow at t = T tau (default: the scenario's flow_time)")
     p.add_argument("--seed", type=int, help="override the scenario's random seed")
     p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
-                   help="how the container is filled (default: the scenario's; presets rain at demo and quick "
-                        "sizes and pour at paper size): rain, fast (a denser gas, friction restored sooner; "
-                        "docs/reproduce.md compares them) or pour (as the study)")
+                   help="how the container is filled (default: the scenario's; every preset's is fast): fast (a "
+                        "denser gas, settled on a coarser time step), rain (the protocol of earlier versions) or "
+                        "pour (as the study); docs/reproduce.md compares them")
     p.add_argument("--out", "-o", type=Path, required=True, help="run file to write (HDF5)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--packing", type=Path, metavar="FILE",
@@ -541,8 +541,8 @@ def _add_reproduce(sub):
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted stage (a simulation from its last checkpoint) instead of redoing it")
     p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
-                   help="how every container is filled (default: rain at demo and quick sizes, pour at paper "
-                        "size; fast: a denser gas and friction restored sooner, docs/reproduce.md)")
+                   help="how every container is filled (default fast: a denser gas, settled on a coarser time "
+                        "step; rain: the protocol of earlier versions; pour: as the study; docs/reproduce.md)")
     p.add_argument("--size-series", action="store_true",
                    help="also run the tall drain at several container widths (demo: 8, 12, 16, 24 d; quick: 12 to "
                         "40 d; paper: 20 to 50 d), each analysed on its own, to test whether granel's differences "

@@ -678,6 +678,32 @@ def steady_figure(series: dict, path, title: str | None = None):
     return fig
 
 
+def _at(record, path):
+    """record[path[0]][path[1]]..., None where any step is missing."""
+    for step in path:
+        record = record.get(step) if isinstance(record, dict) else None
+        if record is None:
+            return None
+    return record
+
+
+def _plot_estimates(ax, points, label: str, colour, marker: str) -> bool:
+    """A line through estimates at their x, with 95 % intervals where they have one; ``points`` is
+    [(x, estimate dict)]. Returns whether anything was drawn."""
+    if not points:
+        return False
+    x = np.array([p[0] for p in points], dtype=np.float64)
+    v = np.array([p[1]["value"] for p in points], dtype=np.float64)
+    lo = np.array([np.nan if p[1].get("low") is None else p[1]["low"] for p in points], dtype=np.float64)
+    hi = np.array([np.nan if p[1].get("high") is None else p[1]["high"] for p in points], dtype=np.float64)
+    ax.plot(x, v, marker=marker, ls="-", color=colour, label=label, ms=4)
+    ok = np.isfinite(lo) & np.isfinite(hi)
+    if ok.any():
+        ax.errorbar(x[ok], v[ok], yerr=[np.maximum(v[ok] - lo[ok], 0), np.maximum(hi[ok] - v[ok], 0)],
+                    fmt="none", ecolor=colour, capsize=2, lw=0.8)
+    return True
+
+
 def _study_lines(axes):
     """The study's values, dotted, on the headline panels: mu's range, the instantaneous and windowed
     coaxiality, the phi-|I0| slope (first reading) and intercept (panels 0 to 4, in that order)."""
@@ -706,37 +732,16 @@ def walls_figure(numbers: dict, path, title: str | None = None):
 
     def points(record, path_):
         """[(distance, estimate)]: all elements at 0, then each distance of the wall test."""
-        def get(r):
-            for step in path_:
-                r = r.get(step) if isinstance(r, dict) else None
-                if r is None:
-                    return None
-            return r
-        rows = [(0.0, get(record))] + [(row["distance"], get(row)) for row in
-                                       record["away_from_walls"]["by_distance"]]
+        rows = [(0.0, _at(record, path_))] + [(row["distance"], _at(row, path_)) for row in
+                                              record["away_from_walls"]["by_distance"]]
         return [(d, e) for d, e in rows if e and e.get("value") is not None]
-
-    def arrays(series, offset):
-        d = np.array([p[0] for p in series], dtype=np.float64) + offset
-        v = np.array([p[1]["value"] for p in series], dtype=np.float64)
-        lo = np.array([np.nan if p[1].get("low") is None else p[1]["low"] for p in series], dtype=np.float64)
-        hi = np.array([np.nan if p[1].get("high") is None else p[1]["high"] for p in series], dtype=np.float64)
-        return d, v, lo, hi
 
     fig = Figure(figsize=(16, 4.2), layout="constrained")
     axes = fig.subplots(1, 5)
     drawn = [0] * 5
 
     def plot(k, ax, series, label, colour, marker, offset):
-        if not series:
-            return
-        d, v, lo, hi = arrays(series, offset)
-        ax.plot(d, v, marker=marker, ls="-", color=colour, label=label, ms=4)
-        ok = np.isfinite(lo) & np.isfinite(hi)
-        if ok.any():
-            ax.errorbar(d[ok], v[ok], yerr=[np.maximum(v[ok] - lo[ok], 0), np.maximum(hi[ok] - v[ok], 0)],
-                        fmt="none", ecolor=colour, capsize=2, lw=0.8)
-        drawn[k] += 1
+        drawn[k] += _plot_estimates(ax, [(d + offset, e) for d, e in series], label, colour, marker)
 
     for n, (colour, (key, f)) in enumerate(zip(FLOW_COLOURS, flows.items())):
         off = 0.12 * (n - (len(flows) - 1) / 2)
@@ -787,36 +792,15 @@ def size_series_figure(numbers: dict, path, title: str | None = None):
         raise InputError("size_series_figure: the size series needs two or more widths (numbers.json size_series)")
     key = next(iter(series[0]["flows"]))
 
-    def get(record, path_):
-        for step in path_:
-            record = record.get(step) if isinstance(record, dict) else None
-            if record is None:
-                return None
-        return record
-
     fig = Figure(figsize=(17, 4.2), layout="constrained")
     axes = fig.subplots(1, 6)
     drawn = [0] * 6
 
     def plot(k, path_, label, colour, marker, offset=0.0, source="flow"):
-        pts = []
-        for e in series:
-            record = e["flows"].get(key) if source == "flow" else e.get(source)
-            est = get(record, path_)
-            if est and est.get("value") is not None:
-                pts.append((e["width"] + offset, est))
-        if not pts:
-            return
-        w = np.array([p[0] for p in pts])
-        v = np.array([p[1]["value"] for p in pts], dtype=np.float64)
-        lo = np.array([np.nan if p[1].get("low") is None else p[1]["low"] for p in pts], dtype=np.float64)
-        hi = np.array([np.nan if p[1].get("high") is None else p[1]["high"] for p in pts], dtype=np.float64)
-        axes[k].plot(w, v, marker=marker, ls="-", color=colour, label=label, ms=4)
-        ok = np.isfinite(lo) & np.isfinite(hi)
-        if ok.any():
-            axes[k].errorbar(w[ok], v[ok], yerr=[np.maximum(v[ok] - lo[ok], 0), np.maximum(hi[ok] - v[ok], 0)],
-                             fmt="none", ecolor=colour, capsize=2, lw=0.8)
-        drawn[k] += 1
+        records = [(e["width"] + offset, e["flows"].get(key) if source == "flow" else e.get(source)) for e in series]
+        pts = [(w, _at(r, path_)) for w, r in records]
+        drawn[k] += _plot_estimates(axes[k], [(w, e) for w, e in pts if e and e.get("value") is not None],
+                                    label, colour, marker)
 
     for q, marker in (("q05", "v"), ("median", "o"), ("q95", "^")):
         plot(0, ("mu_inside", q), q, FLOW_COLOURS[0], marker)

@@ -309,15 +309,21 @@ def _simulate_stage(flow: Flow, scenario: Scenario, options: Options, packing: P
     return compute
 
 
+def _simulation_inputs(scenario: Scenario, options: Options) -> dict:
+    """What a simulation stage depends on: its scenario and the engine (with the native engine's device)."""
+    inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
+    if options.engine != "lammps":
+        inputs["device"] = options.device
+    return inputs
+
+
 def simulate_flows(store: StageStore, plan: Plan, options: Options, reporter: _Reporter) -> dict[str, StageResult]:
     """The three simulation stages; the push starts from the wide drain's packing."""
     results: dict[str, StageResult] = {}
     for flow in options.flows:
         scenario = flow_scenario(flow, plan, options.fill)
         packing = None
-        inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
-        if options.engine != "lammps":
-            inputs["device"] = options.device
+        inputs = _simulation_inputs(scenario, options)
         if flow.packing_from is not None:
             source = results[f"sim-{flow.packing_from}"]
             packing = source.path("run.h5.packing")
@@ -396,21 +402,26 @@ def _tracers_stage(run_path: Path, cells_path: Path, progress: bool = True):
     return compute
 
 
+def _measure_and_track(store, sim: StageResult, measure_name: str, tracers_name: str, options,
+                       reporter) -> tuple[StageResult, StageResult]:
+    """The measure stage (2.5d cells and 5d boxes, every frame) and the tracers stage of one simulation."""
+    reporter.start(measure_name, "2.5d cells and 5d boxes, every frame")
+    measured = store.run(measure_name, {"run": sim.digest, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
+                         _measure_stage(sim.path("run.h5"), options.progress), resume=options.resume)
+    reporter.done(measured)
+    reporter.start(tracers_name, "5d lattice from t = 0")
+    tracked = store.run(tracers_name, {"run": sim.digest, "fields": measured.digest, "spacing": 5.0},
+                        _tracers_stage(sim.path("run.h5"), measured.path("cells.nc"), options.progress),
+                        resume=options.resume)
+    reporter.done(tracked)
+    return measured, tracked
+
+
 def measure_flows(store, sims, options, reporter) -> tuple[dict, dict]:
     measured, tracked = {}, {}
     for flow in options.flows:
-        sim = sims[f"sim-{flow.key}"]
-        reporter.start(f"measure-{flow.key}", "2.5d cells and 5d boxes, every frame")
-        result = store.run(f"measure-{flow.key}", {"run": sim.digest, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
-                           _measure_stage(sim.path("run.h5"), options.progress), resume=options.resume)
-        reporter.done(result)
-        measured[flow.key] = result
-        reporter.start(f"tracers-{flow.key}", "5d lattice from t = 0")
-        result = store.run(f"tracers-{flow.key}", {"run": sim.digest, "fields": result.digest, "spacing": 5.0},
-                           _tracers_stage(sim.path("run.h5"), result.path("cells.nc"), options.progress),
-                           resume=options.resume)
-        reporter.done(result)
-        tracked[flow.key] = result
+        measured[flow.key], tracked[flow.key] = _measure_and_track(
+            store, sims[f"sim-{flow.key}"], f"measure-{flow.key}", f"tracers-{flow.key}", options, reporter)
     return measured, tracked
 
 
@@ -548,22 +559,12 @@ def run_size_series(store, plan: Plan, options: Options, reporter, sims: dict, m
                            measured[SERIES_FLOW.key], tracked[SERIES_FLOW.key]))
             continue
         name = f"series-{width:g}d"
-        inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
-        if options.engine != "lammps":
-            inputs["device"] = options.device
         label = Flow(SERIES_FLOW.key, SERIES_FLOW.preset, f"{SERIES_FLOW.label} {width:g}d wide", SERIES_FLOW.study_time)
         reporter.start(f"{name}-sim", f"the tall drain {width:g}d wide, {scenario.geometry.n_particles} particles")
-        sim = store.run(f"{name}-sim", inputs, _simulate_stage(label, scenario, options, None), resume=options.resume)
+        sim = store.run(f"{name}-sim", _simulation_inputs(scenario, options),
+                        _simulate_stage(label, scenario, options, None), resume=options.resume)
         reporter.done(sim)
-        reporter.start(f"{name}-measure", "2.5d cells and 5d boxes, every frame")
-        meas = store.run(f"{name}-measure", {"run": sim.digest, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
-                         _measure_stage(sim.path("run.h5"), options.progress), resume=options.resume)
-        reporter.done(meas)
-        reporter.start(f"{name}-tracers", "5d lattice from t = 0")
-        trac = store.run(f"{name}-tracers", {"run": sim.digest, "fields": meas.digest, "spacing": 5.0},
-                         _tracers_stage(sim.path("run.h5"), meas.path("cells.nc"), options.progress),
-                         resume=options.resume)
-        reporter.done(trac)
+        meas, trac = _measure_and_track(store, sim, f"{name}-measure", f"{name}-tracers", options, reporter)
         widths.append((width, scenario.geometry.n_particles, sim, meas, trac))
     reporter.start("size-series", f"the tall drain at {', '.join(f'{w:g}d' for w in plan.series_widths)}, analysed")
     result = store.run("size-series", {"widths": [[w, n, m.digest, t.digest] for w, n, _, m, t in widths],
@@ -860,7 +861,8 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
               f"{left / 60:.0f} min of simulation on {np} rank{'s' if np > 1 else ''}"
               + (f" ({len(done)} simulation stage{'s' if len(done) > 1 else ''} already done)" if done else "")
               + ", then the analysis", file=sys.stderr, flush=True)
-    n_series = 3 * sum(1 for w in plan.series_widths) + 1 if size_series else 0
+    main_width = flow_scenario(SERIES_FLOW, plan, fill).geometry.width if SERIES_FLOW in chosen else None
+    n_series = 3 * sum(1 for w in plan.series_widths if w != main_width) + 1 if size_series else 0
     reporter = _Reporter(progress, 3 * len(chosen) + 4 + n_series)
     sims = simulate_flows(store, plan, options, reporter)
     measured, tracked = measure_flows(store, sims, options, reporter)

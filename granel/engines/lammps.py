@@ -360,8 +360,7 @@ class LammpsEngine:
         ids = list(range(first, first + n))
         made = self.lmp.create_atoms(n, ids, [1] * n, x.ravel().tolist(), v.ravel().tolist())
         if self.n_particles() - n_before != n:
-            lo = self.lmp.extract_box()[0]
-            hi = self.lmp.extract_box()[1]
+            lo, hi = self.lmp.extract_box()[:2]
             raise EngineError(f"insert: {self.n_particles() - n_before} of {n} particles created ({made} on this "
                               f"rank): every position must lie inside the box {lo} - {hi}")
         ids = self._give_properties(first, first + n - 1, diameter, density, None)

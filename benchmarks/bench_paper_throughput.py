@@ -110,7 +110,7 @@ def main():
         return plain_lammps(args.packing, args.flow_time)
 
     import granel
-    from granel.reproduce import PLANS, estimate_seconds
+    from granel.study.reproduce import PLANS, estimate_seconds
 
     args.workdir.mkdir(exist_ok=True)
     packing = (args.workdir / "lattice.packing").resolve()
@@ -141,13 +141,13 @@ def main():
     print(f"ratio granel / plain LAMMPS: {rate / plain_rate:.2f}")
     per_rank = rate / args.np ** 0.9
     eta = estimate_seconds(PLANS["paper"], args.np)
-    print(f"ETA of granel reproduce --size paper --np {args.np} (from granel.reproduce.estimate_seconds, "
+    print(f"ETA of granel reproduce --size paper --np {args.np} (from granel.study.reproduce.estimate_seconds, "
           "its rates measured on the quick size):")
     for name, seconds in eta.items():
         print(f"  {name}: {seconds / 3600:.1f} h")
     print(f"  total simulation: {sum(eta.values()) / 3600:.1f} h; the flow rate measured here at full size is "
           f"{per_rank:.3g} particle-steps/s per rank against the estimate's "
-          f"{__import__('granel.reproduce', fromlist=['x']).RATE_PER_RANK_FLOW:.3g}")
+          f"{__import__('granel.study.reproduce', fromlist=['x']).RATE_PER_RANK_FLOW:.3g}")
 
 
 if __name__ == "__main__":

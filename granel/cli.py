@@ -80,7 +80,7 @@ def launcher_rank() -> int:
     return 0
 
 
-def _under_launcher() -> bool:
+def under_launcher() -> bool:
     return any(os.environ.get(name) is not None for name in _MPI_RANK_VARIABLES)
 
 
@@ -115,13 +115,13 @@ def _cmd_run(args) -> int:
                                          **({"--out": args.out} if args.resume else {})})
     if args.np < 1:
         raise InputError(f"--np must be at least 1, got {args.np}")
-    if args.engine != "lammps" and (args.np > 1 or _under_launcher()):
+    if args.engine != "lammps" and (args.np > 1 or under_launcher()):
         raise InputError(f"engine {args.engine} runs in one process (all CPU cores with --threads, or a GPU with "
                          "--device cuda); drop --np and the MPI launcher")
     if args.device != "cpu" and args.engine != "native":
         raise InputError(f"--device {args.device} is for --engine native; engine {args.engine} runs on the CPU")
     if args.np > 1:
-        if _under_launcher():
+        if under_launcher():
             raise InputError("--np starts its own mpiexec, but this process was already started by an MPI launcher; "
                              "drop --np (the launcher's -n sets the ranks)")
         from .engines.mpi import mpiexec_path
@@ -200,7 +200,7 @@ def _add_measure(sub):
 
 def _cmd_measure(args) -> int:
     from .fieldsfile import FieldsWriter
-    from .figures import field_maps
+    from .plotting import field_maps
     from .pipeline import measure_run, parse_frames, window_groups
     from .fieldsfile import provenance
     from .runfile import load
@@ -317,7 +317,7 @@ def _add_plot(sub):
 
 def _cmd_plot(args) -> int:
     from .fieldsfile import load_fields
-    from .figures import field_maps
+    from .plotting import field_maps
 
     refuse_inputs_as_outputs({"--out": args.out}, {"the fields file": args.fields})
     if args.out.suffix.lower() != ".png":
@@ -517,72 +517,6 @@ def _cmd_export(args) -> int:
     return 0
 
 
-def _add_reproduce(sub):
-    p = sub.add_parser(
-        "reproduce",
-        help="reproduce the study: simulate its three flows, measure, track, test its postulates, report",
-        description=(
-            "Simulate the tall-silo drainage, the wide-silo drainage and the push (from the wide packing), "
-            "arrest them, measure 2.5d cells and 5d boxes, follow Lagrangian elements, test the study's "
-            "continuum postulates with block-bootstrap intervals, and write DIR/report.html (self-contained), "
-            "DIR/report.md, DIR/numbers.json and the figures as PNG. Each stage is kept in DIR and reused "
-            "while its inputs are unchanged; --resume continues an interrupted stage from its checkpoint."
-        ),
-        epilog="example: granel reproduce --size demo --out repro --np 2",
-    )
-    p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo",
-                   help="demo (about 4.5 min on 2 cores with --np 2), quick (about 21 min), paper (the study's sizes: "
-                        "hours; docs/reproduce.md)")
-    p.add_argument("--out", "-o", type=Path, required=True, help="folder for the stages, figures and report")
-    p.add_argument("--np", type=int, default=1, metavar="N",
-                   help="MPI ranks for the simulations (default 1); with --engine native: CPU threads")
-    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps; or native)")
-    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="the native engine's device (default cpu)")
-    p.add_argument("--resume", action="store_true",
-                   help="continue an interrupted stage (a simulation from its last checkpoint) instead of redoing it")
-    p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
-                   help="how every container is filled (default fast: a denser gas, settled on a coarser time "
-                        "step; rain: the protocol of earlier versions; pour: as the study; docs/reproduce.md)")
-    p.add_argument("--size-series", action="store_true",
-                   help="also run the tall drain at several container widths (demo: 8, 12, 16, 24 d; quick: 12 to "
-                        "40 d; paper: 20 to 50 d), each analysed on its own, to test whether granel's differences "
-                        "from the study shrink toward its size (stages series-*, size-series; fig. 14)")
-    p.add_argument("--flows", nargs="+", metavar="FLOW", default=None,
-                   help="run only these flows (tall-drain, wide-drain, push; push needs wide-drain, whose packing "
-                        "it starts from); default all three")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress")
-    p.set_defaults(func=_cmd_reproduce)
-
-
-def _cmd_reproduce(args) -> int:
-    from .reproduce import reproduce
-
-    if _under_launcher():
-        raise InputError("granel reproduce starts its own mpiexec for each simulation; do not start it under an "
-                         "MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
-    report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
-                       progress=not args.quiet, device=args.device, flows=args.flows,
-                       fill=args.fill, size_series=args.size_series)
-    print(f"wrote {report}")
-    return 0
-
-
-def _add_figures(sub):
-    p = sub.add_parser("figures", help="redraw the figures and the report of a reproduction from its stored data",
-                       description="Redraw every figure and the report of `granel reproduce` from the data stored "
-                                   "in its folder, without simulating or measuring.")
-    p.add_argument("dir", type=Path, help="the folder of a reproduction (granel reproduce --out DIR)")
-    p.set_defaults(func=_cmd_figures)
-
-
-def _cmd_figures(args) -> int:
-    from .reproduce import redraw
-
-    report = redraw(args.dir)
-    print(f"wrote {report}")
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -604,9 +538,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_check(sub)
     _add_import(sub)
     _add_export(sub)
-    _add_reproduce(sub)
-    _add_figures(sub)
+    _add_registered_commands(sub)
     return parser
+
+
+#: the entry-point group through which a package adds commands to ``granel``: each entry point is a
+#: function that takes argparse's subparsers and adds its own (the study registers ``reproduce`` and
+#: ``figures`` here, in pyproject.toml, so that nothing in the library imports the study)
+COMMAND_GROUP = "granel.commands"
+
+
+def _add_registered_commands(sub):
+    from importlib.metadata import entry_points
+
+    for ep in sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
+        ep.load()(sub)
 
 
 def main(argv=None) -> int:

@@ -34,7 +34,7 @@ def test_periodic_trigger():
 def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
     import matplotlib
 
-    from granel.figures import field_maps
+    from granel.plotting import field_maps
     from helpers import make_frame
 
     before = matplotlib.get_backend()

@@ -1,4 +1,4 @@
-"""The study's tests of postulates (granel.findings) on constructed fields with known answers, and on
+"""The study's tests of postulates (granel.study.postulates) on constructed fields with known answers, and on
 fields measured from the bundled LAMMPS run."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 import xarray as xr
 
 import granel
-from granel.findings import codirectionality, mean_coaxiality, mu_inside, phi_I0_fit
+from granel.study.postulates import codirectionality, mean_coaxiality, mu_inside, phi_I0_fit
 
 
 def _fields(rng, n_t=40, shape=(6, 1, 10), slope=-0.123, noise=0.002, i0_max=0.3):
@@ -69,7 +69,7 @@ def test_phi_I0_fit_recovers_the_line_and_names_the_reading(slope, reading):
 
 
 def test_I0_phi_fit_recovers_the_second_reading():
-    from granel.findings import I0_phi_fit
+    from granel.study.postulates import I0_phi_fit
 
     rng = np.random.default_rng(4)
     flows = []

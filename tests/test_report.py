@@ -22,9 +22,9 @@ from granel.measurement import CellGrid
 @pytest.fixture(scope="module")
 def reproduction(tmp_path_factory):
     """analyse + draw_figures + the report, on the bundled push run standing for all three flows."""
-    from granel.analysis import analyse
-    from granel.report import report_blocks, write_html, write_markdown
-    from granel.reproduce import FLOWS, Plan, draw_figures
+    from granel.study.analysis import analyse
+    from granel.study.report import report_blocks, write_html, write_markdown
+    from granel.study.reproduce import FLOWS, Plan, draw_figures
     from granel.tracers import Tracers
 
     out = tmp_path_factory.mktemp("report")
@@ -77,7 +77,7 @@ def test_numbers_have_intervals_and_say_what_they_were_measured_on(reproduction)
 
 
 def test_table_says_plainly_where_granel_differs(reproduction):
-    from granel.report import numbers_table
+    from granel.study.report import numbers_table
 
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
@@ -97,8 +97,8 @@ def test_table_says_plainly_where_granel_differs(reproduction):
 
 
 def test_every_coaxiality_reading_has_its_row(reproduction):
-    from granel.analysis import READINGS
-    from granel.report import numbers_table
+    from granel.study.analysis import READINGS
+    from granel.study.report import numbers_table
 
     _, numbers, _ = reproduction
     labels = [r[0] for r in numbers_table(numbers)]
@@ -120,7 +120,7 @@ def _differs(rows):
 def test_no_verdict_gives_an_unmeasured_reason(reproduction):
     """Every reason after "Why:" is a measurement of this report, or says "not tested" and names the
     hypothesis, or says it cannot tell; the old fixed explanations are gone."""
-    from granel.report import numbers_table
+    from granel.study.report import numbers_table
 
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
@@ -140,7 +140,7 @@ def test_no_verdict_gives_an_unmeasured_reason(reproduction):
 def test_the_wall_test_is_cited_and_can_refute(reproduction):
     """A verdict cites the wall test: "explain" where leaving the near-boundary elements out brings the
     number to the study's value, "refuted" where it does not move."""
-    from granel.report import numbers_table
+    from granel.study.report import numbers_table
 
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
@@ -163,7 +163,7 @@ def test_the_wall_test_is_cited_and_can_refute(reproduction):
 
 
 def test_a_size_series_is_cited_once_it_exists(reproduction):
-    from granel.report import numbers_table, report_blocks
+    from granel.study.report import numbers_table, report_blocks
 
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
@@ -185,7 +185,7 @@ def test_a_size_series_is_cited_once_it_exists(reproduction):
 
 
 def test_verdicts_at_a_glance_come_first(reproduction):
-    from granel.report import report_blocks
+    from granel.study.report import report_blocks
 
     _, numbers, _ = reproduction
     blocks = report_blocks(numbers, [], [])
@@ -203,7 +203,7 @@ def test_verdicts_at_a_glance_come_first(reproduction):
 
 
 def test_the_engine_is_the_one_recorded(reproduction):
-    from granel.report import report_blocks
+    from granel.study.report import report_blocks
 
     _, numbers, _ = reproduction
     text = lambda n, **kw: " ".join(b[1] for b in report_blocks(n, [], [], **kw) if b[0] == "p")  # noqa: E731

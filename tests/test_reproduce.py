@@ -35,7 +35,7 @@ requires_lammps = pytest.mark.skipif(_PROBLEM is not None, reason=f"LAMMPS is no
 
 TINY = """
 import sys
-from granel.reproduce import Plan, reproduce
+from granel.study.reproduce import Plan, reproduce
 plan = Plan("demo", arrest_time=3.0, settle_after=0.6, size_frames=2, n_boot=50, windows=(1, 2, 5),
             element_sizes=(2.5, 5.0),
             scenario_changes=(("geometry__n_particles", 700), ("geometry__fill_top", 25.0),
@@ -148,7 +148,7 @@ def test_figures_refuses_a_changed_product(killed_and_resumed):
 
 def test_reproduce_refuses_a_folder_of_other_files(tmp_path):
     from granel.errors import InputError
-    from granel.reproduce import reproduce
+    from granel.study.reproduce import reproduce
 
     (tmp_path / "notes.txt").write_text("mine")
     with pytest.raises(InputError, match="holds other files"):
@@ -158,7 +158,7 @@ def test_reproduce_refuses_a_folder_of_other_files(tmp_path):
 
 def test_reproduce_refuses_another_size_in_the_same_folder(tmp_path):
     from granel.errors import InputError
-    from granel.reproduce import MARKER, reproduce
+    from granel.study.reproduce import MARKER, reproduce
 
     out = tmp_path / "r"
     out.mkdir()
@@ -173,7 +173,7 @@ def test_figures_needs_a_finished_reproduction(tmp_path):
 
 
 def test_study_times_and_sizes():
-    from granel.reproduce import FLOWS, PLANS, estimate_seconds, flow_scenario
+    from granel.study.reproduce import FLOWS, PLANS, estimate_seconds, flow_scenario
 
     assert {f.key: f.study_time for f in FLOWS} == {"tall-drain": 25.0, "wide-drain": 40.0, "push": 25.0}
     for size, plan in PLANS.items():
@@ -216,7 +216,7 @@ def test_reproduce_refuses_a_file_as_its_folder(tmp_path):
 
 def test_flows_selection_and_the_size_series_scenarios():
     from granel.errors import InputError
-    from granel.reproduce import FLOWS, PLANS, select_flows, series_scenario
+    from granel.study.reproduce import FLOWS, PLANS, select_flows, series_scenario
 
     assert select_flows(None) == FLOWS
     assert [f.key for f in select_flows(["push", "wide-drain"])] == ["wide-drain", "push"], "the study's order"

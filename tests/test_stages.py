@@ -1,4 +1,4 @@
-"""Stage reuse and resume (granel.stages): reused while the inputs are unchanged and the products
+"""Stage reuse and resume (granel.study.stages): reused while the inputs are unchanged and the products
 intact, recomputed otherwise, resumed after a kill mid-stage (in a forked child, killed for real)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import time
 import pytest
 
 from granel.errors import InputError
-from granel.stages import StageStore
+from granel.study.stages import StageStore
 
 
 class Counter:

@@ -52,8 +52,8 @@ def test_rate_series_mode():
 def test_steady_window_of_a_drain_starts_once_particles_leave():
     from types import SimpleNamespace
 
-    from granel.analysis import steady_of
-    from granel.reproduce import PLANS
+    from granel.study.analysis import steady_of
+    from granel.study.reproduce import PLANS
 
     times = np.round(np.arange(0, 12.01, 0.2), 10)
     gone = np.where(times < 2.0, 0.0, 60.0 * (times - 1.9))  # the slit opens at 0; the first leave at 2 tau

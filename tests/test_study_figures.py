@@ -10,7 +10,7 @@ import pytest
 import xarray as xr
 
 import granel
-from granel.findings import phi_I0_fit
+from granel.study.postulates import phi_I0_fit
 from granel.measurement import CellGrid
 
 
@@ -34,7 +34,7 @@ def _panels_with_data(fig):
 
 
 def test_phi_I0_figure(boxes, tmp_path):
-    from granel.figures import phi_I0_figure
+    from granel.study.figures import phi_I0_figure
 
     fields, _ = boxes
     fit = phi_I0_fit([fields], n_boot=100)
@@ -47,7 +47,7 @@ def test_phi_I0_figure(boxes, tmp_path):
 
 
 def test_coaxiality_figure(boxes, tmp_path):
-    from granel.figures import coaxiality_figure
+    from granel.study.figures import coaxiality_figure
 
     fields, window = boxes
     fig = coaxiality_figure({"instantaneous": fields, "5-snapshot window": window}, [0.005, 0.01, 0.02],
@@ -58,7 +58,7 @@ def test_coaxiality_figure(boxes, tmp_path):
 
 
 def test_element_figure(tmp_path):
-    from granel.figures import element_figure
+    from granel.study.figures import element_figure
 
     with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
         with granel.load(path) as run:
@@ -74,7 +74,7 @@ def test_element_figure(tmp_path):
 
 
 def test_lode_figure(boxes, tmp_path):
-    from granel.figures import lode_figure
+    from granel.study.figures import lode_figure
 
     fields, _ = boxes
     fig = lode_figure(fields, tmp_path / "lode.png", threshold=0.01)
@@ -107,7 +107,7 @@ def _image_or_points(ax) -> int:
 
 
 def test_flow_maps_cells_and_particles(example, tmp_path):
-    from granel.figures import flow_maps
+    from granel.study.figures import flow_maps
 
     cells, frames = example["cells"], example["frames"]
     panels = {"push, t = 0.0 tau": cells.isel(time=0), "push, t = 2.0 tau": cells.isel(time=-1)}
@@ -125,7 +125,7 @@ def test_flow_maps_cells_and_particles(example, tmp_path):
 
 
 def test_principal_figure_draws_every_box_and_the_force_network(example, tmp_path):
-    from granel.figures import principal_figure
+    from granel.study.figures import principal_figure
 
     boxes, frames = example["boxes"], example["frames"]
     states = {"before": boxes.isel(time=0), "during": boxes.isel(time=-1)}
@@ -145,7 +145,7 @@ def test_principal_figure_draws_every_box_and_the_force_network(example, tmp_pat
 
 
 def test_lagrangian_figure(example, tmp_path):
-    from granel.figures import lagrangian_figure
+    from granel.study.figures import lagrangian_figure
     from granel.tracers import Tracers
 
     history = Tracers(spacing=5.0).compute(example["run"], example["cells"]).history
@@ -157,7 +157,7 @@ def test_lagrangian_figure(example, tmp_path):
 
 
 def test_coaxiality_detail_figure(example, tmp_path):
-    from granel.figures import coaxiality_detail_figure
+    from granel.study.figures import coaxiality_detail_figure
 
     fig = coaxiality_detail_figure({"push": [(1, 30.0), (2, 25.0), (5, None), (10, 18.0)]},
                                    {"push": np.array([20.0, 40.0, np.nan, 70.0])}, tmp_path / "w.png", 0.02)
@@ -168,8 +168,8 @@ def test_coaxiality_detail_figure(example, tmp_path):
 
 
 def test_element_size_mu_I_and_steady_figures(example, tmp_path):
-    from granel.analysis import inside_from, mu_I_fit, size_statistics
-    from granel.figures import element_size_figure, mu_I_figure, steady_figure
+    from granel.study.analysis import inside_from, mu_I_fit, size_statistics
+    from granel.study.figures import element_size_figure, mu_I_figure, steady_figure
     from granel.measurement import CellGrid
 
     frame, cells = example["frames"][-1], example["cells"]

@@ -4,7 +4,7 @@ Each engine fills the demo tall silo (2,000 particles, 12 d, rain, frictionless 
 through the 6 d slit to the arrest at 6 tau, as ``granel reproduce --size demo`` does. Checked:
 
 * bulk phi after the fill within 0.005;
-* steady discharge rate (granel.analysis.steady_of, the demo plan's window and tolerance) within 5 %;
+* steady discharge rate (granel.study.analysis.steady_of, the demo plan's window and tolerance) within 5 %;
 * the time-mean ``phi`` and ``mu`` maps over the snapshots in all three steady windows (2.5 d cells,
   phi > 0.5 in all): their sampling noise is measured by a second LAMMPS run of the same scenario with
   another seed (another random packing, the same flow). The RMS over cells of native - LAMMPS must stay
@@ -24,10 +24,10 @@ import numpy as np
 import pytest
 
 import granel
-from granel.analysis import steady_of
+from granel.study.analysis import steady_of
 from granel.measurement import CellGrid
 from granel.pipeline import measure_run
-from granel.reproduce import FLOWS, PLANS, flow_scenario
+from granel.study.reproduce import FLOWS, PLANS, flow_scenario
 
 
 def _fields(run, grid, frames):

@@ -39,12 +39,12 @@ from typing import Sequence
 import numpy as np
 import xarray as xr
 
-from .errors import InputError
-from .findings import (INSIDE_PHI, I0_phi_fit, _frames, _over_finite, codirectionality, lode_by_state, mu_inside,
+from ..errors import InputError
+from .postulates import (INSIDE_PHI, I0_phi_fit, _frames, _over_finite, codirectionality, lode_by_state, mu_inside,
                        phi_I0_fit)
-from .statistics import Estimate, block_bootstrap, fit_mu_of_I, integrated_autocorrelation_time, mu_of_I
-from .steady import SteadyWindow, discharge, mean_speed, steady_window
-from .study import JOP_FORTERRE_POULIQUEN_2006, STUDY
+from ..statistics import Estimate, block_bootstrap, fit_mu_of_I, integrated_autocorrelation_time, mu_of_I
+from ..steady import SteadyWindow, discharge, mean_speed, steady_window
+from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 
 __all__ = ["analyse", "steady_of", "shown_frame", "windowed", "estimate_dict", "coaxiality_readings", "threshold_verdicts",
            "out_of_plane", "free_surface", "boundary_distance", "away_from_walls", "reading_name", "READINGS",
@@ -117,9 +117,9 @@ def shown_frame(times, window: SteadyWindow | None, study_time: float) -> int:
 
 def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | None:
     """Time averages of ``window`` consecutive records (tensors first), a new one every ``stride``."""
-    from .measurement import time_average
+    from ..measurement import time_average
 
-    from .pipeline import window_groups
+    from ..pipeline import window_groups
 
     n = fields.sizes["time"]
     if window > n:
@@ -364,7 +364,7 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
     return out
 
 
-#: what the analysis computes, for the stage digests of granel reproduce (granel.stages): raise it when
+#: what the analysis computes, for the stage digests of granel reproduce (granel.study.stages): raise it when
 #: numbers.json changes, so a reproduction made by an older granel recomputes its analysis and figures
 #: instead of reusing them (2: every coaxiality reading, the wall test, the size series)
 ANALYSIS_VERSION = 2
@@ -425,7 +425,7 @@ class _Windows:
     further selects elements per frame (a window keeps an element kept in all its frames)."""
 
     def __init__(self, boxes: xr.Dataset, keep: np.ndarray | None = None):
-        from .pipeline import window_groups
+        from ..pipeline import window_groups
 
         self.n_frames = boxes.sizes["time"]
         inst_keep = np.ones(_frames(boxes["D0_norm"]).shape, bool) if keep is None else keep
@@ -559,7 +559,7 @@ def out_of_plane(fields: xr.Dataset, threshold: float) -> dict:
 
 
 def _coaxiality(boxes: xr.Dataset, plan, series: _Windows) -> dict:
-    from .measurement import coaxiality
+    from ..measurement import coaxiality
 
     threshold = plan.coaxiality_threshold
     n = boxes.sizes["time"]
@@ -664,7 +664,7 @@ def boundary_distance(fields: xr.Dataset, cells: xr.Dataset, walls: tuple[float,
 
 def _keep_frames(distance: xr.DataArray, fields: xr.Dataset, e: float) -> np.ndarray:
     """(frames, elements) True where the element lies at least ``e`` from every boundary, in the
-    element order of :func:`granel.findings._frames` on ``fields``."""
+    element order of :func:`granel.study.postulates._frames` on ``fields``."""
     dims = [d for d in fields["D0_norm"].dims if d != "time"]
     keep = (distance >= e).broadcast_like(fields["D0_norm"]).transpose("time", *dims)
     return keep.values.reshape(fields.sizes["time"], -1)

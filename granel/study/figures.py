@@ -1,99 +1,23 @@
-"""Every plot granel makes. Nothing else in granel imports matplotlib."""
+"""The study's figures (``granel reproduce`` draws them; ``granel figures DIR`` redraws them)."""
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from .errors import InputError
+from ..errors import InputError
+from ..plotting import MAPS, cell_values_at, finite_pairs, label_axes, map_extent, map_norm, xz_average
 
-__all__ = ["field_maps", "phi_I0_figure", "coaxiality_figure", "element_figure", "lode_figure", "flow_maps",
+__all__ = ["phi_I0_figure", "coaxiality_figure", "element_figure", "lode_figure", "flow_maps",
            "principal_figure", "lagrangian_figure", "coaxiality_detail_figure", "element_size_figure", "mu_I_figure",
            "steady_figure", "walls_figure", "size_series_figure"]
-
-#: Default maps: (variable, label with units, colour map).
-MAPS = {
-    "phi": ("packing fraction $\\phi$", "viridis"),
-    "p": ("pressure $p$ ($mg/d^2$)", "magma"),
-    "mu": ("$\\mu = (\\sigma_1-\\sigma_3)/(\\sigma_1+\\sigma_3)$", "coolwarm"),
-    "D0_norm": ("$|D_0|$ ($1/\\tau$)", "cividis"),
-    "I0": ("$|I_0|$", "cividis"),
-    "coaxiality_angle": ("angle $T_0$-$D_0$ (deg)", "twilight"),
-}
-
-
-def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), title: str | None = None) -> Path:
-    """Maps in the x-z plane (averaged over y) of measured fields, saved as a PNG.
-
-    ``ds`` is one measured time (a Dataset from :func:`granel.measure`, or
-    one ``time`` of a fields file).
-    """
-    from matplotlib.colors import LogNorm, Normalize
-    from matplotlib.figure import Figure
-
-    unknown = [v for v in variables if v not in ds]
-    if unknown:
-        raise InputError(f"field_maps: no variable {unknown[0]!r} in the dataset; available: {sorted(ds.data_vars)}")
-    if "n_particles" in ds:  # crop empty space above the packing (an open top, a shrinking pile)
-        filled = np.flatnonzero((ds.n_particles > 0).any([d for d in ds.n_particles.dims if d != "z"]).values)
-        if filled.size:  # and below the lowest particle (the box may reach below the base)
-            ds = ds.isel(z=slice(filled[0], min(ds.sizes["z"], filled[-1] + 2)))
-    extent = _extent(ds)
-    width = (extent[1] - extent[0]) / (extent[3] - extent[2])
-    n = len(variables)
-    panel = min(4.5, max(2.8, 1.4 + 3.2 * width))
-    fig = Figure(figsize=(panel * n, 4.4), layout="constrained")  # no pyplot: no global backend, no open figures
-    axes = fig.subplots(1, n, squeeze=False)
-    for ax, name in zip(axes[0], variables):
-        label, cmap = MAPS.get(name, (f"{name} ({ds[name].attrs.get('units', '')})", "viridis"))
-        da = ds[name]
-        if name != "phi" and "n_particles" in ds:
-            da = da.where(ds.n_particles > 0)  # empty cells: blank, not zero
-        values = da.mean("y", skipna=True).transpose("z", "x").values if "y" in da.dims else da.values.T
-        finite = values[np.isfinite(values)]
-        norm = None
-        if name == "phi":
-            norm = Normalize(0.5, 0.7)
-        elif name == "p" and finite.size and finite.max() > 0:
-            # pressure spans decades (a few cells where frozen and moving particles grind): log scale
-            positive = finite[finite > 0]
-            norm = LogNorm(max(np.percentile(positive, 2), positive.max() * 1e-4), positive.max())
-        elif finite.size:
-            norm = Normalize(*np.percentile(finite, [2, 98]))
-        im = ax.imshow(values, origin="lower", extent=extent, cmap=cmap, norm=norm, interpolation="nearest")
-        ax.set_xlabel("x (d)")
-        ax.set_ylabel("z (d)")
-        ax.set_title(label, fontsize=10)
-        fig.colorbar(im, ax=ax, shrink=0.85)
-    fig.suptitle(title or f"t = {float(ds.attrs.get('time', np.nan)):.2f} $\\tau$", fontsize=11)
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    return path
-
-
-def _label(ax, xlabel: str, ylabel: str, title: str | None = None, legend: bool = False, **legend_kw):
-    """Axis labels (with units), a title, and a legend of what was drawn."""
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    if title is not None:
-        ax.set_title(title)
-    if legend:
-        ax.legend(**{"fontsize": 8, **legend_kw})
-
-
-def _finite_pairs(x, y):
-    x = np.asarray(x, dtype=np.float64).ravel()
-    y = np.asarray(y, dtype=np.float64).ravel()
-    ok = np.isfinite(x) & np.isfinite(y)
-    return x[ok], y[ok]
 
 
 def phi_I0_figure(flows: dict, fit, path, title: str | None = None, min_phi: float = 0.5):
     """phi against |I0| for the cells inside the packing of each flow (one colour each), with the
     fitted line and its equation (the study's fig. 5). ``flows`` maps a flow's name to its fields (a
-    ``time`` dimension, e.g. its steady window); ``fit`` is a :class:`granel.findings.PhiI0Fit`.
+    ``time`` dimension, e.g. its steady window); ``fit`` is a :class:`granel.study.postulates.PhiI0Fit`.
     Returns the matplotlib Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
@@ -103,7 +27,7 @@ def phi_I0_figure(flows: dict, fit, path, title: str | None = None, min_phi: flo
     top = 0.0
     for name, fields in flows.items():
         inside = fields["phi"] > min_phi
-        i0, phi = _finite_pairs(fields[field].where(inside).values, fields["phi"].where(inside).values)
+        i0, phi = finite_pairs(fields[field].where(inside).values, fields["phi"].where(inside).values)
         if i0.size == 0:
             raise InputError(f"phi_I0_figure: flow {name!r} has no cell inside the packing with a finite |I0|")
         ax.scatter(i0, phi, s=4, alpha=0.35, label=f"{name} ({i0.size} cells)", rasterized=True)
@@ -132,7 +56,7 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, 
     lines (e.g. the study's values). Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
-    from .measurement import coaxiality_vs_threshold
+    from ..measurement import coaxiality_vs_threshold
 
     thresholds = [float(t) for t in thresholds]
     if not thresholds:
@@ -164,9 +88,9 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, 
     mean_ax.set_xscale("log")
     hist_ax.set_xlim(0, 90)
     where = "in 3D" if plane == "3d" else "in the x-z plane"
-    _label(hist_ax, f"angle between the principal directions of $T_0$ and $D_0$, {where} (degree)",
+    label_axes(hist_ax, f"angle between the principal directions of $T_0$ and $D_0$, {where} (degree)",
            "probability density (1/degree)", f"|D$_0$| > {thresholds[0]:g} /$\\tau$", legend=True)
-    _label(mean_ax, "threshold on |D$_0$| (1/$\\tau$)", "mean angle (degree)",
+    label_axes(mean_ax, "threshold on |D$_0$| (1/$\\tau$)", "mean angle (degree)",
            "dependence on the threshold" + (" (95 % intervals)" if intervals else ""), legend=True)
     fig.suptitle(title or "coaxiality of stress and deformation rate")
     fig.savefig(path, dpi=120)
@@ -222,7 +146,7 @@ def lode_figure(fields, path, threshold: float, title: str | None = None, min_ph
     Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
-    from .findings import lode_by_state
+    from .postulates import lode_by_state
 
     fig = Figure(figsize=(6.2, 4.4), layout="constrained")
     ax = fig.subplots()
@@ -244,44 +168,6 @@ def lode_figure(fields, path, threshold: float, title: str | None = None, min_ph
 FLOW_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
 
 
-def _xz(da: xr.DataArray) -> np.ndarray:
-    """A field of one time as (z, x), averaged over y."""
-    return (da.mean("y", skipna=True) if "y" in da.dims else da).transpose("z", "x").values
-
-
-def _extent(ds: xr.Dataset):
-    x, z = ds.x.values, ds.z.values
-    dx = x[1] - x[0] if len(x) > 1 else 1.0
-    dz = z[1] - z[0] if len(z) > 1 else 1.0
-    return (x[0] - dx / 2, x[-1] + dx / 2, z[0] - dz / 2, z[-1] + dz / 2)
-
-
-def _map_norm(name, values):
-    from matplotlib.colors import LogNorm, Normalize
-
-    finite = values[np.isfinite(values)]
-    if name == "phi":
-        return Normalize(0.5, 0.68)
-    if name == "mu":
-        return Normalize(0.0, 0.8)
-    if name in ("D0_norm", "I0") and finite.size and np.nanmax(finite) > 0:
-        top = float(np.nanquantile(finite, 0.99))
-        return LogNorm(max(top * 1e-3, 1e-6), max(top, 2e-6))
-    return None
-
-
-def _cell_values_at(ds: xr.Dataset, name: str, x, z) -> np.ndarray:
-    """The y-averaged value of field ``name`` in the cell holding each point (x, z)."""
-    values = _xz(ds[name])
-    x0, x1, z0, z1 = _extent(ds)
-    ix = np.floor((x - x0) / (x1 - x0) * ds.sizes["x"]).astype(int)
-    iz = np.floor((z - z0) / (z1 - z0) * ds.sizes["z"]).astype(int)
-    ok = (ix >= 0) & (ix < ds.sizes["x"]) & (iz >= 0) & (iz < ds.sizes["z"])
-    out = np.full(len(x), np.nan)
-    out[ok] = values[iz[ok], ix[ok]]
-    return out
-
-
 def flow_maps(panels: dict, path, variables=("mu", "phi", "D0_norm"), frames: dict | None = None, title=None):
     """Maps of fields in the x-z plane, one row per flow (the study's figs. 2 and 3).
 
@@ -295,7 +181,7 @@ def flow_maps(panels: dict, path, variables=("mu", "phi", "D0_norm"), frames: di
         raise InputError("flow_maps: no flow to draw")
     heights = []
     for ds in panels.values():
-        x0, x1, z0, z1 = _extent(ds)
+        x0, x1, z0, z1 = map_extent(ds)
         top = _top_of_packing(ds)
         heights.append((x1 - x0, max(top, 5.0)))
     widest = max(w for w, _ in heights)
@@ -311,22 +197,22 @@ def flow_maps(panels: dict, path, variables=("mu", "phi", "D0_norm"), frames: di
             ax = axes[r, c]
             cbar_label, cmap = MAPS.get(name, (f"{name} ({ds[name].attrs.get('units', '')})", "viridis"))
             da = ds[name] if name == "phi" else ds[name].where(ds.n_particles > 0)
-            values = _xz(da)
-            norm = _map_norm(name, values)
+            values = xz_average(da)
+            norm = map_norm(name, values)
             if frames is None:
-                im = ax.imshow(values, origin="lower", extent=_extent(ds), cmap=cmap, norm=norm,
+                im = ax.imshow(values, origin="lower", extent=map_extent(ds), cmap=cmap, norm=norm,
                                interpolation="nearest", aspect="equal")
             else:
                 frame = frames[label]
                 x = frame.box.wrap(frame.x)
-                colour = _cell_values_at(ds.assign({name: da}), name, x[:, 0], x[:, 2])
+                colour = cell_values_at(ds.assign({name: da}), name, x[:, 0], x[:, 2])
                 order = np.argsort(x[:, 1])  # front particles last
                 size = (72.0 * panel_w / widest * 0.8) ** 2 * 0.25
                 im = ax.scatter(x[order, 0], x[order, 2], c=colour[order], s=size, cmap=cmap, norm=norm,
                                 linewidths=0, rasterized=True)
                 ax.set_aspect("equal")
                 ax.set_facecolor("0.92")
-            x0, x1, z0, z1 = _extent(ds)
+            x0, x1, z0, z1 = map_extent(ds)
             ax.set_xlim(x0, x1)
             ax.set_ylim(max(z0, -1.0), top + 1.0)
             ax.set_xlabel("x (d)")
@@ -343,7 +229,7 @@ def _top_of_packing(ds: xr.Dataset) -> float:
     filled = np.flatnonzero((ds.n_particles > 0).any([d for d in ds.n_particles.dims if d != "z"]).values)
     if filled.size == 0:
         return float(ds.z.values[-1])
-    x0, x1, z0, z1 = _extent(ds)
+    x0, x1, z0, z1 = map_extent(ds)
     return float(z0 + (filled[-1] + 1) * (z1 - z0) / ds.sizes["z"])
 
 
@@ -403,7 +289,7 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
         raise InputError("principal_figure: no state to draw")
     n = len(states) + (network is not None)
     first = next(iter(states.values()))
-    x0, x1, z0, z1 = _extent(first)
+    x0, x1, z0, z1 = map_extent(first)
     top = max(_top_of_packing(ds) for ds in states.values())
     aspect = (top - max(z0, 0.0)) / (x1 - x0)
     panel_w = 4.6
@@ -513,11 +399,11 @@ def lagrangian_figure(histories: dict, path, arrest_time: float = np.inf, title:
         if n == 0:
             raise InputError(f"lagrangian_figure: flow {name!r} has no tracer with a history of phi and mu")
         path_ax.plot([], [], color=colour, label=f"{name} ({n} tracers)")
-        ee, pp = _finite_pairs(e, phi)
+        ee, pp = finite_pairs(e, phi)
         strain_ax.scatter(ee, pp, s=3, alpha=0.3, color=colour, label=name, rasterized=True)
-    _label(path_ax, "packing fraction $\\phi$ (dimensionless)", "$\\mu$ (3-snapshot running mean, dimensionless)",
+    label_axes(path_ax, "packing fraction $\\phi$ (dimensionless)", "$\\mu$ (3-snapshot running mean, dimensionless)",
            "tracer paths in ($\\phi$, $\\mu$)", legend=True)
-    _label(strain_ax, "Hencky strain |E| = $\\sqrt{E:E}$ (dimensionless)", "packing fraction $\\phi$ (dimensionless)",
+    label_axes(strain_ax, "Hencky strain |E| = $\\sqrt{E:E}$ (dimensionless)", "packing fraction $\\phi$ (dimensionless)",
            "$\\phi$ against |E|", legend=True, markerscale=3)
     fig.suptitle(title or "Lagrangian granular elements (5d x 8d x 5d, from t = 0)")
     fig.savefig(path, dpi=110)
@@ -542,7 +428,7 @@ def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold
             drawn += 1
     if drawn == 0:
         raise InputError("coaxiality_detail_figure: no flow has a mean angle at any window length")
-    _label(win_ax, "window length (snapshots of 0.2 $\\tau$)",
+    label_axes(win_ax, "window length (snapshots of 0.2 $\\tau$)",
            f"mean angle $T_0$-$D_0$, {'3D' if plane == '3d' else 'x-z plane'} (degree)",
            f"time averaging, |D$_0$| > {threshold:g}/$\\tau$", legend=True)
     edges = np.linspace(0, 180, 37)
@@ -553,7 +439,7 @@ def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold
             raise InputError(f"coaxiality_detail_figure: flow {name!r} has no codirectionality angle")
         codir_ax.hist(angles, bins=edges, density=True, histtype="step", color=colour, lw=1.6,
                       label=f"{name}: mean {angles.mean():.1f} deg ({angles.size})")
-    _label(codir_ax, "arccos($T_0$:$D_0$ / |$T_0$||$D_0$|) (degree)", "probability density (1/degree)",
+    label_axes(codir_ax, "arccos($T_0$:$D_0$ / |$T_0$||$D_0$|) (degree)", "probability density (1/degree)",
            "codirectionality of the tensors (instantaneous)", legend=True)
     fig.suptitle(title or "coaxiality on 5d boxes: window length and codirectionality")
     fig.savefig(path, dpi=110)
@@ -599,7 +485,7 @@ def mu_I_figure(flows: dict, fit: dict, path, residual_map=None, title: str | No
     flow the fit fails. Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
-    from .statistics import mu_of_I
+    from ..statistics import mu_of_I
 
     params = [fit["parameters"][k]["value"] for k in ("mu_s", "mu_2", "I_0")]
     jfp = [fit["jop_forterre_pouliquen_2006"][k] for k in ("mu_s", "mu_2", "I_0")]
@@ -609,7 +495,7 @@ def mu_I_figure(flows: dict, fit: dict, path, residual_map=None, title: str | No
     lo, hi = np.inf, 0.0
     for colour, (name, ds) in zip(FLOW_COLOURS, flows.items()):
         inside = ds.phi > min_phi
-        i, mu = _finite_pairs(ds.I0_gamma.where(inside).values, ds.mu.where(inside).values)
+        i, mu = finite_pairs(ds.I0_gamma.where(inside).values, ds.mu.where(inside).values)
         keep = i > 0
         i, mu = i[keep], mu[keep]
         if i.size == 0:
@@ -639,11 +525,11 @@ def mu_I_figure(flows: dict, fit: dict, path, residual_map=None, title: str | No
         with np.errstate(invalid="ignore", divide="ignore"):
             r = ds.mu - mu_of_I(ds.I0_gamma.where(ds.phi > min_phi), *params)
         mean_r = r.mean("time", skipna=True) if "time" in r.dims else r
-        values = _xz(mean_r)
+        values = xz_average(mean_r)
         top = _top_of_packing(ds.isel(time=0) if "time" in ds.dims else ds)
-        im = axes[2].imshow(values, origin="lower", extent=_extent(ds), cmap="RdBu_r", vmin=-0.3, vmax=0.3,
+        im = axes[2].imshow(values, origin="lower", extent=map_extent(ds), cmap="RdBu_r", vmin=-0.3, vmax=0.3,
                             interpolation="nearest")
-        axes[2].set_ylim(max(_extent(ds)[2], -1.0), top + 1.0)
+        axes[2].set_ylim(max(map_extent(ds)[2], -1.0), top + 1.0)
         axes[2].set_xlabel("x (d)")
         axes[2].set_ylabel("z (d)")
         axes[2].set_title(f"where it fails: mean residual, {label}", fontsize=9)
@@ -707,7 +593,7 @@ def _plot_estimates(ax, points, label: str, colour, marker: str) -> bool:
 def _study_lines(axes):
     """The study's values, dotted, on the headline panels: mu's range, the instantaneous and windowed
     coaxiality, the phi-|I0| slope (first reading) and intercept (panels 0 to 4, in that order)."""
-    from .study import STUDY
+    from .published import STUDY
 
     for value in STUDY["mu_range"].value:
         axes[0].axhline(value, color="k", ls=":", lw=1)
@@ -768,7 +654,7 @@ def walls_figure(numbers: dict, path, title: str | None = None):
         ax.set_xlim(-0.6, distances[-1] + 0.6)
         ax.set_xticks(distances, [f"{d:g}" for d in distances])
         ax.set_title(titles[k] + ("" if drawn[k] else "\n(no value at any distance)"), fontsize=9)
-        _label(ax, "elements left out within (d) of walls,\nbase and free surface (0: none)", ylabels[k],
+        label_axes(ax, "elements left out within (d) of walls,\nbase and free surface (0: none)", ylabels[k],
                legend=bool(drawn[k]) or k > 0, fontsize=6)
     if not any(drawn):
         raise InputError("walls_figure: the wall test holds no value at any distance")
@@ -785,7 +671,7 @@ def size_series_figure(numbers: dict, path, title: str | None = None):
     elements dilate. Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
-    from .study import STUDY
+    from .published import STUDY
 
     series = sorted(numbers.get("size_series") or [], key=lambda e: e["width"])
     if len(series) < 2:
@@ -823,7 +709,7 @@ def size_series_figure(numbers: dict, path, title: str | None = None):
         ax.axvline(study_width, color="0.6", ls="--", lw=1)
         ax.set_xlim(0.0, max(max(widths), study_width) * 1.08)
         ax.set_title(titles[k] + ("" if drawn[k] else "\n(no value at any width)"), fontsize=9)
-        _label(ax, "container width (d)", ylabels[k], legend=bool(drawn[k]), fontsize=6)
+        label_axes(ax, "container width (d)", ylabels[k], legend=bool(drawn[k]), fontsize=6)
     if not any(drawn):
         raise InputError("size_series_figure: the size series holds no value at any width")
     fig.suptitle(title or f"the size series: the tall drain at {', '.join(f'{w:g}' for w in widths)} d, steady flow "

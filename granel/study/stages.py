@@ -26,8 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from .errors import InputError, MissingInputError, RunFileError
-from .outputs import write_atomically
+from ..errors import InputError, MissingInputError, RunFileError
+from ..outputs import write_atomically
 
 __all__ = ["StageResult", "StageStore", "inputs_digest"]
 
@@ -37,7 +37,7 @@ STARTED = "stage.started"
 
 def inputs_digest(inputs: dict) -> str:
     """SHA-256 of a stage's inputs, with granel's version (a new granel recomputes every stage)."""
-    from . import __version__
+    from .. import __version__
 
     try:
         text = json.dumps({"inputs": inputs, "granel_version": __version__}, sort_keys=True)

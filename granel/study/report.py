@@ -1,7 +1,7 @@
 """The reproduction's report: verdicts at a glance, the numbers table (study against granel), which
 reading of the study's open definitions the evidence favours, the figures, the stage times.
 
-:func:`report_blocks` turns ``numbers.json`` (:func:`granel.analysis.analyse`) into a list of blocks
+:func:`report_blocks` turns ``numbers.json`` (:func:`granel.study.analysis.analyse`) into a list of blocks
 (headings, paragraphs, tables, figures); :func:`write_markdown` and :func:`write_html` render them,
 the HTML self-contained (figures embedded as data URIs, no script, no external resource).
 
@@ -20,7 +20,7 @@ import math
 from pathlib import Path
 
 from .analysis import FAVOURED, READINGS
-from .study import JOP_FORTERRE_POULIQUEN_2006, STUDY
+from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 
 __all__ = ["report_blocks", "numbers_table", "verdicts_at_a_glance", "write_markdown", "write_html"]
 
@@ -226,7 +226,7 @@ def _reasons(numbers: dict, key: str | None, path, study: float, untested=(), re
 
 # ------------------------------------------------------------------ coaxiality readings
 
-#: readings of the coaxiality angle, in the table's order, and the one favoured (granel.analysis)
+#: readings of the coaxiality angle, in the table's order, and the one favoured (granel.study.analysis)
 _READINGS, _FAVOURED = READINGS, FAVOURED
 
 

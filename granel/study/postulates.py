@@ -24,9 +24,9 @@ from typing import Sequence
 import numpy as np
 import xarray as xr
 
-from .errors import InputError
-from .statistics import Estimate, block_bootstrap, fit_line, tensor_angle
-from .study import STUDY
+from ..errors import InputError
+from ..statistics import Estimate, block_bootstrap, fit_line, tensor_angle
+from .published import STUDY
 
 __all__ = ["mu_inside", "mean_coaxiality", "codirectionality", "PhiI0Fit", "phi_I0_fit", "I0_phi_fit",
            "lode_by_state"]
@@ -166,7 +166,7 @@ def lode_by_state(fields, threshold: float, min_phi: float = INSIDE_PHI) -> dict
     """The finite Lode parameters b of the stress (:func:`granel.statistics.lode_parameter` of -sym(T))
     in the elements inside the packing of one Dataset or several pooled, split into "flowing"
     (|D0| > ``threshold``, 1/tau) and "static"."""
-    from .statistics import lode_parameter
+    from ..statistics import lode_parameter
 
     parts = [fields] if isinstance(fields, xr.Dataset) else list(fields)
     b, inside, rate = [], [], []

@@ -1,6 +1,6 @@
 """``granel reproduce``: the study's three flows, simulated, measured, tracked, analysed and reported.
 
-The reproduction is a chain of stages (:mod:`granel.stages`) under one output folder::
+The reproduction is a chain of stages (:mod:`granel.study.stages`) under one output folder::
 
     DIR/sim-tall-drain/   run.h5, scenario.toml, the packing      (granel run, a subprocess)
     DIR/sim-wide-drain/   run.h5, scenario.toml, the packing
@@ -36,10 +36,10 @@ from pathlib import Path
 import numpy as np
 
 from .analysis import ANALYSIS_VERSION
-from .errors import EngineError, InputError, MissingInputError
-from .outputs import write_atomically
-from .scenario import Scenario, preset
-from .simulate import FAST_STEPS_PER_COLLISION
+from ..errors import EngineError, InputError, MissingInputError
+from ..outputs import write_atomically
+from ..scenario import Scenario, preset
+from ..simulate import FAST_STEPS_PER_COLLISION
 from .stages import StageResult, StageStore
 
 __all__ = ["Flow", "FLOWS", "Plan", "PLANS", "reproduce", "redraw", "estimate_seconds", "select_flows"]
@@ -348,9 +348,9 @@ def _measure_stage(run_path: Path, progress: bool = True):
     def compute(folder: Path, resume: bool) -> list[str]:
         from tqdm.auto import tqdm
 
-        from .fieldsfile import FieldsWriter, provenance
-        from .measurement import CellGrid, measure
-        from .runfile import load
+        from ..fieldsfile import FieldsWriter, provenance
+        from ..measurement import CellGrid, measure
+        from ..runfile import load
 
         with load(run_path) as run:
             frames = list(range(len(run)))
@@ -387,9 +387,9 @@ def _tracers_stage(run_path: Path, cells_path: Path, progress: bool = True):
     def compute(folder: Path, resume: bool) -> list[str]:
         import xarray as xr
 
-        from .fieldsfile import load_fields
-        from .runfile import load
-        from .tracers import Tracers
+        from ..fieldsfile import load_fields
+        from ..runfile import load
+        from ..tracers import Tracers
 
         with load(run_path) as run:
             try:
@@ -432,9 +432,9 @@ def _sizes_stage(flows: dict, plan: Plan, progress: bool = True):
         from tqdm.auto import tqdm
 
         from .analysis import inside_from, size_statistics, steady_of
-        from .fieldsfile import load_fields
-        from .measurement import CellGrid, measure
-        from .runfile import load
+        from ..fieldsfile import load_fields
+        from ..measurement import CellGrid, measure
+        from ..runfile import load
 
         chosen = {}
         for key, (run_path, cells_path) in flows.items():
@@ -472,8 +472,8 @@ def _open_flows(sims: dict, measured: dict, tracked: dict) -> dict:
     """Everything the analysis and the figures read, opened: runs, fields, tracers."""
     import xarray as xr
 
-    from .fieldsfile import load_fields
-    from .runfile import load
+    from ..fieldsfile import load_fields
+    from ..runfile import load
 
     flows = {}
     for flow in FLOWS:
@@ -521,8 +521,8 @@ def _series_stage(widths: list[tuple[float, int, StageResult, StageResult, Stage
         import xarray as xr
 
         from .analysis import analyse
-        from .fieldsfile import load_fields
-        from .runfile import load
+        from ..fieldsfile import load_fields
+        from ..runfile import load
 
         entries = []
         for width, n, sim, meas, trac in widths:
@@ -594,7 +594,7 @@ def analyse_flows(store, sims, measured, tracked, plan, options, reporter, serie
 
 
 def _estimate(d: dict):
-    from .statistics import Estimate
+    from ..statistics import Estimate
 
     return Estimate(*(math.nan if d[k] is None else d[k] for k in ("value", "low", "high")), d["level"],
                     d["block_length"], math.nan if d["n_independent"] is None else d["n_independent"])
@@ -607,8 +607,8 @@ def _title(flow: dict, t: float) -> str:
 def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress: bool = False) -> list[str]:
     """Every figure of the report, from opened stage products and the analysis' numbers."""
     from . import figures as fg
-    from .findings import PhiI0Fit
-    from .statistics import tensor_angle
+    from .postulates import PhiI0Fit
+    from ..statistics import tensor_angle
 
     folder = Path(folder)
     made: list[str] = []
@@ -694,8 +694,8 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
     # coaxiality: distributions (instantaneous, 20-snapshot window), threshold, window length, codirectionality
     if steady:
         from .analysis import THRESHOLDS, WINDOW, reading_name, windowed
-        from .measurement import coaxiality
-        from .study import STUDY
+        from ..measurement import coaxiality
+        from .published import STUDY
 
         thresholds = [threshold] + [t for t in THRESHOLDS if t > threshold]
         references = {"the study, instantaneous": STUDY["coaxiality_instantaneous"].value,

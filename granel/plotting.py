@@ -1,0 +1,130 @@
+"""Maps of measured fields, and the plotting helpers the study's figures share.
+
+Only this module and :mod:`granel.study.figures` import matplotlib, and only inside functions (no pyplot:
+no global backend, no open figures).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .errors import InputError
+
+__all__ = ["MAPS", "field_maps", "label_axes", "finite_pairs", "xz_average", "map_extent", "map_norm", "cell_values_at"]
+
+#: Default maps: (variable, label with units, colour map).
+MAPS = {
+    "phi": ("packing fraction $\\phi$", "viridis"),
+    "p": ("pressure $p$ ($mg/d^2$)", "magma"),
+    "mu": ("$\\mu = (\\sigma_1-\\sigma_3)/(\\sigma_1+\\sigma_3)$", "coolwarm"),
+    "D0_norm": ("$|D_0|$ ($1/\\tau$)", "cividis"),
+    "I0": ("$|I_0|$", "cividis"),
+    "coaxiality_angle": ("angle $T_0$-$D_0$ (deg)", "twilight"),
+}
+
+
+def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), title: str | None = None) -> Path:
+    """Maps in the x-z plane (averaged over y) of measured fields, saved as a PNG.
+
+    ``ds`` is one measured time (a Dataset from :func:`granel.measure`, or
+    one ``time`` of a fields file).
+    """
+    from matplotlib.colors import LogNorm, Normalize
+    from matplotlib.figure import Figure
+
+    unknown = [v for v in variables if v not in ds]
+    if unknown:
+        raise InputError(f"field_maps: no variable {unknown[0]!r} in the dataset; available: {sorted(ds.data_vars)}")
+    if "n_particles" in ds:  # crop empty space above the packing (an open top, a shrinking pile)
+        filled = np.flatnonzero((ds.n_particles > 0).any([d for d in ds.n_particles.dims if d != "z"]).values)
+        if filled.size:  # and below the lowest particle (the box may reach below the base)
+            ds = ds.isel(z=slice(filled[0], min(ds.sizes["z"], filled[-1] + 2)))
+    extent = map_extent(ds)
+    width = (extent[1] - extent[0]) / (extent[3] - extent[2])
+    n = len(variables)
+    panel = min(4.5, max(2.8, 1.4 + 3.2 * width))
+    fig = Figure(figsize=(panel * n, 4.4), layout="constrained")  # no pyplot: no global backend, no open figures
+    axes = fig.subplots(1, n, squeeze=False)
+    for ax, name in zip(axes[0], variables):
+        label, cmap = MAPS.get(name, (f"{name} ({ds[name].attrs.get('units', '')})", "viridis"))
+        da = ds[name]
+        if name != "phi" and "n_particles" in ds:
+            da = da.where(ds.n_particles > 0)  # empty cells: blank, not zero
+        values = da.mean("y", skipna=True).transpose("z", "x").values if "y" in da.dims else da.values.T
+        finite = values[np.isfinite(values)]
+        norm = None
+        if name == "phi":
+            norm = Normalize(0.5, 0.7)
+        elif name == "p" and finite.size and finite.max() > 0:
+            # pressure spans decades (a few cells where frozen and moving particles grind): log scale
+            positive = finite[finite > 0]
+            norm = LogNorm(max(np.percentile(positive, 2), positive.max() * 1e-4), positive.max())
+        elif finite.size:
+            norm = Normalize(*np.percentile(finite, [2, 98]))
+        im = ax.imshow(values, origin="lower", extent=extent, cmap=cmap, norm=norm, interpolation="nearest")
+        ax.set_xlabel("x (d)")
+        ax.set_ylabel("z (d)")
+        ax.set_title(label, fontsize=10)
+        fig.colorbar(im, ax=ax, shrink=0.85)
+    fig.suptitle(title or f"t = {float(ds.attrs.get('time', np.nan)):.2f} $\\tau$", fontsize=11)
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def label_axes(ax, xlabel: str, ylabel: str, title: str | None = None, legend: bool = False, **legend_kw):
+    """Axis labels (with units), a title, and a legend of what was drawn."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if title is not None:
+        ax.set_title(title)
+    if legend:
+        ax.legend(**{"fontsize": 8, **legend_kw})
+
+
+def finite_pairs(x, y):
+    x = np.asarray(x, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    ok = np.isfinite(x) & np.isfinite(y)
+    return x[ok], y[ok]
+
+
+def xz_average(da: xr.DataArray) -> np.ndarray:
+    """A field of one time as (z, x), averaged over y."""
+    return (da.mean("y", skipna=True) if "y" in da.dims else da).transpose("z", "x").values
+
+
+def map_extent(ds: xr.Dataset):
+    x, z = ds.x.values, ds.z.values
+    dx = x[1] - x[0] if len(x) > 1 else 1.0
+    dz = z[1] - z[0] if len(z) > 1 else 1.0
+    return (x[0] - dx / 2, x[-1] + dx / 2, z[0] - dz / 2, z[-1] + dz / 2)
+
+
+def map_norm(name, values):
+    from matplotlib.colors import LogNorm, Normalize
+
+    finite = values[np.isfinite(values)]
+    if name == "phi":
+        return Normalize(0.5, 0.68)
+    if name == "mu":
+        return Normalize(0.0, 0.8)
+    if name in ("D0_norm", "I0") and finite.size and np.nanmax(finite) > 0:
+        top = float(np.nanquantile(finite, 0.99))
+        return LogNorm(max(top * 1e-3, 1e-6), max(top, 2e-6))
+    return None
+
+
+def cell_values_at(ds: xr.Dataset, name: str, x, z) -> np.ndarray:
+    """The y-averaged value of field ``name`` in the cell holding each point (x, z)."""
+    values = xz_average(ds[name])
+    x0, x1, z0, z1 = map_extent(ds)
+    ix = np.floor((x - x0) / (x1 - x0) * ds.sizes["x"]).astype(int)
+    iz = np.floor((z - z0) / (z1 - z0) * ds.sizes["z"]).astype(int)
+    ok = (ix >= 0) & (ix < ds.sizes["x"]) & (iz >= 0) & (iz < ds.sizes["z"])
+    out = np.full(len(x), np.nan)
+    out[ok] = values[iz[ok], ix[ok]]
+    return out

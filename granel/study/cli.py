@@ -1,0 +1,86 @@
+"""The study's commands: ``granel reproduce`` and ``granel figures``.
+
+Registered with the ``granel`` command through the entry-point group ``granel.commands``
+(:data:`granel.cli.COMMAND_GROUP`, pyproject.toml): the library's command line does not import the study.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..cli import under_launcher
+from ..errors import InputError
+
+__all__ = ["add_commands"]
+
+
+def add_commands(sub):
+    """Add ``reproduce`` and ``figures`` to the subparsers ``sub`` of ``granel``."""
+    _add_reproduce(sub)
+    _add_figures(sub)
+
+
+def _add_reproduce(sub):
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the study: simulate its three flows, measure, track, test its postulates, report",
+        description=(
+            "Simulate the tall-silo drainage, the wide-silo drainage and the push (from the wide packing), "
+            "arrest them, measure 2.5d cells and 5d boxes, follow Lagrangian elements, test the study's "
+            "continuum postulates with block-bootstrap intervals, and write DIR/report.html (self-contained), "
+            "DIR/report.md, DIR/numbers.json and the figures as PNG. Each stage is kept in DIR and reused "
+            "while its inputs are unchanged; --resume continues an interrupted stage from its checkpoint."
+        ),
+        epilog="example: granel reproduce --size demo --out repro --np 2",
+    )
+    p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo",
+                   help="demo (about 4.5 min on 2 cores with --np 2), quick (about 21 min), paper (the study's sizes: "
+                        "hours; docs/reproduce.md)")
+    p.add_argument("--out", "-o", type=Path, required=True, help="folder for the stages, figures and report")
+    p.add_argument("--np", type=int, default=1, metavar="N",
+                   help="MPI ranks for the simulations (default 1); with --engine native: CPU threads")
+    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps; or native)")
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="the native engine's device (default cpu)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted stage (a simulation from its last checkpoint) instead of redoing it")
+    p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
+                   help="how every container is filled (default fast: a denser gas, settled on a coarser time "
+                        "step; rain: the protocol of earlier versions; pour: as the study; docs/reproduce.md)")
+    p.add_argument("--size-series", action="store_true",
+                   help="also run the tall drain at several container widths (demo: 8, 12, 16, 24 d; quick: 12 to "
+                        "40 d; paper: 20 to 50 d), each analysed on its own, to test whether granel's differences "
+                        "from the study shrink toward its size (stages series-*, size-series; fig. 14)")
+    p.add_argument("--flows", nargs="+", metavar="FLOW", default=None,
+                   help="run only these flows (tall-drain, wide-drain, push; push needs wide-drain, whose packing "
+                        "it starts from); default all three")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress")
+    p.set_defaults(func=_cmd_reproduce)
+
+
+def _cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    if under_launcher():
+        raise InputError("granel reproduce starts its own mpiexec for each simulation; do not start it under an "
+                         "MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
+    report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
+                       progress=not args.quiet, device=args.device, flows=args.flows,
+                       fill=args.fill, size_series=args.size_series)
+    print(f"wrote {report}")
+    return 0
+
+
+def _add_figures(sub):
+    p = sub.add_parser("figures", help="redraw the figures and the report of a reproduction from its stored data",
+                       description="Redraw every figure and the report of `granel reproduce` from the data stored "
+                                   "in its folder, without simulating or measuring.")
+    p.add_argument("dir", type=Path, help="the folder of a reproduction (granel reproduce --out DIR)")
+    p.set_defaults(func=_cmd_figures)
+
+
+def _cmd_figures(args) -> int:
+    from .reproduce import redraw
+
+    report = redraw(args.dir)
+    print(f"wrote {report}")
+    return 0

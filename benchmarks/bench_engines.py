@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 import granel
-from granel.engines import make_engine
+from granel.simulation.engines import make_engine
 from granel.errors import GranelError
-from granel.scenario import preset
+from granel.model.scenario import preset
 
 
 def scenario_for(frame, flow_time):

@@ -20,8 +20,8 @@ import time
 
 import numpy as np
 
-from granel.engines.native import NativeEngine
-from granel.scenario import preset
+from granel.simulation.engines.native import NativeEngine
+from granel.model.scenario import preset
 
 
 def lattice(scenario, spacing=1.05, seed=1):

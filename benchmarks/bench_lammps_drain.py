@@ -21,9 +21,9 @@ import time
 from pathlib import Path
 
 import granel
-from granel.engines import make_engine
-from granel.scenario import preset
-from granel.simulate import simulate
+from granel.simulation.engines import make_engine
+from granel.model.scenario import preset
+from granel.simulation.driver import simulate
 
 
 def drain(packing, out, np_ranks, flow_time, src=None):

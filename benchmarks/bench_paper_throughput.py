@@ -33,9 +33,9 @@ HEIGHT = 138.0  #: lattice height (d): 50 x 8 particles per layer, 137.5 layers
 
 def make_packing(path: Path) -> None:
     """(Under mpiexec) the jittered lattice packing of the paper tall silo, saved as a granel packing."""
-    from granel.engines import make_engine
-    from granel.scenario import preset
-    from granel.simulate import BOX_BOTTOM
+    from granel.simulation.engines import make_engine
+    from granel.model.scenario import preset
+    from granel.simulation.driver import BOX_BOTTOM
 
     s = preset("tall-silo", "paper")
     engine = make_engine("lammps")
@@ -64,14 +64,14 @@ def make_packing(path: Path) -> None:
 
 def plain_lammps(packing: Path, flow_time: float) -> None:
     """(Under mpiexec) the same input, from the same packing, advanced in one run command."""
-    from granel.engines import make_engine
-    from granel.scenario import preset
+    from granel.simulation.engines import make_engine
+    from granel.model.scenario import preset
 
     s = preset("tall-silo", "paper")
     engine = make_engine("lammps")
     engine.restore(packing, s.container(), s.contact_law(), dt=s.material.dt, gravity=1.0, state=None)
     engine.open_slit()
-    from granel.simulate import BELOW_BASE
+    from granel.simulation.driver import BELOW_BASE
 
     chunk = int(round(s.output.snapshot_interval / s.material.dt))
     n_chunks = int(round(flow_time / s.output.snapshot_interval))
@@ -90,7 +90,7 @@ def plain_lammps(packing: Path, flow_time: float) -> None:
 
 
 def mpi(np_ranks: int, *args) -> subprocess.CompletedProcess:
-    from granel.engines.mpi import mpiexec_path
+    from granel.simulation.engines.mpi import mpiexec_path
 
     cmd = [mpiexec_path(), "-n", str(np_ranks), sys.executable, __file__, *args]
     return subprocess.run(cmd, check=True, capture_output=True, text=True)

@@ -8,7 +8,7 @@
    stress alone (the same job as LAMMPS's), after taking the frame from LAMMPS. The per-cell stress sums of the two are compared (equal radii: LAMMPS's half of
    r_ij F_ij per atom is granel's arm to the middle of the overlap).
 2. **Import.** A 100,000-particle ``dump custom`` file and its ``dump local`` contacts (three
-   snapshots), read into Frames by ``granel.io.read_lammps`` (with every check), against a plain
+   snapshots), read into Frames by ``granel.files.importers.read_lammps`` (with every check), against a plain
    numpy loader (``numpy.loadtxt`` of each snapshot's rows, no interpretation): MB/s of each.
 
 The packing is the synthetic 100,000-particle silo of ``synthetic.py`` (random positions at phi 0.6,
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import granel
-from granel.io import read_lammps
+from granel.files.importers import read_lammps
 from granel.measurement.kernels import assign_cells, contact_stress_sums
 from granel.measurement.threads import available_cores
 from synthetic import synthetic_silo_frame
@@ -40,7 +40,7 @@ def best(fn, repeat):
 
 def lammps_with(frame):
     """LAMMPS (in process, 1 rank) holding the frame's particles, the study's contact law, no walls."""
-    from granel.engines.lammps_library import new_lammps
+    from granel.simulation.engines.lammps_library import new_lammps
 
     lmp = new_lammps()
     box = frame.box
@@ -59,7 +59,7 @@ def lammps_with(frame):
 def stress_part(args):
     from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_ARRAY
 
-    from granel.engines.lammps_extract import define_contact_computes, frame_from_lammps
+    from granel.simulation.engines.lammps_extract import define_contact_computes, frame_from_lammps
 
     synthetic = synthetic_silo_frame(args.particles)
     lmp = lammps_with(synthetic)
@@ -180,7 +180,7 @@ def import_part(args):
         ours = best(granel_read, args.repeat)
         theirs = best(numpy_read, args.repeat)
     print(f"dumps: {snapshots} snapshots of {len(frame)} particles and {n_pairs} contacts, {size:.0f} MB of text")
-    print(f"granel.io.read_lammps (Frames, every check):  {ours:6.2f} s, {size / ours:6.1f} MB/s")
+    print(f"granel.files.importers.read_lammps (Frames, every check):  {ours:6.2f} s, {size / ours:6.1f} MB/s")
     print(f"numpy.loadtxt of the same rows (arrays only): {theirs:6.2f} s, {size / theirs:6.1f} MB/s "
           f"(granel is {theirs / ours:.1f} x as fast)")
 

@@ -24,7 +24,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 import granel
-from granel.runfile import RunWriter, load
+from granel.files.runfile import RunWriter, load
 
 WIDTH, DEPTH, PHI = 150.0, 8.0, 0.635
 CONTACTS_PER_PARTICLE = 2.5
@@ -129,7 +129,7 @@ FILTERS = {
 
 def compare_filters(frame: granel.Frame, directory: str) -> None:
     """Size and speed of HDF5 filters on one frame's rows as stored with
-    precision="mixed" (the evidence for the filters granel.runfile uses)."""
+    precision="mixed" (the evidence for the filters granel.files.runfile uses)."""
     c = frame.contacts
     rows = {
         "id": frame.ids, "x": frame.x, "v": frame.v.astype("f4"), "omega": frame.omega.astype("f4"),

@@ -16,7 +16,7 @@ import numpy as np
 import xarray as xr
 
 import granel
-from granel.tracers import Tracers
+from granel.lagrangian.tracers import Tracers
 
 
 class ListRun(list):

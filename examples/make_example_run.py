@@ -1,7 +1,7 @@
 """Make granel's bundled example run: a small "pushing" flow simulated with LAMMPS.
 
 A reduced version of the study's third flow (docs/physics.md, "The three flows"),
-run by granel's own LAMMPS engine (granel/engines/lammps.py): the
+run by granel's own LAMMPS engine (granel/simulation/engines/lammps.py): the
 ``wide-push`` preset with its container narrowed to 10d (walls at x = -5d
 and +5d; periodic depth 8d; base at z = 0) and 1,940 spheres. Filling: a
 loose random gas settled frictionless, friction 0.5 restored. At t = 0 every
@@ -17,9 +17,9 @@ import argparse
 import os
 from pathlib import Path
 
-from granel.engines import make_engine
-from granel.scenario import preset
-from granel.simulate import simulate
+from granel.simulation.engines import make_engine
+from granel.model.scenario import preset
+from granel.simulation.driver import simulate
 
 EXAMPLE = preset("wide-push", "demo").replace(
     name="example-push",

@@ -6,10 +6,10 @@ tests continuum postulates on them, following Rycroft, Kamrin & Bazant,
 "Assessing continuum postulates in simulations of granular flow" (2009).
 """
 
-from .frame import Box, Contacts, Frame, FrameError
+from .model.frame import Box, Contacts, Frame, FrameError
 from .measurement import CellGrid, coaxiality, coaxiality_vs_threshold, measure, time_average
-from .runfile import Run, RunWriter, load
-from .scenario import Scenario, ScenarioError, preset
+from .files.runfile import Run, RunWriter, load
+from .model.scenario import Scenario, ScenarioError, preset
 
 __version__ = "0.1.0"
 

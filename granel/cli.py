@@ -9,7 +9,7 @@ import warnings
 from pathlib import Path
 
 from .errors import InputError, MissingInputError, OutputExistsError
-from .outputs import refuse_inputs_as_outputs
+from .files.publish import refuse_inputs_as_outputs
 
 __all__ = ["main"]
 
@@ -27,7 +27,7 @@ def _add_run(sub):
     )
     p.add_argument("scenario", help="a preset (tall-silo, wide-silo, wide-push) or a scenario TOML file")
     p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo", help="preset size (default demo)")
-    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps; granel.engines.ENGINES lists them)")
+    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps; granel.simulation.engines.ENGINES lists them)")
     p.add_argument("--np", type=int, default=1, metavar="N", help="MPI ranks: start the bundled mpiexec -n N (or launch granel run with your own mpirun/srun); default 1")
     p.add_argument("--threads", type=int, default=None, metavar="T",
                    help="lammps: OpenMP threads per rank (OPENMP package; default 1); native: CPU threads (default: all cores)")
@@ -50,7 +50,7 @@ def _add_run(sub):
 
 
 def _scenario_from_args(args):
-    from .scenario import PRESETS, Scenario, preset
+    from .model.scenario import PRESETS, Scenario, preset
 
     if args.scenario in PRESETS:
         scenario = preset(args.scenario, args.size)
@@ -100,10 +100,10 @@ def _without_np(argv: list[str]) -> list[str]:
 def _cmd_run(args) -> int:
     import subprocess
 
-    from .engines import make_engine
+    from .simulation.engines import make_engine
     from .errors import EngineError
-    from .scenario import PRESETS
-    from .simulate import output_paths, simulate
+    from .model.scenario import PRESETS
+    from .simulation.driver import output_paths, simulate
 
     scenario = _scenario_from_args(args)
     scenario_file = None if args.scenario in PRESETS else Path(args.scenario)
@@ -124,7 +124,7 @@ def _cmd_run(args) -> int:
         if under_launcher():
             raise InputError("--np starts its own mpiexec, but this process was already started by an MPI launcher; "
                              "drop --np (the launcher's -n sets the ranks)")
-        from .engines.mpi import mpiexec_path
+        from .simulation.engines.mpi import mpiexec_path
 
         cmd = [mpiexec_path(), "-n", str(args.np), sys.executable, "-m", "granel.cli", *_without_np(args.argv)]
         result = subprocess.run(cmd, env={**os.environ, "OMP_NUM_THREADS": str(1 if args.threads is None else args.threads)})
@@ -151,7 +151,7 @@ def _cmd_run(args) -> int:
     ranks = summary.engine.get("mpi_ranks", 1)
     rate = f"; {summary.particle_steps_per_second:.3g} particle-steps/s in the flow" if summary.particle_steps_per_second else ""
     print(f"{summary.fill}{rate}" + (f" on {ranks} MPI ranks" if ranks > 1 else ""))
-    from .runfile import load
+    from .files.runfile import load
 
     with load(args.out) as run:
         print(f"wrote {args.out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau"
@@ -199,11 +199,11 @@ def _add_measure(sub):
 
 
 def _cmd_measure(args) -> int:
-    from .fieldsfile import FieldsWriter
+    from .files.fields import FieldsWriter
     from .plotting import field_maps
-    from .pipeline import measure_run, parse_frames, window_groups
-    from .fieldsfile import provenance
-    from .runfile import load
+    from .measurement.run import measure_run, parse_frames, window_groups
+    from .files.fields import provenance
+    from .files.runfile import load
 
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise InputError(f"--plot {args.plot}: the figure is written as PNG; give a name ending in .png")
@@ -273,10 +273,10 @@ def _add_tracers(sub):
 
 
 def _cmd_tracers(args) -> int:
-    from .fieldsfile import check_replaceable_netcdf, load_fields
-    from .outputs import publish, temporary_beside
-    from .runfile import load
-    from .tracers import Tracers
+    from .files.fields import check_replaceable_netcdf, load_fields
+    from .files.publish import publish, temporary_beside
+    from .files.runfile import load
+    from .lagrangian.tracers import Tracers
 
     refuse_inputs_as_outputs({"--out": args.out}, {"the run file": args.run, "--fields": args.fields})
     if args.out.exists() and not args.overwrite:
@@ -316,7 +316,7 @@ def _add_plot(sub):
 
 
 def _cmd_plot(args) -> int:
-    from .fieldsfile import load_fields
+    from .files.fields import load_fields
     from .plotting import field_maps
 
     refuse_inputs_as_outputs({"--out": args.out}, {"the fields file": args.fields})
@@ -353,7 +353,7 @@ def _cmd_example(args) -> int:
     src = resources.files("granel") / "data" / "example-push.h5"
     with resources.as_file(src) as path:
         shutil.copyfile(path, args.out)
-    from .runfile import load
+    from .files.runfile import load
 
     with load(args.out) as run:
         print(f"wrote {args.out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau, "
@@ -375,7 +375,7 @@ def _add_check(sub):
 
 
 def _cmd_check(args) -> int:
-    from .runcheck import check_run, salvage_run
+    from .files.check import check_run, salvage_run
 
     if args.salvage is not None:
         report = salvage_run(args.run, args.salvage, overwrite=args.overwrite, progress=not args.quiet)
@@ -437,8 +437,8 @@ def _add_import(sub):
 
 
 def _cmd_import(args) -> int:
-    from .io import import_run
-    from .io.lammps import expand
+    from .files.importers import import_run
+    from .files.importers.lammps import expand
 
     columns = {}
     for item in args.columns:
@@ -498,7 +498,7 @@ def _add_export(sub):
 
 
 def _cmd_export(args) -> int:
-    from .export import fields_to_vtk, particles_dump
+    from .files.exporters import fields_to_vtk, particles_dump
 
     if args.format == "particles":
         if args.fields is None:

@@ -35,7 +35,7 @@ def random_rotation(rng):
 
 def skip_without_lammps():
     """Skip the calling test module, with the reason, when the LAMMPS wheel cannot be used here."""
-    from granel.engines.lammps_library import import_lammps
+    from granel.simulation.engines.lammps_library import import_lammps
 
     try:
         import_lammps()

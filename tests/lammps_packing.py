@@ -3,7 +3,7 @@
 The contact model is exactly docs/physics.md's (the paper's): Hookean spheres,
 k_n = 2e5, k_t = 2/7 k_n, gamma_n = gamma_t = 50, mu = 0.5 between particles
 and with the walls, dt = 1e-4, fix nve/sphere, d = m = g = 1 (units lj,
-density 6/pi).  The LAMMPS input comes from :mod:`granel.engines.lammps_input`, the
+density 6/pi).  The LAMMPS input comes from :mod:`granel.simulation.engines.lammps_input`, the
 same place the engine takes it from (walls of the ``granular`` form,
 docs/lammps.md).
 
@@ -43,11 +43,11 @@ import time as _time
 
 import numpy as np
 
-from granel.containers import Block, SlitSilo
-from granel.contact_law import HookeanHistory
-from granel.engines.lammps_extract import define_contact_computes, frame_from_lammps
-from granel.engines.lammps_input import box_commands, block_region, pair_commands, particle_commands, wall_commands
-from granel.engines.lammps_library import new_lammps
+from granel.model.geometry import Block, SlitSilo
+from granel.model.contact_law import HookeanHistory
+from granel.simulation.engines.lammps_extract import define_contact_computes, frame_from_lammps
+from granel.simulation.engines.lammps_input import box_commands, block_region, pair_commands, particle_commands, wall_commands
+from granel.simulation.engines.lammps_library import new_lammps
 
 LAW = HookeanHistory()  # the study's: k_n = 2e5, k_t = 2/7 k_n, gamma_n = gamma_t = 50, mu = 0.5
 KN, KT, GAMMA_N, GAMMA_T, MU_P, MU_W = LAW.kn, LAW.kt, LAW.gamma_n, LAW.gamma_t, LAW.mu_particles, LAW.mu_walls
@@ -85,7 +85,7 @@ def settled_packing(
 
     Walls at x = -width/2 and +width/2 and a base at z = 0; period ``depth``
     in y.  Returns ``(frame, info)``: ``frame`` from
-    :func:`granel.engines.lammps_extract.frame_from_lammps`; ``info`` holds
+    :func:`granel.simulation.engines.lammps_extract.frame_from_lammps`; ``info`` holds
     ``f`` (LAMMPS's per-atom total force, rows as in the frame, copied at the
     same instant), ``gravity`` (g), ``g_vec``, ``steps``, ``seed``, ``n``,
     ``ke_per_particle``, ``max_net_force`` (max |f| at the end, m g),

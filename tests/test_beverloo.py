@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import granel
-from granel.scenario import preset
+from granel.model.scenario import preset
 
 pytestmark = [pytest.mark.slow, pytest.mark.lammps]
 
@@ -27,8 +27,8 @@ from helpers import skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 
-from granel.engines import make_engine  # noqa: E402
-from granel.simulate import simulate  # noqa: E402
+from granel.simulation.engines import make_engine  # noqa: E402
+from granel.simulation.driver import simulate  # noqa: E402
 
 SLITS = (4.0, 5.0, 6.0, 7.0)
 FLOW_TIME = 5.0

@@ -9,7 +9,7 @@ import xarray as xr
 
 import granel
 from granel.cli import main
-from granel.pipeline import parse_frames, window_groups
+from granel.measurement.run import parse_frames, window_groups
 from helpers import make_frame
 
 

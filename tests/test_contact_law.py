@@ -73,8 +73,8 @@ import tempfile
 import numpy as np
 import pytest
 
-from granel.engines.lammps_input import pair_commands, particle_commands, wall_law
-from granel.engines.lammps_library import new_lammps
+from granel.simulation.engines.lammps_input import pair_commands, particle_commands, wall_law
+from granel.simulation.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 

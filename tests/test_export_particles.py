@@ -10,9 +10,9 @@ import pytest
 
 import granel
 from granel.cli import main
-from granel.export.particles import CELL_COLUMNS, CELL_FIELDS
-from granel.fieldsfile import load_fields
-from granel.io import read_lammps
+from granel.files.exporters.particles import CELL_COLUMNS, CELL_FIELDS
+from granel.files.fields import load_fields
+from granel.files.importers import read_lammps
 
 EXAMPLE = files("granel") / "data/example-push.h5"
 
@@ -30,7 +30,7 @@ def test_the_dump_carries_cell_fields_and_stresses_that_add_up(exported):
     ds = load_fields(exported / "f.nc")
     frames = list(read_lammps(exported / "p.dump"))  # granel's own reader: the dump is a LAMMPS dump
     assert [f.time for f in frames] == list(ds.time.values)
-    from granel.io.lammps_text import iter_dump
+    from granel.files.importers.lammps_text import iter_dump
 
     snaps = list(iter_dump(exported / "p.dump"))
     with granel.load(EXAMPLE) as run:

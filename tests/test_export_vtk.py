@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from granel.cli import main
-from granel.fieldsfile import load_fields
+from granel.files.fields import load_fields
 
 vtk = pytest.importorskip("vtk", reason="VTK's readers are the test's client (pip install vtk)")
 from vtk.util.numpy_support import vtk_to_numpy  # noqa: E402

@@ -2,7 +2,7 @@
 
 One packing (about 600 spheres, 10d wide, periodic depth 8d) is settled once
 per module by ``lammps_packing.settled_packing`` (about 25-40 s on one core)
-and converted with ``granel.engines.lammps_extract.frame_from_lammps``.  The
+and converted with ``granel.simulation.engines.lammps_extract.frame_from_lammps``.  The
 tests then check, each independently of granel's own contact model:
 
 * the walls carry the weight;
@@ -24,11 +24,11 @@ import numpy as np
 import pytest
 
 from granel import Box
-from granel.containers import SlitSilo
-from granel.engines.lammps_convert import LammpsFrameError
-from granel.engines.lammps_extract import define_contact_computes, frame_from_lammps
-from granel.engines.lammps_input import box_commands, pair_commands, particle_commands, wall_commands
-from granel.engines.lammps_library import new_lammps
+from granel.model.geometry import SlitSilo
+from granel.simulation.engines.lammps_convert import LammpsFrameError
+from granel.simulation.engines.lammps_extract import define_contact_computes, frame_from_lammps
+from granel.simulation.engines.lammps_input import box_commands, pair_commands, particle_commands, wall_commands
+from granel.simulation.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 
@@ -322,7 +322,7 @@ def test_converter_reports_missing_pieces():
 def test_import_error_names_the_fix(monkeypatch):
     import importlib.util
 
-    from granel.engines import lammps_library
+    from granel.simulation.engines import lammps_library
 
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "lammps" else real(name, *a))

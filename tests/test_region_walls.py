@@ -34,16 +34,16 @@ import math
 import numpy as np
 import pytest
 
-from granel.containers import Block, SlitSilo
-from granel.engines.lammps_convert import LammpsFrameError
-from granel.engines.lammps_extract import (
+from granel.model.geometry import Block, SlitSilo
+from granel.simulation.engines.lammps_convert import LammpsFrameError
+from granel.simulation.engines.lammps_extract import (
     define_contact_computes,
     frame_from_lammps,
     wall_force_residual,
     wall_gran_fix_ids,
     wall_gran_fixes,
 )
-from granel.engines.lammps_input import (
+from granel.simulation.engines.lammps_input import (
     BASE_PIECES,
     base_region_commands,
     block_region,
@@ -53,7 +53,7 @@ from granel.engines.lammps_input import (
     wall_commands,
     wall_law,
 )
-from granel.engines.lammps_library import new_lammps
+from granel.simulation.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 

@@ -25,7 +25,7 @@ def reproduction(tmp_path_factory):
     from granel.study.analysis import analyse
     from granel.study.report import report_blocks, write_html, write_markdown
     from granel.study.reproduce import FLOWS, Plan, draw_figures
-    from granel.tracers import Tracers
+    from granel.lagrangian.tracers import Tracers
 
     out = tmp_path_factory.mktemp("report")
     with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:

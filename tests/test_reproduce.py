@@ -21,7 +21,7 @@ import pytest
 
 
 def _lammps_problem() -> str | None:
-    from granel.engines.lammps_library import import_lammps
+    from granel.simulation.engines.lammps_library import import_lammps
 
     try:
         import_lammps()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import granel
-from granel.runfile import RunView, RunWriter, load
+from granel.files.runfile import RunView, RunWriter, load
 
 FLOAT_FIELDS = ("x", "v", "omega", "radius", "mass")
 F32_EPS = 2.0**-24  # relative rounding error of float32

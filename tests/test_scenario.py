@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from granel.scenario import (
+from granel.model.scenario import (
     PRESETS,
     SIZES,
     Geometry,

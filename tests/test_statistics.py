@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granel.statistics import (
+from granel.statistics.intervals import (
     block_bootstrap,
     fit_line,
     fit_mu_of_I,
@@ -103,7 +103,7 @@ def test_fit_mu_of_I_recovers_known_parameters():
 
 
 def test_no_interval_where_one_block_is_the_whole_series():
-    from granel.statistics import block_bootstrap
+    from granel.statistics.intervals import block_bootstrap
 
     trend = np.linspace(0.0, 1.0, 12)
     e = block_bootstrap(trend, n_boot=200, block_length=12)  # one block holds every frame

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granel.steady import steady_window
+from granel.statistics.steady import steady_window
 
 
 def _curve(times, t_on=2.0, t_off=8.0, rate=50.0, rng=None, noise=0.0):

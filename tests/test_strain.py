@@ -5,7 +5,7 @@ import pytest
 import scipy.linalg
 from scipy.spatial.transform import Rotation
 
-from granel.strain import (
+from granel.lagrangian.strain import (
     fit_deformation,
     hencky_strain,
     polar_decomposition,

@@ -85,7 +85,7 @@ def test_lode_figure(boxes, tmp_path):
 @pytest.fixture(scope="module")
 def example():
     """The bundled run, its 2.5d cells and 5d boxes over every frame, and its tracers."""
-    from granel.tracers import Tracers
+    from granel.lagrangian.tracers import Tracers
 
     with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
         run = granel.load(path)
@@ -146,7 +146,7 @@ def test_principal_figure_draws_every_box_and_the_force_network(example, tmp_pat
 
 def test_lagrangian_figure(example, tmp_path):
     from granel.study.figures import lagrangian_figure
-    from granel.tracers import Tracers
+    from granel.lagrangian.tracers import Tracers
 
     history = Tracers(spacing=5.0).compute(example["run"], example["cells"]).history
     fig = lagrangian_figure({"push": history, "push again": history}, tmp_path / "lagrangian.png")

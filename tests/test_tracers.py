@@ -5,7 +5,7 @@ import pytest
 import xarray as xr
 
 import granel
-from granel.tracers import Tracers, bilinear
+from granel.lagrangian.tracers import Tracers, bilinear
 from helpers import make_frame
 
 

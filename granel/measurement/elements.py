@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..frame import Frame
+from ..model.frame import Frame
 from .eigen import sym_eigvalsh3
 from .grid import CellGrid
 from .kernels import assign_cells_range, contact_stress_into, particle_moments_into

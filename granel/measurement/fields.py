@@ -7,7 +7,7 @@ from typing import Sequence
 import numpy as np
 import xarray as xr
 
-from ..frame import Frame
+from ..model.frame import Frame
 from .elements import block_sums, cell_sums, intensive_fields
 from .grid import CellGrid
 from .principal import derive

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..frame import Box
+from ..model.frame import Box
 
 from ..errors import InputError
 

@@ -10,7 +10,7 @@ Choices the study leaves open (docs/reproduce.md):
 * **Steady flow** is detected from each run: for a drain the discharge rate (particles leaving per
   tau), for the push the mean particle speed, measured over windows of ``plan.steady_window`` tau and
   constant within ``plan.steady_tolerance`` over the longest interval before the arrest
-  (:func:`granel.steady.steady_window`).
+  (:func:`granel.statistics.steady.steady_window`).
 * **Times shown**: the study's (25, 40, 25 tau after the flow starts) where the run's steady window
   reaches them, else the steady frame nearest to them.
 * **Inside the packing**: cells with phi > 0.5; in the push, not the cells that overlap the frozen
@@ -42,8 +42,8 @@ import xarray as xr
 from ..errors import InputError
 from .postulates import (INSIDE_PHI, I0_phi_fit, _frames, _over_finite, codirectionality, lode_by_state, mu_inside,
                        phi_I0_fit)
-from ..statistics import Estimate, block_bootstrap, fit_mu_of_I, integrated_autocorrelation_time, mu_of_I
-from ..steady import SteadyWindow, discharge, mean_speed, steady_window
+from ..statistics.intervals import Estimate, block_bootstrap, fit_mu_of_I, integrated_autocorrelation_time, mu_of_I
+from ..statistics.steady import SteadyWindow, discharge, mean_speed, steady_window
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 
 __all__ = ["analyse", "steady_of", "shown_frame", "windowed", "estimate_dict", "coaxiality_readings", "threshold_verdicts",
@@ -119,7 +119,7 @@ def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | N
     """Time averages of ``window`` consecutive records (tensors first), a new one every ``stride``."""
     from ..measurement import time_average
 
-    from ..pipeline import window_groups
+    from ..measurement.run import window_groups
 
     n = fields.sizes["time"]
     if window > n:
@@ -399,7 +399,7 @@ def reading_name(window: int, plane: str, averaged: str = "tensors", windows: st
 
 
 def _block_of(rows: np.ndarray) -> int:
-    """The block length :func:`granel.statistics.block_bootstrap` would choose for ``rows`` (frames
+    """The block length :func:`granel.statistics.intervals.block_bootstrap` would choose for ``rows`` (frames
     first): 6 integrated autocorrelation times of the rows' means, plus 1."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # a row with no selected element
@@ -425,7 +425,7 @@ class _Windows:
     further selects elements per frame (a window keeps an element kept in all its frames)."""
 
     def __init__(self, boxes: xr.Dataset, keep: np.ndarray | None = None):
-        from ..pipeline import window_groups
+        from ..measurement.run import window_groups
 
         self.n_frames = boxes.sizes["time"]
         inst_keep = np.ones(_frames(boxes["D0_norm"]).shape, bool) if keep is None else keep

@@ -485,7 +485,7 @@ def mu_I_figure(flows: dict, fit: dict, path, residual_map=None, title: str | No
     flow the fit fails. Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
-    from ..statistics import mu_of_I
+    from ..statistics.intervals import mu_of_I
 
     params = [fit["parameters"][k]["value"] for k in ("mu_s", "mu_2", "I_0")]
     jfp = [fit["jop_forterre_pouliquen_2006"][k] for k in ("mu_s", "mu_2", "I_0")]

@@ -1,9 +1,9 @@
 """The study's tests of continuum postulates, as numbers with honest intervals, from measured fields.
 
 Each function takes fields (from :func:`granel.measure` over a run's frames, with a ``time``
-dimension) restricted to the frames to use (a steady window, :mod:`granel.steady`), and returns
-:class:`~granel.statistics.Estimate` values whose intervals come from a block bootstrap over time
-(:func:`~granel.statistics.block_bootstrap`): frames and neighbouring cells are correlated, so whole
+dimension) restricted to the frames to use (a steady window, :mod:`granel.statistics.steady`), and returns
+:class:`~granel.statistics.intervals.Estimate` values whose intervals come from a block bootstrap over time
+(:func:`~granel.statistics.intervals.block_bootstrap`): frames and neighbouring cells are correlated, so whole
 frames are resampled, in blocks longer than the correlation time.
 
 * :func:`mu_inside` — is mu constant inside the packing (incipient yield everywhere)? Its median and
@@ -25,7 +25,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import InputError
-from ..statistics import Estimate, block_bootstrap, fit_line, tensor_angle
+from ..statistics.intervals import Estimate, block_bootstrap, fit_line, tensor_angle
 from .published import STUDY
 
 __all__ = ["mu_inside", "mean_coaxiality", "codirectionality", "PhiI0Fit", "phi_I0_fit", "I0_phi_fit",
@@ -163,10 +163,10 @@ def I0_phi_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: fl
 
 
 def lode_by_state(fields, threshold: float, min_phi: float = INSIDE_PHI) -> dict[str, np.ndarray]:
-    """The finite Lode parameters b of the stress (:func:`granel.statistics.lode_parameter` of -sym(T))
+    """The finite Lode parameters b of the stress (:func:`granel.statistics.intervals.lode_parameter` of -sym(T))
     in the elements inside the packing of one Dataset or several pooled, split into "flowing"
     (|D0| > ``threshold``, 1/tau) and "static"."""
-    from ..statistics import lode_parameter
+    from ..statistics.intervals import lode_parameter
 
     parts = [fields] if isinstance(fields, xr.Dataset) else list(fields)
     b, inside, rate = [], [], []

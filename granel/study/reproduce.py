@@ -37,9 +37,9 @@ import numpy as np
 
 from .analysis import ANALYSIS_VERSION
 from ..errors import EngineError, InputError, MissingInputError
-from ..outputs import write_atomically
-from ..scenario import Scenario, preset
-from ..simulate import FAST_STEPS_PER_COLLISION
+from ..files.publish import write_atomically
+from ..model.scenario import Scenario, preset
+from ..simulation.driver import FAST_STEPS_PER_COLLISION
 from .stages import StageResult, StageStore
 
 __all__ = ["Flow", "FLOWS", "Plan", "PLANS", "reproduce", "redraw", "estimate_seconds", "select_flows"]
@@ -348,9 +348,9 @@ def _measure_stage(run_path: Path, progress: bool = True):
     def compute(folder: Path, resume: bool) -> list[str]:
         from tqdm.auto import tqdm
 
-        from ..fieldsfile import FieldsWriter, provenance
+        from ..files.fields import FieldsWriter, provenance
         from ..measurement import CellGrid, measure
-        from ..runfile import load
+        from ..files.runfile import load
 
         with load(run_path) as run:
             frames = list(range(len(run)))
@@ -387,9 +387,9 @@ def _tracers_stage(run_path: Path, cells_path: Path, progress: bool = True):
     def compute(folder: Path, resume: bool) -> list[str]:
         import xarray as xr
 
-        from ..fieldsfile import load_fields
-        from ..runfile import load
-        from ..tracers import Tracers
+        from ..files.fields import load_fields
+        from ..files.runfile import load
+        from ..lagrangian.tracers import Tracers
 
         with load(run_path) as run:
             try:
@@ -432,9 +432,9 @@ def _sizes_stage(flows: dict, plan: Plan, progress: bool = True):
         from tqdm.auto import tqdm
 
         from .analysis import inside_from, size_statistics, steady_of
-        from ..fieldsfile import load_fields
+        from ..files.fields import load_fields
         from ..measurement import CellGrid, measure
-        from ..runfile import load
+        from ..files.runfile import load
 
         chosen = {}
         for key, (run_path, cells_path) in flows.items():
@@ -472,8 +472,8 @@ def _open_flows(sims: dict, measured: dict, tracked: dict) -> dict:
     """Everything the analysis and the figures read, opened: runs, fields, tracers."""
     import xarray as xr
 
-    from ..fieldsfile import load_fields
-    from ..runfile import load
+    from ..files.fields import load_fields
+    from ..files.runfile import load
 
     flows = {}
     for flow in FLOWS:
@@ -521,8 +521,8 @@ def _series_stage(widths: list[tuple[float, int, StageResult, StageResult, Stage
         import xarray as xr
 
         from .analysis import analyse
-        from ..fieldsfile import load_fields
-        from ..runfile import load
+        from ..files.fields import load_fields
+        from ..files.runfile import load
 
         entries = []
         for width, n, sim, meas, trac in widths:
@@ -594,7 +594,7 @@ def analyse_flows(store, sims, measured, tracked, plan, options, reporter, serie
 
 
 def _estimate(d: dict):
-    from ..statistics import Estimate
+    from ..statistics.intervals import Estimate
 
     return Estimate(*(math.nan if d[k] is None else d[k] for k in ("value", "low", "high")), d["level"],
                     d["block_length"], math.nan if d["n_independent"] is None else d["n_independent"])
@@ -608,7 +608,7 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
     """Every figure of the report, from opened stage products and the analysis' numbers."""
     from . import figures as fg
     from .postulates import PhiI0Fit
-    from ..statistics import tensor_angle
+    from ..statistics.intervals import tensor_angle
 
     folder = Path(folder)
     made: list[str] = []

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..errors import InputError, MissingInputError, RunFileError
-from ..outputs import write_atomically
+from ..files.publish import write_atomically
 
 __all__ = ["StageResult", "StageStore", "inputs_digest"]
 

@@ -15,10 +15,10 @@ import warnings
 import numpy as np
 import pytest
 
-from granel.engines import ENGINES, make_engine
+from granel.simulation.engines import ENGINES, make_engine
 from granel.errors import EngineUnavailableError
-from granel.scenario import preset
-from granel.simulate import simulate
+from granel.model.scenario import preset
+from granel.simulation.driver import simulate
 
 pytestmark = pytest.mark.engine
 
@@ -77,7 +77,7 @@ def drain_mpi(engine_name, drain):
     """The same drainage from the same packing on 2 MPI ranks, started as a user's launcher would."""
     if engine_name not in MPI_ENGINES:
         pytest.skip(f"engine {engine_name} does not run under MPI")
-    from granel.engines.mpi import mpiexec_path
+    from granel.simulation.engines.mpi import mpiexec_path
 
     toml = drain["scenario"].save(drain["folder"] / "tiny.toml")
     out = drain["folder"] / "drain-mpi.h5"

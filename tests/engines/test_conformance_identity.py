@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 import granel
-from granel.simulate import BELOW_BASE, simulate
-from granel.engines import make_engine
+from granel.simulation.driver import BELOW_BASE, simulate
+from granel.simulation.engines import make_engine
 
 from conftest import consecutive, match_by_id, tiny_drain
 

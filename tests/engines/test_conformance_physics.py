@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 import granel
-from granel.containers import SlitSilo
-from granel.contact_law import HookeanHistory
-from granel.engines import make_engine
+from granel.model.geometry import SlitSilo
+from granel.model.contact_law import HookeanHistory
+from granel.simulation.engines import make_engine
 from helpers import net_contact_force
 
 pytestmark = pytest.mark.engine

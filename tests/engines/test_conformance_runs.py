@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import granel
-from granel.engines import make_engine
+from granel.simulation.engines import make_engine
 from granel.errors import GranelError, InputError, OutputExistsError
-from granel.simulate import simulate
+from granel.simulation.driver import simulate
 
 from conftest import tiny_drain, tiny_push
 
@@ -121,7 +121,7 @@ def test_pour_creates_every_particle_with_fresh_ids(engine_name, tmp_path):
 
 
 def test_fast_fill_rains_from_a_denser_gas_on_a_coarser_step(engine_name, tmp_path):
-    from granel.simulate import FAST_GAS_PHI
+    from granel.simulation.driver import FAST_GAS_PHI
 
     scenario = tiny_push(protocol__fill="fast", geometry__n_particles=300, protocol__max_settle_time=8.0)
     gas_top = scenario.geometry.settled_height(FAST_GAS_PHI)
@@ -196,13 +196,13 @@ def test_paths_with_spaces_and_symbols(engine_name, drain, tmp_path):
 
 
 def test_drain_has_a_steady_discharge(drain):
-    """granel.steady finds the steady discharge of a real drainage (1000 particles, 6 d slit, 3 tau):
+    """granel.statistics.steady finds the steady discharge of a real drainage (1000 particles, 6 d slit, 3 tau):
     a rate constant within 20 % over windows of 2 frames (0.4 tau).
 
     Particles are deleted 2 d below the base; falling from the base takes sqrt(2 x 2.5) = 2.2 tau, so
     the counts fall in the last 5 frames only (LAMMPS: 2, 32, 45, 57, 74 gone; native: 3, 32, 45, 62,
     71), the first of them the start-up."""
-    from granel.steady import discharge, steady_window
+    from granel.statistics.steady import discharge, steady_window
 
     with granel.load(drain["out"]) as run:
         times, gone = discharge(run)

@@ -172,7 +172,7 @@ def assets(tmp_path_factory):
     """The bundled example run, its fields (window 1 and window 3), and a foreign run whose frame
     times are the example's (a subset of its particles), with fields measured from it."""
     from granel.cli import main
-    from granel.runfile import RunWriter
+    from granel.files.runfile import RunWriter
 
     folder = tmp_path_factory.mktemp("hostile-assets")
     run = folder / "run.h5"

@@ -10,8 +10,8 @@ import pytest
 
 import granel
 from granel.errors import GranelError, RunFileError
-from granel.runfile import RunWriter
-from granel.scenario import preset
+from granel.files.runfile import RunWriter
+from granel.model.scenario import preset
 
 from .conftest import Unchanged, assert_api_refused, assert_refused, cli, isolated
 
@@ -40,8 +40,8 @@ def test_tracers_refuse_any_window(work, window):
 def test_tracers_refuse_fields_of_a_run_whose_times_match_api(work):
     """Through the API too: load_fields keeps the provenance, so Tracers.compute refuses fields of a run
     whose times happen to agree. (Fields built in memory carry none and are matched by time.)"""
-    from granel.fieldsfile import load_fields
-    from granel.tracers import Tracers
+    from granel.files.fields import load_fields
+    from granel.lagrangian.tracers import Tracers
 
     def compute():
         fields = load_fields(work / "foreign-fields.nc")
@@ -52,7 +52,7 @@ def test_tracers_refuse_fields_of_a_run_whose_times_match_api(work):
 
 
 def test_fields_remember_their_run(work):
-    from granel.fieldsfile import load_fields
+    from granel.files.fields import load_fields
 
     ds = load_fields(work / "fields.nc")
     with granel.load(work / "run.h5") as run:
@@ -109,7 +109,7 @@ def _resume_case(work, case):
 
 @pytest.mark.parametrize("case", ["other-scenario", "other-run", "damaged-state"])
 def test_resume_refuses_a_foreign_checkpoint(work, case):
-    from granel.simulate import simulate
+    from granel.simulation.driver import simulate
 
     scenario, out = _resume_case(work, case)
     kept = Unchanged(out, work / "r.h5.state.json", work / "r.h5.restart")

@@ -91,7 +91,7 @@ def test_overwrite_replaces_only_files_of_its_kind(work, command):
 
 
 def test_measure_refuses_to_overwrite_a_run_file_via_the_api(work):
-    from granel.fieldsfile import FieldsWriter
+    from granel.files.fields import FieldsWriter
 
     def write():
         FieldsWriter(work / "run.h5", overwrite=True)
@@ -133,20 +133,20 @@ def test_two_writers_of_one_output(work, overwrite, attempt):
     assert 0 in statuses
     if not overwrite:
         assert sorted(statuses) in ([0, 0], [0, 2]), statuses  # the second is refused, or both were in time
-    ds = granel.fieldsfile.load_fields(work / "same.nc")  # whoever won, the file is complete and valid
+    ds = granel.files.fields.load_fields(work / "same.nc")  # whoever won, the file is complete and valid
     assert ds.sizes["time"] == 11
     assert not [p for p in os.listdir(work) if p.startswith("same.nc.") and not p.endswith(".part")]
 
 
 def test_writer_temporaries_are_exclusive(work):
-    from granel.outputs import temporary_beside
+    from granel.files.publish import temporary_beside
 
     names = {temporary_beside(work / "x.nc") for _ in range(50)}
     assert len(names) == 50 and all(p.exists() for p in names)
 
 
 def test_run_writers_do_not_replace_each_other(work):
-    from granel.runfile import RunWriter
+    from granel.files.runfile import RunWriter
 
     with granel.load(work / "run.h5") as run:
         frame = run[0]
@@ -203,7 +203,7 @@ def test_damaged_index_row_is_reported(work, row, field, value):
     assert damage
 
     def append():
-        from granel.runfile import RunWriter
+        from granel.files.runfile import RunWriter
 
         RunWriter(damaged, mode="a")
 
@@ -237,7 +237,7 @@ def test_second_run_of_the_same_output_is_refused(work):
     """Two `granel run` of one --out would interleave their checkpoints: the second is refused at once."""
     import fcntl
 
-    from granel.simulate import simulate
+    from granel.simulation.driver import simulate
 
     out = work / "r.h5"
     fd = os.open(work / "r.h5.lock", os.O_CREAT | os.O_RDWR)

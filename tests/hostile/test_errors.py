@@ -14,8 +14,8 @@ import pytest
 
 import granel
 from granel.errors import InputError, RunFileError
-from granel.frame import FrameError
-from granel.scenario import ScenarioError, preset
+from granel.model.frame import FrameError
+from granel.model.scenario import ScenarioError, preset
 
 from .conftest import Unchanged, assert_api_refused, assert_no_traceback, assert_refused, cli, isolated
 from .damage import delete_dataset, flip_byte

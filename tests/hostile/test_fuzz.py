@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import granel
 from granel.errors import GranelError
-from granel.scenario import Scenario
+from granel.model.scenario import Scenario
 
 from .conftest import assert_no_traceback, isolated
 from .damage import delete_dataset, flip_byte, set_index, truncate
@@ -84,7 +84,7 @@ def test_fuzz_frame_construction(args):
 # ---------------------------------------------------------------------------
 
 _KEYS = {section: [f.name for f in cls.__dataclass_fields__.values()]
-         for section, cls in granel.scenario._SECTIONS.items()}
+         for section, cls in granel.model.scenario._SECTIONS.items()}
 toml_value = st.one_of(
     st.integers(-(2**63), 2**63 - 1), st.floats(allow_nan=True, allow_infinity=True), st.booleans(),
     st.text(max_size=8), st.lists(st.integers(0, 3), max_size=3),
@@ -129,7 +129,7 @@ def test_fuzz_scenario_toml(text):
         return
     # what was accepted round-trips and is within the limits
     assert Scenario.from_toml(scenario.to_toml()) == scenario
-    assert 1 <= scenario.seed <= granel.scenario.MAX_SEED
+    assert 1 <= scenario.seed <= granel.model.scenario.MAX_SEED
 
 
 # ---------------------------------------------------------------------------
@@ -163,7 +163,7 @@ def _damage(src, dst, how):
 def _use_damaged(path):
     """What a user does with a run file: open it, read every frame, check it, measure a frame."""
     from granel.measurement import CellGrid
-    from granel.runcheck import check_run
+    from granel.files.check import check_run
 
     with granel.load(path) as run:
         for frame in run:
@@ -232,7 +232,7 @@ def _damage_dump(folder, how):
 
 def _import_damaged(folder):
     """What a user does with dumps: read them as LIGGGHTS's, and the particles as LAMMPS's."""
-    from granel.io import read_lammps, read_liggghts
+    from granel.files.importers import read_lammps, read_liggghts
 
     frames = list(read_liggghts(os.path.join(folder, "part.6000.dump"), pairs=os.path.join(folder, "pair.6000.dump"),
                                 walls=os.path.join(folder, "wall.6000.dump"), dt=1e-4,

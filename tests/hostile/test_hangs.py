@@ -37,7 +37,7 @@ def _read_all(path):
 
 
 def _append_one(path):
-    from granel.runfile import RunWriter
+    from granel.files.runfile import RunWriter
 
     frame = None
     with granel.load(os.environ["GRANEL_HOSTILE_SOURCE"]) as source:
@@ -122,7 +122,7 @@ def readable_frames(path):
     """{frame: SHA-256 of its positions} for every frame ``granel check`` can read (strings for JSON)."""
     import hashlib
 
-    from granel.runcheck import check_run
+    from granel.files.check import check_run
 
     try:
         report = check_run(path)

@@ -9,7 +9,7 @@ import pytest
 
 import granel
 from granel.cli import main
-from granel.io import DumpError, import_run, read_lammps
+from granel.files.importers import DumpError, import_run, read_lammps
 
 COLUMNS = "id radius mass x y z vx vy vz"
 
@@ -151,7 +151,7 @@ def test_cli_one_line_error_and_success(tmp_path, capsys):
 def test_pandas_spellings_of_missing_values_are_not_numbers(tmp_path):
     """The fast row reader takes only what Python's float takes: NA, NULL, quoted numbers and short
     rows are errors naming the line; nan and inf (as printf writes them) are numbers."""
-    from granel.io.lammps_text import iter_dump
+    from granel.files.importers.lammps_text import iter_dump
 
     head = "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp pp\n0 1\n0 1\n0 1\nITEM: ATOMS id x y\n"
     for rows, expected in (("1 NA 0.5\n2 0.1 0.2\n", "line 10: not numbers"),

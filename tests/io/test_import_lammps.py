@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import granel
-from granel.io import import_run, read_lammps
+from granel.files.importers import import_run, read_lammps
 from granel.measurement import CellGrid
 
 from helpers import skip_without_lammps
@@ -28,8 +28,8 @@ DT = 1e-4
 def lammps_run(tmp_path_factory):
     """Run the script; after each later dump step, granel's in-process frame of the same instant."""
     skip_without_lammps()
-    from granel.engines.lammps_extract import define_contact_computes, frame_from_lammps
-    from granel.engines.lammps_library import new_lammps
+    from granel.simulation.engines.lammps_extract import define_contact_computes, frame_from_lammps
+    from granel.simulation.engines.lammps_library import new_lammps
 
     folder = tmp_path_factory.mktemp("dumps")
     lmp = new_lammps()
@@ -155,7 +155,7 @@ def test_cli_import_then_measure_and_tracers(lammps_run, tmp_path, capsys):
 
 
 def test_truncated_binary_dump_names_the_byte(lammps_run, tmp_path):
-    from granel.io import DumpError
+    from granel.files.importers import DumpError
 
     source = sorted(lammps_run["folder"].glob("part.*.bin"))[0]
     data = source.read_bytes()

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import granel
-from granel.io import DumpError, read_liggghts
-from granel.io.lammps_text import iter_dump
-from granel.io.liggghts import local_layout
+from granel.files.importers import DumpError, read_liggghts
+from granel.files.importers.lammps_text import iter_dump
+from granel.files.importers.liggghts import local_layout
 from granel.measurement import CellGrid
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "liggghts_dumps"
@@ -267,7 +267,7 @@ def test_nothing_lost_when_a_later_file_is_bad(tmp_path):
         text = fh.read()
     (folder / "part.9000.dump.gz").unlink()
     (folder / "part.9000.dump").write_text(text[: len(text) // 2])  # truncated
-    from granel.io import import_run
+    from granel.files.importers import import_run
 
     out = tmp_path / "run.h5"
     with pytest.raises(DumpError, match="truncated"):

@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 import granel
-from granel.contact_law import HookeanHistory
-from granel.containers import SlitSilo
+from granel.model.contact_law import HookeanHistory
+from granel.model.geometry import SlitSilo
 
 from helpers import skip_without_lammps
 
@@ -36,8 +36,8 @@ def _start_state(seed=3):
 
 def _engines(x, v, omega):
     skip_without_lammps()
-    from granel.engines.lammps import LammpsEngine
-    from granel.engines.native import NativeEngine
+    from granel.simulation.engines.lammps import LammpsEngine
+    from granel.simulation.engines.native import NativeEngine
 
     container, law = SlitSilo(width=10.0, depth=8.0, slit_width=6.0), HookeanHistory()
     out = []

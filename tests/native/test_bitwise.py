@@ -7,9 +7,9 @@ from importlib.resources import files
 import numpy as np
 
 import granel
-from granel.contact_law import HookeanHistory
-from granel.containers import SlitSilo
-from granel.engines.native import NativeEngine
+from granel.model.contact_law import HookeanHistory
+from granel.model.geometry import SlitSilo
+from granel.simulation.engines.native import NativeEngine
 
 
 def _engine(threads=1):

@@ -23,9 +23,9 @@ CHILD = textwrap.dedent('''
     from importlib.resources import files
     import numpy as np
     import granel
-    from granel.containers import Block, SlitSilo
-    from granel.contact_law import HookeanHistory
-    from granel.engines.native import NativeEngine
+    from granel.model.geometry import Block, SlitSilo
+    from granel.model.contact_law import HookeanHistory
+    from granel.simulation.engines.native import NativeEngine
 
     with granel.load(files("granel") / "data/example-push.h5") as run:
         frame = run[0]

@@ -26,7 +26,7 @@ import pytest
 import granel
 from granel.study.analysis import steady_of
 from granel.measurement import CellGrid
-from granel.pipeline import measure_run
+from granel.measurement.run import measure_run
 from granel.study.reproduce import FLOWS, PLANS, flow_scenario
 
 
@@ -97,8 +97,8 @@ def test_native_drain_matches_lammps_statistically(tmp_path):
     from helpers import skip_without_lammps
 
     skip_without_lammps()
-    from granel.engines import make_engine
-    from granel.simulate import simulate
+    from granel.simulation.engines import make_engine
+    from granel.simulation.driver import simulate
 
     scenario = flow_scenario(FLOWS["tall-drain"], PLANS["demo"])
     paths = {}

@@ -12,7 +12,7 @@ import pytest
 
 PROBE = """
 import numpy as np, numba
-import granel.engines.native.cpu as cpu
+import granel.simulation.engines.native.cpu as cpu
 cpu.kinetic_energy(np.ones((4, 3)), np.ones(4))
 print(numba.threading_layer())
 """

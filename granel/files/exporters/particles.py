@@ -1,0 +1,114 @@
+"""Particles for OVITO: a LAMMPS text dump whose particles carry their cell's fields and their own stress.
+
+``granel export particles RUN.h5 --fields FIELDS.nc --out particles.dump`` writes one snapshot per
+record of the fields file (the run's frame at the record's time), with the columns
+
+``id type radius mass x y z vx vy vz`` (names OVITO maps to its standard properties), then the
+fields of the cell holding the particle's centre, ``phi p mu_mc d0_norm i0`` (granel's phi, p, mu,
+D0_norm, I0; NaN where the cell has none), then the particle's own contact stress sum ``stress_xx stress_xy ... stress_zz`` (row-major):
+sum over its contacts, walls included, of (contact point - centre) x (force on it), in m g d (stress
+times volume, tension positive; divided by a cell's volume and summed over its particles it is the
+cell's T). OVITO's ``import_file`` reads it; so does :func:`granel.files.importers.read_lammps`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import InputError
+from ...measurement.kernels import assign_cells
+from .vtk import cell_edges
+
+__all__ = ["CELL_COLUMNS", "CELL_FIELDS", "particles_dump", "particle_stress"]
+
+#: the cell fields each particle carries
+CELL_FIELDS = ("phi", "p", "mu", "D0_norm", "I0")
+#: their column names in the dump: lower case, and mu as mu_mc (OVITO lower-cases column names and
+#: reads a column named mu as LAMMPS's dipole magnitude)
+CELL_COLUMNS = ("phi", "p", "mu_mc", "d0_norm", "i0")
+_STRESS = tuple(f"stress_{a}{b}" for a in "xyz" for b in "xyz")
+
+
+def particle_stress(frame) -> np.ndarray:
+    """(N, 3, 3): each particle's sum over its contacts of (point - centre) x (force on it), m g d."""
+    c = frame.contacts
+    out = np.zeros((len(frame), 3, 3))
+    if len(c) == 0:
+        return out
+    arm_i = frame.box.minimum_image(c.point - frame.x[c.i])
+    np.add.at(out, c.i, np.einsum("ka,kb->kab", arm_i, c.force))
+    pairs = ~c.is_wall
+    arm_j = frame.box.minimum_image(c.point[pairs] - frame.x[c.j[pairs]])
+    np.add.at(out, c.j[pairs], -np.einsum("ka,kb->kab", arm_j, c.force[pairs]))
+    return out
+
+
+def _grid_of(ds):
+    """(lo, cell, shape) of the fields' grid, for :func:`assign_cells`."""
+    edges = cell_edges(ds)
+    lo = np.array([e[0] for e in edges])
+    size = np.array([e[1] - e[0] for e in edges])
+    return lo, size, np.array([len(e) - 1 for e in edges], dtype=np.int64)
+
+
+def _rows(frame, ds, k, lo, size, shape) -> tuple[list[str], np.ndarray]:
+    box = frame.box
+    cell_of, _ = assign_cells(frame.x, lo, size, shape, box.lengths, box.periodic)
+    columns = ["id", "type", "radius", "mass", "x", "y", "z", "vx", "vy", "vz", *CELL_COLUMNS, *_STRESS]
+    n = len(frame)
+    cells = []
+    for name in CELL_FIELDS:
+        values = np.asarray(ds[name].isel(time=k).values, dtype=np.float64).reshape(-1)
+        got = np.full(n, np.nan)
+        inside = cell_of >= 0
+        got[inside] = values[cell_of[inside]]
+        cells.append(got)
+    data = np.column_stack([frame.ids, np.ones(n), frame.radius, frame.mass, frame.x, frame.v, *cells,
+                            particle_stress(frame).reshape(n, 9)])
+    return columns, data
+
+
+def particles_dump(run, fields, out) -> int:
+    """Write the dump; returns the number of snapshots. ``run``, ``fields``: paths or open objects."""
+    from ..fields import load_fields  # noqa: PLC0415
+    from ..runfile import load  # noqa: PLC0415
+
+    ds = load_fields(fields) if isinstance(fields, (str, Path)) else fields
+    missing = [n for n in CELL_FIELDS if n not in ds.data_vars]
+    if missing:
+        raise InputError(f"{fields}: no {', '.join(missing)} in the fields file")
+    lo, size, shape = _grid_of(ds)
+    out = Path(out)
+    tmp = out.with_name(out.name + ".part")
+    own = isinstance(run, (str, Path))
+    source = load(run) if own else run
+    try:
+        times = np.asarray(source.times, dtype=np.float64)
+        written = 0
+        with open(tmp, "w") as fh:
+            for k, t in enumerate(np.asarray(ds.time.values, dtype=np.float64)):
+                match = np.flatnonzero(np.abs(times - t) <= 1e-9 * max(1.0, abs(t)))
+                if not match.size:
+                    raise InputError(f"the fields' record at t = {t:g} tau has no frame in the run file (its frames: "
+                                     f"{times[0]:g} to {times[-1]:g} tau): give the run the fields were measured on")
+                frame = source[int(match[0])]
+                columns, data = _rows(frame, ds, k, lo, size, shape)
+                box = frame.box
+                flags = " ".join("pp" if p else "ff" for p in box.periodic)
+                fh.write(f"ITEM: TIME\n{float(t)!r}\nITEM: TIMESTEP\n{k}\nITEM: NUMBER OF ATOMS\n{len(frame)}\n"
+                         f"ITEM: BOX BOUNDS {flags}\n")
+                for a in range(3):
+                    fh.write(f"{float(box.lo[a])!r} {float(box.hi[a])!r}\n")
+                fh.write("ITEM: ATOMS " + " ".join(columns) + "\n")
+                ints = 2  # id and type as integers
+                for row in data:
+                    fh.write(" ".join([str(int(v)) for v in row[:ints]] + [repr(float(v)) for v in row[ints:]]) + "\n")
+                written += 1
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)
+        if own:
+            source.close()
+    return written

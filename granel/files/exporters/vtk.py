@@ -1,0 +1,192 @@
+"""Fields files and tracers as VTK XML files for ParaView (written with pyevtk).
+
+``granel export vtk FIELDS.nc --out DIR [--tracers TRACERS.nc]`` writes
+
+* ``DIR/fields_NNNN.vtr``: one rectilinear grid per record, the cells being
+  granel's elements, every field as cell data under its own name, scalars as
+  1 component, vectors 3, tensors 9 (row-major: xx xy xz yx ... zz); the
+  units and descriptions are in ``DIR/fields_units.json`` and in a comment
+  of the ``.pvd``;
+* ``DIR/fields.pvd``: the collection, with each record's time (tau);
+* ``DIR/tracers_NNNN.vtp`` and ``DIR/tracers.pvd`` (with ``--tracers``): the
+  tracers' paths up to each snapshot as polylines in the x-z plane at the
+  cell's y centre, their fields as point data.
+
+Elements that overlap (blocks with a stride below their size) are not a grid
+of cells: they are refused with that reason.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import InputError
+
+__all__ = ["cell_edges", "fields_to_vtk"]
+
+
+def cell_edges(ds) -> list[np.ndarray]:
+    """The faces of a fields file's elements along x, y, z (from their centres and ``element_size``);
+    elements that overlap or leave gaps (blocks measured with a stride) are refused."""
+    size = np.asarray(ds.attrs.get("element_size", [2.5, 8.0, 2.5]), dtype=np.float64).reshape(3)
+    edges = []
+    for name, s in zip("xyz", size):
+        centres = np.asarray(ds[name].values, dtype=np.float64)
+        if len(centres) > 1 and not np.allclose(np.diff(centres), s, rtol=1e-9, atol=1e-9):
+            raise InputError(f"the elements overlap or leave gaps along {name} (centres {np.diff(centres)[0]:g} d "
+                             f"apart, elements {s:g} d): only adjacent cells can be exported; measure without "
+                             "--block-stride to export")
+        edges.append(np.concatenate([centres - 0.5 * s, [centres[-1] + 0.5 * s]]))
+    return edges
+
+
+def _cell_arrays(ds, k: int) -> dict:
+    """Every field of record ``k`` as (name -> (values in VTK cell order, components))."""
+    out = {}
+    for name, var in ds.data_vars.items():
+        dims = var.dims
+        if dims[:4] != ("time", "x", "y", "z"):
+            continue
+        values = np.asarray(var.isel(time=k).values, dtype=np.float64)
+        extra = values.shape[3:]
+        # VTK numbers cells x fastest: transpose (x, y, z, ...) to (z, y, x, ...), flatten in C order
+        values = np.moveaxis(values, (0, 1, 2), (2, 1, 0))
+        comps = int(np.prod(extra)) if extra else 1
+        out[name] = (np.ascontiguousarray(values.reshape(-1, comps)).reshape(-1), comps)
+    return out
+
+
+def _write_grid(path: Path, edges, arrays: dict) -> Path:
+    from pyevtk.vtk import VtkFile, VtkRectilinearGrid  # noqa: PLC0415 - an optional extra
+
+    x, y, z = edges
+    end = (len(x) - 1, len(y) - 1, len(z) - 1)
+    w = VtkFile(str(path.with_suffix("")), VtkRectilinearGrid)
+    w.openGrid(start=(0, 0, 0), end=end)
+    w.openPiece(start=(0, 0, 0), end=end)
+    w.openElement("Coordinates")
+    for name, c in zip(("x_coordinates", "y_coordinates", "z_coordinates"), edges):
+        w.addHeader(name, c.dtype.name, c.size, 1)
+    w.closeElement("Coordinates")
+    w.openData("Cell")
+    n_cells = end[0] * end[1] * end[2]
+    for name, (values, comps) in arrays.items():
+        w.addHeader(name, values.dtype.name, n_cells, comps)
+    w.closeData("Cell")
+    w.closePiece()
+    w.closeGrid()
+    for c in edges:
+        w.appendData(c)
+    for values, _ in arrays.values():
+        w.appendData(values)
+    w.save()
+    return Path(w.getFileName())
+
+
+def _write_pvd(path: Path, entries: list[tuple[float, Path]], note: str = "") -> Path:
+    lines = ['<?xml version="1.0"?>', '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">']
+    if note:
+        lines.append(f"<!-- {note} -->")
+    lines.append("  <Collection>")
+    for time, file in entries:
+        lines.append(f'    <DataSet timestep="{time!r}" group="" part="0" file="{file.name}"/>')
+    lines += ["  </Collection>", "</VTKFile>"]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _write_polylines(path: Path, lines: list[np.ndarray], point_data: dict) -> Path:
+    """``lines``: (n_k, 3) points of each polyline; ``point_data``: name -> values for all points in order."""
+    from pyevtk.vtk import VtkFile, VtkPolyData  # noqa: PLC0415
+
+    points = np.concatenate(lines) if lines else np.zeros((0, 3))
+    n = len(points)
+    connectivity = np.arange(n, dtype=np.int64)
+    offsets = np.cumsum([len(line) for line in lines]).astype(np.int64)
+    coords = tuple(np.ascontiguousarray(points[:, a]) for a in range(3))
+    w = VtkFile(str(path.with_suffix("")), VtkPolyData)
+    w.openGrid()
+    w.openPiece(npoints=n, nlines=len(lines))
+    w.openElement("Points")
+    w.addHeader("points", "float64", n, 3)
+    w.closeElement("Points")
+    w.openElement("Lines")
+    w.addHeader("connectivity", "int64", n, 1)
+    w.addHeader("offsets", "int64", len(lines), 1)
+    w.closeElement("Lines")
+    w.openData("Point")
+    for name, values in point_data.items():
+        w.addHeader(name, "float64", n, 1)
+    w.closeData("Point")
+    w.closePiece()
+    w.closeGrid()
+    w.appendData(coords)
+    w.appendData(connectivity)
+    w.appendData(offsets)
+    for values in point_data.values():
+        w.appendData(np.ascontiguousarray(values, dtype=np.float64))
+    w.save()
+    return Path(w.getFileName())
+
+
+def _write_tracers(folder: Path, tracers, y: float) -> list[tuple[float, Path]]:
+    """Each snapshot: every tracer's path so far (its finite positions) as a polyline, fields as point data."""
+    times = np.asarray(tracers.time.values, dtype=np.float64)
+    scalars = [n for n, v in tracers.data_vars.items() if v.dims == ("tracer", "time") and n not in ("x", "z")]
+    entries = []
+    for k, t in enumerate(times):
+        lines, data = [], {n: [] for n in scalars}
+        for tr in range(tracers.sizes["tracer"]):
+            px = np.asarray(tracers.x.values[tr, : k + 1], dtype=np.float64)
+            pz = np.asarray(tracers.z.values[tr, : k + 1], dtype=np.float64)
+            keep = np.isfinite(px) & np.isfinite(pz)
+            if not keep.any():
+                continue
+            lines.append(np.stack([px[keep], np.full(int(keep.sum()), y), pz[keep]], axis=1))
+            for n in scalars:
+                data[n].append(np.asarray(tracers[n].values[tr, : k + 1], dtype=np.float64)[keep])
+        joined = {n: np.concatenate(v) if v else np.zeros(0) for n, v in data.items()}
+        entries.append((float(t), _write_polylines(folder / f"tracers_{k:04d}.vtp", lines, joined)))
+    return entries
+
+
+def fields_to_vtk(fields, out, tracers=None) -> list[Path]:
+    """Write a fields file (path or Dataset) and optionally a tracers file as VTK files in folder ``out``;
+    returns the files written (the ``.pvd`` collections last)."""
+    import xarray as xr  # noqa: PLC0415
+
+    try:
+        import pyevtk  # noqa: F401, PLC0415
+    except ImportError:
+        raise InputError("export to VTK needs pyevtk (a dependency of granel): pip install pyevtk") from None
+    from ..fields import load_fields  # noqa: PLC0415
+
+    ds = load_fields(fields) if not isinstance(fields, xr.Dataset) else fields
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    edges = cell_edges(ds)
+    written, entries = [], []
+    for k, t in enumerate(np.asarray(ds.time.values, dtype=np.float64)):
+        path = _write_grid(out / f"fields_{k:04d}.vtr", edges, _cell_arrays(ds, k))
+        written.append(path)
+        entries.append((float(t), path))
+    units = "; ".join(f"{n} [{v.attrs.get('units', '')}]" for n, v in ds.data_vars.items()
+                      if v.dims[:4] == ("time", "x", "y", "z"))
+    collections = [_write_pvd(out / "fields.pvd", entries, f"granel fields, time in tau; {units}")]
+    import json  # noqa: PLC0415
+
+    (out / "fields_units.json").write_text(json.dumps(
+        {n: {"units": v.attrs.get("units", ""), "description": v.attrs.get("long_name", "")}
+         for n, v in ds.data_vars.items() if v.dims[:4] == ("time", "x", "y", "z")}, indent=1))
+    if tracers is not None:
+        tr = xr.open_dataset(tracers) if not isinstance(tracers, xr.Dataset) else tracers
+        try:
+            tracer_entries = _write_tracers(out, tr, float(ds.y.values[0]) if ds.sizes.get("y", 0) else 0.0)
+        finally:
+            if not isinstance(tracers, xr.Dataset):
+                tr.close()
+        written += [p for _, p in tracer_entries]
+        collections.append(_write_pvd(out / "tracers.pvd", tracer_entries, "granel tracers, time in tau"))
+    return written + collections

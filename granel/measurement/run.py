@@ -1,0 +1,265 @@
+"""Orchestration: measure the frames of a run, with time windows, and write the fields.
+
+source (run file) -> measure (per frame) -> time windows -> fields file.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from collections import deque
+from typing import Iterator, Sequence
+
+import numpy as np
+import xarray as xr
+from tqdm.auto import tqdm
+
+from . import DEFAULT_CELL, CellGrid, measure, time_average
+from .threads import available_cores
+
+from ..errors import InputError
+
+__all__ = ["parse_frames", "measure_run", "window_groups"]
+
+
+def parse_frames(spec: str | None, n_frames: int) -> np.ndarray:
+    """Frame indices from a selection string.
+
+    ``None`` or ``":"``: every frame; ``"START:STOP[:STEP]"``: a Python
+    slice (negative indices count from the end); ``"3,7,9"``: a list.
+    """
+    if spec is None or spec.strip() in ("", ":"):
+        return np.arange(n_frames)
+    spec = spec.strip()
+    try:
+        if ":" in spec:
+            parts = [int(p) if p.strip() else None for p in spec.split(":")]
+            if len(parts) > 3:
+                raise InputError
+            return np.arange(n_frames)[slice(*parts)]
+        idx = np.array([int(p) for p in spec.split(",")], dtype=np.int64)
+    except ValueError:
+        raise InputError(f"frames {spec!r}: expected START:STOP[:STEP] or a comma-separated list of frame indices") from None
+    bad = (idx < -n_frames) | (idx >= n_frames)
+    if np.any(bad):
+        raise InputError(f"frames {spec!r}: index {int(idx[bad][0])} is outside the run's {n_frames} frames")
+    return np.mod(idx, n_frames)
+
+
+def window_groups(indices: Sequence[int], window: int, stride: int | None = None) -> list[list[int]]:
+    """Consecutive groups of ``window`` selected frames, starting every ``stride`` (default: ``window``).
+
+    An incomplete last group is dropped, so every average uses exactly
+    ``window`` frames.
+    """
+    if window < 1:
+        raise InputError(f"window must be at least 1, got {window}")
+    stride = window if stride is None else stride
+    if stride < 1:
+        raise InputError(f"window stride must be at least 1, got {stride}")
+    indices = list(indices)
+    return [indices[s : s + window] for s in range(0, len(indices) - window + 1, stride)]
+
+
+def measure_run(
+    run,
+    grid: CellGrid | None = None,
+    *,
+    cell=DEFAULT_CELL,
+    frames: Sequence[int] | None = None,
+    window: int = 1,
+    window_stride: int | None = None,
+    progress: bool = False,
+    workers: int = 1,
+    scheduler=None,
+    **measure_kwargs,
+) -> Iterator[xr.Dataset]:
+    """Measure frames of ``run`` (a sequence of Frames), yielding one Dataset per window.
+
+    Parameters
+    ----------
+    run : a :class:`granel.files.runfile.Run` or any sequence of Frames.
+    grid : the cells; default ``CellGrid.for_box(box of the first selected frame, cell)``.
+    frames : indices to measure (default: all).
+    window, window_stride : average ``window`` consecutive selected frames,
+        a new window every ``window_stride`` frames (default: no overlap).
+    progress : show a progress bar (simulated time, frames per second, ETA) on stderr.
+    workers : measure windows in this many processes (each opens the run file itself: ``run`` must be a
+        :class:`granel.files.runfile.Run`); the results, in order, are bitwise those of one process, and each
+        worker holds one window's frames at a time.
+    scheduler : measure windows on a Dask cluster instead: the address of its scheduler
+        (``tcp://host:8786``) or a ``distributed.Client``. Every worker opens the run file by its path
+        (a file system they share); the results are yielded in order, bitwise those of one process.
+        Each task measures with ``threads`` threads (default 1: a Dask worker runs as many tasks at
+        once as it has threads).
+    measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles,
+        threads). With several workers, ``threads`` defaults to the cores shared out among them.
+    """
+    indices = list(range(len(run))) if frames is None else [int(k) for k in frames]
+    groups = window_groups(indices, window, window_stride)
+    if not groups:
+        return
+    if grid is None:
+        grid = CellGrid.for_box(run[groups[0][0]].box, cell)
+    if scheduler is not None:
+        if workers > 1:
+            raise InputError("measure on a Dask cluster (scheduler) or in local worker processes (workers), not both")
+        if measure_kwargs.get("threads") is None:
+            measure_kwargs["threads"] = 1
+        yield from _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwargs)
+        return
+    if workers > 1:
+        if measure_kwargs.get("threads") is None:
+            measure_kwargs["threads"] = max(1, available_cores() // workers)
+        yield from _measure_in_workers(run, grid, groups, workers, progress, window, measure_kwargs)
+        return
+    needed = sorted({k for g in groups for k in g})
+    cache: dict = {}  # frame index -> dataset, for frames the next window shares
+    bar = tqdm(total=len(needed), unit="frame", desc="measure", disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    try:
+        for g, group in enumerate(groups):
+            measured = []
+            for k in group:
+                if k not in cache:
+                    frame = run[k]
+                    cache[k] = measure(frame, grid, **measure_kwargs)
+                    bar.update(1)
+                    bar.set_postfix_str(f"t = {frame.time:.2f} tau, {len(frame)} particles")
+                measured.append(cache[k])
+            keep = set(groups[g + 1]) if g + 1 < len(groups) else set()
+            cache = {k: ds for k, ds in cache.items() if k in keep}
+            yield measured[0] if window == 1 else time_average(measured)
+    finally:
+        bar.close()
+
+
+def _measure_in_workers(run, grid, groups, workers, progress, window, measure_kwargs):
+    """Windows measured by a pool of ``workers`` processes, yielded in order; at most two windows per
+    worker are in flight, so memory stays a few windows' frames per worker."""
+    import multiprocessing  # noqa: PLC0415
+    from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
+
+    path = getattr(run, "path", None)
+    if path is None:
+        raise InputError("measuring in several workers needs a run file (each worker opens it); got frames in memory")
+    if not isinstance(workers, int) or workers < 1:
+        raise InputError(f"workers must be a whole number >= 1, got {workers!r}")
+    bar = tqdm(total=len(groups), unit="window" if window > 1 else "frame", desc=f"measure ({workers} workers)",
+               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    context = multiprocessing.get_context("spawn")  # no HDF5 handle or thread state crosses a fork
+    try:
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_open, initargs=(path,)) as pool:
+            yield from _in_order(lambda group: pool.submit(_worker_measure, group, grid, measure_kwargs), groups,
+                                 2 * workers, bar, deque())
+    finally:
+        bar.close()
+
+
+def _in_order(submit, groups, in_flight: int, bar, pending):
+    """``submit(group)`` for each window (a future), at most ``in_flight`` pending at once (in
+    ``pending``, a deque the caller may cancel), and the results yielded in the windows' order."""
+    todo = iter(groups)
+    for group in todo:
+        pending.append(submit(group))
+        if len(pending) >= in_flight:
+            break
+    while pending:
+        ds = pending[0].result()
+        pending.popleft()
+        group = next(todo, None)
+        if group is not None:
+            pending.append(submit(group))
+        bar.update(1)
+        bar.set_postfix_str(f"t = {ds.attrs.get('time', float('nan')):.2f} tau")
+        yield ds
+
+
+def _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwargs):
+    """Windows measured as tasks on a Dask cluster, yielded in order; at most two tasks per worker
+    thread are in flight."""
+    from pathlib import Path  # noqa: PLC0415
+
+    try:
+        import distributed  # noqa: PLC0415
+    except ImportError:
+        raise InputError("measuring on a Dask cluster needs the distributed package: pip install 'granel[dask]' "
+                         "(or pip install distributed)") from None
+    path = getattr(run, "path", None)
+    if path is None:
+        raise InputError("measuring on a Dask cluster needs a run file (each worker opens it); got frames in memory")
+    path = str(Path(path).resolve())
+    own_client = not isinstance(scheduler, distributed.Client)
+    if own_client:
+        try:
+            client = distributed.Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {scheduler}: {exc}. Start one (dask scheduler; "
+                             "dask worker ADDRESS on each machine) and give its address, tcp://host:8786") from None
+    else:
+        client = scheduler
+    bar = tqdm(total=len(groups), unit="window" if window > 1 else "frame", desc="measure (dask)",
+               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    pending: deque = deque()
+    try:
+        info = client.scheduler_info()
+        workers = info.get("workers", {})
+        if not workers:
+            raise InputError(f"the Dask scheduler at {info.get('address', scheduler)} has no workers: start some "
+                             "(dask worker ADDRESS) before measuring")
+        threads = sum(w.get("nthreads", 1) for w in workers.values()) or 1
+        try:
+            yield from _in_order(lambda group: client.submit(_dask_measure, path, group, grid, measure_kwargs,
+                                                             pure=False), groups, 2 * threads, bar, pending)
+        except OSError as exc:
+            raise InputError(f"a Dask worker could not read {path} ({exc}); every worker must see the run file "
+                             "at that path (a shared file system)") from None
+    finally:
+        bar.close()
+        if pending:  # abandoned (an error, or the caller stopped early): no work left behind
+            client.cancel(list(pending))
+        if own_client:
+            client.close()
+
+
+_DASK_RUNS: dict = {}  # path -> (the file's identity, its open run), in each Dask worker process
+_DASK_LOCK = threading.Lock()
+
+
+def _dask_measure(path, group, grid, measure_kwargs):
+    """One window on a Dask worker: the run file is opened once per worker process (again if the file
+    at that path was replaced); its frames are read under a lock (a worker's threads share the file),
+    then measured."""
+    import os  # noqa: PLC0415
+
+    from ..files.runfile import load  # noqa: PLC0415
+
+    with _DASK_LOCK:
+        st = os.stat(path)
+        identity = (st.st_ino, st.st_mtime_ns, st.st_size)
+        known = _DASK_RUNS.get(path)
+        if known is None or known[0] != identity:
+            if known is not None:
+                known[1].close()
+            known = _DASK_RUNS[path] = (identity, load(path))
+        frames = [known[1][k] for k in group]
+    return _measure_window(frames, grid, measure_kwargs)
+
+
+def _measure_window(frames, grid, measure_kwargs):
+    """One window of frames measured (and averaged when it holds more than one), in a worker."""
+    measured = [measure(frame, grid, **measure_kwargs) for frame in frames]
+    return measured[0] if len(measured) == 1 else time_average(measured)
+
+
+_WORKER_RUN = None
+
+
+def _worker_open(path):
+    global _WORKER_RUN  # noqa: PLW0603 - one open run file per worker process
+    from ..files.runfile import load  # noqa: PLC0415
+
+    _WORKER_RUN = load(path)
+
+
+def _worker_measure(group, grid, measure_kwargs):
+    return _measure_window([_WORKER_RUN[k] for k in group], grid, measure_kwargs)

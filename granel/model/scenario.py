@@ -1,0 +1,442 @@
+"""Scenarios: what to simulate (geometry, material, protocol, output, seed), as data.
+
+A :class:`Scenario` can be built and inspected before any simulation exists,
+round-trips through TOML, and is validated on construction with errors that
+name the offending key. Presets reproduce the study's three flows
+(docs/physics.md, "The three flows") at three sizes:
+
+========  ==========================================================
+paper     the study's containers: tall silo 50d wide with 55,000
+          particles, wide silo 150d wide with 100,000, poured from
+          z = 160d
+quick     reduced containers, all three flows in about 30 minutes on
+          2 cores
+demo      smaller still, all three flows in about 10 minutes on 2 cores
+========  ==========================================================
+
+Reduced sizes shrink widths and heights only; particle size, orifice width
+(6d), periodic depth (8d), pusher speed (0.2 d/tau) and the frozen-layer
+depth (7.5d) stay as in the study. Units: d, m, g, tau (docs/physics.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from .contact_law import HookeanHistory
+from .geometry import Pusher, SlitSilo
+from ..errors import InputError, MissingInputError
+
+_STUDY_LAW = HookeanHistory()
+
+__all__ = ["Geometry", "Material", "Protocol", "Output", "Scenario", "ScenarioError", "PRESETS", "SIZES", "preset"]
+
+FLOWS = ("drain", "push")
+FILLS = ("pour", "rain", "fast")
+SIZES = ("paper", "quick", "demo")
+
+
+#: largest scenario seed: a pour uses seed, seed + 1, ... per batch, and LAMMPS's seeds are below 2^31
+MAX_SEED = 2_000_000_000
+#: longest container length (d) and fastest push (d/tau) a scenario may ask for
+MAX_LENGTH = 1e6
+#: most time steps a run may be set up for (settling at most plus the flow; the paper's runs are ~3e6)
+MAX_STEPS = 1e10
+#: most particles a scenario may ask for (the study's largest flow has 100,000)
+MAX_PARTICLES = 100_000_000
+
+
+class ScenarioError(InputError):
+    """An invalid scenario; the message names the key (``section.key``) and the fix."""
+
+
+def _positive(section, name, value, allow_zero=False):
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        raise ScenarioError(f"{section}.{name}: expected a number, got {value!r}")
+    if value < 0 or (value == 0 and not allow_zero):
+        raise ScenarioError(f"{section}.{name}: must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The container: walls at x = -width/2 and +width/2, base at z = 0, periodic in y.
+
+    n_particles : how many particles to fill with.
+    orifice_width : width of the slit |x| < orifice_width/2 in the base (d); 0 for none.
+    fill_top : top of the region particles are poured or rained from (d).
+    frozen_below, push_speed : the pushing flow: particles with centres
+        below ``frozen_below`` are frozen; those with x > 0 move up at
+        ``push_speed`` (d/tau).
+    """
+
+    width: float = 50.0
+    depth: float = 8.0
+    n_particles: int = 55_000
+    orifice_width: float = 6.0
+    fill_top: float = 160.0
+    frozen_below: float = 7.5
+    push_speed: float = 0.2
+
+    def validate(self):
+        for name in ("width", "depth", "fill_top", "frozen_below", "push_speed"):
+            _positive("geometry", name, getattr(self, name))
+        _positive("geometry", "orifice_width", self.orifice_width, allow_zero=True)
+        for name in ("width", "depth", "fill_top", "frozen_below", "orifice_width", "push_speed"):
+            if getattr(self, name) > MAX_LENGTH:
+                raise ScenarioError(f"geometry.{name}: {getattr(self, name)!r} is more than the limit of "
+                                    f"{MAX_LENGTH:g} (lengths are in particle diameters d, speeds in d/tau)")
+        if not isinstance(self.n_particles, int) or isinstance(self.n_particles, bool) or self.n_particles < 1:
+            raise ScenarioError(f"geometry.n_particles: expected a positive whole number, got {self.n_particles!r}")
+        if self.n_particles > MAX_PARTICLES:
+            raise ScenarioError(f"geometry.n_particles: {self.n_particles:,} is more than the limit of "
+                                f"{MAX_PARTICLES:,} (the study's largest flow has 100,000)")
+        if self.orifice_width >= self.width:
+            raise ScenarioError(
+                f"geometry.orifice_width: the slit ({self.orifice_width} d) must be narrower than the base "
+                f"(width {self.width} d)"
+            )
+        for name in ("width", "depth"):
+            if getattr(self, name) < 2.0:
+                raise ScenarioError(
+                    f"geometry.{name}: must be at least 2 d (two particle diameters), got {getattr(self, name)!r}"
+                )
+        settled = self.settled_height()
+        if self.fill_top <= settled:
+            raise ScenarioError(
+                f"geometry.fill_top: {self.fill_top} d is below the expected packing height {settled:.1f} d; "
+                "raise fill_top or use fewer particles"
+            )
+
+    def settled_height(self, phi: float = 0.635) -> float:
+        """Expected height of the settled packing at packing fraction phi (d)."""
+        return self.n_particles * (math.pi / 6.0) / (phi * self.width * self.depth)
+
+
+#: the range of every material parameter (and the particle mass): in granel's units the study's
+#: values are all within 1e-4 .. 2e5, and this keeps every product and square of them finite
+MATERIAL_MIN, MATERIAL_MAX = 1e-12, 1e12
+
+
+@dataclass(frozen=True)
+class Material:
+    """Contact law of docs/physics.md (LAMMPS ``pair gran/hooke/history``; defaults: the study's, those of
+    :class:`granel.model.contact_law.HookeanHistory`), particle size and density, and the time step."""
+
+    kn: float = _STUDY_LAW.kn
+    kt: float = _STUDY_LAW.kt
+    gamma_n: float = _STUDY_LAW.gamma_n
+    gamma_t: float = _STUDY_LAW.gamma_t
+    mu_particles: float = _STUDY_LAW.mu_particles
+    mu_walls: float = _STUDY_LAW.mu_walls
+    diameter: float = 1.0
+    density: float = 6.0 / math.pi
+    dt: float = 1.0e-4
+
+    def validate(self):
+        for name in ("kn", "kt", "diameter", "density", "dt"):
+            _positive("material", name, getattr(self, name))
+        for name in ("gamma_n", "gamma_t", "mu_particles", "mu_walls"):
+            _positive("material", name, getattr(self, name), allow_zero=True)
+        # every quantity the contact law and the time step are built from must stay a finite, normal
+        # float: a value near the float limits overflows (or underflows) in m, m_eff, kn/m or gamma^2
+        for name in ("kn", "kt", "gamma_n", "gamma_t", "diameter", "density", "dt"):
+            value = getattr(self, name)
+            if value != 0 and not MATERIAL_MIN <= value <= MATERIAL_MAX:
+                raise ScenarioError(f"material.{name}: {value!r} is outside the range {MATERIAL_MIN:g} to "
+                                    f"{MATERIAL_MAX:g} that granel's units allow (d = m = g = 1: the study has "
+                                    "k_n = 2e5, gamma_n = 50, dt = 1e-4)")
+        if not MATERIAL_MIN <= self.mass <= MATERIAL_MAX:
+            raise ScenarioError(f"material.density, material.diameter: the particle mass {self.mass:g} m is outside "
+                                f"{MATERIAL_MIN:g} to {MATERIAL_MAX:g}; granel's unit of mass is the particle's "
+                                "(density 6/pi for diameter 1)")
+        tc = self.collision_time()
+        if self.dt > tc / 20.0:
+            step = 10.0 ** (math.floor(math.log10(tc / 20.0)) - 1)
+            safe = math.floor(tc / 20.0 / step) * step  # tc/20 rounded down to 2 significant digits
+            raise ScenarioError(
+                f"material.dt: {self.dt:g} tau is too large for the collision time {tc:.3g} tau "
+                f"(k_n = {self.kn:g}); use dt <= {safe:.2g} "
+                "(a collision needs 20 or more steps; the study uses about 50)"
+            )
+
+    @property
+    def mass(self) -> float:
+        return self.density * math.pi / 6.0 * self.diameter**3
+
+    def collision_time(self) -> float:
+        """Duration of a head-on collision of two particles (tau): pi / sqrt(kn/m_eff - gamma_n^2/4)."""
+        omega2 = self.kn / (0.5 * self.mass) - 0.25 * self.gamma_n**2
+        if omega2 <= 0:
+            raise ScenarioError("material.gamma_n: the contact is overdamped (gamma_n^2/4 >= k_n/m_eff); lower gamma_n")
+        return math.pi / math.sqrt(omega2)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """How the container is filled, settled and then made to flow.
+
+    flow : "drain" (open the slit at t = 0, remove particles that leave) or
+        "push" (freeze z < frozen_below, move the frozen x > 0 upward).
+    fill : "pour" (insert from the top at ``pour_rate`` particles per tau, as
+        the study), "rain" (all particles placed loosely at once, under
+        ``fill_top``) or "fast" (the default: all at once in a gas at packing
+        fraction 0.22, settled on a time step of a 25th of the collision
+        time; docs/reproduce.md compares the three).
+    settle_friction : friction used while settling (particles and walls);
+        the study's packings (phi = 0.635) are reached by settling
+        frictionless and restoring friction before the flow starts.
+    settle_ke : settling ends when the kinetic energy per particle is below
+        this (m g d). The default 1e-5 (rms speed about 4e-3 d/tau) is where a
+        frictionless packing's slow creep leaves it; its packing fraction no
+        longer changes there (the 2,000-particle demo tall silo: 0.636 at 1e-5, 0.637 at 1e-6).
+    flow_time : how long the drainage or pushing runs after t = 0 (tau).
+    arrest_time : when the flow is arrested (tau; default inf, never): the slit closes or the pusher
+        stops, and the packing settles while snapshots go on until flow_time (the study's fig. S4).
+    """
+
+    flow: str = "drain"
+    fill: str = "fast"
+    pour_rate: float = 123.0
+    settle_friction: float = 0.0
+    settle_ke: float = 1.0e-5
+    max_settle_time: float = 200.0
+    flow_time: float = 20.0
+    arrest_time: float = math.inf
+
+    def validate(self):
+        if self.flow not in FLOWS:
+            raise ScenarioError(f"protocol.flow: expected one of {FLOWS}, got {self.flow!r}")
+        if self.fill not in FILLS:
+            raise ScenarioError(f"protocol.fill: expected one of {FILLS}, got {self.fill!r}")
+        for name in ("pour_rate", "settle_ke", "max_settle_time", "flow_time"):
+            _positive("protocol", name, getattr(self, name))
+        _positive("protocol", "settle_friction", self.settle_friction, allow_zero=True)
+        if not isinstance(self.arrest_time, (int, float)) or isinstance(self.arrest_time, bool) or \
+                math.isnan(self.arrest_time) or self.arrest_time <= 0:
+            raise ScenarioError(f"protocol.arrest_time: expected a time > 0 tau (inf: never), got {self.arrest_time!r}")
+
+
+@dataclass(frozen=True)
+class Output:
+    """What is written: snapshots every ``snapshot_interval`` tau, checkpoints every ``checkpoint_interval``."""
+
+    snapshot_interval: float = 0.2
+    checkpoint_interval: float = 5.0
+    contacts: bool = True
+    precision: str = "mixed"
+
+    def validate(self):
+        _positive("output", "snapshot_interval", self.snapshot_interval)
+        _positive("output", "checkpoint_interval", self.checkpoint_interval)
+        if not isinstance(self.contacts, bool):
+            raise ScenarioError(f"output.contacts: expected true or false, got {self.contacts!r}")
+        if self.precision not in ("mixed", "double"):
+            raise ScenarioError(f"output.precision: expected 'mixed' or 'double', got {self.precision!r}")
+
+
+_SECTIONS = {"geometry": Geometry, "material": Material, "protocol": Protocol, "output": Output}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole simulation: geometry, material, protocol, output and seed."""
+
+    name: str = "custom"
+    geometry: Geometry = field(default_factory=Geometry)
+    material: Material = field(default_factory=Material)
+    protocol: Protocol = field(default_factory=Protocol)
+    output: Output = field(default_factory=Output)
+    seed: int = 1
+
+    def __post_init__(self):
+        if not isinstance(self.name, str):
+            raise ScenarioError(f"name: expected a string, got {self.name!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or not 1 <= self.seed <= MAX_SEED:
+            raise ScenarioError(f"seed: expected a whole number from 1 to {MAX_SEED:,} (pouring counts up from "
+                                f"it, and the engines take 32-bit seeds), got {self.seed!r}")
+        for section in ("geometry", "material", "protocol", "output"):
+            value = getattr(self, section)
+            if not isinstance(value, _SECTIONS[section]):
+                raise ScenarioError(f"{section}: expected a {_SECTIONS[section].__name__}, got {type(value).__name__}")
+            value.validate()
+        dt_out = self.output.snapshot_interval / self.material.dt
+        if dt_out < 1 - 1e-9:
+            raise ScenarioError(f"output.snapshot_interval: {self.output.snapshot_interval} tau is shorter than "
+                                f"one time step ({self.material.dt} tau)")
+        steps = (self.protocol.max_settle_time + self.protocol.flow_time) / self.material.dt
+        if steps > MAX_STEPS:
+            raise ScenarioError(f"protocol.max_settle_time + protocol.flow_time: {steps:.3g} time steps of "
+                                f"{self.material.dt:g} tau, more than the limit of {MAX_STEPS:.0e}; shorten them "
+                                "(the study's flows run 25-40 tau)")
+        if abs(dt_out - round(dt_out)) > 1e-6 * dt_out:
+            raise ScenarioError(
+                f"output.snapshot_interval: {self.output.snapshot_interval} tau is not a whole number of time steps "
+                f"({self.material.dt} tau)"
+            )
+
+    def contact_law(self):
+        """The material's contact law as a :class:`granel.model.contact_law.HookeanHistory`."""
+        m = self.material
+        return HookeanHistory(m.kn, m.kt, m.gamma_n, m.gamma_t, m.mu_particles, m.mu_walls)
+
+    def container(self):
+        """The geometry as a :class:`granel.model.geometry.SlitSilo` (with its slit only for a drainage)."""
+        g = self.geometry
+        return SlitSilo(g.width, g.depth, g.orifice_width if self.protocol.flow == "drain" else 0.0)
+
+    def pusher(self):
+        """The pushing flow's frozen and moving layers as a :class:`granel.model.geometry.Pusher`."""
+        return Pusher(self.geometry.frozen_below, self.geometry.push_speed)
+
+    @property
+    def steps_per_snapshot(self) -> int:
+        return int(round(self.output.snapshot_interval / self.material.dt))
+
+    def replace(self, **changes) -> "Scenario":
+        """A copy with top-level fields or ``section__key`` values changed, e.g. ``geometry__width=20``."""
+        top = {k: v for k, v in changes.items() if "__" not in k}
+        known = {f.name for f in fields(self)}
+        for key in top:
+            if key not in known:
+                raise ScenarioError(f"{key}: unknown key; a scenario has {sorted(known)}")
+        for key, value in changes.items():
+            if "__" in key:
+                section, name = key.split("__", 1)
+                if section not in _SECTIONS:
+                    raise ScenarioError(f"{section}: unknown section; expected one of {list(_SECTIONS)}")
+                current = top.get(section, getattr(self, section))
+                if name not in {f.name for f in fields(current)}:
+                    raise ScenarioError(f"{section}.{name}: unknown key")
+                top[section] = dataclasses.replace(current, **{name: value})
+        return dataclasses.replace(self, **top)
+
+    # ------------------------------------------------------------------ TOML
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Scenario":
+        if not isinstance(data, dict):
+            raise ScenarioError(f"scenario: expected a table, got {type(data).__name__}")
+        known = {"name", "seed", *_SECTIONS}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ScenarioError(f"{unknown[0]}: unknown key; a scenario has {sorted(known)}")
+        kwargs = {k: data[k] for k in ("name", "seed") if k in data}
+        for section, kind in _SECTIONS.items():
+            table = data.get(section, {})
+            if not isinstance(table, dict):
+                raise ScenarioError(f"{section}: expected a table [{section}], got {table!r}")
+            names = {f.name: f for f in fields(kind)}
+            bad = sorted(set(table) - set(names))
+            if bad:
+                raise ScenarioError(f"{section}.{bad[0]}: unknown key; [{section}] has {sorted(names)}")
+            values = {}
+            for key, value in table.items():
+                default = getattr(kind(), key)
+                if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+                    value = float(value)
+                values[key] = value
+            kwargs[section] = kind(**values)
+        return cls(**kwargs)
+
+    def to_toml(self) -> str:
+        lines = [f"name = {_toml_value(self.name)}", f"seed = {self.seed}", ""]
+        for section in _SECTIONS:
+            lines.append(f"[{section}]")
+            for f in fields(getattr(self, section)):
+                lines.append(f"{f.name} = {_toml_value(getattr(getattr(self, section), f.name))}")
+            lines.append("")
+        return "\n".join(lines)
+
+    @classmethod
+    def from_toml(cls, text: str) -> "Scenario":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"scenario TOML: {exc}") from None
+        return cls.from_dict(data)
+
+    @classmethod
+    def load(cls, path) -> "Scenario":
+        path = Path(path)
+        if not path.exists():
+            raise MissingInputError(f"{path}: no such scenario file (or give a preset: {', '.join(PRESETS)})")
+        if path.is_dir():
+            raise ScenarioError(f"{path} is a directory, not a scenario TOML file")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ScenarioError(f"{path}: not a text file, so not a scenario TOML file "
+                                "(write one with granel run PRESET --save-scenario FILE.toml)") from None
+        if not any(line.strip() and not line.strip().startswith("#") for line in text.splitlines()):
+            raise ScenarioError(f"{path}: the scenario file is empty; an empty scenario would be the paper-size "
+                                "defaults. Write one with granel run PRESET --save-scenario FILE.toml, or give "
+                                "at least name = \"...\"")
+        try:
+            return cls.from_toml(text)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{path}: {exc}") from None
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        path.write_text(self.to_toml())
+        return path
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, str):
+        text = value.replace("\\", "\\\\").replace('"', '\\"')
+        return '"' + "".join(f"\\u{ord(c):04x}" if ord(c) < 0x20 or ord(c) == 0x7F else c for c in text) + '"'
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+# ---------------------------------------------------------------------- presets
+
+#: preset -> size -> geometry and protocol changes from the defaults.
+#: Reduced sizes keep d, the 6d slit, the 8d depth, the pusher speed and the
+#: 7.5d frozen layer; they shrink width and height, and rain instead of pour.
+_GEOMETRY = {
+    "tall-silo": {
+        "paper": dict(width=50.0, n_particles=55_000, fill_top=160.0),
+        "quick": dict(width=20.0, n_particles=6_000, fill_top=100.0),
+        "demo": dict(width=12.0, n_particles=2_000, fill_top=60.0),
+    },
+    "wide-silo": {
+        "paper": dict(width=150.0, n_particles=100_000, fill_top=160.0),
+        "quick": dict(width=40.0, n_particles=10_000, fill_top=90.0),
+        "demo": dict(width=24.0, n_particles=4_000, fill_top=60.0),
+    },
+}
+_GEOMETRY["wide-push"] = _GEOMETRY["wide-silo"]
+
+_PROTOCOL = {
+    "tall-silo": dict(flow="drain", pour_rate=123.0),
+    "wide-silo": dict(flow="drain", pour_rate=379.0),
+    "wide-push": dict(flow="push", pour_rate=379.0),
+}
+_FLOW_TIME = {"paper": 100.0, "quick": 10.0, "demo": 4.0}
+
+PRESETS = tuple(_PROTOCOL)
+
+
+def preset(name: str, size: str = "demo") -> Scenario:
+    """The scenario of one of the study's flows at one size (see the module docstring)."""
+    if name not in PRESETS:
+        raise ScenarioError(f"unknown preset {name!r}; presets are {', '.join(PRESETS)} (or give a TOML file)")
+    if size not in SIZES:
+        raise ScenarioError(f"unknown size {size!r}; sizes are {', '.join(SIZES)}")
+    geometry = Geometry(**_GEOMETRY[name][size])
+    protocol = Protocol(flow_time=_FLOW_TIME[size], **_PROTOCOL[name])
+    return Scenario(name=f"{name}/{size}", geometry=geometry, protocol=protocol)

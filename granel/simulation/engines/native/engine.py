@@ -1,0 +1,474 @@
+"""granel's own DEM engine: the Engine protocol on numba kernels, on the CPU (all cores) or a CUDA GPU.
+
+The state lives in arrays, one row per particle in the order of the cell
+list (re-sorted at every neighbour rebuild, for locality); ``ids`` name the
+particles for the whole run. The model is LAMMPS's (docs/physics.md): the
+kernels in :mod:`.cpu` and :mod:`.cuda` map the scalar functions of
+:mod:`.physics` over particles and pairs.
+
+Differences from the LAMMPS engine, on purpose:
+
+* **Bitwise.** A run is a pure function of its scenario, seed and device;
+  :meth:`save`/:meth:`restore` keep everything (neighbour lists, histories,
+  the last forces), so a resumed run equals the uninterrupted one bit for
+  bit, and ``advance(a); advance(b)`` equals ``advance(a + b)``. Forces are
+  evaluated anew without a step only after a change (insertion, deletion,
+  quench, friction, walls, held groups): :meth:`refresh` does nothing
+  otherwise (LAMMPS re-evaluates at every ``run``).
+* **Exact snapshots.** A snapshot's contact forces are those of the last
+  force evaluation, the ones the integrator applied (LAMMPS's ``compute
+  pair/local`` re-evaluates them with the full-step velocities).
+* **Wall histories** survive friction changes and held groups (LAMMPS's
+  engine redefines its wall fixes then, which resets them).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ....model.contact_law import HookeanHistory
+from ....model.geometry import Block, SlitSilo
+from ....errors import EngineError, InputError
+from ....model.frame import Box, Contacts, Frame
+
+__all__ = ["NativeEngine"]
+
+MOBILE, FROZEN, MOVING = 0, 1, 2
+_FORMAT = "granel-native-2"
+_PER_PARTICLE = ("ids", "x", "v", "omega", "f", "torque", "radius", "mass", "kind", "vhold", "whist", "wforce", "wtouch",
+                 "list_row")
+_LISTS = ("pair_start", "pair_j", "hist", "pforce", "ptorque", "ptouch", "rev_start", "rev_pair", "owner", "list_ids")
+
+
+class _State:
+    """Every array of one simulation (host numpy arrays), plus the scalars the kernels take."""
+
+    def __init__(self, n_walls: int):
+        z3 = np.zeros((0, 3))
+        self.ids = np.zeros(0, np.int64)
+        self.x, self.v, self.omega, self.f, self.torque, self.vhold = (z3.copy() for _ in range(6))
+        self.radius = np.zeros(0)
+        self.mass = np.zeros(0)
+        self.kind = np.zeros(0, np.int8)
+        self.whist = np.zeros((0, n_walls, 3))
+        self.wforce = np.zeros((0, n_walls, 3))  # each wall contact's force in the last evaluation
+        self.wtouch = np.zeros((0, n_walls), np.bool_)
+        self.list_row = np.zeros(0, np.int64)  # row of each particle in the neighbour lists (-1: not in them)
+        # the half neighbour list (CSR) and, per pair, history, last force on i, torque term, touching
+        self.pair_start = np.zeros(1, np.int64)
+        self.pair_j = np.zeros(0, np.int32)
+        self.hist, self.pforce, self.ptorque = (z3.copy() for _ in range(3))
+        self.ptouch = np.zeros(0, np.bool_)
+        self.rev_start = np.zeros(1, np.int64)
+        self.rev_pair = np.zeros(0, np.int64)
+        self.owner = np.zeros(0, np.int32)
+        self.list_ids = np.zeros(0, np.int64)
+        self.x_built = z3.copy()
+        self.params = np.zeros(10)
+        self.wall_geom = np.zeros((n_walls, 5))
+        self.wall_active = np.zeros(n_walls, np.bool_)
+        self.skin = 0.2
+        self.dt = 1e-4
+
+    @property
+    def n(self) -> int:
+        return len(self.ids)
+
+    def take(self, rows: np.ndarray):
+        """Keep the particles at ``rows``, in that order (the neighbour lists are untouched)."""
+        for name in _PER_PARTICLE:
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[rows]))
+        self.x_built = np.ascontiguousarray(self.x_built[rows]) if len(self.x_built) else self.x.copy()
+
+    def append(self, ids, x, v, omega, radius, mass):
+        k = len(ids)
+        add = {"ids": ids, "x": x, "v": v, "omega": omega, "f": np.zeros((k, 3)), "torque": np.zeros((k, 3)),
+               "radius": radius, "mass": mass, "kind": np.zeros(k, np.int8), "vhold": np.zeros((k, 3)),
+               "whist": np.zeros((k,) + self.whist.shape[1:]), "wforce": np.zeros((k,) + self.whist.shape[1:]),
+               "wtouch": np.zeros((k, self.whist.shape[1]), np.bool_), "list_row": np.full(k, -1, np.int64)}
+        for name in _PER_PARTICLE:
+            old = getattr(self, name)
+            setattr(self, name, np.ascontiguousarray(np.concatenate([old, np.asarray(add[name], old.dtype)])))
+        self.x_built = np.concatenate([self.x_built, x])
+
+
+class NativeEngine:
+    """granel's numba DEM engine (``--engine native [--device cpu|cuda]``).
+
+    Parameters
+    ----------
+    device : "cpu" (``numba.njit(parallel=True)`` on ``threads`` cores) or "cuda" (one NVIDIA GPU,
+        numba-cuda; ``pip install granel[cuda]``).
+    threads : CPU threads (default: numba's, all cores).
+    skin : Verlet skin (d, default 0.1: fewer listed pairs pay for more rebuilds); the lists are rebuilt when a
+        particle has moved half of it.
+    """
+
+    name = "native"
+    is_root = True
+
+    def __init__(self, device: str = "cpu", threads: int | None = None, skin: float = 0.1):
+        if device not in ("cpu", "cuda"):
+            raise InputError(f"native engine: device must be 'cpu' or 'cuda', got {device!r}")
+        if threads is not None and (not isinstance(threads, int) or threads < 1):
+            raise InputError(f"threads must be a whole number >= 1, got {threads!r}")
+        if not (isinstance(skin, (int, float)) and 0 < skin < 1):
+            raise InputError(f"native engine: skin must be between 0 and 1 d, got {skin!r}")
+        self.device = device
+        self.threads = threads
+        self.skin = float(skin)
+        self.s: _State | None = None
+        self._step = 0
+        self._max_id = 0
+        self._stale = True  # forces do not describe the present state
+        self._lists_stale = True  # the neighbour lists do not describe the present particles
+        self.rebuilds = 0
+        if device == "cuda":
+            from .cuda import CudaKernels  # noqa: PLC0415 - numba-cuda is an optional extra
+
+            self._k = CudaKernels()
+        else:
+            from .cpu_backend import CpuKernels  # noqa: PLC0415
+
+            self._k = CpuKernels(threads)
+
+    # ------------------------------------------------------------------ set-up
+
+    def _configure(self, container: SlitSilo, law: HookeanHistory, dt: float, gravity: float):
+        self.container, self.law, self.dt, self.gravity = container, law, float(dt), float(gravity)
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise InputError(f"native engine: dt must be a positive number of tau, got {dt!r}")
+        self.n_walls = 4 if container.has_slit else 2
+
+    def _geometry(self):
+        """Wall table and parameters of the state from the container, the law and the friction now."""
+        s, c = self.s, self.container
+        h, w = c.half_width, 0.5 * c.slit_width
+        inf = math.inf
+        s.wall_geom[0] = (0.0, -h, h, 0.0, 0.0)
+        if c.has_slit:
+            s.wall_geom[1] = (1.0, -inf, -w, -inf, 0.0)
+            s.wall_geom[2] = (1.0, -w, w, -inf, 0.0)
+            s.wall_geom[3] = (1.0, w, inf, -inf, 0.0)
+            s.wall_active[:] = (True, True, not self.slit_open, True)
+        else:
+            s.wall_geom[1] = (0.0, 0.0, 0.0, 0.0, 0.0)
+            s.wall_active[:] = True
+        law = self.law
+        s.params[:] = (law.kn, law.kt, law.gamma_n, law.gamma_t, self.mu_particles, self.mu_walls,
+                       law.wall_damping_ratio, self.dt, self.gravity, c.depth)
+        s.skin, s.dt = self.skin, self.dt
+        self._stale = True
+
+    def build(self, container: SlitSilo, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
+              bottom: float = -10.0, top: float) -> None:
+        """An empty container with the law at its own friction, the slit closed."""
+        self._configure(container, law, dt, gravity)
+        self.bottom, self.top = float(bottom), float(top)
+        self.s = _State(self.n_walls)
+        self.mu_particles, self.mu_walls, self.slit_open = law.mu_particles, law.mu_walls, False
+        self._step, self._max_id = 0, 0
+        self._geometry()
+        self._k.upload(self.s)
+
+    def save(self, path) -> dict:
+        """The whole state in one ``.npz`` (written to a temporary file, then renamed); bitwise resumable."""
+        self._k.download(self.s)
+        s = self.s
+        path = Path(path)
+        arrays = {name: getattr(s, name) for name in _PER_PARTICLE + _LISTS + ("x_built",)}
+        meta = {"format": _FORMAT, "step": self._step, "max_id": self._max_id, "stale": self._stale,
+                "lists_stale": self._lists_stale, "mu_particles": self.mu_particles,
+                "mu_walls": self.mu_walls, "slit_open": self.slit_open, "width": self.container.width,
+                "depth": self.container.depth, "slit_width": self.container.slit_width, "device": self.device,
+                "bottom": self.bottom, "top": self.top}
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, meta=np.array(repr(meta)), **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        return {"mu_particles": self.mu_particles, "mu_walls": self.mu_walls, "slit_open": self.slit_open,
+                "max_id": self._max_id}
+
+    def restore(self, path, container: SlitSilo, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
+                state: dict | None = None) -> None:
+        """Continue from :meth:`save`'s file. ``state`` None: a packing (the law's friction, slit closed,
+        nothing held); otherwise exactly where it was saved."""
+        import ast  # noqa: PLC0415
+
+        path = Path(path)
+        if not path.is_file():
+            raise EngineError(f"{path}: no such native engine checkpoint")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = ast.literal_eval(str(data["meta"]))
+                arrays = {k: data[k] for k in data.files if k != "meta"}
+        except (OSError, ValueError, KeyError, SyntaxError) as exc:
+            raise EngineError(f"{path}: not a native engine checkpoint ({exc}); was it written by another "
+                              "engine? A run continues only with the engine that started it") from None
+        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
+            raise EngineError(f"{path}: not a native engine checkpoint (format {meta!r})")
+        if abs(meta["width"] - container.width) > 1e-9 or abs(meta["depth"] - container.depth) > 1e-9:
+            raise EngineError(f"{path}: a {meta['width']:g} x {meta['depth']:g} d container, but the scenario's is "
+                              f"{container.width:g} x {container.depth:g} d")
+        self._configure(container, law, dt, gravity)
+        self.bottom, self.top = float(meta.get("bottom", -10.0)), float(meta.get("top", 0.0))
+        saved_walls = 4 if meta["slit_width"] > 0 else 2
+        self.s = s = _State(self.n_walls)
+        for name, value in arrays.items():
+            setattr(s, name, np.ascontiguousarray(value))
+        if saved_walls != self.n_walls:  # a packing made with another base: the base's histories restart
+            for name, dtype in (("whist", float), ("wforce", float), ("wtouch", np.bool_)):
+                old = getattr(s, name)
+                new = np.zeros((s.n, self.n_walls) + old.shape[2:], dtype)
+                new[:, 0] = old[:, 0]
+                setattr(s, name, new)
+        self._step, self._max_id = int(meta["step"]), int(meta["max_id"])
+        self._lists_stale = bool(meta["lists_stale"]) or saved_walls != self.n_walls
+        if state is None:
+            self.mu_particles, self.mu_walls, self.slit_open = law.mu_particles, law.mu_walls, False
+            s.kind[:] = MOBILE
+            s.vhold[:] = 0.0
+        else:
+            self.mu_particles, self.mu_walls = float(state["mu_particles"]), float(state["mu_walls"])
+            self.slit_open = bool(state["slit_open"])
+            self._max_id = max(self._max_id, int(state.get("max_id", 0)))
+        self._geometry()  # marks the forces stale: right for a packing, whose friction may have changed
+        if state is not None:
+            self._stale = bool(meta["stale"])
+        self._k.upload(self.s)
+
+    def close(self) -> None:
+        self.s = None
+        self._k.release()
+
+    def versions(self) -> dict:
+        import numba  # noqa: PLC0415
+
+        return {"engine": self.name, "device": self.device, "numba": numba.__version__, **self._k.describe(),
+                "mpi_ranks": 1}
+
+    # ------------------------------------------------------------------ particles
+
+    def n_particles(self) -> int:
+        return 0 if self.s is None else self.s.n
+
+    def _new_ids(self, k: int) -> np.ndarray:
+        ids = np.arange(self._max_id + 1, self._max_id + 1 + k, dtype=np.int64)
+        self._max_id += k
+        return ids
+
+    def _added(self, x, v, omega, diameter, density) -> np.ndarray:
+        k = len(x)
+        if k == 0:
+            return np.zeros(0, np.int64)
+        if not (diameter > 0 and density > 0):
+            raise InputError(f"insert: diameter and density must be positive, got {diameter!r}, {density!r}")
+        self._k.download(self.s)
+        ids = self._new_ids(k)
+        r = 0.5 * float(diameter)
+        mass = density * 4.0 / 3.0 * math.pi * r**3
+        self.s.append(ids, x, v, omega, np.full(k, r), np.full(k, mass))
+        self._lists_stale = self._stale = True
+        self._k.upload(self.s)
+        return ids
+
+    def insert(self, x, v, omega, *, diameter: float, density: float) -> np.ndarray:
+        x, v, omega = (np.asarray(a, dtype=float).reshape(-1, 3) for a in (x, v, omega))
+        if not len(x) == len(v) == len(omega):
+            raise InputError(f"insert: x, v and omega need one row per particle, got {len(x)}, {len(v)}, {len(omega)}")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v)) and np.all(np.isfinite(omega))):
+            raise InputError("insert: positions, velocities and spins must be finite")
+        return self._added(x, v, omega, diameter, density)
+
+    def insert_random(self, block: Block, n: int, *, seed: int, diameter: float, density: float,
+                      velocity=(0.0, 0.0, 0.0), min_distance: float | None = None, max_tries: int = 1000) -> np.ndarray:
+        """Up to ``n`` spheres at uniformly random points of ``block`` (clipped to the container), each at
+        least ``min_distance`` (default: one diameter) from every other; ``max_tries`` draws per sphere."""
+        from ..insertion import random_positions  # noqa: PLC0415
+
+        if n <= 0:
+            return np.zeros(0, np.int64)
+        c = self.container
+        lo = np.array([max(block.lo[0], -c.half_width), max(block.lo[1], 0.0), block.lo[2]])
+        hi = np.array([min(block.hi[0], c.half_width), min(block.hi[1], c.depth), block.hi[2]])
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
+            raise InputError(f"insert_random: block {block} does not bound a region of the container")
+        self._k.download(self.s)
+        gap = float(diameter if min_distance is None else min_distance)
+        x = random_positions(self.s.x, lo, hi, int(n), gap, int(max_tries), int(seed), c.depth)
+        k = len(x)
+        vel = np.tile(np.asarray(velocity, dtype=float), (k, 1))
+        return self._added(x, vel, np.zeros((k, 3)), diameter, density)
+
+    def delete_below(self, z: float) -> int:
+        self._k.download(self.s)
+        keep = np.flatnonzero(self.s.x[:, 2] >= z)
+        return self._keep(keep)
+
+    def _keep(self, keep: np.ndarray) -> int:
+        gone = self.s.n - len(keep)
+        if gone:
+            self.s.take(keep)
+            self._lists_stale = self._stale = True
+            self._k.upload(self.s)
+        return gone
+
+    # ------------------------------------------------------------------ dynamics
+
+    @property
+    def step(self) -> int:
+        return self._step
+
+    def _changed(self):
+        self._stale = True
+        self._k.upload(self.s)
+
+    def set_friction(self, mu_particles: float, mu_walls: float) -> None:
+        self.mu_particles, self.mu_walls = float(mu_particles), float(mu_walls)
+        self._k.download(self.s)
+        self._geometry()
+        self._changed()
+
+    def set_timestep(self, dt: float) -> None:
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise InputError(f"set_timestep: dt must be a positive number of tau, got {dt!r}")
+        self._k.download(self.s)
+        self.dt = dt
+        self._geometry()
+        self._changed()
+
+    def open_slit(self) -> None:
+        if not self.container.has_slit:
+            raise EngineError("open_slit: this container's base has no slit (slit_width = 0)")
+        if not self.slit_open:
+            self._k.download(self.s)
+            self.slit_open = True
+            self.s.whist[:, 2] = 0.0
+            self._geometry()
+            self._changed()
+
+    def close_slit(self) -> int:
+        if not self.container.has_slit:
+            raise EngineError("close_slit: this container's base has no slit (slit_width = 0)")
+        if not self.slit_open:
+            return 0
+        self._k.download(self.s)
+        s, w = self.s, 0.5 * self.container.slit_width
+        r_max = float(s.radius.max()) if s.n else 0.0
+        plug = (np.abs(s.x[:, 0]) <= w) & (s.x[:, 2] <= r_max)
+        gone = self._keep(np.flatnonzero(~plug))
+        self.slit_open = False
+        self.s.whist[:, 2] = 0.0
+        self._geometry()
+        self._changed()
+        return gone
+
+    def _in_block(self, block: Block) -> np.ndarray:
+        s = self.s
+        y = s.x[:, 1] - self.container.depth * np.floor(s.x[:, 1] / self.container.depth)
+        pos = np.stack([s.x[:, 0], y, s.x[:, 2]], axis=1)
+        return np.all((pos >= np.asarray(block.lo)) & (pos <= np.asarray(block.hi)), axis=1)
+
+    def freeze(self, block: Block) -> None:
+        self._k.download(self.s)
+        members = self._in_block(block) & (self.s.kind == MOBILE)
+        self.s.kind[members] = FROZEN
+        self.s.v[members] = 0.0
+        self._changed()
+
+    def move(self, block: Block, velocity) -> None:
+        vel = np.asarray(velocity, dtype=float).reshape(3)
+        self._k.download(self.s)
+        members = self._in_block(block) & (self.s.kind == MOBILE)
+        self.s.kind[members] = MOVING
+        self.s.vhold[members] = vel
+        self.s.v[members] = vel
+        self._changed()
+
+    def stop_moving(self) -> None:
+        self._k.download(self.s)
+        moving = self.s.kind == MOVING
+        self.s.kind[moving] = FROZEN
+        self.s.vhold[moving] = 0.0
+        self.s.v[moving] = 0.0
+        self._changed()
+
+    def quench(self) -> None:
+        self._k.download(self.s)
+        self.s.v[:] = 0.0
+        self.s.omega[:] = 0.0
+        self._changed()
+
+    def kinetic_energy(self) -> float:
+        return self._k.kinetic_energy(self.s)
+
+    def _ensure_lists(self):
+        if self._lists_stale:
+            self._k.rebuild(self.s)
+            self.rebuilds += 1
+            self._lists_stale = False
+
+    def refresh(self) -> None:
+        """Forces anew at the present state (no history increment), only if something changed since the
+        last evaluation; otherwise the last evaluation already describes this instant."""
+        if self._stale:
+            self._ensure_lists()
+            self._k.evaluate(self.s, update=False)
+            self._stale = False
+
+    def advance(self, n_steps: int) -> None:
+        n_steps = int(n_steps)
+        if n_steps <= 0 or self.s is None:
+            return
+        self.refresh()  # the first step's half kick needs forces of the present state
+        self._ensure_lists()
+        self.rebuilds += self._k.advance(self.s, n_steps)
+        self._step += n_steps
+
+    # ------------------------------------------------------------------ output
+
+    def snapshot(self, time: float, contacts: bool = True) -> Frame:
+        """The state as a Frame; contact forces are those of the last evaluation (the applied ones)."""
+        self.refresh()
+        self._k.download(self.s)
+        s, c = self.s, self.container
+        # the box of the LAMMPS engine: from ``bottom``, and at least to ``top`` (growing like LAMMPS's fm)
+        box = Box(lo=(-c.half_width, 0.0, min(self.bottom, float(np.min(s.x[:, 2], initial=0.0)) - 1.0)),
+                  hi=(c.half_width, c.depth, max(self.top, float(np.max(s.x[:, 2], initial=0.0)) + 1.0)),
+                  periodic=(False, True, False))
+        x = s.x.copy()
+        x[:, 1] -= c.depth * np.floor(x[:, 1] / c.depth)
+        frame_contacts = self._contacts(x, box) if contacts else Contacts.empty()
+        return Frame(time, s.ids.copy(), x, s.v.copy(), s.omega.copy(), s.radius.copy(), s.mass.copy(), box,
+                     frame_contacts)
+
+    def _contacts(self, x, box: Box) -> Contacts:
+        """The last evaluation's contacts: each touching pair once (at the middle of its overlap), then
+        every wall contact at the touching point that :func:`.physics.wall_gap` finds."""
+        from .physics import wall_gap  # noqa: PLC0415 - the kernels' own geometry, run here in Python
+
+        s = self.s
+        touching = np.flatnonzero(s.ptouch)
+        ii = np.repeat(np.arange(s.n), np.diff(s.pair_start))[touching]
+        jj = s.pair_j[touching].astype(np.int64)
+        d = box.minimum_image(x[ii] - x[jj])
+        r = np.linalg.norm(d, axis=1)
+        delta = s.radius[ii] + s.radius[jj] - r
+        point = x[ii] - d / r[:, None] * (s.radius[ii] - 0.5 * delta)[:, None]
+        ci, cj, cp, cf = [ii], [jj], [point], [s.pforce[touching]]
+        for w in range(self.n_walls):
+            rows = np.flatnonzero(s.wtouch[:, w])
+            g = s.wall_geom[w]
+            gaps = [wall_gap(w, *g, *x[i], s.radius[i])[1:4] for i in rows]
+            ci.append(rows)
+            cj.append(np.full(len(rows), -1, np.int64))
+            cp.append(x[rows] - np.asarray(gaps, dtype=np.float64).reshape(-1, 3))
+            cf.append(s.wforce[rows, w])
+        return Contacts(np.concatenate(ci), np.concatenate(cj), np.concatenate(cp), np.concatenate(cf))

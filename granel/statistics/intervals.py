@@ -1,0 +1,186 @@
+"""Statistics for the reproduction: honest intervals on correlated series, tensor angles, the Lode
+parameter, and the fits the study makes (phi against |I0|, local mu(I) rheology).
+
+Frames of a run, and neighbouring cells, are correlated, so an interval that treats every sample as
+independent is too narrow. :func:`block_bootstrap` resamples whole blocks of consecutive frames,
+each longer than the series' integrated autocorrelation time, and says how many independent samples
+the series holds (its length over twice that time).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = [
+    "Estimate",
+    "integrated_autocorrelation_time",
+    "block_bootstrap",
+    "fit_line",
+    "lode_parameter",
+    "tensor_angle",
+    "mu_of_I",
+    "fit_mu_of_I",
+]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A statistic with a bootstrap interval.
+
+    ``value``: the statistic of the whole series; ``low``, ``high``: the
+    percentile interval at ``level``; ``block_length``: frames per resampled
+    block; ``n_independent``: the series' length over twice its integrated
+    autocorrelation time (about how many independent samples it holds).
+    """
+
+    value: float
+    low: float
+    high: float
+    level: float
+    block_length: int
+    n_independent: float
+
+    def __str__(self):
+        return (f"{self.value:.4g} [{self.low:.4g}, {self.high:.4g}] ({self.level:.0%}; "
+                f"~{self.n_independent:.0f} independent samples, blocks of {self.block_length})")
+
+
+def integrated_autocorrelation_time(x, c: float = 5.0) -> float:
+    """tau_int = 1/2 + sum_{t>=1} rho(t), in samples, with Sokal's automatic window (the sum stops at the
+    first M with M >= c tau_int(M)). 0.5 for an uncorrelated series; (1 + a)/(2 (1 - a)) for AR(1) with
+    coefficient a."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 1 or x.size < 4 or not np.all(np.isfinite(x)):
+        raise InputError("integrated_autocorrelation_time: expected a 1-D finite series of at least 4 values")
+    x = x - x.mean()
+    var = float(np.dot(x, x))
+    if var == 0.0:
+        return 0.5
+    n = x.size
+    size = 1 << (2 * n - 1).bit_length()
+    spectrum = np.fft.rfft(x, size)
+    rho = np.fft.irfft(spectrum * np.conj(spectrum), size)[:n] / var
+    tau = 0.5
+    for m in range(1, n):
+        tau += rho[m]
+        if m >= c * tau:
+            break
+    return max(float(tau), 0.5)
+
+
+def block_bootstrap(series, statistic: Callable[[np.ndarray], float] = np.mean, *, n_boot: int = 2000,
+                    level: float = 0.95, block_length: int | None = None, seed: int = 0) -> Estimate:
+    """A circular block bootstrap interval of ``statistic`` over the time axis of ``series``.
+
+    ``series`` is (n_frames,) or (n_frames, ...): rows are frames, and a row's other axes (cells) are
+    resampled with it, so correlation between cells of one frame is kept. ``statistic`` maps an array
+    of rows to a number (NaNs are the statistic's business). Blocks wrap around the end (so every
+    frame is drawn equally often); their length defaults to 6 integrated autocorrelation times of the
+    rows' means, plus 1. The interval is ``value +- t * se``, ``se`` the bootstrap standard deviation
+    and ``t`` Student's quantile with (number of blocks - 1) degrees of freedom, which widens it where
+    few blocks fit. Measured coverage of the nominal 95 % interval of the mean of AR(1) series with
+    tau_int = 9.5 (tests/test_statistics.py): 90 % at 1,000 frames (about 50 independent samples),
+    against 32 % for an interval that resamples frames independently. Where fewer than two blocks fit
+    in the series, the interval is NaN: every resample would hold the whole series.
+    """
+    from scipy import stats
+
+    data = np.asarray(series, dtype=np.float64)
+    if data.ndim == 0 or data.shape[0] < 2:
+        raise InputError("block_bootstrap: expected a series of at least 2 frames")
+    if not 0.0 < level < 1.0:
+        raise InputError(f"block_bootstrap: level must be in (0, 1), got {level}")
+    n = data.shape[0]
+    if data.ndim > 1:
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a frame with no selected cell: NaN, dropped below
+            row_means = np.nanmean(data.reshape(n, -1), axis=1)
+    else:
+        row_means = data
+    finite = row_means[np.isfinite(row_means)]
+    tau = integrated_autocorrelation_time(finite) if finite.size >= 4 else 0.5
+    if block_length is None:
+        block_length = int(math.ceil(6.0 * tau)) + 1
+    block_length = int(min(max(1, block_length), n))
+    rng = np.random.default_rng(seed)
+    n_blocks = int(math.ceil(n / block_length))
+    starts = rng.integers(0, n, size=(n_boot, n_blocks))
+    index = ((starts[:, :, None] + np.arange(block_length)[None, None, :]) % n).reshape(n_boot, -1)[:, :n]
+    values = np.array([statistic(data[rows]) for rows in index], dtype=np.float64)
+    values = values[np.isfinite(values)]
+    value = float(statistic(data))
+    if values.size < 2 or n_blocks < 2:  # one block is the whole (circular) series: no honest interval
+        return Estimate(value, math.nan, math.nan, level, block_length, n / (2.0 * tau))
+    half = float(stats.t.ppf(0.5 + level / 2, max(n_blocks - 1, 1))) * float(np.std(values, ddof=1))
+    return Estimate(value, value - half, value + half, level, block_length, n / (2.0 * tau))
+
+
+def fit_line(x, y) -> tuple[float, float]:
+    """Least-squares (slope, intercept) of y = slope x + intercept over the finite pairs."""
+    x = np.asarray(x, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 2 or np.ptp(x[ok]) == 0:
+        return math.nan, math.nan
+    slope, intercept = np.polyfit(x[ok], y[ok], 1)
+    return float(slope), float(intercept)
+
+
+def lode_parameter(sigma) -> np.ndarray:
+    """b = (sigma_2 - sigma_3) / (sigma_1 - sigma_3) of symmetric tensors (..., 3, 3), with
+    sigma_1 >= sigma_2 >= sigma_3 their eigenvalues: 0 in triaxial compression-like states
+    (sigma_2 = sigma_3), 1 when sigma_2 = sigma_1; NaN for an isotropic tensor."""
+    sigma = np.asarray(sigma, dtype=np.float64)
+    if sigma.shape[-2:] != (3, 3):
+        raise InputError(f"lode_parameter: expected tensors of shape (..., 3, 3), got {sigma.shape}")
+    ok = np.all(np.isfinite(sigma), axis=(-2, -1))
+    eig = np.full(sigma.shape[:-1], np.nan)
+    if ok.any():
+        sym = 0.5 * (sigma[ok] + np.swapaxes(sigma[ok], -1, -2))
+        eig[ok] = np.linalg.eigvalsh(sym)[..., ::-1]
+    span = eig[..., 0] - eig[..., 2]
+    scale = np.nanmax(np.abs(eig), axis=-1, initial=0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(span > 1e-12 * scale, (eig[..., 1] - eig[..., 2]) / span, np.nan)
+
+
+def tensor_angle(a, b) -> np.ndarray:
+    """Codirectionality: arccos(A:B / (|A| |B|)) in degrees, in [0, 180]; NaN where a tensor is zero."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    dot = np.einsum("...ij,...ij->...", a, b)
+    norms = np.sqrt(np.einsum("...ij,...ij->...", a, a) * np.einsum("...ij,...ij->...", b, b))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cosine = np.where(norms > 0, dot / np.where(norms > 0, norms, 1.0), np.nan)
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+def mu_of_I(inertial_number, mu_s: float, mu_2: float, I_0: float) -> np.ndarray:
+    """The local rheology of Jop, Forterre & Pouliquen: mu(I) = mu_s + (mu_2 - mu_s) / (I_0 / I + 1)."""
+    inertial_number = np.asarray(inertial_number, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        return mu_s + (mu_2 - mu_s) / (I_0 / inertial_number + 1.0)
+
+
+def fit_mu_of_I(inertial_number, mu, start=(0.38, 0.64, 0.279)) -> tuple[float, float, float]:
+    """Least-squares (mu_s, mu_2, I_0) of :func:`mu_of_I` over the finite pairs with I > 0."""
+    from scipy.optimize import curve_fit
+
+    inertial_number = np.asarray(inertial_number, dtype=np.float64).ravel()
+    mu = np.asarray(mu, dtype=np.float64).ravel()
+    ok = np.isfinite(inertial_number) & np.isfinite(mu) & (inertial_number > 0)
+    if ok.sum() < 4:
+        return math.nan, math.nan, math.nan
+    try:
+        params, _ = curve_fit(mu_of_I, inertial_number[ok], mu[ok], p0=start,
+                              bounds=([0.0, 0.0, 1e-6], [5.0, 5.0, 100.0]), maxfev=20000)
+    except (RuntimeError, ValueError):
+        return math.nan, math.nan, math.nan
+    return tuple(float(p) for p in params)

@@ -31,19 +31,29 @@ def test_periodic_trigger():
         Periodic(0)
 
 
-def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
-    import matplotlib
-
-    from granel.plotting import field_maps
-    from helpers import make_frame
-
-    before = matplotlib.get_backend()
-    rng = np.random.default_rng(1)
-    frame = make_frame(rng.uniform(0, 10, size=(200, 3)), box=granel.Box([0, 0, 0], [10, 10, 10], (False, True, False)))
-    ds = granel.measure(frame, granel.CellGrid.for_box(frame.box))
-    field_maps(ds, tmp_path / "m.png", variables=("phi",))
-    assert (tmp_path / "m.png").stat().st_size > 1000
-    assert matplotlib.get_backend() == before
+def _pyplot_imported_by(code: str) -> bool:
+    """Whether running ``code`` in a fresh interpreter imports matplotlib.pyplot."""
+    import subprocess
     import sys
 
-    assert "matplotlib.pyplot" not in sys.modules or before == matplotlib.get_backend()
+    probe = code + "\nimport sys\nprint('matplotlib.pyplot' in sys.modules)\n"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    return out.stdout.strip().splitlines()[-1] == "True"
+
+
+def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
+    """Field maps draw on matplotlib's Figure API: no pyplot (no global backend, no open figures), in a
+    fresh interpreter where nothing else could have imported it; the probe itself sees pyplot when it is
+    imported."""
+    draw = (
+        "import numpy as np, granel\n"
+        "from granel.plotting import field_maps\n"
+        "x = np.random.default_rng(1).uniform(0, 10, size=(200, 3))\n"
+        "n = len(x)\n"
+        "box = granel.Box([0, 0, 0], [10, 10, 10], (False, True, False))\n"
+        "frame = granel.Frame(0.0, np.arange(n), x, np.zeros((n, 3)), np.zeros((n, 3)), np.full(n, 0.5), np.ones(n), box)\n"
+        f"field_maps(granel.measure(frame, granel.CellGrid.for_box(box)), {str(tmp_path / 'm.png')!r}, variables=('phi',))\n"
+    )
+    assert not _pyplot_imported_by(draw)
+    assert (tmp_path / "m.png").stat().st_size > 1000
+    assert _pyplot_imported_by(draw + "import matplotlib.pyplot\n")

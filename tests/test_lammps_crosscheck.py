@@ -173,9 +173,9 @@ def test_coulomb_limit(packing):
 
 
 def _measure_api():
-    granel = pytest.importorskip("granel")
-    if not (hasattr(granel, "measure") and hasattr(granel, "CellGrid")):
-        pytest.skip("granel.measure / granel.CellGrid are not available yet")
+    """granel's measurement API (a missing one fails the tests that use it, never skips them)."""
+    import granel
+
     return granel.measure, granel.CellGrid
 
 

@@ -248,14 +248,11 @@ const p=document.createElement('pre');p.id='probe';p.textContent=JSON.stringify(
 </script>"""
 
 
-@pytest.mark.browser
-def test_report_html_renders_in_a_real_browser(reproduction, tmp_path):
-    browser = _chromium()
-    if browser is None:
-        pytest.skip("no chromium here (.ci/run installs Debian's chromium: apt-get install -y chromium)")
-    out, _, figures = reproduction
-    html = (out / "report.html").read_text()
-    assert "<script" not in html
+def _probe_in_browser(browser: str, html: str, tmp_path) -> tuple[dict, str]:
+    """Load a copy of ``html`` carrying the probe in headless chromium: (what the probe saw, the browser's
+    log, where uncaught errors appear as "Uncaught ...")."""
+    import html as html_module
+
     probed = tmp_path / "probed.html"  # the report itself has no script; a copy carries the probe
     probed.write_text(html.replace("<head>", "<head>" + _PROBE_HEAD, 1).replace("</body>", _PROBE_TAIL + "</body>", 1))
     result = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr",
@@ -263,13 +260,39 @@ def test_report_html_renders_in_a_real_browser(reproduction, tmp_path):
                             capture_output=True, text=True, timeout=120)
     match = re.search(r'<pre id="probe">(.*?)</pre>', result.stdout, re.S)
     assert match, f"the page did not finish loading: {result.stderr[-2000:]}"
-    import html as html_module
+    return json.loads(html_module.unescape(match.group(1))), result.stderr
 
-    probe = json.loads(html_module.unescape(match.group(1)))
+
+def _browser_or_skip() -> str:
+    browser = _chromium()
+    if browser is None:
+        pytest.skip("no chromium here (.ci/run installs Debian's chromium: apt-get install -y chromium)")
+    return browser
+
+
+@pytest.mark.browser
+def test_the_browser_probe_sees_a_broken_page(tmp_path):
+    """The checks of the report's page can fail: a missing image and a script that throws are seen."""
+    browser = _browser_or_skip()
+    broken = ("<html><head><title>broken</title></head><body><img src='data:image/png;base64,AAAA'>"
+              "<script>undefinedFunction();</script></body></html>")
+    probe, log = _probe_in_browser(browser, broken, tmp_path)
+    assert probe["images"] == 1 and probe["loaded"] == 0, probe
+    assert probe["errors"], probe
+    assert "Uncaught" in log
+
+
+@pytest.mark.browser
+def test_report_html_renders_in_a_real_browser(reproduction, tmp_path):
+    browser = _browser_or_skip()
+    out, _, figures = reproduction
+    html = (out / "report.html").read_text()
+    assert "<script" not in html
+    probe, log = _probe_in_browser(browser, html, tmp_path)
     assert probe["images"] == len(figures) and probe["loaded"] == len(figures), probe
     assert min(probe["widths"]) > 300
     assert probe["errors"] == [], probe["errors"]
-    assert "CONSOLE" not in result.stderr or "Uncaught" not in result.stderr
+    assert "Uncaught" not in log, log[-2000:]
     assert probe["tables"] >= 3 and probe["title"].startswith("granel: reproduction")
     shot = tmp_path / "report.png"
     subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}",

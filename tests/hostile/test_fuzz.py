@@ -7,7 +7,9 @@ import math
 import os
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+import pytest
+from hypothesis import HealthCheck, find, given, settings
+from hypothesis.errors import NoSuchExample
 from hypothesis import strategies as st
 
 import granel
@@ -33,7 +35,18 @@ special = st.sampled_from([np.nan, np.inf, -np.inf, 0.0, -0.0, 1e308, -1e308, 5e
 number = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64), special)
 
 
-def _array(draw, n, tail):
+#: a sane value: finite and moderate (positive where ``positive``)
+sane = st.floats(-100.0, 100.0, allow_nan=False, allow_infinity=False)
+positive = st.floats(1e-3, 10.0, allow_nan=False, allow_infinity=False)
+
+
+def _array(draw, n, tail, positive_only=False):
+    """An argument for an array of ``n`` rows of shape ``tail``: most often a sane one (so that whole
+    frames get accepted and checked), otherwise of any shape, kind and value."""
+    if draw(st.sampled_from([True, True, True, False])):
+        size = n * int(np.prod(tail))
+        values = draw(st.lists(positive if positive_only else sane, min_size=size, max_size=size))
+        return np.array(values, dtype=float).reshape((n,) + tail)
     shape = draw(st.sampled_from([(n,) + tail, (n,) + tail, (n,), (n + 1,) + tail, (n, 2), ()]))
     kind = draw(st.sampled_from(["float", "float", "int", "text", "list"]))
     size = int(np.prod(shape)) if shape else 1
@@ -50,33 +63,62 @@ def _array(draw, n, tail):
 def frame_arguments(draw):
     n = draw(st.integers(0, 4))
     ids = draw(st.one_of(
+        st.lists(st.integers(0, 10**6), min_size=n, max_size=n, unique=True).map(np.array),
         st.lists(st.integers(-(2**64), 2**64), min_size=n, max_size=n).map(lambda v: np.array(v, dtype=object)),
         st.lists(st.integers(0, 2**64 - 1), min_size=n, max_size=n).map(lambda v: np.array(v, dtype=np.uint64)),
         st.lists(number, min_size=n, max_size=n).map(np.array),
     ))
-    lo = draw(st.lists(number, min_size=3, max_size=3))
-    hi = draw(st.lists(number, min_size=3, max_size=3))
+    if draw(st.booleans()):  # a sane box
+        lo = draw(st.lists(st.floats(-50.0, 0.0), min_size=3, max_size=3))
+        hi = [a + draw(st.floats(1.0, 100.0)) for a in lo]
+    else:
+        lo = draw(st.lists(number, min_size=3, max_size=3))
+        hi = draw(st.lists(number, min_size=3, max_size=3))
     periodic = draw(st.one_of(st.lists(st.booleans(), min_size=3, max_size=3),
                               st.lists(st.sampled_from(["no", "yes", 2, 0, 1, None]), min_size=3, max_size=3)))
-    return dict(time=draw(number), ids=ids, x=_array(draw, n, (3,)), v=_array(draw, n, (3,)),
-                omega=_array(draw, n, (3,)), radius=_array(draw, n, ()), mass=_array(draw, n, ()),
+    return dict(time=draw(st.one_of(sane, number)), ids=ids, x=_array(draw, n, (3,)), v=_array(draw, n, (3,)),
+                omega=_array(draw, n, (3,)), radius=_array(draw, n, (), True), mass=_array(draw, n, (), True),
                 box_args=(lo, hi, periodic))
+
+
+def _frame_or_none(args):
+    """The Frame that ``args`` make, or None where granel refuses them with its own error."""
+    args = dict(args)
+    box_args = args.pop("box_args")
+    try:
+        box = granel.Box(*box_args)
+        return granel.Frame(box=box, **args)
+    except GranelError:
+        return None
 
 
 @FUZZ
 @given(frame_arguments())
 def test_fuzz_frame_construction(args):
-    box_args = args.pop("box_args")
-    try:
-        box = granel.Box(*box_args)
-        frame = granel.Frame(box=box, **args)
-    except GranelError:
+    frame = _frame_or_none(args)
+    if frame is None:
         return
     # what was accepted is valid: finite, right shapes, unique int64 ids
+    box = frame.box
     assert np.all(np.isfinite(frame.x)) and frame.x.shape == (len(frame), 3)
     assert frame.ids.dtype == np.int64 and len(np.unique(frame.ids)) == len(frame)
     assert np.all(frame.radius > 0) and np.all(frame.mass > 0)
     assert np.all(box.hi > box.lo) and box.periodic.dtype == bool
+
+
+#: for the reachability checks: enough tries to find an accepted input, derandomized
+_FIND = settings(max_examples=2000, deadline=None, derandomize=True, database=None)
+
+
+def test_the_frame_fuzzer_reaches_accepted_frames():
+    """The property above checks what granel accepts, so the fuzzer must make inputs granel accepts (with
+    particles); a strategy that never does (here: every radius negative) is caught."""
+    accepted = find(frame_arguments(), lambda a: (f := _frame_or_none(a)) is not None and len(f) > 0, settings=_FIND)
+    assert len(_frame_or_none(accepted)) > 0
+    negative = frame_arguments().map(lambda a: {**a, "radius": np.full(len(a["ids"]), -1.0)})
+    with pytest.raises(NoSuchExample):
+        find(negative, lambda a: (f := _frame_or_none(a)) is not None and len(f) > 0,
+             settings=settings(_FIND, max_examples=300))
 
 
 # ---------------------------------------------------------------------------
@@ -120,16 +162,34 @@ def scenario_toml(draw):
     return "\n".join(lines) + "\n"
 
 
+def _scenario_or_none(text):
+    try:
+        return Scenario.from_toml(text)
+    except GranelError:
+        return None
+
+
 @FUZZ
 @given(scenario_toml())
 def test_fuzz_scenario_toml(text):
-    try:
-        scenario = Scenario.from_toml(text)
-    except GranelError:
+    scenario = _scenario_or_none(text)
+    if scenario is None:
         return
     # what was accepted round-trips and is within the limits
     assert Scenario.from_toml(scenario.to_toml()) == scenario
     assert 1 <= scenario.seed <= granel.model.scenario.MAX_SEED
+
+
+def test_the_scenario_fuzzer_reaches_accepted_scenarios():
+    """The fuzzer makes TOML that granel accepts, including some that changes a setting; a strategy that
+    never does (every text under an unknown section) is caught."""
+    default = Scenario()
+    accepted = find(scenario_toml(), lambda s: (sc := _scenario_or_none(s)) is not None and sc != default,
+                    settings=_FIND)
+    assert _scenario_or_none(accepted) != default
+    unknown = scenario_toml().map(lambda s: "[nonsense]\nkey = 1\n" + s)
+    with pytest.raises(NoSuchExample):
+        find(unknown, lambda s: _scenario_or_none(s) is not None, settings=settings(_FIND, max_examples=300))
 
 
 # ---------------------------------------------------------------------------

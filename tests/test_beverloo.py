@@ -23,7 +23,7 @@ from granel.model.scenario import preset
 
 pytestmark = [pytest.mark.slow, pytest.mark.lammps]
 
-from helpers import skip_without_lammps  # noqa: E402
+from tests.helpers import skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 

@@ -10,7 +10,7 @@ import xarray as xr
 import granel
 from granel.cli import main
 from granel.measurement.run import parse_frames, window_groups
-from helpers import make_frame
+from tests.helpers import make_frame
 
 
 @pytest.fixture(scope="module")

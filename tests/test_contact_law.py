@@ -78,11 +78,11 @@ from granel.simulation.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 
-from helpers import skip_without_lammps  # noqa: E402
+from tests.helpers import skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 
-from lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, KT, LAW, MU_P, MU_W  # noqa: E402
+from tests.lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, KT, LAW, MU_P, MU_W  # noqa: E402
 
 R = 0.5
 M = 1.0  # d = 1 at density 6/pi

@@ -17,7 +17,7 @@ import pytest
 
 import granel
 from granel.measurement import packing_structure
-from helpers import skip_without_lammps
+from tests.helpers import skip_without_lammps
 
 pytestmark = pytest.mark.slow
 

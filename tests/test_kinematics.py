@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import granel
-from helpers import make_frame
+from tests.helpers import make_frame
 
 
 def affine_frame(rng, L, v0, n=4000):

@@ -32,11 +32,11 @@ from granel.simulation.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 
-from helpers import net_contact_force, skip_without_lammps  # noqa: E402
+from tests.helpers import net_contact_force, skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 
-from lammps_packing import DENSITY, KN, LAW, MU_P, MU_W, settled_packing  # noqa: E402  (tests/ is on sys.path)
+from tests.lammps_packing import DENSITY, KN, LAW, MU_P, MU_W, settled_packing  # noqa: E402
 
 
 @pytest.fixture(scope="module")

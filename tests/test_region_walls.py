@@ -57,11 +57,11 @@ from granel.simulation.engines.lammps_library import new_lammps
 
 pytestmark = pytest.mark.lammps
 
-from helpers import skip_without_lammps  # noqa: E402
+from tests.helpers import skip_without_lammps  # noqa: E402
 
 skip_without_lammps()
 
-from lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, LAW, MU_P  # noqa: E402
+from tests.lammps_packing import DENSITY, DT, GAMMA_N, GAMMA_T, KN, LAW, MU_P  # noqa: E402
 
 N = 300
 WIDTH = 10.0

@@ -259,7 +259,7 @@ def test_reading_while_writing_in_process(tmp_path):
 # -- writer processes: a live one, and one killed with SIGKILL --------------
 
 CHILD = (
-    "import sys; sys.path.insert(0, {tests!r}); import test_runfile; test_runfile.child_writer(*sys.argv[1:])"
+    "from tests.test_runfile import child_writer; import sys; child_writer(*sys.argv[1:])"
 )
 
 
@@ -276,9 +276,8 @@ def child_writer(path: str, mode: str, n: str) -> None:
 
 
 def start_writer(path, mode: str, n: int) -> subprocess.Popen:
-    code = CHILD.format(tests=str(Path(__file__).parent))
-    return subprocess.Popen(
-        [sys.executable, "-c", code, str(path), mode, str(n)],
+    return subprocess.Popen(  # from the repository's root, where `tests` is a package
+        [sys.executable, "-c", CHILD, str(path), mode, str(n)], cwd=Path(__file__).resolve().parents[1],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,

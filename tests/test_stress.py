@@ -7,7 +7,7 @@ import pytest
 
 import granel
 from granel.measurement.principal import derive, mohr_coulomb_mu
-from helpers import make_frame, random_rotation
+from tests.helpers import make_frame, random_rotation
 
 
 def one_cell_grid(half=10.0):

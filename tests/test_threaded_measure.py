@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from dataclasses import fields
 from importlib.resources import files
 
@@ -19,8 +18,7 @@ from granel.measurement.elements import cell_sums
 from granel.measurement.packing import deposit_volumes, sphere_cuboid_volume
 from granel.measurement.threads import resolve_threads, split_by_weight, split_evenly
 
-sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1] / "benchmarks"))
-from synthetic import synthetic_silo_frame  # noqa: E402
+from benchmarks.synthetic import synthetic_silo_frame
 
 EXAMPLE = files("granel") / "data/example-push.h5"
 

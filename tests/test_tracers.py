@@ -6,7 +6,7 @@ import xarray as xr
 
 import granel
 from granel.lagrangian.tracers import Tracers, bilinear
-from helpers import make_frame
+from tests.helpers import make_frame
 
 
 class ListRun(list):

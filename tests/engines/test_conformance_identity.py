@@ -21,7 +21,7 @@ import granel
 from granel.simulation.driver import BELOW_BASE, simulate
 from granel.simulation.engines import make_engine
 
-from conftest import consecutive, match_by_id, tiny_drain
+from .conftest import consecutive, match_by_id, tiny_drain
 
 pytestmark = pytest.mark.engine
 

@@ -22,7 +22,7 @@ import granel
 from granel.model.geometry import SlitSilo
 from granel.model.contact_law import HookeanHistory
 from granel.simulation.engines import make_engine
-from helpers import net_contact_force
+from tests.helpers import net_contact_force
 
 pytestmark = pytest.mark.engine
 

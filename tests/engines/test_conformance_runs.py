@@ -14,7 +14,7 @@ from granel.simulation.engines import make_engine
 from granel.errors import GranelError, InputError, OutputExistsError
 from granel.simulation.driver import simulate
 
-from conftest import tiny_drain, tiny_push
+from .conftest import tiny_drain, tiny_push
 
 # the tiny packings are cut short of settling on purpose (their checks do not need rest)
 pytestmark = [pytest.mark.engine, pytest.mark.filterwarnings("ignore:the packing did not settle")]

@@ -13,7 +13,7 @@ import granel
 from granel.files.importers import import_run, read_lammps
 from granel.measurement import CellGrid
 
-from helpers import skip_without_lammps
+from tests.helpers import skip_without_lammps
 
 pytestmark = pytest.mark.lammps
 

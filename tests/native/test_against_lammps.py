@@ -21,7 +21,7 @@ import granel
 from granel.model.contact_law import HookeanHistory
 from granel.model.geometry import SlitSilo
 
-from helpers import skip_without_lammps
+from tests.helpers import skip_without_lammps
 
 pytestmark = pytest.mark.lammps
 

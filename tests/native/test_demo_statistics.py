@@ -94,7 +94,7 @@ def _check(stats):
 @pytest.mark.slow
 @pytest.mark.lammps
 def test_native_drain_matches_lammps_statistically(tmp_path):
-    from helpers import skip_without_lammps
+    from tests.helpers import skip_without_lammps
 
     skip_without_lammps()
     from granel.simulation.engines import make_engine

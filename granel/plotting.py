@@ -12,18 +12,12 @@ import numpy as np
 import xarray as xr
 
 from .errors import InputError
+from .measurement.registry import maps
 
 __all__ = ["MAPS", "field_maps", "label_axes", "finite_pairs", "xz_average", "map_extent", "map_norm", "cell_values_at"]
 
-#: Default maps: (variable, label with units, colour map).
-MAPS = {
-    "phi": ("packing fraction $\\phi$", "viridis"),
-    "p": ("pressure $p$ ($mg/d^2$)", "magma"),
-    "mu": ("$\\mu = (\\sigma_1-\\sigma_3)/(\\sigma_1+\\sigma_3)$", "coolwarm"),
-    "D0_norm": ("$|D_0|$ ($1/\\tau$)", "cividis"),
-    "I0": ("$|I_0|$", "cividis"),
-    "coaxiality_angle": ("angle $T_0$-$D_0$ (deg)", "twilight"),
-}
+#: Default maps: variable -> (label with units, colour map), from the field registry.
+MAPS = maps()
 
 
 def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), title: str | None = None) -> Path:

@@ -39,13 +39,15 @@ from .strain import fit_deformation, hencky_strain, polar_decomposition, strain_
 
 from ..errors import InputError
 from ..files.fields import check_fields_match_run
+from ..measurement.registry import sampled_by_tracers
 
 __all__ = ["Tracers", "bilinear"]
 
 #: most tracers one computation seeds (a spacing far below a cell gives millions)
 MAX_TRACERS = 100_000
 
-SAMPLED = ("phi", "mu", "p", "D0_norm", "I0")
+#: the fields each tracer samples along its path (the registry's tracer column)
+SAMPLED = sampled_by_tracers()
 
 
 def bilinear(xc, zc, values, px, pz):

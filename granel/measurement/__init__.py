@@ -5,6 +5,7 @@ from .coaxiality import CoaxialityStats, coaxiality, coaxiality_vs_threshold
 from .fields import PRIMARY, VARIABLES, measure, time_average
 from .grid import DEFAULT_CELL, CellGrid
 from .packing import sphere_cuboid_volume
+from .registry import FIELDS, Field
 
 __all__ = [
     "bulk_packing_fraction",
@@ -12,6 +13,8 @@ __all__ = [
     "CellGrid",
     "CoaxialityStats",
     "DEFAULT_CELL",
+    "FIELDS",
+    "Field",
     "PRIMARY",
     "VARIABLES",
     "coaxiality",

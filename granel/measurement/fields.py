@@ -11,51 +11,14 @@ from ..model.frame import Frame
 from .elements import block_sums, cell_sums, intensive_fields
 from .grid import CellGrid
 from .principal import derive
+from .registry import FIELD, FIELDS, PRIMARY, VARIABLES
 
 from ..errors import InputError
 
 __all__ = ["measure", "time_average", "VARIABLES", "PRIMARY"]
 
-#: name -> (units, description). Units in granel's dimensionless system.
-VARIABLES = {
-    "phi": ("1", "packing fraction: exact sphere volume inside the element / element volume inside the box"),
-    "n_particles": ("1", "number of particles whose centres lie in the element"),
-    "T": ("m g / d^2", "contact stress (1/V) sum dx F over the element's particles and their contacts, walls included; tension positive"),
-    "T_kinetic": ("m g / d^2", "kinetic stress -(1/V) sum m (v - v0)(v - v0)^T; not included in T"),
-    "p": ("m g / d^2", "pressure -tr(T)/3"),
-    "T0": ("m g / d^2", "deviatoric stress sym(T) + p 1"),
-    "T_asym": ("1", "|skew(T)| / |sym(T)| (Frobenius): size of the antisymmetric part, a diagnostic"),
-    "mu": ("1", "Mohr-Coulomb stress ratio (sigma_1 - sigma_3)/(sigma_1 + sigma_3), sigma = eigenvalues of -sym(T)"),
-    "mu_eq": ("1", "sqrt(T0:T0/2)/p"),
-    "v0": ("d / tau", "mean velocity of the element's particles"),
-    "L": ("1 / tau", "velocity gradient dv_i/dx_j, least squares of v = L (x - xbar) + v0 over the element's particles"),
-    "kinematics_valid": ("1", "1 where L could be fitted (enough particles, not on a plane); kinematic fields are NaN elsewhere"),
-    "D": ("1 / tau", "deformation rate (L + L^T)/2"),
-    "D0": ("1 / tau", "deviatoric deformation rate D - tr(D)/3 1"),
-    "D0_norm": ("1 / tau", "|D0| = sqrt(D0:D0) (Frobenius)"),
-    "gamma_dot": ("1 / tau", "shear rate sqrt(2 D0:D0)"),
-    "I0": ("1", "normalised deformation rate |D0| d sqrt(rho_s/p)"),
-    "I0_gamma": ("1", "gamma_dot d sqrt(rho_s/p): the inertial number of mu(I) rheology"),
-    "T0_dir": ("1", "unit eigenvector of T0 for its largest eigenvalue (most tensile direction), largest component positive"),
-    "D0_dir": ("1", "unit eigenvector of D0 for its largest eigenvalue (most extensional direction), largest component positive"),
-    "coaxiality_angle": ("degree", "angle between T0_dir and D0_dir, folded into [0, 90]"),
-    "coaxiality_angle_xz": ("degree", "angle between the major axes of the x-z blocks of T0 and D0, folded into [0, 90]; NaN where a block is isotropic"),
-}
-
-#: Fields measured directly; everything else is derived from T and L.
-PRIMARY = ("phi", "n_particles", "T", "T_kinetic", "v0", "L", "kinematics_valid")
-
-_DIMS = {
-    "T": ("i", "j"),
-    "T_kinetic": ("i", "j"),
-    "T0": ("i", "j"),
-    "L": ("i", "j"),
-    "D": ("i", "j"),
-    "D0": ("i", "j"),
-    "v0": ("i",),
-    "T0_dir": ("i",),
-    "D0_dir": ("i",),
-}
+#: the tensor dimensions of each field beyond (x, y, z), from the registry
+_DIMS = {f.name: f.dims for f in FIELDS if f.dims}
 
 
 def _material_scales(frame: Frame, diameter, rho_s):
@@ -159,11 +122,13 @@ def measure(
 def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:
     """Average consecutive measurements: tensors first, derived quantities after.
 
-    phi, n_particles, T, T_kinetic, v0 and L are averaged over the frames
-    (L and v0 over the frames in which they were measured); p, mu, D0,
-    principal directions, angles and I0 are then derived from the averaged
-    tensors, never averaged themselves. ``kinematics_valid`` holds 1 where
-    L was measured in at least one frame; ``n_kinematic_frames`` counts them.
+Each measured field is combined by its registry row's window rule
+    (:mod:`granel.measurement.registry`): phi, n_particles and T are averaged
+    over the frames, T_kinetic, v0 and L over the frames in which they were
+    measured; p, mu, D0, principal directions, angles and I0 are then derived
+    from the averaged tensors, never averaged themselves. ``kinematics_valid``
+    holds 1 where L was measured in at least one frame; ``n_kinematic_frames``
+    counts them.
     """
     datasets = list(datasets)
     if not datasets:
@@ -175,16 +140,7 @@ def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:
     stack = {name: np.stack([ds[name].values for ds in datasets]) for name in PRIMARY}
     with np.errstate(invalid="ignore"):
         n_kin = np.sum(stack["kinematics_valid"] > 0, axis=0)
-        L = _nanmean(stack["L"])
-        averaged = {
-            "phi": np.mean(stack["phi"], axis=0),
-            "n_particles": np.mean(stack["n_particles"], axis=0),
-            "T": np.mean(stack["T"], axis=0),
-            "T_kinetic": _nanmean(stack["T_kinetic"]),
-            "v0": _nanmean(stack["v0"]),
-            "L": L,
-            "kinematics_valid": n_kin > 0,
-        }
+        averaged = {name: _COMBINE[FIELD[name].window](stack[name]) for name in PRIMARY}
     diameter, rho_s = first.attrs["diameter"], first.attrs["rho_s"]
     arrays = {**averaged, **derive(averaged["T"], averaged["L"], diameter, rho_s)}
     times = [float(ds.attrs["time"]) for ds in datasets]
@@ -196,6 +152,10 @@ def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:
     return out
 
 
+def _measured_in_any(a):
+    return np.sum(a > 0, axis=0) > 0
+
+
 def _nanmean(a):
     """Mean over axis 0 ignoring NaN; NaN where every entry is NaN (no warning)."""
     finite = np.isfinite(a)
@@ -203,3 +163,11 @@ def _nanmean(a):
     total = np.where(finite, a, 0.0).sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0, total / np.where(n > 0, n, 1), np.nan)
+
+
+#: how a window combines each measured field, by the registry's rule (granel.measurement.registry)
+_COMBINE = {
+    "mean": lambda a: np.mean(a, axis=0),
+    "mean where measured": _nanmean,
+    "measured in any": _measured_in_any,
+}

@@ -19,15 +19,16 @@ import numpy as np
 
 from ...errors import InputError
 from ...measurement.kernels import assign_cells
+from ...measurement.registry import exported_with_particles
 from .vtk import cell_edges
 
 __all__ = ["CELL_COLUMNS", "CELL_FIELDS", "particles_dump", "particle_stress"]
 
-#: the cell fields each particle carries
-CELL_FIELDS = ("phi", "p", "mu", "D0_norm", "I0")
-#: their column names in the dump: lower case, and mu as mu_mc (OVITO lower-cases column names and
-#: reads a column named mu as LAMMPS's dipole magnitude)
-CELL_COLUMNS = ("phi", "p", "mu_mc", "d0_norm", "i0")
+#: the cell fields each particle carries, and their column names in the dump (the registry's dump
+#: column): lower case, and mu as mu_mc (OVITO lower-cases column names and reads a column named mu as
+#: LAMMPS's dipole magnitude)
+CELL_FIELDS = tuple(name for name, _ in exported_with_particles())
+CELL_COLUMNS = tuple(column for _, column in exported_with_particles())
 _STRESS = tuple(f"stress_{a}{b}" for a in "xyz" for b in "xyz")
 
 

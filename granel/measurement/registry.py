@@ -1,0 +1,131 @@
+"""Every field a granular element carries: one row each, read by everything that handles fields.
+
+A row says what the field is (name, units, long name, tensor dimensions beyond x, y, z), how it is
+obtained (measured from the cell sums, or derived from T and L by :func:`granel.measurement.principal.derive`),
+how a time window combines it (:func:`granel.measurement.time_average`), and who else carries it by
+default: the tracers' samples (:mod:`granel.lagrangian.tracers`), the particles' columns in an OVITO dump
+(:mod:`granel.files.exporters.particles`) and the field maps (:mod:`granel.plotting`).
+
+Adding a field is its kernel (in :mod:`~granel.measurement.elements` for a measured one, in
+:func:`~granel.measurement.principal.derive` for a derived one) and one row here; ``tests/test_registry.py``
+fails when a field is missing from any of these consumers or a consumer names a field that has no row.
+How blocks of cells combine (volume-weighted sums, the velocity gradient refitted) is decided on the cell
+sums, before any field exists (:func:`~granel.measurement.elements.block_sums`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["Field", "FIELDS", "FIELD", "VARIABLES", "PRIMARY", "WINDOW_RULES", "sampled_by_tracers",
+           "exported_with_particles", "maps"]
+
+#: how a time window combines a measured field (derived fields are derived again from the averages)
+WINDOW_RULES = {
+    "mean": "the mean over the window's frames",
+    "mean where measured": "the mean over the frames in which it was measured (NaN in none)",
+    "measured in any": "1 where it was measured in at least one frame of the window",
+    "derived": "derived again from the window's mean T and L, never averaged itself",
+}
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a granular element.
+
+    name, units, long_name : what it is (units in granel's system: d, m, g, tau).
+    dims : tensor dimensions after (x, y, z): ``("i",)`` a vector, ``("i", "j")`` a tensor.
+    measured : True for a field computed from the cell sums (a primary field); False for one derived
+        from T and L.
+    window : how :func:`~granel.measurement.time_average` combines it, a key of :data:`WINDOW_RULES`.
+    tracer : the tracers sample it along their paths (scalar fields only).
+    dump_column : its column in the particles' OVITO dump, or None (not exported).
+    colour_map, map_label : its default map (matplotlib colour map, and the colour bar's label with
+        units), or None (drawn with viridis and its units).
+    """
+
+    name: str
+    units: str
+    long_name: str
+    dims: tuple[str, ...] = ()
+    measured: bool = False
+    window: str = "derived"
+    tracer: bool = False
+    dump_column: str | None = None
+    colour_map: str | None = None
+    map_label: str | None = None
+
+    def __post_init__(self):
+        if self.window not in WINDOW_RULES:
+            raise ValueError(f"field {self.name}: window must be one of {', '.join(WINDOW_RULES)}, got {self.window!r}")
+        if self.measured == (self.window == "derived"):
+            raise ValueError(f"field {self.name}: a measured field needs a window rule other than 'derived', "
+                             "a derived one 'derived'")
+        if self.tracer and self.dims:
+            raise ValueError(f"field {self.name}: tracers sample scalar fields only")
+
+
+_MU_LABEL = "$\\mu = (\\sigma_1-\\sigma_3)/(\\sigma_1+\\sigma_3)$"
+
+#: every field, in the order of a measured dataset
+FIELDS = (
+    Field("phi", "1", "packing fraction: exact sphere volume inside the element / element volume inside the box",
+          measured=True, window="mean", tracer=True, dump_column="phi", colour_map="viridis",
+          map_label="packing fraction $\\phi$"),
+    Field("n_particles", "1", "number of particles whose centres lie in the element", measured=True, window="mean"),
+    Field("T", "m g / d^2", "contact stress (1/V) sum dx F over the element's particles and their contacts, walls "
+          "included; tension positive", ("i", "j"), measured=True, window="mean"),
+    Field("T_kinetic", "m g / d^2", "kinetic stress -(1/V) sum m (v - v0)(v - v0)^T; not included in T", ("i", "j"),
+          measured=True, window="mean where measured"),
+    Field("p", "m g / d^2", "pressure -tr(T)/3", tracer=True, dump_column="p", colour_map="magma",
+          map_label="pressure $p$ ($mg/d^2$)"),
+    Field("T0", "m g / d^2", "deviatoric stress sym(T) + p 1", ("i", "j")),
+    Field("T_asym", "1", "|skew(T)| / |sym(T)| (Frobenius): size of the antisymmetric part, a diagnostic"),
+    Field("mu", "1", "Mohr-Coulomb stress ratio (sigma_1 - sigma_3)/(sigma_1 + sigma_3), sigma = eigenvalues of "
+          "-sym(T)", tracer=True, dump_column="mu_mc", colour_map="coolwarm", map_label=_MU_LABEL),
+    Field("mu_eq", "1", "sqrt(T0:T0/2)/p"),
+    Field("v0", "d / tau", "mean velocity of the element's particles", ("i",), measured=True,
+          window="mean where measured"),
+    Field("L", "1 / tau", "velocity gradient dv_i/dx_j, least squares of v = L (x - xbar) + v0 over the element's "
+          "particles", ("i", "j"), measured=True, window="mean where measured"),
+    Field("kinematics_valid", "1", "1 where L could be fitted (enough particles, not on a plane); kinematic fields "
+          "are NaN elsewhere", measured=True, window="measured in any"),
+    Field("D", "1 / tau", "deformation rate (L + L^T)/2", ("i", "j")),
+    Field("D0", "1 / tau", "deviatoric deformation rate D - tr(D)/3 1", ("i", "j")),
+    Field("D0_norm", "1 / tau", "|D0| = sqrt(D0:D0) (Frobenius)", tracer=True, dump_column="d0_norm",
+          colour_map="cividis", map_label="$|D_0|$ ($1/\\tau$)"),
+    Field("gamma_dot", "1 / tau", "shear rate sqrt(2 D0:D0)"),
+    Field("I0", "1", "normalised deformation rate |D0| d sqrt(rho_s/p)", tracer=True, dump_column="i0",
+          colour_map="cividis", map_label="$|I_0|$"),
+    Field("I0_gamma", "1", "gamma_dot d sqrt(rho_s/p): the inertial number of mu(I) rheology"),
+    Field("T0_dir", "1", "unit eigenvector of T0 for its largest eigenvalue (most tensile direction), largest "
+          "component positive", ("i",)),
+    Field("D0_dir", "1", "unit eigenvector of D0 for its largest eigenvalue (most extensional direction), largest "
+          "component positive", ("i",)),
+    Field("coaxiality_angle", "degree", "angle between T0_dir and D0_dir, folded into [0, 90]", colour_map="twilight",
+          map_label="angle $T_0$-$D_0$ (deg)"),
+    Field("coaxiality_angle_xz", "degree", "angle between the major axes of the x-z blocks of T0 and D0, folded into "
+          "[0, 90]; NaN where a block is isotropic"),
+)
+
+#: the rows by name
+FIELD = {f.name: f for f in FIELDS}
+#: name -> (units, long name), as measured datasets carry them
+VARIABLES = {f.name: (f.units, f.long_name) for f in FIELDS}
+#: the fields measured directly; every other one is derived from T and L
+PRIMARY = tuple(f.name for f in FIELDS if f.measured)
+
+
+def sampled_by_tracers() -> tuple[str, ...]:
+    """The fields the tracers sample, in the registry's order."""
+    return tuple(f.name for f in FIELDS if f.tracer)
+
+
+def exported_with_particles() -> tuple[tuple[str, str], ...]:
+    """(field, dump column) of the fields each particle carries in an OVITO dump."""
+    return tuple((f.name, f.dump_column) for f in FIELDS if f.dump_column is not None)
+
+
+def maps() -> dict[str, tuple[str, str]]:
+    """field -> (colour bar label with units, colour map) of the fields with a default map."""
+    return {f.name: (f.map_label, f.colour_map) for f in FIELDS if f.colour_map is not None}

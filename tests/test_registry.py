@@ -1,0 +1,86 @@
+"""The field registry: every field has one row, and every consumer of fields follows it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import granel
+from granel.measurement import registry
+from granel.measurement.registry import FIELD, FIELDS, Field
+from tests.helpers import make_frame
+
+
+@pytest.fixture(scope="module")
+def frames():
+    """Three frames of a sheared box of particles, the second with one cell too sparse for a gradient."""
+    rng = np.random.default_rng(7)
+    box = granel.Box([0, 0, 0], [10, 8, 10], (False, True, False))
+    out = []
+    for k in range(3):
+        x = rng.uniform(box.lo, box.hi, (1500, 3))
+        if k == 1:  # leave cell (0, 0, 0) with two particles: no velocity gradient there in this frame
+            inside = (x[:, 0] < 2.5) & (x[:, 2] < 2.5)
+            x = np.concatenate([x[~inside], x[inside][:2]])
+        v = np.zeros_like(x)
+        v[:, 0] = 0.1 * x[:, 2] + rng.normal(0, 0.01, len(x))
+        out.append(make_frame(x, v, box, time=0.2 * k))
+    return out
+
+
+def test_a_measured_dataset_holds_every_field_as_its_row_says(frames):
+    ds = granel.measure(frames[0], granel.CellGrid.for_box(frames[0].box))
+    assert list(ds.data_vars) == [f.name for f in FIELDS]
+    for f in FIELDS:
+        assert ds[f.name].dims == ("x", "y", "z") + f.dims, f.name
+        assert ds[f.name].attrs == {"units": f.units, "long_name": f.long_name}, f.name
+
+
+def test_a_window_combines_each_measured_field_by_its_rule(frames):
+    grid = granel.CellGrid.for_box(frames[0].box)
+    each = [granel.measure(f, grid) for f in frames]
+    avg = granel.time_average(each)
+    assert [n for n in avg.data_vars if n != "n_kinematic_frames"] == [f.name for f in FIELDS]
+    stacked = {f.name: np.stack([d[f.name].values for d in each]) for f in FIELDS if f.measured}
+    assert not bool(each[1].kinematics_valid[0, 0, 0]), "the sparse cell has no gradient in frame 1"
+    for f in FIELDS:
+        if not f.measured:
+            continue
+        a = stacked[f.name]
+        if f.window == "mean":
+            want = a.mean(axis=0)
+        elif f.window == "mean where measured":
+            want = np.nanmean(a, axis=0)
+        else:
+            want = (a > 0).any(axis=0)
+        np.testing.assert_allclose(avg[f.name].values, want, rtol=1e-12, err_msg=f.name)
+    # derived fields are derived from the averages, never averaged: |D0| of the mean L
+    D0 = avg.L.values + np.swapaxes(avg.L.values, -1, -2)
+    D0 = 0.5 * D0 - np.trace(0.5 * D0, axis1=-2, axis2=-1)[..., None, None] / 3 * np.eye(3)
+    np.testing.assert_allclose(avg.D0_norm.values, np.linalg.norm(D0, axis=(-2, -1)), rtol=1e-12)
+    assert not np.allclose(avg.D0_norm.values, np.mean([d.D0_norm.values for d in each], axis=0), rtol=1e-6)
+
+
+def test_every_consumer_reads_the_registry():
+    from granel.files.exporters import particles
+    from granel.lagrangian import tracers
+    from granel.plotting import MAPS
+
+    assert tracers.SAMPLED == tuple(f.name for f in FIELDS if f.tracer)
+    assert particles.CELL_FIELDS == tuple(f.name for f in FIELDS if f.dump_column)
+    assert particles.CELL_COLUMNS == tuple(f.dump_column for f in FIELDS if f.dump_column)
+    assert set(MAPS) == {f.name for f in FIELDS if f.colour_map}
+    assert granel.measurement.VARIABLES == {f.name: (f.units, f.long_name) for f in FIELDS}
+    assert granel.measurement.PRIMARY == tuple(f.name for f in FIELDS if f.measured)
+    for name in (*tracers.SAMPLED, *particles.CELL_FIELDS, *MAPS):
+        assert name in FIELD, f"a consumer names {name!r}, which has no registry row"
+
+
+def test_a_bad_row_is_refused():
+    with pytest.raises(ValueError, match="window"):
+        Field("x", "1", "x", measured=True, window="median")
+    with pytest.raises(ValueError, match="measured field"):
+        Field("x", "1", "x", measured=True)  # a measured field needs its window rule
+    with pytest.raises(ValueError, match="scalar"):
+        Field("x", "1", "x", ("i",), tracer=True)
+    assert set(registry.WINDOW_RULES) >= {f.window for f in FIELDS}

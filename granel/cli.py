@@ -27,12 +27,15 @@ def _add_run(sub):
     )
     p.add_argument("scenario", help="a preset (tall-silo, wide-silo, wide-push) or a scenario TOML file")
     p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo", help="preset size (default demo)")
-    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps; granel.simulation.engines.ENGINES lists them)")
+    p.add_argument("--engine", default="lammps", metavar="NAME",
+                   help="simulation engine (default lammps; granel.simulation.engines.ENGINES lists them: "
+                        + ", ".join(sorted(_engine_names())) + ")")
     p.add_argument("--np", type=int, default=1, metavar="N", help="MPI ranks: start the bundled mpiexec -n N (or launch granel run with your own mpirun/srun); default 1")
     p.add_argument("--threads", type=int, default=None, metavar="T",
-                   help="lammps: OpenMP threads per rank (OPENMP package; default 1); native: CPU threads (default: all cores)")
-    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
-                   help="native engine: run on the CPU (numba, all cores) or on an NVIDIA GPU (numba-cuda); default cpu")
+                   help="; ".join(f"{s.name}: {s.threads_help}" for s in _engine_specs()))
+    p.add_argument("--device", choices=_devices(), default="cpu",
+                   help="where the engine runs (default cpu; "
+                        + "; ".join(f"{s.name}: {', '.join(s.devices)}" for s in _engine_specs()) + ")")
     p.add_argument("--until", type=float, metavar="T", help="stop the flow at t = T tau (default: the scenario's flow_time)")
     p.add_argument("--seed", type=int, help="override the scenario's random seed")
     p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
@@ -47,6 +50,21 @@ def _add_run(sub):
     p.add_argument("--save-scenario", type=Path, metavar="TOML", help="also write the scenario as TOML (to edit and rerun)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_run)
+
+
+def _engine_specs():
+    from .simulation.engines import ENGINES
+
+    return [ENGINES[name] for name in sorted(ENGINES)]
+
+
+def _engine_names():
+    return [s.name for s in _engine_specs()]
+
+
+def _devices():
+    """Every device some registered engine runs on, cpu first."""
+    return tuple(dict.fromkeys(d for s in _engine_specs() for d in s.devices))
 
 
 def _scenario_from_args(args):
@@ -100,8 +118,8 @@ def _without_np(argv: list[str]) -> list[str]:
 def _cmd_run(args) -> int:
     import subprocess
 
-    from .simulation.engines import make_engine
     from .errors import EngineError
+    from .simulation.engines import engine_spec
     from .model.scenario import PRESETS
     from .simulation.driver import output_paths, simulate
 
@@ -115,11 +133,12 @@ def _cmd_run(args) -> int:
                                          **({"--out": args.out} if args.resume else {})})
     if args.np < 1:
         raise InputError(f"--np must be at least 1, got {args.np}")
-    if args.engine != "lammps" and (args.np > 1 or under_launcher()):
-        raise InputError(f"engine {args.engine} runs in one process (all CPU cores with --threads, or a GPU with "
-                         "--device cuda); drop --np and the MPI launcher")
-    if args.device != "cpu" and args.engine != "native":
-        raise InputError(f"--device {args.device} is for --engine native; engine {args.engine} runs on the CPU")
+    spec = engine_spec(args.engine)
+    if not spec.mpi and (args.np > 1 or under_launcher()):
+        raise InputError(f"engine {args.engine} runs in one process ({spec.threads_help} with --threads"
+                         + (f", or --device {' or '.join(spec.devices[1:])}" if len(spec.devices) > 1 else "")
+                         + "); drop --np and the MPI launcher")
+    options = spec.options(threads=args.threads, device=args.device)
     if args.np > 1:
         if under_launcher():
             raise InputError("--np starts its own mpiexec, but this process was already started by an MPI launcher; "
@@ -137,13 +156,7 @@ def _cmd_run(args) -> int:
     root = launcher_rank() == 0
     if args.save_scenario is not None and root:
         scenario.save(args.save_scenario)
-    if args.engine == "lammps":
-        options = {"threads": 1 if args.threads is None else args.threads}
-    elif args.engine == "native":
-        options = {"threads": args.threads, "device": args.device}
-    else:
-        options = {}
-    engine = make_engine(args.engine, **options)
+    engine = spec.factory(**options)
     summary = simulate(scenario, engine, args.out, until=args.until, resume=args.resume, overwrite=args.overwrite,
                        packing=args.packing, progress=not args.quiet)
     if not engine.is_root:

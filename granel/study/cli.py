@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ..cli import under_launcher
 from ..errors import InputError
+from ..simulation.engines import ENGINES
 
 __all__ = ["add_commands"]
 
@@ -38,9 +39,13 @@ def _add_reproduce(sub):
                         "hours; docs/reproduce.md)")
     p.add_argument("--out", "-o", type=Path, required=True, help="folder for the stages, figures and report")
     p.add_argument("--np", type=int, default=1, metavar="N",
-                   help="MPI ranks for the simulations (default 1); with --engine native: CPU threads")
-    p.add_argument("--engine", default="lammps", metavar="NAME", help="simulation engine (default lammps; or native)")
-    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="the native engine's device (default cpu)")
+                   help="parallel workers of each simulation (default 1): MPI ranks for an engine that runs under "
+                        "MPI (lammps), else CPU threads")
+    p.add_argument("--engine", default="lammps", metavar="NAME",
+                   help=f"simulation engine (default lammps; registered: {', '.join(sorted(ENGINES))})")
+    p.add_argument("--device", default="cpu",
+                   help="where the engine runs (default cpu; "
+                        + "; ".join(f"{name}: {', '.join(ENGINES[name].devices)}" for name in sorted(ENGINES)) + ")")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted stage (a simulation from its last checkpoint) instead of redoing it")
     p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,

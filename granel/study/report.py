@@ -695,8 +695,11 @@ def _engine_text(numbers: dict, engine: str | None) -> str:
         return engine
     rec = numbers.get("engine")
     name = rec.get("name") if isinstance(rec, dict) else rec
-    return {"lammps": "LAMMPS", "native": "granel's native engine"}.get(name, name) if name else \
-        "engine not recorded in these numbers"
+    if not name:
+        return "engine not recorded in these numbers"
+    from ..simulation.engines import ENGINES
+
+    return ENGINES[name].label if name in ENGINES else name
 
 
 def report_blocks(numbers: dict, figures: list[str], stage_times: list[tuple[str, float, bool]],

@@ -40,6 +40,7 @@ from ..errors import EngineError, InputError, MissingInputError
 from ..files.publish import write_atomically
 from ..model.scenario import Scenario, preset
 from ..simulation.driver import FAST_STEPS_PER_COLLISION
+from ..simulation.engines import engine_spec
 from .stages import StageResult, StageStore
 
 __all__ = ["Flow", "FLOWS", "Plan", "PLANS", "reproduce", "redraw", "estimate_seconds", "select_flows"]
@@ -207,11 +208,9 @@ class Options:
     fill: str | None = None
 
     def engine_args(self) -> list[str]:
-        """``granel run``'s engine options: LAMMPS on ``np`` MPI ranks; another engine (one process) on
-        ``np`` CPU threads, or on its ``device``."""
-        if self.engine == "lammps":
-            return ["--engine", "lammps", "--np", str(self.np)]
-        return ["--engine", self.engine, "--threads", str(self.np), "--device", self.device]
+        """``granel run``'s engine options, as the engine declares them: ``np`` MPI ranks for an MPI engine
+        (LAMMPS), else ``np`` CPU threads, and its ``device`` where it has several."""
+        return engine_spec(self.engine).run_arguments(self.np, self.device)
 
 
 #: the file that marks a folder as a reproduction's (stages are only ever cleared inside such a folder)
@@ -312,7 +311,7 @@ def _simulate_stage(flow: Flow, scenario: Scenario, options: Options, packing: P
 def _simulation_inputs(scenario: Scenario, options: Options) -> dict:
     """What a simulation stage depends on: its scenario and the engine (with the native engine's device)."""
     inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
-    if options.engine != "lammps":
+    if len(engine_spec(options.engine).devices) > 1:
         inputs["device"] = options.device
     return inputs
 
@@ -840,6 +839,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
         raise InputError(f"size {size!r}: expected one of {', '.join(PLANS)}")
     if np < 1:
         raise InputError(f"--np must be at least 1, got {np}")
+    engine_spec(engine).options(device=device)  # an unknown engine, or a device it lacks: said now
     plan = PLANS[size] if plan is None else plan
     if plan.size != size:
         raise InputError(f"the plan is for size {plan.size!r}, not {size!r}")

@@ -22,8 +22,8 @@ from granel.simulation.driver import simulate
 
 pytestmark = pytest.mark.engine
 
-#: engines that run on several MPI ranks when an MPI launcher starts granel
-MPI_ENGINES = {"lammps"}
+#: engines that run on several MPI ranks when an MPI launcher starts granel (as they declare it)
+MPI_ENGINES = {name for name, spec in ENGINES.items() if spec.mpi}
 
 
 def _available(name: str) -> str | None:

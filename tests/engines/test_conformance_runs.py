@@ -157,7 +157,7 @@ def test_arguments_are_checked_before_any_work(engine_name, tmp_path):
 
 def test_np_runs_the_same_command_on_mpi_ranks(engine_name, push, tmp_path, capfd):
     """``granel run --np 2`` gives the run format of the in-process run (the push: frozen and moved groups)."""
-    from conftest import MPI_ENGINES
+    from .conftest import MPI_ENGINES
 
     from granel.cli import main
 

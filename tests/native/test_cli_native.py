@@ -9,7 +9,7 @@ from granel.cli import main
 
 @pytest.mark.parametrize("argv, message", [
     (["--engine", "native", "--np", "2"], "engine native runs in one process"),
-    (["--engine", "lammps", "--device", "cuda"], "--device cuda is for --engine native"),
+    (["--engine", "lammps", "--device", "cuda"], "engine lammps runs on cpu, not 'cuda'; use --engine native"),
     (["--engine", "native", "--threads", "0"], "threads must be a whole number >= 1"),
 ])
 def test_refusals(tmp_path, capsys, argv, message):

@@ -71,7 +71,7 @@ def plain_lammps(packing: Path, flow_time: float) -> None:
     engine = make_engine("lammps")
     engine.restore(packing, s.container(), s.contact_law(), dt=s.material.dt, gravity=1.0, state=None)
     engine.open_slit()
-    from granel.simulation.driver import BELOW_BASE
+    from granel.model.flows import BELOW_BASE
 
     chunk = int(round(s.output.snapshot_interval / s.material.dt))
     n_chunks = int(round(flow_time / s.output.snapshot_interval))
@@ -110,7 +110,7 @@ def main():
         return plain_lammps(args.packing, args.flow_time)
 
     import granel
-    from granel.study.reproduce import PLANS, estimate_seconds
+    from granel.study.plans import PLANS, estimate_seconds
 
     args.workdir.mkdir(exist_ok=True)
     packing = (args.workdir / "lattice.packing").resolve()
@@ -141,13 +141,13 @@ def main():
     print(f"ratio granel / plain LAMMPS: {rate / plain_rate:.2f}")
     per_rank = rate / args.np ** 0.9
     eta = estimate_seconds(PLANS["paper"], args.np)
-    print(f"ETA of granel reproduce --size paper --np {args.np} (from granel.study.reproduce.estimate_seconds, "
+    print(f"ETA of granel reproduce --size paper --np {args.np} (from granel.study.plans.estimate_seconds, "
           "its rates measured on the quick size):")
     for name, seconds in eta.items():
         print(f"  {name}: {seconds / 3600:.1f} h")
     print(f"  total simulation: {sum(eta.values()) / 3600:.1f} h; the flow rate measured here at full size is "
           f"{per_rank:.3g} particle-steps/s per rank against the estimate's "
-          f"{__import__('granel.study.reproduce', fromlist=['x']).RATE_PER_RANK_FLOW:.3g}")
+          f"{__import__('granel.study.plans', fromlist=['x']).RATE_PER_RANK_FLOW:.3g}")
 
 
 if __name__ == "__main__":

@@ -24,7 +24,8 @@ def reproduction(tmp_path_factory):
     """analyse + draw_figures + the report, on the bundled push run standing for all three flows."""
     from granel.study.analysis import analyse
     from granel.study.report import report_blocks, write_html, write_markdown
-    from granel.study.reproduce import FLOWS, Plan, draw_figures
+    from granel.study.plans import FLOWS, Plan
+    from granel.study.reproduce import draw_figures
     from granel.lagrangian.tracers import Tracers
 
     out = tmp_path_factory.mktemp("report")

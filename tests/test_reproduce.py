@@ -35,7 +35,8 @@ requires_lammps = pytest.mark.skipif(_PROBLEM is not None, reason=f"LAMMPS is no
 
 TINY = """
 import sys
-from granel.study.reproduce import Plan, reproduce
+from granel.study.plans import Plan
+from granel.study.reproduce import reproduce
 plan = Plan("demo", arrest_time=3.0, settle_after=0.6, size_frames=2, n_boot=50, windows=(1, 2, 5),
             element_sizes=(2.5, 5.0),
             scenario_changes=(("geometry__n_particles", 700), ("geometry__fill_top", 25.0),
@@ -173,7 +174,7 @@ def test_figures_needs_a_finished_reproduction(tmp_path):
 
 
 def test_study_times_and_sizes():
-    from granel.study.reproduce import FLOWS, PLANS, estimate_seconds, flow_scenario
+    from granel.study.plans import FLOWS, PLANS, estimate_seconds, flow_scenario
 
     assert {f.key: f.study_time for f in FLOWS} == {"tall-drain": 25.0, "wide-drain": 40.0, "push": 25.0}
     for size, plan in PLANS.items():
@@ -216,7 +217,7 @@ def test_reproduce_refuses_a_file_as_its_folder(tmp_path):
 
 def test_flows_selection_and_the_size_series_scenarios():
     from granel.errors import InputError
-    from granel.study.reproduce import FLOWS, PLANS, select_flows, series_scenario
+    from granel.study.plans import FLOWS, PLANS, select_flows, series_scenario
 
     assert select_flows(None) == FLOWS
     assert [f.key for f in select_flows(["push", "wide-drain"])] == ["wide-drain", "push"], "the study's order"

@@ -53,13 +53,13 @@ def test_steady_window_of_a_drain_starts_once_particles_leave():
     from types import SimpleNamespace
 
     from granel.study.analysis import steady_of
-    from granel.study.reproduce import PLANS
+    from granel.study.plans import PLANS
 
     times = np.round(np.arange(0, 12.01, 0.2), 10)
     gone = np.where(times < 2.0, 0.0, 60.0 * (times - 1.9))  # the slit opens at 0; the first leave at 2 tau
     run = SimpleNamespace(times=times, particle_counts=(6000 - np.floor(gone)).astype(int))
     plan = PLANS["quick"]
-    window, series = steady_of(run, "tall-drain", plan)
+    window, series = steady_of(run, "drain", plan)
     assert window.t_start == pytest.approx(2.0) and window.t_stop == pytest.approx(11.8)
     assert window.mean_rate == pytest.approx(60.0, rel=0.03)
     assert series["quantity"] == "particles discharged"

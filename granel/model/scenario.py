@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from .contact_law import HookeanHistory
+from .flows import FLOW_PROTOCOLS
 from .geometry import Pusher, SlitSilo
 from ..errors import InputError, MissingInputError
 
@@ -35,7 +36,8 @@ _STUDY_LAW = HookeanHistory()
 
 __all__ = ["Geometry", "Material", "Protocol", "Output", "Scenario", "ScenarioError", "PRESETS", "SIZES", "preset"]
 
-FLOWS = ("drain", "push")
+#: the flows a scenario may ask for (granel.model.flows)
+FLOWS = tuple(FLOW_PROTOCOLS)
 FILLS = ("pour", "rain", "fast")
 SIZES = ("paper", "quick", "demo")
 
@@ -284,9 +286,14 @@ class Scenario:
         return HookeanHistory(m.kn, m.kt, m.gamma_n, m.gamma_t, m.mu_particles, m.mu_walls)
 
     def container(self):
-        """The geometry as a :class:`granel.model.geometry.SlitSilo` (with its slit only for a drainage)."""
+        """The geometry as a :class:`granel.model.geometry.SlitSilo` (with its slit only for a flow that opens
+        one, :attr:`granel.model.flows.FlowProtocol.has_slit`)."""
         g = self.geometry
-        return SlitSilo(g.width, g.depth, g.orifice_width if self.protocol.flow == "drain" else 0.0)
+        return SlitSilo(g.width, g.depth, g.orifice_width if self.flow_protocol().has_slit else 0.0)
+
+    def flow_protocol(self):
+        """The :class:`granel.model.flows.FlowProtocol` of ``protocol.flow``: what the flow does."""
+        return FLOW_PROTOCOLS[self.protocol.flow]
 
     def pusher(self):
         """The pushing flow's frozen and moving layers as a :class:`granel.model.geometry.Pusher`."""

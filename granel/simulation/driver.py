@@ -54,7 +54,6 @@ from ..model.scenario import Scenario
 
 __all__ = ["FillReport", "Periodic", "RunSummary", "simulate"]
 
-BELOW_BASE = 2.0  #: particles this far below the base (d) have left the silo: deleted
 BOX_BOTTOM = -10.0  #: bottom of the simulation box (d), room for particles falling out of the slit
 SETTLE_CHUNK = 0.5  #: tau between kinetic-energy checks while settling
 QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench from here on
@@ -172,6 +171,7 @@ class _Driver:
         self.engine = engine
         self.progress = progress
         self.container = scenario.container()
+        self.flow_protocol = scenario.flow_protocol()
         self.law = scenario.contact_law()
         self.dt = scenario.material.dt
         self.deleted = 0
@@ -389,23 +389,12 @@ class _Driver:
     # ------------------------------------------------------------------ flow
 
     def start_flow(self):
-        if self.s.protocol.flow == "drain":
-            if self.container.has_slit:
-                self.engine.open_slit()
-        else:
-            pusher = self.s.pusher()
-            self.engine.move(pusher.moving, pusher.velocity)
-            self.engine.freeze(pusher.frozen)
+        self.flow_protocol.start(self.engine, self.s)
 
     def arrest(self, state: dict):
-        """Stop the flow (protocol.arrest_time): close the slit or stop the pusher; the packing then
-        settles under gravity while snapshots go on. Particles in the opening when it closes are
-        removed, as if they had left (a closing gate cannot overlap them)."""
-        if self.s.protocol.flow == "drain":
-            if self.container.has_slit:
-                self.deleted += self.engine.close_slit()
-        else:
-            self.engine.stop_moving()
+        """Stop the flow (protocol.arrest_time) as its protocol does (close the slit, stop the pusher); the
+        packing then settles under gravity while snapshots go on."""
+        self.deleted += self.flow_protocol.arrest(self.engine, self.s)
         self.engine.refresh()
         state["arrested"] = True
 
@@ -442,9 +431,8 @@ class _Driver:
                         if writer is not None:
                             writer.append(frame)
                         frames += 1
-                    # after the snapshot: the frame shows the particles still falling out
-                    if s.protocol.flow == "drain":
-                        self.deleted += self.engine.delete_below(-BELOW_BASE)
+                    # after the snapshot (a drain's frame shows the particles still falling out)
+                    self.deleted += self.flow_protocol.after_snapshot(self.engine, s)
                     if step > step0 and per_checkpoint(step):
                         self.checkpoint(state)
                 if step >= last_step:

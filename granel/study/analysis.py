@@ -43,7 +43,9 @@ from ..errors import InputError
 from .postulates import (INSIDE_PHI, I0_phi_fit, _frames, _over_finite, codirectionality, lode_by_state, mu_inside,
                        phi_I0_fit)
 from ..statistics.intervals import Estimate, block_bootstrap, fit_mu_of_I, integrated_autocorrelation_time, mu_of_I
+from ..model.flows import flow_protocol
 from ..statistics.steady import SteadyWindow, discharge, mean_speed, steady_window
+from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 
 __all__ = ["analyse", "steady_of", "shown_frame", "windowed", "estimate_dict", "coaxiality_readings", "threshold_verdicts",
@@ -68,15 +70,13 @@ def _num(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def steady_of(run, flow: str, plan) -> tuple[SteadyWindow | None, dict]:
-    """The steady window of a run before its arrest (``plan.arrest_time``), and the series it was
-    detected on: rates over ``plan.steady_window`` tau constant within ``plan.steady_tolerance``."""
-    if flow == "push":
-        times, values = mean_speed(run)
-        cumulative, quantity = False, "mean particle speed (d/tau)"
-    else:
-        times, values = discharge(run)
-        cumulative, quantity = True, "particles discharged"
+def steady_of(run, protocol: str, plan) -> tuple[SteadyWindow | None, dict]:
+    """The steady window of a run of the flow protocol ``protocol`` (drain, push: its steady signal,
+    :class:`granel.model.flows.FlowProtocol`) before its arrest (``plan.arrest_time``), and the series it
+    was detected on: rates over ``plan.steady_window`` tau constant within ``plan.steady_tolerance``."""
+    signal = flow_protocol(protocol)
+    times, values = _STEADY_SIGNALS[signal.steady_signal](run)
+    cumulative, quantity = signal.steady_cumulative, signal.steady_quantity
     before = times < plan.arrest_time - 1e-9
     dt = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
     frames = max(1, int(round(plan.steady_window / dt)))
@@ -86,6 +86,10 @@ def steady_of(run, flow: str, plan) -> tuple[SteadyWindow | None, dict]:
         window = _after_start_up(window, times, values, cumulative, plan.steady_tolerance, frames)
     return window, {"times": times.tolist(), "values": values.tolist(), "quantity": quantity,
                     "cumulative": cumulative}
+
+
+#: the series of granel.statistics.steady that a protocol's ``steady_signal`` names
+_STEADY_SIGNALS = {"discharge": discharge, "mean_speed": mean_speed}
 
 
 def _after_start_up(window: SteadyWindow, times, values, cumulative: bool, tolerance: float, frames: int):
@@ -310,7 +314,7 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
     for key, f in flows.items():
         say(f"{key}: steady window, mu, coaxiality")
         run = f["run"]
-        window, series = steady_of(run, key, plan)
+        window, series = steady_of(run, FLOW_BY_KEY[key].protocol, plan)
         times = np.asarray(run.times)
         shown = shown_frame(times, window, f["study_time"])
         fill = run.metadata.get("fill", {})

@@ -20,6 +20,7 @@ import math
 from pathlib import Path
 
 from .analysis import FAVOURED, READINGS
+from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 
 __all__ = ["report_blocks", "numbers_table", "verdicts_at_a_glance", "write_markdown", "write_html"]
@@ -311,7 +312,7 @@ def numbers_table(numbers: dict) -> list[list[str]]:
         steady = f.get("steady")
         where = (f"{f['label']}, steady t = {steady['t_start']:.1f}-{steady['t_stop']:.1f} tau "
                  f"({steady['stop'] - steady['start']} frames)") if steady else f"{f['label']}: no steady window"
-        if key != "push":
+        if key not in FLOW_BY_KEY or FLOW_BY_KEY[key].packing_from is None:  # a packing of its own
             phi = f.get("bulk_phi")
             agrees = None if phi is None else abs(phi - STUDY["bulk_phi"].value) <= 0.005
             verdict = ("cannot tell (the packing has no bulk region to measure)" if agrees is None else

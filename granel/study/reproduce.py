@@ -38,161 +38,13 @@ import numpy as np
 from .analysis import ANALYSIS_VERSION
 from ..errors import EngineError, InputError, MissingInputError
 from ..files.publish import write_atomically
-from ..model.scenario import Scenario, preset
-from ..simulation.driver import FAST_STEPS_PER_COLLISION
+from ..model.scenario import Scenario
 from ..simulation.engines import engine_spec
+from .plans import (FLOW_BY_KEY, FLOW_KEYS, FLOWS, PLANS, SERIES_FLOW, Flow, Plan, estimate_seconds, flow_scenario,
+                    select_flows, series_scenario)
 from .stages import StageResult, StageStore
 
-__all__ = ["Flow", "FLOWS", "Plan", "PLANS", "reproduce", "redraw", "estimate_seconds", "select_flows"]
-
-
-@dataclass(frozen=True)
-class Flow:
-    """One of the study's flows: its key, its preset, the flow whose packing it starts from, and the
-    time at which the study shows it (tau after the flow starts)."""
-
-    key: str
-    preset: str
-    label: str
-    study_time: float
-    packing_from: str | None = None
-
-
-FLOWS = (
-    Flow("tall-drain", "tall-silo", "tall silo drainage", 25.0),
-    Flow("wide-drain", "wide-silo", "wide silo drainage", 40.0),
-    Flow("push", "wide-push", "wide silo pushing", 25.0, packing_from="wide-drain"),
-)
-FLOW_KEYS = tuple(f.key for f in FLOWS)
-
-
-def select_flows(keys=None) -> tuple[Flow, ...]:
-    """The flows named by ``keys`` (None: all three), in the study's order; a flow that starts from
-    another's packing needs that flow too."""
-    if keys is None:
-        return FLOWS
-    keys = list(dict.fromkeys(keys))
-    unknown = [k for k in keys if k not in FLOW_KEYS]
-    if unknown or not keys:
-        raise InputError(f"--flows {' '.join(keys)}: expected one or more of {', '.join(FLOW_KEYS)}")
-    chosen = tuple(f for f in FLOWS if f.key in keys)
-    for f in chosen:
-        if f.packing_from is not None and f.packing_from not in keys:
-            raise InputError(f"--flows: {f.key} starts from the {f.packing_from} packing; add {f.packing_from} "
-                             f"(--flows {' '.join(keys + [f.packing_from])})")
-    return chosen
-
-
-@dataclass(frozen=True)
-class Plan:
-    """What ``reproduce`` does at one size.
-
-    arrest_time : the slit closes / the pusher stops at this time (tau after the flow starts).
-    settle_after : snapshots go on for this long after the arrest (tau), the study's fig. S4.
-    steady_tolerance, steady_window : the discharge rate (drains) or mean speed (push), measured over
-        windows of ``steady_window`` tau, is constant within this relative tolerance over the steady
-        window (a 6d slit discharges about 60 particles per tau, so counting noise alone is about 10 %
-        over 1.5 tau).
-    coaxiality_threshold : |D0| (1/tau) above which an element counts as deforming in the coaxiality
-        statistics (the study gives none; the report shows the dependence on it). 0.02/tau is about ten
-        times the least-squares noise of a 5d box of particles whose velocities scatter by 0.03 d/tau,
-        and a tenth of the push's nominal rate (0.2 d/tau over 5d).
-    size_frames : steady frames of each flow measured at every element size of the size study.
-    scenario_changes : ``Scenario.replace`` changes applied to every flow's preset (for tests and
-        variants, e.g. ``(("geometry__n_particles", 500),)``); none in :data:`PLANS`.
-    series_widths : container widths (d) of the size series (``reproduce(size_series=True)``): the
-        tall drain again at each width, with the particles scaled so that the packing's height stays,
-        the same protocol, measured and analysed on its own (:func:`run_size_series`).
-    """
-
-    size: str
-    arrest_time: float
-    settle_after: float
-    steady_tolerance: float = 0.2
-    steady_window: float = 1.5
-    coaxiality_threshold: float = 0.02
-    windows: tuple[int, ...] = (1, 2, 3, 5, 8, 10, 15, 20, 25, 30, 40)
-    element_sizes: tuple[float, ...] = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
-    size_frames: int = 6
-    n_boot: int = 1000
-    scenario_changes: tuple[tuple[str, object], ...] = ()
-    series_widths: tuple[float, ...] = ()
-
-    @property
-    def flow_time(self) -> float:
-        return self.arrest_time + self.settle_after
-
-
-PLANS = {
-    # demo: a particle leaving through the slit is counted once 2d below the base, about 2 tau after the
-    # slit opens, so 6 tau leave a steady window of about 4 tau before the arrest
-    "demo": Plan("demo", arrest_time=6.0, settle_after=1.6, size_frames=4, n_boot=500,
-                 series_widths=(8.0, 12.0, 16.0, 24.0)),
-    "quick": Plan("quick", arrest_time=12.0, settle_after=3.0, series_widths=(12.0, 20.0, 30.0, 40.0)),
-    "paper": Plan("paper", arrest_time=40.0, settle_after=5.0, series_widths=(20.0, 30.0, 50.0)),
-}
-
-#: measured here (2 cores, 2 ranks, the LAMMPS engine, the quick silos): particle-steps per second per MPI
-#: rank while filling and settling (5.0e6 and 5.7e6 on 2 ranks), and in the flow with snapshots and
-#: contacts written every 0.2 tau (3.8e6 and 6.6e6); and the simulated time a rained fill takes to
-#: settle, per d of fall height (49 tau from 100 d, 58 tau from 90 d)
-RATE_PER_RANK_FILL = 2.9e6
-RATE_PER_RANK_FLOW = 2.8e6
-FILL_TAU_PER_HEIGHT = 0.6
-#: a fast fill (a gas at phi 0.22) settled in 42 and 51 tau (seeds 1, 2) the 17.2d packing of the demo tall
-#: silo (benchmarks/bench_fill.py): about 2.7 tau per d of packing height, on its coarse time step
-FAST_FILL_TAU_PER_HEIGHT = 2.7
-
-
-def flow_scenario(flow: Flow, plan: Plan, fill: str | None = None) -> Scenario:
-    """The preset of ``flow`` at the plan's size, flowing until ``plan.flow_time`` and arrested at
-    ``plan.arrest_time``; ``fill`` replaces the preset's fill protocol."""
-    changes = {"protocol__fill": fill} if fill is not None else {}
-    return preset(flow.preset, plan.size).replace(
-        name=f"reproduce/{flow.key}/{plan.size}",
-        protocol__flow_time=plan.flow_time,
-        protocol__arrest_time=plan.arrest_time,
-        **changes,
-        **dict(plan.scenario_changes),
-    )
-
-
-#: the flow the size series repeats at every width
-SERIES_FLOW = FLOWS[0]
-
-
-def series_scenario(width: float, plan: Plan, fill: str | None = None) -> Scenario:
-    """The tall drain of ``plan`` in a container ``width`` d wide, with as many particles per d of width
-    as the plan's own tall silo (the same packing height)."""
-    base = flow_scenario(SERIES_FLOW, plan, fill)
-    n = int(round(base.geometry.n_particles * width / base.geometry.width))
-    return base.replace(name=f"reproduce/size-series/{plan.size}/{width:g}d", geometry__width=float(width),
-                        geometry__n_particles=n)
-
-
-def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fill_protocol: str | None = None) -> dict[str, float]:
-    """Rough seconds for each simulation stage at ``ranks`` MPI ranks, from the measured rates: a rained
-    fill settles in about :data:`FILL_TAU_PER_HEIGHT` tau per d of ``fill_top`` with every particle
-    present; a pour runs n/pour_rate tau with half the particles present on average, then settles."""
-    scale = max(1, ranks) ** 0.9
-    out = {}
-    for flow in flows:
-        s = flow_scenario(flow, plan, fill_protocol)
-        n = s.geometry.n_particles
-        steps_per_tau = 1.0 / s.material.dt
-        fill = 0.0
-        if flow.packing_from is None:
-            settle = FILL_TAU_PER_HEIGHT * s.geometry.fill_top
-            if s.protocol.fill == "pour":
-                fill = 0.5 * n * n / s.protocol.pour_rate + n * 0.5 * settle
-            elif s.protocol.fill == "fast":  # on a coarser step: in units of the scenario's steps
-                coarse = max(s.material.dt, s.material.collision_time() / FAST_STEPS_PER_COLLISION)
-                fill = n * FAST_FILL_TAU_PER_HEIGHT * s.geometry.settled_height() * s.material.dt / coarse
-            else:
-                fill = n * settle
-        seconds = (fill / RATE_PER_RANK_FILL + n * s.protocol.flow_time / RATE_PER_RANK_FLOW) * steps_per_tau / scale
-        out[f"sim-{flow.key}"] = seconds
-    return out
+__all__ = ["reproduce", "redraw", "draw_figures", "Options"]
 
 
 @dataclass
@@ -438,7 +290,7 @@ def _sizes_stage(flows: dict, plan: Plan, progress: bool = True):
         chosen = {}
         for key, (run_path, cells_path) in flows.items():
             with load(run_path) as run:
-                window, _ = steady_of(run, key, plan)
+                window, _ = steady_of(run, FLOW_BY_KEY[key].protocol, plan)
             if window is not None:
                 chosen[key] = np.unique(np.linspace(window.start, window.stop - 1, plan.size_frames).round().astype(int))
         bar = tqdm(total=len(plan.element_sizes) * sum(len(v) for v in chosen.values()), unit="measurement",
@@ -486,8 +338,9 @@ def _open_flows(sims: dict, measured: dict, tracked: dict) -> dict:
             "label": flow.label, "study_time": flow.study_time,
         }
         scenario = Scenario.from_toml(sims[f"sim-{flow.key}"].path("scenario.toml").read_text())
-        if scenario.protocol.flow == "push":
-            flows[flow.key]["pusher"] = (scenario.geometry.frozen_below, scenario.geometry.push_speed)
+        boundary = scenario.flow_protocol().boundary(scenario)
+        if boundary is not None:  # (frozen_below, speed): a moving boundary, left out of the statistics
+            flows[flow.key]["pusher"] = boundary
     return flows
 
 
@@ -665,7 +518,8 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
         during_frame = f["run"][info[key]["shown_frame"]]
         half = min(6.0, 0.4 * (during_frame.box.hi[0] - during_frame.box.lo[0]))
         top = float(np.quantile(during_frame.x[:, 2], 0.95))
-        z0 = max(0.0, min(7.5 if key == "push" else 1.0, top - 2 * half))
+        boundary = FLOW_BY_KEY[key].boundary if key in FLOW_BY_KEY else None
+        z0 = max(0.0, min(boundary[0] if boundary else 1.0, top - 2 * half))  # above a pusher's frozen layer
         region = (-half, half, z0, z0 + 2 * half)
         for plane, suffix in planes:
             save(f"04_principal_{key}{suffix}.png", lambda p: fg.principal_figure(

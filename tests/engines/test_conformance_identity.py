@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 import granel
-from granel.simulation.driver import BELOW_BASE, simulate
+from granel.model.flows import BELOW_BASE
+from granel.simulation.driver import simulate
 from granel.simulation.engines import make_engine
 
 from .conftest import consecutive, match_by_id, tiny_drain

@@ -27,7 +27,7 @@ import granel
 from granel.study.analysis import steady_of
 from granel.measurement import CellGrid
 from granel.measurement.run import measure_run
-from granel.study.reproduce import FLOWS, PLANS, flow_scenario
+from granel.study.plans import FLOWS, PLANS, flow_scenario
 
 
 def _fields(run, grid, frames):

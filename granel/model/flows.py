@@ -1,0 +1,104 @@
+"""What a flow does to a settled packing: each flow protocol with its own hooks, chosen by name.
+
+The driver (:mod:`granel.simulation.driver`) asks the scenario's protocol (``protocol.flow``) what to do
+at the start of the flow, at its arrest and after every snapshot; the analysis asks it which series tells
+a steady flow and which region is a boundary rather than material. Nothing tests a flow's name.
+
+The hooks act on an engine through the :class:`~granel.simulation.engines.base.Engine` protocol only.
+Adding a flow: a subclass of :class:`FlowProtocol` with its hooks and one entry in :data:`FLOW_PROTOCOLS`,
+plus the geometry each engine needs for it (docs/extending.md).
+"""
+
+from __future__ import annotations
+
+__all__ = ["FlowProtocol", "Drain", "Push", "FLOW_PROTOCOLS", "flow_protocol", "BELOW_BASE"]
+
+BELOW_BASE = 2.0  #: particles this far below the base (d) have left the silo: deleted
+
+
+class FlowProtocol:
+    """A flow protocol: its name, its container and its hooks (the defaults do nothing).
+
+    name : ``protocol.flow`` in a scenario.
+    has_slit : the container has the slit in its base (closed until the flow opens it).
+    steady_signal : the function of :mod:`granel.statistics.steady` whose series tells a steady flow,
+        ``steady_cumulative`` whether that series is cumulative (its rate is what must be steady), and
+        ``steady_quantity`` what it is, with units.
+    """
+
+    name = "none"
+    description = ""
+    has_slit = False
+    steady_signal = "mean_speed"
+    steady_cumulative = False
+    steady_quantity = "mean particle speed (d/tau)"
+
+    def start(self, engine, scenario) -> None:
+        """At t = 0, on a settled packing."""
+
+    def arrest(self, engine, scenario) -> int:
+        """At ``protocol.arrest_time``: stop the flow; returns the particles removed."""
+        return 0
+
+    def after_snapshot(self, engine, scenario) -> int:
+        """After each snapshot of the flow; returns the particles removed."""
+        return 0
+
+    def boundary(self, scenario) -> tuple[float, float] | None:
+        """(frozen_below in d, speed in d/tau) of a moving boundary that statistics leave out, or None."""
+        return None
+
+
+class Drain(FlowProtocol):
+    """Open the slit at t = 0; particles more than :data:`BELOW_BASE` below the base have left and are
+    deleted after each snapshot (a snapshot may still show a few falling); the arrest closes the slit,
+    removing the particles in the opening (a closing gate cannot overlap them)."""
+
+    name = "drain"
+    description = "open the slit at t = 0, remove particles that leave"
+    has_slit = True
+    steady_signal = "discharge"
+    steady_cumulative = True
+    steady_quantity = "particles discharged"
+
+    def start(self, engine, scenario) -> None:
+        if scenario.geometry.orifice_width > 0:
+            engine.open_slit()
+
+    def arrest(self, engine, scenario) -> int:
+        return engine.close_slit() if scenario.geometry.orifice_width > 0 else 0
+
+    def after_snapshot(self, engine, scenario) -> int:
+        return engine.delete_below(-BELOW_BASE)
+
+
+class Push(FlowProtocol):
+    """Freeze the particles below ``frozen_below`` and move the frozen ones with x > 0 upward at
+    ``push_speed``; the arrest stops the pusher."""
+
+    name = "push"
+    description = "freeze z < frozen_below, move the frozen x > 0 upward"
+
+    def start(self, engine, scenario) -> None:
+        pusher = scenario.pusher()
+        engine.move(pusher.moving, pusher.velocity)
+        engine.freeze(pusher.frozen)
+
+    def arrest(self, engine, scenario) -> int:
+        engine.stop_moving()
+        return 0
+
+    def boundary(self, scenario) -> tuple[float, float]:
+        return (scenario.geometry.frozen_below, scenario.geometry.push_speed)
+
+
+#: name -> protocol: every flow a scenario may ask for
+FLOW_PROTOCOLS: dict[str, FlowProtocol] = {p.name: p for p in (Drain(), Push())}
+
+
+def flow_protocol(name: str) -> FlowProtocol:
+    from ..errors import InputError
+
+    if name not in FLOW_PROTOCOLS:
+        raise InputError(f"unknown flow {name!r}; flows are {', '.join(FLOW_PROTOCOLS)}")
+    return FLOW_PROTOCOLS[name]

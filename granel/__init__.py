@@ -7,7 +7,7 @@ tests continuum postulates on them, following Rycroft, Kamrin & Bazant,
 """
 
 from .model.frame import Box, Contacts, Frame, FrameError
-from .measurement import CellGrid, coaxiality, coaxiality_vs_threshold, measure, time_average
+from .measurement import CellGrid, Measurement, coaxiality, coaxiality_vs_threshold, measure, time_average
 from .files.runfile import Run, RunWriter, load
 from .model.scenario import Scenario, ScenarioError, preset
 
@@ -19,6 +19,7 @@ __all__ = [
     "Contacts",
     "Frame",
     "FrameError",
+    "Measurement",
     "Run",
     "RunWriter",
     "Scenario",

@@ -9,11 +9,8 @@ import re
 import shutil
 import subprocess
 from importlib import resources
-from pathlib import Path
 
-import numpy as np
 import pytest
-import xarray as xr
 
 import granel
 from granel.measurement import CellGrid
@@ -32,9 +29,7 @@ def reproduction(tmp_path_factory):
     with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
         run = granel.load(path)
         grid = CellGrid.for_box(run[0].box)
-        cells = xr.concat([granel.measure(f, grid) for f in run], dim="time").assign_coords(time=run.times)
-        boxes = xr.concat([granel.measure(f, grid, block=(2, 1, 2)) for f in run],
-                          dim="time").assign_coords(time=run.times)
+        cells, boxes = granel.Measurement(grid, blocks=(None, (2, 1, 2))).run(run)
         history = Tracers(spacing=5.0).compute(run, cells).history
         plan = Plan("demo", arrest_time=1.8, settle_after=0.2, n_boot=100, windows=(1, 2, 5),
                     coaxiality_threshold=0.01, steady_window=0.6, steady_tolerance=0.3)

@@ -2,7 +2,7 @@
 
 from .bulk import bulk_packing_fraction, packing_structure
 from .coaxiality import CoaxialityStats, coaxiality, coaxiality_vs_threshold
-from .fields import PRIMARY, VARIABLES, measure, time_average
+from .fields import PRIMARY, VARIABLES, Measurement, measure, time_average
 from .grid import DEFAULT_CELL, CellGrid
 from .packing import sphere_cuboid_volume
 from .registry import FIELDS, Field
@@ -14,6 +14,7 @@ __all__ = [
     "CoaxialityStats",
     "DEFAULT_CELL",
     "FIELDS",
+    "Measurement",
     "Field",
     "PRIMARY",
     "VARIABLES",

@@ -15,7 +15,7 @@ from .registry import FIELD, FIELDS, PRIMARY, VARIABLES
 
 from ..errors import InputError
 
-__all__ = ["measure", "time_average", "VARIABLES", "PRIMARY"]
+__all__ = ["measure", "Measurement", "time_average", "VARIABLES", "PRIMARY"]
 
 #: the tensor dimensions of each field beyond (x, y, z), from the registry
 _DIMS = {f.name: f.dims for f in FIELDS if f.dims}
@@ -100,23 +100,67 @@ def measure(
     """
     if not isinstance(frame, Frame):
         raise TypeError(f"measure: expected a granel.Frame, got {type(frame).__name__}")
-    if not isinstance(grid, CellGrid):
-        raise TypeError(f"measure: expected a granel.CellGrid, got {type(grid).__name__}")
-    diameter, rho_s = _material_scales(frame, diameter, rho_s)
-    sums = cell_sums(frame, grid, threads=threads)
-    if block is not None:
-        sums = block_sums(sums, block, block_stride)
-    primary = intensive_fields(sums, min_particles=min_particles)
-    arrays = {**primary, **derive(primary["T"], primary["L"], diameter, rho_s)}
-    attrs = {
-        "time": frame.time,
-        "element_size": sums.size.tolist(),
-        "diameter": diameter,
-        "rho_s": rho_s,
-        "min_particles": int(min_particles),
-        "n_frames_averaged": 1,
-    }
-    return _dataset(_order(arrays), sums.centres, attrs)
+    return Measurement(grid, (block,), block_stride=block_stride, diameter=diameter, rho_s=rho_s,
+                       min_particles=min_particles, threads=threads).compute(frame)[0]
+
+
+class Measurement:
+    """Cells, and blocks of cells, of frames: every element size from one pass over the particles.
+
+    ``blocks`` lists the element sizes, each ``None`` (the grid's cells) or 3 ints (blocks of that many
+    cells, as :func:`measure`'s ``block``, with ``block_stride``); the cells' sums over particles and
+    contacts are computed once per frame and every block is made from them, so the fields are bitwise
+    those of one :func:`measure` call per size. The other options are :func:`measure`'s.
+
+    >>> cells, boxes = Measurement(grid, blocks=(None, (2, 1, 2))).compute(frame)
+    >>> cells, boxes = Measurement(grid, blocks=(None, (2, 1, 2))).run(run)       # along ``time``
+    """
+
+    def __init__(self, grid: CellGrid, blocks=(None,), *, block_stride=None, diameter: float | None = None,
+                 rho_s: float | None = None, min_particles: int = 4, threads: int | None = None):
+        if not isinstance(grid, CellGrid):
+            raise TypeError(f"measure: expected a granel.CellGrid, got {type(grid).__name__}")
+        self.grid = grid
+        self.blocks = tuple(blocks)
+        if not self.blocks:
+            raise InputError("Measurement: give at least one element size in blocks (None for the cells)")
+        self.block_stride = block_stride
+        self.diameter, self.rho_s = diameter, rho_s
+        self.min_particles = min_particles
+        self.threads = threads
+
+    def compute(self, frame: Frame) -> tuple[xr.Dataset, ...]:
+        """The fields of one frame, one Dataset per entry of ``blocks``."""
+        if not isinstance(frame, Frame):
+            raise TypeError(f"measure: expected a granel.Frame, got {type(frame).__name__}")
+        diameter, rho_s = _material_scales(frame, self.diameter, self.rho_s)
+        sums = cell_sums(frame, self.grid, threads=self.threads)
+        out = []
+        for block in self.blocks:
+            these = sums if block is None else block_sums(sums, block, self.block_stride)
+            primary = intensive_fields(these, min_particles=self.min_particles)
+            arrays = {**primary, **derive(primary["T"], primary["L"], diameter, rho_s)}
+            attrs = {
+                "time": frame.time,
+                "element_size": these.size.tolist(),
+                "diameter": diameter,
+                "rho_s": rho_s,
+                "min_particles": int(self.min_particles),
+                "n_frames_averaged": 1,
+            }
+            out.append(_dataset(_order(arrays), these.centres, attrs))
+        return tuple(out)
+
+    def run(self, frames) -> tuple[xr.Dataset, ...]:
+        """The fields of every frame of ``frames`` (a run, or any sequence of Frames), each element size
+        as one Dataset along ``time`` (the frames' times). All of them are held in memory; to stream a
+        long run, call :meth:`compute` frame by frame (or :func:`granel.measurement.run.measure_run`)."""
+        measured = [self.compute(frame) for frame in frames]
+        if not measured:
+            raise InputError("Measurement.run: no frames given")
+        times = [m[0].attrs["time"] for m in measured]
+        return tuple(xr.concat([m[k] for m in measured], dim="time").assign_coords(time=times)
+                     for k in range(len(self.blocks)))
 
 
 def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:

@@ -7,7 +7,7 @@ default: the tracers' samples (:mod:`granel.lagrangian.tracers`), the particles'
 (:mod:`granel.files.exporters.particles`) and the field maps (:mod:`granel.plotting`).
 
 Adding a field is its kernel (in :mod:`~granel.measurement.elements` for a measured one, in
-:func:`~granel.measurement.principal.derive` for a derived one) and one row here; ``tests/test_registry.py``
+:func:`~granel.measurement.principal.derive` for a derived one) and one row here; ``tests/test_fields_registry.py``
 fails when a field is missing from any of these consumers or a consumer names a field that has no row.
 How blocks of cells combine (volume-weighted sums, the velocity gradient refitted) is decided on the cell
 sums, before any field exists (:func:`~granel.measurement.elements.block_sums`).

@@ -200,8 +200,8 @@ def _measure_stage(run_path: Path, progress: bool = True):
         from tqdm.auto import tqdm
 
         from ..files.fields import FieldsWriter, provenance
-        from ..measurement import CellGrid, measure
         from ..files.runfile import load
+        from ..measurement import CellGrid, Measurement
 
         with load(run_path) as run:
             frames = list(range(len(run)))
@@ -212,11 +212,13 @@ def _measure_stage(run_path: Path, progress: bool = True):
             boxes = FieldsWriter(folder / "boxes.nc", attrs={**attrs, "block": list(BOX_BLOCK)}, overwrite=True)
             bar = tqdm(total=len(frames), unit="frame", desc=f"measure {run_path.parent.name}", file=sys.stderr,
                        dynamic_ncols=True, disable=not progress)
+            both = Measurement(grid, blocks=(None, BOX_BLOCK))  # cells and boxes from the same cell sums
             try:
                 for k in frames:
                     frame = run[k]
-                    cells.append(measure(frame, grid))
-                    boxes.append(measure(frame, grid, block=BOX_BLOCK))
+                    cell_fields, box_fields = both.compute(frame)
+                    cells.append(cell_fields)
+                    boxes.append(box_fields)
                     bar.update(1)
                     bar.set_postfix_str(f"t = {frame.time:.2f} tau")
                 cells.close()

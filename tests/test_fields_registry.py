@@ -84,3 +84,16 @@ def test_a_bad_row_is_refused():
     with pytest.raises(ValueError, match="scalar"):
         Field("x", "1", "x", ("i",), tracer=True)
     assert set(registry.WINDOW_RULES) >= {f.window for f in FIELDS}
+
+
+def test_cells_and_blocks_from_one_pass_are_bitwise_those_of_separate_calls(frames):
+    """Measurement computes the cell sums once and makes every element size from them."""
+    grid = granel.CellGrid.for_box(frames[0].box)
+    cells, boxes = granel.Measurement(grid, blocks=(None, (2, 1, 2))).compute(frames[0])
+    for got, kwargs in ((cells, {}), (boxes, {"block": (2, 1, 2)})):
+        want = granel.measure(frames[0], grid, **kwargs)
+        assert got.identical(want)
+    series = granel.Measurement(grid, blocks=(None, (2, 1, 2))).run(frames)
+    assert [ds.sizes["time"] for ds in series] == [3, 3]
+    assert series[1].isel(time=2).drop_vars("time").equals(granel.measure(frames[2], grid, block=(2, 1, 2)))
+    np.testing.assert_array_equal(series[0].time.values, [0.0, 0.2, 0.4])

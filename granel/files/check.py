@@ -20,7 +20,8 @@ from tqdm.auto import tqdm
 from ..errors import OutputExistsError, RunFileError
 from .hdf5_safety import check_length
 from .publish import refuse_inputs_as_outputs
-from .runfile import RunWriter, _ranges, load
+from .runfile import RunWriter, load
+from .runfile.index import ranges_text
 
 __all__ = ["RunCheck", "check_run", "salvage_run"]
 
@@ -62,7 +63,7 @@ class RunCheck:
             lines.append(f"  frame {k}: {why}")
         if len(self.unreadable) > 10:
             lines.append(f"  ... and {len(self.unreadable) - 10} more unreadable frames")
-        lines.append(f"  readable: {len(self.readable)} of {n} located frames ({_ranges(self.readable)})")
+        lines.append(f"  readable: {len(self.readable)} of {n} located frames ({ranges_text(self.readable)})")
         return "\n".join(lines)
 
 

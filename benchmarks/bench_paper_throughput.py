@@ -35,7 +35,7 @@ def make_packing(path: Path) -> None:
     """(Under mpiexec) the jittered lattice packing of the paper tall silo, saved as a granel packing."""
     from granel.simulation.engines import make_engine
     from granel.model.scenario import preset
-    from granel.simulation.driver import BOX_BOTTOM
+    from granel.simulation.fill import BOX_BOTTOM
 
     s = preset("tall-silo", "paper")
     engine = make_engine("lammps")

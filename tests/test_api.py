@@ -7,7 +7,7 @@ import granel
 import granel.measurement.fields
 import granel.measurement.packing
 from granel.errors import GranelError, InputError
-from granel.simulation.driver import Periodic
+from granel.simulation.triggers import Periodic
 
 
 def test_measure_function_does_not_hide_its_package():

@@ -13,11 +13,12 @@ physics:
   ``protocol.settle_friction`` until the kinetic energy per particle is below
   ``protocol.settle_ke``, quenching a landed packing every 2 tau; restore
   the study's friction and settle briefly, quench, report the packing
-  (:func:`granel.measurement.bulk_packing_fraction`); then the flow from
-  t = 0: open the slit (drain) or freeze the base layer and move its right
-  half up (push).
+  (:func:`granel.measurement.bulk_packing_fraction`) — these phases are in
+  :mod:`granel.simulation.fill`; then the flow from t = 0, as the scenario's
+  flow protocol does it (:mod:`granel.model.flows`: open the slit, or freeze
+  the base layer and move its right half up).
 * **The schedule**, as triggers on the step count (in the spirit of
-  HOOMD-blue's): a snapshot every ``output.snapshot_interval``, particles
+  HOOMD-blue's; :mod:`granel.simulation.triggers`): a snapshot every ``output.snapshot_interval``, particles
   more than 2d below the base deleted after each snapshot of a drainage (a
   snapshot may still show a few falling), a checkpoint every
   ``output.checkpoint_interval``, kinetic-energy checks every 0.5 tau while
@@ -42,55 +43,17 @@ import math
 import os
 import sys
 import time
-import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from ..errors import BusyError, EngineError, InputError, MissingInputError, OutputExistsError, RunFileError
-from ..measurement import bulk_packing_fraction
+from ..errors import BusyError, InputError, MissingInputError, OutputExistsError, RunFileError
 from ..files.publish import refuse_inputs_as_outputs, write_atomically
 from ..files.runfile import RunWriter, check_replaceable, load
 from ..model.scenario import Scenario
+from .fill import FillReport, Filling, packing_record_path
+from .triggers import Periodic, Progress
 
-__all__ = ["FillReport", "Periodic", "RunSummary", "simulate"]
-
-BOX_BOTTOM = -10.0  #: bottom of the simulation box (d), room for particles falling out of the slit
-SETTLE_CHUNK = 0.5  #: tau between kinetic-energy checks while settling
-QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench from here on
-QUENCH_EVERY = 2.0  #: tau between quenches of a settling packing
-POUR_BATCH = 0.1  #: tau between batches of a pour
-POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
-#: packing fraction of the gas a ``fast`` fill rains from: well below the 0.38 at which random sequential
-#: addition jams (granel.simulation.engines.insertion places it; LAMMPS's create_atoms random, which ``rain`` uses,
-#: placed 2,000 spheres at 0.24 but not at 0.30 with 1,000 tries each)
-FAST_GAS_PHI = 0.22
-#: a ``fast`` fill integrates on a time step of the collision time over this many steps (the study's
-#: time step resolves a collision in 50; at 25 the head-on restitution is within gamma_n dt (1 + e) / (2 e),
-#: 1.1 %, of the exact one (tests/engines/test_conformance_physics.py), and the
-#: material's own limit is 20), and goes back to the scenario's time step before the flow
-FAST_STEPS_PER_COLLISION = 25
-INSERT_EPS = 1e-3  #: d, gap between an inserted particle and a wall
-
-
-@dataclass
-class FillReport:
-    """What filling and settling gave: packing fraction, time and height."""
-
-    n_particles: int
-    bulk_phi: float
-    settle_time: float
-    height: float
-    wall_seconds: float
-    settled: bool = True
-
-    def __str__(self):
-        text = (
-            f"filled {self.n_particles} particles, {'settled in' if self.settled else 'stopped settling after'} "
-            f"{self.settle_time:.1f} tau "
-            f"({self.wall_seconds:.0f} s): packing {self.height:.1f} d high, bulk phi = {self.bulk_phi:.3f}"
-        )
-        return text if self.settled else text + " (NOT settled: kinetic energy above protocol.settle_ke)"
-
+__all__ = ["RunSummary", "output_paths", "simulate"]
 
 @dataclass
 class RunSummary:
@@ -102,52 +65,6 @@ class RunSummary:
     frames_written: int = 0
     deleted: int = 0
     engine: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Periodic:
-    """A trigger: fires at every step that is a multiple of ``period`` after ``phase``."""
-
-    period: int
-    phase: int = 0
-
-    def __post_init__(self):
-        if self.period < 1:
-            raise InputError(f"trigger period must be at least one step, got {self.period}")
-
-    def __call__(self, step: int) -> bool:
-        return step >= self.phase and (step - self.phase) % self.period == 0
-
-    def next(self, step: int) -> int:
-        """The first step after ``step`` at which it fires."""
-        if step < self.phase:
-            return self.phase
-        return self.phase + ((step - self.phase) // self.period + 1) * self.period
-
-
-class _Progress:
-    """A progress bar in tau on stderr, or nothing (``enabled`` False); never fails on an overrun."""
-
-    def __init__(self, enabled: bool, total: float, desc: str, initial: float = 0.0):
-        self.bar = None
-        self.total = max(float(total), 1e-9)
-        if enabled:
-            from tqdm.auto import tqdm  # noqa: PLC0415
-
-            self.bar = tqdm(total=self.total, initial=min(initial, self.total), unit="tau", desc=desc,
-                            file=sys.stderr, dynamic_ncols=True,
-                            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} tau [{elapsed}<{remaining}{postfix}]")
-
-    def advance_to(self, t: float, postfix: str = ""):
-        if self.bar is not None:
-            t = min(float(t), self.total)
-            self.bar.update(max(0.0, t - self.bar.n))
-            if postfix:
-                self.bar.set_postfix_str(postfix)
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
 
 
 def _paths(out: Path) -> dict:
@@ -162,7 +79,7 @@ def _write_json_atomic(path: Path, data: dict):
     write_atomically(path, lambda tmp: tmp.write_text(json.dumps(data, indent=1)))
 
 
-class _Driver:
+class _Driver(Filling):
     def __init__(self, scenario: Scenario, engine, progress: bool, paths: dict, lock=None):
         self.s = scenario
         self.lock = lock
@@ -184,207 +101,6 @@ class _Driver:
 
     def steps(self, tau: float) -> int:
         return int(round(tau / self.dt))
-
-    # ------------------------------------------------------------------ fill and settle
-
-    def engine_ready(self):
-        """The engine is built (and knows its MPI rank): the root takes the run's lock."""
-        if self.lock is not None and self.engine.is_root:
-            self.lock.acquire()
-
-    @property
-    def gas_top(self) -> float:
-        """Top of the region the particles are rained or poured from (d): ``fill_top``, or for a ``fast``
-        fill the height of a gas at :data:`FAST_GAS_PHI` of the packing's particles."""
-        g = self.s.geometry
-        if self.s.protocol.fill != "fast":
-            return g.fill_top
-        return g.settled_height(FAST_GAS_PHI)
-
-    def build(self):
-        self.engine.build(self.container, self.law, dt=self.dt, gravity=1.0, bottom=BOX_BOTTOM, top=self.gas_top + 2.0)
-        self.engine_ready()
-
-    def _insert(self, block, n, seed, velocity, max_tries):
-        m = self.s.material
-        ids = self.engine.insert_random(block, n, seed=seed, diameter=m.diameter, density=m.density,
-                                        velocity=velocity, min_distance=m.diameter, max_tries=max_tries)
-        if len(ids) and ids.min() <= self.max_id:
-            raise EngineError(f"engine {self.engine.name} gave a new particle the used id {int(ids.min())}")
-        if len(ids):
-            self.max_id = int(ids.max())
-        return len(ids)
-
-    def _insert_gas(self, block, n: int) -> int:
-        """``n`` spheres at random without overlap in ``block``, placed by granel (granel.simulation.engines.insertion:
-        the same positions for every engine and rank count, in time linear in n; LAMMPS's create_atoms
-        random took 0.9 s for 4,000 spheres and 13.8 s for 16,000) and inserted at rest in one call."""
-        import numpy as np
-
-        from .engines.insertion import random_positions
-
-        m = self.s.material
-        lo = np.array([block.lo[0], 0.0, block.lo[2]])
-        hi = np.array([block.hi[0], self.s.geometry.depth, block.hi[2]])
-        x = random_positions(np.zeros((0, 3)), lo, hi, n, m.diameter, 1000, self.s.seed, self.s.geometry.depth)
-        if len(x) == 0:
-            return 0
-        ids = self.engine.insert(x, np.zeros_like(x), np.zeros_like(x), diameter=m.diameter, density=m.density)
-        if ids.min() <= self.max_id:
-            raise EngineError(f"engine {self.engine.name} gave a new particle the used id {int(ids.min())}")
-        self.max_id = int(ids.max())
-        return len(ids)
-
-    def rain(self):
-        g, r = self.s.geometry, self.s.material.diameter / 2.0
-        top = self.gas_top
-        block = self.container.interior(r + INSERT_EPS, top, margin=r + INSERT_EPS)
-        if self.s.protocol.fill == "fast":
-            placed = self._insert_gas(block, g.n_particles)
-        else:
-            placed = self._insert(block, g.n_particles, self.s.seed, (0.0, 0.0, 0.0), 1000)
-        if placed != g.n_particles:
-            raise EngineError(
-                f"{self.s.protocol.fill} fill placed {placed} of {g.n_particles} particles without overlap below "
-                f"z = {top:.4g} d; raise geometry.fill_top (a loose gas needs about three times the packing's "
-                "height) or use protocol.fill = 'pour'"
-            )
-
-    def pour(self, bar: _Progress) -> float:
-        g, p = self.s.geometry, self.s.protocol
-        r = self.s.material.diameter / 2.0
-        block = self.container.interior(g.fill_top - 2.0, g.fill_top, margin=r + INSERT_EPS)
-        owed, seed, t = 0.0, self.s.seed, 0.0
-        while self.engine.n_particles() < g.n_particles:
-            owed += p.pour_rate * POUR_BATCH
-            n_new = min(int(owed), g.n_particles - self.engine.n_particles())
-            if n_new > 0:
-                seed += 1
-                owed -= self._insert(block, n_new, seed, (0.0, 0.0, -POUR_SPEED), 200)
-            self.engine.advance(self.steps(POUR_BATCH))
-            t += POUR_BATCH
-            bar.advance_to(t, f"pouring: {self.engine.n_particles()}/{g.n_particles} particles")
-        return t
-
-    def settle(self, max_time: float, bar: _Progress, t_offset: float, label: str) -> tuple[float, bool]:
-        """Run until the kinetic energy per particle is below ``protocol.settle_ke``; returns (time, settled).
-
-        Once the particles have landed (KE below QUENCH_BELOW) the packing is quenched every QUENCH_EVERY
-        tau: a frictionless packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective
-        rearrangements, and rolling rattlers never stop. (Quenching sooner or more often does not help:
-        quenched every 0.5 tau from its landing, the demo tall silo settled in 38.5 tau instead of 36;
-        the motion that remains is the packing finding its last contacts, at constant phi, and a
-        quench restarts it from rest; docs/reproduce.md.) The criterion is read at least one chunk
-        after a quench, so a packing out of equilibrium shows its motion again.
-        """
-        tol = self.s.protocol.settle_ke
-        t, last_quench = 0.0, None
-        while True:
-            self.engine.advance(self.steps(SETTLE_CHUNK))
-            t += SETTLE_CHUNK
-            n = self.engine.n_particles()
-            ke = self.engine.kinetic_energy() / n if n else 0.0
-            bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d")
-            if ke < tol:
-                return t, True
-            if t >= max_time - 1e-9:
-                return t, False
-            if ke < QUENCH_BELOW and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
-                self.engine.quench()
-                last_quench = t
-
-    def coarse_timestep(self):
-        """A ``fast`` fill's time step (tau): the collision time over FAST_STEPS_PER_COLLISION, never finer
-        than the scenario's; the scenario's for the other fills."""
-        m = self.s.material
-        if self.s.protocol.fill != "fast":
-            return m.dt
-        return max(m.dt, m.collision_time() / FAST_STEPS_PER_COLLISION)
-
-    def use_timestep(self, dt: float):
-        if dt != self.dt:
-            self.engine.set_timestep(dt)
-            self.dt = dt
-
-    def fill(self) -> FillReport:
-        s, p = self.s, self.s.protocol
-        t0 = time.perf_counter()
-        self.build()
-        self.use_timestep(self.coarse_timestep())
-        self.engine.set_friction(p.settle_friction, p.settle_friction)
-        pour_estimate = s.geometry.n_particles / p.pour_rate if p.fill == "pour" else 0.0
-        bar = _Progress(self.show, pour_estimate + p.max_settle_time + self.second_settle_time, "fill+settle")
-        try:
-            poured = 0.0
-            if p.fill in ("rain", "fast"):
-                self.rain()
-            else:
-                poured = self.pour(bar)
-            t, settled = self.settle_then_restore_friction(bar, poured)
-        finally:
-            bar.close()
-        self.use_timestep(s.material.dt)
-        report = self.report(poured + t, t0, settled)
-        if not settled:
-            warnings.warn(
-                f"the packing did not settle within protocol.max_settle_time = {p.max_settle_time} tau (kinetic "
-                f"energy per particle above protocol.settle_ke = {p.settle_ke}); the run goes on from it. To settle "
-                "it further, run again with --packing RUN.h5.packing and a larger protocol.max_settle_time",
-                stacklevel=3,
-            )
-        return report
-
-    def settle_then_restore_friction(self, bar: _Progress, t_offset: float) -> tuple[float, bool]:
-        """Settle with ``protocol.settle_friction``, then restore the law's friction and let the packing
-        come to rest again; returns (time taken, whether the first phase settled)."""
-        p = self.s.protocol
-        self.engine.set_friction(p.settle_friction, p.settle_friction)
-        t, settled = self.settle(p.max_settle_time, bar, t_offset, f"settling, friction {p.settle_friction:g}")
-        self.engine.quench()
-        self.engine.set_friction(self.law.mu_particles, self.law.mu_walls)
-        # with friction the packing barely moves; rolling rattlers (no rolling resistance in this model)
-        # keep a small kinetic energy, so this phase is short and ends with a quench
-        t2, _ = self.settle(self.second_settle_time, bar, t_offset + t, "settling, study's friction")
-        self.engine.quench()
-        self.engine.refresh()
-        return t + t2, settled
-
-    @property
-    def second_settle_time(self) -> float:
-        return max(2.0, 0.1 * self.s.protocol.max_settle_time)
-
-    def report(self, settle_time: float, t0: float, settled: bool = True) -> FillReport:
-        frame = self.engine.snapshot(0.0, contacts=False)
-        phi, height = bulk_packing_fraction(frame) if frame is not None else (float("nan"), float("nan"))
-        return FillReport(self.engine.n_particles(), phi, settle_time, height, time.perf_counter() - t0, settled)
-
-    def from_packing(self, packing: Path) -> FillReport:
-        t0 = time.perf_counter()
-        self.engine.restore(packing, self.container, self.law, dt=self.dt, gravity=1.0, state=None)
-        self.engine_ready()
-        n, want = self.engine.n_particles(), self.s.geometry.n_particles
-        if n != want:
-            raise EngineError(f"packing {packing}: {n} particles, but the scenario has {want}")
-        if not _settle_further(packing, self.s.protocol.max_settle_time):
-            settled = _packing_record_settled(packing)
-            if not settled:
-                warnings.warn(f"the packing {packing} did not settle when it was made (its record says so); the "
-                              "run goes on from it. A larger protocol.max_settle_time settles it further",
-                              stacklevel=3)
-            return self.report(0.0, t0, settled)
-        # the fill that wrote it stopped at its max_settle_time, and this scenario allows longer:
-        # go on settling from where it stopped
-        bar = _Progress(self.show, self.s.protocol.max_settle_time + self.second_settle_time, "settle")
-        self.use_timestep(self.coarse_timestep())
-        try:
-            t, settled = self.settle_then_restore_friction(bar, 0.0)
-        finally:
-            bar.close()
-        self.use_timestep(self.s.material.dt)
-        if not settled:
-            warnings.warn(f"the packing from {packing} did not settle within protocol.max_settle_time = "
-                          f"{self.s.protocol.max_settle_time} tau either; the run goes on from it", stacklevel=3)
-        return self.report(t, t0, settled)
 
     # ------------------------------------------------------------------ flow
 
@@ -417,7 +133,7 @@ class _Driver:
         arrest_step = None
         if math.isfinite(s.protocol.arrest_time):
             arrest_step = step0 + int(round(s.protocol.arrest_time / s.output.snapshot_interval)) * s.steps_per_snapshot
-        bar = _Progress(self.show, until, "flow", initial=(step - step0) * self.dt)
+        bar = Progress(self.show, until, "flow", initial=(step - step0) * self.dt)
         t_start = time.perf_counter()
         frames = 0
         try:
@@ -450,39 +166,6 @@ class _Driver:
             bar.close()
             self.flow_seconds = time.perf_counter() - t_start
         return frames
-
-
-def _packing_record(packing: Path) -> Path:
-    """The fill report written beside a packing (``RUN.h5.packing.json``)."""
-    return packing.with_name(packing.name + ".json")
-
-
-def _read_packing_record(packing: Path, *keys: str):
-    """The value at ``keys`` in the record a fill left beside ``packing`` (None where there is none)."""
-    try:
-        value = json.loads(_packing_record(packing).read_text())
-        for key in keys:
-            value = value[key]
-        return value
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-
-
-def _packing_record_settled(packing: Path) -> bool:
-    """Whether the fill that wrote ``packing`` settled (True where it left no record)."""
-    settled = _read_packing_record(packing, "fill_report", "settled")
-    return True if settled is None else bool(settled)
-
-
-def _settle_further(packing: Path, max_settle_time: float) -> bool:
-    """Whether a run from ``packing`` should settle it further: the fill that wrote it did not settle
-    and this run allows a longer ``max_settle_time`` than that fill had (False where it left no record,
-    so that a packing is otherwise used exactly as it was saved)."""
-    earlier = _read_packing_record(packing, "max_settle_time")
-    try:
-        return not _packing_record_settled(packing) and earlier is not None and max_settle_time > float(earlier)
-    except (TypeError, ValueError):
-        return False
 
 
 _STATE_KEYS = ("scenario_toml", "fill_report", "flow_step0", "flow_started", "engine_state")
@@ -523,7 +206,7 @@ def output_paths(out: Path, filling: bool = True) -> dict[str, Path]:
              "the run's lock": Path(out).with_name(Path(out).name + ".lock")}
     if filling:
         files["the packing file"] = paths["packing"]
-        files["the packing record"] = _packing_record(paths["packing"])
+        files["the packing record"] = packing_record_path(paths["packing"])
     return files
 
 
@@ -640,7 +323,7 @@ def _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, p
             if packing is None:
                 engine.save(paths["packing"])  # kept for reuse
                 if engine.is_root:
-                    _write_json_atomic(_packing_record(paths["packing"]), {"fill_report": asdict(report),
+                    _write_json_atomic(packing_record_path(paths["packing"]), {"fill_report": asdict(report),
                                          "max_settle_time": scenario.protocol.max_settle_time})
             if engine.is_root:
                 for stale in (paths["restart"], paths["state"]):

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from ..errors import InputError
 from ..model.scenario import Scenario, preset
-from ..simulation.driver import FAST_STEPS_PER_COLLISION
+from ..simulation.fill import FAST_STEPS_PER_COLLISION
 
 __all__ = ["Flow", "FLOWS", "FLOW_KEYS", "FLOW_BY_KEY", "Plan", "PLANS", "SERIES_FLOW", "estimate_seconds", "flow_scenario",
            "select_flows", "series_scenario"]

@@ -121,7 +121,7 @@ def test_pour_creates_every_particle_with_fresh_ids(engine_name, tmp_path):
 
 
 def test_fast_fill_rains_from_a_denser_gas_on_a_coarser_step(engine_name, tmp_path):
-    from granel.simulation.driver import FAST_GAS_PHI
+    from granel.simulation.fill import FAST_GAS_PHI
 
     scenario = tiny_push(protocol__fill="fast", geometry__n_particles=300, protocol__max_settle_time=8.0)
     gas_top = scenario.geometry.settled_height(FAST_GAS_PHI)

@@ -1,0 +1,297 @@
+"""Filling a container and settling the packing: the phases before a flow (``protocol.fill``: rain, fast, pour).
+
+:class:`Filling` holds the fill phases of the driver (:mod:`granel.simulation.driver`, whose ``_Driver``
+builds on it): build the container, rain a gas (``rain``; ``fast``: a denser gas on a coarser time step)
+or pour batches (``pour``), settle frictionless until the kinetic energy per particle is below
+``protocol.settle_ke`` (quenching a landed packing), restore the study's friction, settle briefly, and
+report the packing (:class:`FillReport`); or start from a packing an earlier run settled.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import EngineError
+from ..measurement import bulk_packing_fraction
+from .triggers import Progress
+
+__all__ = ["FillReport", "Filling"]
+
+BOX_BOTTOM = -10.0  #: bottom of the simulation box (d), room for particles falling out of the slit
+SETTLE_CHUNK = 0.5  #: tau between kinetic-energy checks while settling
+QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench from here on
+QUENCH_EVERY = 2.0  #: tau between quenches of a settling packing
+POUR_BATCH = 0.1  #: tau between batches of a pour
+POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
+#: packing fraction of the gas a ``fast`` fill rains from: well below the 0.38 at which random sequential
+#: addition jams (granel.simulation.engines.insertion places it; LAMMPS's create_atoms random, which ``rain`` uses,
+#: placed 2,000 spheres at 0.24 but not at 0.30 with 1,000 tries each)
+FAST_GAS_PHI = 0.22
+#: a ``fast`` fill integrates on a time step of the collision time over this many steps (the study's
+#: time step resolves a collision in 50; at 25 the head-on restitution is within gamma_n dt (1 + e) / (2 e),
+#: 1.1 %, of the exact one (tests/engines/test_conformance_physics.py), and the
+#: material's own limit is 20), and goes back to the scenario's time step before the flow
+FAST_STEPS_PER_COLLISION = 25
+INSERT_EPS = 1e-3  #: d, gap between an inserted particle and a wall
+
+
+@dataclass
+class FillReport:
+    """What filling and settling gave: packing fraction, time and height."""
+
+    n_particles: int
+    bulk_phi: float
+    settle_time: float
+    height: float
+    wall_seconds: float
+    settled: bool = True
+
+    def __str__(self):
+        text = (
+            f"filled {self.n_particles} particles, {'settled in' if self.settled else 'stopped settling after'} "
+            f"{self.settle_time:.1f} tau "
+            f"({self.wall_seconds:.0f} s): packing {self.height:.1f} d high, bulk phi = {self.bulk_phi:.3f}"
+        )
+        return text if self.settled else text + " (NOT settled: kinetic energy above protocol.settle_ke)"
+
+
+class Filling:
+    """The fill phases of a driver (the attributes it sets: scenario ``s``, ``engine``, ``container``, ``law``,
+    ``dt``, ``max_id``, ``lock``, ``progress``)."""
+
+
+    def engine_ready(self):
+        """The engine is built (and knows its MPI rank): the root takes the run's lock."""
+        if self.lock is not None and self.engine.is_root:
+            self.lock.acquire()
+
+    @property
+    def gas_top(self) -> float:
+        """Top of the region the particles are rained or poured from (d): ``fill_top``, or for a ``fast``
+        fill the height of a gas at :data:`FAST_GAS_PHI` of the packing's particles."""
+        g = self.s.geometry
+        if self.s.protocol.fill != "fast":
+            return g.fill_top
+        return g.settled_height(FAST_GAS_PHI)
+
+    def build(self):
+        self.engine.build(self.container, self.law, dt=self.dt, gravity=1.0, bottom=BOX_BOTTOM, top=self.gas_top + 2.0)
+        self.engine_ready()
+
+    def _insert(self, block, n, seed, velocity, max_tries):
+        m = self.s.material
+        ids = self.engine.insert_random(block, n, seed=seed, diameter=m.diameter, density=m.density,
+                                        velocity=velocity, min_distance=m.diameter, max_tries=max_tries)
+        if len(ids) and ids.min() <= self.max_id:
+            raise EngineError(f"engine {self.engine.name} gave a new particle the used id {int(ids.min())}")
+        if len(ids):
+            self.max_id = int(ids.max())
+        return len(ids)
+
+    def _insert_gas(self, block, n: int) -> int:
+        """``n`` spheres at random without overlap in ``block``, placed by granel (granel.simulation.engines.insertion:
+        the same positions for every engine and rank count, in time linear in n; LAMMPS's create_atoms
+        random took 0.9 s for 4,000 spheres and 13.8 s for 16,000) and inserted at rest in one call."""
+        import numpy as np
+
+        from .engines.insertion import random_positions
+
+        m = self.s.material
+        lo = np.array([block.lo[0], 0.0, block.lo[2]])
+        hi = np.array([block.hi[0], self.s.geometry.depth, block.hi[2]])
+        x = random_positions(np.zeros((0, 3)), lo, hi, n, m.diameter, 1000, self.s.seed, self.s.geometry.depth)
+        if len(x) == 0:
+            return 0
+        ids = self.engine.insert(x, np.zeros_like(x), np.zeros_like(x), diameter=m.diameter, density=m.density)
+        if ids.min() <= self.max_id:
+            raise EngineError(f"engine {self.engine.name} gave a new particle the used id {int(ids.min())}")
+        self.max_id = int(ids.max())
+        return len(ids)
+
+    def rain(self):
+        g, r = self.s.geometry, self.s.material.diameter / 2.0
+        top = self.gas_top
+        block = self.container.interior(r + INSERT_EPS, top, margin=r + INSERT_EPS)
+        if self.s.protocol.fill == "fast":
+            placed = self._insert_gas(block, g.n_particles)
+        else:
+            placed = self._insert(block, g.n_particles, self.s.seed, (0.0, 0.0, 0.0), 1000)
+        if placed != g.n_particles:
+            raise EngineError(
+                f"{self.s.protocol.fill} fill placed {placed} of {g.n_particles} particles without overlap below "
+                f"z = {top:.4g} d; raise geometry.fill_top (a loose gas needs about three times the packing's "
+                "height) or use protocol.fill = 'pour'"
+            )
+
+    def pour(self, bar: Progress) -> float:
+        g, p = self.s.geometry, self.s.protocol
+        r = self.s.material.diameter / 2.0
+        block = self.container.interior(g.fill_top - 2.0, g.fill_top, margin=r + INSERT_EPS)
+        owed, seed, t = 0.0, self.s.seed, 0.0
+        while self.engine.n_particles() < g.n_particles:
+            owed += p.pour_rate * POUR_BATCH
+            n_new = min(int(owed), g.n_particles - self.engine.n_particles())
+            if n_new > 0:
+                seed += 1
+                owed -= self._insert(block, n_new, seed, (0.0, 0.0, -POUR_SPEED), 200)
+            self.engine.advance(self.steps(POUR_BATCH))
+            t += POUR_BATCH
+            bar.advance_to(t, f"pouring: {self.engine.n_particles()}/{g.n_particles} particles")
+        return t
+
+    def settle(self, max_time: float, bar: Progress, t_offset: float, label: str) -> tuple[float, bool]:
+        """Run until the kinetic energy per particle is below ``protocol.settle_ke``; returns (time, settled).
+
+        Once the particles have landed (KE below QUENCH_BELOW) the packing is quenched every QUENCH_EVERY
+        tau: a frictionless packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective
+        rearrangements, and rolling rattlers never stop. (Quenching sooner or more often does not help:
+        quenched every 0.5 tau from its landing, the demo tall silo settled in 38.5 tau instead of 36;
+        the motion that remains is the packing finding its last contacts, at constant phi, and a
+        quench restarts it from rest; docs/reproduce.md.) The criterion is read at least one chunk
+        after a quench, so a packing out of equilibrium shows its motion again.
+        """
+        tol = self.s.protocol.settle_ke
+        t, last_quench = 0.0, None
+        while True:
+            self.engine.advance(self.steps(SETTLE_CHUNK))
+            t += SETTLE_CHUNK
+            n = self.engine.n_particles()
+            ke = self.engine.kinetic_energy() / n if n else 0.0
+            bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d")
+            if ke < tol:
+                return t, True
+            if t >= max_time - 1e-9:
+                return t, False
+            if ke < QUENCH_BELOW and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
+                self.engine.quench()
+                last_quench = t
+
+    def coarse_timestep(self):
+        """A ``fast`` fill's time step (tau): the collision time over FAST_STEPS_PER_COLLISION, never finer
+        than the scenario's; the scenario's for the other fills."""
+        m = self.s.material
+        if self.s.protocol.fill != "fast":
+            return m.dt
+        return max(m.dt, m.collision_time() / FAST_STEPS_PER_COLLISION)
+
+    def use_timestep(self, dt: float):
+        if dt != self.dt:
+            self.engine.set_timestep(dt)
+            self.dt = dt
+
+    def fill(self) -> FillReport:
+        s, p = self.s, self.s.protocol
+        t0 = time.perf_counter()
+        self.build()
+        self.use_timestep(self.coarse_timestep())
+        self.engine.set_friction(p.settle_friction, p.settle_friction)
+        pour_estimate = s.geometry.n_particles / p.pour_rate if p.fill == "pour" else 0.0
+        bar = Progress(self.show, pour_estimate + p.max_settle_time + self.second_settle_time, "fill+settle")
+        try:
+            poured = 0.0
+            if p.fill in ("rain", "fast"):
+                self.rain()
+            else:
+                poured = self.pour(bar)
+            t, settled = self.settle_then_restore_friction(bar, poured)
+        finally:
+            bar.close()
+        self.use_timestep(s.material.dt)
+        report = self.report(poured + t, t0, settled)
+        if not settled:
+            warnings.warn(
+                f"the packing did not settle within protocol.max_settle_time = {p.max_settle_time} tau (kinetic "
+                f"energy per particle above protocol.settle_ke = {p.settle_ke}); the run goes on from it. To settle "
+                "it further, run again with --packing RUN.h5.packing and a larger protocol.max_settle_time",
+                stacklevel=3,
+            )
+        return report
+
+    def settle_then_restore_friction(self, bar: Progress, t_offset: float) -> tuple[float, bool]:
+        """Settle with ``protocol.settle_friction``, then restore the law's friction and let the packing
+        come to rest again; returns (time taken, whether the first phase settled)."""
+        p = self.s.protocol
+        self.engine.set_friction(p.settle_friction, p.settle_friction)
+        t, settled = self.settle(p.max_settle_time, bar, t_offset, f"settling, friction {p.settle_friction:g}")
+        self.engine.quench()
+        self.engine.set_friction(self.law.mu_particles, self.law.mu_walls)
+        # with friction the packing barely moves; rolling rattlers (no rolling resistance in this model)
+        # keep a small kinetic energy, so this phase is short and ends with a quench
+        t2, _ = self.settle(self.second_settle_time, bar, t_offset + t, "settling, study's friction")
+        self.engine.quench()
+        self.engine.refresh()
+        return t + t2, settled
+
+    @property
+    def second_settle_time(self) -> float:
+        return max(2.0, 0.1 * self.s.protocol.max_settle_time)
+
+    def report(self, settle_time: float, t0: float, settled: bool = True) -> FillReport:
+        frame = self.engine.snapshot(0.0, contacts=False)
+        phi, height = bulk_packing_fraction(frame) if frame is not None else (float("nan"), float("nan"))
+        return FillReport(self.engine.n_particles(), phi, settle_time, height, time.perf_counter() - t0, settled)
+
+    def from_packing(self, packing: Path) -> FillReport:
+        t0 = time.perf_counter()
+        self.engine.restore(packing, self.container, self.law, dt=self.dt, gravity=1.0, state=None)
+        self.engine_ready()
+        n, want = self.engine.n_particles(), self.s.geometry.n_particles
+        if n != want:
+            raise EngineError(f"packing {packing}: {n} particles, but the scenario has {want}")
+        if not _settle_further(packing, self.s.protocol.max_settle_time):
+            settled = _packing_record_settled(packing)
+            if not settled:
+                warnings.warn(f"the packing {packing} did not settle when it was made (its record says so); the "
+                              "run goes on from it. A larger protocol.max_settle_time settles it further",
+                              stacklevel=3)
+            return self.report(0.0, t0, settled)
+        # the fill that wrote it stopped at its max_settle_time, and this scenario allows longer:
+        # go on settling from where it stopped
+        bar = Progress(self.show, self.s.protocol.max_settle_time + self.second_settle_time, "settle")
+        self.use_timestep(self.coarse_timestep())
+        try:
+            t, settled = self.settle_then_restore_friction(bar, 0.0)
+        finally:
+            bar.close()
+        self.use_timestep(self.s.material.dt)
+        if not settled:
+            warnings.warn(f"the packing from {packing} did not settle within protocol.max_settle_time = "
+                          f"{self.s.protocol.max_settle_time} tau either; the run goes on from it", stacklevel=3)
+        return self.report(t, t0, settled)
+
+
+def packing_record_path(packing: Path) -> Path:
+    """The fill report written beside a packing (``RUN.h5.packing.json``)."""
+    return packing.with_name(packing.name + ".json")
+
+
+def _read_packing_record(packing: Path, *keys: str):
+    """The value at ``keys`` in the record a fill left beside ``packing`` (None where there is none)."""
+    try:
+        value = json.loads(packing_record_path(packing).read_text())
+        for key in keys:
+            value = value[key]
+        return value
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _packing_record_settled(packing: Path) -> bool:
+    """Whether the fill that wrote ``packing`` settled (True where it left no record)."""
+    settled = _read_packing_record(packing, "fill_report", "settled")
+    return True if settled is None else bool(settled)
+
+
+def _settle_further(packing: Path, max_settle_time: float) -> bool:
+    """Whether a run from ``packing`` should settle it further: the fill that wrote it did not settle
+    and this run allows a longer ``max_settle_time`` than that fill had (False where it left no record,
+    so that a packing is otherwise used exactly as it was saved)."""
+    earlier = _read_packing_record(packing, "max_settle_time")
+    try:
+        return not _packing_record_settled(packing) and earlier is not None and max_settle_time > float(earlier)
+    except (TypeError, ValueError):
+        return False

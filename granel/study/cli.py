@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..cli import under_launcher
+from ..simulation.engines.mpi import under_launcher
 from ..errors import InputError
 from ..simulation.engines import ENGINES
 

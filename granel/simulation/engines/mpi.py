@@ -9,13 +9,14 @@ launcher does the same thing directly: ``mpirun -n 64 granel run ...`` or
 
 from __future__ import annotations
 
+import os
 import shutil
 import sys
 from pathlib import Path
 
 from ...errors import EngineUnavailableError
 
-__all__ = ["mpiexec_path"]
+__all__ = ["launcher_rank", "mpiexec_path", "under_launcher"]
 
 
 def mpiexec_path() -> str:
@@ -29,3 +30,23 @@ def mpiexec_path() -> str:
             "no mpiexec found; install the LAMMPS extra (pip install -e .[lammps]), which brings mpich"
         )
     return found
+
+
+#: rank variables that MPI launchers set for the processes they start (MPICH/Hydra, Open MPI, PMIx, MVAPICH)
+_MPI_RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK", "MV2_COMM_WORLD_RANK")
+#: Slurm's task number, also set in a batch script outside srun (so it does not mean "under a launcher")
+_SLURM_RANK_VARIABLE = "SLURM_PROCID"
+
+
+def launcher_rank() -> int:
+    """This process's MPI rank as the launcher (mpiexec, mpirun, srun) announced it; 0 outside MPI."""
+    for name in (*_MPI_RANK_VARIABLES, _SLURM_RANK_VARIABLE):
+        value = os.environ.get(name)
+        if value is not None and value.strip().isdigit():
+            return int(value)
+    return 0
+
+
+def under_launcher() -> bool:
+    """Whether an MPI launcher (mpiexec, mpirun, srun) started this process."""
+    return any(os.environ.get(name) is not None for name in _MPI_RANK_VARIABLES)

@@ -1,0 +1,188 @@
+"""``granel measure``, ``granel tracers`` and ``granel plot``: fields, Lagrangian elements and maps of a run."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from ..errors import InputError, MissingInputError, OutputExistsError
+from ..files.publish import refuse_inputs_as_outputs
+
+__all__ = ['add_measure', 'add_tracers', 'add_plot']
+
+
+def add_measure(sub):
+    p = sub.add_parser(
+        "measure",
+        help="measure granular elements (phi, stress, mu, velocity gradient, I0, ...) on every frame of a run",
+        description=(
+            "Measure the granular elements of a run on a grid of cells and write the fields, one record per "
+            "frame (or per time window), to a netCDF file with units and descriptions in its attributes."
+        ),
+        epilog="example: granel measure run.h5 --out fields.nc --window 20 --plot fields.png",
+    )
+    p.add_argument("run", type=Path, help="run file (HDF5, written by granel)")
+    p.add_argument("--out", "-o", type=Path, required=True, help="fields file to write (netCDF-4, .nc)")
+    p.add_argument("--cell", nargs=3, type=float, metavar=("DX", "DY", "DZ"), default=(2.5, 8.0, 2.5),
+                   help="cell size in d (default 2.5 8 2.5; along the periodic y axis the cell is fitted to the period)")
+    p.add_argument("--block", nargs=3, type=int, metavar=("BX", "BY", "BZ"),
+                   help="measure larger elements of BX x BY x BZ cells, e.g. 2 1 2 for the study's 5d x 8d x 5d boxes")
+    p.add_argument("--block-stride", nargs=3, type=int, metavar=("SX", "SY", "SZ"),
+                   help="step between blocks in cells (default: the block size; 1 1 1 for overlapping blocks)")
+    p.add_argument("--window", type=int, default=1, metavar="N",
+                   help="average N consecutive frames (tensors first, derived fields after); default 1")
+    p.add_argument("--window-stride", type=int, metavar="S", help="start a new window every S frames (default N)")
+    p.add_argument("--frames", metavar="SEL", help="frames to measure: START:STOP[:STEP] or a list 0,5,9 (default all); "
+                        "write a selection that starts with '-' as --frames=-10:")
+    p.add_argument("--min-particles", type=int, default=4, help="fewest particles for a velocity-gradient fit (default 4)")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="also draw maps of phi, p, mu and |D0| of the last record")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="measure frames in N processes (results identical to one process); default 1")
+    p.add_argument("--threads", type=int, metavar="T",
+                   help="threads per process for the per-cell sums (results identical for any T); "
+                        "default: the cores this process may use, shared out among the --workers (1 per task "
+                        "with --scheduler)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="measure on a Dask cluster: the scheduler's address, e.g. tcp://host:8786 (needs "
+                        "pip install 'granel[dask]'; every worker must see the run file at the same path)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_measure)
+
+
+def _cmd_measure(args) -> int:
+    from ..files.fields import FieldsWriter
+    from ..plotting import field_maps
+    from ..measurement.run import measure_run, parse_frames, window_groups
+    from ..files.fields import provenance
+    from ..files.runfile import load
+
+    if args.plot is not None and args.plot.suffix.lower() != ".png":
+        raise InputError(f"--plot {args.plot}: the figure is written as PNG; give a name ending in .png")
+    if args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    if args.threads is not None and args.threads < 1:
+        raise InputError(f"--threads must be at least 1, got {args.threads}")
+    if args.scheduler is not None and args.workers > 1:
+        raise InputError("--scheduler measures on a Dask cluster and --workers in local processes: give one of them")
+    if args.block_stride is not None and args.block is None:
+        raise InputError("--block-stride steps between blocks, so it needs --block BX BY BZ (the block size in cells)")
+    refuse_inputs_as_outputs({"--out": args.out, "--plot": args.plot}, {"the run file": args.run})
+    run = load(args.run)
+    frames = parse_frames(args.frames, len(run))
+    groups = window_groups(frames, args.window, args.window_stride)
+    if not groups:
+        raise InputError(
+            f"the selection holds {len(frames)} frames, fewer than one window of {args.window}; nothing written"
+        )
+    measured = sorted({k for group in groups for k in group})
+    attrs = {
+        **provenance(run, measured),
+        "cell": list(args.cell),
+        "block": list(args.block) if args.block else "",
+        "block_stride": list(args.block_stride) if args.block_stride else "",
+        "window": args.window,
+        "window_stride": args.window_stride or args.window,
+        "min_particles": args.min_particles,
+    }
+    last = None
+    with FieldsWriter(args.out, attrs=attrs, overwrite=args.overwrite) as writer:  # refuses an existing --out
+        for ds in measure_run(
+            run, cell=tuple(args.cell), frames=frames, window=args.window, window_stride=args.window_stride,
+            progress=not args.quiet, workers=args.workers, block=args.block, block_stride=args.block_stride,
+            min_particles=args.min_particles, threads=args.threads, scheduler=args.scheduler,
+        ):
+            writer.append(ds)
+            last = ds
+    print(f"wrote {writer.n_records} records on a {dict(last.sizes)} grid to {args.out}")
+    if args.plot is not None:
+        field_maps(last, args.plot)
+        print(f"wrote maps of the last record (t = {last.attrs['time']:.2f} tau) to {args.plot}")
+    return 0
+
+
+def add_tracers(sub):
+    p = sub.add_parser(
+        "tracers",
+        help="follow Lagrangian granular elements: positions, fields (phi, mu, p, |D0|, I0) and Hencky strain",
+        description=(
+            "Seed tracers on a lattice in x-z, advect them with the measured mean velocity v0, sample the measured "
+            "fields along them, and fit the deformation gradient of the particles labelled around each at the "
+            "start (polar decomposition, Hencky strain). Writes a netCDF file with dims tracer, time, i, j."
+        ),
+        epilog="example: granel tracers run.h5 --fields fields.nc --out tracers.nc",
+    )
+    p.add_argument("run", type=Path, help="run file (HDF5)")
+    p.add_argument("--fields", type=Path, required=True, help="fields file of the same run (granel measure, no --window)")
+    p.add_argument("--out", "-o", type=Path, required=True, help="tracer histories to write (netCDF)")
+    p.add_argument("--spacing", type=float, default=5.0, help="seed lattice spacing in x and z, d (default 5)")
+    p.add_argument("--start", type=int, default=0, help="record where tracers start and particles are labelled (default 0)")
+    p.add_argument("--window", type=int, default=1, help="average the sampled fields over N snapshots (default 1)")
+    p.add_argument("--min-particles", type=int, default=8, help="an element ends with fewer labelled particles (default 8)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_tracers)
+
+
+def _cmd_tracers(args) -> int:
+    from ..files.fields import check_replaceable_netcdf, load_fields
+    from ..files.publish import publish, temporary_beside
+    from ..files.runfile import load
+    from ..lagrangian.tracers import Tracers
+
+    refuse_inputs_as_outputs({"--out": args.out}, {"the run file": args.run, "--fields": args.fields})
+    if args.out.exists() and not args.overwrite:
+        raise OutputExistsError(f"{args.out} exists; choose another --out or pass --overwrite")
+    check_replaceable_netcdf(args.out, "granel tracers")
+    if args.out.is_dir():
+        raise InputError(f"--out {args.out} is a directory; give a file name (e.g. {args.out}/tracers.nc)")
+    if not args.out.parent.is_dir():
+        raise MissingInputError(f"--out {args.out}: the folder {args.out.parent} does not exist; create it first")
+    tracers = Tracers(spacing=args.spacing, start=args.start, min_particles=args.min_particles, window=args.window)
+    with load(args.run) as run:
+        fields = load_fields(args.fields)
+        history = tracers.compute(run, fields, progress=not args.quiet).history
+    history.attrs.update(run_file=os.path.abspath(args.run), fields_file=os.path.abspath(args.fields))
+    part = temporary_beside(args.out)
+    try:
+        history.to_netcdf(part)
+        publish(part, args.out, args.overwrite)
+    except BaseException:
+        if part.exists():
+            part.unlink()
+        raise
+    alive = history.alive.values.astype(bool)
+    print(f"wrote {args.out}: {history.sizes['tracer']} tracers over {history.sizes['time']} snapshots; "
+          f"{int(alive[:, -1].sum())} still inside the flow at the end")
+    return 0
+
+
+def add_plot(sub):
+    p = sub.add_parser("plot", help="draw maps of measured fields from a fields file as a PNG",
+                       description="Draw x-z maps of measured fields (averaged over y) at one time of a fields file.")
+    p.add_argument("fields", type=Path, help="fields file written by `granel measure`")
+    p.add_argument("--out", "-o", type=Path, required=True, help="PNG file to write")
+    p.add_argument("--time-index", type=int, default=-1, help="which record (default -1, the last)")
+    p.add_argument("--vars", nargs="+", default=["phi", "p", "mu", "D0_norm"], help="variables to map")
+    p.set_defaults(func=_cmd_plot)
+
+
+def _cmd_plot(args) -> int:
+    from ..files.fields import load_fields
+    from ..plotting import field_maps
+
+    refuse_inputs_as_outputs({"--out": args.out}, {"the fields file": args.fields})
+    if args.out.suffix.lower() != ".png":
+        raise InputError(f"--out {args.out}: the figure is written as PNG; give a name ending in .png")
+    ds = load_fields(args.fields)
+    missing = [name for name in args.vars if name not in ds]
+    if missing:
+        raise InputError(f"--vars: {', '.join(missing)} not in {args.fields}; it holds {', '.join(ds.data_vars)}")
+    n = ds.sizes["time"]
+    if not -n <= args.time_index < n:
+        raise InputError(f"--time-index {args.time_index} is outside the file's {n} records")
+    rec = ds.isel(time=args.time_index)
+    rec.attrs["time"] = float(rec.time)
+    field_maps(rec, args.out, variables=args.vars)
+    print(f"wrote {args.out}")
+    return 0

@@ -1,0 +1,222 @@
+"""What each stage of a reproduction computes (the functions :class:`~granel.study.stages.StageStore` runs and
+caches): measuring a run on cells and boxes, following tracers, the element-size study, the analysis, the
+size series and the figures. :mod:`granel.study.reproduce` chains them."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import ANALYSIS_VERSION
+from ..errors import InputError
+from ..model.scenario import Scenario
+from .plans import FLOW_BY_KEY, FLOWS, SERIES_FLOW, Plan
+from .drawing import draw_figures
+from .stages import StageResult
+
+__all__ = ["BOX_BLOCK"]
+
+#: the study's larger elements: 2 x 1 x 2 cells of 2.5d x 8d x 2.5d
+BOX_BLOCK = (2, 1, 2)
+
+
+def measure_stage(run_path: Path, progress: bool = True):
+    """Measure every frame of a run on 2.5d cells and on 5d boxes (instantaneous), in one pass."""
+
+    def compute(folder: Path, resume: bool) -> list[str]:
+        from tqdm.auto import tqdm
+
+        from ..files.fields import FieldsWriter, provenance
+        from ..files.runfile import load
+        from ..measurement import CellGrid, Measurement
+
+        with load(run_path) as run:
+            frames = list(range(len(run)))
+            grid = CellGrid.for_box(run[0].box)
+            attrs = {**provenance(run, frames), "cell": [2.5, 8.0, 2.5], "window": 1, "window_stride": 1,
+                     "min_particles": 4}
+            cells = FieldsWriter(folder / "cells.nc", attrs={**attrs, "block": ""}, overwrite=True)
+            boxes = FieldsWriter(folder / "boxes.nc", attrs={**attrs, "block": list(BOX_BLOCK)}, overwrite=True)
+            bar = tqdm(total=len(frames), unit="frame", desc=f"measure {run_path.parent.name}", file=sys.stderr,
+                       dynamic_ncols=True, disable=not progress)
+            both = Measurement(grid, blocks=(None, BOX_BLOCK))  # cells and boxes from the same cell sums
+            try:
+                for k in frames:
+                    frame = run[k]
+                    cell_fields, box_fields = both.compute(frame)
+                    cells.append(cell_fields)
+                    boxes.append(box_fields)
+                    bar.update(1)
+                    bar.set_postfix_str(f"t = {frame.time:.2f} tau")
+                cells.close()
+                boxes.close()
+            except BaseException:
+                cells.abort()
+                boxes.abort()
+                raise
+            finally:
+                bar.close()
+        return ["cells.nc", "boxes.nc"]
+
+    return compute
+
+
+def tracers_stage(run_path: Path, cells_path: Path, progress: bool = True):
+    """Lagrangian elements on a 5d lattice from t = 0, over the whole run."""
+
+    def compute(folder: Path, resume: bool) -> list[str]:
+        import xarray as xr
+
+        from ..files.fields import load_fields
+        from ..files.runfile import load
+        from ..lagrangian.tracers import Tracers
+
+        with load(run_path) as run:
+            try:
+                history = Tracers(spacing=5.0, start=0).compute(run, load_fields(cells_path), progress=progress).history
+            except InputError as exc:  # a packing too shallow for one 5d element: no tracer, and the report says why
+                history = xr.Dataset(attrs={"no_tracers": str(exc)})
+        history.to_netcdf(folder / "tracers.nc")
+        return ["tracers.nc"]
+
+    return compute
+
+
+def sizes_stage(flows: dict, plan: Plan, progress: bool = True):
+    """The element-size study: a few steady frames of every flow, measured on cells of 1d to 10d."""
+
+    def compute(folder: Path, resume: bool) -> list[str]:
+        from tqdm.auto import tqdm
+
+        from .analysis import inside_from, size_statistics, steady_of
+        from ..files.fields import load_fields
+        from ..measurement import CellGrid, measure
+        from ..files.runfile import load
+
+        chosen = {}
+        for key, (run_path, cells_path) in flows.items():
+            with load(run_path) as run:
+                window, _ = steady_of(run, FLOW_BY_KEY[key].protocol, plan)
+            if window is not None:
+                chosen[key] = np.unique(np.linspace(window.start, window.stop - 1, plan.size_frames).round().astype(int))
+        bar = tqdm(total=len(plan.element_sizes) * sum(len(v) for v in chosen.values()), unit="measurement",
+                   desc="element sizes", file=sys.stderr, dynamic_ncols=True, disable=not progress)
+        samples = {size: [] for size in plan.element_sizes}
+        try:
+            for key, frames in chosen.items():
+                run_path, cells_path = flows[key]
+                reference = load_fields(cells_path)
+                with load(run_path) as run:
+                    for k in frames:
+                        frame = run[int(k)]
+                        for size in plan.element_sizes:
+                            grid = CellGrid.for_box(frame.box, (size, 8.0, size), align=(frame.box.lo[0], 0.0, 0.0))
+                            ds = measure(frame, grid)
+                            samples[size].append((ds, inside_from(reference.isel(time=int(k)), ds)))
+                            bar.update(1)
+        finally:
+            bar.close()
+        result = {"flows": {k: v.tolist() for k, v in chosen.items()}, "threshold": plan.coaxiality_threshold,
+                  "sizes": [{"size": size, **size_statistics(samples[size], plan.coaxiality_threshold)}
+                            for size in plan.element_sizes]}
+        (folder / "sizes.json").write_text(json.dumps(result, indent=1))
+        return ["sizes.json"]
+
+    return compute
+
+
+def open_flows(sims: dict, measured: dict, tracked: dict) -> dict:
+    """Everything the analysis and the figures read, opened: runs, fields, tracers."""
+    import xarray as xr
+
+    from ..files.fields import load_fields
+    from ..files.runfile import load
+
+    flows = {}
+    for flow in FLOWS:
+        if flow.key not in measured:
+            continue
+        flows[flow.key] = {
+            "run": load(sims[f"sim-{flow.key}"].path("run.h5")),
+            "cells": load_fields(measured[flow.key].path("cells.nc")),
+            "boxes": load_fields(measured[flow.key].path("boxes.nc")),
+            "tracers": xr.load_dataset(tracked[flow.key].path("tracers.nc")),
+            "label": flow.label, "study_time": flow.study_time,
+        }
+        scenario = Scenario.from_toml(sims[f"sim-{flow.key}"].path("scenario.toml").read_text())
+        boundary = scenario.flow_protocol().boundary(scenario)
+        if boundary is not None:  # (frozen_below, speed): a moving boundary, left out of the statistics
+            flows[flow.key]["pusher"] = boundary
+    return flows
+
+
+def close_flows(flows: dict) -> None:
+    for f in flows.values():
+        f["run"].close()
+
+
+def analysis_stage(sims, measured, tracked, sizes, plan, progress=True, series: StageResult | None = None):
+    def compute(folder: Path, resume: bool) -> list[str]:
+        from .analysis import analyse
+
+        flows = open_flows(sims, measured, tracked)
+        try:
+            numbers = analyse(flows, plan, json.loads(sizes.path("sizes.json").read_text()), progress=progress)
+        finally:
+            close_flows(flows)
+        if series is not None:
+            numbers["size_series"] = json.loads(series.path("series.json").read_text())["series"]
+        (folder / "numbers.json").write_text(json.dumps(numbers, indent=1))
+        return ["numbers.json"]
+
+    return compute
+
+
+def series_stage(widths: list[tuple[float, int, StageResult, StageResult, StageResult]], plan: Plan, progress=True):
+    """The size series' numbers: each width's tall drain analysed on its own, as the main flows are."""
+
+    def compute(folder: Path, resume: bool) -> list[str]:
+        import xarray as xr
+
+        from .analysis import analyse
+        from ..files.fields import load_fields
+        from ..files.runfile import load
+
+        entries = []
+        for width, n, sim, meas, trac in widths:
+            if progress:
+                print(f"      size series: the tall drain {width:g}d wide ({n} particles)", file=sys.stderr, flush=True)
+            flow = {"run": load(sim.path("run.h5")), "cells": load_fields(meas.path("cells.nc")),
+                    "boxes": load_fields(meas.path("boxes.nc")), "tracers": xr.load_dataset(trac.path("tracers.nc")),
+                    "label": f"{SERIES_FLOW.label}, {width:g}d wide", "study_time": SERIES_FLOW.study_time}
+            try:
+                numbers = analyse({SERIES_FLOW.key: flow}, plan)
+            finally:
+                flow["run"].close()
+            entries.append({"width": width, "n_particles": n, "flows": numbers["flows"],
+                            "pooled": numbers.get("pooled"), "lagrangian": numbers.get("lagrangian")})
+        (folder / "series.json").write_text(json.dumps({"flow": SERIES_FLOW.key, "series": entries}, indent=1))
+        return ["series.json"]
+
+    return compute
+
+
+def figures_stage(sims, measured, tracked, analysis, plan, progress=True):
+    def compute(folder: Path, resume: bool) -> list[str]:
+        numbers = json.loads(analysis.path("numbers.json").read_text())
+        flows = open_flows(sims, measured, tracked)
+        try:
+            return draw_figures(flows, numbers, folder, plan, progress)
+        finally:
+            close_flows(flows)
+
+    return compute
+
+
+def figures_inputs(analysis: StageResult, sims: dict) -> dict:
+    """What the figures depend on: the numbers and the runs (whose frames some figures draw)."""
+    return {"analysis": analysis.digest, "runs": [sims[f"sim-{f.key}"].digest for f in FLOWS if f"sim-{f.key}" in sims],
+            "analysis_version": ANALYSIS_VERSION}

@@ -60,7 +60,7 @@ def _stress(delta, gamma):
 
 
 def test_3d_and_in_plane_angles_differ_by_the_known_tilt():
-    from granel.study.analysis import coaxiality_readings
+    from granel.study.readings import coaxiality_readings
     from granel.study.postulates import mean_coaxiality
 
     delta, gamma = math.radians(10.0), math.radians(30.0)
@@ -85,7 +85,7 @@ def _alternating(n, phi_deg=15.0):
 
 
 def test_windows_of_tensors_against_windows_of_angles():
-    from granel.study.analysis import coaxiality_readings
+    from granel.study.readings import coaxiality_readings
 
     boxes = _alternating(60)
     found = coaxiality_readings(boxes, 0.01, n_boot=50)
@@ -103,7 +103,7 @@ def test_windows_of_tensors_against_windows_of_angles():
 def test_overlapping_windows_are_resampled_as_correlated():
     """Blocks of overlapping windows span at least the window (the snapshots two windows share), and
     the independent samples they claim are no more than the disjoint windows that fit."""
-    from granel.study.analysis import coaxiality_readings
+    from granel.study.readings import coaxiality_readings
 
     rng = np.random.default_rng(0)
     n = 120
@@ -120,7 +120,7 @@ def test_overlapping_windows_are_resampled_as_correlated():
 
 
 def test_too_few_disjoint_windows_give_no_interval():
-    from granel.study.analysis import coaxiality_readings
+    from granel.study.readings import coaxiality_readings
 
     found = coaxiality_readings(_alternating(30), 0.01, n_boot=50)
     one = found["window20_tensors_disjoint_xz"]
@@ -129,7 +129,7 @@ def test_too_few_disjoint_windows_give_no_interval():
 
 
 def test_threshold_verdicts_name_the_thresholds_where_each_verdict_holds():
-    from granel.study.analysis import threshold_verdicts
+    from granel.study.readings import threshold_verdicts
 
     def row(t, low, high):
         e = {"value": (low + high) / 2, "low": low, "high": high}
@@ -171,7 +171,7 @@ def _silo(n_t=6, width=20.0, surface=25.0, low_column=3, low_surface=20.0, near_
 
 def _boxes(cells, near_angle=40.0, far_angle=10.0):
     """5d boxes over the cells (2 x 2 blocks), angle ``near_angle`` in the boxes that hold a near cell."""
-    from granel.study.analysis import boundary_distance
+    from granel.study.boundaries import boundary_distance
 
     xb = cells.x.values.reshape(-1, 2).mean(axis=1)
     zb = cells.z.values.reshape(-1, 2).mean(axis=1)
@@ -187,7 +187,7 @@ def _boxes(cells, near_angle=40.0, far_angle=10.0):
 
 
 def test_free_surface_and_boundary_distance():
-    from granel.study.analysis import boundary_distance, free_surface
+    from granel.study.boundaries import boundary_distance, free_surface
 
     cells, near, filled = _silo()
     surface = free_surface(cells)
@@ -206,7 +206,7 @@ def test_free_surface_and_boundary_distance():
 
 
 def test_the_wall_test_removes_the_near_boundary_cells():
-    from granel.study.analysis import away_from_walls
+    from granel.study.boundaries import away_from_walls
     from granel.study.postulates import mu_inside, phi_I0_fit
 
     cells, near, filled = _silo()
@@ -225,7 +225,7 @@ def test_the_wall_test_removes_the_near_boundary_cells():
     coax = at5["coaxiality"]["readings"]
     assert coax["instantaneous_3d"]["estimate"]["value"] == pytest.approx(10.0)
     assert coax["instantaneous_xz"]["estimate"]["value"] == pytest.approx(5.0)
-    from granel.study.analysis import coaxiality_readings
+    from granel.study.readings import coaxiality_readings
 
     every_box = coaxiality_readings(boxes, 0.01, n_boot=60)["instantaneous_3d"]["estimate"]["value"]
     assert 10.0 < every_box < 40.0  # the near boxes' 40 degrees are in the all-boxes mean
@@ -237,7 +237,7 @@ def test_the_wall_test_removes_the_near_boundary_cells():
 
 
 def test_the_push_base_follows_the_moving_block():
-    from granel.study.analysis import boundary_distance
+    from granel.study.boundaries import boundary_distance
 
     cells, _, _ = _silo()
     base = 7.5 + 0.2 * cells.time.values  # frozen_below + speed t
@@ -264,13 +264,13 @@ def test_principal_figure_draws_either_reading(tmp_path):
 
 
 def test_a_selection_keeps_windows_of_elements_kept_in_all_their_snapshots():
-    from granel.study.analysis import _Windows, coaxiality_readings
+    from granel.study.readings import Windows, coaxiality_readings
 
     boxes = _alternating(40)
     keep = np.ones((40, 12), bool)
     keep[5, :6] = False  # half the boxes left out in one snapshot: out of every window that holds it
     fresh = coaxiality_readings(boxes, 0.01, n_boot=30, keep=keep)
-    reused = coaxiality_readings(boxes, 0.01, n_boot=30, windows=_Windows(boxes).kept(keep))
+    reused = coaxiality_readings(boxes, 0.01, n_boot=30, windows=Windows(boxes).kept(keep))
     assert fresh == reused
     assert fresh["instantaneous_xz"]["n_values"] == 40 * 12 - 6
     assert fresh["window20_tensors_overlapping_xz"]["n_values"] == 21 * 12 - 6 * 6  # windows 0-5 hold snapshot 5

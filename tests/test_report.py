@@ -93,7 +93,7 @@ def test_table_says_plainly_where_granel_differs(reproduction):
 
 
 def test_every_coaxiality_reading_has_its_row(reproduction):
-    from granel.study.analysis import READINGS
+    from granel.study.readings import READINGS
     from granel.study.report import numbers_table
 
     _, numbers, _ = reproduction

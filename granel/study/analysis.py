@@ -19,7 +19,7 @@ Choices the study leaves open (docs/reproduce.md):
 * **Every reading of the coaxiality** (:data:`READINGS`): the angle in 3D and in the x-z plane,
   instantaneous and over windows of 20 snapshots, the window averaging the tensors (then the angle) or
   the snapshots' angles, a new window every snapshot (overlapping) or every 20 (disjoint), each with its
-  own interval (:class:`_Windows`: blocks of overlapping windows span at least the window), at every
+  own interval (:class:`Windows`: blocks of overlapping windows span at least the window), at every
   threshold of :data:`THRESHOLDS` (``threshold_verdicts``: where each verdict holds). The favoured
   reading (:data:`FAVOURED`, argued in the report) is the x-z plane, tensors averaged, overlapping.
 * **The wall test** (:func:`away_from_walls`): the headline numbers again without the elements within
@@ -39,35 +39,24 @@ from typing import Sequence
 import numpy as np
 import xarray as xr
 
-from ..errors import InputError
-from .postulates import (INSIDE_PHI, I0_phi_fit, _frames, _over_finite, codirectionality, lode_by_state, mu_inside,
-                       phi_I0_fit)
-from ..statistics.intervals import Estimate, block_bootstrap, fit_mu_of_I, integrated_autocorrelation_time, mu_of_I
+from .postulates import INSIDE_PHI, I0_phi_fit, _frames, lode_by_state, mu_inside, phi_I0_fit
+from ..statistics.intervals import block_bootstrap, fit_mu_of_I, mu_of_I
 from ..model.flows import flow_protocol
 from ..statistics.steady import SteadyWindow, discharge, mean_speed, steady_window
 from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
+from .boundaries import away_from_walls, flow_boundaries, pooled_away
+from .readings import FAVOURED, Windows, coaxiality_of_flow
+from .records import estimate_dict, finite_or_none
 
-__all__ = ["analyse", "steady_of", "shown_frame", "windowed", "estimate_dict", "coaxiality_readings", "threshold_verdicts",
-           "out_of_plane", "free_surface", "boundary_distance", "away_from_walls", "reading_name", "READINGS",
-           "FAVOURED", "EXCLUSION_DISTANCES", "EXCLUSION_HEADLINE", "DILATION_DROP", "NEAR_CRITICAL"]
+__all__ = ["analyse", "steady_of", "shown_frame", "without_pusher", "mu_I_fit", "material_tracers", "flow_tracers",
+           "steady_fields", "lagrangian", "lode", "inside_from", "size_statistics", "DILATION_DROP", "NEAR_CRITICAL",
+           "ANALYSIS_VERSION"]
 
-#: |D0| thresholds (1/tau) of the coaxiality's dependence on the threshold
-THRESHOLDS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 #: a tracer fails (dilates) once its phi has fallen this far below its value at the start
 DILATION_DROP = 0.01
 #: cells with |mu - STUDY dilation mu| below this count as near the study's critical value
 NEAR_CRITICAL = 0.05
-
-
-def estimate_dict(e: Estimate) -> dict:
-    return {"value": _num(e.value), "low": _num(e.low), "high": _num(e.high), "level": e.level,
-            "block_length": e.block_length, "n_independent": _num(e.n_independent)}
-
-
-def _num(x) -> float | None:
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 def steady_of(run, protocol: str, plan) -> tuple[SteadyWindow | None, dict]:
@@ -119,24 +108,6 @@ def shown_frame(times, window: SteadyWindow | None, study_time: float) -> int:
     return k
 
 
-def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | None:
-    """Time averages of ``window`` consecutive records (tensors first), a new one every ``stride``."""
-    from ..measurement import time_average
-
-    from ..measurement.run import window_groups
-
-    n = fields.sizes["time"]
-    if window > n:
-        return None
-    if window == 1:
-        return fields
-    records = [fields.isel(time=k) for k in range(n)]
-    for r in records:
-        r.attrs["time"] = float(r.time)
-    averaged = [time_average([records[k] for k in group]) for group in window_groups(range(n), window, stride)]
-    return xr.concat(averaged, dim="time", coords="minimal", compat="override", combine_attrs="drop_conflicts")
-
-
 def without_pusher(fields: xr.Dataset, frozen_below: float, speed: float, arrest_time: float) -> xr.Dataset:
     """The fields with every element that overlaps the push's frozen layer or its moving block blanked
     (NaN): elements whose bottom lies below frozen_below + speed min(t, arrest_time), the block's top at
@@ -184,10 +155,10 @@ def mu_I_fit(flows: Sequence[xr.Dataset], min_phi: float = INSIDE_PHI, n_boot: i
     for a, b in zip(edges[:-1], edges[1:]):
         sel = ok & (inertial >= a) & (inertial < b)
         binned.append({"I_low": a, "I_high": b, "n": int(sel.sum()),
-                       "rms_residual": _num(np.sqrt(np.mean(residual[sel] ** 2))) if sel.any() else None,
-                       "mean_residual": _num(np.mean(residual[sel])) if sel.any() else None})
+                       "rms_residual": finite_or_none(np.sqrt(np.mean(residual[sel] ** 2))) if sel.any() else None,
+                       "mean_residual": finite_or_none(np.mean(residual[sel])) if sel.any() else None})
     return {"parameters": {k: estimate_dict(v) for k, v in estimates.items()},
-            "rms_residual": _num(np.sqrt(np.mean(residual[ok] ** 2))) if ok.any() else None,
+            "rms_residual": finite_or_none(np.sqrt(np.mean(residual[ok] ** 2))) if ok.any() else None,
             "n_cells": int(ok.sum()), "by_I": binned,
             "jop_forterre_pouliquen_2006": {k: v.value for k, v in JOP_FORTERRE_POULIQUEN_2006.items()}}
 
@@ -253,7 +224,7 @@ def lagrangian(tracers: dict, arrest_time: float) -> dict:
             if np.isfinite(before_fall).any():
                 flow_peaks.append(float(np.nanmax(before_fall)))
         per_flow[key] = {"failing": len(flow_peaks), "tracers": int(phi.shape[0]),
-                         "median_dilation_mu": _num(np.median(flow_peaks)) if flow_peaks else None}
+                         "median_dilation_mu": finite_or_none(np.median(flow_peaks)) if flow_peaks else None}
         peaks += flow_peaks
         e_norm = history.E_norm.values[:, before].ravel()
         phis = history.phi.values[:, before].ravel()
@@ -275,18 +246,18 @@ def lagrangian(tracers: dict, arrest_time: float) -> dict:
         dilation = {"value": float(np.median(peaks)), "low": float(np.quantile(boots, 0.025)),
                     "high": float(np.quantile(boots, 0.975)), "n": len(peaks)}
     return {"dilation_mu": dilation, "per_flow": per_flow,
-            "phi_E": {"E_edges": edges.tolist(), "mean_phi": {k: [_num(v) for v in c] for k, c in curves.items()},
-                      "spread_across_flows": [_num(s) if c else None for s, c in zip(spread, counted)],
-                      "mean_spread": _num(np.nanmean(spread[counted])) if counted.any() else None}}
+            "phi_E": {"E_edges": edges.tolist(), "mean_phi": {k: [finite_or_none(v) for v in c] for k, c in curves.items()},
+                      "spread_across_flows": [finite_or_none(s) if c else None for s, c in zip(spread, counted)],
+                      "mean_spread": finite_or_none(np.nanmean(spread[counted])) if counted.any() else None}}
 
 
 def lode(fields: Sequence[xr.Dataset], threshold: float, min_phi: float = INSIDE_PHI) -> dict:
     """Median and quartiles of the Lode parameter, flowing (|D0| > ``threshold``) and static cells."""
     out = {}
     for label, v in lode_by_state(fields, threshold, min_phi).items():
-        out[label] = {"n": int(v.size), "median": _num(np.median(v)) if v.size else None,
-                      "q25": _num(np.quantile(v, 0.25)) if v.size else None,
-                      "q75": _num(np.quantile(v, 0.75)) if v.size else None}
+        out[label] = {"n": int(v.size), "median": finite_or_none(np.median(v)) if v.size else None,
+                      "q25": finite_or_none(np.quantile(v, 0.25)) if v.size else None,
+                      "q75": finite_or_none(np.quantile(v, 0.75)) if v.size else None}
     return out
 
 
@@ -322,7 +293,7 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         record = {
             "label": f["label"], "n_frames": len(run), "t_end": float(times[-1]),
             "n_particles_start": int(run.particle_counts[0]), "n_particles_end": int(run.particle_counts[-1]),
-            "bulk_phi": _num(fill.get("bulk_phi", math.nan)), "settle_time": _num(fill.get("settle_time", math.nan)),
+            "bulk_phi": finite_or_none(fill.get("bulk_phi", math.nan)), "settle_time": finite_or_none(fill.get("settle_time", math.nan)),
             "steady": None if window is None else {
                 "start": window.start, "stop": window.stop, "t_start": window.t_start, "t_stop": window.t_stop,
                 "mean_rate": window.mean_rate, "max_deviation": window.max_deviation, "tolerance": window.tolerance},
@@ -340,11 +311,11 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         record["mu_inside"] = {k: estimate_dict(v) for k, v in mu_inside(cells, n_boot=plan.n_boot).items()}
         mu = np.where(cells.phi.values > INSIDE_PHI, cells.mu.values, np.nan)
         near = np.abs(mu - STUDY["dilation_mu"].value) < NEAR_CRITICAL
-        record["near_critical_fraction"] = _num(near.sum() / max(np.isfinite(mu).sum(), 1))
-        series = _Windows(boxes)
-        record["coaxiality"] = _coaxiality(boxes, plan, series)
+        record["near_critical_fraction"] = finite_or_none(near.sum() / max(np.isfinite(mu).sum(), 1))
+        series = Windows(boxes)
+        record["coaxiality"] = coaxiality_of_flow(boxes, plan, series)
         say(f"{key}: without the elements near walls, the base and the free surface")
-        walls, base = _boundaries(run, f, cells, plan.arrest_time)
+        walls, base = flow_boundaries(run, f, cells, plan.arrest_time)
         record["away_from_walls"], kept_cells[key] = away_from_walls(cells, boxes, walls, base, plan, windows=series)
         record["away_from_walls"]["base"] = "the top of the frozen layer and moving block" \
             if f.get("pusher") is not None else "z = 0"
@@ -355,7 +326,7 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         say("all flows: phi-|I0| fits, mu(I), Lode parameter")
         pooled = {"cells": steady_cells, "boxes": steady_boxes}
         out["pooled"] = _pooled(pooled, plan, threshold)
-        out["pooled"]["away_from_walls"] = _pooled_away(kept_cells, plan)
+        out["pooled"]["away_from_walls"] = pooled_away(kept_cells, plan)
     material = {k: flow_tracers(f, plan.arrest_time) for k, f in flows.items()}
     tracked = {k: h for k, h in material.items() if h is not None}
     out["no_tracers"] = {k: str(f["tracers"].attrs.get("no_tracers", "no tracers")) for k, f in flows.items()
@@ -372,368 +343,11 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
 #: numbers.json changes, so a reproduction made by an older granel recomputes its analysis and figures
 #: instead of reusing them (2: every coaxiality reading, the wall test, the size series)
 ANALYSIS_VERSION = 2
-#: the study's time-averaging window (snapshots)
-WINDOW = 20
-#: the readings of the coaxiality angle: name -> (window, what is averaged, window placement, plane).
-#: "tensors": T and L averaged over the window first, the angle derived after (granel.time_average);
-#: "angles": each snapshot's angle averaged over the window. "overlapping": a new window every snapshot;
-#: "disjoint": a new window every WINDOW snapshots.
-READINGS = {
-    "instantaneous_3d": (1, None, None, "3d"),
-    "instantaneous_xz": (1, None, None, "xz"),
-    "window20_tensors_overlapping_3d": (WINDOW, "tensors", "overlapping", "3d"),
-    "window20_tensors_overlapping_xz": (WINDOW, "tensors", "overlapping", "xz"),
-    "window20_tensors_disjoint_3d": (WINDOW, "tensors", "disjoint", "3d"),
-    "window20_tensors_disjoint_xz": (WINDOW, "tensors", "disjoint", "xz"),
-    "window20_angles_overlapping_3d": (WINDOW, "angles", "overlapping", "3d"),
-    "window20_angles_overlapping_xz": (WINDOW, "angles", "overlapping", "xz"),
-    "window20_angles_disjoint_3d": (WINDOW, "angles", "disjoint", "3d"),
-    "window20_angles_disjoint_xz": (WINDOW, "angles", "disjoint", "xz"),
-}
-#: the reading granel's figures and verdicts at a glance use (docs/reproduce.md, the report's
-#: "Which reading"): the angle in the x-z plane, tensors averaged first, overlapping windows
-FAVOURED = {"plane": "xz", "averaged": "tensors", "windows": "overlapping"}
-#: a principal direction counts as out of the x-z plane when its y component exceeds sin(30 degrees)
-OUT_OF_PLANE_DEG = 30.0
-
-
-def reading_name(window: int, plane: str, averaged: str = "tensors", windows: str = "overlapping") -> str:
-    """The key of a reading in :data:`READINGS` (and in numbers.json's ``coaxiality.readings``)."""
-    return f"instantaneous_{plane}" if window == 1 else f"window{window}_{averaged}_{windows}_{plane}"
-
-
-def _block_of(rows: np.ndarray) -> int:
-    """The block length :func:`granel.statistics.intervals.block_bootstrap` would choose for ``rows`` (frames
-    first): 6 integrated autocorrelation times of the rows' means, plus 1."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # a row with no selected element
-        means = np.nanmean(rows.reshape(rows.shape[0], -1), axis=1) if rows.ndim > 1 else rows
-    finite = means[np.isfinite(means)]
-    tau = integrated_autocorrelation_time(finite) if finite.size >= 4 else 0.5
-    return int(math.ceil(6.0 * tau)) + 1
-
-
-def _mean_estimate(rows: np.ndarray, n_boot: int, block_length: int | None = None, seed: int = 0) -> Estimate:
-    """The mean of the finite entries of ``rows`` (samples first) with a block-bootstrap interval over
-    the samples; no interval (NaN) from fewer than two samples."""
-    mean = _over_finite(np.nanmean)
-    if rows.shape[0] < 2:
-        return Estimate(mean(rows), math.nan, math.nan, 0.95, 1, math.nan)
-    return block_bootstrap(rows, mean, n_boot=n_boot, block_length=block_length, seed=seed)
-
-
-class _Windows:
-    """The coaxiality series of one set of boxes: instantaneous, and over windows of :data:`WINDOW`
-    snapshots in each way (:data:`READINGS`), as (samples, elements) arrays of the angle in each
-    plane and of the |D0| that selects deforming elements; ``keep`` (frames, elements), optional,
-    further selects elements per frame (a window keeps an element kept in all its frames)."""
-
-    def __init__(self, boxes: xr.Dataset, keep: np.ndarray | None = None):
-        from ..measurement.run import window_groups
-
-        self.n_frames = boxes.sizes["time"]
-        inst_keep = np.ones(_frames(boxes["D0_norm"]).shape, bool) if keep is None else keep
-        self.series = {(1, None, None): self._of(boxes, inst_keep)}
-        self.n_windows, self.groups = {}, {}
-        for windows, stride in (("overlapping", 1), ("disjoint", WINDOW)):
-            groups = window_groups(range(self.n_frames), WINDOW, stride) if self.n_frames >= WINDOW else []
-            self.n_windows[windows], self.groups[windows] = len(groups), groups
-            if not groups:
-                continue
-            keep_w = np.stack([inst_keep[g].all(axis=0) for g in groups])
-            averaged = windowed(boxes, WINDOW, stride=stride)
-            self.series[(WINDOW, "tensors", windows)] = self._of(averaged, keep_w)
-            angle, rate, _ = self.series[(1, None, None)]
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # an element never measured in a window
-                mean_angle = {p: np.stack([np.nanmean(angle[p][g], axis=0) for g in groups]) for p in angle}
-                mean_rate = np.stack([np.nanmean(rate[g], axis=0) for g in groups])
-            self.series[(WINDOW, "angles", windows)] = (mean_angle, mean_rate, keep_w)
-
-    def kept(self, keep: np.ndarray) -> "_Windows":
-        """The same series with the further selection ``keep`` (frames, elements) instead, without
-        averaging the tensors again."""
-        from copy import copy
-
-        other = copy(self)
-        other.series = {}
-        for (window, averaged, windows), (angle, rate, _) in self.series.items():
-            k = keep if window == 1 else np.stack([keep[g].all(axis=0) for g in self.groups[windows]])
-            other.series[(window, averaged, windows)] = (angle, rate, k)
-        return other
-
-    @staticmethod
-    def _of(ds: xr.Dataset, keep: np.ndarray):
-        return ({"3d": _frames(ds["coaxiality_angle"]), "xz": _frames(ds["coaxiality_angle_xz"])},
-                _frames(ds["D0_norm"]), keep)
-
-    def rows(self, reading: str, threshold: float) -> np.ndarray | None:
-        """(samples, elements): the angle (degrees) of the deforming elements (|D0| > ``threshold``,
-        1/tau), NaN elsewhere; None where the steady window holds no window of this reading."""
-        window, averaged, windows, plane = READINGS[reading]
-        found = self.series.get((window, averaged, windows))
-        if found is None:
-            return None
-        angle, rate, keep = found
-        return np.where((rate > threshold) & keep, angle[plane], np.nan)
-
-    def estimate(self, reading: str, threshold: float, n_boot: int, seed: int = 0) -> tuple[Estimate, int] | None:
-        """The mean angle of a reading with its interval, and the number of (element, sample) values.
-
-        Windows overlap and neighbouring windows share snapshots: a block spans at least the
-        snapshots that make two windows independent, the window plus the block length of the
-        instantaneous series (in windows: (WINDOW + b - 1) / stride), and the number of independent
-        samples is at most the one that block length implies. With fewer than two blocks (or
-        windows) there is no interval."""
-        rows = self.rows(reading, threshold)
-        if rows is None:
-            return None
-        window, _, windows, _ = READINGS[reading]
-        n_values = int(np.isfinite(rows).sum())
-        if window == 1:
-            return _mean_estimate(rows, n_boot, seed=seed), n_values
-        stride = 1 if windows == "overlapping" else WINDOW
-        base = _block_of(self.rows(f"instantaneous_{READINGS[reading][3]}", threshold))
-        floor = int(math.ceil((window + base - 1) / stride))
-        block = max(_block_of(rows), floor)
-        e = _mean_estimate(rows, n_boot, block_length=min(block, rows.shape[0]), seed=seed)
-        if rows.shape[0] >= 2:
-            from dataclasses import replace
-
-            n_ind = rows.shape[0] * 3.0 / max(block - 1, 1) if block > 1 else float(rows.shape[0])
-            e = replace(e, n_independent=min(e.n_independent, n_ind))
-        return e, n_values
-
-
-def coaxiality_readings(boxes: xr.Dataset, threshold: float, n_boot: int, keep: np.ndarray | None = None,
-                        windows: _Windows | None = None) -> dict:
-    """Every reading of :data:`READINGS` at one |D0| threshold (1/tau): {name: record} with the
-    estimate, the reading's definition, the samples and elements it rests on (None where no window
-    fits)."""
-    windows = windows or _Windows(boxes, keep)
-    out = {}
-    for name, (window, averaged, placement, plane) in READINGS.items():
-        found = windows.estimate(name, threshold, n_boot)
-        n_samples = windows.n_frames if window == 1 else windows.n_windows[placement]
-        out[name] = None if found is None else {
-            "estimate": estimate_dict(found[0]), "n_values": found[1], "n_samples": n_samples, "plane": plane,
-            "window": window, "averaged": averaged, "windows": placement}
-    return out
-
-
-def threshold_verdicts(by_threshold: list[dict]) -> dict:
-    """For each reading, the thresholds (1/tau) at which the study's value lies inside granel's interval,
-    below it (granel's angle larger), above it, or where there is no interval."""
-    out = {}
-    for name, (window, *_rest) in READINGS.items():
-        study = STUDY["coaxiality_instantaneous" if window == 1 else "coaxiality_window20"].value
-        groups = {"study": study, "inside": [], "below": [], "above": [], "no_interval": []}
-        for row in by_threshold:
-            rec = row.get("readings", {}).get(name)
-            e = rec["estimate"] if rec else None
-            if not e or e["low"] is None or e["high"] is None:
-                groups["no_interval"].append(row["threshold"])
-            elif study < e["low"]:
-                groups["below"].append(row["threshold"])
-            elif study > e["high"]:
-                groups["above"].append(row["threshold"])
-            else:
-                groups["inside"].append(row["threshold"])
-        out[name] = groups
-    return out
-
-
-def out_of_plane(fields: xr.Dataset, threshold: float) -> dict:
-    """How often the 3D principal directions of T0 and D0 leave the x-z plane (the plane of the flow and
-    of the study's fig. 4): over the deforming elements (|D0| > ``threshold``, 1/tau), the fraction whose
-    maximal eigenvector's y component exceeds sin(:data:`OUT_OF_PLANE_DEG`) and the median |y| component."""
-    rate = _frames(fields["D0_norm"])
-    limit = math.sin(math.radians(OUT_OF_PLANE_DEG))
-    out = {"limit_deg": OUT_OF_PLANE_DEG}
-    for name in ("T0", "D0"):
-        y = np.abs(_frames(fields[f"{name}_dir"].sel(i="y")))
-        v = y[(rate > threshold) & np.isfinite(y)]
-        out[name] = {"n": int(v.size), "fraction": _num(np.mean(v > limit)) if v.size else None,
-                     "median_abs_y": _num(np.median(v)) if v.size else None}
-    both = np.abs(_frames(fields["T0_dir"].sel(i="y"))), np.abs(_frames(fields["D0_dir"].sel(i="y")))
-    ok = (rate > threshold) & np.isfinite(both[0]) & np.isfinite(both[1])
-    either = (both[0] > limit) | (both[1] > limit)
-    out["either_fraction"] = _num(np.mean(either[ok])) if ok.any() else None
-    return out
-
-
-def _coaxiality(boxes: xr.Dataset, plan, series: _Windows) -> dict:
-    from ..measurement import coaxiality
-
-    threshold = plan.coaxiality_threshold
-    n = boxes.sizes["time"]
-    readings = coaxiality_readings(boxes, threshold, plan.n_boot, windows=series)
-    est = lambda name: readings[name]["estimate"] if readings[name] else None  # noqa: E731
-    res = {"readings": readings,
-           # the keys of earlier reports, kept: the same numbers as their readings
-           "instantaneous": est("instantaneous_3d"), "instantaneous_xz": est("instantaneous_xz"),
-           "window20": est("window20_tensors_overlapping_3d"), "window20_xz": est("window20_tensors_overlapping_xz"),
-           "codirectionality": {k: estimate_dict(v) for k, v in
-                                codirectionality(boxes, threshold, n_boot=plan.n_boot).items()},
-           "n_steady_frames": n,
-           "out_of_plane": {"instantaneous": out_of_plane(boxes, threshold)}}
-    w20 = windowed(boxes, WINDOW)
-    if w20 is not None:
-        res["out_of_plane"]["window20"] = out_of_plane(w20, threshold)
-    by_window = []
-    for w in plan.windows:
-        avg = windowed(boxes, w, stride=max(1, w // 4))
-        if avg is None:
-            by_window.append({"window": w, "mean": None, "mean_xz": None, "n_windows": 0})
-            continue
-        stats, stats_xz = coaxiality(avg, threshold), coaxiality(avg, threshold, plane="xz")
-        by_window.append({"window": w, "mean": _num(stats.mean), "mean_xz": _num(stats_xz.mean),
-                          "n_windows": int(avg.sizes["time"]), "n_elements": stats.n_elements})
-    res["by_window"] = by_window
-    res["by_threshold"] = []
-    for t in THRESHOLDS:
-        at = coaxiality_readings(boxes, t, plan.n_boot, windows=series)
-        row = {"threshold": t, "readings": at}
-        for name, key in (("instantaneous", "instantaneous_3d"), ("window20", "window20_tensors_overlapping_3d"),
-                          ("instantaneous_xz", "instantaneous_xz"), ("window20_xz", "window20_tensors_overlapping_xz")):
-            row[name] = at[key]["estimate"]["value"] if at[key] else None
-            row[f"n_{name}"] = at[key]["n_values"] if at[key] else 0
-        res["by_threshold"].append(row)
-    res["threshold_verdicts"] = threshold_verdicts(res["by_threshold"])
-    return res
-
-
-#: distances (d) from the side walls, the base and the free surface within which elements are left out
-#: in the wall test; the report's headline is EXCLUSION_HEADLINE
-EXCLUSION_DISTANCES = (2.5, 5.0, 7.5)
-EXCLUSION_HEADLINE = 5.0
-#: how the wall test's boundaries are found (the report and numbers.json say it)
-EXCLUSION_RULE = ("an element is left out when any part of it lies closer than the distance to a side wall "
-                  "(x = the run box's x limits), the base (z = 0; in the push the top of the frozen layer and "
-                  "moving block, z = frozen_below + speed min(t, arrest)), or the free surface; the free surface "
-                  "of each frame and 2.5d column is the top face of the column's highest cell with phi > 0.5 "
-                  "(for a 5d box the lower of its columns' surfaces); a window keeps an element kept in all its "
-                  "snapshots")
-
-
-def _faces(fields: xr.Dataset, axis: str) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper faces (d) of the elements along ``axis`` ("x" or "z")."""
-    c = fields[axis].values
-    size = fields.attrs.get("element_size")
-    if size is not None:
-        half = float(size[0 if axis == "x" else 2]) / 2
-    else:
-        half = float(c[1] - c[0]) / 2 if c.size > 1 else 0.5
-    return c - half, c + half
-
-
-def free_surface(cells: xr.Dataset, min_phi: float = INSIDE_PHI) -> np.ndarray:
-    """(time, x) the free surface (d) of each frame and column of 2.5d cells: the top face of the
-    column's highest cell (phi averaged over y) with phi > ``min_phi``; NaN where the column holds none."""
-    phi = cells["phi"].mean("y").transpose("time", "x", "z").values if "y" in cells["phi"].dims else \
-        cells["phi"].transpose("time", "x", "z").values
-    _, top = _faces(cells, "z")
-    filled = phi > min_phi
-    any_filled = filled.any(axis=2)
-    highest = filled.shape[2] - 1 - np.argmax(filled[:, :, ::-1], axis=2)
-    return np.where(any_filled, top[highest], np.nan)
-
-
-def boundary_distance(fields: xr.Dataset, cells: xr.Dataset, walls: tuple[float, float],
-                      base) -> xr.DataArray:
-    """(time, x, z) the distance (d) from each element of ``fields`` to the nearest boundary of the
-    packing: a side wall at x = ``walls``, the base at z = ``base`` (a number, or one per frame), or the
-    free surface found on ``cells`` (:func:`free_surface`, the same frames). Measured from the element's
-    nearest face, 0 where the element reaches past a boundary; NaN where its columns hold no packing."""
-    if fields.sizes["time"] != cells.sizes["time"]:
-        raise InputError(f"boundary_distance: {fields.sizes['time']} frames of elements but "
-                         f"{cells.sizes['time']} of cells; give the same frames")
-    xl, xr_ = _faces(fields, "x")
-    zb, zt = _faces(fields, "z")
-    surface = free_surface(cells)
-    cl, cr = _faces(cells, "x")
-    over = (cl[None, :] < xr_[:, None] - 1e-9) & (cr[None, :] > xl[:, None] + 1e-9)  # (element x, cell column)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # a box whose columns hold no packing: NaN
-        top = np.stack([np.nanmin(np.where(over[k][None, :], surface, np.nan), axis=1) if over[k].any()
-                        else np.full(surface.shape[0], np.nan) for k in range(len(xl))], axis=1)  # (time, x)
-    base = np.broadcast_to(np.asarray(base, dtype=np.float64), (fields.sizes["time"],))
-    side = np.minimum(xl - walls[0], walls[1] - xr_)  # (x,)
-    below = zb[None, :] - base[:, None]  # (time, z)
-    above = top[:, :, None] - zt[None, None, :]  # (time, x, z)
-    d = np.minimum(np.minimum(side[None, :, None], below[:, None, :]), above)
-    d = np.where(np.isnan(above), np.nan, np.maximum(d, 0.0))
-    return xr.DataArray(d, dims=("time", "x", "z"), coords={"time": fields.time, "x": fields.x, "z": fields.z})
-
-
-def _keep_frames(distance: xr.DataArray, fields: xr.Dataset, e: float) -> np.ndarray:
-    """(frames, elements) True where the element lies at least ``e`` from every boundary, in the
-    element order of :func:`granel.study.postulates._frames` on ``fields``."""
-    dims = [d for d in fields["D0_norm"].dims if d != "time"]
-    keep = (distance >= e).broadcast_like(fields["D0_norm"]).transpose("time", *dims)
-    return keep.values.reshape(fields.sizes["time"], -1)
-
-
-def away_from_walls(cells: xr.Dataset, boxes: xr.Dataset, walls: tuple[float, float], base, plan,
-                    distances=EXCLUSION_DISTANCES, windows: _Windows | None = None) -> tuple[dict, dict]:
-    """The headline numbers of one flow's steady window without the elements within each distance of
-    a side wall, the base or the free surface (:data:`EXCLUSION_RULE`): mu's 5 %, median and 95 %
-    (2.5d cells) and every coaxiality reading at the plan's threshold (5d boxes). Returns the record of
-    numbers.json and, for the pooled fits, the kept cells at each distance ({distance: Dataset})."""
-    cell_distance = boundary_distance(cells, cells, walls, base)
-    box_distance = boundary_distance(boxes, cells, walls, base)
-    rows, kept_cells = [], {}
-    windows = windows or _Windows(boxes)
-    inside_all = int(np.sum(cells["phi"].values > INSIDE_PHI))
-    for e in distances:
-        kept = cells.where(cell_distance >= e)
-        kept_cells[e] = kept
-        n_cells = int(np.sum(kept["phi"].values > INSIDE_PHI))
-        keep = _keep_frames(box_distance, boxes, e)
-        n_boxes = int(np.sum(keep & (_frames(boxes["phi"]) > INSIDE_PHI)))
-        mu = {k: estimate_dict(v) for k, v in mu_inside(kept, n_boot=plan.n_boot).items()} if n_cells else None
-        rows.append({"distance": e, "n_cell_values": n_cells, "fraction_of_cells": _num(n_cells / inside_all)
-                     if inside_all else None, "n_box_values": n_boxes, "mu_inside": mu,
-                     "coaxiality": {"readings": coaxiality_readings(boxes, plan.coaxiality_threshold, plan.n_boot,
-                                                                    windows=windows.kept(keep))}})
-    return {"rule": EXCLUSION_RULE, "walls_x": [float(walls[0]), float(walls[1])], "headline": EXCLUSION_HEADLINE,
-            "distances": list(distances), "by_distance": rows}, kept_cells
-
-
 def _engine_of(run) -> dict:
     """The engine that simulated a run, as its metadata records it (name, versions, ranks, device)."""
     meta = run.metadata
     keep = ("engine", "device", "mpi_ranks", "threads", "lammps_wheel", "lammps_version", "numba")
     return {k: meta[k] for k in keep if k in meta and isinstance(meta[k], (str, int, float))}
-
-
-def _boundaries(run, flow: dict, cells: xr.Dataset, arrest_time: float):
-    """The side walls (x of the run box's limits) and the base of a flow's packing, one per frame of
-    ``cells``: z = 0, or in the push the top of the frozen layer and moving block."""
-    box = run[0].box
-    walls = (float(box.lo[0]), float(box.hi[0]))
-    if flow.get("pusher") is not None:
-        frozen_below, speed = flow["pusher"]
-        base = frozen_below + speed * np.minimum(cells.time.values, arrest_time)
-    else:
-        base = np.zeros(cells.sizes["time"])
-    return walls, base
-
-
-def _pooled_away(kept_cells: dict, plan) -> dict:
-    """The phi-|I0| fits (both norms) of the cells of every flow at least each distance from the
-    boundaries (:func:`away_from_walls`)."""
-    rows = []
-    for e in EXCLUSION_DISTANCES:
-        cells = [kept[e] for kept in kept_cells.values()]
-        row = {"distance": e, "phi_I0": {}}
-        for norm in ("frobenius", "gamma_dot"):
-            fit = phi_I0_fit(cells, norm=norm, n_boot=plan.n_boot)
-            row["phi_I0"][norm] = {"slope": estimate_dict(fit.slope), "intercept": estimate_dict(fit.intercept),
-                                   "n_cells": fit.n_cells, "reading": fit.reading}
-        rows.append(row)
-    return {"rule": EXCLUSION_RULE, "headline": EXCLUSION_HEADLINE, "distances": list(EXCLUSION_DISTANCES),
-            "by_distance": rows}
 
 
 def _pooled(steady: dict, plan, threshold: float) -> dict:
@@ -790,5 +404,5 @@ def size_statistics(samples: Sequence[tuple[xr.Dataset, np.ndarray]], threshold:
         q25, q50, q75 = np.quantile(v, [0.25, 0.5, 0.75])
         return {"n": int(v.size), "median": float(q50), "iqr": float(q75 - q25), "std": float(np.std(v))}
 
-    return {"n_cells": n, "degenerate_fraction": _num(degenerate / n) if n else None,
+    return {"n_cells": n, "degenerate_fraction": finite_or_none(degenerate / n) if n else None,
             "mu": spread(mu), "phi": spread(phi), "coaxiality_angle": spread(angle)}

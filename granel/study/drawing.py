@@ -117,7 +117,8 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
 
     # coaxiality: distributions (instantaneous, 20-snapshot window), threshold, window length, codirectionality
     if steady:
-        from .analysis import THRESHOLDS, WINDOW, reading_name, windowed
+        from .readings import THRESHOLDS, WINDOW, reading_name
+        from .windows import windowed
         from ..measurement import coaxiality
         from .published import STUDY
 

@@ -19,7 +19,7 @@ import html
 import math
 from pathlib import Path
 
-from .analysis import FAVOURED, READINGS
+from .readings import FAVOURED, READINGS
 from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 

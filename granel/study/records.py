@@ -1,0 +1,20 @@
+"""How numbers.json records a number: an estimate with its interval as a dict, a non-finite value as null."""
+
+from __future__ import annotations
+
+import math
+
+
+from ..statistics.intervals import Estimate
+
+
+__all__ = ["estimate_dict", "finite_or_none"]
+
+def estimate_dict(e: Estimate) -> dict:
+    return {"value": finite_or_none(e.value), "low": finite_or_none(e.low), "high": finite_or_none(e.high), "level": e.level,
+            "block_length": e.block_length, "n_independent": finite_or_none(e.n_independent)}
+
+
+def finite_or_none(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None

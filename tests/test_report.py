@@ -73,7 +73,7 @@ def test_numbers_have_intervals_and_say_what_they_were_measured_on(reproduction)
 
 
 def test_table_says_plainly_where_granel_differs(reproduction):
-    from granel.study.report import numbers_table
+    from granel.study.verdicts import numbers_table
 
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
@@ -94,7 +94,7 @@ def test_table_says_plainly_where_granel_differs(reproduction):
 
 def test_every_coaxiality_reading_has_its_row(reproduction):
     from granel.study.readings import READINGS
-    from granel.study.report import numbers_table
+    from granel.study.verdicts import numbers_table
 
     _, numbers, _ = reproduction
     labels = [r[0] for r in numbers_table(numbers)]
@@ -116,7 +116,7 @@ def _differs(rows):
 def test_no_verdict_gives_an_unmeasured_reason(reproduction):
     """Every reason after "Why:" is a measurement of this report, or says "not tested" and names the
     hypothesis, or says it cannot tell; the old fixed explanations are gone."""
-    from granel.study.report import numbers_table
+    from granel.study.verdicts import numbers_table
 
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
@@ -136,7 +136,7 @@ def test_no_verdict_gives_an_unmeasured_reason(reproduction):
 def test_the_wall_test_is_cited_and_can_refute(reproduction):
     """A verdict cites the wall test: "explain" where leaving the near-boundary elements out brings the
     number to the study's value, "refuted" where it does not move."""
-    from granel.study.report import numbers_table
+    from granel.study.verdicts import numbers_table
 
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
@@ -159,7 +159,8 @@ def test_the_wall_test_is_cited_and_can_refute(reproduction):
 
 
 def test_a_size_series_is_cited_once_it_exists(reproduction):
-    from granel.study.report import numbers_table, report_blocks
+    from granel.study.report import report_blocks
+    from granel.study.verdicts import numbers_table
 
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)

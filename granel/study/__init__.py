@@ -3,9 +3,15 @@
 Everything that belongs to that one study lives here, and nothing in the rest of granel imports it:
 
 * :mod:`~granel.study.published` — the study's published values (what every verdict compares with);
+* :mod:`~granel.study.plans` — its three flows and the plan of a reproduction at each size;
 * :mod:`~granel.study.postulates` — its tests of continuum postulates, as estimates with intervals;
-* :mod:`~granel.study.analysis` — every number of a reproduction (``numbers.json``), from the fields;
-* :mod:`~granel.study.figures` — its figures; :mod:`~granel.study.report` — the report;
-* :mod:`~granel.study.stages` — cached, resumable stages; :mod:`~granel.study.reproduce` — the plans
-  of its flows and ``granel reproduce`` end to end; :mod:`~granel.study.cli` — its commands.
+* :mod:`~granel.study.analysis` — every number of a reproduction (``numbers.json``), from the fields,
+  with :mod:`~granel.study.readings` (the coaxiality readings), :mod:`~granel.study.boundaries` (the
+  wall test), :mod:`~granel.study.windows` and :mod:`~granel.study.records`;
+* :mod:`~granel.study.figures` — its figures, :mod:`~granel.study.drawing` — drawn from the stored
+  products; :mod:`~granel.study.verdicts` (with :mod:`~granel.study.reasons`) — the numbers table and
+  the verdicts; :mod:`~granel.study.report` — the report;
+* :mod:`~granel.study.stages` — cached, resumable stages, :mod:`~granel.study.steps` — what each
+  computes, :mod:`~granel.study.reproduce` — ``granel reproduce`` end to end; :mod:`~granel.study.cli`
+  — its commands.
 """

@@ -249,7 +249,7 @@ def test_the_push_base_follows_the_moving_block():
 def test_principal_figure_draws_either_reading(tmp_path):
     """In the x-z reading each box shows the two axes of the tensors' x-z blocks, the major one at the
     known in-plane angle; in the 3D reading the three eigenvectors, projected."""
-    from granel.study.figures import principal_figure
+    from granel.study.maps import principal_figure
 
     delta, gamma = math.radians(10.0), math.radians(30.0)
     boxes = _series([_stress(delta, gamma)] * 2, [SHEAR] * 2)

@@ -58,7 +58,7 @@ def test_coaxiality_figure(boxes, tmp_path):
 
 
 def test_element_figure(tmp_path):
-    from granel.study.figures import element_figure
+    from granel.study.maps import element_figure
 
     with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
         with granel.load(path) as run:
@@ -107,7 +107,7 @@ def _image_or_points(ax) -> int:
 
 
 def test_flow_maps_cells_and_particles(example, tmp_path):
-    from granel.study.figures import flow_maps
+    from granel.study.maps import flow_maps
 
     cells, frames = example["cells"], example["frames"]
     panels = {"push, t = 0.0 tau": cells.isel(time=0), "push, t = 2.0 tau": cells.isel(time=-1)}
@@ -125,7 +125,7 @@ def test_flow_maps_cells_and_particles(example, tmp_path):
 
 
 def test_principal_figure_draws_every_box_and_the_force_network(example, tmp_path):
-    from granel.study.figures import principal_figure
+    from granel.study.maps import principal_figure
 
     boxes, frames = example["boxes"], example["frames"]
     states = {"before": boxes.isel(time=0), "during": boxes.isel(time=-1)}

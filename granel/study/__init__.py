@@ -8,7 +8,8 @@ Everything that belongs to that one study lives here, and nothing in the rest of
 * :mod:`~granel.study.analysis` — every number of a reproduction (``numbers.json``), from the fields,
   with :mod:`~granel.study.readings` (the coaxiality readings), :mod:`~granel.study.boundaries` (the
   wall test), :mod:`~granel.study.windows` and :mod:`~granel.study.records`;
-* :mod:`~granel.study.figures` — its figures, :mod:`~granel.study.drawing` — drawn from the stored
+* :mod:`~granel.study.figures` — its plots, :mod:`~granel.study.maps` — its maps of the packing,
+  :mod:`~granel.study.drawing` — all drawn from the stored
   products; :mod:`~granel.study.verdicts` (with :mod:`~granel.study.reasons`) — the numbers table and
   the verdicts; :mod:`~granel.study.report` — the report;
 * :mod:`~granel.study.stages` — cached, resumable stages, :mod:`~granel.study.steps` — what each

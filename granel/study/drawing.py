@@ -30,6 +30,7 @@ def _title(flow: dict, t: float) -> str:
 def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress: bool = False) -> list[str]:
     """Every figure of the report, from opened stage products and the analysis' numbers."""
     from . import figures as fg
+    from . import maps as mp
     from .postulates import PhiI0Fit
     from ..statistics.intervals import tensor_angle
 
@@ -59,7 +60,7 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
     run, k = flows[first]["run"], info[first]["shown_frame"]
     frame = run[k]
     z_mid = 2.5 * round(0.4 * float(np.quantile(frame.x[:, 2], 0.95)) / 2.5)
-    save("01_element.png", lambda p: fg.element_figure(frame, (0.0, frame.box.lo[1], z_mid),
+    save("01_element.png", lambda p: mp.element_figure(frame, (0.0, frame.box.lo[1], z_mid),
                                                        (2.5, frame.box.hi[1], z_mid + 2.5), p))
 
     # figs. 2 and 3: maps at the times shown, as cells and as particles coloured by their cell's value
@@ -69,8 +70,8 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
         ds = f["cells"].isel(time=info[key]["shown_frame"])
         panels[_title(f, t)] = ds
         frames[_title(f, t)] = f["run"][info[key]["shown_frame"]]
-    save("02_maps_cells.png", lambda p: fg.flow_maps(panels, p, title="cells 2.5d x 8d x 2.5d at the times shown"))
-    save("03_maps_particles.png", lambda p: fg.flow_maps(panels, p, frames=frames,
+    save("02_maps_cells.png", lambda p: mp.flow_maps(panels, p, title="cells 2.5d x 8d x 2.5d at the times shown"))
+    save("03_maps_particles.png", lambda p: mp.flow_maps(panels, p, frames=frames,
                                                          title="particles coloured by their cell's value"))
 
     # the favoured reading of the coaxiality's plane in the main files, the other one in files ending _3d / _xz
@@ -93,7 +94,7 @@ def draw_figures(flows: dict, numbers: dict, folder: Path, plan: Plan, progress:
         z0 = max(0.0, min(boundary[0] if boundary else 1.0, top - 2 * half))  # above a pusher's frozen layer
         region = (-half, half, z0, z0 + 2 * half)
         for plane, suffix in planes:
-            save(f"04_principal_{key}{suffix}.png", lambda p: fg.principal_figure(
+            save(f"04_principal_{key}{suffix}.png", lambda p: mp.principal_figure(
                 states, threshold, p, network=(during_frame, region), plane=plane,
                 title=f"{f['label']}: principal directions, 5d boxes"))
 

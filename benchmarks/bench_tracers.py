@@ -13,7 +13,6 @@ import argparse
 import time
 
 import numpy as np
-import xarray as xr
 
 import granel
 from granel.lagrangian.tracers import Tracers
@@ -45,7 +44,7 @@ def main():
         frames.append(granel.Frame(t, np.arange(n), box.wrap(x), v, np.zeros((n, 3)), np.full(n, 0.5), np.ones(n), box))
     run = ListRun(frames)
     grid = granel.CellGrid.for_box(box)
-    fields = xr.concat([granel.measure(f, grid).expand_dims(time=[f.time]) for f in frames], dim="time")
+    (fields,) = granel.Measurement(grid).run(frames)
     Tracers().compute(run, fields.isel(time=slice(0, 2)), progress=False)  # warm-up
     t0 = time.perf_counter()
     tr = Tracers().compute(run, fields, progress=False)

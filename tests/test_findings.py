@@ -95,7 +95,7 @@ def test_findings_on_a_real_run():
     with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
         with granel.load(path) as run:
             grid = CellGrid.for_box(run[0].box)
-            fields = xr.concat([granel.measure(f, grid, block=(2, 1, 2)) for f in run], dim="time")
+            (fields,) = granel.Measurement(grid, blocks=((2, 1, 2),)).run(run)
     mu = mu_inside(fields, n_boot=200)
     assert 0.0 < mu["q05"].value < mu["median"].value < mu["q95"].value < 2.0
     assert np.isfinite(mean_coaxiality(fields, threshold=0.01, n_boot=200).value)

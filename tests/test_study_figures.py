@@ -90,10 +90,7 @@ def example():
     with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
         run = granel.load(path)
         grid = CellGrid.for_box(run[0].box)
-        cells = xr.concat([granel.measure(f, grid) for f in run], dim="time")
-        boxes = xr.concat([granel.measure(f, grid, block=(2, 1, 2)) for f in run], dim="time")
-        cells = cells.assign_coords(time=run.times)
-        boxes = boxes.assign_coords(time=run.times)
+        cells, boxes = granel.Measurement(grid, blocks=(None, (2, 1, 2))).run(run)
         frames = [run[k] for k in range(len(run))]
         yield {"run": run, "cells": cells, "boxes": boxes, "frames": frames}
         run.close()

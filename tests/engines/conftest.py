@@ -42,6 +42,37 @@ def engine_name(request):
     return request.param
 
 
+def _device_available(device: str) -> str | None:
+    """Why ``device`` cannot run here, or None."""
+    if device == "cpu":
+        return None
+    if device == "cuda":
+        try:
+            from numba import cuda  # noqa: PLC0415
+        except ImportError:
+            return "numba-cuda is not installed"
+        if not cuda.is_available():
+            return ("no CUDA device here (a GPU, or numba-cuda's simulator, NUMBA_ENABLE_CUDASIM=1: "
+                    "tests/native/test_cuda_simulator.py runs these checks on the simulator)")
+        return None
+    return f"no test setup for device {device!r}"
+
+
+#: every registered engine on every device it declares: the single-collision checks run on each
+ENGINE_DEVICES = [(name, device) for name in sorted(ENGINES) for device in ENGINES[name].devices]
+
+
+@pytest.fixture(scope="session", params=ENGINE_DEVICES, ids=lambda p: p[0] if p[1] == "cpu" else f"{p[0]}-{p[1]}")
+def engine_on_device(request):
+    """A factory of new engines of one registered engine on one of its devices."""
+    name, device = request.param
+    why = _available(name) or _device_available(device)
+    if why is not None:
+        pytest.skip(f"engine {name} on {device} is not usable here: {why}")
+    spec = ENGINES[name]
+    return lambda: spec.factory(**spec.options(device=device))
+
+
 def tiny_drain(**changes):
     """A 1,000-particle tall silo, 10d wide, draining through the 6d slit.
 

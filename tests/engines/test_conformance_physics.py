@@ -1,6 +1,8 @@
 """Physics every engine must get right, checked through the Engine primitives alone.
 
-* Single collisions without gravity against the damped linear spring
+* Single collisions without gravity against the damped linear spring, on every
+  device each engine declares (the CUDA one through numba-cuda's simulator where
+  there is no GPU: tests/native/test_cuda_simulator.py)
   (docs/physics.md): the restitution of a pair and of a sphere on the base,
   and gross sliding on the base (the tangential impulse is mu times the
   integral of |F_n|, and the spin change is exactly -(5/2) dv_x / R).
@@ -46,9 +48,9 @@ def _restitution_tol(meff):
     return LAW.gamma_n * DT * (1 + e) / (2 * e) * 1.15
 
 
-def _collide(engine_name, atoms, steps, gravity=0.0):
+def _collide(new_engine, atoms, steps, gravity=0.0):
     """Spheres (x, v, omega) in a wide empty silo without gravity; the final Frame after ``steps`` steps."""
-    eng = make_engine(engine_name)
+    eng = new_engine()
     try:
         eng.build(SlitSilo(20.0, 20.0), LAW, dt=DT, gravity=gravity, bottom=-5.0, top=10.0)
         x, v, w = (np.array([a[k] for a in atoms], dtype=float) for k in range(3))
@@ -62,21 +64,21 @@ def _collide(engine_name, atoms, steps, gravity=0.0):
     return frame.v[order], frame.omega[order]
 
 
-def test_pair_head_on_restitution(engine_name):
+def test_pair_head_on_restitution(engine_on_device):
     v0 = 1.0
     atoms = [((-0.51, 10.0, 5.0), (v0 / 2, 0, 0), (0, 0, 0)), ((0.51, 10.0, 5.0), (-v0 / 2, 0, 0), (0, 0, 0))]
-    v, _ = _collide(engine_name, atoms, 400)
+    v, _ = _collide(engine_on_device, atoms, 400)
     e = (v[1, 0] - v[0, 0]) / v0
     *_, e_exact = _normal(0.5)
     assert e == pytest.approx(e_exact, rel=_restitution_tol(0.5))
     assert v[0, 0] + v[1, 0] == pytest.approx(0.0, abs=1e-12), "momentum is conserved"
 
 
-def test_set_timestep_integrates_on_the_new_step(engine_name):
+def test_set_timestep_integrates_on_the_new_step(engine_on_device):
     """A fast fill settles on a coarser step: after set_timestep(2 dt), 200 steps are the time 400 steps of
     dt were, and the collision's restitution is within that step's bound."""
     v0, coarse = 1.0, 2 * DT
-    eng = make_engine(engine_name)
+    eng = engine_on_device()
     try:
         eng.build(SlitSilo(20.0, 20.0), LAW, dt=DT, gravity=0.0, bottom=-5.0, top=10.0)
         eng.insert([(-0.51, 10.0, 5.0), (0.51, 10.0, 5.0)], [(v0 / 2, 0, 0), (-v0 / 2, 0, 0)], np.zeros((2, 3)),
@@ -95,18 +97,18 @@ def test_set_timestep_integrates_on_the_new_step(engine_name):
     assert np.ptp(frame.x[:, 0]) > 1.005, "apart again: 200 coarse steps lasted 0.04 tau"
 
 
-def test_wall_head_on_restitution(engine_name):
+def test_wall_head_on_restitution(engine_on_device):
     v0 = 1.0
-    v, _ = _collide(engine_name, [((0.0, 10.0, 0.51), (0, 0, -v0), (0, 0, 0))], 400)
+    v, _ = _collide(engine_on_device, [((0.0, 10.0, 0.51), (0, 0, -v0), (0, 0, 0))], 400)
     *_, e_exact = _normal(1.0)
     assert v[0, 2] / v0 == pytest.approx(e_exact, rel=_restitution_tol(1.0))
 
 
 @pytest.mark.parametrize("vx, wy", [(3.0, -8.0), (-5.0, 2.0)])
-def test_wall_oblique_sliding(engine_name, vx, wy):
+def test_wall_oblique_sliding(engine_on_device, vx, wy):
     """Gross sliding throughout: dv_x = -sign(u0) mu int|F_n| dt / m, dw_y = -(5/2) dv_x / R."""
     v0 = 1.0
-    v, w = _collide(engine_name, [((0.0, 10.0, 0.51), (vx, 0, -v0), (0, wy, 0))], 400)
+    v, w = _collide(engine_on_device, [((0.0, 10.0, 0.51), (vx, 0, -v0), (0, wy, 0))], 400)
     wd, beta, _, e = _normal(1.0)
     t_star = (math.pi - math.atan(2 * beta * wd / (wd**2 - beta**2))) / wd
     ddelta = v0 * math.exp(-beta * t_star) * (math.cos(wd * t_star) - beta / wd * math.sin(wd * t_star))

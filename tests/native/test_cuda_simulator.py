@@ -73,3 +73,19 @@ def test_cuda_kernels_in_the_simulator_agree_with_the_cpu():
         a, b = np.array(cpu[name]), np.array(gpu[name])
         assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a)), name
     assert abs(cpu["ke"] - gpu["ke"]) <= 1e-12 * cpu["ke"]
+
+
+def test_the_engine_conformance_collisions_pass_on_the_cuda_simulator():
+    """The conformance suite's single-collision checks, run on the native engine's CUDA device through the
+    simulator (in a child pytest, where NUMBA_ENABLE_CUDASIM is set before numba.cuda is imported): the
+    same checks and tolerances as every engine on its CPU."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "NUMBA_ENABLE_CUDASIM": "1"}
+    result = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider",
+                             "tests/engines/test_conformance_physics.py", "-k", "native-cuda"],
+                            cwd=root, env=env, capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
+    summary = result.stdout.strip().splitlines()[-1]
+    assert "5 passed" in summary and "skipped" not in summary, summary

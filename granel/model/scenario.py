@@ -195,6 +195,11 @@ class Protocol:
         this (m g d). The default 1e-5 (rms speed about 4e-3 d/tau) is where a
         frictionless packing's slow creep leaves it; its packing fraction no
         longer changes there (the 2,000-particle demo tall silo: 0.636 at 1e-5, 0.637 at 1e-6).
+    settle_phi : if above 0, the settling with ``settle_friction`` also ends once the bulk packing
+        fraction (:func:`granel.measurement.bulk_packing_fraction`, read every 0.5 tau) reaches this.
+        Off (0) by default; the paper-size presets set the study's 0.635: a 110d column settled
+        frictionless keeps compacting under its own weight, to phi 0.640 within 6 tau of its landing
+        and further (docs/reproduce.md), where the demo's 17d column stops near 0.635.
     flow_time : how long the drainage or pushing runs after t = 0 (tau).
     arrest_time : when the flow is arrested (tau; default inf, never): the slit closes or the pusher
         stops, and the packing settles while snapshots go on until flow_time (the study's fig. S4).
@@ -205,6 +210,7 @@ class Protocol:
     pour_rate: float = 123.0
     settle_friction: float = 0.0
     settle_ke: float = 1.0e-5
+    settle_phi: float = 0.0
     max_settle_time: float = 200.0
     flow_time: float = 20.0
     arrest_time: float = math.inf
@@ -217,6 +223,10 @@ class Protocol:
         for name in ("pour_rate", "settle_ke", "max_settle_time", "flow_time"):
             _positive("protocol", name, getattr(self, name))
         _positive("protocol", "settle_friction", self.settle_friction, allow_zero=True)
+        _positive("protocol", "settle_phi", self.settle_phi, allow_zero=True)
+        if self.settle_phi >= 0.75:
+            raise ScenarioError(f"protocol.settle_phi: a packing fraction below 0.74 (spheres pack no denser), or "
+                                f"0 for off; got {self.settle_phi!r}")
         if not isinstance(self.arrest_time, (int, float)) or isinstance(self.arrest_time, bool) or \
                 math.isnan(self.arrest_time) or self.arrest_time <= 0:
             raise ScenarioError(f"protocol.arrest_time: expected a time > 0 tau (inf: never), got {self.arrest_time!r}")
@@ -434,6 +444,8 @@ _PROTOCOL = {
     "wide-push": dict(flow="push", pour_rate=379.0),
 }
 _FLOW_TIME = {"paper": 100.0, "quick": 10.0, "demo": 4.0}
+#: the frictionless settling ends at the study's bulk phi at the paper size (Protocol.settle_phi)
+_SETTLE_PHI = {"paper": 0.635, "quick": 0.0, "demo": 0.0}
 
 PRESETS = tuple(_PROTOCOL)
 
@@ -445,5 +457,5 @@ def preset(name: str, size: str = "demo") -> Scenario:
     if size not in SIZES:
         raise ScenarioError(f"unknown size {size!r}; sizes are {', '.join(SIZES)}")
     geometry = Geometry(**_GEOMETRY[name][size])
-    protocol = Protocol(flow_time=_FLOW_TIME[size], **_PROTOCOL[name])
+    protocol = Protocol(flow_time=_FLOW_TIME[size], settle_phi=_SETTLE_PHI[size], **_PROTOCOL[name])
     return Scenario(name=f"{name}/{size}", geometry=geometry, protocol=protocol)

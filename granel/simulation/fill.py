@@ -10,13 +10,17 @@ report the packing (:class:`FillReport`); or start from a packing an earlier run
 from __future__ import annotations
 
 import json
+import math
 import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import EngineError
 from ..measurement import bulk_packing_fraction
+from ..model.frame import Box, Frame
 from .triggers import Progress
 
 __all__ = ["FillReport", "Filling"]
@@ -24,6 +28,9 @@ __all__ = ["FillReport", "Filling"]
 BOX_BOTTOM = -10.0  #: bottom of the simulation box (d), room for particles falling out of the slit
 SETTLE_CHUNK = 0.5  #: tau between kinetic-energy checks while settling
 QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench from here on
+#: m g d per particle: below this the gas has landed (it falls tens of d, at tens of m g d per particle)
+#: and a packing fraction target (protocol.settle_phi) is read
+LANDED_KE = 0.1
 QUENCH_EVERY = 2.0  #: tau between quenches of a settling packing
 POUR_BATCH = 0.1  #: tau between batches of a pour
 POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
@@ -143,8 +150,10 @@ class Filling:
             bar.advance_to(t, f"pouring: {self.engine.n_particles()}/{g.n_particles} particles")
         return t
 
-    def settle(self, max_time: float, bar: Progress, t_offset: float, label: str) -> tuple[float, bool]:
-        """Run until the kinetic energy per particle is below ``protocol.settle_ke``; returns (time, settled).
+    def settle(self, max_time: float, bar: Progress, t_offset: float, label: str,
+               phi_target: float = 0.0) -> tuple[float, bool]:
+        """Run until the kinetic energy per particle is below ``protocol.settle_ke``, or (``phi_target``
+        above 0) the bulk packing fraction reaches ``phi_target``; returns (time, settled).
 
         Once the particles have landed (KE below QUENCH_BELOW) the packing is quenched every QUENCH_EVERY
         tau: a frictionless packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective
@@ -161,14 +170,32 @@ class Filling:
             t += SETTLE_CHUNK
             n = self.engine.n_particles()
             ke = self.engine.kinetic_energy() / n if n else 0.0
-            bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d")
-            if ke < tol:
+            # the packing fraction counts once the gas has landed: during the landing the bed is compressed by
+            # the impacts (the paper tall silo read 0.639 at 21 tau, with 4.5 m g d per particle still falling)
+            phi = self.bulk_phi_now() if phi_target > 0 and ke < LANDED_KE else math.nan
+            bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d"
+                           + (f", bulk phi {phi:.4f}" if math.isfinite(phi) else ""))
+            if ke < tol or phi >= phi_target > 0:
                 return t, True
             if t >= max_time - 1e-9:
                 return t, False
             if ke < QUENCH_BELOW and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
                 self.engine.quench()
                 last_quench = t
+
+    def bulk_phi_now(self) -> float:
+        """The bulk packing fraction of the particles as they are (:func:`bulk_packing_fraction`), computed
+        alike on every MPI rank from :meth:`Engine.positions`, in the box the container is built in."""
+        x = self.engine.positions()
+        n, g = len(x), self.s.geometry
+        if n == 0:
+            return math.nan
+        r = self.s.material.diameter / 2.0
+        box = Box((-g.width / 2, 0.0, BOX_BOTTOM), (g.width / 2, g.depth, max(self.gas_top + 2.0, float(x[:, 2].max()) + r)),
+                  (False, True, False))
+        zeros = np.zeros_like(x)
+        frame = Frame(0.0, np.arange(n), x, zeros, zeros, np.full(n, r), np.ones(n), box)
+        return bulk_packing_fraction(frame)[0]
 
     def coarse_timestep(self):
         """A ``fast`` fill's time step (tau): the collision time over FAST_STEPS_PER_COLLISION, never finer
@@ -216,7 +243,8 @@ class Filling:
         come to rest again; returns (time taken, whether the first phase settled)."""
         p = self.s.protocol
         self.engine.set_friction(p.settle_friction, p.settle_friction)
-        t, settled = self.settle(p.max_settle_time, bar, t_offset, f"settling, friction {p.settle_friction:g}")
+        t, settled = self.settle(p.max_settle_time, bar, t_offset, f"settling, friction {p.settle_friction:g}",
+                                 phi_target=p.settle_phi)
         self.engine.quench()
         self.engine.set_friction(self.law.mu_particles, self.law.mu_walls)
         # with friction the packing barely moves; rolling rattlers (no rolling resistance in this model)

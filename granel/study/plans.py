@@ -127,6 +127,9 @@ FILL_TAU_PER_HEIGHT = 0.6
 #: a fast fill (a gas at phi 0.22) settled in 42 and 51 tau (seeds 1, 2) the 17.2d packing of the demo tall
 #: silo (benchmarks/bench_fill.py): about 2.7 tau per d of packing height, on its coarse time step
 FAST_FILL_TAU_PER_HEIGHT = 2.7
+#: with protocol.settle_phi (the paper presets) the paper tall silo's 112.6d packing settled in 44.5 tau
+#: (docs/reproduce.md): about 0.4 tau per d of packing height
+FAST_FILL_PHI_TAU_PER_HEIGHT = 0.4
 
 
 def flow_scenario(flow: Flow, plan: Plan, fill: str | None = None) -> Scenario:
@@ -172,7 +175,8 @@ def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fi
                 fill = 0.5 * n * n / s.protocol.pour_rate + n * 0.5 * settle
             elif s.protocol.fill == "fast":  # on a coarser step: in units of the scenario's steps
                 coarse = max(s.material.dt, s.material.collision_time() / FAST_STEPS_PER_COLLISION)
-                fill = n * FAST_FILL_TAU_PER_HEIGHT * s.geometry.settled_height() * s.material.dt / coarse
+                per_height = FAST_FILL_PHI_TAU_PER_HEIGHT if s.protocol.settle_phi > 0 else FAST_FILL_TAU_PER_HEIGHT
+                fill = n * per_height * s.geometry.settled_height() * s.material.dt / coarse
             else:
                 fill = n * settle
         seconds = (fill / RATE_PER_RANK_FILL + n * s.protocol.flow_time / RATE_PER_RANK_FLOW) * steps_per_tau / scale

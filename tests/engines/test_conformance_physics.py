@@ -97,6 +97,22 @@ def test_set_timestep_integrates_on_the_new_step(engine_on_device):
     assert np.ptp(frame.x[:, 0]) > 1.005, "apart again: 200 coarse steps lasted 0.04 tau"
 
 
+def test_positions_are_the_snapshots_wrapped_into_the_box(engine_on_device):
+    """Engine.positions: every centre, the periodic y wrapped (a fill decides from it on every rank)."""
+    eng = engine_on_device()
+    try:
+        eng.build(SlitSilo(10.0, 8.0), LAW, dt=DT, gravity=0.0, bottom=-5.0, top=20.0)
+        x = np.array([[0.0, 7.9, 5.0], [1.0, 0.2, 5.0], [2.0, 4.0, 1.0]])
+        eng.insert(x, np.tile([0.0, 1.0, 0.0], (3, 1)), np.zeros((3, 3)), diameter=2 * R, density=DENSITY)
+        eng.advance(2000)  # 0.2 tau at 1 d/tau in y: the first leaves y = 8 and comes back at 0.1
+        positions, frame = eng.positions(), eng.snapshot(2000 * DT, contacts=False)
+    finally:
+        eng.close()
+    assert positions.shape == (3, 3)
+    np.testing.assert_allclose(np.sort(positions, axis=0), np.sort(frame.x, axis=0), atol=1e-12)
+    np.testing.assert_allclose(np.sort(positions[:, 1]), [0.1, 0.4, 4.2], atol=1e-9)
+
+
 def test_wall_head_on_restitution(engine_on_device):
     v0 = 1.0
     v, _ = _collide(engine_on_device, [((0.0, 10.0, 0.51), (0, 0, -v0), (0, 0, 0))], 400)

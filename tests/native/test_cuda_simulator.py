@@ -88,4 +88,4 @@ def test_the_engine_conformance_collisions_pass_on_the_cuda_simulator():
                             cwd=root, env=env, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
     summary = result.stdout.strip().splitlines()[-1]
-    assert "5 passed" in summary and "skipped" not in summary, summary
+    assert "6 passed" in summary and "skipped" not in summary, summary

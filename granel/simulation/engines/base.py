@@ -112,5 +112,10 @@ class Engine(Protocol):
     def delete_below(self, z: float) -> int:
         """Delete every particle whose centre is below ``z``; returns how many."""
 
+    def positions(self) -> np.ndarray:
+        """(N, 3) particle centres (d), periodic coordinates wrapped into the box, in no particular order:
+        the same array on every MPI rank (collective), so that every rank can take the same decision
+        from it (a fill's packing fraction)."""
+
     def snapshot(self, time: float, contacts: bool = True) -> Frame | None:
         """The current state as a Frame (particle and wall contacts with ``contacts``); None on non-root ranks."""

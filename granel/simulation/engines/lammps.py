@@ -410,6 +410,17 @@ class LammpsEngine:
     def wall_fix_ids(self) -> list[str]:
         return [SIDE_WALLS] + base_fix_ids(self.container, self.state["slit_open"])
 
+    def positions(self) -> np.ndarray:
+        """Every particle's centre on every rank (LAMMPS's gather_atoms, ordered by id), y wrapped into the
+        periodic depth (LAMMPS wraps only when it rebuilds its neighbour lists)."""
+        n = self.n_particles()
+        if n == 0:
+            return np.zeros((0, 3))
+        x = np.ctypeslib.as_array(self.lmp.gather_atoms("x", 1, 3)).reshape(n, 3).copy()
+        depth = self.container.depth
+        x[:, 1] -= depth * np.floor(x[:, 1] / depth)
+        return x
+
     def snapshot(self, time: float, contacts: bool = True):
         """The current state as a Frame on rank 0 (None on the other ranks); call :meth:`refresh` first
         if nothing has run since the last change."""

@@ -434,6 +434,15 @@ class NativeEngine:
 
     # ------------------------------------------------------------------ output
 
+    def positions(self) -> np.ndarray:
+        """Every particle's centre (one process: the same everywhere), y wrapped into the periodic depth."""
+        if self.s is None or self.s.n == 0:
+            return np.zeros((0, 3))
+        self._k.download(self.s)
+        x = self.s.x[: self.s.n].copy()
+        x[:, 1] -= self.container.depth * np.floor(x[:, 1] / self.container.depth)
+        return x
+
     def snapshot(self, time: float, contacts: bool = True) -> Frame:
         """The state as a Frame; contact forces are those of the last evaluation (the applied ones)."""
         self.refresh()

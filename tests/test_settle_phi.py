@@ -1,0 +1,86 @@
+"""protocol.settle_phi: the frictionless settling ends once the landed packing reaches the bulk packing fraction.
+
+Checked on the fill's own decision (granel.simulation.fill.Filling.settle) with a scripted engine: the kinetic
+energy per particle and the particles' centres are what the script says at each 0.5 tau, so the test
+knows when the target must be met and when not (during the landing; in a loose gas).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granel.errors import InputError
+from granel.model.scenario import Scenario, preset
+from granel.simulation.driver import _Driver
+from granel.simulation.fill import LANDED_KE
+from granel.simulation.triggers import Progress
+
+
+def _lattice(spacing: float, width: float = 12.0, height: float = 20.0, depth: float = 8.0) -> np.ndarray:
+    """Centres of a simple cubic lattice filling the container's lower ``height`` d."""
+    g = np.arange(spacing / 2, 1e9, spacing)
+    xs = g[g < width] - width / 2
+    ys, zs = g[g < depth], g[g < height]
+    return np.array(np.meshgrid(xs, ys, zs, indexing="ij")).reshape(3, -1).T
+
+
+class ScriptedEngine:
+    """Kinetic energy per particle and centres per call, from a script of (ke, positions)."""
+
+    is_root = True
+
+    def __init__(self, script):
+        self.script = list(script)
+        self.k = -1
+        self.quenches = 0
+
+    def advance(self, n):
+        self.k = min(self.k + 1, len(self.script) - 1)
+
+    def n_particles(self):
+        return len(self.script[self.k][1])
+
+    def kinetic_energy(self):
+        return self.script[self.k][0] * self.n_particles()
+
+    def positions(self):
+        return self.script[self.k][1]
+
+    def quench(self):
+        self.quenches += 1
+
+
+def _settle(script, settle_phi):
+    s = preset("tall-silo", "demo").replace(protocol__settle_phi=settle_phi, protocol__fill="rain")
+    driver = _Driver(s, ScriptedEngine(script), False, {})
+    return driver.settle(10.0, Progress(False, 10.0, "test"), 0.0, "test", phi_target=settle_phi)
+
+
+DENSE = _lattice(0.9)   # simple cubic at spacing 0.9 d: phi = (pi/6)/0.729 = 0.718 in the bulk
+LOOSE = _lattice(1.2)   # phi = 0.303
+
+
+def test_the_target_ends_the_settling_once_the_gas_has_landed():
+    t, settled = _settle([(5.0, DENSE), (2.0, DENSE), (0.05, DENSE), (1e-3, DENSE)], settle_phi=0.7)
+    assert settled and t == pytest.approx(1.5), "not during the landing (KE above LANDED_KE), at the first chunk after"
+    assert LANDED_KE == pytest.approx(0.1)
+
+
+def test_a_loose_packing_settles_by_its_kinetic_energy_only():
+    t, settled = _settle([(0.05, LOOSE), (1e-3, LOOSE), (1e-6, LOOSE)], settle_phi=0.7)
+    assert settled and t == pytest.approx(1.5), "the phi target is never met; the kinetic energy criterion ends it"
+
+
+def test_off_by_default_and_in_every_reduced_preset():
+    t, settled = _settle([(0.05, DENSE), (1e-6, DENSE)], settle_phi=0.0)
+    assert settled and t == pytest.approx(1.0)
+    for name in ("tall-silo", "wide-silo", "wide-push"):
+        assert preset(name, "demo").protocol.settle_phi == 0.0 and preset(name, "quick").protocol.settle_phi == 0.0
+        assert preset(name, "paper").protocol.settle_phi == pytest.approx(0.635)
+
+
+@pytest.mark.parametrize("value", [-0.1, 0.75, float("nan")])
+def test_a_bad_target_is_refused(value):
+    with pytest.raises(InputError, match="protocol.settle_phi"):
+        Scenario().replace(protocol__settle_phi=value)

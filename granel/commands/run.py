@@ -34,7 +34,7 @@ def add_run(sub):
                    help="; ".join(f"{s.name}: {s.threads_help}" for s in _engine_specs()))
     p.add_argument("--device", choices=_devices(), default="cpu",
                    help="where the engine runs (default cpu; "
-                        + "; ".join(f"{s.name}: {', '.join(s.devices)}" for s in _engine_specs()) + ")")
+                        + _devices_text() + ")")
     p.add_argument("--until", type=float, metavar="T", help="stop the flow at t = T tau (default: the scenario's flow_time)")
     p.add_argument("--seed", type=int, help="override the scenario's random seed")
     p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
@@ -59,6 +59,12 @@ def _engine_specs():
 
 def _engine_names():
     return [s.name for s in _engine_specs()]
+
+
+def _devices_text():
+    from ..simulation.engines import devices_text
+
+    return devices_text()
 
 
 def _devices():

@@ -70,7 +70,6 @@ class Filling:
     """The fill phases of a driver (the attributes it sets: scenario ``s``, ``engine``, ``container``, ``law``,
     ``dt``, ``max_id``, ``lock``, ``progress``)."""
 
-
     def engine_ready(self):
         """The engine is built (and knows its MPI rank): the root takes the run's lock."""
         if self.lock is not None and self.engine.is_root:
@@ -103,8 +102,6 @@ class Filling:
         """``n`` spheres at random without overlap in ``block``, placed by granel (granel.simulation.engines.insertion:
         the same positions for every engine and rank count, in time linear in n; LAMMPS's create_atoms
         random took 0.9 s for 4,000 spheres and 13.8 s for 16,000) and inserted at rest in one call."""
-        import numpy as np
-
         from .engines.insertion import random_positions
 
         m = self.s.material

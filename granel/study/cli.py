@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..simulation.engines.mpi import under_launcher
 from ..errors import InputError
-from ..simulation.engines import ENGINES
+from ..simulation.engines import ENGINES, devices_text
 
 __all__ = ["add_commands"]
 
@@ -45,7 +45,7 @@ def _add_reproduce(sub):
                    help=f"simulation engine (default lammps; registered: {', '.join(sorted(ENGINES))})")
     p.add_argument("--device", default="cpu",
                    help="where the engine runs (default cpu; "
-                        + "; ".join(f"{name}: {', '.join(ENGINES[name].devices)}" for name in sorted(ENGINES)) + ")")
+                        + devices_text() + ")")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted stage (a simulation from its last checkpoint) instead of redoing it")
     p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,

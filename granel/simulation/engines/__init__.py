@@ -15,7 +15,7 @@ from typing import Callable
 from ...errors import InputError
 from .base import Engine
 
-__all__ = ["ENGINES", "Engine", "EngineSpec", "engine_spec", "make_engine"]
+__all__ = ["ENGINES", "Engine", "EngineSpec", "devices_text", "engine_spec", "make_engine"]
 
 
 @dataclass(frozen=True)
@@ -43,9 +43,9 @@ class EngineSpec:
         """The factory's options for ``--threads`` and ``--device``; an error naming the fix where the
         engine cannot run on ``device``."""
         if device not in self.devices:
-            raise InputError(f"engine {self.name} runs on {' or '.join(self.devices)}, not {device!r}; "
-                             + ("use --engine " + ", ".join(s.name for s in ENGINES.values() if device in s.devices)
-                                if any(device in s.devices for s in ENGINES.values()) else "drop --device"))
+            others = [s.name for s in ENGINES.values() if device in s.devices]
+            fix = f"use --engine {', '.join(others)}" if others else "drop --device"
+            raise InputError(f"engine {self.name} runs on {' or '.join(self.devices)}, not {device!r}; {fix}")
         options = {"threads": self.default_threads if threads is None else threads}
         if len(self.devices) > 1:
             options["device"] = device
@@ -77,6 +77,11 @@ ENGINES = {
     "native": EngineSpec("native", _native, "granel's native engine", devices=("cpu", "cuda"),
                          threads_help="CPU threads (default: all cores)"),
 }
+
+
+def devices_text() -> str:
+    """Each registered engine's devices, for a command's help: ``lammps: cpu; native: cpu, cuda``."""
+    return "; ".join(f"{name}: {', '.join(ENGINES[name].devices)}" for name in sorted(ENGINES))
 
 
 def engine_spec(name: str) -> EngineSpec:

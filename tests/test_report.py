@@ -22,6 +22,7 @@ def reproduction(tmp_path_factory):
     from granel.study.analysis import analyse
     from granel.study.report import report_blocks, write_html, write_markdown
     from granel.study.plans import FLOWS, Plan
+    from granel.study.products import FlowData
     from granel.study.reproduce import draw_figures
     from granel.lagrangian.tracers import Tracers
 
@@ -33,8 +34,7 @@ def reproduction(tmp_path_factory):
         history = Tracers(spacing=5.0).compute(run, cells).history
         plan = Plan("demo", arrest_time=1.8, settle_after=0.2, n_boot=100, windows=(1, 2, 5),
                     coaxiality_threshold=0.01, steady_window=0.6, steady_tolerance=0.3)
-        flows = {f.key: {"run": run, "cells": cells, "boxes": boxes, "tracers": history, "label": f.label,
-                         "study_time": f.study_time} for f in FLOWS}
+        flows = {f.key: FlowData(f.key, f.label, f.study_time, run, cells, boxes, history) for f in FLOWS}
         numbers = json.loads(json.dumps(analyse(flows, plan, None)))  # as stored
         (out / "figures").mkdir()
         figures = draw_figures(flows, numbers, out / "figures", plan)
@@ -54,6 +54,43 @@ def test_every_figure_is_drawn(reproduction):
                 "04_principal_push_3d.png", "07_coaxiality_3d.png", "08_coaxiality_windows_3d.png", "13_walls.png"}
     assert expected <= set(figures)
     assert all((out / "figures" / name).stat().st_size > 10_000 for name in figures)
+
+
+def test_every_figure_drawn_has_a_caption_from_its_registry_row(reproduction):
+    """Each file comes from one row of figure_data.FIGURES, which carries its caption; the report shows it."""
+    from granel.study.figure_data import FIGURES, caption
+
+    out, _, figures = reproduction
+    assert all(caption(name) != name for name in figures), [n for n in figures if caption(n) == n]
+    assert len(figures) == len(set(figures))  # no two rows write the same file
+    rows = [name for f in FIGURES for name in f.captions]
+    assert len(rows) == len(set(rows))
+    report = (out / "report.md").read_text()
+    assert all(caption(name) in report for name in figures)
+
+
+def test_a_figure_row_without_data_draws_nothing_and_a_new_row_is_drawn(tmp_path):
+    """A row is the whole registration of a figure: appended to FIGURES, draw_figures draws its file."""
+    from granel.study import figure_data as fd
+    from granel.study.drawing import draw_figures
+
+    drawn = []
+
+    def plot(path, value):
+        drawn.append(value)
+        path.write_bytes(b"png")
+
+    def make(products):
+        yield fd.Drawing("99_new.png", plot, dict(value=products.numbers["size"]))
+
+    saved = list(fd.FIGURES)
+    fd.FIGURES[:] = [fd.Figure({"99_new.png": "A new figure."}, make)]
+    try:
+        numbers = {"size": "demo", "flows": {}, "threshold": 1.0}
+        assert draw_figures({}, numbers, tmp_path, None) == ["99_new.png"]
+        assert fd.caption("99_new.png") == "A new figure." and drawn == ["demo"]
+    finally:
+        fd.FIGURES[:] = saved
 
 
 def test_numbers_have_intervals_and_say_what_they_were_measured_on(reproduction):

@@ -47,6 +47,7 @@ from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 from .boundaries import away_from_walls, flow_boundaries, pooled_away
 from .readings import FAVOURED, Windows, coaxiality_of_flow
+from .products import FlowData
 from .records import estimate_dict, finite_or_none
 
 __all__ = ["analyse", "steady_of", "shown_frame", "without_pusher", "mu_I_fit", "material_tracers", "flow_tracers",
@@ -179,25 +180,25 @@ def material_tracers(history: xr.Dataset, arrest_time: float, frozen_below: floa
     return history.where(mask)
 
 
-def flow_tracers(flow: dict, arrest_time: float) -> xr.Dataset | None:
+def flow_tracers(flow: FlowData, arrest_time: float) -> xr.Dataset | None:
     """A flow's tracers restricted to its material (:func:`material_tracers`; a push's frozen layer
     left out), or None where no tracer could be seeded."""
-    history = flow.get("tracers")
+    history = flow.tracers
     if history is None or not history.sizes.get("tracer", 0):
         return None
-    return material_tracers(history, arrest_time, (flow.get("pusher") or (None,))[0])
+    return material_tracers(history, arrest_time, flow.frozen_below)
 
 
-def steady_fields(flow: dict, steady: dict | None, arrest_time: float) -> tuple[xr.Dataset, xr.Dataset] | None:
+def steady_fields(flow: FlowData, steady: dict | None, arrest_time: float) -> tuple[xr.Dataset, xr.Dataset] | None:
     """A flow's cells and boxes over its steady window (``steady``: the window's record in
     numbers.json, or None), the push's pusher blanked (:func:`without_pusher`): what every statistic
     of a flowing state, and its figure, uses."""
     if not steady:
         return None
     sel = slice(steady["start"], steady["stop"])
-    pair = (flow["cells"].isel(time=sel), flow["boxes"].isel(time=sel))
-    if flow.get("pusher") is not None:  # (frozen_below, speed): statistics of the material only
-        pair = tuple(without_pusher(ds, *flow["pusher"], arrest_time) for ds in pair)
+    pair = (flow.cells.isel(time=sel), flow.boxes.isel(time=sel))
+    if flow.pusher is not None:  # (frozen_below, speed): statistics of the material only
+        pair = tuple(without_pusher(ds, *flow.pusher, arrest_time) for ds in pair)
     return pair
 
 
@@ -264,8 +265,7 @@ def lode(fields: Sequence[xr.Dataset], threshold: float, min_phi: float = INSIDE
 def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False) -> dict:
     """Every number of the report.
 
-    ``flows`` maps a flow key to a dict with ``run`` (an open :class:`granel.Run`), ``cells`` and
-    ``boxes`` (fields of every frame), ``tracers`` (histories), ``label`` and ``study_time``.
+    ``flows`` maps a flow key to its opened products (:class:`granel.study.products.FlowData`).
     """
     threshold = plan.coaxiality_threshold
     out: dict = {"size": plan.size, "threshold": threshold, "flows": {}, "study": {}}
@@ -273,7 +273,7 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         out["study"][key] = {"value": p.value, "units": p.units, "source": p.source, "note": p.note}
     steady_cells, steady_boxes, kept_cells = {}, {}, {}
     out["favoured_reading"] = dict(FAVOURED)
-    engines = {key: _engine_of(f["run"]) for key, f in flows.items()}
+    engines = {key: _engine_of(f.run) for key, f in flows.items()}
     names = {e["engine"] for e in engines.values() if e.get("engine")}
     out["engine"] = {"name": names.pop() if len(names) == 1 else (", ".join(sorted(names)) or None),
                      "per_flow": engines}
@@ -284,29 +284,29 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
 
     for key, f in flows.items():
         say(f"{key}: steady window, mu, coaxiality")
-        run = f["run"]
+        run = f.run
         window, series = steady_of(run, FLOW_BY_KEY[key].protocol, plan)
         times = np.asarray(run.times)
-        shown = shown_frame(times, window, f["study_time"])
+        shown = shown_frame(times, window, f.study_time)
         fill = run.metadata.get("fill", {})
         after = int(np.flatnonzero(times >= plan.arrest_time - 1e-9)[-1]) if times[-1] >= plan.arrest_time else None
         record = {
-            "label": f["label"], "n_frames": len(run), "t_end": float(times[-1]),
+            "label": f.label, "n_frames": len(run), "t_end": float(times[-1]),
             "n_particles_start": int(run.particle_counts[0]), "n_particles_end": int(run.particle_counts[-1]),
             "bulk_phi": finite_or_none(fill.get("bulk_phi", math.nan)), "settle_time": finite_or_none(fill.get("settle_time", math.nan)),
             "steady": None if window is None else {
                 "start": window.start, "stop": window.stop, "t_start": window.t_start, "t_stop": window.t_stop,
                 "mean_rate": window.mean_rate, "max_deviation": window.max_deviation, "tolerance": window.tolerance},
             "steady_series": series,
-            "study_time": f["study_time"], "shown_frame": shown, "shown_time": float(times[shown]),
+            "study_time": f.study_time, "shown_frame": shown, "shown_time": float(times[shown]),
             "before_frame": 0, "after_frame": after, "arrest_time": plan.arrest_time,
         }
         out["flows"][key] = record
         if window is None:
             continue
         cells, boxes = steady_fields(f, record["steady"], plan.arrest_time)
-        if f.get("pusher") is not None:
-            record["pusher_excluded"] = {"frozen_below": f["pusher"][0], "speed": f["pusher"][1]}
+        if f.pusher is not None:
+            record["pusher_excluded"] = {"frozen_below": f.pusher[0], "speed": f.pusher[1]}
         steady_cells[key], steady_boxes[key] = cells, boxes
         record["mu_inside"] = {k: estimate_dict(v) for k, v in mu_inside(cells, n_boot=plan.n_boot).items()}
         mu = np.where(cells.phi.values > INSIDE_PHI, cells.mu.values, np.nan)
@@ -315,10 +315,10 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         series = Windows(boxes)
         record["coaxiality"] = coaxiality_of_flow(boxes, plan, series)
         say(f"{key}: without the elements near walls, the base and the free surface")
-        walls, base = flow_boundaries(run, f, cells, plan.arrest_time)
+        walls, base = flow_boundaries(f, cells, plan.arrest_time)
         record["away_from_walls"], kept_cells[key] = away_from_walls(cells, boxes, walls, base, plan, windows=series)
         record["away_from_walls"]["base"] = "the top of the frozen layer and moving block" \
-            if f.get("pusher") is not None else "z = 0"
+            if f.pusher is not None else "z = 0"
     out["steady_flows"] = sorted(steady_cells)
     missing = [k for k in flows if k not in steady_cells]
     out["no_steady_window"] = missing
@@ -329,8 +329,8 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         out["pooled"]["away_from_walls"] = pooled_away(kept_cells, plan)
     material = {k: flow_tracers(f, plan.arrest_time) for k, f in flows.items()}
     tracked = {k: h for k, h in material.items() if h is not None}
-    out["no_tracers"] = {k: str(f["tracers"].attrs.get("no_tracers", "no tracers")) for k, f in flows.items()
-                         if k not in tracked}
+    out["no_tracers"] = {k: "no tracers" if f.tracers is None else str(f.tracers.attrs.get("no_tracers", "no tracers"))
+                         for k, f in flows.items() if k not in tracked}
     if tracked:
         say("Lagrangian elements")
         out["lagrangian"] = lagrangian(tracked, plan.arrest_time)

@@ -116,13 +116,14 @@ def away_from_walls(cells: xr.Dataset, boxes: xr.Dataset, walls: tuple[float, fl
             "distances": list(distances), "by_distance": rows}, kept_cells
 
 
-def flow_boundaries(run, flow: dict, cells: xr.Dataset, arrest_time: float):
-    """The side walls (x of the run box's limits) and the base of a flow's packing, one per frame of
-    ``cells``: z = 0, or in the push the top of the frozen layer and moving block."""
-    box = run[0].box
+def flow_boundaries(flow, cells: xr.Dataset, arrest_time: float):
+    """The side walls (x of the run box's limits) and the base of a flow's packing
+    (:class:`granel.study.products.FlowData`), one per frame of ``cells``: z = 0, or in the push the
+    top of the frozen layer and moving block."""
+    box = flow.run[0].box
     walls = (float(box.lo[0]), float(box.hi[0]))
-    if flow.get("pusher") is not None:
-        frozen_below, speed = flow["pusher"]
+    if flow.pusher is not None:
+        frozen_below, speed = flow.pusher
         base = frozen_below + speed * np.minimum(cells.time.values, arrest_time)
     else:
         base = np.zeros(cells.sizes["time"])

@@ -1,5 +1,6 @@
 """The reproduction's report: verdicts at a glance, the numbers table (study against granel), which
-reading of the study's open definitions the evidence favours, the figures, the stage times.
+reading of the study's open definitions the evidence favours, the figures (their captions:
+:data:`granel.study.figure_data.FIGURES`), the stage times.
 
 :func:`report_blocks` turns ``numbers.json`` (:func:`granel.study.analysis.analyse`) into a list of blocks
 (headings, paragraphs, tables, figures); :func:`write_markdown` and :func:`write_html` render them,
@@ -18,47 +19,11 @@ import base64
 import html
 from pathlib import Path
 
+from .figure_data import caption
 from .verdicts import (HEADER, numbers_table, readings_paragraphs, size_series_blocks, verdicts_at_a_glance,
                        walls_paragraph)
 
 __all__ = ["report_blocks", "numbers_table", "verdicts_at_a_glance", "write_markdown", "write_html"]
-
-FIGURES = {
-    "01_element.png": "One granular element: the particles whose centres lie in a 2.5d x 8d x 2.5d cell above the slit "
-                      "(study fig. 1).",
-    "02_maps_cells.png": "mu, phi and |D0| on 2.5d cells at the times shown (study figs. 2 and 3).",
-    "03_maps_particles.png": "The same fields, each particle coloured by the value of its cell, as the study draws them.",
-    "04_principal_tall-drain.png": "Principal directions on 5d boxes in the favoured reading (the x-z plane: the major "
-                                   "and minor axes of the tensors' x-z blocks), tall silo drainage: before the flow, "
-                                   "during it, after the arrest; and the contact-force network above the slit (study "
-                                   "fig. 4, S1-S4).",
-    "04_principal_wide-drain.png": "Principal directions on 5d boxes in the favoured reading, wide silo drainage "
-                                   "(study fig. S2, S4).",
-    "04_principal_push.png": "Principal directions on 5d boxes in the favoured reading, pushing (study fig. S3, S4); "
-                             "force network above the pusher's edge.",
-    "05_phi_I0.png": "phi against |I0| (Frobenius |D0|) for the cells inside the packing during steady flow, with the fit "
-                     "(study fig. 5).",
-    "05_phi_I0_gamma.png": "phi against |I0| computed with gamma_dot = sqrt(2 D0:D0) instead of |D0|.",
-    "06_lagrangian.png": "Lagrangian elements: paths in (phi, mu), and phi against the Hencky strain |E| (study fig. 6).",
-    "07_coaxiality.png": "The T0-D0 principal-direction angle on 5d boxes in the favoured reading (the x-z plane), "
-                         "instantaneous and with a 20-snapshot window, and its mean against the |D0| threshold with "
-                         "95 % intervals and the study's values.",
-    "08_coaxiality_windows.png": "The mean angle in the favoured reading against the window length, and the "
-                                 "codirectionality of T0 and D0 as tensors.",
-    "09_element_size.png": "Beyond the study: spread of mu, phi and the coaxiality angle, and the fraction of degenerate "
-                           "cells, against the element size.",
-    "10_lode.png": "Beyond the study: the Lode parameter of the stress, flowing against static cells.",
-    "11_mu_I.png": "Beyond the study: mu against the inertial number I, the fitted mu(I) form, its residual, and where "
-                   "it fails.",
-    "13_walls.png": "The wall test: each headline number (mu's 5 %, median and 95 %; the coaxiality in each plane, "
-                    "instantaneous and windowed; the phi-|I0| slope and intercept) against the distance from the "
-                    "walls, the base and the free surface within which elements are left out (0: all), with 95 % "
-                    "intervals and the study's values.",
-    "12_steady.png": "The discharge (drains) and the mean speed (push) against time, with the detected steady window and "
-                     "the arrest.",
-    "14_size_series.png": "The size series: the tall drain's headline numbers against the container width, with "
-                          "intervals; the study's values dotted and its 50d width dashed.",
-}
 
 
 def _engine_text(numbers: dict, engine: str | None) -> str:
@@ -121,21 +86,13 @@ def report_blocks(numbers: dict, figures: list[str], stage_times: list[tuple[str
         blocks.append(("p", f"No Lagrangian element could be followed in the {numbers['flows'][key]['label']} ({why})."))
     blocks.append(("h2", "Figures"))
     for name in figures:
-        blocks.append(("img", name, _caption(name)))
+        blocks.append(("img", name, caption(name)))
     total = sum(t for _, t, _ in stage_times)
     blocks.append(("h2", "Stage times"))
     blocks.append(("table", ["stage", "seconds", "this run"],
                    [[n, f"{t:.0f}", "reused" if reused else "ran"] for n, t, reused in stage_times] +
                    [["total", f"{total:.0f}", ""]]))
     return blocks
-
-
-def _caption(name: str) -> str:
-    if name in FIGURES:
-        return FIGURES[name]
-    if name.endswith("_3d.png") and name.replace("_3d.png", ".png") in FIGURES:
-        return FIGURES[name.replace("_3d.png", ".png")] + " The other reading: principal directions in 3D."
-    return name
 
 
 def write_markdown(blocks, path, figure_dir: str = "figures") -> Path:

@@ -15,6 +15,7 @@ from ..errors import InputError
 from ..model.scenario import Scenario
 from .plans import FLOW_BY_KEY, FLOWS, SERIES_FLOW, Plan
 from .drawing import draw_figures
+from .products import FlowData
 from .stages import StageResult
 
 __all__ = ["BOX_BLOCK"]
@@ -128,34 +129,31 @@ def sizes_stage(flows: dict, plan: Plan, progress: bool = True):
     return compute
 
 
-def open_flows(sims: dict, measured: dict, tracked: dict) -> dict:
-    """Everything the analysis and the figures read, opened: runs, fields, tracers."""
+def open_flow(key: str, label: str, study_time: float, sim: StageResult, measured: StageResult,
+              tracked: StageResult) -> FlowData:
+    """One flow's products, opened: its run, fields and tracers, and the moving boundary its scenario's
+    flow protocol leaves out of the statistics (the push's frozen layer and block)."""
     import xarray as xr
 
     from ..files.fields import load_fields
     from ..files.runfile import load
 
-    flows = {}
-    for flow in FLOWS:
-        if flow.key not in measured:
-            continue
-        flows[flow.key] = {
-            "run": load(sims[f"sim-{flow.key}"].path("run.h5")),
-            "cells": load_fields(measured[flow.key].path("cells.nc")),
-            "boxes": load_fields(measured[flow.key].path("boxes.nc")),
-            "tracers": xr.load_dataset(tracked[flow.key].path("tracers.nc")),
-            "label": flow.label, "study_time": flow.study_time,
-        }
-        scenario = Scenario.from_toml(sims[f"sim-{flow.key}"].path("scenario.toml").read_text())
-        boundary = scenario.flow_protocol().boundary(scenario)
-        if boundary is not None:  # (frozen_below, speed): a moving boundary, left out of the statistics
-            flows[flow.key]["pusher"] = boundary
-    return flows
+    scenario = Scenario.from_toml(sim.path("scenario.toml").read_text())
+    return FlowData(key=key, label=label, study_time=study_time, run=load(sim.path("run.h5")),
+                    cells=load_fields(measured.path("cells.nc")), boxes=load_fields(measured.path("boxes.nc")),
+                    tracers=xr.load_dataset(tracked.path("tracers.nc")),
+                    pusher=scenario.flow_protocol().boundary(scenario))
 
 
-def close_flows(flows: dict) -> None:
+def open_flows(sims: dict, measured: dict, tracked: dict) -> dict[str, FlowData]:
+    """Everything the analysis and the figures read, opened: runs, fields, tracers."""
+    return {flow.key: open_flow(flow.key, flow.label, flow.study_time, sims[f"sim-{flow.key}"], measured[flow.key],
+                                tracked[flow.key]) for flow in FLOWS if flow.key in measured}
+
+
+def close_flows(flows: dict[str, FlowData]) -> None:
     for f in flows.values():
-        f["run"].close()
+        f.close()
 
 
 def analysis_stage(sims, measured, tracked, sizes, plan, progress=True, series: StageResult | None = None):
@@ -179,23 +177,18 @@ def series_stage(widths: list[tuple[float, int, StageResult, StageResult, StageR
     """The size series' numbers: each width's tall drain analysed on its own, as the main flows are."""
 
     def compute(folder: Path, resume: bool) -> list[str]:
-        import xarray as xr
-
         from .analysis import analyse
-        from ..files.fields import load_fields
-        from ..files.runfile import load
 
         entries = []
         for width, n, sim, meas, trac in widths:
             if progress:
                 print(f"      size series: the tall drain {width:g}d wide ({n} particles)", file=sys.stderr, flush=True)
-            flow = {"run": load(sim.path("run.h5")), "cells": load_fields(meas.path("cells.nc")),
-                    "boxes": load_fields(meas.path("boxes.nc")), "tracers": xr.load_dataset(trac.path("tracers.nc")),
-                    "label": f"{SERIES_FLOW.label}, {width:g}d wide", "study_time": SERIES_FLOW.study_time}
+            flow = open_flow(SERIES_FLOW.key, f"{SERIES_FLOW.label}, {width:g}d wide", SERIES_FLOW.study_time,
+                             sim, meas, trac)
             try:
                 numbers = analyse({SERIES_FLOW.key: flow}, plan)
             finally:
-                flow["run"].close()
+                flow.close()
             entries.append({"width": width, "n_particles": n, "flows": numbers["flows"],
                             "pooled": numbers.get("pooled"), "lagrangian": numbers.get("lagrangian")})
         (folder / "series.json").write_text(json.dumps({"flow": SERIES_FLOW.key, "series": entries}, indent=1))

@@ -1,0 +1,348 @@
+"""What every figure of the report draws, derived once from the stage products and ``numbers.json``.
+
+The plots (:mod:`granel.study.figures`, :mod:`granel.study.maps`) only draw: each takes the data
+and a path. This module holds the other half of each figure: a :class:`Figure` row of
+:data:`FIGURES`, with its captions and a function that turns the reproduction's products
+(:class:`Products`) into :class:`Drawing` objects, one per PNG file. A new figure of the
+reproduction is its plot in ``figures.py`` and its row here; :func:`granel.study.drawing.draw_figures`
+draws every row and the report (:mod:`granel.study.report`) takes the captions from the rows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
+
+import numpy as np
+import xarray as xr
+
+from . import figures as fg
+from . import maps as mp
+from .analysis import flow_tracers, steady_fields
+from .plans import FLOW_BY_KEY, Plan
+from .products import FlowData
+
+__all__ = ["Drawing", "Figure", "FIGURES", "Products", "caption"]
+
+
+@dataclass(frozen=True)
+class Drawing:
+    """One PNG file: its name, the plot that draws it and the plot's keyword arguments besides ``path``."""
+
+    name: str
+    plot: Callable
+    data: dict
+
+    def draw(self, path) -> None:
+        self.plot(path=path, **self.data)
+
+
+@dataclass
+class Products:
+    """The reproduction's products as the figures read them: the opened flows, the numbers and the
+    plan, with what several figures share computed once (the steady fields, the tracers restricted to
+    the material, the steady windows as a title, the coaxiality's planes)."""
+
+    flows: dict[str, FlowData]
+    numbers: dict
+    plan: Plan
+    #: flow key -> (cells, boxes) over its steady window, the pusher blanked (as the numbers use them)
+    steady: dict[str, tuple[xr.Dataset, xr.Dataset]] = field(init=False)
+    #: flow label -> tracer histories restricted to the material
+    material: dict[str, xr.Dataset] = field(init=False)
+
+    def __post_init__(self):
+        info = self.numbers["flows"]
+        pairs = {k: steady_fields(f, info[k]["steady"], self.plan.arrest_time) for k, f in self.flows.items()}
+        self.steady = {k: pair for k, pair in pairs.items() if pair is not None}
+        histories = {f.label: flow_tracers(f, self.plan.arrest_time) for f in self.flows.values()}
+        self.material = {k: h for k, h in histories.items() if h is not None}
+
+    @property
+    def info(self) -> dict:
+        """numbers.json's record of each flow."""
+        return self.numbers["flows"]
+
+    @property
+    def threshold(self) -> float:
+        """The |D0| above which an element is deforming (1/tau)."""
+        return self.numbers["threshold"]
+
+    def label(self, key: str) -> str:
+        return self.flows[key].label
+
+    @property
+    def during(self) -> str:
+        """The steady windows of the flows, as a title says them."""
+        return "steady flow: " + "; ".join(
+            f"{self.label(k)} t = {self.info[k]['steady']['t_start']:.1f}-{self.info[k]['steady']['t_stop']:.1f} tau"
+            for k in self.steady)
+
+    @property
+    def during_lines(self) -> str:
+        """:attr:`during` on one line per flow, for narrow figures."""
+        return self.during.replace(": ", ":\n", 1).replace("; ", "\n")
+
+    @property
+    def planes(self) -> tuple[tuple[str, str], ...]:
+        """(plane, file suffix): the favoured reading of the coaxiality's plane in the main files, the other
+        one in the files ending _3d or _xz."""
+        favoured = (self.numbers.get("favoured_reading") or {}).get("plane", "xz")
+        other = "3d" if favoured == "xz" else "xz"
+        return (favoured, ""), (other, f"_{other}")
+
+    def shown(self, key: str) -> tuple[float, int]:
+        """(time, frame) at which a flow is shown."""
+        return self.info[key]["shown_time"], self.info[key]["shown_frame"]
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One figure of the report, or a family of files (one per flow or per reading): the captions of its
+    files and the function that makes its drawings from the products (none where the data are missing)."""
+
+    captions: dict[str, str]
+    drawings: Callable[[Products], Iterator[Drawing]]
+
+
+#: every figure of the report, in the order they are drawn
+FIGURES: list[Figure] = []
+
+
+def figure(files: dict[str, str]):
+    """Register a function of the products (yielding :class:`Drawing` objects) as a figure whose files
+    have the captions ``files`` (file name -> caption)."""
+
+    def register(make):
+        FIGURES.append(Figure(files, make))
+        return make
+
+    return register
+
+
+def caption(name: str) -> str:
+    """The caption of a figure file: its own, or for the other reading of the coaxiality's plane its
+    main file's with a note; the name itself where no figure has one."""
+    captions = {n: c for f in FIGURES for n, c in f.captions.items()}
+    if name in captions:
+        return captions[name]
+    if name.endswith("_3d.png") and name.replace("_3d.png", ".png") in captions:
+        return captions[name.replace("_3d.png", ".png")] + " The other reading: principal directions in 3D."
+    return name
+
+
+def _title(flow: FlowData, t: float) -> str:
+    return f"{flow.label}, t = {t:.1f} tau"
+
+
+def _estimate(d: dict):
+    from ..statistics.intervals import Estimate
+
+    return Estimate(*(math.nan if d[k] is None else d[k] for k in ("value", "low", "high")), d["level"],
+                    d["block_length"], math.nan if d["n_independent"] is None else d["n_independent"])
+
+
+@figure(files={"01_element.png": "One granular element: the particles whose centres lie in a 2.5d x 8d x 2.5d "
+                                 "cell above the slit (study fig. 1)."})
+def element(p: Products):
+    """One granular element, in the flowing region above the slit of the first flow."""
+    first = next(iter(p.flows))
+    frame = p.flows[first].run[p.info[first]["shown_frame"]]
+    z_mid = 2.5 * round(0.4 * float(np.quantile(frame.x[:, 2], 0.95)) / 2.5)
+    yield Drawing("01_element.png", mp.element_figure, dict(frame=frame, lo=(0.0, frame.box.lo[1], z_mid),
+                                                            hi=(2.5, frame.box.hi[1], z_mid + 2.5)))
+
+
+@figure(files={"02_maps_cells.png": "mu, phi and |D0| on 2.5d cells at the times shown (study figs. 2 and 3).",
+               "03_maps_particles.png": "The same fields, each particle coloured by the value of its cell, as the "
+                                        "study draws them."})
+def maps(p: Products):
+    """Maps at the times shown, as cells and as particles coloured by their cell's value."""
+    panels, frames = {}, {}
+    for key, f in p.flows.items():
+        t, k = p.shown(key)
+        panels[_title(f, t)] = f.cells.isel(time=k)
+        frames[_title(f, t)] = f.run[k]
+    yield Drawing("02_maps_cells.png", mp.flow_maps,
+                  dict(panels=panels, title="cells 2.5d x 8d x 2.5d at the times shown"))
+    yield Drawing("03_maps_particles.png", mp.flow_maps,
+                  dict(panels=panels, frames=frames, title="particles coloured by their cell's value"))
+
+
+@figure(files={
+    "04_principal_tall-drain.png": "Principal directions on 5d boxes in the favoured reading (the x-z plane: the "
+                                   "major and minor axes of the tensors' x-z blocks), tall silo drainage: before the "
+                                   "flow, during it, after the arrest; and the contact-force network above the slit "
+                                   "(study fig. 4, S1-S4).",
+    "04_principal_wide-drain.png": "Principal directions on 5d boxes in the favoured reading, wide silo drainage "
+                                   "(study fig. S2, S4).",
+    "04_principal_push.png": "Principal directions on 5d boxes in the favoured reading, pushing (study fig. S3, S4); "
+                             "force network above the pusher's edge."})
+def principal(p: Products):
+    """Principal directions before the flow, during it and after the arrest (study fig. 4 and S1-S4)."""
+    arrest = p.plan.arrest_time
+    for key, f in p.flows.items():
+        t, k = p.shown(key)
+        states = {f"before the flow, t = {float(f.boxes.time[0]):.1f} tau": f.boxes.isel(time=0),
+                  f"during the flow, t = {t:.1f} tau": f.boxes.isel(time=k)}
+        a = p.info[key]["after_frame"]
+        if a is not None:
+            states[f"after the arrest (at {arrest:g}), t = {float(f.boxes.time[a]):.1f} tau"] = f.boxes.isel(time=a)
+        during_frame = f.run[k]
+        half = min(6.0, 0.4 * (during_frame.box.hi[0] - during_frame.box.lo[0]))
+        top = float(np.quantile(during_frame.x[:, 2], 0.95))
+        boundary = FLOW_BY_KEY[key].boundary if key in FLOW_BY_KEY else None
+        z0 = max(0.0, min(boundary[0] if boundary else 1.0, top - 2 * half))  # above a pusher's frozen layer
+        region = (-half, half, z0, z0 + 2 * half)
+        for plane, suffix in p.planes:
+            yield Drawing(f"04_principal_{key}{suffix}.png", mp.principal_figure, dict(
+                states=states, threshold=p.threshold, network=(during_frame, region), plane=plane,
+                title=f"{f.label}: principal directions, 5d boxes"))
+
+
+@figure(files={"05_phi_I0.png": "phi against |I0| (Frobenius |D0|) for the cells inside the packing during steady "
+                                "flow, with the fit (study fig. 5).",
+               "05_phi_I0_gamma.png": "phi against |I0| computed with gamma_dot = sqrt(2 D0:D0) instead of |D0|."})
+def phi_I0(p: Products):
+    """phi against |I0| during steady flow (study fig. 5), in each norm of D0."""
+    from .postulates import PhiI0Fit
+
+    if not p.steady:
+        return
+    for norm, suffix in (("frobenius", ""), ("gamma_dot", "_gamma")):
+        rec = p.numbers["pooled"]["phi_I0"][norm]
+        fit = PhiI0Fit(norm, _estimate(rec["slope"]), _estimate(rec["intercept"]), rec["n_cells"], rec["reading"])
+        n_t = rec["n_frames_per_flow"]
+        yield Drawing(f"05_phi_I0{suffix}.png", fg.phi_I0_figure, dict(
+            flows={p.label(k): c.isel(time=slice(0, n_t)) for k, (c, _) in p.steady.items()}, fit=fit,
+            title=f"phi against |I0|, 2.5d cells inside the packing,\nthe first {n_t} frames of each {p.during_lines}"))
+
+
+@figure(files={"06_lagrangian.png": "Lagrangian elements: paths in (phi, mu), and phi against the Hencky strain |E| "
+                                    "(study fig. 6)."})
+def lagrangian(p: Products):
+    """Lagrangian elements from the start to the arrest (study fig. 6)."""
+    if p.material:
+        arrest = p.plan.arrest_time
+        yield Drawing("06_lagrangian.png", fg.lagrangian_figure, dict(
+            histories=p.material, arrest_time=arrest,
+            title=f"Lagrangian elements (5d x 8d x 5d) from t = 0 to the arrest at {arrest:g} tau"))
+
+
+@figure(files={"07_coaxiality.png": "The T0-D0 principal-direction angle on 5d boxes in the favoured reading (the x-z "
+                                    "plane), instantaneous and with a 20-snapshot window, and its mean against the "
+                                    "|D0| threshold with 95 % intervals and the study's values."})
+def coaxiality(p: Products):
+    """The distributions of the coaxiality angle (instantaneous, 20-snapshot window) and its mean against
+    the |D0| threshold, in each plane."""
+    from .published import STUDY
+    from .readings import THRESHOLDS, WINDOW, reading_name
+    from .windows import windowed
+    from ..measurement import coaxiality as coaxiality_of
+
+    if not p.steady:
+        return
+    thresholds = [p.threshold] + [t for t in THRESHOLDS if t > p.threshold]
+    references = {"the study, instantaneous": STUDY["coaxiality_instantaneous"].value,
+                  f"the study, {WINDOW}-snapshot window": STUDY["coaxiality_window20"].value}
+    for plane, suffix in p.planes:
+        distributions, intervals = {}, {}  # the distributions that have an element above the threshold
+        for key, (_, boxes) in p.steady.items():
+            by_threshold = {r["threshold"]: r for r in p.info[key]["coaxiality"].get("by_threshold", [])}
+            for window, name, ds in ((1, "instantaneous", boxes),
+                                     (WINDOW, f"{WINDOW}-snapshot window", windowed(boxes, WINDOW))):
+                if ds is None or not coaxiality_of(ds, p.threshold, plane=plane).n_elements:
+                    continue
+                label = f"{p.label(key)}, {name}"
+                distributions[label] = ds
+                reading = reading_name(window, plane)
+                bars = []
+                for t in thresholds:
+                    e = ((by_threshold.get(t, {}).get("readings") or {}).get(reading) or {}).get("estimate")
+                    bars.append(None if not e else (e["low"], e["high"]))
+                intervals[label] = bars
+        if distributions:
+            yield Drawing(f"07_coaxiality{suffix}.png", fg.coaxiality_figure, dict(
+                fields=distributions, thresholds=thresholds, plane=plane, intervals=intervals, references=references,
+                title=f"coaxiality of T0 and D0 on 5d boxes, {'3D' if plane == '3d' else 'x-z plane'}, "
+                      f"{p.during_lines}"))
+
+
+@figure(files={"08_coaxiality_windows.png": "The mean angle in the favoured reading against the window length, and "
+                                            "the codirectionality of T0 and D0 as tensors."})
+def coaxiality_windows(p: Products):
+    """The mean angle against the window length, and the codirectionality of T0 and D0 as tensors."""
+    from ..statistics.intervals import tensor_angle
+
+    codir = {}
+    for key, (_, boxes) in p.steady.items():
+        angle = tensor_angle(boxes["T0"].transpose(..., "i", "j").values, boxes["D0"].transpose(..., "i", "j").values)
+        angle = angle[boxes["D0_norm"].transpose(*boxes["T0"].dims[:-2]).values > p.threshold]
+        if np.isfinite(angle).any():
+            codir[p.label(key)] = angle
+    for plane, suffix in p.planes:
+        column = "mean" if plane == "3d" else "mean_xz"
+        by_window = {p.label(k): [(r["window"], r.get(column)) for r in p.info[k]["coaxiality"]["by_window"]]
+                     for k in p.steady}
+        if codir and any(m is not None for rows in by_window.values() for _, m in rows):
+            yield Drawing(f"08_coaxiality_windows{suffix}.png", fg.coaxiality_detail_figure, dict(
+                by_window=by_window, codirection=codir, threshold=p.threshold, plane=plane,
+                title=f"5d boxes, window length ({'3D' if plane == '3d' else 'x-z plane'}) and "
+                      f"codirectionality, {p.during_lines}"))
+
+
+@figure(files={"09_element_size.png": "Beyond the study: spread of mu, phi and the coaxiality angle, and the fraction "
+                                      "of degenerate cells, against the element size."})
+def element_size(p: Products):
+    """Beyond the study: the spread of the fields against the element size."""
+    sizes = p.numbers.get("element_size")
+    if sizes and any(r["n_cells"] for r in sizes["sizes"]):
+        yield Drawing("09_element_size.png", fg.element_size_figure, dict(sizes=sizes))
+
+
+@figure(files={"10_lode.png": "Beyond the study: the Lode parameter of the stress, flowing against static cells.",
+               "11_mu_I.png": "Beyond the study: mu against the inertial number I, the fitted mu(I) form, its "
+                              "residual, and where it fails."})
+def rheology(p: Products):
+    """Beyond the study: the intermediate principal stress and the local mu(I) rheology."""
+    if not p.steady:
+        return
+    yield Drawing("10_lode.png", fg.lode_figure, dict(
+        fields=[c for c, _ in p.steady.values()], threshold=p.threshold,
+        title=f"intermediate principal stress, 2.5d cells,\n{p.during_lines}"))
+    widest = max(p.steady, key=lambda k: p.steady[k][0].sizes["x"])
+    yield Drawing("11_mu_I.png", fg.mu_I_figure, dict(
+        flows={p.label(k): c for k, (c, _) in p.steady.items()}, fit=p.numbers["pooled"]["mu_I"],
+        residual_map=(p.label(widest), p.steady[widest][0]), title=f"local mu(I) rheology, 2.5d cells, {p.during_lines}"))
+
+
+@figure(files={"12_steady.png": "The discharge (drains) and the mean speed (push) against time, with the detected "
+                                "steady window and the arrest."})
+def steady(p: Products):
+    """The steady-flow signal of each flow, its window and the arrest."""
+    series = {p.label(k): {**p.info[k]["steady_series"], "arrest_time": p.plan.arrest_time,
+                           "steady": (p.info[k]["steady"]["t_start"], p.info[k]["steady"]["t_stop"])
+                           if p.info[k]["steady"] else None}
+              for k in p.flows}
+    yield Drawing("12_steady.png", fg.steady_figure, dict(series=series))
+
+
+@figure(files={"13_walls.png": "The wall test: each headline number (mu's 5 %, median and 95 %; the coaxiality in each "
+                               "plane, instantaneous and windowed; the phi-|I0| slope and intercept) against the "
+                               "distance from the walls, the base and the free surface within which elements are left "
+                               "out (0: all), with 95 % intervals and the study's values."})
+def walls(p: Products):
+    """Beyond the study: the headline numbers without the elements near the boundaries."""
+    if any(f.get("away_from_walls") for f in p.info.values()):
+        yield Drawing("13_walls.png", fg.walls_figure, dict(
+            numbers=p.numbers, title="the wall test: headline numbers without the elements near the side walls, "
+                                     "the base and the free surface, steady flow"))
+
+
+@figure(files={"14_size_series.png": "The size series: the tall drain's headline numbers against the container width, "
+                                     "with intervals; the study's values dotted and its 50d width dashed."})
+def size_series(p: Products):
+    """The size series: the tall drain's headline numbers against the container width."""
+    if len(p.numbers.get("size_series") or []) >= 2:
+        yield Drawing("14_size_series.png", fg.size_series_figure, dict(numbers=p.numbers))

@@ -1,0 +1,52 @@
+"""The stage products of one flow, opened: what the analysis and the figures read.
+
+:class:`FlowData` replaces the dict of a run, its fields and its tracers that the analysis, the wall
+test and the figures used to pass around: each attribute says what it holds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import xarray as xr
+
+__all__ = ["FlowData"]
+
+
+@dataclass
+class FlowData:
+    """One flow of a reproduction, its products opened.
+
+    Attributes
+    ----------
+    key, label:
+        The flow's key (``tall-drain``) and the label its rows and figures carry.
+    study_time:
+        The time (tau after the flow starts) at which the study shows this flow.
+    run:
+        The open run (:class:`granel.Run`).
+    cells, boxes:
+        Fields of every frame on the 2.5d cells and on the 5d boxes.
+    tracers:
+        Tracer histories (:class:`granel.lagrangian.Tracers`), or None.
+    pusher:
+        ``(frozen_below, speed)`` (d, d/tau) of a moving boundary left out of the statistics (the
+        push's frozen layer and block), or None.
+    """
+
+    key: str
+    label: str
+    study_time: float
+    run: object
+    cells: xr.Dataset
+    boxes: xr.Dataset
+    tracers: xr.Dataset | None = None
+    pusher: tuple[float, float] | None = None
+
+    @property
+    def frozen_below(self) -> float | None:
+        """The top of a pusher's frozen layer (d), or None."""
+        return None if self.pusher is None else self.pusher[0]
+
+    def close(self) -> None:
+        self.run.close()

@@ -35,7 +35,7 @@ def reproduction(tmp_path_factory):
         plan = Plan("demo", arrest_time=1.8, settle_after=0.2, n_boot=100, windows=(1, 2, 5),
                     coaxiality_threshold=0.01, steady_window=0.6, steady_tolerance=0.3)
         flows = {f.key: FlowData(f.key, f.label, f.study_time, run, cells, boxes, history) for f in FLOWS}
-        numbers = json.loads(json.dumps(analyse(flows, plan, None)))  # as stored
+        numbers = json.loads(json.dumps(analyse(flows, plan, None).to_dict()))  # as stored
         (out / "figures").mkdir()
         figures = draw_figures(flows, numbers, out / "figures", plan)
         run.close()
@@ -81,7 +81,7 @@ def test_a_figure_row_without_data_draws_nothing_and_a_new_row_is_drawn(tmp_path
         path.write_bytes(b"png")
 
     def make(products):
-        yield fd.Drawing("99_new.png", plot, dict(value=products.numbers["size"]))
+        yield fd.Drawing("99_new.png", plot, dict(value=products.numbers.size))
 
     saved = list(fd.FIGURES)
     fd.FIGURES[:] = [fd.Figure({"99_new.png": "A new figure."}, make)]
@@ -332,3 +332,23 @@ def test_report_html_renders_in_a_real_browser(reproduction, tmp_path):
     subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}",
                     "--window-size=1280,2400", (out / "report.html").as_uri()], capture_output=True, timeout=120)
     assert shot.is_file() and shot.stat().st_size > 20_000  # it rendered something
+
+
+def test_numbers_are_typed_and_round_trip_to_numbers_json(reproduction):
+    """analyse gives a Numbers; to_dict is numbers.json key for key and in order; from_dict reads it back."""
+    from granel.study.numbers import FlowNumbers, Numbers, SteadyRecord
+
+    _, stored, _ = reproduction
+    numbers = Numbers.from_dict(stored)
+    push = numbers.flows["push"]
+    assert isinstance(push, FlowNumbers) and isinstance(push.steady, SteadyRecord)
+    assert push.steady.n_frames == stored["flows"]["push"]["steady"]["stop"] - stored["flows"]["push"]["steady"]["start"]
+    assert push.mu_inside["median"]["value"] == stored["flows"]["push"]["mu_inside"]["median"]["value"]
+    assert json.dumps(numbers.to_dict()) == json.dumps(stored)  # same keys, same order, same values
+    assert Numbers.of(numbers) is numbers and Numbers.of(stored) == numbers
+    # a flow without a steady window has none of the statistics of a flowing state, and says so in JSON
+    record = copy.deepcopy(stored["flows"]["push"])
+    record["steady"] = None
+    unsteady = FlowNumbers.from_dict(record).to_dict()
+    assert "mu_inside" not in unsteady and "coaxiality" not in unsteady and unsteady["steady"] is None
+    assert list(unsteady) == [k for k in stored["flows"]["push"] if k in unsteady]

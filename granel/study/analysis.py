@@ -1,7 +1,7 @@
 """The reproduction's numbers, from its stored products (runs, fields, tracers, the size study).
 
-Pure computation on data already measured: no simulation, no figure. :func:`analyse` returns one
-JSON-able dict, ``numbers.json``, holding every number of the report (each with its interval and what
+Pure computation on data already measured: no simulation, no figure. :func:`analyse` returns the
+:class:`granel.study.numbers.Numbers` that ``numbers.json`` stores, holding every number of the report (each with its interval and what
 it was measured on) and the series the figures draw beyond the stored fields (the mean coaxiality
 against the window length and the threshold, the steady windows, the times shown).
 
@@ -47,6 +47,7 @@ from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 from .boundaries import away_from_walls, flow_boundaries, pooled_away
 from .readings import FAVOURED, Windows, coaxiality_of_flow
+from .numbers import FlowNumbers, Numbers, SteadyRecord
 from .products import FlowData
 from .records import estimate_dict, finite_or_none
 
@@ -189,13 +190,14 @@ def flow_tracers(flow: FlowData, arrest_time: float) -> xr.Dataset | None:
     return material_tracers(history, arrest_time, flow.frozen_below)
 
 
-def steady_fields(flow: FlowData, steady: dict | None, arrest_time: float) -> tuple[xr.Dataset, xr.Dataset] | None:
-    """A flow's cells and boxes over its steady window (``steady``: the window's record in
-    numbers.json, or None), the push's pusher blanked (:func:`without_pusher`): what every statistic
-    of a flowing state, and its figure, uses."""
+def steady_fields(flow: FlowData, steady: SteadyRecord | None,
+                  arrest_time: float) -> tuple[xr.Dataset, xr.Dataset] | None:
+    """A flow's cells and boxes over its steady window (``steady``: the window as the numbers record
+    it, or None), the push's pusher blanked (:func:`without_pusher`): what every statistic of a flowing
+    state, and its figure, uses."""
     if not steady:
         return None
-    sel = slice(steady["start"], steady["stop"])
+    sel = slice(steady.start, steady.stop)
     pair = (flow.cells.isel(time=sel), flow.boxes.isel(time=sel))
     if flow.pusher is not None:  # (frozen_below, speed): statistics of the material only
         pair = tuple(without_pusher(ds, *flow.pusher, arrest_time) for ds in pair)
@@ -262,26 +264,23 @@ def lode(fields: Sequence[xr.Dataset], threshold: float, min_phi: float = INSIDE
     return out
 
 
-def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False) -> dict:
-    """Every number of the report.
+def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False) -> Numbers:
+    """Every number of the report (``Numbers.to_dict()`` is ``numbers.json``).
 
     ``flows`` maps a flow key to its opened products (:class:`granel.study.products.FlowData`).
     """
     threshold = plan.coaxiality_threshold
-    out: dict = {"size": plan.size, "threshold": threshold, "flows": {}, "study": {}}
-    for key, p in STUDY.items():
-        out["study"][key] = {"value": p.value, "units": p.units, "source": p.source, "note": p.note}
+    study = {key: {"value": p.value, "units": p.units, "source": p.source, "note": p.note} for key, p in STUDY.items()}
     steady_cells, steady_boxes, kept_cells = {}, {}, {}
-    out["favoured_reading"] = dict(FAVOURED)
     engines = {key: _engine_of(f.run) for key, f in flows.items()}
     names = {e["engine"] for e in engines.values() if e.get("engine")}
-    out["engine"] = {"name": names.pop() if len(names) == 1 else (", ".join(sorted(names)) or None),
-                     "per_flow": engines}
+    engine = {"name": names.pop() if len(names) == 1 else (", ".join(sorted(names)) or None), "per_flow": engines}
 
     def say(text):
         if progress:
             print(f"      analysis: {text}", file=sys.stderr, flush=True)
 
+    records: dict[str, FlowNumbers] = {}
     for key, f in flows.items():
         say(f"{key}: steady window, mu, coaxiality")
         run = f.run
@@ -290,53 +289,49 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         shown = shown_frame(times, window, f.study_time)
         fill = run.metadata.get("fill", {})
         after = int(np.flatnonzero(times >= plan.arrest_time - 1e-9)[-1]) if times[-1] >= plan.arrest_time else None
-        record = {
-            "label": f.label, "n_frames": len(run), "t_end": float(times[-1]),
-            "n_particles_start": int(run.particle_counts[0]), "n_particles_end": int(run.particle_counts[-1]),
-            "bulk_phi": finite_or_none(fill.get("bulk_phi", math.nan)), "settle_time": finite_or_none(fill.get("settle_time", math.nan)),
-            "steady": None if window is None else {
-                "start": window.start, "stop": window.stop, "t_start": window.t_start, "t_stop": window.t_stop,
-                "mean_rate": window.mean_rate, "max_deviation": window.max_deviation, "tolerance": window.tolerance},
-            "steady_series": series,
-            "study_time": f.study_time, "shown_frame": shown, "shown_time": float(times[shown]),
-            "before_frame": 0, "after_frame": after, "arrest_time": plan.arrest_time,
-        }
-        out["flows"][key] = record
+        record = records[key] = FlowNumbers(
+            label=f.label, n_frames=len(run), t_end=float(times[-1]),
+            n_particles_start=int(run.particle_counts[0]), n_particles_end=int(run.particle_counts[-1]),
+            bulk_phi=finite_or_none(fill.get("bulk_phi", math.nan)),
+            settle_time=finite_or_none(fill.get("settle_time", math.nan)),
+            steady=None if window is None else SteadyRecord(
+                start=window.start, stop=window.stop, t_start=window.t_start, t_stop=window.t_stop,
+                mean_rate=window.mean_rate, max_deviation=window.max_deviation, tolerance=window.tolerance),
+            steady_series=series, study_time=f.study_time, shown_frame=shown, shown_time=float(times[shown]),
+            before_frame=0, after_frame=after, arrest_time=plan.arrest_time)
         if window is None:
             continue
-        cells, boxes = steady_fields(f, record["steady"], plan.arrest_time)
+        cells, boxes = steady_fields(f, record.steady, plan.arrest_time)
         if f.pusher is not None:
-            record["pusher_excluded"] = {"frozen_below": f.pusher[0], "speed": f.pusher[1]}
+            record.pusher_excluded = {"frozen_below": f.pusher[0], "speed": f.pusher[1]}
         steady_cells[key], steady_boxes[key] = cells, boxes
-        record["mu_inside"] = {k: estimate_dict(v) for k, v in mu_inside(cells, n_boot=plan.n_boot).items()}
+        record.mu_inside = {k: estimate_dict(v) for k, v in mu_inside(cells, n_boot=plan.n_boot).items()}
         mu = np.where(cells.phi.values > INSIDE_PHI, cells.mu.values, np.nan)
         near = np.abs(mu - STUDY["dilation_mu"].value) < NEAR_CRITICAL
-        record["near_critical_fraction"] = finite_or_none(near.sum() / max(np.isfinite(mu).sum(), 1))
+        record.near_critical_fraction = finite_or_none(near.sum() / max(np.isfinite(mu).sum(), 1))
         series = Windows(boxes)
-        record["coaxiality"] = coaxiality_of_flow(boxes, plan, series)
+        record.coaxiality = coaxiality_of_flow(boxes, plan, series)
         say(f"{key}: without the elements near walls, the base and the free surface")
         walls, base = flow_boundaries(f, cells, plan.arrest_time)
-        record["away_from_walls"], kept_cells[key] = away_from_walls(cells, boxes, walls, base, plan, windows=series)
-        record["away_from_walls"]["base"] = "the top of the frozen layer and moving block" \
+        record.away_from_walls, kept_cells[key] = away_from_walls(cells, boxes, walls, base, plan, windows=series)
+        record.away_from_walls["base"] = "the top of the frozen layer and moving block" \
             if f.pusher is not None else "z = 0"
-    out["steady_flows"] = sorted(steady_cells)
-    missing = [k for k in flows if k not in steady_cells]
-    out["no_steady_window"] = missing
+    pooled = None
     if steady_cells:
         say("all flows: phi-|I0| fits, mu(I), Lode parameter")
-        pooled = {"cells": steady_cells, "boxes": steady_boxes}
-        out["pooled"] = _pooled(pooled, plan, threshold)
-        out["pooled"]["away_from_walls"] = pooled_away(kept_cells, plan)
+        pooled = _pooled({"cells": steady_cells, "boxes": steady_boxes}, plan, threshold)
+        pooled["away_from_walls"] = pooled_away(kept_cells, plan)
     material = {k: flow_tracers(f, plan.arrest_time) for k, f in flows.items()}
     tracked = {k: h for k, h in material.items() if h is not None}
-    out["no_tracers"] = {k: "no tracers" if f.tracers is None else str(f.tracers.attrs.get("no_tracers", "no tracers"))
-                         for k, f in flows.items() if k not in tracked}
+    no_tracers = {k: "no tracers" if f.tracers is None else str(f.tracers.attrs.get("no_tracers", "no tracers"))
+                  for k, f in flows.items() if k not in tracked}
     if tracked:
         say("Lagrangian elements")
-        out["lagrangian"] = lagrangian(tracked, plan.arrest_time)
-    if sizes is not None:
-        out["element_size"] = sizes
-    return out
+    return Numbers(size=plan.size, threshold=threshold, flows=records, study=study, favoured_reading=dict(FAVOURED),
+                   engine=engine, steady_flows=sorted(steady_cells),
+                   no_steady_window=[k for k in flows if k not in steady_cells], no_tracers=no_tracers,
+                   pooled=pooled, lagrangian=lagrangian(tracked, plan.arrest_time) if tracked else None,
+                   element_size=sizes)
 
 
 #: what the analysis computes, for the stage digests of granel reproduce (granel.study.stages): raise it when

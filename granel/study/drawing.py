@@ -10,13 +10,14 @@ import time
 from pathlib import Path
 
 from .figure_data import FIGURES, Products
+from .numbers import Numbers
 from .plans import Plan
 from .products import FlowData
 
 __all__ = ["draw_figures"]
 
 
-def draw_figures(flows: dict[str, FlowData], numbers: dict, folder: Path, plan: Plan,
+def draw_figures(flows: dict[str, FlowData], numbers: Numbers, folder: Path, plan: Plan,
                  progress: bool = False) -> list[str]:
     """Every figure of the report (:data:`granel.study.figure_data.FIGURES`), from opened stage products
     and the analysis' numbers; the names of the files written, in order."""

@@ -20,6 +20,7 @@ import xarray as xr
 from . import figures as fg
 from . import maps as mp
 from .analysis import flow_tracers, steady_fields
+from .numbers import FlowNumbers, Numbers
 from .plans import FLOW_BY_KEY, Plan
 from .products import FlowData
 
@@ -45,7 +46,7 @@ class Products:
     the material, the steady windows as a title, the coaxiality's planes)."""
 
     flows: dict[str, FlowData]
-    numbers: dict
+    numbers: Numbers
     plan: Plan
     #: flow key -> (cells, boxes) over its steady window, the pusher blanked (as the numbers use them)
     steady: dict[str, tuple[xr.Dataset, xr.Dataset]] = field(init=False)
@@ -53,21 +54,22 @@ class Products:
     material: dict[str, xr.Dataset] = field(init=False)
 
     def __post_init__(self):
-        info = self.numbers["flows"]
-        pairs = {k: steady_fields(f, info[k]["steady"], self.plan.arrest_time) for k, f in self.flows.items()}
+        self.numbers = Numbers.of(self.numbers)
+        info = self.numbers.flows
+        pairs = {k: steady_fields(f, info[k].steady, self.plan.arrest_time) for k, f in self.flows.items()}
         self.steady = {k: pair for k, pair in pairs.items() if pair is not None}
         histories = {f.label: flow_tracers(f, self.plan.arrest_time) for f in self.flows.values()}
         self.material = {k: h for k, h in histories.items() if h is not None}
 
     @property
-    def info(self) -> dict:
-        """numbers.json's record of each flow."""
-        return self.numbers["flows"]
+    def info(self) -> dict[str, FlowNumbers]:
+        """The numbers of each flow."""
+        return self.numbers.flows
 
     @property
     def threshold(self) -> float:
         """The |D0| above which an element is deforming (1/tau)."""
-        return self.numbers["threshold"]
+        return self.numbers.threshold
 
     def label(self, key: str) -> str:
         return self.flows[key].label
@@ -76,7 +78,7 @@ class Products:
     def during(self) -> str:
         """The steady windows of the flows, as a title says them."""
         return "steady flow: " + "; ".join(
-            f"{self.label(k)} t = {self.info[k]['steady']['t_start']:.1f}-{self.info[k]['steady']['t_stop']:.1f} tau"
+            f"{self.label(k)} t = {self.info[k].steady.t_start:.1f}-{self.info[k].steady.t_stop:.1f} tau"
             for k in self.steady)
 
     @property
@@ -88,13 +90,13 @@ class Products:
     def planes(self) -> tuple[tuple[str, str], ...]:
         """(plane, file suffix): the favoured reading of the coaxiality's plane in the main files, the other
         one in the files ending _3d or _xz."""
-        favoured = (self.numbers.get("favoured_reading") or {}).get("plane", "xz")
+        favoured = (self.numbers.favoured_reading or {}).get("plane", "xz")
         other = "3d" if favoured == "xz" else "xz"
         return (favoured, ""), (other, f"_{other}")
 
     def shown(self, key: str) -> tuple[float, int]:
         """(time, frame) at which a flow is shown."""
-        return self.info[key]["shown_time"], self.info[key]["shown_frame"]
+        return self.info[key].shown_time, self.info[key].shown_frame
 
 
 @dataclass(frozen=True)
@@ -148,7 +150,7 @@ def _estimate(d: dict):
 def element(p: Products):
     """One granular element, in the flowing region above the slit of the first flow."""
     first = next(iter(p.flows))
-    frame = p.flows[first].run[p.info[first]["shown_frame"]]
+    frame = p.flows[first].run[p.info[first].shown_frame]
     z_mid = 2.5 * round(0.4 * float(np.quantile(frame.x[:, 2], 0.95)) / 2.5)
     yield Drawing("01_element.png", mp.element_figure, dict(frame=frame, lo=(0.0, frame.box.lo[1], z_mid),
                                                             hi=(2.5, frame.box.hi[1], z_mid + 2.5)))
@@ -186,7 +188,7 @@ def principal(p: Products):
         t, k = p.shown(key)
         states = {f"before the flow, t = {float(f.boxes.time[0]):.1f} tau": f.boxes.isel(time=0),
                   f"during the flow, t = {t:.1f} tau": f.boxes.isel(time=k)}
-        a = p.info[key]["after_frame"]
+        a = p.info[key].after_frame
         if a is not None:
             states[f"after the arrest (at {arrest:g}), t = {float(f.boxes.time[a]):.1f} tau"] = f.boxes.isel(time=a)
         during_frame = f.run[k]
@@ -211,7 +213,7 @@ def phi_I0(p: Products):
     if not p.steady:
         return
     for norm, suffix in (("frobenius", ""), ("gamma_dot", "_gamma")):
-        rec = p.numbers["pooled"]["phi_I0"][norm]
+        rec = p.numbers.pooled["phi_I0"][norm]
         fit = PhiI0Fit(norm, _estimate(rec["slope"]), _estimate(rec["intercept"]), rec["n_cells"], rec["reading"])
         n_t = rec["n_frames_per_flow"]
         yield Drawing(f"05_phi_I0{suffix}.png", fg.phi_I0_figure, dict(
@@ -249,7 +251,7 @@ def coaxiality(p: Products):
     for plane, suffix in p.planes:
         distributions, intervals = {}, {}  # the distributions that have an element above the threshold
         for key, (_, boxes) in p.steady.items():
-            by_threshold = {r["threshold"]: r for r in p.info[key]["coaxiality"].get("by_threshold", [])}
+            by_threshold = {r["threshold"]: r for r in p.info[key].coaxiality.get("by_threshold", [])}
             for window, name, ds in ((1, "instantaneous", boxes),
                                      (WINDOW, f"{WINDOW}-snapshot window", windowed(boxes, WINDOW))):
                 if ds is None or not coaxiality_of(ds, p.threshold, plane=plane).n_elements:
@@ -283,7 +285,7 @@ def coaxiality_windows(p: Products):
             codir[p.label(key)] = angle
     for plane, suffix in p.planes:
         column = "mean" if plane == "3d" else "mean_xz"
-        by_window = {p.label(k): [(r["window"], r.get(column)) for r in p.info[k]["coaxiality"]["by_window"]]
+        by_window = {p.label(k): [(r["window"], r.get(column)) for r in p.info[k].coaxiality["by_window"]]
                      for k in p.steady}
         if codir and any(m is not None for rows in by_window.values() for _, m in rows):
             yield Drawing(f"08_coaxiality_windows{suffix}.png", fg.coaxiality_detail_figure, dict(
@@ -296,7 +298,7 @@ def coaxiality_windows(p: Products):
                                       "of degenerate cells, against the element size."})
 def element_size(p: Products):
     """Beyond the study: the spread of the fields against the element size."""
-    sizes = p.numbers.get("element_size")
+    sizes = p.numbers.element_size
     if sizes and any(r["n_cells"] for r in sizes["sizes"]):
         yield Drawing("09_element_size.png", fg.element_size_figure, dict(sizes=sizes))
 
@@ -313,7 +315,7 @@ def rheology(p: Products):
         title=f"intermediate principal stress, 2.5d cells,\n{p.during_lines}"))
     widest = max(p.steady, key=lambda k: p.steady[k][0].sizes["x"])
     yield Drawing("11_mu_I.png", fg.mu_I_figure, dict(
-        flows={p.label(k): c for k, (c, _) in p.steady.items()}, fit=p.numbers["pooled"]["mu_I"],
+        flows={p.label(k): c for k, (c, _) in p.steady.items()}, fit=p.numbers.pooled["mu_I"],
         residual_map=(p.label(widest), p.steady[widest][0]), title=f"local mu(I) rheology, 2.5d cells, {p.during_lines}"))
 
 
@@ -321,9 +323,9 @@ def rheology(p: Products):
                                 "steady window and the arrest."})
 def steady(p: Products):
     """The steady-flow signal of each flow, its window and the arrest."""
-    series = {p.label(k): {**p.info[k]["steady_series"], "arrest_time": p.plan.arrest_time,
-                           "steady": (p.info[k]["steady"]["t_start"], p.info[k]["steady"]["t_stop"])
-                           if p.info[k]["steady"] else None}
+    series = {p.label(k): {**p.info[k].steady_series, "arrest_time": p.plan.arrest_time,
+                           "steady": (p.info[k].steady.t_start, p.info[k].steady.t_stop)
+                           if p.info[k].steady else None}
               for k in p.flows}
     yield Drawing("12_steady.png", fg.steady_figure, dict(series=series))
 
@@ -334,7 +336,7 @@ def steady(p: Products):
                                "out (0: all), with 95 % intervals and the study's values."})
 def walls(p: Products):
     """Beyond the study: the headline numbers without the elements near the boundaries."""
-    if any(f.get("away_from_walls") for f in p.info.values()):
+    if any(f.away_from_walls for f in p.info.values()):
         yield Drawing("13_walls.png", fg.walls_figure, dict(
             numbers=p.numbers, title="the wall test: headline numbers without the elements near the side walls, "
                                      "the base and the free surface, steady flow"))
@@ -344,5 +346,5 @@ def walls(p: Products):
                                      "with intervals; the study's values dotted and its 50d width dashed."})
 def size_series(p: Products):
     """The size series: the tall drain's headline numbers against the container width."""
-    if len(p.numbers.get("size_series") or []) >= 2:
+    if len(p.numbers.size_series or []) >= 2:
         yield Drawing("14_size_series.png", fg.size_series_figure, dict(numbers=p.numbers))

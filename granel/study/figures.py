@@ -8,6 +8,8 @@ import numpy as np
 from ..errors import InputError
 from ..plotting import finite_pairs, label_axes, map_extent, xz_average
 from .maps import top_of_packing
+from .numbers import Numbers
+from .reasons import get_path as _at
 
 __all__ = ["phi_I0_figure", "coaxiality_figure", "lode_figure",
            "lagrangian_figure", "coaxiality_detail_figure", "element_size_figure", "mu_I_figure",
@@ -312,15 +314,6 @@ def steady_figure(series: dict, path, title: str | None = None):
     return fig
 
 
-def _at(record, path):
-    """record[path[0]][path[1]]..., None where any step is missing."""
-    for step in path:
-        record = record.get(step) if isinstance(record, dict) else None
-        if record is None:
-            return None
-    return record
-
-
 def _plot_estimates(ax, points, label: str, colour, marker: str) -> bool:
     """A line through estimates at their x, with 95 % intervals where they have one; ``points`` is
     [(x, estimate dict)]. Returns whether anything was drawn."""
@@ -351,23 +344,23 @@ def _study_lines(axes):
     axes[4].axhline(STUDY["phi_I0_intercept"].value, color="k", ls=":", lw=1, label="the study")
 
 
-def walls_figure(numbers: dict, path, title: str | None = None):
+def walls_figure(numbers: Numbers, path, title: str | None = None):
     """The wall test (numbers.json's ``away_from_walls``): each headline number against the distance (d)
     from the side walls, the base and the free surface within which elements are left out (0: all
     elements), with 95 % intervals and the study's values: mu's 5 %, median and 95 % quantiles, the
     instantaneous and windowed coaxiality in each plane, and the phi-|I0| slope and intercept (both
     norms, all flows pooled). Returns the Figure (also saved as a PNG at ``path``)."""
+    numbers = Numbers.of(numbers)
     from matplotlib.figure import Figure
 
-
-    flows = {k: f for k, f in numbers["flows"].items() if f.get("away_from_walls")}
+    flows = {k: f for k, f in numbers.flows.items() if f.away_from_walls}
     if not flows:
         raise InputError("walls_figure: no flow has a wall test (flows.*.away_from_walls)")
 
     def points(record, path_):
         """[(distance, estimate)]: all elements at 0, then each distance of the wall test."""
         rows = [(0.0, _at(record, path_))] + [(row["distance"], _at(row, path_)) for row in
-                                              record["away_from_walls"]["by_distance"]]
+                                              _at(record, ("away_from_walls", "by_distance"))]
         return [(d, e) for d, e in rows if e and e.get("value") is not None]
 
     fig = Figure(figsize=(16, 4.2), layout="constrained")
@@ -380,13 +373,13 @@ def walls_figure(numbers: dict, path, title: str | None = None):
     for n, (colour, (key, f)) in enumerate(zip(FLOW_COLOURS, flows.items())):
         off = 0.12 * (n - (len(flows) - 1) / 2)
         for q, marker in (("q05", "v"), ("median", "o"), ("q95", "^")):
-            plot(0, axes[0], points(f, ("mu_inside", q)), f"{f['label']}, {q}" if q != "median" else f["label"],
+            plot(0, axes[0], points(f, ("mu_inside", q)), f"{f.label}, {q}" if q != "median" else f.label,
                  colour, marker, off)
         for k, window in ((1, "instantaneous"), (2, "window20_tensors_overlapping")):
             for plane, marker in (("xz", "o"), ("3d", "s")):
                 plot(k, axes[k], points(f, ("coaxiality", "readings", f"{window}_{plane}", "estimate")),
-                     f"{f['label']}, {'x-z' if plane == 'xz' else '3D'}", colour, marker, off)
-    pooled = numbers.get("pooled") or {}
+                     f"{f.label}, {'x-z' if plane == 'xz' else '3D'}", colour, marker, off)
+    pooled = numbers.pooled or {}
     if pooled.get("away_from_walls"):
         for k, part in ((3, "slope"), (4, "intercept")):
             for n, (norm, name) in enumerate((("frobenius", "|D$_0$| Frobenius"), ("gamma_dot", "$\\dot\\gamma$"))):
@@ -397,7 +390,7 @@ def walls_figure(numbers: dict, path, title: str | None = None):
               "$\\phi$-|I$_0$| slope b (all flows)", "$\\phi$-|I$_0$| intercept a (all flows)")
     ylabels = ("$\\mu$ (dimensionless)", "mean angle (degree)", "mean angle (degree)", "b (dimensionless)",
                "a (dimensionless)")
-    distances = [0.0] + sorted({row["distance"] for f in flows.values() for row in f["away_from_walls"]["by_distance"]})
+    distances = [0.0] + sorted({row["distance"] for f in flows.values() for row in f.away_from_walls["by_distance"]})
     for k, ax in enumerate(axes):
         ax.set_xlim(-0.6, distances[-1] + 0.6)
         ax.set_xticks(distances, [f"{d:g}" for d in distances])
@@ -411,27 +404,28 @@ def walls_figure(numbers: dict, path, title: str | None = None):
     return fig
 
 
-def size_series_figure(numbers: dict, path, title: str | None = None):
+def size_series_figure(numbers: Numbers, path, title: str | None = None):
     """The size series (numbers.json's ``size_series``): the tall drain's headline numbers against the
     container width (d), with 95 % intervals, the study's values dotted and its width (50 d) marked:
     mu's 5 %, median and 95 %; the coaxiality angle instantaneous and windowed, in the x-z plane and
     in 3D; the phi-|I0| slope and intercept (Frobenius |D0|); the mu at which failing Lagrangian
     elements dilate. Returns the Figure (also saved as a PNG at ``path``)."""
+    numbers = Numbers.of(numbers)
     from matplotlib.figure import Figure
 
     from .published import STUDY
 
-    series = sorted(numbers.get("size_series") or [], key=lambda e: e["width"])
+    series = sorted(numbers.size_series or [], key=lambda e: e.width)
     if len(series) < 2:
         raise InputError("size_series_figure: the size series needs two or more widths (numbers.json size_series)")
-    key = next(iter(series[0]["flows"]))
+    key = next(iter(series[0].flows))
 
     fig = Figure(figsize=(17, 4.2), layout="constrained")
     axes = fig.subplots(1, 6)
     drawn = [0] * 6
 
     def plot(k, path_, label, colour, marker, offset=0.0, source="flow"):
-        records = [(e["width"] + offset, e["flows"].get(key) if source == "flow" else e.get(source)) for e in series]
+        records = [(e.width + offset, e.flows.get(key) if source == "flow" else getattr(e, source)) for e in series]
         pts = [(w, _at(r, path_)) for w, r in records]
         drawn[k] += _plot_estimates(axes[k], [(w, e) for w, e in pts if e and e.get("value") is not None],
                                     label, colour, marker)
@@ -451,7 +445,7 @@ def size_series_figure(numbers: dict, path, title: str | None = None):
               "T$_0$-D$_0$ angle, 20-snapshot window", "$\\phi$-|I$_0$| slope b", "$\\phi$-|I$_0$| intercept a",
               "$\\mu$ where failing tracers dilate")
     ylabels = ("$\\mu$", "mean angle (degree)", "mean angle (degree)", "b", "a", "$\\mu$")
-    widths = [e["width"] for e in series]
+    widths = [e.width for e in series]
     study_width = 50.0
     for k, ax in enumerate(axes):
         ax.axvline(study_width, color="0.6", ls="--", lw=1)

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+from dataclasses import is_dataclass
 
 from .readings import FAVOURED, READINGS
+from .numbers import Numbers
 from .published import STUDY
 
 
@@ -39,12 +41,21 @@ def study_value_inside(e: dict | None, value: float) -> bool | None:
     return e["low"] <= value <= e["high"]
 
 
+def field_of(record, name: str):
+    """A field of a record: an attribute of a typed one (:mod:`granel.study.numbers`), a key of a JSON
+    one; None where it has none."""
+    if isinstance(record, dict):
+        return record.get(name)
+    return getattr(record, name, None) if is_dataclass(record) else None
+
+
 def get_path(record, path):
-    """record[path[0]][path[1]]..., None where any step is missing."""
+    """record[path[0]][path[1]]... (attributes of typed records, keys of JSON ones), None where any step
+    is missing."""
     for step in path:
-        if not isinstance(record, dict) or record.get(step) is None:
+        record = field_of(record, step)
+        if record is None:
             return None
-        record = record[step]
     return record
 
 
@@ -67,7 +78,7 @@ def verdict_text(agrees: bool | None, why: str = "", estimate: dict | None = Non
 # ------------------------------------------------------------------ explanations, measured or not
 
 
-#: the hypothesis that a size series tests; until numbers["size_series"] exists, it is not tested
+#: the hypothesis that a size series tests; until numbers.size_series exists, it is not tested
 SIZE_NOT_TESTED = "container size: not tested (hypothesis: container size; the size series tests it)"
 
 
@@ -106,12 +117,12 @@ def compare_text(before: dict | None, after: dict | None, study: float) -> str:
 
 def away_rows(record: dict | None) -> dict:
     """{distance: row} of a flow's (or the pooled) wall test."""
-    away = (record or {}).get("away_from_walls") or {}
+    away = field_of(record, "away_from_walls") or {}
     return {row["distance"]: row for row in away.get("by_distance", [])}
 
 
 def headline_distance(record: dict | None) -> float:
-    return ((record or {}).get("away_from_walls") or {}).get("headline", 5.0)
+    return (field_of(record, "away_from_walls") or {}).get("headline", 5.0)
 
 
 def walls_reason(record: dict | None, path, study: float, all_cells: dict | None = None) -> str:
@@ -138,19 +149,18 @@ def walls_reason(record: dict | None, path, study: float, all_cells: dict | None
             f"elements ({trend}), {said} (the wall column; figure 13_walls.png)")
 
 
-def size_reason(numbers: dict, key: str | None, path, study: float) -> str:
+def size_reason(numbers: Numbers, key: str | None, path, study: float) -> str:
     """What the size series measured for the number at ``path`` of flow ``key`` (of the pooled numbers
-    where ``key`` is None): ``numbers["size_series"]`` is a list of {"width": w, "flows": {key: record}
-    (, "pooled": record)}, each record shaped as numbers["flows"][key] (numbers["pooled"])."""
-    series = numbers.get("size_series")
+    where ``key`` is None) at each width of ``numbers.size_series`` (:class:`granel.study.numbers.SeriesEntry`)."""
+    series = numbers.size_series
     if not series:
         return SIZE_NOT_TESTED
     points = []
     for entry in series:
-        record = entry.get("pooled") if key is None else (entry.get("flows") or {}).get(key)
+        record = entry.pooled if key is None else entry.flows.get(key)
         e = get_path(record, path)
         if e and e.get("value") is not None:
-            points.append((float(entry["width"]), e))
+            points.append((float(entry.width), e))
     points.sort(key=lambda p: p[0])
     if len(points) < 2:
         return "container size: cannot tell (the size series has this number at fewer than two widths)"
@@ -162,10 +172,10 @@ def size_reason(numbers: dict, key: str | None, path, study: float) -> str:
     return f"container size: measured, {listed}: {said} (size series)"
 
 
-def reasons_text(numbers: dict, key: str | None, path, study: float, untested=(), record=None,
+def reasons_text(numbers: Numbers, key: str | None, path, study: float, untested=(), record=None,
              all_cells: dict | None = None) -> str:
     """The explanations of a difference: the wall test, the size series, then each untested hypothesis."""
-    record = record if record is not None else (numbers.get("pooled") if key is None else numbers["flows"][key])
+    record = record if record is not None else (numbers.pooled if key is None else numbers.flows[key])
     parts = [walls_reason(record, path, study, all_cells), size_reason(numbers, key, path, study)]
     parts += [not_tested(h) for h in untested]
     return "Why: " + ". ".join(parts) + "."
@@ -176,8 +186,8 @@ def reasons_text(numbers: dict, key: str | None, path, study: float, untested=()
 #: readings of the coaxiality angle, in the table's order, and the one favoured (granel.study.analysis)
 
 
-def favoured_reading(numbers: dict) -> dict:
-    return {**FAVOURED, **(numbers.get("favoured_reading") or {})}
+def favoured_reading(numbers: Numbers) -> dict:
+    return {**FAVOURED, **(numbers.favoured_reading or {})}
 
 
 def describe_reading(name: str) -> str:
@@ -189,7 +199,7 @@ def describe_reading(name: str) -> str:
     return f"{window}-snapshot window ({what}; {windows} windows), {where}"
 
 
-def is_favoured(name: str, numbers: dict) -> bool:
+def is_favoured(name: str, numbers: Numbers) -> bool:
     window, averaged, windows, plane = READINGS[name]
     fav = favoured_reading(numbers)
     return plane == fav["plane"] and (window == 1 or (averaged == fav["averaged"] and windows == fav["windows"]))

@@ -9,7 +9,7 @@ the HTML self-contained (figures embedded as data URIs, no script, no external r
 Every row of the table says whether granel agrees with the study. A verdict that says why granel
 differs points to a measurement in the same report (the numbers without the elements near walls, the
 base and the free surface; the |D0| thresholds at which the verdict holds; a size series, once
-``numbers["size_series"]`` holds one); where there is none it says "not tested" and names the
+``numbers.size_series`` holds one); where there is none it says "not tested" and names the
 hypothesis. Nothing is hidden and nothing is asserted.
 """
 
@@ -20,16 +20,17 @@ import html
 from pathlib import Path
 
 from .figure_data import caption
+from .numbers import Numbers
 from .verdicts import (HEADER, numbers_table, readings_paragraphs, size_series_blocks, verdicts_at_a_glance,
                        walls_paragraph)
 
 __all__ = ["report_blocks", "numbers_table", "verdicts_at_a_glance", "write_markdown", "write_html"]
 
 
-def _engine_text(numbers: dict, engine: str | None) -> str:
+def _engine_text(numbers: Numbers, engine: str | None) -> str:
     if engine:
         return engine
-    rec = numbers.get("engine")
+    rec = numbers.engine
     name = rec.get("name") if isinstance(rec, dict) else rec
     if not name:
         return "engine not recorded in these numbers"
@@ -38,11 +39,12 @@ def _engine_text(numbers: dict, engine: str | None) -> str:
     return ENGINES[name].label if name in ENGINES else name
 
 
-def report_blocks(numbers: dict, figures: list[str], stage_times: list[tuple[str, float, bool]],
+def report_blocks(numbers: Numbers, figures: list[str], stage_times: list[tuple[str, float, bool]],
                   engine: str | None = None) -> list[tuple]:
     """The report as blocks: ("h1"|"h2"|"p", text), ("table", header, rows), ("img", file, caption).
-    ``engine`` names the simulation engine where numbers.json does not record it (``numbers["engine"]``)."""
-    size = numbers["size"]
+    ``engine`` names the simulation engine where numbers.json does not record it (``numbers.engine``)."""
+    numbers = Numbers.of(numbers)
+    size = numbers.size
     blocks: list[tuple] = [("h1", f"granel: reproduction of Rycroft, Kamrin & Bazant (2009), size {size}")]
     blocks.append(("h2", "Verdicts at a glance"))
     blocks.append(("table", ["postulate", "verdict", "deciding number (95 % interval)", "reading used", "the study"],
@@ -53,17 +55,16 @@ def report_blocks(numbers: dict, figures: list[str], stage_times: list[tuple[str
                         "frames (blocks of 6 integrated autocorrelation times), with the number of independent "
                         "samples they rest on."))
     flows = []
-    for key, f in numbers["flows"].items():
-        s = f.get("steady")
-        steady = (f"steady from t = {s['t_start']:.1f} to {s['t_stop']:.1f} tau (rate {s['mean_rate']:.3g}, within "
-                  f"{100 * s['max_deviation']:.0f} % of its mean; tolerance {100 * s['tolerance']:.0f} %)") if s else \
+    for key, f in numbers.flows.items():
+        s = f.steady
+        steady = (f"steady from t = {s.t_start:.1f} to {s.t_stop:.1f} tau (rate {s.mean_rate:.3g}, within "
+                  f"{100 * s.max_deviation:.0f} % of its mean; tolerance {100 * s.tolerance:.0f} %)") if s else \
             "no steady window found (its statistics are left out)"
-        flows.append([f["label"], f"{f['n_particles_start']} to {f['n_particles_end']}", f"{f['t_end']:.1f}",
-                      f"{f['arrest_time']:g}", steady,
-                      f"{f['shown_time']:.1f} (study: {f['study_time']:g})"])
+        flows.append([f.label, f"{f.n_particles_start} to {f.n_particles_end}", f"{f.t_end:.1f}",
+                      f"{f.arrest_time:g}", steady, f"{f.shown_time:.1f} (study: {f.study_time:g})"])
     blocks.append(("h2", "Numbers: the study against granel"))
     blocks.append(("table", HEADER, numbers_table(numbers)))
-    blocks.append(("p", f"Coaxiality counts the boxes with |D0| > {numbers['threshold']:g}/tau; the study gives no "
+    blocks.append(("p", f"Coaxiality counts the boxes with |D0| > {numbers.threshold:g}/tau; the study gives no "
                         "threshold, so the dependence on it is drawn below (fig. 07) and listed in numbers.json "
                         "(flows.*.coaxiality.by_threshold, with intervals)."))
     blocks.append(("h2", "Which reading the evidence favours"))
@@ -79,11 +80,11 @@ def report_blocks(numbers: dict, figures: list[str], stage_times: list[tuple[str
     blocks.append(("p", "The study shows the tall drain at 25 tau, the wide drain at 40 tau and the push at 25 tau. "
                         "At reduced sizes the flows are shorter: each is shown at the steady frame nearest the study's "
                         "time, as the table says."))
-    if numbers.get("no_steady_window"):
-        blocks.append(("p", f"No steady window was found for {', '.join(numbers['no_steady_window'])}: their "
+    if numbers.no_steady_window:
+        blocks.append(("p", f"No steady window was found for {', '.join(numbers.no_steady_window)}: their "
                             "statistics are missing from the table, not estimated from an unsteady flow."))
-    for key, why in (numbers.get("no_tracers") or {}).items():
-        blocks.append(("p", f"No Lagrangian element could be followed in the {numbers['flows'][key]['label']} ({why})."))
+    for key, why in (numbers.no_tracers or {}).items():
+        blocks.append(("p", f"No Lagrangian element could be followed in the {numbers.flows[key].label} ({why})."))
     blocks.append(("h2", "Figures"))
     for name in figures:
         blocks.append(("img", name, caption(name)))

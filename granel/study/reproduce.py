@@ -41,6 +41,7 @@ from ..simulation.engines import engine_spec
 from .plans import (FLOW_KEYS, FLOWS, PLANS, SERIES_FLOW, Flow, Plan, estimate_seconds, flow_scenario,
                     select_flows, series_scenario)
 from .drawing import draw_figures
+from .numbers import Numbers
 from .stages import StageResult, StageStore
 from .steps import (BOX_BLOCK, analysis_stage, figures_inputs, figures_stage, measure_stage, series_stage, sizes_stage,
                     tracers_stage)
@@ -265,7 +266,7 @@ def analyse_flows(store, sims, measured, tracked, plan, options, reporter, serie
     return sizes, analysis
 
 
-def write_report(out: Path, numbers: dict, figures: StageResult, results: list[StageResult]) -> Path:
+def write_report(out: Path, numbers: Numbers, figures: StageResult, results: list[StageResult]) -> Path:
     """DIR/report.html (self-contained), DIR/report.md and DIR/numbers.json, written atomically."""
     from .report import report_blocks, write_html, write_markdown
 
@@ -273,7 +274,7 @@ def write_report(out: Path, numbers: dict, figures: StageResult, results: list[S
     blocks = report_blocks(numbers, [p for p in figures.products if p.endswith(".png")], times)
     seconds = {n: t for n, t, _ in times}
     write_atomically(out / "report.md", lambda p: write_markdown(blocks, p, figure_dir=figures.folder.name))
-    write_atomically(out / "numbers.json", lambda p: p.write_text(json.dumps({**numbers, "stage_seconds": seconds},
+    write_atomically(out / "numbers.json", lambda p: p.write_text(json.dumps({**numbers.to_dict(), "stage_seconds": seconds},
                                                                              indent=1)))
     return write_atomically(out / "report.html", lambda p: write_html(blocks, p, figures.folder))
 
@@ -306,7 +307,7 @@ def redraw(out) -> Path:
     tracked = {f.key: stored[f"tracers-{f.key}"] for f in flows}
     figures = store.run("figures", figures_inputs(stored["analysis"], sims),
                         figures_stage(sims, measured, tracked, stored["analysis"], plan), force=True)
-    numbers = json.loads(stored["analysis"].path("numbers.json").read_text())
+    numbers = Numbers.load(stored["analysis"].path("numbers.json"))
     return write_report(out, numbers, figures, [*stored.values(), figures])
 
 
@@ -357,7 +358,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
                         figures_stage(sims, measured, tracked, analysis, plan, progress))
     reporter.done(figures)
     reporter.start("report", "report.html, report.md, numbers.json")
-    numbers = json.loads(analysis.path("numbers.json").read_text())
+    numbers = Numbers.load(analysis.path("numbers.json"))
     results = [*sims.values(), *measured.values(), *tracked.values(), *([series] if series else []), sizes,
                analysis, figures]
     report = write_report(options.out, numbers, figures, results)

@@ -15,6 +15,7 @@ from ..errors import InputError
 from ..model.scenario import Scenario
 from .plans import FLOW_BY_KEY, FLOWS, SERIES_FLOW, Plan
 from .drawing import draw_figures
+from .numbers import Numbers, SeriesEntry
 from .products import FlowData
 from .stages import StageResult
 
@@ -166,8 +167,9 @@ def analysis_stage(sims, measured, tracked, sizes, plan, progress=True, series: 
         finally:
             close_flows(flows)
         if series is not None:
-            numbers["size_series"] = json.loads(series.path("series.json").read_text())["series"]
-        (folder / "numbers.json").write_text(json.dumps(numbers, indent=1))
+            numbers.size_series = [SeriesEntry.from_dict(e) for e in
+                                   json.loads(series.path("series.json").read_text())["series"]]
+        numbers.save(folder / "numbers.json")
         return ["numbers.json"]
 
     return compute
@@ -189,8 +191,7 @@ def series_stage(widths: list[tuple[float, int, StageResult, StageResult, StageR
                 numbers = analyse({SERIES_FLOW.key: flow}, plan)
             finally:
                 flow.close()
-            entries.append({"width": width, "n_particles": n, "flows": numbers["flows"],
-                            "pooled": numbers.get("pooled"), "lagrangian": numbers.get("lagrangian")})
+            entries.append(SeriesEntry(width, n, numbers.flows, numbers.pooled, numbers.lagrangian).to_dict())
         (folder / "series.json").write_text(json.dumps({"flow": SERIES_FLOW.key, "series": entries}, indent=1))
         return ["series.json"]
 
@@ -199,7 +200,7 @@ def series_stage(widths: list[tuple[float, int, StageResult, StageResult, StageR
 
 def figures_stage(sims, measured, tracked, analysis, plan, progress=True):
     def compute(folder: Path, resume: bool) -> list[str]:
-        numbers = json.loads(analysis.path("numbers.json").read_text())
+        numbers = Numbers.load(analysis.path("numbers.json"))
         flows = open_flows(sims, measured, tracked)
         try:
             return draw_figures(flows, numbers, folder, plan, progress)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 
+from .numbers import Numbers
 from .readings import READINGS
 from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
@@ -15,24 +16,25 @@ HEADER = ["quantity", "study", "granel (95 % interval)", "granel without the ele
           "surface", "verdict", "measured on"]
 
 
-def numbers_table(numbers: dict) -> list[list[str]]:
+def numbers_table(numbers: Numbers) -> list[list[str]]:
     """Rows of quantity | study | granel (95 % interval) | granel away from the boundaries | verdict |
     measured on."""
+    numbers = Numbers.of(numbers)
     rows = []
-    thr = numbers["threshold"]
-    for key, f in numbers["flows"].items():
-        steady = f.get("steady")
-        where = (f"{f['label']}, steady t = {steady['t_start']:.1f}-{steady['t_stop']:.1f} tau "
-                 f"({steady['stop'] - steady['start']} frames)") if steady else f"{f['label']}: no steady window"
+    thr = numbers.threshold
+    for key, f in numbers.flows.items():
+        steady = f.steady
+        where = (f"{f.label}, steady t = {steady.t_start:.1f}-{steady.t_stop:.1f} tau "
+                 f"({steady.n_frames} frames)") if steady else f"{f.label}: no steady window"
         if key not in FLOW_BY_KEY or FLOW_BY_KEY[key].packing_from is None:  # a packing of its own
-            phi = f.get("bulk_phi")
+            phi = f.bulk_phi
             agrees = None if phi is None else abs(phi - STUDY["bulk_phi"].value) <= 0.005
             verdict = ("cannot tell (the packing has no bulk region to measure)" if agrees is None else
                        "agrees (within 0.005)" if agrees else
                        f"differs. Why: {not_tested('the fill protocol')}. {SIZE_NOT_TESTED}.")
-            rows.append([f"initial bulk phi, {f['label']}", fmt(STUDY["bulk_phi"].value), fmt(phi, 4), "-", verdict,
+            rows.append([f"initial bulk phi, {f.label}", fmt(STUDY["bulk_phi"].value), fmt(phi, 4), "-", verdict,
                          "the settled packing before the flow (one packing, no interval)"])
-        mu = f.get("mu_inside")
+        mu = f.mu_inside
         if mu:
             lo, hi = STUDY["mu_range"].value
             q05, q95 = mu["q05"]["value"], mu["q95"]["value"]
@@ -48,22 +50,22 @@ def numbers_table(numbers: dict) -> list[list[str]]:
                         f"{'5 %' if n == 'q05' else '95 %'} {q['value']:.2f} vs {ref:g}" for n, q, ref in shifted) + \
                         "). " + " ".join(f"{'5 %' if n == 'q05' else '95 %'}: " + reasons_text(numbers, key, ("mu_inside", n), ref)
                                          for n, _, ref in shifted)
-            rows.append([f"mu inside the packing, {f['label']}: 5 %, median, 95 %", f"{lo:g} to {hi:g}",
+            rows.append([f"mu inside the packing, {f.label}: 5 %, median, 95 %", f"{lo:g} to {hi:g}",
                          f"{interval_text(mu['q05'])}; {interval_text(mu['median'])}; {interval_text(mu['q95'])}",
                          "; ".join(f"{name}: {away_cell(f, ('mu_inside', q))}" for name, q in
                                    (("5 %", "q05"), ("median", "median"), ("95 %", "q95"))),
                          verdict, f"2.5d cells with phi > 0.5, {where}{n_away(f, 'n_cell_values')}"])
-            rows.append([f"fraction of cells with mu within 0.05 of {STUDY['dilation_mu'].value:g}, {f['label']}",
-                         "n/a (the study's failure mu)", fmt(f.get("near_critical_fraction")), "-", "-",
+            rows.append([f"fraction of cells with mu within 0.05 of {STUDY['dilation_mu'].value:g}, {f.label}",
+                         "n/a (the study's failure mu)", fmt(f.near_critical_fraction), "-", "-",
                          f"2.5d cells with phi > 0.5, {where}"])
-        co = f.get("coaxiality")
+        co = f.coaxiality
         if co:
             readings = readings_of(co)
             for name in READINGS:
                 rec = readings.get(name)
                 study = study_coaxiality(name)
                 fav = " (favoured reading)" if is_favoured(name, numbers) else ""
-                label = f"mean T0-D0 angle, {describe_reading(name)}{fav}, {f['label']}"
+                label = f"mean T0-D0 angle, {describe_reading(name)}{fav}, {f.label}"
                 if not rec:
                     rows.append([label, f"{study:g} deg", "n/a (steady window shorter than 20 frames)", "-", "-",
                                  f"5d boxes, {where}"])
@@ -83,12 +85,12 @@ def numbers_table(numbers: dict) -> list[list[str]]:
                                 f"{rec.get('n_values')} box values" if samples is not None else "")
                              + n_away(f, "n_box_values")])
             cd = co["codirectionality"]
-            rows.append([f"codirectionality arccos(T0:D0/|T0||D0|), {f['label']}: mean, sd", "not given",
+            rows.append([f"codirectionality arccos(T0:D0/|T0||D0|), {f.label}: mean, sd", "not given",
                          f"{interval_text(cd['mean'])} deg; sd {interval_text(cd['std'])} deg", "-", "-",
                          f"5d boxes, instantaneous, |D0| > {thr:g}/tau, {where}"])
-    pooled = numbers.get("pooled")
+    pooled = numbers.pooled
     if pooled:
-        flows = ", ".join(numbers["flows"][k]["label"] for k in numbers["steady_flows"])
+        flows = ", ".join(numbers.flows[k].label for k in numbers.steady_flows)
         printed = STUDY["phi_I0_slope"].value
         intercept = STUDY["phi_I0_intercept"].value
         for norm, name in (("frobenius", "|D0| (Frobenius)"), ("gamma_dot", "gamma_dot")):
@@ -122,7 +124,7 @@ def numbers_table(numbers: dict) -> list[list[str]]:
                      f"{fmt(lode['flowing']['median'])}; {fmt(lode['static']['median'])}", "-", "-",
                      f"2.5d cells, phi > 0.5, flowing |D0| > {thr:g}/tau ({lode['flowing']['n']}; "
                      f"{lode['static']['n']} cells)"])
-    lag = numbers.get("lagrangian")
+    lag = numbers.lagrangian
     if lag:
         d = lag["dilation_mu"]
         ref = STUDY["dilation_mu"].value
@@ -137,7 +139,7 @@ def numbers_table(numbers: dict) -> list[list[str]]:
         rows.append(["spread of the phi-|E| collapse across flows (sd of binned mean phi)", "collapses sharply",
                      fmt(lag["phi_E"]["mean_spread"]), "-", "-",
                      "tracers' phi binned in |E|, mean over bins with 2+ flows"])
-    sizes = numbers.get("element_size")
+    sizes = numbers.element_size
     if sizes:
         good = [r["size"] for r in sizes["sizes"] if r["degenerate_fraction"] is not None and r["degenerate_fraction"] < 0.05]
         rows.append(["smallest element with under 5 % degenerate cells", "3-5 d (claimed)",
@@ -173,7 +175,7 @@ def _slope_verdict(b: dict, reading: str, why: str) -> str:
 # ------------------------------------------------------------------ verdicts at a glance
 
 
-def _favoured_coaxiality(numbers: dict, co: dict) -> tuple[str, dict] | None:
+def _favoured_coaxiality(numbers: Numbers, co: dict) -> tuple[str, dict] | None:
     """The reading the glance uses for one flow: the favoured plane, the 20-snapshot window (tensors
     averaged, overlapping) where it has an interval, else the instantaneous angle in that plane."""
     readings = readings_of(co)
@@ -187,19 +189,20 @@ def _favoured_coaxiality(numbers: dict, co: dict) -> tuple[str, dict] | None:
     return (f"instantaneous_{fav['plane']}", e) if e else None
 
 
-def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
+def verdicts_at_a_glance(numbers: Numbers) -> list[list[str]]:
     """Rows of postulate | verdict | deciding number (95 % interval) | reading used | the study: each
     postulate the study tests, holds / fails / cannot tell at this size."""
+    numbers = Numbers.of(numbers)
     rows = []
-    flows = numbers["flows"]
-    steady = [k for k in numbers.get("steady_flows", flows) if flows[k].get("mu_inside")]
+    flows = numbers.flows
+    steady = [k for k in numbers.steady_flows if flows[k].mu_inside]
     # incipient yield: mu constant inside the packing?
     lo, hi = STUDY["mu_range"].value
     found, decided = [], []
     for k in steady:
-        mu = flows[k]["mu_inside"]
+        mu = flows[k].mu_inside
         q05, q95 = mu["q05"], mu["q95"]
-        found.append(f"{flows[k]['label']}: 5 % {short_text(q05)}, 95 % {short_text(q95)}")
+        found.append(f"{flows[k].label}: 5 % {short_text(q05)}, 95 % {short_text(q95)}")
         if q05.get("high") is None or q95.get("low") is None:
             decided.append(None)
         elif q95["low"] - q05["high"] >= 0.1:
@@ -220,7 +223,7 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
     # coaxiality, in the favoured reading
     found, decided, used = [], [], set()
     for k in steady:
-        co = flows[k].get("coaxiality")
+        co = flows[k].coaxiality
         picked = _favoured_coaxiality(numbers, co) if co else None
         if not picked:
             continue
@@ -229,9 +232,9 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
         used.add(describe_reading(name))
         other = name.replace("_xz", "_3d") if name.endswith("_xz") else name.replace("_3d", "_xz")
         other_e = get_path(readings_of(co), (other, "estimate"))
-        found.append(f"{flows[k]['label']}: {short_text(e)} deg (study {study:g}; the other plane "
+        found.append(f"{flows[k].label}: {short_text(e)} deg (study {study:g}; the other plane "
                      f"{short_text(other_e)})")
-        decided.append((flows[k]["label"], None if e.get("low") is None or (e["low"] <= study and is_wide(e))
+        decided.append((flows[k].label, None if e.get("low") is None or (e["low"] <= study and is_wide(e))
                         else e["low"] <= study))
     outcomes = [d for _, d in decided]
     verdict = ("cannot tell at this size (no interval, or one wider than the value)" if not decided or
@@ -242,12 +245,12 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
                "; ".join(f"{label}: {'cannot tell (interval too wide)' if d is None else 'holds' if d else 'fails'}"
                          for label, d in decided))
     rows.append(["coaxiality of T0 and D0", verdict, "; ".join(found) or "n/a",
-                 f"{' / '.join(sorted(used)) or 'n/a'}; 5d boxes, |D0| > {numbers['threshold']:g}/tau; holds when "
+                 f"{' / '.join(sorted(used)) or 'n/a'}; 5d boxes, |D0| > {numbers.threshold:g}/tau; holds when "
                  "granel's interval reaches down to the study's value",
                  f"holds approximately: {STUDY['coaxiality_instantaneous'].value:g} deg instantaneous, "
                  f"{STUDY['coaxiality_window20'].value:g} deg with a 20-snapshot window"])
     # the phi-|I0| collapse
-    pooled = numbers.get("pooled")
+    pooled = numbers.pooled
     intercept, printed = STUDY["phi_I0_intercept"].value, STUDY["phi_I0_slope"].value
     if pooled:
         fit = pooled["phi_I0"]["frobenius"]
@@ -271,7 +274,7 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
         rows.append(["phi-|I0| collapse onto the study's line", "cannot tell at this size (no steady flow)", "n/a",
                      "-", f"a line through phi = {intercept:g}"])
     # Lagrangian dilation at critical mu
-    lag = (numbers.get("lagrangian") or {}).get("dilation_mu")
+    lag = (numbers.lagrangian or {}).get("dilation_mu")
     ref = STUDY["dilation_mu"].value
     rows.append(["Lagrangian elements dilate at a critical mu", "cannot tell at this size (fewer than two failing "
                  "tracers)" if not lag else ("holds: the study's value lies in the interval" if lag["low"] <= ref <=
@@ -282,7 +285,7 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
                  "that; interval over tracers, which are not independent",
                  f"failing elements reach mu of about {ref:g} before they dilate"])
     # the element size
-    sizes = numbers.get("element_size")
+    sizes = numbers.element_size
     spreads = [(r["phi"]["std"], r["size"]) for r in (sizes or {}).get("sizes", []) if r["phi"]["std"] is not None]
     if spreads:
         best, at = min(spreads)
@@ -297,28 +300,29 @@ def verdicts_at_a_glance(numbers: dict) -> list[list[str]]:
 # ------------------------------------------------------------------ which reading the evidence favours
 
 
-def _mean_of(numbers: dict, name: str) -> list[str]:
+def _mean_of(numbers: Numbers, name: str) -> list[str]:
     out = []
-    for k in numbers.get("steady_flows", []):
-        co = numbers["flows"][k].get("coaxiality") or {}
+    for k in numbers.steady_flows:
+        co = numbers.flows[k].coaxiality or {}
         e = get_path(readings_of(co), (name, "estimate"))
         if e and e.get("value") is not None:
-            out.append(f"{numbers['flows'][k]['label']} {short_text(e)}")
+            out.append(f"{numbers.flows[k].label} {short_text(e)}")
     return out
 
 
-def readings_paragraphs(numbers: dict) -> list[str]:
+def readings_paragraphs(numbers: Numbers) -> list[str]:
     """Which reading of each open definition the evidence favours, and why: the study's text and
     figures, and the measurements of this report."""
+    numbers = Numbers.of(numbers)
     fav = favoured_reading(numbers)
-    thr = numbers["threshold"]
+    thr = numbers.threshold
     paras = []
     plane = {"xz": "the x-z plane", "3d": "3D"}[fav["plane"]]
     off = []
-    for k in numbers.get("steady_flows", []):
-        o = get_path(numbers["flows"][k], ("coaxiality", "out_of_plane", "instantaneous"))
+    for k in numbers.steady_flows:
+        o = get_path(numbers.flows[k], ("coaxiality", "out_of_plane", "instantaneous"))
         if o and o["T0"]["fraction"] is not None and o["D0"]["fraction"] is not None:
-            off.append(f"{numbers['flows'][k]['label']}: T0 {100 * o['T0']['fraction']:.0f} %, D0 "
+            off.append(f"{numbers.flows[k].label}: T0 {100 * o['T0']['fraction']:.0f} %, D0 "
                        f"{100 * o['D0']['fraction']:.0f} % (either {100 * (o.get('either_fraction') or 0):.0f} %)")
     lode = get_path(numbers, ("pooled", "lode_boxes", "flowing", "median"))
     paras.append(
@@ -360,7 +364,7 @@ def readings_paragraphs(numbers: dict) -> list[str]:
         "reading, the thresholds (0.005 to 0.5/tau) at which its verdict holds (the table's verdicts; "
         "flows.*.coaxiality.threshold_verdicts and by_threshold in numbers.json, with intervals at each "
         "threshold; fig. 07).")
-    pooled = numbers.get("pooled")
+    pooled = numbers.pooled
     if pooled:
         readings = {norm: pooled["phi_I0"][norm]["reading"] for norm in ("frobenius", "gamma_dot")}
         paras.append(
@@ -372,8 +376,9 @@ def readings_paragraphs(numbers: dict) -> list[str]:
     return paras
 
 
-def walls_paragraph(numbers: dict) -> str | None:
-    first = next((f.get("away_from_walls") for f in numbers["flows"].values() if f.get("away_from_walls")), None)
+def walls_paragraph(numbers: Numbers) -> str | None:
+    numbers = Numbers.of(numbers)
+    first = next((f.away_from_walls for f in numbers.flows.values() if f.away_from_walls), None)
     if not first:
         return None
     return (f"Walls and the free surface, measured: every headline number is recomputed without the elements "
@@ -384,17 +389,18 @@ def walls_paragraph(numbers: dict) -> str | None:
             "explanation is refuted.")
 
 
-def size_series_blocks(numbers: dict) -> list[tuple]:
-    series = numbers.get("size_series")
+def size_series_blocks(numbers: Numbers) -> list[tuple]:
+    numbers = Numbers.of(numbers)
+    series = numbers.size_series
     if not series:
         return [("p", "Container size: no size series in these numbers, so every explanation that appeals to "
                       "the container's size says \"not tested\".")]
     rows = []
-    for entry in sorted(series, key=lambda e: e["width"]):
-        f = (entry.get("flows") or {}).get("tall-drain") or {}
-        mu = f.get("mu_inside") or {}
-        co = readings_of(f.get("coaxiality") or {})
-        rows.append([f"{entry['width']:g}", short_text(mu.get("q05")), short_text(mu.get("median")), short_text(mu.get("q95")),
+    for entry in sorted(series, key=lambda e: e.width):
+        f = entry.flows.get("tall-drain")
+        mu = (f.mu_inside if f else None) or {}
+        co = readings_of((f.coaxiality if f else None) or {})
+        rows.append([f"{entry.width:g}", short_text(mu.get("q05")), short_text(mu.get("median")), short_text(mu.get("q95")),
                      short_text(get_path(co, ("instantaneous_xz", "estimate"))),
                      short_text(get_path(co, ("instantaneous_3d", "estimate"))),
                      short_text(get_path(co, ("window20_tensors_overlapping_xz", "estimate"))),

@@ -66,3 +66,48 @@ def test_the_check_finds_an_import_of_the_study(tmp_path):
         "granel/absolute.py: granel.study.report",
         "granel/sub/relative.py: granel.study",
     ]
+
+
+#: docstring sections of other conventions than numpydoc's, which granel uses (docs/extending.md)
+FOREIGN_SECTIONS = ("Args:", "Arguments:", "Returns:", "Raises:", "Yields:", "Attributes:", "Example:", "Examples:")
+
+
+def docstring_problems(package: Path = PACKAGE) -> list[str]:
+    """``file: what`` for each module without a docstring, public class without one, docstring line over
+    110 characters, and docstring in another convention than numpydoc (Google sections, ``:param``)."""
+    bad = []
+    for path in sorted(package.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        where = path.relative_to(package.parent)
+        if ast.get_docstring(tree) is None:
+            bad.append(f"{where}: no module docstring")
+        nodes = [tree] + [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.ClassDef))]
+        for node in nodes:
+            text = ast.get_docstring(node, clean=False)
+            name = getattr(node, "name", "module")
+            if text is None:
+                if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
+                    bad.append(f"{where}: class {node.name} has no docstring")
+                continue
+            for line in text.splitlines():
+                if len(line) > 110:
+                    bad.append(f"{where}: {name}: a docstring line of {len(line)} characters")
+                if line.strip() in FOREIGN_SECTIONS or line.strip().startswith((":param ", ":returns:", ":rtype:")):
+                    bad.append(f"{where}: {name}: {line.strip()!r} (numpydoc sections: Parameters, Returns, ...)")
+    return bad
+
+
+def test_docstrings_follow_one_style():
+    assert docstring_problems() == []
+
+
+def test_the_docstring_check_finds_each_problem(tmp_path):
+    package = tmp_path / "pkg"
+    package.mkdir()
+    (package / "a.py").write_text("x = 1\n")
+    (package / "b.py").write_text('"""Doc."""\n\nclass Public:\n    pass\n')
+    (package / "c.py").write_text('"""Doc."""\n\ndef f(x):\n    """Sum.\n\n    Args:\n        x: a value\n    """\n')
+    (package / "d.py").write_text('"""' + "y" * 120 + '"""\n')
+    (package / "e.py").write_text('"""Doc.\n\nParameters\n----------\nx : float\n    A value.\n"""\n')
+    found = docstring_problems(package)
+    assert [f.split(":")[0] for f in found] == ["pkg/a.py", "pkg/b.py", "pkg/c.py", "pkg/d.py"], found

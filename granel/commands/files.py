@@ -1,4 +1,5 @@
-"""``granel example``, ``granel check``, ``granel import`` and ``granel export``: granel's files and other programs'."""
+"""``granel example``, ``granel check``, ``granel import`` and ``granel export``: granel's files
+and other programs'."""
 
 from __future__ import annotations
 

@@ -1,16 +1,18 @@
 """Every field a granular element carries: one row each, read by everything that handles fields.
 
 A row says what the field is (name, units, long name, tensor dimensions beyond x, y, z), how it is
-obtained (measured from the cell sums, or derived from T and L by :func:`granel.measurement.principal.derive`),
-how a time window combines it (:func:`granel.measurement.time_average`), and who else carries it by
-default: the tracers' samples (:mod:`granel.lagrangian.tracers`), the particles' columns in an OVITO dump
+obtained (measured from the cell sums, or derived from T and L by
+:func:`granel.measurement.principal.derive`), how a time window combines it
+(:func:`granel.measurement.time_average`), and who else carries it by default: the tracers' samples
+(:mod:`granel.lagrangian.tracers`), the particles' columns in an OVITO dump
 (:mod:`granel.files.exporters.particles`) and the field maps (:mod:`granel.plotting`).
 
 Adding a field is its kernel (in :mod:`~granel.measurement.elements` for a measured one, in
-:func:`~granel.measurement.principal.derive` for a derived one) and one row here; ``tests/test_fields_registry.py``
-fails when a field is missing from any of these consumers or a consumer names a field that has no row.
-How blocks of cells combine (volume-weighted sums, the velocity gradient refitted) is decided on the cell
-sums, before any field exists (:func:`~granel.measurement.elements.block_sums`).
+:func:`~granel.measurement.principal.derive` for a derived one) and one row here;
+``tests/test_fields_registry.py`` fails when a field is missing from any of these consumers or a
+consumer names a field that has no row. How blocks of cells combine (volume-weighted sums, the
+velocity gradient refitted) is decided on the cell sums, before any field exists
+(:func:`~granel.measurement.elements.block_sums`).
 """
 
 from __future__ import annotations

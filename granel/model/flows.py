@@ -62,11 +62,11 @@ class Drain(FlowProtocol):
     steady_quantity = "particles discharged"
 
     def start(self, engine, scenario) -> None:
-        if scenario.geometry.orifice_width > 0:
+        if scenario.container().has_slit:
             engine.open_slit()
 
     def arrest(self, engine, scenario) -> int:
-        return engine.close_slit() if scenario.geometry.orifice_width > 0 else 0
+        return engine.close_slit() if scenario.container().has_slit else 0
 
     def after_snapshot(self, engine, scenario) -> int:
         return engine.delete_below(-BELOW_BASE)

@@ -90,8 +90,13 @@ class Filling:
 
     def _insert(self, block, n, seed, velocity, max_tries):
         m = self.s.material
-        ids = self.engine.insert_random(block, n, seed=seed, diameter=m.diameter, density=m.density,
-                                        velocity=velocity, min_distance=m.diameter, max_tries=max_tries)
+        return self._take_ids(self.engine.insert_random(block, n, seed=seed, diameter=m.diameter, density=m.density,
+                                                        velocity=velocity, min_distance=m.diameter,
+                                                        max_tries=max_tries))
+
+    def _take_ids(self, ids) -> int:
+        """The new particles' ids, checked to be unused (ids only grow: an engine that reuses one would
+        mix two particles' histories); their number."""
         if len(ids) and ids.min() <= self.max_id:
             raise EngineError(f"engine {self.engine.name} gave a new particle the used id {int(ids.min())}")
         if len(ids):
@@ -110,11 +115,8 @@ class Filling:
         x = random_positions(np.zeros((0, 3)), lo, hi, n, m.diameter, 1000, self.s.seed, self.s.geometry.depth)
         if len(x) == 0:
             return 0
-        ids = self.engine.insert(x, np.zeros_like(x), np.zeros_like(x), diameter=m.diameter, density=m.density)
-        if ids.min() <= self.max_id:
-            raise EngineError(f"engine {self.engine.name} gave a new particle the used id {int(ids.min())}")
-        self.max_id = int(ids.max())
-        return len(ids)
+        return self._take_ids(self.engine.insert(x, np.zeros_like(x), np.zeros_like(x), diameter=m.diameter,
+                                                 density=m.density))
 
     def rain(self):
         g, r = self.s.geometry, self.s.material.diameter / 2.0

@@ -1,9 +1,10 @@
 """The reproduction's numbers, from its stored products (runs, fields, tracers, the size study).
 
 Pure computation on data already measured: no simulation, no figure. :func:`analyse` returns the
-:class:`granel.study.numbers.Numbers` that ``numbers.json`` stores, holding every number of the report (each with its interval and what
-it was measured on) and the series the figures draw beyond the stored fields (the mean coaxiality
-against the window length and the threshold, the steady windows, the times shown).
+:class:`granel.study.numbers.Numbers` that ``numbers.json`` stores, holding every number of the
+report (each with its interval and what it was measured on) and the series the figures draw beyond
+the stored fields (the mean coaxiality against the window length and the threshold, the steady
+windows, the times shown).
 
 Choices the study leaves open (docs/reproduce.md):
 
@@ -26,8 +27,7 @@ Choices the study leaves open (docs/reproduce.md):
   2.5, 5 or 7.5 d of a side wall, the base or the free surface (:data:`EXCLUSION_RULE`).
 * **Failing Lagrangian elements**: tracers whose phi (3-snapshot running mean) falls 0.01 below its
   value at the start; their dilation mu is the largest mu (3-snapshot running mean) before that fall.
-  Tracers count while they are inside the packing (:func:`material_tracers`).
-"""
+  Tracers count while they are inside the packing (:func:`material_tracers`)."""
 
 from __future__ import annotations
 

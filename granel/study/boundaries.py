@@ -1,4 +1,5 @@
-"""Walls, base and free surface: each element's distance to the nearest boundary, and the headline numbers again without the elements near them (the wall test of the verdicts)."""
+"""Walls, base and free surface: each element's distance to the nearest boundary, and the headline
+numbers again without the elements near them (the wall test of the verdicts)."""
 
 from __future__ import annotations
 

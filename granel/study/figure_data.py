@@ -21,7 +21,7 @@ from . import figures as fg
 from . import maps as mp
 from .analysis import flow_tracers, steady_fields
 from .numbers import FlowNumbers, Numbers
-from .plans import FLOW_BY_KEY, Plan
+from .plans import Plan
 from .products import FlowData
 
 __all__ = ["Drawing", "Figure", "FIGURES", "Products", "caption"]
@@ -194,8 +194,8 @@ def principal(p: Products):
         during_frame = f.run[k]
         half = min(6.0, 0.4 * (during_frame.box.hi[0] - during_frame.box.lo[0]))
         top = float(np.quantile(during_frame.x[:, 2], 0.95))
-        boundary = FLOW_BY_KEY[key].boundary if key in FLOW_BY_KEY else None
-        z0 = max(0.0, min(boundary[0] if boundary else 1.0, top - 2 * half))  # above a pusher's frozen layer
+        base = 1.0 if f.frozen_below is None else f.frozen_below  # above a pusher's frozen layer
+        z0 = max(0.0, min(base, top - 2 * half))
         region = (-half, half, z0, z0 + 2 * half)
         for plane, suffix in p.planes:
             yield Drawing(f"04_principal_{key}{suffix}.png", mp.principal_figure, dict(

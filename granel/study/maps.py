@@ -1,7 +1,8 @@
-"""The study's pictures of the packing itself: maps of fields over the x-z plane with the flows side by side, an element and its particles, and the principal directions of T0 and D0 over the force network (figs. 1, 2, 4, S1-S4)."""
+"""The study's pictures of the packing itself: maps of fields over the x-z plane with the flows side by
+side, an element and its particles, and the principal directions of T0 and D0 over the force network
+(figs. 1, 2, 4, S1-S4)."""
 
 from __future__ import annotations
-
 
 import numpy as np
 import xarray as xr

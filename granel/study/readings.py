@@ -1,4 +1,7 @@
-"""The readings of the study's open coaxiality definition: the angle in 3D or in the x-z plane, instantaneous or over a 20-snapshot window (tensors or angles averaged, windows overlapping or disjoint), each with its block-bootstrap interval, the |D0| thresholds a verdict holds for, and how far the 3D directions leave the plane."""
+"""The readings of the study's open coaxiality definition: the angle in 3D or in the x-z plane,
+instantaneous or over a 20-snapshot window (tensors or angles averaged, windows overlapping or
+disjoint), each with its block-bootstrap interval, the |D0| thresholds a verdict holds for, and how
+far the 3D directions leave the plane."""
 
 from __future__ import annotations
 

@@ -1,4 +1,6 @@
-"""The pieces every verdict is made of: numbers and intervals as text, whether the study's value lies inside granel's interval, and the reasons a verdict gives, each a measurement of the same report (the wall test, the size series) or "not tested" with its hypothesis."""
+"""The pieces every verdict is made of: numbers and intervals as text, whether the study's value lies
+inside granel's interval, and the reasons a verdict gives, each a measurement of the same report
+(the wall test, the size series) or "not tested" with its hypothesis."""
 
 from __future__ import annotations
 
@@ -151,7 +153,8 @@ def walls_reason(record: dict | None, path, study: float, all_cells: dict | None
 
 def size_reason(numbers: Numbers, key: str | None, path, study: float) -> str:
     """What the size series measured for the number at ``path`` of flow ``key`` (of the pooled numbers
-    where ``key`` is None) at each width of ``numbers.size_series`` (:class:`granel.study.numbers.SeriesEntry`)."""
+    where ``key`` is None) at each width of ``numbers.size_series``
+    (:class:`granel.study.numbers.SeriesEntry`)."""
     series = numbers.size_series
     if not series:
         return SIZE_NOT_TESTED

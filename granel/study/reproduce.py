@@ -51,6 +51,8 @@ __all__ = ["reproduce", "redraw", "draw_figures", "Options"]
 
 @dataclass
 class Options:
+    """The options of one reproduction, as ``granel reproduce`` takes them (:func:`reproduce`)."""
+
     size: str = "demo"
     out: Path = Path("reproduction")
     np: int = 1

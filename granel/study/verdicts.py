@@ -1,7 +1,8 @@
-"""The study's numbers table and its verdicts at a glance: each number beside the study's, with its interval, the reading used and a verdict whose reason is measured in the same report; the readings, walls and size-series paragraphs."""
+"""The study's numbers table and its verdicts at a glance: each number beside the study's, with its
+interval, the reading used and a verdict whose reason is measured in the same report; the readings,
+walls and size-series paragraphs."""
 
 from __future__ import annotations
-
 
 from .numbers import Numbers
 from .readings import READINGS

@@ -5,7 +5,8 @@ record of the fields file (the run's frame at the record's time), with the colum
 
 ``id type radius mass x y z vx vy vz`` (names OVITO maps to its standard properties), then the
 fields of the cell holding the particle's centre, ``phi p mu_mc d0_norm i0`` (granel's phi, p, mu,
-D0_norm, I0; NaN where the cell has none), then the particle's own contact stress sum ``stress_xx stress_xy ... stress_zz`` (row-major):
+D0_norm, I0; NaN where the cell has none), then the particle's own contact stress sum ``stress_xx
+stress_xy ... stress_zz`` (row-major):
 sum over its contacts, walls included, of (contact point - centre) x (force on it), in m g d (stress
 times volume, tension positive; divided by a cell's volume and summed over its particles it is the
 cell's T). OVITO's ``import_file`` reads it; so does :func:`granel.files.importers.read_lammps`.

@@ -18,6 +18,8 @@ __all__ = ["ImportSummary", "import_run"]
 
 @dataclass
 class ImportSummary:
+    """What an import wrote: the run file, its frames, the fewest and most particles in a frame."""
+
     out: Path
     frames: int
     particles: tuple[int, int]  # fewest and most particles in a frame
@@ -32,7 +34,8 @@ def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None,
 
     ``source``: ``"lammps"`` or ``"liggghts"``. For LIGGGHTS, ``walls`` is a list of file groups, one
     per ``compute wall/gran/local``, and ``liggghts`` holds the other options of
-    :func:`granel.files.importers.read_liggghts` (pair_keywords, wall_keywords, history_width, wall_history_width,
+    :func:`granel.files.importers.read_liggghts` (pair_keywords, wall_keywords, history_width,
+    wall_history_width,
     compute). Frames are appended one at a time, so a bad file met later leaves every frame before it
     in ``out`` (the error is raised after them); with ``skip_bad`` bad snapshots are skipped and
     listed in the summary (and in the run's metadata).

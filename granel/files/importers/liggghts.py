@@ -3,7 +3,8 @@ wall/gran/local`` contacts written by ``dump local``.
 
 What is read (docs/import.md; the layout comes from LIGGGHTS-PUBLIC 3.x, src/compute_pair_gran_local.cpp):
 
-* **Particles**: as for LAMMPS (:mod:`granel.files.importers.lammps`): columns by header name, ``id``, ``x y z``
+* **Particles**: as for LAMMPS (:mod:`granel.files.importers.lammps`): columns by header name,
+  ``id``, ``x y z``
   (or ``xu``/``xs``), ``radius`` or ``diameter``, ``mass`` or ``density``, ``vx vy vz``, ``omegax``...
   LIGGGHTS writes no ``ITEM: TIME``: give the time step (``dt``).
 * **Contacts**: one ``compute pair/gran/local`` and its ``dump local`` columns ``c_ID[k]``. The compute's

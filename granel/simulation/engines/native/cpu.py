@@ -121,7 +121,8 @@ def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pa
                   wall_geom, wall_active, params, update, wforce, wtouch, f, torque, integrate, vhold, x_built,
                   half_skin_sq):
     """Pass 2: each particle adds the pairs it is the partner of (-F; torque -R t) to pass 1's sum, then
-    gravity and its walls, in a fixed order (no two threads add to one particle). ``wall_geom`` (n_walls, 5): slot 0 the
+    gravity and its walls, in a fixed order (no two threads add to one particle). ``wall_geom``
+    (n_walls, 5): slot 0 the
     side planes (lo, hi); then a plane (kind 0, z) or blocks (kind 1, xlo, xhi, zlo, zhi). Each wall
     contact's force is kept in ``wforce``/``wtouch``; a frozen particle's force and torque are zeroed.
 

@@ -104,8 +104,8 @@ class NativeEngine:
     device : "cpu" (``numba.njit(parallel=True)`` on ``threads`` cores) or "cuda" (one NVIDIA GPU,
         numba-cuda; ``pip install granel[cuda]``).
     threads : CPU threads (default: numba's, all cores).
-    skin : Verlet skin (d, default 0.1: fewer listed pairs pay for more rebuilds); the lists are rebuilt when a
-        particle has moved half of it.
+    skin : Verlet skin (d, default 0.1: fewer listed pairs pay for more rebuilds); the lists are
+        rebuilt when a particle has moved half of it.
     """
 
     name = "native"

@@ -9,6 +9,10 @@ spread over seeds, and the ratio of wall times against ``rain`` (today's default
     python benchmarks/bench_fill.py                          # tall silo, demo size, seeds 1 2, 2 ranks
     python benchmarks/bench_fill.py --preset wide-silo --seeds 1
     python benchmarks/bench_fill.py --json fills.json        # also write every record
+    python benchmarks/bench_fill.py --fills fast fast:20     # fast on a 20th of the collision time too
+
+A fill written ``NAME:N`` is fill NAME with ``protocol.fast_steps_per_collision = N`` (run from a
+scenario TOML).
 """
 
 from __future__ import annotations
@@ -27,11 +31,20 @@ import numpy as np
 def one_fill(preset: str, size: str, fill: str, seed: int, np_: int, folder: Path, engine: str) -> dict:
     import granel
     from granel.measurement import packing_structure
+    from granel.model.scenario import preset as preset_of
 
-    out = folder / f"{preset}-{size}-{fill}-{seed}.h5"
-    cmd = [sys.executable, "-m", "granel.cli", "run", preset, "--size", size, "--fill", fill, "--seed", str(seed),
-           "--until", "0", "--out", str(out), "--quiet", "--engine", engine,
-           *(["--np", str(np_)] if engine == "lammps" else ["--threads", str(np_)])]
+    tag = fill.replace(":", "-")
+    out = folder / f"{preset}-{size}-{tag}-{seed}.h5"
+    if ":" in fill:  # NAME:N, a fill on a time step of the collision time over N
+        name, steps = fill.split(":")
+        toml = folder / f"{preset}-{size}-{tag}-{seed}.toml"
+        toml.write_text(preset_of(preset, size).replace(
+            seed=seed, protocol__fill=name, protocol__fast_steps_per_collision=float(steps)).to_toml())
+        scenario = [str(toml)]
+    else:
+        scenario = [preset, "--size", size, "--fill", fill, "--seed", str(seed)]
+    cmd = [sys.executable, "-m", "granel.cli", "run", *scenario, "--until", "0", "--out", str(out), "--quiet",
+           "--engine", engine, *(["--np", str(np_)] if engine == "lammps" else ["--threads", str(np_)])]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
@@ -60,7 +73,7 @@ def main(argv=None) -> int:
             for fill in args.fills:
                 r = one_fill(args.preset, args.size, fill, seed, args.np, Path(tmp), args.engine)
                 records.append(r)
-                print(f"{r['preset']} {r['size']} {fill:5s} seed {seed}: {r['wall_s']:7.1f} s wall, settled in "
+                print(f"{r['preset']} {r['size']} {fill:7s} seed {seed}: {r['wall_s']:7.1f} s wall, settled in "
                       f"{r['settle_tau']:5.1f} tau; bulk phi {r['phi']:.4f}, Z {r['Z']:.3f}, <nz^2> {r['nz2']:.4f}, "
                       f"<nx^2> {r['nx2']:.4f}, |nz| histogram {np.round(r['nz_histogram'], 3).tolist()} "
                       f"({r['n_bulk']} bulk particles)", flush=True)
@@ -68,7 +81,7 @@ def main(argv=None) -> int:
     base = np.mean([r["wall_s"] for r in records if r["fill"] == "rain"]) if any(r["fill"] == "rain" for r in records) else None
     for fill in args.fills:
         rs = [r for r in records if r["fill"] == fill]
-        line = [f"{fill:5s} ({len(rs)} seeds):"]
+        line = [f"{fill:7s} ({len(rs)} seeds):"]
         for key, fmt in (("wall_s", ".1f"), ("settle_tau", ".1f"), ("phi", ".4f"), ("Z", ".3f"), ("nz2", ".4f"),
                          ("nx2", ".4f")):
             v = np.array([r[key] for r in rs], float)

@@ -336,12 +336,13 @@ def test_report_html_renders_in_a_real_browser(reproduction, tmp_path):
 
 def test_numbers_are_typed_and_round_trip_to_numbers_json(reproduction):
     """analyse gives a Numbers; to_dict is numbers.json key for key and in order; from_dict reads it back."""
-    from granel.study.numbers import FlowNumbers, Numbers, SteadyRecord
+    from granel.study.numbers import FlowNumbers, Numbers
+    from granel.statistics.steady import SteadyWindow
 
     _, stored, _ = reproduction
     numbers = Numbers.from_dict(stored)
     push = numbers.flows["push"]
-    assert isinstance(push, FlowNumbers) and isinstance(push.steady, SteadyRecord)
+    assert isinstance(push, FlowNumbers) and isinstance(push.steady, SteadyWindow)
     assert push.steady.n_frames == stored["flows"]["push"]["steady"]["stop"] - stored["flows"]["push"]["steady"]["start"]
     assert push.mu_inside["median"]["value"] == stored["flows"]["push"]["mu_inside"]["median"]["value"]
     assert json.dumps(numbers.to_dict()) == json.dumps(stored)  # same keys, same order, same values

@@ -84,3 +84,21 @@ def test_off_by_default_and_in_every_reduced_preset():
 def test_a_bad_target_is_refused(value):
     with pytest.raises(InputError, match="protocol.settle_phi"):
         Scenario().replace(protocol__settle_phi=value)
+
+
+def test_near_the_target_the_packing_fraction_is_read_every_tenth_of_a_tau():
+    """Within PHI_NEAR below the target the checks come every PHI_CHUNK tau (a reading every 0.5 tau
+    overshot the paper tall silo's target by 0.004); far from it, every SETTLE_CHUNK."""
+    from granel.simulation.fill import PHI_CHUNK, PHI_NEAR, SETTLE_CHUNK
+
+    s = preset("tall-silo", "demo").replace(protocol__fill="rain")
+    probe = _Driver(s, ScriptedEngine([(0.05, DENSE)]), False, {})
+    probe.engine.advance(1)
+    dense_phi = probe.bulk_phi_now()
+    assert 0.6 < dense_phi < 0.74
+    near = dense_phi + PHI_NEAR / 2  # the dense packing reads just below it: never met, but near
+    t, settled = _settle([(0.05, DENSE), (0.05, DENSE), (0.05, DENSE), (1e-6, DENSE)], settle_phi=near)
+    assert settled and t == pytest.approx(SETTLE_CHUNK + 3 * PHI_CHUNK), "after the first near reading, tenths of a tau"
+    far = dense_phi + 2 * PHI_NEAR
+    t, settled = _settle([(0.05, DENSE), (0.05, DENSE), (0.05, DENSE), (1e-6, DENSE)], settle_phi=far)
+    assert settled and t == pytest.approx(4 * SETTLE_CHUNK)

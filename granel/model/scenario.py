@@ -56,6 +56,10 @@ class ScenarioError(InputError):
     """An invalid scenario; the message names the key (``section.key``) and the fix."""
 
 
+#: the fewest time steps a collision may take (the study's take about 50)
+MIN_STEPS_PER_COLLISION = 20
+
+
 def _positive(section, name, value, allow_zero=False):
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         raise ScenarioError(f"{section}.{name}: expected a number, got {value!r}")
@@ -156,9 +160,9 @@ class Material:
                                 f"{MATERIAL_MIN:g} to {MATERIAL_MAX:g}; granel's unit of mass is the particle's "
                                 "(density 6/pi for diameter 1)")
         tc = self.collision_time()
-        if self.dt > tc / 20.0:
-            step = 10.0 ** (math.floor(math.log10(tc / 20.0)) - 1)
-            safe = math.floor(tc / 20.0 / step) * step  # tc/20 rounded down to 2 significant digits
+        if self.dt > tc / MIN_STEPS_PER_COLLISION:
+            step = 10.0 ** (math.floor(math.log10(tc / MIN_STEPS_PER_COLLISION)) - 1)
+            safe = math.floor(tc / MIN_STEPS_PER_COLLISION / step) * step  # tc/20 to 2 significant digits
             raise ScenarioError(
                 f"material.dt: {self.dt:g} tau is too large for the collision time {tc:.3g} tau "
                 f"(k_n = {self.kn:g}); use dt <= {safe:.2g} "
@@ -200,6 +204,11 @@ class Protocol:
         Off (0) by default; the paper-size presets set the study's 0.635: a 110d column settled
         frictionless keeps compacting under its own weight, to phi 0.640 within 6 tau of its landing
         and further (docs/reproduce.md), where the demo's 17d column stops near 0.635.
+    fast_steps_per_collision : a ``fast`` fill integrates on a time step of the collision time over
+        this many steps (never finer than ``material.dt``), and goes back to ``material.dt`` before the
+        flow. The study's step resolves a collision in 50; at the default 25 the head-on restitution is
+        within gamma_n dt (1 + e) / (2 e), 1.1 %, of the exact one
+        (tests/engines/test_conformance_physics.py); 20 is the least the material allows.
     flow_time : how long the drainage or pushing runs after t = 0 (tau).
     arrest_time : when the flow is arrested (tau; default inf, never): the slit closes or the pusher
         stops, and the packing settles while snapshots go on until flow_time (the study's fig. S4).
@@ -212,6 +221,7 @@ class Protocol:
     settle_ke: float = 1.0e-5
     settle_phi: float = 0.0
     max_settle_time: float = 200.0
+    fast_steps_per_collision: float = 25.0
     flow_time: float = 20.0
     arrest_time: float = math.inf
 
@@ -224,6 +234,10 @@ class Protocol:
             _positive("protocol", name, getattr(self, name))
         _positive("protocol", "settle_friction", self.settle_friction, allow_zero=True)
         _positive("protocol", "settle_phi", self.settle_phi, allow_zero=True)
+        _positive("protocol", "fast_steps_per_collision", self.fast_steps_per_collision)
+        if self.fast_steps_per_collision < MIN_STEPS_PER_COLLISION:
+            raise ScenarioError(f"protocol.fast_steps_per_collision: at least {MIN_STEPS_PER_COLLISION} (a collision "
+                                f"needs 20 or more steps), got {self.fast_steps_per_collision!r}")
         if self.settle_phi >= 0.75:
             raise ScenarioError(f"protocol.settle_phi: a packing fraction below 0.74 (spheres pack no denser), or "
                                 f"0 for off; got {self.settle_phi!r}")
@@ -289,6 +303,14 @@ class Scenario:
                 f"output.snapshot_interval: {self.output.snapshot_interval} tau is not a whole number of time steps "
                 f"({self.material.dt} tau)"
             )
+
+    def fill_timestep(self) -> float:
+        """The time step of the fill (tau): for a ``fast`` fill the collision time over
+        ``protocol.fast_steps_per_collision`` (never finer than ``material.dt``), else ``material.dt``."""
+        m = self.material
+        if self.protocol.fill != "fast":
+            return m.dt
+        return max(m.dt, m.collision_time() / self.protocol.fast_steps_per_collision)
 
     def contact_law(self):
         """The material's contact law as a :class:`granel.model.contact_law.HookeanHistory`."""

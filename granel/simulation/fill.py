@@ -27,6 +27,10 @@ __all__ = ["FillReport", "Filling"]
 
 BOX_BOTTOM = -10.0  #: bottom of the simulation box (d), room for particles falling out of the slit
 SETTLE_CHUNK = 0.5  #: tau between kinetic-energy checks while settling
+#: with a packing-fraction target (protocol.settle_phi), once the bulk reads within PHI_NEAR of it the
+#: checks come every PHI_CHUNK tau: the paper tall silo's bulk rose 0.006 in one 0.5 tau chunk near it
+PHI_NEAR = 0.01
+PHI_CHUNK = 0.1
 QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench from here on
 #: m g d per particle: below this the gas has landed (it falls tens of d, at tens of m g d per particle)
 #: and a packing fraction target (protocol.settle_phi) is read
@@ -38,11 +42,6 @@ POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
 #: addition jams (granel.simulation.engines.insertion places it; LAMMPS's create_atoms random, which ``rain`` uses,
 #: placed 2,000 spheres at 0.24 but not at 0.30 with 1,000 tries each)
 FAST_GAS_PHI = 0.22
-#: a ``fast`` fill integrates on a time step of the collision time over this many steps (the study's
-#: time step resolves a collision in 50; at 25 the head-on restitution is within gamma_n dt (1 + e) / (2 e),
-#: 1.1 %, of the exact one (tests/engines/test_conformance_physics.py), and the
-#: material's own limit is 20), and goes back to the scenario's time step before the flow
-FAST_STEPS_PER_COLLISION = 25
 INSERT_EPS = 1e-3  #: d, gap between an inserted particle and a wall
 
 
@@ -152,7 +151,8 @@ class Filling:
     def settle(self, max_time: float, bar: Progress, t_offset: float, label: str,
                phi_target: float = 0.0) -> tuple[float, bool]:
         """Run until the kinetic energy per particle is below ``protocol.settle_ke``, or (``phi_target``
-        above 0) the bulk packing fraction reaches ``phi_target``; returns (time, settled).
+        above 0) the bulk packing fraction reaches ``phi_target`` (read every SETTLE_CHUNK tau once the
+        gas has landed, every PHI_CHUNK within PHI_NEAR of the target); returns (time, settled).
 
         Once the particles have landed (KE below QUENCH_BELOW) the packing is quenched every QUENCH_EVERY
         tau: a frictionless packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective
@@ -163,10 +163,10 @@ class Filling:
         after a quench, so a packing out of equilibrium shows its motion again.
         """
         tol = self.s.protocol.settle_ke
-        t, last_quench = 0.0, None
+        t, last_quench, chunk = 0.0, None, SETTLE_CHUNK
         while True:
-            self.engine.advance(self.steps(SETTLE_CHUNK))
-            t += SETTLE_CHUNK
+            self.engine.advance(self.steps(chunk))
+            t += chunk
             n = self.engine.n_particles()
             ke = self.engine.kinetic_energy() / n if n else 0.0
             # the packing fraction counts once the gas has landed: during the landing the bed is compressed by
@@ -176,6 +176,8 @@ class Filling:
                            + (f", bulk phi {phi:.4f}" if math.isfinite(phi) else ""))
             if ke < tol or phi >= phi_target > 0:
                 return t, True
+            if phi > phi_target - PHI_NEAR:  # near the target: read it more often (NaN: not yet landed)
+                chunk = PHI_CHUNK
             if t >= max_time - 1e-9:
                 return t, False
             if ke < QUENCH_BELOW and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
@@ -197,12 +199,8 @@ class Filling:
         return bulk_packing_fraction(frame)[0]
 
     def coarse_timestep(self):
-        """A ``fast`` fill's time step (tau): the collision time over FAST_STEPS_PER_COLLISION, never finer
-        than the scenario's; the scenario's for the other fills."""
-        m = self.s.material
-        if self.s.protocol.fill != "fast":
-            return m.dt
-        return max(m.dt, m.collision_time() / FAST_STEPS_PER_COLLISION)
+        """The fill's time step (tau): :meth:`granel.model.scenario.Scenario.fill_timestep`."""
+        return self.s.fill_timestep()
 
     def use_timestep(self, dt: float):
         if dt != self.dt:

@@ -34,7 +34,8 @@ class SteadyWindow:
     mean_rate: float
     max_deviation: float
     tolerance: float
-    window: int
+    #: frames the rate was averaged over (None: not recorded, in numbers written before granel kept it)
+    window: int | None = None
 
     @property
     def n_frames(self) -> int:

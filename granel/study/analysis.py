@@ -47,7 +47,7 @@ from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 from .boundaries import away_from_walls, flow_boundaries, pooled_away
 from .readings import FAVOURED, Windows, coaxiality_of_flow
-from .numbers import FlowNumbers, Numbers, SteadyRecord
+from .numbers import FlowNumbers, Numbers
 from .products import FlowData
 from .records import estimate_dict, finite_or_none
 
@@ -190,7 +190,7 @@ def flow_tracers(flow: FlowData, arrest_time: float) -> xr.Dataset | None:
     return material_tracers(history, arrest_time, flow.frozen_below)
 
 
-def steady_fields(flow: FlowData, steady: SteadyRecord | None,
+def steady_fields(flow: FlowData, steady: SteadyWindow | None,
                   arrest_time: float) -> tuple[xr.Dataset, xr.Dataset] | None:
     """A flow's cells and boxes over its steady window (``steady``: the window as the numbers record
     it, or None), the push's pusher blanked (:func:`without_pusher`): what every statistic of a flowing
@@ -294,9 +294,7 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
             n_particles_start=int(run.particle_counts[0]), n_particles_end=int(run.particle_counts[-1]),
             bulk_phi=finite_or_none(fill.get("bulk_phi", math.nan)),
             settle_time=finite_or_none(fill.get("settle_time", math.nan)),
-            steady=None if window is None else SteadyRecord(
-                start=window.start, stop=window.stop, t_start=window.t_start, t_stop=window.t_stop,
-                mean_rate=window.mean_rate, max_deviation=window.max_deviation, tolerance=window.tolerance),
+            steady=window,
             steady_series=series, study_time=f.study_time, shown_frame=shown, shown_time=float(times[shown]),
             before_frame=0, after_frame=after, arrest_time=plan.arrest_time)
         if window is None:
@@ -336,8 +334,11 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
 
 #: what the analysis computes, for the stage digests of granel reproduce (granel.study.stages): raise it when
 #: numbers.json changes, so a reproduction made by an older granel recomputes its analysis and figures
-#: instead of reusing them (2: every coaxiality reading, the wall test, the size series)
-ANALYSIS_VERSION = 2
+#: instead of reusing them (2: every coaxiality reading, the wall test, the size series; 3: the steady
+#: window records the frames its rate was averaged over)
+ANALYSIS_VERSION = 3
+
+
 def _engine_of(run) -> dict:
     """The engine that simulated a run, as its metadata records it (name, versions, ranks, device)."""
     meta = run.metadata

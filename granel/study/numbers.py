@@ -1,5 +1,6 @@
 """The reproduction's numbers as types: :class:`Numbers` (``numbers.json``), one :class:`FlowNumbers` per
-flow, its :class:`SteadyRecord`, and the entries of a size series (:class:`SeriesEntry`).
+flow (its steady window a :class:`granel.statistics.steady.SteadyWindow`), and the entries of a size
+series (:class:`SeriesEntry`).
 
 :func:`granel.study.analysis.analyse` returns a :class:`Numbers`; ``to_dict`` gives ``numbers.json``
 (the keys in the order they have always had) and ``from_dict`` reads it back, so a stored reproduction
@@ -18,26 +19,9 @@ import json
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-__all__ = ["Numbers", "FlowNumbers", "SteadyRecord", "SeriesEntry"]
+from ..statistics.steady import SteadyWindow
 
-
-@dataclass
-class SteadyRecord:
-    """A flow's steady window: frames ``start:stop``, times ``t_start`` to ``t_stop`` (tau), the mean of
-    its steady signal over it, and how far the signal strayed from that mean (a fraction, against the
-    tolerance)."""
-
-    start: int
-    stop: int
-    t_start: float
-    t_stop: float
-    mean_rate: float
-    max_deviation: float
-    tolerance: float
-
-    @property
-    def n_frames(self) -> int:
-        return self.stop - self.start
+__all__ = ["Numbers", "FlowNumbers", "SeriesEntry"]
 
 
 #: the fields of a flow that exist only where it has a steady window, in numbers.json's order
@@ -56,7 +40,7 @@ class FlowNumbers:
     n_particles_end: int
     bulk_phi: float | None  #: the settled packing's bulk packing fraction (None: not recorded)
     settle_time: float | None  #: tau the fill took to settle
-    steady: SteadyRecord | None
+    steady: SteadyWindow | None
     steady_series: dict  #: the signal the window was found on: times, values, quantity, cumulative
     study_time: float  #: tau at which the study shows the flow
     shown_frame: int
@@ -83,7 +67,7 @@ class FlowNumbers:
         known = {f.name for f in fields(cls)}
         values = {k: v for k, v in d.items() if k in known}
         if values.get("steady") is not None:
-            values["steady"] = SteadyRecord(**values["steady"])
+            values["steady"] = SteadyWindow(**values["steady"])
         return cls(**values)
 
 

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 from ..errors import InputError
 from ..model.scenario import Scenario, preset
-from ..simulation.fill import FAST_STEPS_PER_COLLISION
 
 __all__ = ["Flow", "FLOWS", "FLOW_KEYS", "FLOW_BY_KEY", "Plan", "PLANS", "SERIES_FLOW", "estimate_seconds", "flow_scenario",
            "select_flows", "series_scenario"]
@@ -174,7 +173,7 @@ def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fi
             if s.protocol.fill == "pour":
                 fill = 0.5 * n * n / s.protocol.pour_rate + n * 0.5 * settle
             elif s.protocol.fill == "fast":  # on a coarser step: in units of the scenario's steps
-                coarse = max(s.material.dt, s.material.collision_time() / FAST_STEPS_PER_COLLISION)
+                coarse = s.fill_timestep()
                 per_height = FAST_FILL_PHI_TAU_PER_HEIGHT if s.protocol.settle_phi > 0 else FAST_FILL_TAU_PER_HEIGHT
                 fill = n * per_height * s.geometry.settled_height() * s.material.dt / coarse
             else:

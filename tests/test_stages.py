@@ -92,3 +92,67 @@ def test_bad_stage_definitions(tmp_path):
         store.run("t", {}, lambda folder, resume: ["missing.txt"])
     with pytest.raises(InputError, match="plain folder name"):
         store.run("../x", {}, Counter())
+
+
+# ------------------------------------------------------------------ kept stages (simulations) are never cleared unasked
+
+def _scenario(fast_steps: float) -> dict:
+    return {"scenario": f'name = "tall"\n[protocol]\nfill = "fast"\nfast_steps_per_collision = {fast_steps}\n',
+            "engine": "lammps"}
+
+
+def test_a_kept_stage_with_changed_inputs_refuses_and_says_what_changed(tmp_path):
+    """The bug this guards against: a finished 75-minute paper simulation was deleted and restarted because
+    granel's scenario gained a field between two runs of the same reproduce --resume."""
+    from granel.study.stages import StaleStageError
+
+    store, stage = StageStore(tmp_path), Counter("hours of work")
+    store.run("sim-tall-drain", _scenario(25.0), stage, keep=True)
+    with pytest.raises(StaleStageError) as info:
+        store.run("sim-tall-drain", _scenario(20.0), stage, keep=True, resume=True)
+    text = str(info.value)
+    assert "- fast_steps_per_collision = 25.0" in text and "+ fast_steps_per_collision = 20.0" in text
+    assert "--redo sim-tall-drain" in text and "kept, not remade" in text
+    assert (tmp_path / "sim-tall-drain" / "out.txt").read_text() == "hours of work" and stage.calls == 1
+    redone = store.run("sim-tall-drain", _scenario(20.0), Counter("new"), keep=True, redo=True)
+    assert redone.path("out.txt").read_text() == "new"
+    (old,) = (tmp_path / "superseded").iterdir()  # the old folder is moved aside, not deleted
+    assert old.name.startswith("sim-tall-drain-") and (old / "out.txt").read_text() == "hours of work"
+
+
+def test_a_kept_interrupted_stage_refuses_without_resume(tmp_path):
+    from granel.study.stages import StaleStageError
+
+    store = StageStore(tmp_path)
+
+    def interrupted(folder, resume):
+        (folder / "run.h5.restart").write_text("checkpoint")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        store.run("sim-push", _scenario(25.0), interrupted, keep=True)
+    with pytest.raises(StaleStageError, match="interrupted .* --resume to continue"):
+        store.run("sim-push", _scenario(25.0), Counter(), keep=True, resume=False)
+    assert (tmp_path / "sim-push" / "run.h5.restart").is_file()
+    resumed = Counter()
+    store.run("sim-push", _scenario(25.0), resumed, keep=True, resume=True)
+    assert resumed.resumes == [True]
+
+
+def test_a_kept_stage_whose_product_changed_refuses(tmp_path):
+    from granel.study.stages import StaleStageError
+
+    store = StageStore(tmp_path)
+    result = store.run("sim-x", {"a": 1}, Counter(), keep=True)
+    result.path("out.txt").write_text("damaged")
+    with pytest.raises(StaleStageError, match="missing or changed since it was made"):
+        store.run("sim-x", {"a": 1}, Counter(), keep=True)
+
+
+def test_changed_inputs_names_each_difference():
+    from granel.study.stages import changed_inputs
+
+    old = {"engine": "lammps", "plan": {"n_boot": 500, "windows": [1, 2]}, "scenario": "a = 1\nb = 2\n"}
+    new = {"engine": "native", "plan": {"n_boot": 1000, "windows": [1, 2]}, "scenario": "a = 1\nb = 3\n", "device": "cuda"}
+    assert changed_inputs(old, new) == ['device: new (cuda)', 'engine: lammps -> native', 'plan.n_boot: 500 -> 1000',
+                                        'scenario: - b = 2', 'scenario: + b = 3']

@@ -48,6 +48,10 @@ def _add_reproduce(sub):
                         + devices_text() + ")")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted stage (a simulation from its last checkpoint) instead of redoing it")
+    p.add_argument("--redo", nargs="+", metavar="STAGE", default=(),
+                   help="remake these simulation stages (e.g. sim-tall-drain; all: every one) although they hold "
+                        "work; their old folders move to OUT/superseded/. A simulation is otherwise never cleared: "
+                        "where its inputs changed or it was interrupted, the reproduction stops and says what to do")
     p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
                    help="how every container is filled (default fast: a denser gas, settled on a coarser time "
                         "step; rain: the protocol of earlier versions; pour: as the study; docs/reproduce.md)")
@@ -70,7 +74,7 @@ def _cmd_reproduce(args) -> int:
                          "MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
     report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
                        progress=not args.quiet, device=args.device, flows=args.flows,
-                       fill=args.fill, size_series=args.size_series)
+                       fill=args.fill, size_series=args.size_series, redo=args.redo)
     print(f"wrote {report}")
     return 0
 

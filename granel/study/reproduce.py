@@ -62,6 +62,12 @@ class Options:
     device: str = "cpu"
     flows: tuple[Flow, ...] = FLOWS
     fill: str | None = None
+    #: kept stages (the simulations) to redo although they hold work: their names, or "all"
+    redo: tuple[str, ...] = ()
+
+    def redoes(self, stage: str) -> bool:
+        """Whether the kept stage ``stage`` is to be redone (its old folder moved aside)."""
+        return stage in self.redo or "all" in self.redo
 
     def engine_args(self) -> list[str]:
         """``granel run``'s engine options, as the engine declares them: ``np`` MPI ranks for an MPI engine
@@ -131,7 +137,7 @@ def _run_granel(args: list[str], what: str) -> None:
     result = subprocess.run(cmd)
     if result.returncode != 0:
         raise EngineError(f"{what} failed (exit status {result.returncode}); its messages are above. "
-                          "Rerun the same reproduce command to continue from the last checkpoint")
+                          "Rerun the same reproduce command with --resume to continue from the last checkpoint")
 
 
 def _simulate_stage(flow: Flow, scenario: Scenario, options: Options, packing: Path | None):
@@ -187,7 +193,7 @@ def simulate_flows(store: StageStore, plan: Plan, options: Options, reporter: _R
                        f"{'from the ' + flow.packing_from + ' packing' if packing else 'fill and settle'}, "
                        f"flow {plan.arrest_time:g} tau, arrested, {plan.settle_after:g} tau more")
         result = store.run(f"sim-{flow.key}", inputs, _simulate_stage(flow, scenario, options, packing),
-                           resume=options.resume)
+                           resume=options.resume, keep=True, redo=options.redoes(f"sim-{flow.key}"))
         reporter.done(result)
         results[result.name] = result
     return results
@@ -237,7 +243,8 @@ def run_size_series(store, plan: Plan, options: Options, reporter, sims: dict, m
         label = Flow(SERIES_FLOW.key, SERIES_FLOW.preset, f"{SERIES_FLOW.label} {width:g}d wide", SERIES_FLOW.study_time)
         reporter.start(f"{name}-sim", f"the tall drain {width:g}d wide, {scenario.geometry.n_particles} particles")
         sim = store.run(f"{name}-sim", _simulation_inputs(scenario, options),
-                        _simulate_stage(label, scenario, options, None), resume=options.resume)
+                        _simulate_stage(label, scenario, options, None), resume=options.resume, keep=True,
+                        redo=options.redoes(f"{name}-sim"))
         reporter.done(sim)
         meas, trac = _measure_and_track(store, sim, f"{name}-measure", f"{name}-tracers", options, reporter)
         widths.append((width, scenario.geometry.n_particles, sim, meas, trac))
@@ -315,13 +322,16 @@ def redraw(out) -> Path:
 
 def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: str = "lammps",
               resume: bool = False, progress: bool = True, plan: Plan | None = None, device: str = "cpu",
-              flows=None, fill: str | None = None, size_series: bool = False) -> Path:
+              flows=None, fill: str | None = None, size_series: bool = False, redo=()) -> Path:
     """Run (or continue) the reproduction at ``size`` into the folder ``out``; returns the report's path.
     ``plan`` replaces :data:`PLANS` [size] (its ``size`` must be ``size``). ``np``: MPI ranks for LAMMPS,
     CPU threads for the native engine; ``device``: the native engine's (cpu or cuda); ``flows``: the keys
     of the flows to run (default all three, :data:`FLOW_KEYS`); ``fill``: the fill protocol of every
     container (default the presets': fast); ``size_series``: also the tall drain
-    at every width of ``plan.series_widths`` (:func:`run_size_series`), cited by the report."""
+    at every width of ``plan.series_widths`` (:func:`run_size_series`), cited by the report; ``redo``: the
+    simulation stages to remake although they hold work (``"all"``: every one), their old folders moved to
+    ``out/superseded/`` (a simulation stage is otherwise never cleared: where its inputs changed, it was
+    interrupted without ``resume`` or a product changed, the reproduction stops and says so)."""
     if size not in PLANS:
         raise InputError(f"size {size!r}: expected one of {', '.join(PLANS)}")
     if np < 1:
@@ -331,7 +341,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     if plan.size != size:
         raise InputError(f"the plan is for size {plan.size!r}, not {size!r}")
     chosen = select_flows(flows)
-    options = Options(size, Path(out), np, engine, progress, resume, device, chosen, fill)
+    options = Options(size, Path(out), np, engine, progress, resume, device, chosen, fill, tuple(redo))
     record = open_folder(options.out, size)
     keys = [f.key for f in chosen]
     if record.get("plan") != json.loads(json.dumps(asdict(plan))) or record.get("flows", list(FLOW_KEYS)) != keys:

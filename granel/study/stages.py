@@ -10,7 +10,11 @@ sizes and SHA-256, and the time it took. Running the stage again:
   with its recorded size and SHA-256;
 * calls it with ``resume=True`` when a run with the same inputs started and did not finish (its
   ``stage.started`` marker is there): a stage that checkpoints (a simulation) continues;
-* otherwise clears the folder and calls it afresh.
+* otherwise clears the folder and calls it afresh, except for a stage run with ``keep=True`` (a
+  simulation: hours of work): its folder is never cleared unasked. Where it would be (its inputs
+  changed, a product changed since it was made, or it was interrupted and ``resume`` is off) the stage
+  refuses with :class:`StaleStageError`, which says what changed and how to go on; with ``redo=True``
+  the old folder is moved to ``ROOT/superseded/`` and the stage runs afresh.
 
 Manifests are written atomically (a temporary file, then a rename), so a kill at any moment leaves
 either the old manifest or the new one.
@@ -29,21 +33,60 @@ from typing import Callable
 from ..errors import InputError, MissingInputError, RunFileError
 from ..files.publish import write_atomically
 
-__all__ = ["StageResult", "StageStore", "inputs_digest"]
+__all__ = ["StageResult", "StageStore", "StaleStageError", "inputs_digest", "changed_inputs"]
 
 MANIFEST = "stage.json"
 STARTED = "stage.started"
+SUPERSEDED = "superseded"  #: where a kept stage's old folder goes when it is redone
+
+
+class StaleStageError(InputError):
+    """A kept stage (``keep=True``) whose folder holds work that running it would clear."""
+
+
+def changed_inputs(old: dict | None, new: dict, prefix: str = "") -> list[str]:
+    """What differs between two stages' inputs, one line each: a key added, removed or changed (nested
+    dicts by their dotted keys, multi-line strings such as a scenario's TOML line by line)."""
+    if old is None:
+        return ["(the inputs it was started with are not recorded)"]
+    out = []
+    for key in sorted(set(old) | set(new), key=str):
+        name = f"{prefix}{key}"
+        if key not in old:
+            out.append(f"{name}: new ({_short(new[key])})")
+        elif key not in new:
+            out.append(f"{name}: no longer given (was {_short(old[key])})")
+        elif old[key] != new[key]:
+            a, b = old[key], new[key]
+            if isinstance(a, dict) and isinstance(b, dict):
+                out += changed_inputs(a, b, f"{name}.")
+            elif isinstance(a, str) and isinstance(b, str) and "\n" in a + b:
+                before, after = a.splitlines(), b.splitlines()
+                out += [f"{name}: - {line}" for line in before if line not in after]
+                out += [f"{name}: + {line}" for line in after if line not in before]
+            else:
+                out.append(f"{name}: {_short(a)} -> {_short(b)}")
+    return out
+
+
+def _short(value, width: int = 60) -> str:
+    text = json.dumps(value, sort_keys=True) if not isinstance(value, str) else value
+    return text if len(text) <= width else text[: width - 3] + "..."
 
 
 def inputs_digest(inputs: dict) -> str:
     """SHA-256 of a stage's inputs, with granel's version (a new granel recomputes every stage)."""
-    from .. import __version__
-
     try:
-        text = json.dumps({"inputs": inputs, "granel_version": __version__}, sort_keys=True)
+        text = json.dumps({"inputs": inputs, "granel_version": _version()}, sort_keys=True)
     except (TypeError, ValueError) as exc:
         raise InputError(f"stage inputs must be JSON-able ({exc})") from None
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
 
 
 def _file_sha256(path: Path) -> str:
@@ -112,26 +155,46 @@ class StageStore:
                            float(manifest.get("seconds", 0.0)))
 
     def run(self, name: str, inputs: dict, compute: Callable[..., list[str]], resume: bool = True,
-            force: bool = False) -> StageResult:
+            force: bool = False, keep: bool = False, redo: bool = False) -> StageResult:
         """Run (or reuse) the stage ``name``: ``compute(folder, resume=bool)`` writes its products into
-        ``folder`` and returns their names. ``resume=False``: a stage that started with the same inputs
-        and did not finish is started afresh instead of continued. ``force=True``: run it even where
-        it could be reused (e.g. to redraw figures after granel's figure code changed)."""
-        if not name or "/" in name or name.startswith("."):
+        ``folder`` and returns their names.
+
+        Parameters
+        ----------
+        resume : a stage that started with the same inputs and did not finish is continued; with
+            False it is started afresh (a kept stage refuses instead).
+        force : run it even where it could be reused (e.g. to redraw figures after granel's figure
+            code changed).
+        keep : never clear the folder unasked (:class:`StaleStageError` says what changed and what to
+            do); for stages that take hours, the simulations.
+        redo : with ``keep``, move the old folder to ``ROOT/superseded/`` and run the stage afresh.
+        """
+        if not name or "/" in name or name.startswith(".") or name == SUPERSEDED:
             raise InputError(f"stage name {name!r}: expected a plain folder name")
         folder = self.root / name
         digest = inputs_digest(inputs)
         manifest = self._manifest(folder) if folder.is_dir() else None
-        if not force and manifest is not None and manifest.get("digest") == digest and self._intact(folder, manifest):
+        intact = manifest is not None and self._intact(folder, manifest)
+        if not force and manifest is not None and manifest.get("digest") == digest and intact:
             return StageResult(name, folder, tuple(manifest["products"]), digest, True, 0.0,
                                float(manifest.get("seconds", 0.0)))
         started = folder / STARTED
-        resume = resume and started.is_file() and started.read_text().strip() == digest and manifest is None
-        if not resume and folder.exists():
+        begun = _read_started(started) if started.is_file() else None
+        resume = resume and begun is not None and begun["digest"] == digest and manifest is None
+        if not resume and folder.exists() and any(folder.iterdir()):
+            if keep and not redo and not force:
+                raise StaleStageError(self._stale_text(name, folder, inputs, digest, manifest, intact, begun))
+            if keep:
+                aside = self.root / SUPERSEDED / f"{name}-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}"
+                aside.parent.mkdir(exist_ok=True)
+                folder.rename(aside)
+            else:
+                shutil.rmtree(folder)
+        elif not resume and folder.exists():
             shutil.rmtree(folder)
         folder.mkdir(parents=True, exist_ok=True)
         (folder / MANIFEST).unlink(missing_ok=True)
-        started.write_text(digest + "\n")
+        started.write_text(json.dumps({"digest": digest, "inputs": inputs, "granel_version": _version()}) + "\n")
         t0 = time.perf_counter()
         products = list(compute(folder, resume=resume))
         seconds = time.perf_counter() - t0
@@ -141,8 +204,41 @@ class StageStore:
             if not path.is_file():
                 raise InputError(f"stage {name} says it made {product!r}, but {path} is not a file")
             records[product] = {"size": path.stat().st_size, "sha256": _file_sha256(path)}
-        record = {"stage": name, "digest": digest, "inputs": inputs, "products": records, "seconds": seconds,
+        record = {"stage": name, "digest": digest, "inputs": inputs, "granel_version": _version(),
+                  "products": records, "seconds": seconds,
                   "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         write_atomically(folder / MANIFEST, lambda tmp: tmp.write_text(json.dumps(record, indent=1, sort_keys=True)))
         started.unlink(missing_ok=True)
         return StageResult(name, folder, tuple(records), digest, False, seconds, seconds)
+
+    def _stale_text(self, name, folder, inputs, digest, manifest, intact, begun) -> str:
+        """Why a kept stage's folder would be cleared, and what to do."""
+        redo = (f"run again with --redo {name} (the old folder moves to {self.root / SUPERSEDED}/), or move "
+                f"{folder} away yourself")
+        if manifest is not None and manifest.get("digest") == digest:  # same inputs, products changed
+            return (f"{folder}: a product of the finished stage {name} is missing or changed since it was made, "
+                    f"and it is kept, not remade. To remake it, {redo}")
+        if manifest is None and begun is not None and begun["digest"] == digest:
+            return (f"{folder}: the stage {name} was interrupted (with these inputs) and is kept: run again with "
+                    f"--resume to continue it from its last checkpoint, or, to start it afresh, {redo}")
+        old = manifest if manifest is not None else begun
+        lines = changed_inputs(None if old is None else old.get("inputs"), inputs)
+        old_version = None if old is None else old.get("granel_version")
+        if old_version != _version():
+            lines.append(f"granel: {old_version or 'a version not recorded'} -> {_version()}")
+        state = "finished" if manifest is not None else "started"
+        return (f"{folder}: the stage {name} was {state} with other inputs, and it is kept, not remade. What "
+                f"changed:\n  " + "\n  ".join(lines) + f"\nTo remake it with these inputs, {redo}; to use it as it "
+                "is, run the granel and options that made it")
+
+
+def _read_started(path: Path) -> dict:
+    """The digest (and, since granel recorded them, the inputs and version) a stage was started with."""
+    text = path.read_text().strip()
+    try:
+        record = json.loads(text)
+        if isinstance(record, dict) and "digest" in record:
+            return record
+    except ValueError:
+        pass
+    return {"digest": text, "inputs": None, "granel_version": None}  # the plain digest of earlier granels

@@ -49,7 +49,8 @@ def report_blocks(numbers: Numbers, figures: list[str], stage_times: list[tuple[
     blocks.append(("h2", "Verdicts at a glance"))
     blocks.append(("table", ["postulate", "verdict", "deciding number (95 % interval)", "reading used", "the study"],
                    verdicts_at_a_glance(numbers)))
-    blocks.append(("p", f"Three flows simulated with the study's contact law ({_engine_text(numbers, engine)}), each "
+    count = {1: "One flow", 2: "Two flows", 3: "Three flows"}.get(len(numbers.flows), f"{len(numbers.flows)} flows")
+    blocks.append(("p", f"{count} simulated with the study's contact law ({_engine_text(numbers, engine)}), each "
                         "arrested and left to settle; measured on 2.5d x 8d x 2.5d cells and 5d x 8d x 5d boxes; "
                         "Lagrangian elements on a 5d lattice. Intervals are 95 % block-bootstrap intervals over "
                         "frames (blocks of 6 integrated autocorrelation times), with the number of independent "

@@ -116,12 +116,14 @@ PLANS = {
     "paper": Plan("paper", arrest_time=40.0, settle_after=5.0, series_widths=(20.0, 30.0, 50.0)),
 }
 
-#: measured here (2 cores, 2 ranks, the LAMMPS engine, the quick silos): particle-steps per second per MPI
-#: rank while filling and settling (5.0e6 and 5.7e6 on 2 ranks), and in the flow with snapshots and
-#: contacts written every 0.2 tau (3.8e6 and 6.6e6); and the simulated time a rained fill takes to
-#: settle, per d of fall height (49 tau from 100 d, 58 tau from 90 d)
-RATE_PER_RANK_FILL = 2.9e6
-RATE_PER_RANK_FLOW = 2.8e6
+#: measured here (2 cores, 2 ranks, the LAMMPS engine; particle-steps per second per MPI rank, the
+#: ranks scaling as ranks^0.9): filling and settling 8.7e6 (demo tall silo), 1.0e7 (quick tall) and
+#: 1.02e7 (paper tall) on 2 ranks; the flow with snapshots and contacts every 0.2 tau 1.2e7 (demo),
+#: 1.09e7 (quick tall) and 1.0e7 (paper tall); and the simulated time a rained fill takes to settle, per
+#: d of fall height (49 tau from 100 d, 58 tau from 90 d). Earlier versions' constants (2.9e6, 2.8e6)
+#: made the ETA 1.3 to 2.5 times the time taken.
+RATE_PER_RANK_FILL = 5.0e6
+RATE_PER_RANK_FLOW = 5.5e6
 FILL_TAU_PER_HEIGHT = 0.6
 #: a fast fill (a gas at phi 0.22) settled in 42 and 51 tau (seeds 1, 2) the 17.2d packing of the demo tall
 #: silo (benchmarks/bench_fill.py): about 2.7 tau per d of packing height, on its coarse time step

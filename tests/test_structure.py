@@ -85,6 +85,10 @@ def docstring_problems(package: Path = PACKAGE) -> list[str]:
         for node in nodes:
             text = ast.get_docstring(node, clean=False)
             name = getattr(node, "name", "module")
+            if text is not None and node is not tree:
+                indent = node.body[0].col_offset
+                if any(line.strip() and len(line) - len(line.lstrip()) < indent for line in text.splitlines()[1:]):
+                    bad.append(f"{where}: {name}: a docstring line indented less than the docstring")
             if text is None:
                 if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
                     bad.append(f"{where}: class {node.name} has no docstring")
@@ -109,5 +113,6 @@ def test_the_docstring_check_finds_each_problem(tmp_path):
     (package / "c.py").write_text('"""Doc."""\n\ndef f(x):\n    """Sum.\n\n    Args:\n        x: a value\n    """\n')
     (package / "d.py").write_text('"""' + "y" * 120 + '"""\n')
     (package / "e.py").write_text('"""Doc.\n\nParameters\n----------\nx : float\n    A value.\n"""\n')
+    (package / "f.py").write_text('"""Doc."""\n\ndef f():\n    """Sum.\n\nmoved out of its indent.\n    """\n')
     found = docstring_problems(package)
-    assert [f.split(":")[0] for f in found] == ["pkg/a.py", "pkg/b.py", "pkg/c.py", "pkg/d.py"], found
+    assert [f.split(":")[0] for f in found] == ["pkg/a.py", "pkg/b.py", "pkg/c.py", "pkg/d.py", "pkg/f.py"], found

@@ -166,12 +166,11 @@ class Measurement:
 def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:
     """Average consecutive measurements: tensors first, derived quantities after.
 
-Each measured field is combined by its registry row's window rule
-    (:mod:`granel.measurement.registry`): phi, n_particles and T are averaged
-    over the frames, T_kinetic, v0 and L over the frames in which they were
-    measured; p, mu, D0, principal directions, angles and I0 are then derived
-    from the averaged tensors, never averaged themselves. ``kinematics_valid``
-    holds 1 where L was measured in at least one frame; ``n_kinematic_frames``
+    Each measured field is combined by its registry row's window rule
+    (:mod:`granel.measurement.registry`): phi, n_particles and T are averaged over the frames,
+    T_kinetic, v0 and L over the frames in which they were measured; p, mu, D0, principal directions,
+    angles and I0 are then derived from the averaged tensors, never averaged themselves.
+    ``kinematics_valid`` holds 1 where L was measured in at least one frame; ``n_kinematic_frames``
     counts them.
     """
     datasets = list(datasets)

@@ -33,6 +33,25 @@ def test_two_workers_equal_one_process_bitwise():
                 _same(a, b)
 
 
+def test_measurement_of_two_sizes_in_workers_equals_one_process_bitwise():
+    """Measurement.run/stream: cells and boxes from one pass per frame, in two processes, windows too."""
+    with granel.load(EXAMPLE) as run:
+        both = granel.Measurement(granel.CellGrid.for_box(run[0].box), blocks=(None, (2, 1, 2)))
+        frames = range(0, len(run), 3)
+        serial, parallel = both.run(run, frames=frames), both.run(run, frames=frames, workers=2)
+        assert len(serial) == 2 and serial[0].sizes["time"] == len(frames)
+        for a, b in zip(serial, parallel):
+            for k in range(a.sizes["time"]):
+                _same(a.isel(time=k), b.isel(time=k))
+        windows = list(both.stream(run, window=2, workers=2))
+        cells_only = list(measure_run(run, window=2))
+        boxes_only = list(measure_run(run, window=2, block=(2, 1, 2)))
+        assert len(windows) == len(cells_only) == len(boxes_only) > 1
+        for (c, b), c1, b1 in zip(windows, cells_only, boxes_only):
+            _same(c, c1)
+            _same(b, b1)
+
+
 def test_cli_workers(tmp_path, capsys):
     assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "one.nc"), "--quiet"]) == 0
     assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "two.nc"), "--workers", "2", "--quiet"]) == 0

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+import copy
+from typing import Iterator, Sequence
 
 import numpy as np
 import xarray as xr
@@ -114,6 +115,9 @@ class Measurement:
 
     >>> cells, boxes = Measurement(grid, blocks=(None, (2, 1, 2))).compute(frame)
     >>> cells, boxes = Measurement(grid, blocks=(None, (2, 1, 2))).run(run)       # along ``time``
+    >>> cells, boxes = Measurement(grid, blocks=(None, (2, 1, 2))).run(run, frames=range(10, 50), workers=2)
+    >>> for cells, boxes in Measurement(grid, blocks=(None, (2, 1, 2))).stream(run, window=20):
+    ...     ...                                                                   # one window at a time
     """
 
     def __init__(self, grid: CellGrid, blocks=(None,), *, block_stride=None, diameter: float | None = None,
@@ -151,11 +155,32 @@ class Measurement:
             out.append(_dataset(_order(arrays), these.centres, attrs))
         return tuple(out)
 
-    def run(self, frames) -> tuple[xr.Dataset, ...]:
-        """The fields of every frame of ``frames`` (a run, or any sequence of Frames), each element size
-        as one Dataset along ``time`` (the frames' times). All of them are held in memory; to stream a
-        long run, call :meth:`compute` frame by frame (or :func:`granel.measurement.run.measure_run`)."""
-        measured = [self.compute(frame) for frame in frames]
+    def with_threads(self, threads: int | None) -> Measurement:
+        """The same measurement on ``threads`` threads (the fields are bitwise the same for any number)."""
+        other = copy.copy(self)
+        other.threads = threads
+        return other
+
+    def stream(self, run, *, frames=None, window: int = 1, window_stride: int | None = None,
+               progress: bool = False, workers: int = 1, scheduler=None) -> Iterator[tuple[xr.Dataset, ...]]:
+        """The fields of ``run`` (a run, or any sequence of Frames) window by window: for each window of
+        ``window`` consecutive selected ``frames`` (a new one every ``window_stride``, default
+        ``window``), one Dataset per element size, averaged over its frames. ``workers`` processes or a
+        Dask ``scheduler`` measure the windows in parallel, the results in order and bitwise those of one
+        process (:func:`granel.measurement.run.measure_windows`)."""
+        from .run import measure_windows, window_groups  # noqa: PLC0415
+
+        indices = list(range(len(run))) if frames is None else [int(k) for k in frames]
+        yield from measure_windows(self, run, window_groups(indices, window, window_stride), progress=progress,
+                                   workers=workers, scheduler=scheduler)
+
+    def run(self, run, *, frames=None, progress: bool = False, workers: int = 1,
+            scheduler=None) -> tuple[xr.Dataset, ...]:
+        """The fields of every selected frame of ``run`` (a run, or any sequence of Frames), each element
+        size as one Dataset along ``time`` (the frames' times), measured in ``workers`` processes or on a
+        Dask ``scheduler`` as :meth:`stream`. All of them are held in memory; to stream a long run, use
+        :meth:`stream`."""
+        measured = list(self.stream(run, frames=frames, progress=progress, workers=workers, scheduler=scheduler))
         if not measured:
             raise InputError("Measurement.run: no frames given")
         times = [m[0].attrs["time"] for m in measured]

@@ -1,6 +1,9 @@
-"""Orchestration: measure the frames of a run, with time windows, and write the fields.
+"""Orchestration: measure the frames of a run, with time windows, in one process, in worker
+processes or on a Dask cluster.
 
-source (run file) -> measure (per frame) -> time windows -> fields file.
+source (run file) -> :class:`~granel.measurement.fields.Measurement` (per frame: every element size
+from one pass) -> time windows -> fields. :func:`measure_windows` is the one loop;
+:meth:`Measurement.stream` and :func:`measure_run` (one element size) are its faces.
 """
 
 from __future__ import annotations
@@ -14,12 +17,12 @@ import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
 
-from . import DEFAULT_CELL, CellGrid, measure, time_average
+from . import DEFAULT_CELL, CellGrid, time_average
 from .threads import available_cores
 
 from ..errors import InputError
 
-__all__ = ["parse_frames", "measure_run", "window_groups"]
+__all__ = ["parse_frames", "measure_run", "measure_windows", "window_groups"]
 
 
 def parse_frames(spec: str | None, n_frames: int) -> np.ndarray:
@@ -74,7 +77,8 @@ def measure_run(
     scheduler=None,
     **measure_kwargs,
 ) -> Iterator[xr.Dataset]:
-    """Measure frames of ``run`` (a sequence of Frames), yielding one Dataset per window.
+    """Measure frames of ``run`` (a sequence of Frames) at one element size, yielding one Dataset per
+    window (:func:`measure_windows` with a :class:`~granel.measurement.fields.Measurement` of one size).
 
     Parameters
     ----------
@@ -84,37 +88,61 @@ def measure_run(
     window, window_stride : average ``window`` consecutive selected frames,
         a new window every ``window_stride`` frames (default: no overlap).
     progress : show a progress bar (simulated time, frames per second, ETA) on stderr.
-    workers : measure windows in this many processes (each opens the run file itself: ``run`` must be a
-        :class:`granel.files.runfile.Run`); the results, in order, are bitwise those of one process, and each
-        worker holds one window's frames at a time.
-    scheduler : measure windows on a Dask cluster instead: the address of its scheduler
-        (``tcp://host:8786``) or a ``distributed.Client``. Every worker opens the run file by its path
-        (a file system they share); the results are yielded in order, bitwise those of one process.
-        Each task measures with ``threads`` threads (default 1: a Dask worker runs as many tasks at
-        once as it has threads).
+    workers, scheduler : as :func:`measure_windows`.
     measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles,
         threads). With several workers, ``threads`` defaults to the cores shared out among them.
     """
+    from .fields import Measurement  # noqa: PLC0415
+
     indices = list(range(len(run))) if frames is None else [int(k) for k in frames]
     groups = window_groups(indices, window, window_stride)
     if not groups:
         return
     if grid is None:
         grid = CellGrid.for_box(run[groups[0][0]].box, cell)
+    block = measure_kwargs.pop("block", None)
+    measurement = Measurement(grid, (block,), **measure_kwargs)
+    for fields in measure_windows(measurement, run, groups, progress=progress, workers=workers, scheduler=scheduler):
+        yield fields[0]
+
+
+def measure_windows(measurement, run, groups, *, progress: bool = False, workers: int = 1,
+                    scheduler=None) -> Iterator[tuple[xr.Dataset, ...]]:
+    """Measure each window of frames of ``run`` (``groups``: lists of frame indices, as
+    :func:`window_groups` makes them) with ``measurement`` (a :class:`~granel.measurement.fields.Measurement`),
+    yielding per window one Dataset per element size, averaged over the window's frames
+    (:func:`granel.measurement.time_average`) where it holds several.
+
+    Parameters
+    ----------
+    workers : measure windows in this many processes (each opens the run file itself: ``run`` must be a
+        :class:`granel.files.runfile.Run`); the results, in order, are bitwise those of one process, and each
+        worker holds one window's frames at a time. ``measurement.threads`` (None) then defaults to the
+        cores shared out among them.
+    scheduler : measure windows on a Dask cluster instead: the address of its scheduler
+        (``tcp://host:8786``) or a ``distributed.Client``. Every worker opens the run file by its path
+        (a file system they share); the results are yielded in order, bitwise those of one process.
+        Each task measures with ``measurement.threads`` threads (None: 1, as a Dask worker runs as many
+        tasks at once as it has threads).
+    """
+    groups = [list(g) for g in groups]
+    if not groups:
+        return
+    window = max(len(g) for g in groups)
     if scheduler is not None:
         if workers > 1:
             raise InputError("measure on a Dask cluster (scheduler) or in local worker processes (workers), not both")
-        if measure_kwargs.get("threads") is None:
-            measure_kwargs["threads"] = 1
-        yield from _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwargs)
+        if measurement.threads is None:
+            measurement = measurement.with_threads(1)
+        yield from _measure_on_dask(run, measurement, groups, scheduler, progress, window)
         return
     if workers > 1:
-        if measure_kwargs.get("threads") is None:
-            measure_kwargs["threads"] = max(1, available_cores() // workers)
-        yield from _measure_in_workers(run, grid, groups, workers, progress, window, measure_kwargs)
+        if measurement.threads is None:
+            measurement = measurement.with_threads(max(1, available_cores() // workers))
+        yield from _measure_in_workers(run, measurement, groups, workers, progress, window)
         return
     needed = sorted({k for g in groups for k in g})
-    cache: dict = {}  # frame index -> dataset, for frames the next window shares
+    cache: dict = {}  # frame index -> its fields, for frames the next window shares
     bar = tqdm(total=len(needed), unit="frame", desc="measure", disable=not progress, file=sys.stderr, dynamic_ncols=True)
     try:
         for g, group in enumerate(groups):
@@ -122,18 +150,25 @@ def measure_run(
             for k in group:
                 if k not in cache:
                     frame = run[k]
-                    cache[k] = measure(frame, grid, **measure_kwargs)
+                    cache[k] = measurement.compute(frame)
                     bar.update(1)
                     bar.set_postfix_str(f"t = {frame.time:.2f} tau, {len(frame)} particles")
                 measured.append(cache[k])
             keep = set(groups[g + 1]) if g + 1 < len(groups) else set()
             cache = {k: ds for k, ds in cache.items() if k in keep}
-            yield measured[0] if window == 1 else time_average(measured)
+            yield _averaged(measured)
     finally:
         bar.close()
 
 
-def _measure_in_workers(run, grid, groups, workers, progress, window, measure_kwargs):
+def _averaged(measured: list[tuple[xr.Dataset, ...]]) -> tuple[xr.Dataset, ...]:
+    """One window's fields, per element size: the frame's own, or the time average of its frames'."""
+    if len(measured) == 1:
+        return measured[0]
+    return tuple(time_average([m[k] for m in measured]) for k in range(len(measured[0])))
+
+
+def _measure_in_workers(run, measurement, groups, workers, progress, window):
     """Windows measured by a pool of ``workers`` processes, yielded in order; at most two windows per
     worker are in flight, so memory stays a few windows' frames per worker."""
     import multiprocessing  # noqa: PLC0415
@@ -149,7 +184,7 @@ def _measure_in_workers(run, grid, groups, workers, progress, window, measure_kw
     context = multiprocessing.get_context("spawn")  # no HDF5 handle or thread state crosses a fork
     try:
         with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_open, initargs=(path,)) as pool:
-            yield from _in_order(lambda group: pool.submit(_worker_measure, group, grid, measure_kwargs), groups,
+            yield from _in_order(lambda group: pool.submit(_worker_measure, group, measurement), groups,
                                  2 * workers, bar, deque())
     finally:
         bar.close()
@@ -164,17 +199,17 @@ def _in_order(submit, groups, in_flight: int, bar, pending):
         if len(pending) >= in_flight:
             break
     while pending:
-        ds = pending[0].result()
+        fields = pending[0].result()
         pending.popleft()
         group = next(todo, None)
         if group is not None:
             pending.append(submit(group))
         bar.update(1)
-        bar.set_postfix_str(f"t = {ds.attrs.get('time', float('nan')):.2f} tau")
-        yield ds
+        bar.set_postfix_str(f"t = {fields[0].attrs.get('time', float('nan')):.2f} tau")
+        yield fields
 
 
-def _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwargs):
+def _measure_on_dask(run, measurement, groups, scheduler, progress, window):
     """Windows measured as tasks on a Dask cluster, yielded in order; at most two tasks per worker
     thread are in flight."""
     from pathlib import Path  # noqa: PLC0415
@@ -208,7 +243,7 @@ def _measure_on_dask(run, grid, groups, scheduler, progress, window, measure_kwa
                              "(dask worker ADDRESS) before measuring")
         threads = sum(w.get("nthreads", 1) for w in workers.values()) or 1
         try:
-            yield from _in_order(lambda group: client.submit(_dask_measure, path, group, grid, measure_kwargs,
+            yield from _in_order(lambda group: client.submit(_dask_measure, path, group, measurement,
                                                              pure=False), groups, 2 * threads, bar, pending)
         except OSError as exc:
             raise InputError(f"a Dask worker could not read {path} ({exc}); every worker must see the run file "
@@ -225,7 +260,7 @@ _DASK_RUNS: dict = {}  # path -> (the file's identity, its open run), in each Da
 _DASK_LOCK = threading.Lock()
 
 
-def _dask_measure(path, group, grid, measure_kwargs):
+def _dask_measure(path, group, measurement):
     """One window on a Dask worker: the run file is opened once per worker process (again if the file
     at that path was replaced); its frames are read under a lock (a worker's threads share the file),
     then measured."""
@@ -242,13 +277,12 @@ def _dask_measure(path, group, grid, measure_kwargs):
                 known[1].close()
             known = _DASK_RUNS[path] = (identity, load(path))
         frames = [known[1][k] for k in group]
-    return _measure_window(frames, grid, measure_kwargs)
+    return _measure_window(frames, measurement)
 
 
-def _measure_window(frames, grid, measure_kwargs):
+def _measure_window(frames, measurement):
     """One window of frames measured (and averaged when it holds more than one), in a worker."""
-    measured = [measure(frame, grid, **measure_kwargs) for frame in frames]
-    return measured[0] if len(measured) == 1 else time_average(measured)
+    return _averaged([measurement.compute(frame) for frame in frames])
 
 
 _WORKER_RUN = None
@@ -261,5 +295,5 @@ def _worker_open(path):
     _WORKER_RUN = load(path)
 
 
-def _worker_measure(group, grid, measure_kwargs):
-    return _measure_window([_WORKER_RUN[k] for k in group], grid, measure_kwargs)
+def _worker_measure(group, measurement):
+    return _measure_window([_WORKER_RUN[k] for k in group], measurement)

@@ -109,9 +109,10 @@ def measure_run(
 def measure_windows(measurement, run, groups, *, progress: bool = False, workers: int = 1,
                     scheduler=None) -> Iterator[tuple[xr.Dataset, ...]]:
     """Measure each window of frames of ``run`` (``groups``: lists of frame indices, as
-    :func:`window_groups` makes them) with ``measurement`` (a :class:`~granel.measurement.fields.Measurement`),
-    yielding per window one Dataset per element size, averaged over the window's frames
-    (:func:`granel.measurement.time_average`) where it holds several.
+    :func:`window_groups` makes them) with ``measurement`` (a
+    :class:`~granel.measurement.fields.Measurement`), yielding per window one Dataset per element
+    size, averaged over the window's frames (:func:`granel.measurement.time_average`) where it holds
+    several.
 
     Parameters
     ----------

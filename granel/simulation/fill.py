@@ -28,7 +28,9 @@ __all__ = ["FillReport", "Filling"]
 BOX_BOTTOM = -10.0  #: bottom of the simulation box (d), room for particles falling out of the slit
 SETTLE_CHUNK = 0.5  #: tau between kinetic-energy checks while settling
 #: with a packing-fraction target (protocol.settle_phi), once the bulk reads within PHI_NEAR of it the
-#: checks come every PHI_CHUNK tau: the paper tall silo's bulk rose 0.006 in one 0.5 tau chunk near it
+#: checks come every PHI_CHUNK tau. Measured on the paper tall silo: the reading still jumps 0.005 in one
+#: 0.1 tau (0.6325 to 0.6378 at 27 tau), so the jump is the bulk region's top moving while the last
+#: particles land, not a compaction a finer reading could catch (docs/reproduce.md)
 PHI_NEAR = 0.01
 PHI_CHUNK = 0.1
 QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench from here on

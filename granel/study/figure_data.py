@@ -10,7 +10,6 @@ draws every row and the report (:mod:`granel.study.report`) takes the captions f
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
@@ -23,6 +22,7 @@ from .analysis import flow_tracers, steady_fields
 from .numbers import FlowNumbers, Numbers
 from .plans import Plan
 from .products import FlowData
+from .records import estimate_from_dict
 
 __all__ = ["Drawing", "Figure", "FIGURES", "Products", "caption"]
 
@@ -138,13 +138,6 @@ def _title(flow: FlowData, t: float) -> str:
     return f"{flow.label}, t = {t:.1f} tau"
 
 
-def _estimate(d: dict):
-    from ..statistics.intervals import Estimate
-
-    return Estimate(*(math.nan if d[k] is None else d[k] for k in ("value", "low", "high")), d["level"],
-                    d["block_length"], math.nan if d["n_independent"] is None else d["n_independent"])
-
-
 @figure(files={"01_element.png": "One granular element: the particles whose centres lie in a 2.5d x 8d x 2.5d "
                                  "cell above the slit (study fig. 1)."})
 def element(p: Products):
@@ -214,7 +207,8 @@ def phi_I0(p: Products):
         return
     for norm, suffix in (("frobenius", ""), ("gamma_dot", "_gamma")):
         rec = p.numbers.pooled["phi_I0"][norm]
-        fit = PhiI0Fit(norm, _estimate(rec["slope"]), _estimate(rec["intercept"]), rec["n_cells"], rec["reading"])
+        fit = PhiI0Fit(norm, estimate_from_dict(rec["slope"]), estimate_from_dict(rec["intercept"]), rec["n_cells"],
+                       rec["reading"])
         n_t = rec["n_frames_per_flow"]
         yield Drawing(f"05_phi_I0{suffix}.png", fg.phi_I0_figure, dict(
             flows={p.label(k): c.isel(time=slice(0, n_t)) for k, (c, _) in p.steady.items()}, fit=fit,

@@ -174,24 +174,21 @@ class StageStore:
         folder = self.root / name
         digest = inputs_digest(inputs)
         manifest = self._manifest(folder) if folder.is_dir() else None
-        intact = manifest is not None and self._intact(folder, manifest)
-        if not force and manifest is not None and manifest.get("digest") == digest and intact:
+        if not force and manifest is not None and manifest.get("digest") == digest and self._intact(folder, manifest):
             return StageResult(name, folder, tuple(manifest["products"]), digest, True, 0.0,
                                float(manifest.get("seconds", 0.0)))
         started = folder / STARTED
         begun = _read_started(started) if started.is_file() else None
         resume = resume and begun is not None and begun["digest"] == digest and manifest is None
-        if not resume and folder.exists() and any(folder.iterdir()):
-            if keep and not redo and not force:
-                raise StaleStageError(self._stale_text(name, folder, inputs, digest, manifest, intact, begun))
-            if keep:
+        if not resume and folder.exists():
+            if keep and any(folder.iterdir()):  # work that is not to be lost: refused, or moved aside
+                if not (redo or force):
+                    raise StaleStageError(self._stale_text(name, folder, inputs, digest, manifest, begun))
                 aside = self.root / SUPERSEDED / f"{name}-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}"
                 aside.parent.mkdir(exist_ok=True)
                 folder.rename(aside)
             else:
                 shutil.rmtree(folder)
-        elif not resume and folder.exists():
-            shutil.rmtree(folder)
         folder.mkdir(parents=True, exist_ok=True)
         (folder / MANIFEST).unlink(missing_ok=True)
         started.write_text(json.dumps({"digest": digest, "inputs": inputs, "granel_version": _version()}) + "\n")
@@ -211,7 +208,7 @@ class StageStore:
         started.unlink(missing_ok=True)
         return StageResult(name, folder, tuple(records), digest, False, seconds, seconds)
 
-    def _stale_text(self, name, folder, inputs, digest, manifest, intact, begun) -> str:
+    def _stale_text(self, name, folder, inputs, digest, manifest, begun) -> str:
         """Why a kept stage's folder would be cleared, and what to do."""
         redo = (f"run again with --redo {name} (the old folder moves to {self.root / SUPERSEDED}/), or move "
                 f"{folder} away yourself")

@@ -122,8 +122,8 @@ def gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pa
                   half_skin_sq):
     """Pass 2: each particle adds the pairs it is the partner of (-F; torque -R t) to pass 1's sum, then
     gravity and its walls, in a fixed order (no two threads add to one particle). ``wall_geom``
-    (n_walls, 5): slot 0 the
-    side planes (lo, hi); then a plane (kind 0, z) or blocks (kind 1, xlo, xhi, zlo, zhi). Each wall
+    (n_walls, 5): slot 0 the side planes (lo, hi); then a plane (kind 0, z) or blocks (kind 1, xlo,
+    xhi, zlo, zhi). Each wall
     contact's force is kept in ``wforce``/``wtouch``; a frozen particle's force and torque are zeroed.
 
     ``integrate`` 1: then the particle's final half kick of this step; 2: that, and the next step's half

@@ -144,7 +144,7 @@ def test_metadata_round_trip(tmp_path):
         assert run.scenario_toml == toml
         assert run.periodic.tolist() == [True, False, True]
         assert run[0].box == box
-        assert run.granel_version == granel.__version__
+        assert run.granel_version.startswith(granel.__version__ + "+")  # the release and the source's hash
     write(tmp_path / "bare.h5", [frame])
     with load(tmp_path / "bare.h5") as run:
         assert run.metadata == {} and run.scenario_toml is None

@@ -217,3 +217,45 @@ def test_reproduce_into_a_folder_in_use_is_refused(tmp_path):
     (out / "reproduction.json").write_text('{"size": "demo"}')
     with FolderLock(out), pytest.raises(InputError, match="is in use"):
         reproduce("demo", out, progress=False)
+
+
+def test_a_code_change_recomputes_a_stage_and_a_kept_one_says_so(tmp_path, monkeypatch):
+    """The digest carries granel's code version (the release and a hash of the source), not the release
+    alone, which stayed 0.1.0 for every commit: an edited granel recomputes, and a kept simulation names
+    the change instead of being reused."""
+    import granel.code_version as cv
+    from granel.study import stages
+    from granel.study.stages import StaleStageError
+
+    store, stage = StageStore(tmp_path / "stages"), Counter()
+    store.run("measure", {"cell": 2.5}, stage)
+    store.run("sim", {"seed": 1}, stage, keep=True)
+    monkeypatch.setattr(stages, "_version", lambda: "0.1.0+edited")
+    store.run("measure", {"cell": 2.5}, stage)
+    assert stage.calls == 3
+    with pytest.raises(StaleStageError, match=r"granel: 0\.1\.0\+[0-9a-f]{12} -> 0\.1\.0\+edited"):
+        store.run("sim", {"seed": 1}, stage, keep=True)
+    # the hash is of the source's bytes and names: one byte changed anywhere gives another
+    src = tmp_path / "pkg"
+    (src / "sub").mkdir(parents=True)
+    (src / "a.py").write_text("x = 1\n")
+    (src / "sub" / "b.py").write_text("y = 2\n")
+    before = cv.source_sha256(src)
+    assert cv.source_sha256(src) == before
+    (src / "sub" / "b.py").write_text("y = 3\n")
+    assert cv.source_sha256(src) != before
+    (src / "sub" / "b.py").write_text("y = 2\n")
+    assert cv.source_sha256(src) == before
+    (src / "sub" / "b.py").rename(src / "b.py")
+    assert cv.source_sha256(src) != before
+
+
+def test_the_simulation_stage_depends_on_the_mpi_ranks_not_on_native_threads():
+    from granel.model.scenario import preset
+    from granel.study.reproduce import Options, _simulation_inputs
+
+    scenario = preset("tall-silo", size="demo")
+    lammps = [_simulation_inputs(scenario, Options("demo", "x", np=n, engine="lammps")) for n in (1, 2)]
+    native = [_simulation_inputs(scenario, Options("demo", "x", np=n, engine="native")) for n in (1, 2)]
+    assert lammps[0] != lammps[1] and lammps[1]["np"] == 2
+    assert native[0] == native[1] and "np" not in native[0]

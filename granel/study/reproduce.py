@@ -171,8 +171,13 @@ def _simulate_stage(flow: Flow, scenario: Scenario, options: Options, packing: P
 
 
 def _simulation_inputs(scenario: Scenario, options: Options) -> dict:
-    """What a simulation stage depends on: its scenario and the engine (with the native engine's device)."""
+    """What a simulation stage depends on: its scenario and the engine (with the native engine's device),
+    and an MPI engine's number of ranks (LAMMPS sums forces in another order on another decomposition, so
+    the flow differs past the first steps; the native engine is bitwise the same on any number of
+    threads, docs/native.md, so its threads are not an input)."""
     inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
+    if engine_spec(options.engine).mpi:
+        inputs["np"] = options.np
     if len(engine_spec(options.engine).devices) > 1:
         inputs["device"] = options.device
     return inputs

@@ -78,7 +78,7 @@ def _short(value, width: int = 60) -> str:
 
 
 def inputs_digest(inputs: dict) -> str:
-    """SHA-256 of a stage's inputs, with granel's version (a new granel recomputes every stage)."""
+    """SHA-256 of a stage's inputs, with granel's code version (any change to granel's code recomputes every stage)."""
     try:
         text = json.dumps({"inputs": inputs, "granel_version": _version()}, sort_keys=True)
     except (TypeError, ValueError) as exc:
@@ -87,9 +87,11 @@ def inputs_digest(inputs: dict) -> str:
 
 
 def _version() -> str:
-    from .. import __version__
+    """granel's release and a hash of its source (:func:`granel.code_version.code_version`): an edited
+    granel recomputes every stage it reaches (a kept simulation refuses and says so)."""
+    from ..code_version import code_version
 
-    return __version__
+    return code_version()
 
 
 def _file_sha256(path: Path) -> str:

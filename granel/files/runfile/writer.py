@@ -232,14 +232,14 @@ class RunWriter:
         return _open_swmr_write(self.path)
 
     def _create(self, periodic: np.ndarray) -> None:
-        from ... import __version__  # here, not at the top: granel/__init__ imports this module
+        from ...code_version import code_version  # here, not at the top: granel/__init__ imports this module
 
         if os.path.exists(self.path) and not self._overwrite:
             raise OutputExistsError(f"{self.path} was created by another writer after this one started; not replacing it")
         attrs = {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
-            "granel_version": __version__,
+            "granel_version": code_version(),
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "precision": self.precision,
             "periodic": np.asarray(periodic, dtype=bool),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 from ..errors import InputError, MissingInputError, OutputExistsError
@@ -75,6 +76,7 @@ def _cmd_measure(args) -> int:
     from ..files.importers.container_of import resolve_container
 
     run = load(args.run)
+    say_if_unfinished(run)
     frames = parse_frames(args.frames, len(run))
     container = resolve_container(args.container, run, frames)
     if container is not None:
@@ -157,6 +159,7 @@ def _cmd_tracers(args) -> int:
         raise MissingInputError(f"--out {args.out}: the folder {args.out.parent} does not exist; create it first")
     tracers = Tracers(spacing=args.spacing, start=args.start, min_particles=args.min_particles, window=args.window)
     with load(args.run) as run:
+        say_if_unfinished(run)
         fields = load_fields(args.fields)
         history = tracers.compute(run, fields, progress=not args.quiet).history
     history.attrs.update(run_file=os.path.abspath(args.run), fields_file=os.path.abspath(args.fields))
@@ -203,3 +206,10 @@ def _cmd_plot(args) -> int:
     field_maps(rec, args.out, variables=args.vars)
     print(f"wrote {args.out}")
     return 0
+
+
+def say_if_unfinished(run) -> None:
+    """One line on stderr when the run's writer did not finish it (``Run.complete`` False)."""
+    if run.complete is False:
+        print(f"note: {run.path} was not finished by its writer (interrupted, stopped by an error, or still "
+              f"running): its {len(run)} frames are whole, but more were to follow", file=sys.stderr)

@@ -38,6 +38,7 @@ class RunCheck:
     unreadable : ``(frame, reason)`` for frames whose data cannot be read.
     index_damage : damaged index rows (frames that cannot even be located).
     truncated : a sentence if the file is shorter than HDF5 says, else None.
+    complete : whether its writer finished it (``Run.complete``; None: not recorded).
     """
 
     path: str
@@ -45,6 +46,7 @@ class RunCheck:
     unreadable: list[tuple[int, str]] = field(default_factory=list)
     index_damage: tuple[str, ...] = ()
     truncated: str | None = None
+    complete: bool | None = None
 
     @property
     def intact(self) -> bool:
@@ -52,9 +54,11 @@ class RunCheck:
 
     def __str__(self) -> str:
         n = len(self.readable) + len(self.unreadable)
+        unfinished = ("\n  not finished: its writer was interrupted, stopped by an error, or is still writing "
+                      "(the frames it holds are whole; more were to follow)") if self.complete is False else ""
         if self.intact:
-            return f"{self.path}: intact, {n} frames, all readable"
-        lines = [f"{self.path}: damaged"]
+            return f"{self.path}: intact, {n} frames, all readable{unfinished}"
+        lines = [f"{self.path}: damaged" + unfinished]
         if self.truncated:
             lines.append(f"  file: {self.truncated}")
         for problem in self.index_damage:
@@ -80,6 +84,7 @@ def check_run(path, progress: bool = False) -> RunCheck:
     with run:
         report.truncated = check_length(path)
         report.index_damage = run.damage
+        report.complete = run.complete
         for k in tqdm(range(len(run)), unit="frame", desc="check", disable=not progress, file=sys.stderr):
             try:
                 run[k]
@@ -116,7 +121,7 @@ def salvage_run(path, out, overwrite: bool = False, progress: bool = False) -> R
             + [f"frame {k}: {why}" for k, why in report.unreadable],
         }
         with RunWriter(out, metadata=metadata, scenario_toml=run.scenario_toml, precision=run.precision,
-                       overwrite=overwrite) as writer:
+                       overwrite=overwrite, staged=True) as writer:
             for k in report.readable:
                 writer.append(run[k])
     return report

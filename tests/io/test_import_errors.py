@@ -126,10 +126,11 @@ def test_nothing_written_is_lost_and_skip_bad(tmp_path):
     for k in range(3):
         (tmp_path / f"p.{k}.dump").write_text(_snapshot(10 * k))
     (tmp_path / "p.1.dump").write_text(_snapshot(10, count=5))  # the middle file is bad
-    with pytest.raises(DumpError):
+    with pytest.raises(DumpError), pytest.warns(RuntimeWarning, match="marked incomplete"):
         import_run(tmp_path / "run.h5", str(tmp_path / "p.*.dump"), dt=1.0)
     with granel.load(tmp_path / "run.h5") as run:
         assert len(run) == 1 and run.times[0] == 0.0, "the frame before the bad file is in the run file"
+        assert run.complete is False, "and the run says it was not finished"
     summary = import_run(tmp_path / "run2.h5", str(tmp_path / "p.*.dump"), dt=1.0, skip_bad=True)
     assert summary.frames == 2 and len(summary.skipped) == 1 and "p.1.dump" in summary.skipped[0]
 

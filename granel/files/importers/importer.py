@@ -91,9 +91,12 @@ def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None,
     per ``compute wall/gran/local``, and ``liggghts`` holds the other options of
     :func:`granel.files.importers.read_liggghts` (pair_keywords, wall_keywords, history_width,
     wall_history_width,
-    compute). Frames are appended one at a time, so a bad file met later leaves every frame before it
-    in ``out`` (the error is raised after them); with ``skip_bad`` bad snapshots are skipped and
-    listed in the summary (and in the run's metadata).
+    compute). The run is written under a temporary name beside ``out`` and moved to ``out`` when every
+    frame is in (an interrupted import leaves no ``out`` that looks whole; ``overwrite`` keeps the old
+    ``out`` until then). A bad file met later leaves every frame before it in ``out``, marked incomplete
+    (``Run.complete`` False; kept at the temporary name instead where ``out`` exists), and the error is
+    raised after them; with ``skip_bad`` bad snapshots are skipped and listed in the summary (and in the
+    run's metadata).
     """
     if source not in ("lammps", "liggghts"):
         raise InputError(f"import: unknown source {source!r}; granel imports lammps and liggghts dumps")
@@ -148,7 +151,7 @@ def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None,
     written, counts = 0, []
     bar = tqdm(unit="frame", desc=f"import from {len(files)} file(s)", disable=not progress, file=sys.stderr,
                dynamic_ncols=True)
-    with RunWriter(out, metadata=metadata, precision=precision, overwrite=overwrite) as writer:
+    with RunWriter(out, metadata=metadata, precision=precision, overwrite=overwrite, staged=True) as writer:
         try:
             for frame in frames:
                 if chosen is not None:
@@ -159,8 +162,8 @@ def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None,
                 counts.append(len(frame))
                 bar.update(1)
                 bar.set_postfix_str(f"t = {frame.time:.4g}, {len(frame)} particles, {len(frame.contacts)} contacts")
+            if later_error is not None:  # raised in the writer: the frames before it are kept, marked incomplete
+                raise later_error
         finally:
             bar.close()
-    if later_error is not None:
-        raise later_error
     return ImportSummary(out, written, (min(counts), max(counts)) if counts else (0, 0), skipped or [], chosen, notes)

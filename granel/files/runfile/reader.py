@@ -90,6 +90,11 @@ class Run(_Frames):
         ``"mixed"`` or ``"double"``, see :class:`RunWriter`.
     granel_version, created : str
         The writer's granel version and the file's creation time (UTC, ISO 8601).
+    complete : bool or None
+        Whether the writer finished and closed the run normally: False while it
+        is written, and for a run whose writer was killed or stopped by an error
+        (its frames are whole, but more were to follow); None for runs written
+        before granel marked them.
 
     A run being written by another process (or left by a killed writer)
     shows the frames complete when it was opened; :meth:`refresh` looks for
@@ -120,6 +125,8 @@ class Run(_Frames):
             self.created = str(attrs["created"])
             run_id = attrs.get("run_id")
             self.run_id = None if run_id is None else str(run_id)
+            complete = attrs.get("complete")
+            self.complete = None if complete is None else bool(complete)
             _check_schema(self._file, self.path, self.precision)
             self._datasets = {group: dict(self._file[group].items()) for group in ("particles", "contacts", "frames")}
             self._index = _scan_index(self._file)

@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 
 from ...model.frame import Box, Frame
-from ..publish import publish
+from ..publish import publish, temporary_beside
 from ...errors import BusyError, GranelError, InputError, MissingInputError, OutputExistsError, RunFileError
 from .index import _salvage_advice, _scan_index
 from .lock import _Lock
@@ -76,6 +76,17 @@ class RunWriter:
     overwrite : bool
         With ``mode="w"``, replace an existing file. The old file stays in
         place until the first frame (or :meth:`close`) replaces it whole.
+    staged : bool
+        With ``mode="w"``, write the run under an exclusive temporary name
+        beside ``path`` (``PATH.<pid>-<token>.part``) and move it to ``path``
+        only when the writer closes normally: an interrupted writer (killed,
+        or an error in what it was given) never leaves a file at ``path``
+        that looks whole, and an old file replaced with ``overwrite`` stays
+        until the new one is finished. After an error the frames written
+        before it are moved to ``path`` (marked incomplete) where no file is
+        there, else kept at the temporary name; a warning says which. For
+        imports and salvage; a simulation writes in place (``mode="a"``
+        continues it).
     mode : {"w", "a"}
         ``"w"`` starts a new run. ``"a"`` continues an existing run after its
         last complete frame (or starts one if there is no file); a file left
@@ -90,11 +101,18 @@ class RunWriter:
     :class:`granel.Box` default, except when the ``with`` block raised:
     then no file is written (and an old one is not overwritten).
 
+    The root attribute ``complete`` is 0 while the run is written and 1 once
+    the writer closed normally (``Run.complete``); a writer killed, or whose
+    ``with`` block raised, leaves 0, and appending (``mode="a"``) sets it to 0
+    again until it closes.
+
     Use as a context manager, or call :meth:`close`.
     """
 
-    def __init__(self, path, metadata=None, scenario_toml=None, precision=None, overwrite=False, mode="w"):
+    def __init__(self, path, metadata=None, scenario_toml=None, precision=None, overwrite=False, mode="w",
+                 staged=False):
         self.path = os.fspath(path)
+        self._final: str | None = None  # a staged writer's destination (self.path is then its temporary)
         if mode not in ("w", "a"):
             raise RunFileError(f"mode: expected 'w' (new run) or 'a' (append to a run), got {mode!r}")
         if precision is not None and precision not in PRECISIONS:
@@ -133,6 +151,11 @@ class RunWriter:
             if mode == "w" and os.path.exists(self.path):
                 check_replaceable(self.path)
             self.precision = precision or "mixed"
+        if staged:
+            if mode != "w":
+                raise RunFileError("staged=True writes a new run (mode='w'); appending (mode='a') continues a run "
+                                   "in place")
+            self._final, self.path = self.path, os.fspath(temporary_beside(self.path))  # exclusive, reserved
 
     # -- opening -----------------------------------------------------------
 
@@ -179,6 +202,7 @@ class RunWriter:
             f.close()
             raise
         self._attach(f)
+        self._mark_complete(False)  # being extended: not finished until this writer closes
         self._n = index.n
         self._particle_end = index.particle_end
         self._contact_end = index.contact_end
@@ -234,7 +258,8 @@ class RunWriter:
     def _create(self, periodic: np.ndarray) -> None:
         from ...code_version import code_version  # here, not at the top: granel/__init__ imports this module
 
-        if os.path.exists(self.path) and not self._overwrite:
+        replace = self._overwrite or self._final is not None  # a staged writer replaces its own placeholder
+        if os.path.exists(self.path) and not replace:
             raise OutputExistsError(f"{self.path} was created by another writer after this one started; not replacing it")
         attrs = {
             "format": FORMAT,
@@ -245,12 +270,13 @@ class RunWriter:
             "periodic": np.asarray(periodic, dtype=bool),
             "metadata": self._metadata_json,
             "run_id": self.run_id,
+            "complete": np.int8(0),
         }
         if self._scenario_toml is not None:
             attrs["scenario_toml"] = self._scenario_toml
         tmp = _create_file(self.path, attrs, self.precision)
         try:
-            publish(tmp, self.path, self._overwrite)
+            publish(tmp, self.path, replace)
         except OutputExistsError:
             os.unlink(tmp)
             raise OutputExistsError(f"{self.path} was created by another writer after this one started; "
@@ -381,28 +407,59 @@ class RunWriter:
         }
 
     def close(self) -> None:
-        """Finish the run and close the file (an empty run if nothing was
-        appended). Closing twice is harmless."""
+        """Finish the run, mark it complete and close the file (an empty run
+        if nothing was appended); a staged writer then moves it to its name.
+        Closing twice is harmless."""
+        self._finish(complete=True)
+
+    def _mark_complete(self, complete: bool) -> None:
+        if "complete" in self._file.attrs:  # runs written before granel marked them have no such attribute
+            self._file.attrs.modify("complete", np.int8(complete))
+            self._file.flush()
+
+    def _finish(self, complete: bool) -> None:
+        """Close the writer; ``complete`` False after an error: the run is left marked unfinished."""
         if self._closed:
+            return
+        self._closed = True
+        if self._file is None and not complete:  # failed before the first frame: no (or the old) file
+            if self._final is not None:
+                os.unlink(self.path)
             return
         try:
             if self._file is None:
                 self._create(Box(lo=np.zeros(3), hi=np.ones(3)).periodic)  # granel.Box's default
+            if complete:
+                self._mark_complete(True)
             self._file.close()
         finally:
             if self._lock is not None:
                 self._lock.release()
-            self._closed = True
+        if self._final is not None:
+            self._publish_staged(complete)
+
+    def _publish_staged(self, complete: bool) -> None:
+        tmp, final = self.path, self._final
+        if complete:
+            publish(tmp, final, self._overwrite)  # refused (tmp kept, and named) if final appeared meanwhile
+            self.path = final
+            return
+        if not os.path.exists(final):  # an error mid-way: the frames before it, at the name, marked unfinished
+            try:
+                publish(tmp, final, False)
+                self.path = final
+            except OutputExistsError:
+                pass
+        where = (f"in {final}, marked incomplete" if self.path == final else
+                 f"in {tmp}, marked incomplete; {final} is left as it was")
+        warnings.warn(f"{final}: the writer stopped before finishing; the {self._n} frames written are {where}",
+                      RuntimeWarning, stacklevel=3)
 
     def __enter__(self) -> "RunWriter":
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is not None and self._file is None:
-            # Failed before the first frame: leave no (or the old) file.
-            self._closed = True
-        else:
-            self.close()
+        self._finish(complete=exc_type is None)
 
     def __repr__(self):
         state = "closed" if self._closed else "open"

@@ -99,3 +99,67 @@ def test_dask_scheduler_without_workers_is_an_error(tmp_path, capsys):
         assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "x.nc"), "--scheduler",
                      cluster.scheduler_address, "--quiet"]) == 2
     assert "has no workers" in capsys.readouterr().err
+
+
+def test_a_worker_refuses_a_file_that_is_not_the_clients_run(tmp_path):
+    """Every worker opens the run by its path: one that finds another run there (another run_id, or the
+    same run_id with other frames) refuses instead of measuring it under the client's provenance."""
+    import shutil
+
+    import pytest
+
+    from granel.errors import RunFileError
+    from granel.measurement import Measurement
+    from granel.measurement.run import _dask_measure, _worker_open, run_identity
+
+    with granel.load(EXAMPLE) as run:
+        expected = run_identity(run)
+        measurement = Measurement(granel.CellGrid.for_box(run[0].box))
+    path = tmp_path / "run.h5"
+    shutil.copy(EXAMPLE, path)
+    assert _dask_measure(str(path), [0], measurement, expected)[0].sizes  # the same run: measured
+    for wrong, says in (({**expected, "run_id": "0" * 32}, "run_id"), ({**expected, "index": "f" * 64}, "other frames")):
+        with pytest.raises(RunFileError, match=f"found another run.*{says}"):
+            _worker_open(str(path), wrong)
+        path.touch()  # the dask worker reopens a file whose identity changed
+        with pytest.raises(RunFileError, match="every worker must see the client's run file"):
+            _dask_measure(str(path), [0], measurement, wrong)
+
+
+def test_dask_over_tls_equals_one_process(tmp_path, capsys):
+    """A tls:// scheduler, with the client's credentials given as files (--tls-ca-file, --tls-cert,
+    --tls-key); a tls:// address without credentials, or credentials with a tcp:// address, is refused."""
+    import pytest
+
+    import shutil
+    import subprocess
+
+    distributed = pytest.importorskip("distributed")
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl makes the test's self-signed certificate")
+    pem = {"cert": tmp_path / "cert.pem", "key": tmp_path / "key.pem"}
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1", "-subj", "/CN=localhost",
+                    "-keyout", str(pem["key"]), "-out", str(pem["cert"])], check=True, capture_output=True)
+    pem["ca"] = pem["cert"]  # self-signed: the certificate is its own authority
+    cert, key = str(pem["cert"]), str(pem["key"])
+    security = distributed.Security(tls_ca_file=cert, tls_client_cert=cert, tls_client_key=key,
+                                    tls_scheduler_cert=cert, tls_scheduler_key=key, tls_worker_cert=cert,
+                                    tls_worker_key=key, require_encryption=True)
+    assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "one.nc"), "--quiet"]) == 0
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tls://",
+                                  security=security, dashboard_address=None) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tls://")
+        assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "tls.nc"), "--scheduler", address,
+                     "--tls-ca-file", str(pem["ca"]), "--tls-cert", str(pem["cert"]), "--tls-key", str(pem["key"]),
+                     "--quiet"]) == 0
+        capsys.readouterr()
+        assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "x.nc"), "--scheduler", address,
+                     "--quiet"]) == 2
+        assert "speaks TLS: give the client's credentials (--tls-ca-file" in capsys.readouterr().err
+    assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "y.nc"), "--scheduler", "tcp://127.0.0.1:1",
+                 "--tls-ca-file", str(pem["ca"]), "--tls-cert", str(pem["cert"]), "--quiet"]) == 2
+    assert "is not tls://" in capsys.readouterr().err
+    with xr.open_dataset(tmp_path / "one.nc") as a, xr.open_dataset(tmp_path / "tls.nc") as b:
+        for name in a.data_vars:
+            assert np.array_equal(a[name].values, b[name].values, equal_nan=a[name].dtype.kind == "f"), name

@@ -48,8 +48,15 @@ def add_measure(sub):
                         "default: the cores this process may use, shared out among the --workers (1 per task "
                         "with --scheduler)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="measure on a Dask cluster: the scheduler's address, e.g. tcp://host:8786 (needs "
-                        "pip install 'granel[dask]'; every worker must see the run file at the same path)")
+                   help="measure on a Dask cluster: the scheduler's address, tcp://host:8786 or tls://host:8786 "
+                        "(needs pip install 'granel[dask]'; every worker must see the run file at the same path, "
+                        "and checks it is this run). Dask sends tasks and results as pickles, so the cluster can "
+                        "run code here: connect only to a cluster you trust, over tls:// on a shared network")
+    for option, what in (("--tls-ca-file", "the certificate authority's certificate (PEM)"),
+                         ("--tls-cert", "this client's certificate (PEM)"),
+                         ("--tls-key", "this client's private key (PEM; default: in --tls-cert)")):
+        p.add_argument(option, type=Path, metavar="PEM",
+                       help=f"with a tls:// --scheduler: {what}; default dask's configuration (distributed.comm.tls)")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_measure)
@@ -110,6 +117,7 @@ def _cmd_measure(args) -> int:
             run, cell=tuple(args.cell), frames=frames, window=args.window, window_stride=args.window_stride,
             progress=not args.quiet, workers=args.workers, block=args.block, block_stride=args.block_stride,
             min_particles=args.min_particles, threads=args.threads, scheduler=args.scheduler, container=container,
+            security=_tls_security(args),
         ):
             writer.append(ds)
             last = ds
@@ -213,3 +221,23 @@ def say_if_unfinished(run) -> None:
     if run.complete is False:
         print(f"note: {run.path} was not finished by its writer (interrupted, stopped by an error, or still "
               f"running): its {len(run)} frames are whole, but more were to follow", file=sys.stderr)
+
+
+def _tls_security(args):
+    """A ``distributed.Security`` from --tls-ca-file/--tls-cert/--tls-key (None when none is given)."""
+    given = {name: getattr(args, name) for name in ("tls_ca_file", "tls_cert", "tls_key")}
+    if not any(given.values()):
+        return None
+    if args.scheduler is None:
+        raise InputError("--tls-ca-file, --tls-cert and --tls-key are for a tls:// --scheduler; give its address")
+    for name, path in given.items():
+        if path is not None and not path.is_file():
+            raise MissingInputError(f"--{name.replace('_', '-')} {path}: no such file")
+    if given["tls_ca_file"] is None or given["tls_cert"] is None:
+        raise InputError("a tls:// scheduler needs --tls-ca-file and --tls-cert (and --tls-key unless the key is in "
+                         "the certificate's file)")
+    from distributed import Security  # noqa: PLC0415 - the dask extra
+
+    return Security(tls_ca_file=str(given["tls_ca_file"]), tls_client_cert=str(given["tls_cert"]),
+                    tls_client_key=None if given["tls_key"] is None else str(given["tls_key"]),
+                    require_encryption=True)

@@ -20,7 +20,7 @@ from tqdm.auto import tqdm
 from . import DEFAULT_CELL, CellGrid, time_average
 from .threads import available_cores
 
-from ..errors import InputError
+from ..errors import InputError, RunFileError
 
 __all__ = ["parse_frames", "measure_run", "measure_windows", "window_groups"]
 
@@ -75,6 +75,7 @@ def measure_run(
     progress: bool = False,
     workers: int = 1,
     scheduler=None,
+    security=None,
     **measure_kwargs,
 ) -> Iterator[xr.Dataset]:
     """Measure frames of ``run`` (a sequence of Frames) at one element size, yielding one Dataset per
@@ -88,7 +89,7 @@ def measure_run(
     window, window_stride : average ``window`` consecutive selected frames,
         a new window every ``window_stride`` frames (default: no overlap).
     progress : show a progress bar (simulated time, frames per second, ETA) on stderr.
-    workers, scheduler : as :func:`measure_windows`.
+    workers, scheduler, security : as :func:`measure_windows`.
     measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles,
         threads) and to :class:`~granel.measurement.fields.Measurement` (container). With several workers,
         ``threads`` defaults to the cores shared out among them.
@@ -105,12 +106,13 @@ def measure_run(
         grid = CellGrid.for_box(box if container is None else container.box(box), cell)
     block = measure_kwargs.pop("block", None)
     measurement = Measurement(grid, (block,), **measure_kwargs)
-    for fields in measure_windows(measurement, run, groups, progress=progress, workers=workers, scheduler=scheduler):
+    for fields in measure_windows(measurement, run, groups, progress=progress, workers=workers, scheduler=scheduler,
+                                  security=security):
         yield fields[0]
 
 
 def measure_windows(measurement, run, groups, *, progress: bool = False, workers: int = 1,
-                    scheduler=None) -> Iterator[tuple[xr.Dataset, ...]]:
+                    scheduler=None, security=None) -> Iterator[tuple[xr.Dataset, ...]]:
     """Measure each window of frames of ``run`` (``groups``: lists of frame indices, as
     :func:`window_groups` makes them) with ``measurement`` (a
     :class:`~granel.measurement.fields.Measurement`), yielding per window one Dataset per element
@@ -127,7 +129,12 @@ def measure_windows(measurement, run, groups, *, progress: bool = False, workers
         (``tcp://host:8786``) or a ``distributed.Client``. Every worker opens the run file by its path
         (a file system they share); the results are yielded in order, bitwise those of one process.
         Each task measures with ``measurement.threads`` threads (None: 1, as a Dask worker runs as many
-        tasks at once as it has threads).
+        tasks at once as it has threads). Each worker checks that the file it opens is the client's run
+        (its ``run_id`` and index digest) before measuring. Dask moves tasks and results as pickles: a
+        scheduler (or a worker) can run code on the client, so connect only to a cluster you trust, over
+        ``tls://`` where the network is shared.
+    security : a ``distributed.Security`` with the client's TLS credentials, for a ``tls://`` scheduler
+        (None: dask's configuration, ``distributed.comm.tls``).
     """
     groups = [list(g) for g in groups]
     if not groups:
@@ -138,7 +145,7 @@ def measure_windows(measurement, run, groups, *, progress: bool = False, workers
             raise InputError("measure on a Dask cluster (scheduler) or in local worker processes (workers), not both")
         if measurement.threads is None:
             measurement = measurement.with_threads(1)
-        yield from _measure_on_dask(run, measurement, groups, scheduler, progress, window)
+        yield from _measure_on_dask(run, measurement, groups, scheduler, progress, window, security)
         return
     if workers > 1:
         if measurement.threads is None:
@@ -187,7 +194,8 @@ def _measure_in_workers(run, measurement, groups, workers, progress, window):
                disable=not progress, file=sys.stderr, dynamic_ncols=True)
     context = multiprocessing.get_context("spawn")  # no HDF5 handle or thread state crosses a fork
     try:
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_open, initargs=(path,)) as pool:
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_open,
+                                 initargs=(path, run_identity(run))) as pool:
             yield from _in_order(lambda group: pool.submit(_worker_measure, group, measurement), groups,
                                  2 * workers, bar, deque())
     finally:
@@ -213,7 +221,7 @@ def _in_order(submit, groups, in_flight: int, bar, pending):
         yield fields
 
 
-def _measure_on_dask(run, measurement, groups, scheduler, progress, window):
+def _measure_on_dask(run, measurement, groups, scheduler, progress, window, security=None):
     """Windows measured as tasks on a Dask cluster, yielded in order; at most two tasks per worker
     thread are in flight."""
     from pathlib import Path  # noqa: PLC0415
@@ -227,13 +235,10 @@ def _measure_on_dask(run, measurement, groups, scheduler, progress, window):
     if path is None:
         raise InputError("measuring on a Dask cluster needs a run file (each worker opens it); got frames in memory")
     path = str(Path(path).resolve())
+    expected = run_identity(run)
     own_client = not isinstance(scheduler, distributed.Client)
     if own_client:
-        try:
-            client = distributed.Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError(f"cannot reach the Dask scheduler at {scheduler}: {exc}. Start one (dask scheduler; "
-                             "dask worker ADDRESS on each machine) and give its address, tcp://host:8786") from None
+        client = _dask_client(distributed, scheduler, security)
     else:
         client = scheduler
     bar = tqdm(total=len(groups), unit="window" if window > 1 else "frame", desc="measure (dask)",
@@ -247,7 +252,7 @@ def _measure_on_dask(run, measurement, groups, scheduler, progress, window):
                              "(dask worker ADDRESS) before measuring")
         threads = sum(w.get("nthreads", 1) for w in workers.values()) or 1
         try:
-            yield from _in_order(lambda group: client.submit(_dask_measure, path, group, measurement,
+            yield from _in_order(lambda group: client.submit(_dask_measure, path, group, measurement, expected,
                                                              pure=False), groups, 2 * threads, bar, pending)
         except OSError as exc:
             raise InputError(f"a Dask worker could not read {path} ({exc}); every worker must see the run file "
@@ -264,13 +269,55 @@ _DASK_RUNS: dict = {}  # path -> (the file's identity, its open run), in each Da
 _DASK_LOCK = threading.Lock()
 
 
-def _dask_measure(path, group, measurement):
-    """One window on a Dask worker: the run file is opened once per worker process (again if the file
-    at that path was replaced); its frames are read under a lock (a worker's threads share the file),
-    then measured."""
-    import os  # noqa: PLC0415
+def _dask_client(distributed, scheduler: str, security):
+    """A client of the scheduler at ``scheduler``; a ``tls://`` address with ``security`` (a
+    ``distributed.Security``, or the certificates of dask's own configuration)."""
+    tls = str(scheduler).startswith("tls://")
+    if security is None and tls:
+        configured = distributed.Security()  # dask's configuration (distributed.comm.tls), if any
+        if not (configured.tls_ca_file or configured.tls_client_cert):
+            raise InputError(f"the scheduler {scheduler} speaks TLS: give the client's credentials (--tls-ca-file, "
+                             "--tls-cert, --tls-key) or set them in dask's configuration (distributed.comm.tls)")
+    if security is not None and not tls:
+        raise InputError(f"TLS credentials were given but the scheduler address {scheduler} is not tls://; give its "
+                         "tls:// address")
+    try:
+        return distributed.Client(scheduler, timeout="10s", **({"security": security} if security else {}))
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"cannot reach the Dask scheduler at {scheduler}: {exc}. Start one (dask scheduler; "
+                         "dask worker ADDRESS on each machine) and give its address, tcp://host:8786 or "
+                         "tls://host:8786") from None
+
+
+def run_identity(run) -> dict:
+    """What a worker checks the run file it opens against: the run's ``run_id`` and the digest of its
+    index rows (each frame's time, counts and box)."""
+    return {"run_id": getattr(run, "run_id", None), "index": run.index_digest()}
+
+
+def _open_checked(path: str, expected: dict):
+    """The run file at ``path``, opened by a worker, refused unless it is the client's run."""
+    import socket  # noqa: PLC0415
 
     from ..files.runfile import load  # noqa: PLC0415
+
+    run = load(path)
+    found = run_identity(run)
+    if found != expected:
+        run.close()
+        what = (f"run_id {found['run_id']}, not the client's {expected['run_id']}" if found["run_id"] != expected["run_id"]
+                else "the same run_id but other frames (times, counts or boxes)")
+        raise RunFileError(f"the worker on {socket.gethostname()} opened {path} and found another run ({what}): every "
+                           "worker must see the client's run file at that path (a shared file system); nothing was "
+                           "measured from it")
+    return run
+
+
+def _dask_measure(path, group, measurement, expected):
+    """One window on a Dask worker: the run file is opened once per worker process (again if the file
+    at that path was replaced) and checked against the client's (:func:`run_identity`); its frames are
+    read under a lock (a worker's threads share the file), then measured."""
+    import os  # noqa: PLC0415
 
     with _DASK_LOCK:
         st = os.stat(path)
@@ -279,7 +326,7 @@ def _dask_measure(path, group, measurement):
         if known is None or known[0] != identity:
             if known is not None:
                 known[1].close()
-            known = _DASK_RUNS[path] = (identity, load(path))
+            known = _DASK_RUNS[path] = (identity, _open_checked(path, expected))
         frames = [known[1][k] for k in group]
     return _measure_window(frames, measurement)
 
@@ -292,11 +339,9 @@ def _measure_window(frames, measurement):
 _WORKER_RUN = None
 
 
-def _worker_open(path):
+def _worker_open(path, expected):
     global _WORKER_RUN  # noqa: PLW0603 - one open run file per worker process
-    from ..files.runfile import load  # noqa: PLC0415
-
-    _WORKER_RUN = load(path)
+    _WORKER_RUN = _open_checked(path, expected)
 
 
 def _worker_measure(group, measurement):

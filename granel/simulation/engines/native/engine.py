@@ -199,20 +199,9 @@ class NativeEngine:
                 state: dict | None = None) -> None:
         """Continue from :meth:`save`'s file. ``state`` None: a packing (the law's friction, slit closed,
         nothing held); otherwise exactly where it was saved."""
-        import ast  # noqa: PLC0415
+        from .saved import read_saved_state  # noqa: PLC0415
 
-        path = Path(path)
-        if not path.is_file():
-            raise EngineError(f"{path}: no such native engine checkpoint")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                meta = ast.literal_eval(str(data["meta"]))
-                arrays = {k: data[k] for k in data.files if k != "meta"}
-        except (OSError, ValueError, KeyError, SyntaxError) as exc:
-            raise EngineError(f"{path}: not a native engine checkpoint ({exc}); was it written by another "
-                              "engine? A run continues only with the engine that started it") from None
-        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
-            raise EngineError(f"{path}: not a native engine checkpoint (format {meta!r})")
+        meta, arrays = read_saved_state(path, _FORMAT)  # every array checked: the kernels check no bounds
         if abs(meta["width"] - container.width) > 1e-9 or abs(meta["depth"] - container.depth) > 1e-9:
             raise EngineError(f"{path}: a {meta['width']:g} x {meta['depth']:g} d container, but the scenario's is "
                               f"{container.width:g} x {container.depth:g} d")

@@ -90,3 +90,41 @@ def test_an_earlier_export_is_replaced_only_with_overwrite_and_leaves_no_stale_s
     assert main(["export", "vtk", str(short), "--out", str(out), "--overwrite"]) == 0
     assert sorted(p.name for p in out.glob("fields_*.vtr")) == ["fields_0000.vtr", "fields_0001.vtr"]
     assert (out / "notes.txt").read_text() == "mine", "nothing but the export's own files is removed"
+
+
+def test_tracers_of_other_fields_are_refused_before_anything_is_written(measured, tmp_path, capsys):
+    """Tracers followed through another run, or through fields of other frames, are refused (exit 2) and
+    nothing is written."""
+    import xarray as xr
+
+    with xr.open_dataset(measured / "t.nc") as tr:
+        other = tr.load().copy()
+    assert other.attrs["fields_run_index_sha256"] and other.attrs["fields_run_particles_sha256"]
+    # the bundled run has no run_id: its index and particles digests tell the runs apart
+    for key, says in (("fields_run_particles_sha256", "of another run"), ("fields_run_index_sha256", "of another run")):
+        hostile = other.copy()
+        hostile.attrs[key] = "0" * 32
+        hostile.to_netcdf(tmp_path / f"{key}.nc")
+        assert main(["export", "vtk", str(measured / "f.nc"), "--tracers", str(tmp_path / f"{key}.nc"), "--out",
+                     str(tmp_path / "a")]) == 2
+        assert says in capsys.readouterr().err and not (tmp_path / "a").exists()
+    assert main(["measure", str(EXAMPLE), "--out", str(tmp_path / "late.nc"), "--frames", "2:6", "--quiet"]) == 0
+    assert main(["export", "vtk", str(tmp_path / "late.nc"), "--tracers", str(measured / "t.nc"), "--out",
+                 str(tmp_path / "b")]) == 2
+    assert "or of other frames" in capsys.readouterr().err and not (tmp_path / "b").exists()
+
+
+def test_hostile_units_and_names_still_make_valid_xml(measured, tmp_path):
+    """Units and names are the fields file's, so anything: the .pvd comment and the arrays' names stay
+    valid XML (parsed by ElementTree and by VTK's reader)."""
+    import xml.etree.ElementTree as ET
+
+    from granel.files.exporters.vtk import fields_to_vtk
+
+    ds = load_fields(measured / "f.nc")
+    ds["phi"].attrs["units"] = 'd -- "<x>" & --> '
+    ds = ds.rename({"p": 'p<"&>--'})
+    fields_to_vtk(ds, tmp_path / "vtk")
+    ET.parse(tmp_path / "vtk" / "fields.pvd")
+    grid = _read(vtk.vtkXMLRectilinearGridReader, tmp_path / "vtk" / "fields_0000.vtr")
+    assert grid.GetCellData().GetArray('p<"&>--') is not None

@@ -162,6 +162,7 @@ class Tracers:
             raise InputError(f"tracers need a grid of at least 2 x 2 cells in x and z, the fields have "
                              f"{fields.sizes.get('x', 0)} x {fields.sizes.get('z', 0)}; measure with smaller cells")
         self._run_id = getattr(run, "run_id", None)
+        self._fields_run = {key: str(fields.attrs.get(key, "")) for key in ("run_index_sha256", "run_particles_sha256")}
         frames = self._frame_indices(run, fields)
         n_t = len(frames)
         if not 0 <= self.start < n_t:
@@ -324,5 +325,7 @@ def _history_dataset(out, times, sx, sz, tracers) -> xr.Dataset:
         "window": tracers.window,
         "source": "granel tracers",
         "run_id": getattr(tracers, "_run_id", None) or "",
+        # the run the fields were measured from (their provenance), so that an export can pair them
+        **{f"fields_{key}": value for key, value in getattr(tracers, "_fields_run", {}).items()},
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -73,7 +73,7 @@ def _write_grid(path: Path, edges, arrays: dict) -> Path:
     w.openData("Cell")
     n_cells = end[0] * end[1] * end[2]
     for name, (values, comps) in arrays.items():
-        w.addHeader(name, values.dtype.name, n_cells, comps)
+        w.addHeader(xml_name(name), values.dtype.name, n_cells, comps)
     w.closeData("Cell")
     w.closePiece()
     w.closeGrid()
@@ -85,10 +85,61 @@ def _write_grid(path: Path, edges, arrays: dict) -> Path:
     return Path(w.getFileName())
 
 
+class _borrowed:
+    """A Dataset the caller owns, in a ``with`` that does not close it."""
+
+    def __init__(self, ds):
+        self.ds = ds
+
+    def __enter__(self):
+        return self.ds
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _check_same_run(fields, tracers, name) -> None:
+    """Refuse tracers that were not followed through these fields: another run (``run_id``), or times the
+    fields do not hold (tracers read the fields of every snapshot they visit)."""
+    a, b = str(fields.attrs.get("run_id", "") or ""), str(tracers.attrs.get("run_id", "") or "")
+    if a and b and a != b:
+        raise InputError(f"--tracers {name} were followed through run {b}, but the fields are of run {a}; give the "
+                         "tracers made from these fields (granel tracers RUN --fields FIELDS)")
+    for key in ("run_index_sha256", "run_particles_sha256"):  # runs without a run_id: their index and particles
+        a, b = str(fields.attrs.get(key, "") or ""), str(tracers.attrs.get(f"fields_{key}", "") or "")
+        if a and b and a != b:
+            raise InputError(f"--tracers {name} were followed through fields of another run (or of other frames): "
+                             f"their {key} differs from the fields'; give the tracers made from these fields")
+    if "time" not in tracers.coords or "time" not in fields.coords:
+        raise InputError(f"--tracers {name}: not a tracers file of granel (no time coordinate)")
+    times = np.asarray(fields.time.values, dtype=np.float64)
+    missing = [float(t) for t in np.asarray(tracers.time.values, dtype=np.float64)
+               if not np.isclose(times, t, rtol=0, atol=1e-9 * max(1.0, abs(t))).any()]
+    if missing:
+        raise InputError(f"--tracers {name} hold {len(missing)} times the fields do not (the first t = {missing[0]:g} "
+                         "tau): they were followed through other fields; give the tracers made from these")
+
+
+def xml_comment(text: str) -> str:
+    """``text`` safe inside ``<!-- -->``: no ``--`` (which ends no comment but makes the XML invalid), no
+    trailing ``-``, no characters XML forbids."""
+    text = "".join(ch for ch in text if ch in "\t\n\r" or ord(ch) >= 0x20)
+    while "--" in text:
+        text = text.replace("--", "- -")
+    return text.rstrip("-")
+
+
+def xml_name(name: str) -> str:
+    """A data array's name as an XML attribute value (quotes, ``<`` and ``&`` escaped)."""
+    from xml.sax.saxutils import escape  # noqa: PLC0415
+
+    return escape("".join(ch for ch in str(name) if ord(ch) >= 0x20), {'"': "&quot;"})
+
+
 def _write_pvd(path: Path, entries: list[tuple[float, Path]], note: str = "") -> Path:
     lines = ['<?xml version="1.0"?>', '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">']
     if note:
-        lines.append(f"<!-- {note} -->")
+        lines.append(f"<!-- {xml_comment(note)} -->")
     lines.append("  <Collection>")
     for time, file in entries:
         lines.append(f'    <DataSet timestep="{time!r}" group="" part="0" file="{file.name}"/>')
@@ -118,7 +169,7 @@ def _write_polylines(path: Path, lines: list[np.ndarray], point_data: dict) -> P
     w.closeElement("Lines")
     w.openData("Point")
     for name, values in point_data.items():
-        w.addHeader(name, "float64", n, 1)
+        w.addHeader(xml_name(name), "float64", n, 1)
     w.closeData("Point")
     w.closePiece()
     w.closeGrid()
@@ -174,6 +225,9 @@ def fields_to_vtk(fields, out, tracers=None, overwrite: bool = False) -> list[Pa
     from ..fields import load_fields  # noqa: PLC0415
 
     ds = load_fields(fields) if not isinstance(fields, xr.Dataset) else fields
+    if tracers is not None:  # refused before anything is written
+        with (xr.open_dataset(tracers) if not isinstance(tracers, xr.Dataset) else _borrowed(tracers)) as tr:
+            _check_same_run(ds, tr, tracers)
     out = Path(out)
     earlier = _earlier_export(out)
     if earlier and not overwrite:

@@ -276,15 +276,18 @@ class _OutputLock:
 
     def acquire(self):
         """Take the lock (on the root rank only: call once the engine knows its rank)."""
-        import fcntl
+        from ..files.flock import try_flock
 
         fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+            taken = try_flock(fd, True, self.path)  # a file system without flock: a warning, and no lock
+        except BaseException:
+            os.close(fd)
+            raise
+        if not taken:
             os.close(fd)
             raise BusyError(f"{self.out}: another granel run is writing this run file (it holds "
-                            f"{self.path.name}); wait for it, or choose another --out") from None
+                            f"{self.path.name}); wait for it, or choose another --out")
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         self._fd = fd

@@ -22,8 +22,6 @@ either the old manifest or the new one.
 
 from __future__ import annotations
 
-import errno
-import fcntl
 import hashlib
 import json
 import os
@@ -34,6 +32,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..errors import InputError, MissingInputError, RunFileError
+from ..files.flock import try_flock
 from ..files.publish import write_atomically
 
 __all__ = ["StageResult", "StageStore", "StaleStageError", "FolderLock", "inputs_digest", "changed_inputs"]
@@ -135,7 +134,7 @@ class FolderLock:
     """An exclusive ``flock`` on ``ROOT/stages.lock`` for as long as a reproduction or a study writes its
     stages there: a second ``granel reproduce`` (or ``study``, or ``figures``) into the same folder is
     refused at once instead of clearing the stages the first one is running. The kernel releases it when
-    the holder exits, even killed; on file systems without ``flock`` it is a no-op."""
+    the holder exits, even killed; on file systems without ``flock`` it is a no-op, with a warning."""
 
     NAME = "stages.lock"
 
@@ -146,16 +145,17 @@ class FolderLock:
     def __enter__(self) -> FolderLock:
         self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
-                holder = self.path.read_text().strip() or "another process"
-                os.close(self._fd)
-                self._fd = -1
-                raise InputError(f"{self.path.parent} is in use: another granel ({holder}) is writing its stages; "
-                                 "wait for it to finish, or give another --out") from None
-            if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
-                raise
+            taken = try_flock(self._fd, True, self.path)  # no flock on this file system: a warning, no lock
+        except BaseException:
+            os.close(self._fd)
+            self._fd = -1
+            raise
+        if not taken:
+            holder = self.path.read_text().strip() or "another process"
+            os.close(self._fd)
+            self._fd = -1
+            raise InputError(f"{self.path.parent} is in use: another granel ({holder}) is writing its stages; "
+                             "wait for it to finish, or give another --out")
         os.ftruncate(self._fd, 0)
         os.write(self._fd, f"pid {os.getpid()}\n".encode())
         return self

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import errno
-import fcntl
 import os
+
+from ..flock import try_flock
 
 
 
@@ -20,22 +20,17 @@ class _Lock:
     are not blocked), and the process recovering a file takes it
     exclusively, which succeeds only when no writer or reader has the file
     open. The kernel releases it when the holder dies, even by SIGKILL.
-    On file systems without ``flock`` the lock is a no-op.
+    On file systems without ``flock`` the lock is a no-op, with a warning
+    (:func:`granel.files.flock.try_flock`).
     """
 
     def __init__(self, path: str):
+        self._path = path
         self._fd = os.open(path, os.O_RDONLY)
 
     def acquire(self, exclusive: bool) -> bool:
         """Take the lock without waiting; False if another process holds it."""
-        try:
-            fcntl.flock(self._fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
-        except OSError as exc:
-            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
-                return False
-            if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
-                raise
-        return True
+        return try_flock(self._fd, exclusive, self._path)
 
     def release(self) -> None:
         if self._fd >= 0:

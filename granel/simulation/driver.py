@@ -233,9 +233,16 @@ def _check_arguments(scenario, out: Path, paths: dict, until: float, resume: boo
     if out.is_dir():
         raise InputError(f"{out} is a directory; give a file name for the run (e.g. {out}/run.h5)")
     if not resume:
-        refuse_inputs_as_outputs(output_paths(out, filling=packing is None), {"the packing": packing})
+        outputs = output_paths(out, filling=packing is None)
+        refuse_inputs_as_outputs(outputs, {"the packing": packing})
         if out.exists():
             check_replaceable(str(out))
+        if not overwrite:  # files of an earlier run with this --out, beside a run file that is gone
+            left = [path.name for name, path in outputs.items() if name not in ("--out", "the run's lock") and path.exists()]
+            if left:
+                raise OutputExistsError(f"{', '.join(left)} exist beside {out} (an earlier run's, whose run file is "
+                                        "gone?); a new run would replace them: pass --overwrite to do so, or move them "
+                                        "away, or --resume where that run's checkpoint is to be continued")
 
 
 def simulate(scenario: Scenario, engine, out, *, until: float | None = None, resume: bool = False,

@@ -309,3 +309,16 @@ def test_save_scenario_never_writes_over_the_packing_or_the_checkpoint(work, tar
                   timeout=60)
     assert_refused(outcome, "same file")
     kept.check()
+
+
+@pytest.mark.parametrize("suffix", [".packing", ".packing.json", ".restart", ".state.json"])
+def test_a_new_run_never_replaces_an_earlier_runs_files_unasked(work, suffix):
+    """The run file is gone but its packing (or checkpoint) is still there: a new run with that --out is
+    refused without --overwrite, before any work, and the file is kept byte for byte."""
+    left = work / f"gone.h5{suffix}"
+    left.write_bytes(b"hours of an earlier run")
+    kept = Unchanged(left)
+    assert_refused(cli("run", "tall-silo", "--size", "demo", "--out", work / "gone.h5", "-q", timeout=60),
+                   "exist beside")
+    kept.check()
+    assert not (work / "gone.h5").exists()

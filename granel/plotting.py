@@ -65,7 +65,7 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
         fig.colorbar(im, ax=ax, shrink=0.85)
     fig.suptitle(title or f"t = {float(ds.attrs.get('time', np.nan)):.2f} $\\tau$", fontsize=11)
     path = Path(path)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, format="png")  # the format said: a temporary name has no .png
     return path
 
 

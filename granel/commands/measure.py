@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError, MissingInputError, OutputExistsError
-from ..files.publish import refuse_inputs_as_outputs
+from ..files.publish import check_png_output, refuse_inputs_as_outputs, write_new
 
 __all__ = ['add_measure', 'add_tracers', 'add_plot']
 
@@ -69,8 +69,8 @@ def _cmd_measure(args) -> int:
     from ..files.fields import provenance
     from ..files.runfile import load
 
-    if args.plot is not None and args.plot.suffix.lower() != ".png":
-        raise InputError(f"--plot {args.plot}: the figure is written as PNG; give a name ending in .png")
+    if args.plot is not None:  # before measuring: refused now, not after the work
+        check_png_output(args.plot, args.overwrite, "--plot")
     if args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     if args.threads is not None and args.threads < 1:
@@ -123,7 +123,7 @@ def _cmd_measure(args) -> int:
             last = ds
     print(f"wrote {writer.n_records} records on a {dict(last.sizes)} grid to {args.out}")
     if args.plot is not None:
-        field_maps(last, args.plot)
+        write_new(args.plot, lambda tmp: field_maps(last, tmp), args.overwrite)
         print(f"wrote maps of the last record (t = {last.attrs['time']:.2f} tau) to {args.plot}")
     return 0
 
@@ -192,6 +192,7 @@ def add_plot(sub):
     p.add_argument("--out", "-o", type=Path, required=True, help="PNG file to write")
     p.add_argument("--time-index", type=int, default=-1, help="which record (default -1, the last)")
     p.add_argument("--vars", nargs="+", default=["phi", "p", "mu", "D0_norm"], help="variables to map")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists (a PNG image only)")
     p.set_defaults(func=_cmd_plot)
 
 
@@ -200,8 +201,7 @@ def _cmd_plot(args) -> int:
     from ..plotting import field_maps
 
     refuse_inputs_as_outputs({"--out": args.out}, {"the fields file": args.fields})
-    if args.out.suffix.lower() != ".png":
-        raise InputError(f"--out {args.out}: the figure is written as PNG; give a name ending in .png")
+    check_png_output(args.out, args.overwrite, "--out")
     ds = load_fields(args.fields)
     missing = [name for name in args.vars if name not in ds]
     if missing:
@@ -211,7 +211,7 @@ def _cmd_plot(args) -> int:
         raise InputError(f"--time-index {args.time_index} is outside the file's {n} records")
     rec = ds.isel(time=args.time_index)
     rec.attrs["time"] = float(rec.time)
-    field_maps(rec, args.out, variables=args.vars)
+    write_new(args.out, lambda tmp: field_maps(rec, tmp, variables=args.vars), args.overwrite)
     print(f"wrote {args.out}")
     return 0
 

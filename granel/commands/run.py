@@ -6,7 +6,7 @@ import os
 import sys
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import GranelError, InputError, OutputExistsError
 from ..files.publish import refuse_inputs_as_outputs
 from ..simulation.engines.mpi import launcher_rank, under_launcher
 
@@ -101,6 +101,23 @@ def _without_np(argv: list[str]) -> list[str]:
     return out
 
 
+def _check_scenario_output(path: Path, overwrite: bool) -> None:
+    """--save-scenario: an existing file only with --overwrite, and then only a scenario file."""
+    from ..model.scenario import Scenario
+
+    if path.is_dir():
+        raise InputError(f"--save-scenario {path} is a directory; give a file name (e.g. {path}/scenario.toml)")
+    if not path.exists():
+        return
+    if not overwrite:
+        raise OutputExistsError(f"--save-scenario {path} exists; choose another name or pass --overwrite")
+    try:
+        Scenario.load(path)
+    except (GranelError, OSError, ValueError):
+        raise OutputExistsError(f"--save-scenario {path} exists and is not a granel scenario file; --overwrite "
+                                "replaces only scenario files, so choose another name") from None
+
+
 def _cmd_run(args) -> int:
     import subprocess
 
@@ -121,6 +138,8 @@ def _cmd_run(args) -> int:
     # (on --resume its checkpoint): those are never the scenario's to replace
     refuse_inputs_as_outputs({"--save-scenario": args.save_scenario},
                              {"--packing": args.packing, **output_paths(args.out, filling=True)})
+    if args.save_scenario is not None:
+        _check_scenario_output(args.save_scenario, args.overwrite)
     if args.np < 1:
         raise InputError(f"--np must be at least 1, got {args.np}")
     spec = engine_spec(args.engine)
@@ -145,7 +164,9 @@ def _cmd_run(args) -> int:
         return 0
     root = launcher_rank() == 0
     if args.save_scenario is not None and root:
-        scenario.save(args.save_scenario)
+        from ..files.publish import write_new
+
+        write_new(args.save_scenario, scenario.save, args.overwrite)
     engine = spec.factory(**options)
     summary = simulate(scenario, engine, args.out, until=args.until, resume=args.resume, overwrite=args.overwrite,
                        packing=args.packing, progress=not args.quiet)

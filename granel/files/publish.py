@@ -24,7 +24,8 @@ from pathlib import Path
 
 from ..errors import InputError, OutputExistsError
 
-__all__ = ["same_file", "refuse_inputs_as_outputs", "temporary_beside", "publish"]
+__all__ = ["same_file", "refuse_inputs_as_outputs", "temporary_beside", "publish", "write_new", "check_png_output",
+           "is_png"]
 
 
 def same_file(a, b) -> bool:
@@ -115,6 +116,47 @@ def write_atomically(path, write) -> Path:
     try:
         write(tmp)
         os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return Path(path)
+
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def is_png(path) -> bool:
+    """Whether the file at ``path`` starts as a PNG image does."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(8) == PNG_MAGIC
+    except OSError:
+        return False
+
+
+def check_png_output(path, overwrite: bool, option: str) -> None:
+    """Refuse an existing figure ``path`` without ``overwrite``, and with it anything but a PNG image (an
+    output replaces only a file of its own kind); a name not ending in .png is refused too."""
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise InputError(f"{option} {path}: the figure is written as PNG; give a name ending in .png")
+    if path.is_dir():
+        raise InputError(f"{option} {path} is a directory; give a file name ending in .png")
+    if path.exists():
+        if not overwrite:
+            raise OutputExistsError(f"{option} {path} exists; choose another name or pass --overwrite")
+        if not is_png(path):
+            raise OutputExistsError(f"{option} {path} exists and is not a PNG image; --overwrite replaces only "
+                                    "figures, so choose another name")
+
+
+def write_new(path, write, overwrite: bool) -> Path:
+    """``write(tmp)`` into an exclusive temporary beside ``path``, then :func:`publish` it there (over an
+    existing file only with ``overwrite``): an interrupted writer leaves no partial file at ``path``."""
+    tmp = temporary_beside(path)
+    try:
+        write(tmp)
+        publish(tmp, path, overwrite)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

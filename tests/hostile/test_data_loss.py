@@ -322,3 +322,29 @@ def test_a_new_run_never_replaces_an_earlier_runs_files_unasked(work, suffix):
                    "exist beside")
     kept.check()
     assert not (work / "gone.h5").exists()
+
+
+@pytest.mark.parametrize("command", ["plot", "measure --plot", "example"])
+def test_figures_and_the_example_replace_only_files_of_their_kind(work, command):
+    """plot --out, measure --plot and example OUT: an existing file is refused without --overwrite, and
+    with it only a PNG image (a run file for example) is replaced; the victim is kept byte for byte."""
+    victim = work / ("victim.png" if command != "example" else "victim.h5")
+    victim.write_text("precious = true\n")  # named like the output, of another kind
+    kept = Unchanged(victim)
+    argv = {"plot": ("plot", work / "fields.nc", "--out", victim),
+            "measure --plot": ("measure", work / "run.h5", "--out", work / "new-fields.nc", "--plot", victim, "-q"),
+            "example": ("example", victim)}[command]
+    assert_refused(cli(*argv), "exists")
+    assert_refused(cli(*argv, "--overwrite"), "not")
+    kept.check()
+    assert not (work / "new-fields.nc").exists(), "refused before measuring"
+
+
+def test_plot_replaces_its_own_figure_with_overwrite(work):
+    out = work / "maps.png"
+    assert cli("plot", work / "fields.nc", "--out", out).status == 0
+    first = out.read_bytes()
+    assert first.startswith(b"\x89PNG")
+    assert cli("plot", work / "fields.nc", "--out", out, "--vars", "phi", "--overwrite").status == 0
+    assert out.read_bytes() != first and out.read_bytes().startswith(b"\x89PNG")
+    assert not list(work.glob("maps.png.*")), "no temporary left"

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from ...errors import InputError
+from ...errors import InputError, MissingInputError, OutputExistsError
 from ...model.container import Container
 from ..runfile import RunWriter
 from .container_of import container_from_contacts, container_from_planes
@@ -80,6 +80,21 @@ def _container_for(container, script, first: list, notes: list) -> Container | N
     return None
 
 
+def _check_output(out: Path, overwrite: bool) -> None:
+    """The run file to write: not a folder, in a folder that exists, over an existing file only with
+    ``overwrite`` and then only a run file."""
+    from ..runfile.schema import check_replaceable  # noqa: PLC0415
+
+    if out.is_dir():
+        raise InputError(f"--out {out} is a directory; give a file name for the run (e.g. {out}/run.h5)")
+    if not out.parent.is_dir():
+        raise MissingInputError(f"--out {out}: the folder {out.parent} does not exist; create it first")
+    if out.exists():
+        if not overwrite:
+            raise OutputExistsError(f"--out {out} exists; choose another name or pass --overwrite")
+        check_replaceable(str(out))
+
+
 def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None, skip_bad: bool = False,
                overwrite: bool = False, precision: str = "mixed", progress: bool = False,
                source: str = "lammps", liggghts: dict | None = None, script=None, variables: dict | None = None,
@@ -103,6 +118,7 @@ def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None,
     if liggghts and source != "liggghts":
         raise InputError(f"{', '.join(sorted(liggghts))}: options of LIGGGHTS's pair/gran/local dumps, not of {source}")
     out = Path(out)
+    _check_output(out, overwrite)  # before any dump is read
     files = dump_files(particles)
     pair_files = None if pairs is None else dump_files(pairs)
     skipped: list[str] | None = [] if skip_bad else None

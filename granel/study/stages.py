@@ -174,13 +174,23 @@ class StageStore:
         self.root.mkdir(parents=True, exist_ok=True)
 
     def _manifest(self, folder: Path) -> dict | None:
+        """The stage's manifest, checked: None when there is none; RunFileError when it is damaged (not
+        JSON, or without its digest and products' sizes and SHA-256s)."""
         try:
-            return json.loads((folder / MANIFEST).read_text())
+            record = json.loads((folder / MANIFEST).read_text())
         except FileNotFoundError:
             return None
         except (OSError, ValueError) as exc:
             raise RunFileError(f"{folder / MANIFEST}: the stage's manifest cannot be read ({exc}); delete the "
                                "folder to run the stage again") from None
+        products = record.get("products") if isinstance(record, dict) else None
+        if not (isinstance(record, dict) and isinstance(record.get("digest"), str) and isinstance(products, dict)
+                and all(isinstance(name, str) and isinstance(r, dict) and type(r.get("size")) is int
+                        and isinstance(r.get("sha256"), str) for name, r in products.items())
+                and isinstance(record.get("seconds", 0.0), (int, float))):
+            raise RunFileError(f"{folder / MANIFEST}: the stage's manifest is damaged (its digest or products are "
+                               "not recorded as granel writes them); delete the folder to run the stage again")
+        return record
 
     def _intact(self, folder: Path, manifest: dict) -> bool:
         for name, record in manifest.get("products", {}).items():
@@ -222,7 +232,14 @@ class StageStore:
             raise InputError(f"stage name {name!r}: expected a plain folder name")
         folder = self.root / name
         digest = inputs_digest(inputs)
-        manifest = self._manifest(folder) if folder.is_dir() else None
+        try:
+            manifest = self._manifest(folder) if folder.is_dir() else None
+        except RunFileError:
+            if keep and not (redo or force):  # hours of work: never cleared because its record is damaged
+                raise StaleStageError(f"{folder}: the manifest of the stage {name} is damaged, and the stage is "
+                                      f"kept, not remade: run again with --redo {name} (the old folder moves to "
+                                      f"{self.root / SUPERSEDED}/), or move {folder} away yourself") from None
+            manifest = None  # a stage that is cheap to remake: remade
         if not force and manifest is not None and manifest.get("digest") == digest and self._intact(folder, manifest):
             return StageResult(name, folder, tuple(manifest["products"]), digest, True, 0.0,
                                float(manifest.get("seconds", 0.0)), _products_sha256(manifest["products"]))
@@ -288,10 +305,10 @@ def _products_sha256(records: dict) -> str:
 
 def _read_started(path: Path) -> dict:
     """The digest (and, since granel recorded them, the inputs and version) a stage was started with."""
-    text = path.read_text().strip()
+    text = path.read_bytes().decode("utf-8", errors="replace").strip()
     try:
         record = json.loads(text)
-        if isinstance(record, dict) and "digest" in record:
+        if isinstance(record, dict) and isinstance(record.get("digest"), str):
             return record
     except ValueError:
         pass

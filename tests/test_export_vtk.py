@@ -92,6 +92,19 @@ def test_an_earlier_export_is_replaced_only_with_overwrite_and_leaves_no_stale_s
     assert (out / "notes.txt").read_text() == "mine", "nothing but the export's own files is removed"
 
 
+def test_the_export_says_what_it_was_made_from(measured):
+    import json
+
+    import xarray as xr
+
+    record = json.loads((measured / "vtk" / "export.json").read_text())
+    with xr.open_dataset(measured / "f.nc") as ds:
+        assert record["run"]["run_index_sha256"] == ds.attrs["run_index_sha256"]
+        assert record["run"]["run_frames"] == np.atleast_1d(ds.attrs["run_frames"]).tolist()
+    assert record["fields_file"].endswith("f.nc") and record["tracers_file"].endswith("t.nc")
+    assert "+" in record["granel_version"]
+
+
 def test_tracers_of_other_fields_are_refused_before_anything_is_written(measured, tmp_path, capsys):
     """Tracers followed through another run, or through fields of other frames, are refused (exit 2) and
     nothing is written."""

@@ -158,10 +158,24 @@ def open_products(key: str, label: str, study_time: float | None, files: FlowFil
 
     from ..files.fields import load_fields
 
-    return FlowData(key=key, label=label, study_time=study_time, run=files.open(),
-                    cells=load_fields(measured.path("cells.nc")), boxes=load_fields(measured.path("boxes.nc")),
-                    tracers=xr.load_dataset(tracked.path("tracers.nc")), pusher=pusher, protocol=files.protocol,
-                    steady_times=files.steady_times)
+    from ..errors import RunFileError
+    from ..files.fields import check_fields_match_run
+
+    run = files.open()
+    cells, boxes = load_fields(measured.path("cells.nc")), load_fields(measured.path("boxes.nc"))
+    try:  # the products prove they are of this run: its run_id, its frames' index and its particles
+        check_fields_match_run(cells, run, str(measured.path("cells.nc")))
+        check_fields_match_run(boxes, run, str(measured.path("boxes.nc")))
+        tracers = xr.load_dataset(tracked.path("tracers.nc"))
+        tracer_run = str(tracers.attrs.get("run_id", "") or "")
+        if tracer_run and run.run_id and tracer_run != run.run_id:
+            raise RunFileError(f"{tracked.path('tracers.nc')} followed run {tracer_run}, not {run.path} (run_id "
+                               f"{run.run_id}); redo the tracers stage")
+    except BaseException:
+        run.close()
+        raise
+    return FlowData(key=key, label=label, study_time=study_time, run=run, cells=cells, boxes=boxes, tracers=tracers,
+                    pusher=pusher, protocol=files.protocol, steady_times=files.steady_times)
 
 
 def simulated_files(sim: StageResult) -> FlowFiles:

@@ -165,3 +165,25 @@ def test_fields_of_a_run_with_the_same_index_but_other_particles_are_refused(wor
     outcome = cli("tracers", twin, "--fields", fields, "--out", work / "t.nc", "-q")
     assert_refused(outcome, "other particles")
     assert cli("tracers", work / "run.h5", "--fields", fields, "--out", work / "t2.nc", "-q").status == 0
+
+
+def test_a_reproduction_never_analyses_fields_of_another_run(work, assets):
+    """The analysis opens each flow's run with its measured stage: cells of another run (same times and
+    counts, other particles) are refused, not analysed as this run's."""
+    from granel.study.stages import StageResult
+    from granel.study.steps import FlowFiles, open_products
+
+    folder = work / "measure"
+    folder.mkdir()
+    for name in ("cells.nc", "boxes.nc"):
+        shutil.copy(work / assets["foreign_fields"].name, folder / name)
+    measured = StageResult("measure-x", folder, ("cells.nc", "boxes.nc"), "d", True, 0.0, 0.0)
+    tracked = StageResult("tracers-x", folder, ("tracers.nc",), "d", True, 0.0, 0.0)
+    with pytest.raises(RunFileError, match="other particles|another run"):
+        open_products("x", "x", None, FlowFiles(work / "run.h5", "drain"), measured, tracked)
+    for name in ("cells.nc", "boxes.nc"):  # the run's own fields are opened
+        shutil.copy(work / "fields.nc", folder / name)
+    cli_ok = cli("tracers", work / "run.h5", "--fields", work / "fields.nc", "--out", folder / "tracers.nc", "-q")
+    assert cli_ok.status == 0, cli_ok.stderr
+    flow = open_products("x", "x", None, FlowFiles(work / "run.h5", "drain"), measured, tracked)
+    flow.close()

@@ -8,6 +8,8 @@
   units and descriptions are in ``DIR/fields_units.json`` and in a comment
   of the ``.pvd``;
 * ``DIR/fields.pvd``: the collection, with each record's time (tau);
+* ``DIR/export.json``: what the export was made from (the fields file, the
+  run it was measured from: run_id, frames, digests; the tracers file).
 * ``DIR/tracers_NNNN.vtp`` and ``DIR/tracers.pvd`` (with ``--tracers``): the
   tracers' paths up to each snapshot as polylines in the x-z plane at the
   cell's y centre, their fields as point data.
@@ -18,6 +20,7 @@ of cells: they are refused with that reason.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -120,6 +123,19 @@ def _check_same_run(fields, tracers, name) -> None:
                          "tau): they were followed through other fields; give the tracers made from these")
 
 
+def _provenance(ds, fields, tracers) -> dict:
+    """What the export was made from (DIR/export.json): the fields file and the run it was measured from
+    (run_id, frames in record order, index and particle digests), the tracers file, granel's version."""
+    from ...code_version import code_version  # noqa: PLC0415
+
+    keys = ("run_file", "run_id", "run_frames", "run_index_sha256", "run_particles_sha256")
+    run = {k: (np.asarray(ds.attrs[k]).tolist() if k == "run_frames" else str(ds.attrs[k])) for k in keys
+           if k in ds.attrs}
+    return {"fields_file": None if not isinstance(fields, (str, os.PathLike)) else os.path.abspath(fields),
+            "run": run, "tracers_file": None if not isinstance(tracers, (str, os.PathLike)) else os.path.abspath(tracers),
+            "granel_version": code_version()}
+
+
 def xml_comment(text: str) -> str:
     """``text`` safe inside ``<!-- -->``: no ``--`` (which ends no comment but makes the XML invalid), no
     trailing ``-``, no characters XML forbids."""
@@ -204,7 +220,7 @@ def _write_tracers(folder: Path, tracers, y: float) -> list[tuple[float, Path]]:
 
 
 #: the files an export writes into its folder (an earlier export's are what --overwrite removes first)
-EXPORT_PATTERNS = ("fields_*.vtr", "fields.pvd", "fields_units.json", "tracers_*.vtp", "tracers.pvd")
+EXPORT_PATTERNS = ("fields_*.vtr", "fields.pvd", "fields_units.json", "tracers_*.vtp", "tracers.pvd", "export.json")
 
 
 def _earlier_export(out: Path) -> list[Path]:
@@ -251,6 +267,7 @@ def fields_to_vtk(fields, out, tracers=None, overwrite: bool = False) -> list[Pa
     (out / "fields_units.json").write_text(json.dumps(
         {n: {"units": v.attrs.get("units", ""), "description": v.attrs.get("long_name", "")}
          for n, v in ds.data_vars.items() if v.dims[:4] == ("time", "x", "y", "z")}, indent=1))
+    (out / "export.json").write_text(json.dumps(_provenance(ds, fields, tracers), indent=1))
     if tracers is not None:
         tr = xr.open_dataset(tracers) if not isinstance(tracers, xr.Dataset) else tracers
         try:

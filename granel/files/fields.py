@@ -183,6 +183,21 @@ def check_replaceable_netcdf(path, source: str) -> None:
                                 "such files, so choose another output file")
 
 
+#: what netCDF4 and HDF5 raise on a damaged file (a flipped byte in an attribute is an AttributeError)
+NETCDF_ERRORS = (OSError, ValueError, RuntimeError, KeyError, AttributeError, IndexError, TypeError)
+
+
+def read_netcdf(path, what: str, fix: str) -> xr.Dataset:
+    """The netCDF file ``path`` read whole into memory; RunFileError naming it (``what``) and the fix
+    when it cannot be read."""
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as lazy:
+            return lazy.load()
+    except NETCDF_ERRORS as exc:
+        raise RunFileError(f"{path}: cannot read it as a netCDF {what} ({type(exc).__name__}: {exc}); "
+                           f"it is damaged or not a {what}; {fix}") from None
+
+
 def load_fields(path) -> xr.Dataset:
     """Read a fields file written by ``granel measure`` (into memory, with xarray).
 
@@ -199,12 +214,7 @@ def load_fields(path) -> xr.Dataset:
         magic = f.read(8)
     if not (magic.startswith(b"CDF") or magic == b"\x89HDF\r\n\x1a\n"):
         raise RunFileError(f"{path}: not a netCDF file, so not a fields file (granel measure writes them)")
-    try:
-        with xr.open_dataset(path, engine="netcdf4") as lazy:
-            ds = lazy.load()
-    except (OSError, ValueError, RuntimeError, KeyError) as exc:
-        raise RunFileError(f"{path}: cannot read it as a netCDF fields file ({type(exc).__name__}: {exc}); "
-                           "it is damaged or not a fields file; measure the run again") from None
+    ds = read_netcdf(path, "fields file", "measure the run again")
     if ds.attrs.get("source") == SOURCE and int(ds.attrs.get("complete", 1)) != 1:
         raise RunFileError(f"{path} is the partial file of an interrupted measurement ({ds.sizes.get('time', 0)} "
                            "records); measure the run again, or open it with xarray directly to look at them")

@@ -173,3 +173,16 @@ def test_fuzz_exports_of_damaged_fields(work, how):
         assert outcome.value["granel"], outcome.value
     else:
         assert outcome.status == 0, (outcome.status, outcome.stderr)
+
+
+def test_a_fields_file_with_a_damaged_attribute_is_one_error(work):
+    """Found by the long hunt (GRANEL_FUZZ_EXAMPLES=400): a byte flipped in the fields file's header
+    (offset 1/128 of its size) made netCDF4 raise AttributeError ("Can't open HDF5 attribute"), a
+    traceback; now one RunFileError for the fields and the tracers files alike."""
+    size = os.path.getsize(work / "fields.nc")
+    damaged = flip_byte(work / "fields.nc", work / "damaged.nc", int(0.0078125 * size))
+    out = work / "out"
+    out.mkdir()
+    outcome = isolated(_export, str(damaged), str(work / "run.h5"), str(out), timeout=60)
+    assert_no_traceback(outcome)
+    assert outcome.value["granel"] and "cannot read it as a netCDF fields file" in outcome.value["message"]

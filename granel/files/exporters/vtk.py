@@ -88,19 +88,6 @@ def _write_grid(path: Path, edges, arrays: dict) -> Path:
     return Path(w.getFileName())
 
 
-class _borrowed:
-    """A Dataset the caller owns, in a ``with`` that does not close it."""
-
-    def __init__(self, ds):
-        self.ds = ds
-
-    def __enter__(self):
-        return self.ds
-
-    def __exit__(self, *exc):
-        return False
-
-
 def _check_same_run(fields, tracers, name) -> None:
     """Refuse tracers that were not followed through these fields: another run (``run_id``), or times the
     fields do not hold (tracers read the fields of every snapshot they visit)."""
@@ -241,9 +228,13 @@ def fields_to_vtk(fields, out, tracers=None, overwrite: bool = False) -> list[Pa
     from ..fields import load_fields  # noqa: PLC0415
 
     ds = load_fields(fields) if not isinstance(fields, xr.Dataset) else fields
-    if tracers is not None:  # refused before anything is written
-        with (xr.open_dataset(tracers) if not isinstance(tracers, xr.Dataset) else _borrowed(tracers)) as tr:
-            _check_same_run(ds, tr, tracers)
+    name = tracers
+    if tracers is not None:  # read, and refused, before anything is written
+        from ..fields import read_netcdf  # noqa: PLC0415
+
+        tracers = (tracers if isinstance(tracers, xr.Dataset) else
+                                  read_netcdf(tracers, "tracers file", "run granel tracers again"))
+        _check_same_run(ds, tracers, name)
     out = Path(out)
     earlier = _earlier_export(out)
     if earlier and not overwrite:
@@ -267,14 +258,9 @@ def fields_to_vtk(fields, out, tracers=None, overwrite: bool = False) -> list[Pa
     (out / "fields_units.json").write_text(json.dumps(
         {n: {"units": v.attrs.get("units", ""), "description": v.attrs.get("long_name", "")}
          for n, v in ds.data_vars.items() if v.dims[:4] == ("time", "x", "y", "z")}, indent=1))
-    (out / "export.json").write_text(json.dumps(_provenance(ds, fields, tracers), indent=1))
+    (out / "export.json").write_text(json.dumps(_provenance(ds, fields, name), indent=1))
     if tracers is not None:
-        tr = xr.open_dataset(tracers) if not isinstance(tracers, xr.Dataset) else tracers
-        try:
-            tracer_entries = _write_tracers(out, tr, float(ds.y.values[0]) if ds.sizes.get("y", 0) else 0.0)
-        finally:
-            if not isinstance(tracers, xr.Dataset):
-                tr.close()
+        tracer_entries = _write_tracers(out, tracers, float(ds.y.values[0]) if ds.sizes.get("y", 0) else 0.0)
         written += [p for _, p in tracer_entries]
         collections.append(_write_pvd(out / "tracers.pvd", tracer_entries, "granel tracers, time in tau"))
     return written + collections

@@ -13,16 +13,25 @@ MAX_CELLS_PER_PARTICLE = 8
 def cell_grid(x: np.ndarray, radius: np.ndarray, half_width: float, period: float, skin: float):
     """(lo, inv_cell, n_cells, cut) for particles ``x``: cells at least ``cut`` = 2 R_max + skin wide;
     y periodic (one column when the period holds fewer than 3 cells)."""
-    cut = 2.0 * float(radius.max(initial=0.5)) + skin
-    xlo = min(-half_width, float(x[:, 0].min(initial=0.0))) - 1e-9
-    xhi = max(half_width, float(x[:, 0].max(initial=0.0))) + 1e-9
-    zlo = float(x[:, 2].min(initial=0.0)) - 1e-9
-    zhi = float(x[:, 2].max(initial=0.0)) + 1e-9
+    return grid_from_extent(float(x[:, 0].min(initial=0.0)), float(x[:, 0].max(initial=0.0)),
+                            float(x[:, 2].min(initial=0.0)), float(x[:, 2].max(initial=0.0)),
+                            float(radius.max(initial=0.5)), len(x), half_width, period, skin)
+
+
+def grid_from_extent(xmin: float, xmax: float, zmin: float, zmax: float, rmax: float, n: int, half_width: float,
+                     period: float, skin: float):
+    """:func:`cell_grid` from the particles' extent (the x and z ranges, each including 0, and the largest
+    radius, at least 0.5) and their number: what the GPU reads back to shape the grid."""
+    cut = 2.0 * rmax + skin
+    xlo = min(-half_width, xmin) - 1e-9
+    xhi = max(half_width, xmax) + 1e-9
+    zlo = zmin - 1e-9
+    zhi = zmax + 1e-9
     nx = max(1, int((xhi - xlo) / cut))
     ny = int(period / cut)
     ny = ny if ny >= 3 else 1
     nz = max(1, int((zhi - zlo) / cut))
-    limit = MAX_CELLS_PER_PARTICLE * max(len(x), 1) + 64
+    limit = MAX_CELLS_PER_PARTICLE * max(n, 1) + 64
     if nx * ny * nz > limit:
         nz = max(1, limit // (nx * ny))
     lo = np.array([xlo, 0.0, zlo])

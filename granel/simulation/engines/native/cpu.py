@@ -26,7 +26,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from . import physics
+from . import neighbours, physics
 
 # The engine launches a few short parallel loops per time step, so the cost of waking the threads
 # matters: OpenMP's layer takes 4 us per loop on this project's 2-core machine, TBB's 107 us (which
@@ -46,6 +46,11 @@ wall_contact = _physics.wall_contact
 wall_gap = _physics.wall_gap
 nve_sphere = _physics.nve_sphere
 minimum_image = _physics.minimum_image
+_rules = neighbours.compiled(_jit)  # the list rules, the GPU's too (cuda_lists.py): the same lists
+cell_coords = _rules.cell_coords
+neighbour_cell = _rules.neighbour_cell
+listed = _rules.listed
+carried_history = _rules.carried_history
 
 MOBILE, FROZEN, MOVING = 0, 1, 2
 
@@ -285,11 +290,8 @@ def kinetic_energy(v, mass):
 @numba.njit(cache=True, error_model="numpy")
 def _cell_of(x, i, lo, inv_cell, n_cells, period):
     """Grid cell (cx, cy, cz) of particle i, y wrapped into the period, clamped to the grid."""
-    y = x[i, 1] - period * np.floor(x[i, 1] / period)
-    cx = min(max(int((x[i, 0] - lo[0]) * inv_cell[0]), 0), n_cells[0] - 1)
-    cy = min(max(int(y * inv_cell[1]), 0), n_cells[1] - 1)
-    cz = min(max(int((x[i, 2] - lo[2]) * inv_cell[2]), 0), n_cells[2] - 1)
-    return cx, cy, cz
+    return cell_coords(x[i, 0], x[i, 1], x[i, 2], lo[0], lo[2], inv_cell[0], inv_cell[1], inv_cell[2], n_cells[0],
+                       n_cells[1], n_cells[2], period)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -317,51 +319,10 @@ def sort_into_cells(x, lo, inv_cell, n_cells, period):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
-    nx, ny, nz = n_cells[0], n_cells[1], n_cells[2]
-    cx, cy, cz = _cell_of(x, i, lo, inv_cell, n_cells, period)
-    cells = np.empty(27, np.int64)
-    m = 0
-    for oz in range(-1, 2):
-        z = cz + oz
-        if z < 0 or z >= nz:
-            continue
-        for oy in range(-1, 2):
-            if ny < 3 and oy != 0:
-                continue
-            yy = (cy + oy) % ny
-            for ox in range(-1, 2):
-                xx = cx + ox
-                if xx < 0 or xx >= nx:
-                    continue
-                cells[m] = (z * ny + yy) * nx + xx
-                m += 1
-    return cells[:m]
-
-
-@numba.njit(cache=True, error_model="numpy")
 def _listed(x, radius, i, j, period, skin):
     """Whether j belongs in i's neighbour list: closer than R_i + R_j + skin (minimum image in y)."""
-    dx = x[i, 0] - x[j, 0]
-    dy = minimum_image(x[i, 1] - x[j, 1], period)
-    dz = x[i, 2] - x[j, 2]
-    cut = radius[i] + radius[j] + skin
-    return dx * dx + dy * dy + dz * dz < cut * cut
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _carried_history(partner_id, p_old, old_pair_start, old_pair_j, old_hist, old_rev_start, old_rev_pair,
-                     old_owner, old_ids):
-    """The history the old lists held for the pair of old row ``p_old`` with ``partner_id`` (negated when
-    the partner owned it there); zero for a pair they did not hold."""
-    for q in range(old_pair_start[p_old], old_pair_start[p_old + 1]):
-        if old_ids[old_pair_j[q]] == partner_id:
-            return old_hist[q, 0], old_hist[q, 1], old_hist[q, 2]
-    for r in range(old_rev_start[p_old], old_rev_start[p_old + 1]):
-        q = old_rev_pair[r]
-        if old_ids[old_owner[q]] == partner_id:
-            return -old_hist[q, 0], -old_hist[q, 1], -old_hist[q, 2]
-    return 0.0, 0.0, 0.0
+    return listed(x[i, 0] - x[j, 0], minimum_image(x[i, 1] - x[j, 1], period), x[i, 2] - x[j, 2], radius[i],
+                  radius[j], skin)
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -369,7 +330,11 @@ def count_neighbours(x, radius, lo, inv_cell, n_cells, period, skin, cell_start,
     """Partners j > i closer than R_i + R_j + skin, per particle (particles in cell order)."""
     for i in prange(x.shape[0]):
         count = 0
-        for c in _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
+        cx, cy, cz = _cell_of(x, i, lo, inv_cell, n_cells, period)
+        for k in range(27):
+            c = neighbour_cell(k, cx, cy, cz, n_cells[0], n_cells[1], n_cells[2])
+            if c < 0:
+                continue
             for j in range(max(cell_start[c], i + 1), cell_start[c + 1]):
                 if _listed(x, radius, i, j, period, skin):
                     count += 1
@@ -385,14 +350,18 @@ def fill_neighbours(x, radius, ids, lo, inv_cell, n_cells, period, skin, cell_st
     for i in prange(x.shape[0]):
         m = pair_start[i]
         p_old = old_row[i]
-        for c in _neighbour_cells(x, i, lo, inv_cell, n_cells, period):
+        cx, cy, cz = _cell_of(x, i, lo, inv_cell, n_cells, period)
+        for k in range(27):
+            c = neighbour_cell(k, cx, cy, cz, n_cells[0], n_cells[1], n_cells[2])
+            if c < 0:
+                continue
             for j in range(max(cell_start[c], i + 1), cell_start[c + 1]):
                 if not _listed(x, radius, i, j, period, skin):
                     continue
                 pair_j[m] = j
                 h1, h2, h3 = 0.0, 0.0, 0.0
                 if p_old >= 0:
-                    h1, h2, h3 = _carried_history(ids[j], p_old, old_pair_start, old_pair_j, old_hist,
+                    h1, h2, h3 = carried_history(ids[j], p_old, old_pair_start, old_pair_j, old_hist,
                                                   old_rev_start, old_rev_pair, old_owner, old_ids)
                 hist[m, 0] = h1
                 hist[m, 1] = h2

@@ -6,9 +6,13 @@ force evaluation is two kernels: each pair once, by the thread of its lower
 row (force, torque term, history), then each particle gathers its partners'
 pairs, gravity and walls in a fixed order and integrates; no floating-point
 atomics, so a run is bitwise reproducible on one device. Neighbour lists
-are rebuilt on the host (the CPU's :func:`.cpu_backend.rebuild_lists`, the
-same lists), the state going down and up around it; everything else stays
-on the GPU between :meth:`CudaKernels.download` calls.
+are rebuilt on the GPU (:mod:`.cuda_lists`: the CPU's algorithm and rules,
+the same lists), so the state stays there between the engine's host
+operations (insertion, deletion, groups, snapshots, checkpoints: the
+:meth:`CudaKernels.download` calls). :attr:`CudaKernels.transfers` counts
+the bytes that cross: ``state`` (whole arrays, at those operations) and
+``control`` (the rebuild's extent and pair count, the per-step "moved"
+flag, the kinetic energy's block sums).
 
 Runs under numba-cuda's simulator (``NUMBA_ENABLE_CUDASIM=1``), slowly, on
 any machine: ``tests/native/test_cuda_simulator.py``.
@@ -18,11 +22,12 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from ....errors import EngineUnavailableError
 from . import physics
-from .cpu_backend import rebuild_lists
+from .cuda_lists import BLOCK, rebuild_on_device
 
 try:
     from numba import cuda
@@ -210,9 +215,36 @@ def _kick_drift_kernel(x, v, omega, f, torque, radius, mass, kind, vhold, x_buil
 
 
 #: arrays of the state that live on the GPU between downloads
-_DEVICE = ("x", "v", "omega", "f", "torque", "radius", "mass", "kind", "vhold", "whist", "wforce", "wtouch", "x_built",
-           "pair_start", "pair_j", "hist", "pforce", "ptorque", "ptouch", "rev_start", "rev_pair", "params", "wall_geom",
-           "wall_active")
+_DEVICE = ("ids", "x", "v", "omega", "f", "torque", "radius", "mass", "kind", "vhold", "whist", "wforce", "wtouch",
+           "list_row", "x_built", "pair_start", "pair_j", "hist", "pforce", "ptorque", "ptouch", "rev_start", "rev_pair",
+           "owner", "list_ids", "params", "wall_geom", "wall_active")
+
+
+@cuda.jit
+def _clear_flag(flag):
+    if cuda.grid(1) == 0:
+        flag[0] = 0
+
+
+@cuda.jit
+def _kinetic_blocks(v, mass, partial):
+    """Each block's kinetic energy (a tree sum in shared memory, the same order every run)."""
+    tmp = cuda.shared.array(BLOCK, numba.float64)
+    t = cuda.threadIdx.x
+    i = cuda.blockIdx.x * BLOCK + t
+    e = 0.0
+    if i < v.shape[0]:
+        e = 0.5 * mass[i] * (v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2])
+    tmp[t] = e
+    cuda.syncthreads()
+    half = BLOCK // 2
+    while half > 0:
+        if t < half:
+            tmp[t] += tmp[t + half]
+        cuda.syncthreads()
+        half //= 2
+    if t == 0:
+        partial[cuda.blockIdx.x] = tmp[0]
 
 
 class CudaKernels:
@@ -227,28 +259,36 @@ class CudaKernels:
         self.d = {}
         self.host_stale = False  # the GPU holds a newer state than the host arrays
         self.moved = cuda.to_device(np.zeros(1, np.int32))
+        #: bytes copied between host and GPU: whole state arrays, and the few numbers the loop reads
+        self.transfers = {"state": 0, "control": 0}
 
     def describe(self) -> dict:
         name = getattr(self.gpu, "name", b"simulator")
         return {"gpu": name.decode() if isinstance(name, bytes) else str(name)}
 
     def upload(self, s):
-        self.d = {k: cuda.to_device(np.ascontiguousarray(getattr(s, k))) for k in _DEVICE}
+        arrays = {k: np.ascontiguousarray(getattr(s, k)) for k in _DEVICE}
+        self.d = {k: cuda.to_device(a) for k, a in arrays.items()}
+        self.transfers["state"] += sum(a.nbytes for a in arrays.values())
         self.host_stale = False
 
     def download(self, s):
         if self.host_stale:
             for k in _DEVICE:
                 setattr(s, k, self.d[k].copy_to_host())
+                self.transfers["state"] += getattr(s, k).nbytes
             self.host_stale = False
 
     def release(self):
         self.d = {}
 
     def rebuild(self, s):
-        self.download(s)
-        rebuild_lists(s)
-        self.upload(s)
+        """The lists rebuilt on the GPU (:func:`.cuda_lists.rebuild_on_device`); the host's copy is then
+        out of date until the next download."""
+        if s.n == 0:
+            return
+        rebuild_on_device(self.d, s.n, s.skin, float(s.params[9]), float(s.wall_geom[0, 2]), self.transfers)
+        self.host_stale = True
 
     def _grid(self, n):
         return (max(1, math.ceil(n / _THREADS)), _THREADS)
@@ -269,8 +309,9 @@ class CudaKernels:
 
     def _moved(self) -> bool:
         flag = int(self.moved.copy_to_host()[0])
+        self.transfers["control"] += 4
         if flag:
-            self.moved.copy_to_device(np.zeros(1, np.int32))
+            _clear_flag[1, 1](self.moved)
         return bool(flag)
 
     def evaluate(self, s, update: bool):
@@ -300,5 +341,13 @@ class CudaKernels:
         return rebuilds
 
     def kinetic_energy(self, s) -> float:
-        self.download(s)
-        return float(0.5 * np.sum(s.mass * np.einsum("ij,ij->i", s.v, s.v))) if s.n else 0.0
+        """Summed on the GPU per block, the blocks' sums added on the host in order: the same value every
+        run, without moving the state."""
+        if s.n == 0:
+            return 0.0
+        blocks = math.ceil(s.n / BLOCK)
+        partial = cuda.device_array(blocks, np.float64)
+        _kinetic_blocks[blocks, BLOCK](self.d["v"], self.d["mass"], partial)
+        sums = partial.copy_to_host()
+        self.transfers["control"] += sums.nbytes
+        return float(np.sum(sums))

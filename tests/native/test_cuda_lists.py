@@ -103,10 +103,16 @@ SCAN = '''
 '''
 
 
-@pytest.mark.slow
-def test_the_prefix_sum_is_exact_across_blocks():
-    """Lengths around one block and past 256 blocks (two levels of block sums). Slow under the simulator."""
-    assert _child(SCAN, timeout=1800)["bad"] == []
+def test_the_prefix_sum_is_exact_across_levels_of_block_sums():
+    """Blocks of 4 threads (the simulator reads the block size when a kernel runs, so it can be made small
+    here; a GPU compiles it in): 3 to 100 values need up to three levels of block sums, which at 256
+    threads means over 65,536 values, too slow to simulate. This found a launch whose argument launched
+    the same kernel (the simulator keeps one launch configuration per kernel)."""
+    code = SCAN.replace("from granel.simulation.engines.native.cuda_lists import exclusive_scan",
+                        "import granel.simulation.engines.native.cuda_lists as cl\n    cl.BLOCK = 4\n"
+                        "    exclusive_scan = cl.exclusive_scan")
+    code = code.replace("(0, 1, 5, 255, 256, 257, 1000, 66000)", "(3, 4, 5, 16, 17, 20, 64, 65, 100)")
+    assert _child(code)["bad"] == []
 
 
 def test_the_prefix_sum_is_exact_on_a_few_blocks():

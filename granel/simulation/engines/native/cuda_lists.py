@@ -100,7 +100,8 @@ def _inclusive_scan(values):
     sums = cuda.device_array(blocks, np.int64)
     _block_scan[blocks, BLOCK](values, inclusive, sums)
     if blocks > 1:
-        _add_block_offsets[_grid(n)](inclusive, _inclusive_scan(sums))
+        scanned = _inclusive_scan(sums)  # first: an argument that launches kernels itself is not safe under
+        _add_block_offsets[_grid(n)](inclusive, scanned)  # the simulator, whose launch config is per kernel
     return inclusive
 
 
@@ -330,7 +331,8 @@ def rebuild_on_device(d: dict, n: int, skin: float, period: float, half_width: f
     _cells[grid](x, *args, cell, counts)
     cell_start = exclusive_scan(counts)
     order = cuda.device_array(n, np.int64)
-    _place[grid](cell, cell_start, _zeros((n_total,), np.int64), order)
+    fill = _zeros((n_total,), np.int64)
+    _place[grid](cell, cell_start, fill, order)
     _sort_ranges[_grid(n_total)](cell_start, order)
     old = (d["pair_start"], d["pair_j"], d["hist"], d["rev_start"], d["rev_pair"], d["owner"], d["list_ids"])
     for name in PER_PARTICLE:
@@ -350,19 +352,18 @@ def rebuild_on_device(d: dict, n: int, skin: float, period: float, half_width: f
     _owners[grid](pair_start, pair_j, owner, rev_counts)
     rev_start = exclusive_scan(rev_counts)
     rev_pair = cuda.device_array(n_pairs, np.int64)
-    _place[_grid(n_pairs)](pair_j, rev_start, _zeros((n,), np.int64), rev_pair)
+    fill = _zeros((n,), np.int64)
+    _place[_grid(n_pairs)](pair_j, rev_start, fill, rev_pair)
     _sort_ranges[grid](rev_start, rev_pair)
     ptouch = cuda.device_array(n_pairs, np.bool_)
     _touched[_grid(n_pairs)](hist, ptouch)
+    pforce, ptorque = _zeros((n_pairs, 3), np.float64), _zeros((n_pairs, 3), np.float64)
     d.update(pair_start=pair_start, pair_j=pair_j, hist=hist, rev_start=rev_start, rev_pair=rev_pair, owner=owner,
-             ptouch=ptouch, pforce=_zeros((n_pairs, 3), np.float64), ptorque=_zeros((n_pairs, 3), np.float64))
-    list_ids = cuda.device_array(n, np.int64)
-    _take1[grid](d["ids"], _arange_of(n), list_ids)
-    d["list_ids"] = list_ids
-    rows = cuda.device_array(n, np.int64)
-    _arange[grid](rows)
+             ptouch=ptouch, pforce=pforce, ptorque=ptorque)
+    rows = _arange_of(n)
+    d["list_ids"] = _taken(d["ids"], rows)  # copies (the identity permutation)
+    d["x_built"] = _taken(x, rows)
     d["list_row"] = rows
-    d["x_built"] = _taken(x, _arange_of(n))
 
 
 def _arange_of(n):

@@ -238,15 +238,16 @@ def evaluate_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, p
     pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update,
                 f, torque)
     gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque, ptouch, whist,
-                  wall_geom, wall_active, params, update, wforce, wtouch, f, torque, 0, f, f, 0.0)
+                  wall_geom, wall_active, params, update, wforce, wtouch, f, torque, np.int64(0), f, f, 0.0)  # int64, not
+    # the literal 0, so that gather_forces compiles once for both callers (a literal is a type of its own)
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")  # once per advance: not worth parallel's compile time (0.85 s)
 def kick_drift(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt, half_skin_sq):
     """The first half kick and drift of a step (from a full-step state); returns how many particles have
     moved more than half the skin since the lists were built."""
     moved = 0
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         moved += _integrate_one(i, x, v, omega, f, torque, radius, mass, kind, vhold, x_built, dt, False, True,
                                 half_skin_sq)
     return moved
@@ -258,11 +259,12 @@ def _steps(x, v, omega, f, torque, radius, mass, kind, vhold, x_built, pair_star
     """Force evaluations each followed by the next step's drift, from a drifted state: after step k's
     forces, the final kick of k and the kick and drift of k + 1 (the last step: its final kick only).
     Stops after a drift that needs new lists; returns (force evaluations done, lists needed)."""
+    update = np.bool_(True)  # typed bool, not the literal True: the passes compile once, shared with evaluate_forces
     for k in range(n_steps):
-        pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, True,
+        pair_forces(x, v, omega, radius, mass, kind, pair_start, pair_j, hist, pforce, ptorque, ptouch, params, update,
                     f, torque)
         moved = gather_forces(x, v, omega, radius, mass, kind, pair_start, rev_start, rev_pair, pforce, ptorque,
-                              ptouch, whist, wall_geom, wall_active, params, True, wforce, wtouch, f, torque,
+                              ptouch, whist, wall_geom, wall_active, params, update, wforce, wtouch, f, torque,
                               1 if k == n_steps - 1 else 2, vhold, x_built, half_skin_sq)
         if moved and k < n_steps - 1:
             return k + 1, True
@@ -279,10 +281,12 @@ def advance_block(s, n_steps: int) -> tuple[int, bool]:
     return int(k), bool(rebuild)
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def kinetic_energy(v, mass):
+    """Summed in particle order: the same value for any number of threads (a parallel reduction's order
+    would depend on them), and once per chunk, so not worth parallel's compile time."""
     total = 0.0
-    for i in prange(v.shape[0]):
+    for i in range(v.shape[0]):
         total += 0.5 * mass[i] * (v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2])
     return total
 

@@ -28,7 +28,8 @@ def _add(p, pts, nxt, head, count, glo, gap, nc, period):
         if k < 0:
             continue
         m = count[0]
-        pts[m] = q
+        for a in range(3):  # element by element: a row assignment compiles numba's shape-error path (2 s)
+            pts[m, a] = q[a]
         nxt[m] = head[k]
         head[k] = m
         count[0] = m + 1
@@ -81,7 +82,8 @@ def _place(existing, lo, hi, n, gap, max_tries, seed, period):
                 p[a] = lo[a] + np.random.random() * size[a]
             if _free(p, pts, nxt, head, glo, gap, nc):
                 _add(p, pts, nxt, head, count, glo, gap, nc, period)
-                out[placed] = p
+                for a in range(3):
+                    out[placed, a] = p[a]
                 placed += 1
                 break
     return out[:placed]

@@ -141,3 +141,23 @@ def test_run_refuses_bad_arguments_with_one_line(tmp_path, capsys):
     assert len(lines) == 4 and all(line.startswith("granel: error: ") for line in lines), err
     assert "Traceback" not in err and "engines are lammps" in err
     assert not out.exists()
+
+
+def test_the_progress_eta_is_timed_after_the_start_up(capsys):
+    """A first run compiles for tens of seconds before its first chunk: the ETA is timed from the first
+    update on, not from the start (it read 5:42:50 on a cold cache)."""
+    import time
+
+    from granel.simulation.triggers import Progress
+
+    bar = Progress(True, 100.0, "fill")
+    time.sleep(1.0)  # the start-up
+    bar.advance_to(1.0)
+    time.sleep(0.05)
+    bar.advance_to(2.0)
+    remaining = bar.bar.format_dict["total"] - bar.bar.format_dict["n"]
+    elapsed = bar.bar.format_dict["elapsed"]
+    rate = (bar.bar.format_dict["n"] - bar.bar.format_dict["initial"]) / elapsed
+    bar.close()
+    assert elapsed < 0.5, "the clock starts at the first update"
+    assert remaining / rate < 0.5 * 98 * 1.0, "the ETA does not count the start-up's second per tau"

@@ -13,7 +13,7 @@ import pytest
 PROBE = """
 import numpy as np, numba
 import granel.simulation.engines.native.cpu as cpu
-cpu.kinetic_energy(np.ones((4, 3)), np.ones(4))
+numba.set_num_threads(1)  # starts the threading layer, as the engine does before its parallel loops
 print(numba.threading_layer())
 """
 

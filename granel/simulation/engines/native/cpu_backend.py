@@ -5,7 +5,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from . import cpu
+from . import cpu, warmup
 from .cells import cell_grid
 
 __all__ = ["CpuKernels", "rebuild_lists"]
@@ -48,6 +48,14 @@ class CpuKernels:
 
     def __init__(self, threads: int | None = None):
         self.threads = threads if threads is not None else numba.config.NUMBA_NUM_THREADS
+        # a cold numba cache: the force passes compile in a helper process meanwhile (warmup.py)
+        self._warmup = warmup.start()
+
+    def _compiled(self):
+        """Before the first force evaluation: the helper's force passes are in the cache."""
+        if self._warmup is not None:
+            warmup.wait(self._warmup)
+            self._warmup = None
 
     def _threads(self):
         numba.set_num_threads(self.threads)
@@ -69,6 +77,7 @@ class CpuKernels:
         rebuild_lists(s)
 
     def evaluate(self, s, update: bool):
+        self._compiled()
         self._threads()
         cpu.evaluate_forces(s.x, s.v, s.omega, s.radius, s.mass, s.kind, s.pair_start, s.pair_j, s.hist, s.pforce,
                             s.ptorque, s.ptouch, s.rev_start, s.rev_pair, s.whist, s.wall_geom, s.wall_active,
@@ -77,6 +86,7 @@ class CpuKernels:
     def advance(self, s, n_steps: int) -> int:
         """``n_steps`` velocity-Verlet steps from a full-step state to a full-step state; returns how many
         times the lists were rebuilt."""
+        self._compiled()
         self._threads()
         half_skin_sq = (0.5 * s.skin) ** 2
         rebuilds = 0

@@ -1,0 +1,107 @@
+"""A first run's compilation in two processes at once.
+
+On a cold numba cache (a fresh install, a new machine, a new ``NUMBA_CACHE_DIR``) the native engine
+compiles its kernels before its first step: on this project's 2-core machine about 5 s for the force
+passes (:func:`.cpu.evaluate_forces`, :func:`.cpu.advance_block`) and 5 s for the insertion and the
+neighbour lists, one after the other. :func:`start` launches a helper process that compiles the force
+passes into the cache while the engine compiles the rest; the engine waits for it (:func:`wait`)
+before its first force evaluation and loads them from the cache. Where the cache already holds
+them (every run after the first), nothing is started. Should the helper fail, the engine compiles
+them itself, as before.
+
+    python -m granel.simulation.engines.native.warmup   # the helper: compile the force passes, exit
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import select
+import subprocess
+import sys
+
+__all__ = ["start", "wait", "force_passes_cached"]
+
+#: seconds the engine waits for the helper at most (then it compiles on its own)
+WAIT_LIMIT = 300.0
+
+
+def force_passes_cached() -> bool:
+    """Whether numba's cache holds compiled force passes (any signature) for this source; True where it
+    cannot tell (numba's cache internals changed), so that no helper is started."""
+    from . import cpu  # noqa: PLC0415
+
+    try:
+        return all(len(f._cache._cache_file._load_index()) > 0 for f in (cpu.evaluate_forces, cpu._steps))
+    except Exception:  # noqa: BLE001 - private numba API: never let it break a run
+        return True
+
+
+_HELPERS: list = []  # helpers still running at exit are stopped (numba writes each cache entry whole)
+READY = b"force passes compiled\n"
+
+
+def start() -> subprocess.Popen | None:
+    """The helper, started only where the cache lacks the force passes: it compiles them, says so on its
+    stdout and exits. (It compiles nothing while the engine runs: on 2 cores a third busy process stalls
+    the engine's threads at every step, 5 s lost in a 0.5 tau test.)"""
+    if os.environ.get("GRANEL_NO_WARMUP") or force_passes_cached():
+        return None
+    try:
+        helper = subprocess.Popen([sys.executable, "-m", __name__], stdout=subprocess.PIPE,
+                                  stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+                                  env={**os.environ, "GRANEL_NO_WARMUP": "1"})
+    except OSError:
+        return None
+    if not _HELPERS:
+        atexit.register(_stop_helpers)
+    _HELPERS.append(helper)
+    return helper
+
+
+def wait(helper: subprocess.Popen | None) -> None:
+    """Wait until the helper (if any) has written the force passes to the cache (or has stopped)."""
+    if helper is None:
+        return
+    ready, _, _ = select.select([helper.stdout], [], [], WAIT_LIMIT)
+    if ready:
+        helper.stdout.readline()  # READY, or b"" when it stopped
+    else:
+        helper.kill()
+
+
+def _stop_helpers() -> None:
+    for helper in _HELPERS:
+        if helper.poll() is None:
+            helper.kill()
+        helper.wait()
+        if helper.stdout is not None:
+            helper.stdout.close()
+
+
+def compile_force_passes() -> None:
+    """Call the force passes once on a tiny state of the engine's own dtypes, so that numba compiles (and
+    caches) exactly the signatures a run uses."""
+    import numpy as np  # noqa: PLC0415
+
+    from . import cpu  # noqa: PLC0415
+    from .engine import _State  # noqa: PLC0415
+
+    s = _State(4)
+    s.append(np.arange(1, 3, dtype=np.int64), np.array([[0.0, 1.0, 1.0], [3.0, 1.0, 1.0]]), np.zeros((2, 3)),
+             np.zeros((2, 3)), np.full(2, 0.5), np.ones(2))
+    s.pair_start = np.zeros(3, np.int64)
+    s.rev_start = np.zeros(3, np.int64)
+    s.x_built = s.x.copy()
+    cpu.evaluate_forces(s.x, s.v, s.omega, s.radius, s.mass, s.kind, s.pair_start, s.pair_j, s.hist, s.pforce,
+                        s.ptorque, s.ptouch, s.rev_start, s.rev_pair, s.whist, s.wall_geom, s.wall_active, s.params,
+                        False, s.wforce, s.wtouch, s.f, s.torque)
+    cpu.kick_drift(s.x, s.v, s.omega, s.f, s.torque, s.radius, s.mass, s.kind, s.vhold, s.x_built, s.dt,
+                   (0.5 * s.skin) ** 2)
+    cpu.advance_block(s, 1)
+
+
+if __name__ == "__main__":
+    compile_force_passes()
+    sys.stdout.buffer.write(READY)
+    sys.stdout.flush()

@@ -136,3 +136,27 @@ def test_the_gpu_check_dry_run_moves_no_state_in_the_step_loop(tmp_path):
     assert record["settle"]["state"] == 0, record
     assert record["settle"]["rebuilds"] >= 1, record
     assert record["drain"]["state_outside_snapshots"] == 0, record
+
+
+EMPTIED = '''
+    import json
+    import numpy as np
+    from granel.model.contact_law import HookeanHistory
+    from granel.model.geometry import SlitSilo
+    from granel.simulation.engines.native import NativeEngine
+
+    e = NativeEngine(device="cuda", skin=0.1)
+    e.build(SlitSilo(width=10.0, depth=8.0, slit_width=6.0), HookeanHistory(), dt=1e-4, bottom=-10.0, top=30.0)
+    x = np.array([[0.0, 1.0, 2.0], [1.2, 1.0, 2.0], [0.6, 1.0, 3.0]])
+    e.insert(x, np.zeros((3, 3)), np.zeros((3, 3)), diameter=1.0, density=6.0 / np.pi)
+    e.advance(3)
+    e.delete_below(100.0)  # every particle gone: the lists rebuilt empty
+    e.advance(3)
+    e.save("emptied.npz")
+    print(json.dumps({"n": int(e.n_particles()), "contacts": int(len(e.snapshot(0.0).contacts))}))
+'''
+
+
+def test_a_silo_drained_empty_still_steps_on_the_gpu(tmp_path):
+    code = EMPTIED.replace('"emptied.npz"', repr(str(tmp_path / "emptied.npz")))
+    assert _child(code) == {"n": 0, "contacts": 0}

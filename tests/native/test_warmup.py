@@ -19,8 +19,11 @@ def test_a_cold_cache_starts_the_helper_and_the_engine_loads_its_force_passes(tm
         from tests.native.test_bitwise import _engine
         e = _engine(1)
         started = e._k._warmup is not None
+        shared = _engine(1)._k._warmup is e._k._warmup  # an engine made meanwhile waits for the same helper
         e.advance(3)
-        print(json.dumps({"cold": cold, "started": started, "cached_after": warmup.force_passes_cached(),
+        for helper in warmup._HELPERS:  # it has said "compiled"; let it exit
+            helper.wait()
+        print(json.dumps({"cold": cold, "started": started, "shared": shared, "cached_after": warmup.force_passes_cached(),
                           "hits": cpu.evaluate_forces.stats.cache_hits and sum(cpu.evaluate_forces.stats.cache_hits.values()),
                           "misses": sum(cpu.evaluate_forces.stats.cache_misses.values()),
                           "again": warmup.start() is None}))
@@ -30,7 +33,7 @@ def test_a_cold_cache_starts_the_helper_and_the_engine_loads_its_force_passes(tm
     result = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
     out = json.loads(result.stdout.strip().splitlines()[-1])
-    assert out["cold"] and out["started"], out
+    assert out["cold"] and out["started"] and out["shared"], out
     assert out["cached_after"] and out["again"], out
     assert out["hits"] >= 1 and out["misses"] == 0, f"the engine compiled the force passes itself: {out}"
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from ....errors import EngineUnavailableError
 from . import physics
+from .cpu_backend import rebuild_lists
 from .cuda_lists import BLOCK, rebuild_on_device
 
 try:
@@ -285,7 +286,10 @@ class CudaKernels:
     def rebuild(self, s):
         """The lists rebuilt on the GPU (:func:`.cuda_lists.rebuild_on_device`); the host's copy is then
         out of date until the next download."""
-        if s.n == 0:
+        if s.n == 0:  # nothing left (all drained): the host's empty lists, no kernel to launch
+            self.download(s)
+            rebuild_lists(s)
+            self.upload(s)
             return
         rebuild_on_device(self.d, s.n, s.skin, float(s.params[9]), float(s.wall_geom[0, 2]), self.transfers)
         self.host_stale = True

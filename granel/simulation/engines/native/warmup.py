@@ -45,7 +45,12 @@ def start() -> subprocess.Popen | None:
     """The helper, started only where the cache lacks the force passes: it compiles them, says so on its
     stdout and exits. (It compiles nothing while the engine runs: on 2 cores a third busy process stalls
     the engine's threads at every step, 5 s lost in a 0.5 tau test.)"""
-    if os.environ.get("GRANEL_NO_WARMUP") or force_passes_cached():
+    if os.environ.get("GRANEL_NO_WARMUP"):
+        return None
+    for helper in _HELPERS:  # one helper at a time: engines made meanwhile wait for the same one
+        if helper.poll() is None:
+            return helper
+    if force_passes_cached():
         return None
     try:
         helper = subprocess.Popen([sys.executable, "-m", __name__], stdout=subprocess.PIPE,

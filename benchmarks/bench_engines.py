@@ -13,6 +13,13 @@ compilation excluded). Engines, side by side in one process:
 Also printed: the native engine's memory per particle (its state arrays, neighbour lists included).
 
     python benchmarks/bench_engines.py [--frame RUN.h5] [--flow-time 4] [--np 2] [--threads N] [--cuda]
+
+``--whole SIZE`` times whole runs instead: ``granel run tall-silo --size SIZE --until T`` (the fill, its
+settling and ``--flow-time`` tau of flow, the same scenario and seed) on each engine, one after the
+other, warm (each engine's compiled code cached by a first short run); printed: the wall time of each,
+the fill's simulated time and the ratio of wall times.
+
+    python benchmarks/bench_engines.py --whole demo --flow-time 3
 """
 
 from __future__ import annotations
@@ -82,7 +89,10 @@ def main():
     ap.add_argument("--threads", type=int, default=os.cpu_count(), help="CPU threads for the native engine")
     ap.add_argument("--cuda", action="store_true", help="also the native engine on the GPU")
     ap.add_argument("--workdir", type=Path, default=None)
+    ap.add_argument("--whole", choices=("demo", "quick"), help="time whole runs (fill and flow) of this size")
     args = ap.parse_args()
+    if args.whole:
+        return whole_runs(args)
     source = args.frame or files("granel") / "data/example-push.h5"
     with granel.load(source) as run:
         frame = run[0]
@@ -113,6 +123,30 @@ def main():
     labels = list(rates)
     for other in labels[1:]:
         print(f"{other} / {labels[0]} = {rates[other] / rates[labels[0]]:.2f}")
+
+
+def whole_runs(args):
+    """Whole ``granel run``s of the tall silo on each engine (module docstring, ``--whole``)."""
+    work = args.workdir or Path(tempfile.mkdtemp(prefix="granel-bench-whole-"))
+    work.mkdir(parents=True, exist_ok=True)
+    engines = [("lammps", ["--engine", "lammps", "--np", str(args.np)], f"lammps, {args.np} MPI ranks"),
+               ("native", ["--engine", "native", "--threads", str(args.threads)], f"native, {args.threads} threads")]
+    walls = {}
+    for name, engine_args, label in engines:
+        base = [sys.executable, "-m", "granel.cli", "run", "tall-silo", "--size", args.whole, "--overwrite", "--quiet",
+                *engine_args]
+        subprocess.run(base + ["--until", "0", "--out", str(work / f"{name}-warm.h5")], check=True,
+                       capture_output=True, text=True)  # compiled and cached: the timed run is warm
+        t0 = time.perf_counter()
+        result = subprocess.run(base + ["--until", str(args.flow_time), "--out", str(work / f"{name}.h5")], check=True,
+                                capture_output=True, text=True)
+        walls[label] = time.perf_counter() - t0
+        fill = re.search(r"settled in ([0-9.]+) tau \(([0-9.]+) s\)", result.stdout)
+        flow = re.search(r"([0-9.e+]+) particle-steps/s in the flow", result.stdout)
+        print(f"{label}: {walls[label]:.1f} s in all (fill settled in {fill.group(1)} tau, {fill.group(2)} s; then "
+              f"{args.flow_time:g} tau of flow at {flow.group(1)} particle-steps/s)", flush=True)
+    lammps, native = walls.values()
+    print(f"whole run, {args.whole} tall silo: native is {lammps / native:.2f} times as fast as LAMMPS (wall time)")
 
 
 if __name__ == "__main__":

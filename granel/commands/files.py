@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import InputError, MissingInputError, OutputExistsError
+from ..errors import InputError
 from ..files.publish import refuse_inputs_as_outputs
 
 __all__ = ['add_example', 'add_check', 'add_import', 'add_export', 'container_option']
@@ -23,17 +23,11 @@ def _cmd_example(args) -> int:
     import shutil
     from importlib import resources
 
-    from ..files.publish import write_new
+    from ..files.publish import check_output_file, write_new
     from ..files.runfile.schema import check_replaceable
 
-    if args.out.is_dir():
-        raise InputError(f"{args.out} is a directory; give a file name for the run (e.g. {args.out}/example.h5)")
-    if not args.out.parent.is_dir():
-        raise MissingInputError(f"{args.out}: the folder {args.out.parent} does not exist; create it first")
-    if args.out.exists():
-        if not args.overwrite:
-            raise OutputExistsError(f"{args.out} exists; choose another name or pass --overwrite")
-        check_replaceable(str(args.out))  # --overwrite replaces a run file only
+    # --overwrite replaces a run file only
+    check_output_file(args.out, args.overwrite, "", lambda path: check_replaceable(str(path)), "example.h5")
     src = resources.files("granel") / "data" / "example-push.h5"
     with resources.as_file(src) as path:
         write_new(args.out, lambda tmp: shutil.copyfile(path, tmp), args.overwrite)

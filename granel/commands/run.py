@@ -103,19 +103,17 @@ def _without_np(argv: list[str]) -> list[str]:
 
 def _check_scenario_output(path: Path, overwrite: bool) -> None:
     """--save-scenario: an existing file only with --overwrite, and then only a scenario file."""
+    from ..files.publish import check_output_file
     from ..model.scenario import Scenario
 
-    if path.is_dir():
-        raise InputError(f"--save-scenario {path} is a directory; give a file name (e.g. {path}/scenario.toml)")
-    if not path.exists():
-        return
-    if not overwrite:
-        raise OutputExistsError(f"--save-scenario {path} exists; choose another name or pass --overwrite")
-    try:
-        Scenario.load(path)
-    except (GranelError, OSError, ValueError):
-        raise OutputExistsError(f"--save-scenario {path} exists and is not a granel scenario file; --overwrite "
-                                "replaces only scenario files, so choose another name") from None
+    def scenario_only(existing):
+        try:
+            Scenario.load(existing)
+        except (GranelError, OSError, ValueError):
+            raise OutputExistsError(f"--save-scenario {existing} exists and is not a granel scenario file; "
+                                    "--overwrite replaces only scenario files, so choose another name") from None
+
+    check_output_file(path, overwrite, "--save-scenario", scenario_only, "scenario.toml")
 
 
 def _cmd_run(args) -> int:

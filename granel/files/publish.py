@@ -22,9 +22,9 @@ import secrets
 from collections.abc import Mapping
 from pathlib import Path
 
-from ..errors import InputError, OutputExistsError
+from ..errors import InputError, MissingInputError, OutputExistsError
 
-__all__ = ["same_file", "refuse_inputs_as_outputs", "temporary_beside", "publish", "write_new", "check_png_output",
+__all__ = ["same_file", "refuse_inputs_as_outputs", "temporary_beside", "publish", "write_new", "check_output_file", "check_png_output",
            "is_png"]
 
 
@@ -134,20 +134,36 @@ def is_png(path) -> bool:
         return False
 
 
+def check_output_file(path, overwrite: bool, option: str, check_kind, example: str) -> Path:
+    """The one check of a command's output file, before any work: not a folder, in a folder that exists,
+    an existing file only with ``overwrite``, and then only one of the output's kind (``check_kind(path)``
+    raises OutputExistsError otherwise). ``option`` names it for the user (``--out``; "" for a positional
+    argument), ``example`` is a file name to suggest."""
+    path = Path(path)
+    where = f"{option} {path}" if option else str(path)
+    if path.is_dir():
+        raise InputError(f"{where} is a directory; give a file name (e.g. {path / example})")
+    if not path.parent.is_dir():
+        raise MissingInputError(f"{where}: the folder {path.parent} does not exist; create it first")
+    if path.exists():
+        if not overwrite:
+            raise OutputExistsError(f"{where} exists; choose another name or pass --overwrite")
+        check_kind(path)
+    return path
+
+
 def check_png_output(path, overwrite: bool, option: str) -> None:
-    """Refuse an existing figure ``path`` without ``overwrite``, and with it anything but a PNG image (an
-    output replaces only a file of its own kind); a name not ending in .png is refused too."""
+    """:func:`check_output_file` for a figure: a name ending in .png, replacing only a PNG image."""
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise InputError(f"{option} {path}: the figure is written as PNG; give a name ending in .png")
-    if path.is_dir():
-        raise InputError(f"{option} {path} is a directory; give a file name ending in .png")
-    if path.exists():
-        if not overwrite:
-            raise OutputExistsError(f"{option} {path} exists; choose another name or pass --overwrite")
-        if not is_png(path):
-            raise OutputExistsError(f"{option} {path} exists and is not a PNG image; --overwrite replaces only "
+
+    def png_only(existing):
+        if not is_png(existing):
+            raise OutputExistsError(f"{option} {existing} exists and is not a PNG image; --overwrite replaces only "
                                     "figures, so choose another name")
+
+    check_output_file(path, overwrite, option, png_only, "maps.png")
 
 
 def write_new(path, write, overwrite: bool) -> Path:

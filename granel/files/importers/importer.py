@@ -9,9 +9,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from ...errors import InputError, MissingInputError, OutputExistsError
+from ...errors import InputError
 from ...model.container import Container
+from ..publish import check_output_file
 from ..runfile import RunWriter
+from ..runfile.schema import check_replaceable
 from .container_of import container_from_contacts, container_from_planes
 from .lammps import dump_files, frames_of
 from .lammps_script import read_script
@@ -80,21 +82,6 @@ def _container_for(container, script, first: list, notes: list) -> Container | N
     return None
 
 
-def _check_output(out: Path, overwrite: bool) -> None:
-    """The run file to write: not a folder, in a folder that exists, over an existing file only with
-    ``overwrite`` and then only a run file."""
-    from ..runfile.schema import check_replaceable  # noqa: PLC0415
-
-    if out.is_dir():
-        raise InputError(f"--out {out} is a directory; give a file name for the run (e.g. {out}/run.h5)")
-    if not out.parent.is_dir():
-        raise MissingInputError(f"--out {out}: the folder {out.parent} does not exist; create it first")
-    if out.exists():
-        if not overwrite:
-            raise OutputExistsError(f"--out {out} exists; choose another name or pass --overwrite")
-        check_replaceable(str(out))
-
-
 def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None, skip_bad: bool = False,
                overwrite: bool = False, precision: str = "mixed", progress: bool = False,
                source: str = "lammps", liggghts: dict | None = None, script=None, variables: dict | None = None,
@@ -118,7 +105,7 @@ def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None,
     if liggghts and source != "liggghts":
         raise InputError(f"{', '.join(sorted(liggghts))}: options of LIGGGHTS's pair/gran/local dumps, not of {source}")
     out = Path(out)
-    _check_output(out, overwrite)  # before any dump is read
+    check_output_file(out, overwrite, "--out", lambda path: check_replaceable(str(path)), "run.h5")  # before any dump
     files = dump_files(particles)
     pair_files = None if pairs is None else dump_files(pairs)
     skipped: list[str] | None = [] if skip_bad else None
@@ -153,7 +140,7 @@ def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None,
     chosen = _container_for(container, parsed, first, notes)
     if chosen is not None:
         notes.append(f"container {chosen} ({chosen.source}" + "".join(
-            f"; {k}: {w}" for k, w in chosen.planes.items()) + f"); the dumps' box runs "
+            f"; {k}: {w}" for k, w in chosen.planes.items()) + "); the dumps' box runs "
             + ", ".join(f"{'xyz'[a]} {first[0].box.lo[a]:g} to {first[0].box.hi[a]:g}" for a in range(3)))
     frames = itertools.chain(first, frames)
     metadata = {"engine": f"import:{source}", "imported_from": {"particles": [str(p) for p in files],

@@ -10,9 +10,11 @@ spread over seeds, and the ratio of wall times against ``rain`` (today's default
     python benchmarks/bench_fill.py --preset wide-silo --seeds 1
     python benchmarks/bench_fill.py --json fills.json        # also write every record
     python benchmarks/bench_fill.py --fills fast fast:20     # fast on a 20th of the collision time too
+    python benchmarks/bench_fill.py --fills fast fast/quench # FIRE (the default) and quenching side by side
 
 A fill written ``NAME:N`` is fill NAME with ``protocol.fast_steps_per_collision = N`` (run from a
-scenario TOML).
+scenario TOML); ``NAME/RELAX`` is fill NAME with ``protocol.settle_relax = RELAX`` (fire or quench);
+``NAME@F`` is fill NAME with ``protocol.settle_force = F``.
 """
 
 from __future__ import annotations
@@ -33,16 +35,26 @@ def one_fill(preset: str, size: str, fill: str, seed: int, np_: int, folder: Pat
     from granel.measurement import packing_structure
     from granel.model.scenario import preset as preset_of
 
-    tag = fill.replace(":", "-")
+    label = fill
+    tag = fill.replace(":", "-").replace("/", "-").replace("@", "-")
     out = folder / f"{preset}-{size}-{tag}-{seed}.h5"
-    if ":" in fill:  # NAME:N, a fill on a time step of the collision time over N
-        name, steps = fill.split(":")
+    relax = []
+    if "/" in fill:  # NAME/RELAX, a fill with protocol.settle_relax = RELAX
+        fill, how = fill.split("/")
+        relax = ["--settle-relax", how]
+    if ":" in fill or "@" in fill:  # NAME:N, a fill on a time step of the collision time over N; @F: settle_force F
+        name, _, force = fill.partition("@")
+        name, _, steps = name.partition(":")
+        changes = {"protocol__fill": name}
+        if steps:
+            changes["protocol__fast_steps_per_collision"] = float(steps)
+        if force:
+            changes["protocol__settle_force"] = float(force)
         toml = folder / f"{preset}-{size}-{tag}-{seed}.toml"
-        toml.write_text(preset_of(preset, size).replace(
-            seed=seed, protocol__fill=name, protocol__fast_steps_per_collision=float(steps)).to_toml())
-        scenario = [str(toml)]
+        toml.write_text(preset_of(preset, size).replace(seed=seed, **changes).to_toml())
+        scenario = [str(toml), *relax]
     else:
-        scenario = [preset, "--size", size, "--fill", fill, "--seed", str(seed)]
+        scenario = [preset, "--size", size, "--fill", fill, "--seed", str(seed), *relax]
     cmd = [sys.executable, "-m", "granel.cli", "run", *scenario, "--until", "0", "--out", str(out), "--quiet",
            "--engine", engine, *(["--np", str(np_)] if engine == "lammps" else ["--threads", str(np_)])]
     t0 = time.perf_counter()
@@ -51,7 +63,7 @@ def one_fill(preset: str, size: str, fill: str, seed: int, np_: int, folder: Pat
     with granel.load(out) as run:
         frame = run[-1]
         fill_record = run.metadata.get("fill", {})
-    record = {"preset": preset, "size": size, "fill": fill, "seed": seed, "wall_s": wall,
+    record = {"preset": preset, "size": size, "fill": label, "seed": seed, "wall_s": wall,
               "settle_tau": fill_record.get("settle_time"), "settled": fill_record.get("settled"),
               **packing_structure(frame)}
     return record

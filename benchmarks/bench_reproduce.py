@@ -7,6 +7,7 @@ fill made (bulk phi from the runs' fill records).
 
     python benchmarks/bench_reproduce.py                       # demo, fast and rain, 2 ranks
     python benchmarks/bench_reproduce.py --size quick --fills fast
+    python benchmarks/bench_reproduce.py --fills fast fast/quench   # FIRE (default) against quenching
 """
 
 from __future__ import annotations
@@ -21,10 +22,13 @@ from pathlib import Path
 
 
 def one(size: str, fill: str, np_: int, folder: Path) -> dict:
-    out = folder / f"repro-{size}-{fill}"
+    """One reproduction; ``fill`` is a fill protocol, or NAME/RELAX (``--settle-relax RELAX`` too)."""
+    out = folder / f"repro-{size}-{fill.replace('/', '-')}"
+    name, _, relax = fill.partition("/")
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "granel.cli", "reproduce", "--size", size, "--out", str(out), "--np",
-                    str(np_), "--fill", fill, "--quiet"], check=True, stdout=subprocess.DEVNULL)
+                    str(np_), "--fill", name, *(["--settle-relax", relax] if relax else []), "--quiet"], check=True,
+                   stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
     numbers = json.loads((out / "numbers.json").read_text())
     return {"fill": fill, "wall_s": wall, "stages": numbers["stage_seconds"],
@@ -47,10 +51,11 @@ def main(argv=None) -> int:
             stages = ", ".join(f"{k} {v:.0f} s" for k, v in r["stages"].items())
             print(f"{args.size} --fill {fill}: {r['wall_s']:.0f} s end to end ({stages}); bulk phi "
                   f"{r['bulk_phi']}; settled in {r['settle_tau']} tau", flush=True)
-    base = next((r["wall_s"] for r in records if r["fill"] == "rain"), None)
-    if base:
-        for r in records:
-            print(f"{r['fill']}: {r['wall_s'] / base:.2f} of rain's wall time")
+    for ref in ("rain", "fast/quench"):
+        base = next((r["wall_s"] for r in records if r["fill"] == ref), None)
+        if base:
+            for r in records:
+                print(f"{r['fill']}: {r['wall_s'] / base:.2f} of {ref}'s wall time")
     if args.json:
         args.json.write_text(json.dumps(records, indent=1))
     return 0

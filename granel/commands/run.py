@@ -41,6 +41,10 @@ def add_run(sub):
                    help="how the container is filled (default: the scenario's; every preset's is fast): fast (a "
                         "denser gas, settled on a coarser time step), rain (the protocol of earlier versions) or "
                         "pour (as the study); docs/reproduce.md compares them")
+    p.add_argument("--settle-relax", choices=("fire", "quench"), default=None,
+                   help="how the frictionless settling removes energy once the particles have landed (default: the "
+                        "scenario's; every preset's is fire): fire (FIRE velocity mixing) or quench (velocities zeroed "
+                        "every 2 tau, the protocol of earlier versions); docs/reproduce.md compares them")
     p.add_argument("--out", "-o", type=Path, required=True, help="run file to write (HDF5)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--packing", type=Path, metavar="FILE",
@@ -85,6 +89,8 @@ def _scenario_from_args(args):
         scenario = scenario.replace(seed=args.seed)
     if args.fill is not None:
         scenario = scenario.replace(protocol__fill=args.fill)
+    if args.settle_relax is not None:
+        scenario = scenario.replace(protocol__settle_relax=args.settle_relax)
     return scenario
 
 

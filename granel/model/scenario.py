@@ -39,6 +39,7 @@ __all__ = ["Geometry", "Material", "Protocol", "Output", "Scenario", "ScenarioEr
 #: the flows a scenario may ask for (granel.model.flows)
 FLOWS = tuple(FLOW_PROTOCOLS)
 FILLS = ("pour", "rain", "fast")
+SETTLE_RELAX = ("fire", "quench")  #: Protocol.settle_relax
 SIZES = ("paper", "quick", "demo")
 
 
@@ -205,6 +206,14 @@ class Protocol:
         Off (0) by default; the paper-size presets set the study's 0.635: a 110d column settled
         frictionless keeps compacting under its own weight, to phi 0.640 within 6 tau of its landing
         and further (docs/reproduce.md), where the demo's 17d column stops near 0.635.
+    settle_relax : how the frictionless settling removes energy once the particles have landed (kinetic
+        energy below 1e-3 m g d per particle): "fire" (the default; :mod:`granel.simulation.fire`, FIRE
+        velocity mixing every 10 steps, and the settling ends only once the rms force on a particle is
+        also below ``settle_force``) or "quench" (every velocity zeroed every 2 tau, the protocol
+        before FIRE). docs/reproduce.md compares them.
+    settle_force : with ``settle_relax = "fire"``, the frictionless settling also needs the root mean
+        square of the total force on a particle (contacts, walls and gravity) below this fraction of its
+        weight: a kinetic-energy reading alone can fall on a quiet moment of the descent.
     fast_steps_per_collision : a ``fast`` fill integrates on a time step of the collision time over
         this many steps (never finer than ``material.dt``), and goes back to ``material.dt`` before the
         flow. The study's step resolves a collision in 50; at the default 25 the head-on restitution is
@@ -223,6 +232,8 @@ class Protocol:
     settle_phi: float = 0.0
     max_settle_time: float = 200.0
     fast_steps_per_collision: float = 25.0
+    settle_relax: str = "fire"
+    settle_force: float = 0.05
     flow_time: float = 20.0
     arrest_time: float = math.inf
 
@@ -231,10 +242,13 @@ class Protocol:
             raise ScenarioError(f"protocol.flow: expected one of {FLOWS}, got {self.flow!r}")
         if self.fill not in FILLS:
             raise ScenarioError(f"protocol.fill: expected one of {FILLS}, got {self.fill!r}")
+        if self.settle_relax not in SETTLE_RELAX:
+            raise ScenarioError(f"protocol.settle_relax: expected one of {SETTLE_RELAX}, got {self.settle_relax!r}")
         for name in ("pour_rate", "settle_ke", "max_settle_time", "flow_time"):
             _positive("protocol", name, getattr(self, name))
         _positive("protocol", "settle_friction", self.settle_friction, allow_zero=True)
         _positive("protocol", "settle_phi", self.settle_phi, allow_zero=True)
+        _positive("protocol", "settle_force", self.settle_force)
         _positive("protocol", "fast_steps_per_collision", self.fast_steps_per_collision)
         if self.fast_steps_per_collision < MIN_STEPS_PER_COLLISION:
             raise ScenarioError(f"protocol.fast_steps_per_collision: at least {MIN_STEPS_PER_COLLISION} (a collision "

@@ -3,7 +3,7 @@
 :class:`Filling` holds the fill phases of the driver (:mod:`granel.simulation.driver`, whose ``_Driver``
 builds on it): build the container, rain a gas (``rain``; ``fast``: a denser gas on a coarser time step)
 or pour batches (``pour``), settle frictionless until the kinetic energy per particle is below
-``protocol.settle_ke`` (quenching a landed packing), restore the study's friction, settle briefly, and
+``protocol.settle_ke`` (relaxing a landed packing by FIRE, or quenching it: ``protocol.settle_relax``), restore the study's friction, settle briefly, and
 report the packing (:class:`FillReport`); or start from a packing an earlier run settled.
 """
 
@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import EngineError
 from ..measurement import bulk_packing_fraction
 from ..model.frame import Box, Frame
+from .fire import Fire
 from .triggers import Progress
 
 __all__ = ["FillReport", "Filling"]
@@ -37,7 +38,7 @@ QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench fr
 #: m g d per particle: below this the gas has landed (it falls tens of d, at tens of m g d per particle)
 #: and a packing fraction target (protocol.settle_phi) is read
 LANDED_KE = 0.1
-QUENCH_EVERY = 2.0  #: tau between quenches of a settling packing
+QUENCH_EVERY = 2.0  #: tau between quenches of a settling packing (protocol.settle_relax = "quench")
 POUR_BATCH = 0.1  #: tau between batches of a pour
 POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
 #: tau without a particle placed after which a pour has stalled (its region full): the poured particles
@@ -162,40 +163,63 @@ class Filling:
         return t
 
     def settle(self, max_time: float, bar: Progress, t_offset: float, label: str,
-               phi_target: float = 0.0) -> tuple[float, bool]:
+               phi_target: float = 0.0, relax: str = "quench") -> tuple[float, bool]:
         """Run until the kinetic energy per particle is below ``protocol.settle_ke``, or (``phi_target``
         above 0) the bulk packing fraction reaches ``phi_target`` (read every SETTLE_CHUNK tau once the
         gas has landed, every PHI_CHUNK within PHI_NEAR of the target); returns (time, settled).
 
-        Once the particles have landed (KE below QUENCH_BELOW) the packing is quenched every QUENCH_EVERY
-        tau: a frictionless packing otherwise lingers for tens of tau at KE ~ 1e-5 in slow collective
-        rearrangements, and rolling rattlers never stop. (Quenching sooner or more often does not help:
-        quenched every 0.5 tau from its landing, the demo tall silo settled in 38.5 tau instead of 36;
-        the motion that remains is the packing finding its last contacts, at constant phi, and a
-        quench restarts it from rest; docs/reproduce.md.) The criterion is read at least one chunk
-        after a quench, so a packing out of equilibrium shows its motion again.
+        Once the particles have landed (KE below QUENCH_BELOW) energy is removed by ``relax``:
+
+        * "quench": every velocity zeroed every QUENCH_EVERY tau. A frictionless packing otherwise
+          lingers for tens of tau at KE ~ 1e-5 in slow collective rearrangements, and rolling rattlers
+          never stop. (Quenching sooner or more often does not help: quenched every 0.5 tau from its
+          landing, the demo tall silo settled in 38.5 tau instead of 36; the motion that remains is the
+          packing finding its last contacts, at constant phi, and a quench restarts it from rest;
+          docs/reproduce.md.) The criterion is read at least one chunk after a quench, so a packing out
+          of equilibrium shows its motion again.
+        * "fire": FIRE velocity mixing (:class:`granel.simulation.fire.Fire`) from then on, which steers
+          the motion down the force instead of stopping it; the settling then also needs the rms force
+          on a particle below ``protocol.settle_force`` of its weight (:meth:`rms_force`).
         """
         tol = self.s.protocol.settle_ke
         t, last_quench, chunk = 0.0, None, SETTLE_CHUNK
+        fire = None
         while True:
-            self.engine.advance(self.steps(chunk))
+            if fire is not None:
+                fire.advance(self.engine, self.steps(chunk))
+            else:
+                self.engine.advance(self.steps(chunk))
             t += chunk
             n = self.engine.n_particles()
             ke = self.engine.kinetic_energy() / n if n else 0.0
+            force = self.rms_force() if fire is not None else math.nan
             # the packing fraction counts once the gas has landed: during the landing the bed is compressed by
             # the impacts (the paper tall silo read 0.639 at 21 tau, with 4.5 m g d per particle still falling)
             phi = self.bulk_phi_now() if phi_target > 0 and ke < LANDED_KE else math.nan
             bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d"
+                           + (f", rms force {force:.2f} m g" if math.isfinite(force) else "")
                            + (f", bulk phi {phi:.4f}" if math.isfinite(phi) else ""))
-            if ke < tol or phi >= phi_target > 0:
+            if (ke < tol and not (fire is not None and force >= self.s.protocol.settle_force)) or phi >= phi_target > 0:
                 return t, True
             if phi > phi_target - PHI_NEAR:  # near the target: read it more often (NaN: not yet landed)
                 chunk = PHI_CHUNK
             if t >= max_time - 1e-9:
                 return t, False
-            if ke < QUENCH_BELOW and (last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9):
-                self.engine.quench()
-                last_quench = t
+            if ke < QUENCH_BELOW:
+                if relax == "fire":
+                    fire = fire or Fire()
+                elif last_quench is None or t - last_quench >= QUENCH_EVERY - 1e-9:
+                    self.engine.quench()
+                    last_quench = t
+
+    def rms_force(self) -> float:
+        """The root mean square of the total force on a particle (contacts, walls, gravity) at the last
+        step, in units of a particle's weight (m g): 0 in mechanical equilibrium."""
+        n = self.engine.n_particles()
+        if n == 0:
+            return 0.0
+        _, _, f2 = self.engine.velocity_force_sums()
+        return math.sqrt(f2 / n) / self.s.material.mass
 
     def bulk_phi_now(self) -> float:
         """The bulk packing fraction of the particles as they are (:func:`bulk_packing_fraction`), computed
@@ -254,7 +278,7 @@ class Filling:
         p = self.s.protocol
         self.engine.set_friction(p.settle_friction, p.settle_friction)
         t, settled = self.settle(p.max_settle_time, bar, t_offset, f"settling, friction {p.settle_friction:g}",
-                                 phi_target=p.settle_phi)
+                                 phi_target=p.settle_phi, relax=p.settle_relax)
         self.engine.quench()
         self.engine.set_friction(self.law.mu_particles, self.law.mu_walls)
         # with friction the packing barely moves; rolling rattlers (no rolling resistance in this model)

@@ -56,6 +56,10 @@ def _add_reproduce(sub):
     p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
                    help="how every container is filled (default fast: a denser gas, settled on a coarser time "
                         "step; rain: the protocol of earlier versions; pour: as the study; docs/reproduce.md)")
+    p.add_argument("--settle-relax", choices=("fire", "quench"), default=None,
+                   help="how every fill's frictionless settling removes energy once the particles have landed "
+                        "(default fire: FIRE velocity mixing; quench: velocities zeroed every 2 tau, the protocol of "
+                        "earlier versions; docs/reproduce.md)")
     p.add_argument("--size-series", action="store_true",
                    help="also run the tall drain at several container widths (demo: 8, 12, 16, 24 d; quick: 12 to "
                         "40 d; paper: 20 to 50 d), each analysed on its own, to test whether granel's differences "
@@ -75,7 +79,8 @@ def _cmd_reproduce(args) -> int:
                          "MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
     report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
                        progress=not args.quiet, device=args.device, flows=args.flows,
-                       fill=args.fill, size_series=args.size_series, redo=args.redo)
+                       fill=args.fill, size_series=args.size_series, redo=args.redo,
+                       settle_relax=args.settle_relax)
     print(f"wrote {report}")
     return 0
 

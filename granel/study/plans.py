@@ -128,15 +128,21 @@ FILL_TAU_PER_HEIGHT = 0.6
 #: a fast fill (a gas at phi 0.22) settled in 42 and 51 tau (seeds 1, 2) the 17.2d packing of the demo tall
 #: silo (benchmarks/bench_fill.py): about 2.7 tau per d of packing height, on its coarse time step
 FAST_FILL_TAU_PER_HEIGHT = 2.7
+#: the same with FIRE (protocol.settle_relax = "fire", the default): 25.5 and 26.5 tau (demo tall silo,
+#: 17.8 d), 40 and 32 tau (demo wide silo, 17.6 d), benchmarks/bench_fill.py, LAMMPS on 2 ranks
+FAST_FILL_FIRE_TAU_PER_HEIGHT = 1.8
 #: with protocol.settle_phi (the paper presets) the paper tall silo's 112.6d packing settled in 44.5 tau
 #: (docs/reproduce.md): about 0.4 tau per d of packing height
 FAST_FILL_PHI_TAU_PER_HEIGHT = 0.4
 
 
-def flow_scenario(flow: Flow, plan: Plan, fill: str | None = None) -> Scenario:
+def flow_scenario(flow: Flow, plan: Plan, fill: str | None = None, settle_relax: str | None = None) -> Scenario:
     """The preset of ``flow`` at the plan's size, flowing until ``plan.flow_time`` and arrested at
-    ``plan.arrest_time``; ``fill`` replaces the preset's fill protocol."""
+    ``plan.arrest_time``; ``fill`` replaces the preset's fill protocol, ``settle_relax`` its
+    ``protocol.settle_relax``."""
     changes = {"protocol__fill": fill} if fill is not None else {}
+    if settle_relax is not None:
+        changes["protocol__settle_relax"] = settle_relax
     return preset(flow.preset, plan.size).replace(
         name=f"reproduce/{flow.key}/{plan.size}",
         protocol__flow_time=plan.flow_time,
@@ -150,23 +156,24 @@ def flow_scenario(flow: Flow, plan: Plan, fill: str | None = None) -> Scenario:
 SERIES_FLOW = FLOWS[0]
 
 
-def series_scenario(width: float, plan: Plan, fill: str | None = None) -> Scenario:
+def series_scenario(width: float, plan: Plan, fill: str | None = None, settle_relax: str | None = None) -> Scenario:
     """The tall drain of ``plan`` in a container ``width`` d wide, with as many particles per d of width
     as the plan's own tall silo (the same packing height)."""
-    base = flow_scenario(SERIES_FLOW, plan, fill)
+    base = flow_scenario(SERIES_FLOW, plan, fill, settle_relax)
     n = int(round(base.geometry.n_particles * width / base.geometry.width))
     return base.replace(name=f"reproduce/size-series/{plan.size}/{width:g}d", geometry__width=float(width),
                         geometry__n_particles=n)
 
 
-def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fill_protocol: str | None = None) -> dict[str, float]:
+def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fill_protocol: str | None = None,
+                     settle_relax: str | None = None) -> dict[str, float]:
     """Rough seconds for each simulation stage at ``ranks`` MPI ranks, from the measured rates: a rained
     fill settles in about :data:`FILL_TAU_PER_HEIGHT` tau per d of ``fill_top`` with every particle
     present; a pour runs n/pour_rate tau with half the particles present on average, then settles."""
     scale = max(1, ranks) ** 0.9
     out = {}
     for flow in flows:
-        s = flow_scenario(flow, plan, fill_protocol)
+        s = flow_scenario(flow, plan, fill_protocol, settle_relax)
         n = s.geometry.n_particles
         steps_per_tau = 1.0 / s.material.dt
         fill = 0.0
@@ -176,7 +183,9 @@ def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fi
                 fill = 0.5 * n * n / s.protocol.pour_rate + n * 0.5 * settle
             elif s.protocol.fill == "fast":  # on a coarser step: in units of the scenario's steps
                 coarse = s.fill_timestep()
-                per_height = FAST_FILL_PHI_TAU_PER_HEIGHT if s.protocol.settle_phi > 0 else FAST_FILL_TAU_PER_HEIGHT
+                per_height = (FAST_FILL_PHI_TAU_PER_HEIGHT if s.protocol.settle_phi > 0 else
+                              FAST_FILL_FIRE_TAU_PER_HEIGHT if s.protocol.settle_relax == "fire" else
+                              FAST_FILL_TAU_PER_HEIGHT)
                 fill = n * per_height * s.geometry.settled_height() * s.material.dt / coarse
             else:
                 fill = n * settle

@@ -62,6 +62,7 @@ class Options:
     device: str = "cpu"
     flows: tuple[Flow, ...] = FLOWS
     fill: str | None = None
+    settle_relax: str | None = None
     #: kept stages (the simulations) to redo although they hold work: their names, or "all"
     redo: tuple[str, ...] = ()
 
@@ -187,7 +188,7 @@ def simulate_flows(store: StageStore, plan: Plan, options: Options, reporter: _R
     """The three simulation stages; the push starts from the wide drain's packing."""
     results: dict[str, StageResult] = {}
     for flow in options.flows:
-        scenario = flow_scenario(flow, plan, options.fill)
+        scenario = flow_scenario(flow, plan, options.fill, options.settle_relax)
         packing = None
         inputs = _simulation_inputs(scenario, options)
         if flow.packing_from is not None:
@@ -237,10 +238,10 @@ def run_size_series(store, plan: Plan, options: Options, reporter, sims: dict, m
     if len(plan.series_widths) < 2:
         raise InputError(f"the size series needs two or more widths; the {plan.size} plan has "
                          f"{list(plan.series_widths)}")
-    main = flow_scenario(SERIES_FLOW, plan, options.fill)
+    main = flow_scenario(SERIES_FLOW, plan, options.fill, options.settle_relax)
     widths = []
     for width in plan.series_widths:
-        scenario = series_scenario(width, plan, options.fill)
+        scenario = series_scenario(width, plan, options.fill, options.settle_relax)
         if scenario.geometry.width == main.geometry.width and f"sim-{SERIES_FLOW.key}" in sims:
             widths.append((width, scenario.geometry.n_particles, sims[f"sim-{SERIES_FLOW.key}"],
                            measured[SERIES_FLOW.key], tracked[SERIES_FLOW.key]))
@@ -329,12 +330,14 @@ def redraw(out) -> Path:
 
 def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: str = "lammps",
               resume: bool = False, progress: bool = True, plan: Plan | None = None, device: str = "cpu",
-              flows=None, fill: str | None = None, size_series: bool = False, redo=()) -> Path:
+              flows=None, fill: str | None = None, size_series: bool = False, redo=(),
+              settle_relax: str | None = None) -> Path:
     """Run (or continue) the reproduction at ``size`` into the folder ``out``; returns the report's path.
     ``plan`` replaces :data:`PLANS` [size] (its ``size`` must be ``size``). ``np``: MPI ranks for LAMMPS,
     CPU threads for the native engine; ``device``: the native engine's (cpu or cuda); ``flows``: the keys
     of the flows to run (default all three, :data:`FLOW_KEYS`); ``fill``: the fill protocol of every
-    container (default the presets': fast); ``size_series``: also the tall drain
+    container (default the presets': fast); ``settle_relax``: how every fill's frictionless settling removes
+    energy (default the presets': fire; ``protocol.settle_relax``); ``size_series``: also the tall drain
     at every width of ``plan.series_widths`` (:func:`run_size_series`), cited by the report; ``redo``: the
     simulation stages to remake although they hold work (``"all"``: every one), their old folders moved to
     ``out/superseded/`` (a simulation stage is otherwise never cleared: where its inputs changed, it was
@@ -348,7 +351,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     if plan.size != size:
         raise InputError(f"the plan is for size {plan.size!r}, not {size!r}")
     chosen = select_flows(flows)
-    options = Options(size, Path(out), np, engine, progress, resume, device, chosen, fill, tuple(redo))
+    options = Options(size, Path(out), np, engine, progress, resume, device, chosen, fill, settle_relax, tuple(redo))
     record = open_folder(options.out, size)
     with FolderLock(options.out):
         keys = [f.key for f in chosen]
@@ -358,7 +361,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
             _write_marker(options.out, record)
         store = StageStore(options.out)
         if progress:
-            estimate = estimate_seconds(plan, np, chosen, fill)
+            estimate = estimate_seconds(plan, np, chosen, fill, settle_relax)
             done = [name for name in estimate if (options.out / name / "stage.json").is_file()]
             left = sum(v for k, v in estimate.items() if k not in done)
             print(f"granel reproduce --size {size}: {len(chosen)} flow{'s' if len(chosen) > 1 else ''} "
@@ -366,7 +369,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
                   f"{left / 60:.0f} min of simulation on {np} rank{'s' if np > 1 else ''}"
                   + (f" ({len(done)} simulation stage{'s' if len(done) > 1 else ''} already done)" if done else "")
                   + ", then the analysis", file=sys.stderr, flush=True)
-        main_width = flow_scenario(SERIES_FLOW, plan, fill).geometry.width if SERIES_FLOW in chosen else None
+        main_width = flow_scenario(SERIES_FLOW, plan, fill, settle_relax).geometry.width if SERIES_FLOW in chosen else None
         n_series = 3 * sum(1 for w in plan.series_widths if w != main_width) + 1 if size_series else 0
         reporter = _Reporter(progress, 3 * len(chosen) + 4 + n_series)
         sims = simulate_flows(store, plan, options, reporter)

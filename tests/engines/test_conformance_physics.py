@@ -214,3 +214,60 @@ def test_contact_stress_obeys_the_virial_identity(settled):
     assert total[2, 2] < 0 and total[0, 0] < 0, "a packing under gravity is compressed"
     for name, (a, b) in {"xx": (0, 0), "zz": (2, 2), "xz": (0, 2), "zx": (2, 0)}.items():
         assert abs(total[a, b] - expected[a, b]) < 1e-2 * zz, name
+
+
+# ---------------------------------------------------------------------------
+# FIRE's primitives (granel.simulation.fire): force and velocity sums, velocity mixing
+
+
+def test_fire_sums_and_mixing_in_free_fall(engine_on_device):
+    """Three spheres falling apart in gravity: F = -m g z exactly, so the sums are analytic; after
+    mix_velocities(keep, along) every velocity is keep v + along F, and the spins are kept."""
+    eng = engine_on_device()
+    try:
+        eng.build(SlitSilo(20.0, 20.0), LAW, dt=DT, gravity=1.0, bottom=-5.0, top=20.0)
+        x = np.array([[-5.0, 5.0, 10.0], [0.0, 10.0, 12.0], [5.0, 15.0, 14.0]])
+        v0 = np.array([[0.3, -0.2, 0.5], [-1.0, 0.0, 0.0], [0.0, 0.7, -0.4]])
+        w0 = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]])
+        eng.insert(x, v0, w0, diameter=2 * R, density=DENSITY)
+        eng.advance(100)
+        eng.continue_advance(100)
+        before = eng.snapshot(0.0, contacts=False)
+        power, v2, f2 = eng.velocity_force_sums()
+        eng.mix_velocities(0.25, 0.5)
+        eng.continue_advance(1)
+        after = eng.snapshot(0.0, contacts=False)
+    finally:
+        eng.close()
+    o1, o2 = np.argsort(before.ids), np.argsort(after.ids)
+    v, m = before.v[o1], before.mass[o1]
+    np.testing.assert_allclose(v, v0 + [0.0, 0.0, -200 * DT], atol=1e-12), "200 steps of free fall"
+    assert power == pytest.approx(float(np.sum(-m * v[:, 2])), rel=1e-12)
+    assert v2 == pytest.approx(float(np.sum(v * v)), rel=1e-12)
+    assert f2 == pytest.approx(float(np.sum(m * m)), rel=1e-12)
+    mixed = 0.25 * v + 0.5 * np.outer(m, [0.0, 0.0, -1.0])
+    np.testing.assert_allclose(after.v[o2], mixed + [0.0, 0.0, -DT], atol=1e-12), "mixed, then one step of fall"
+    np.testing.assert_allclose(after.omega[o2], w0, atol=1e-12), "spins kept"
+
+
+def test_fire_force_sum_is_the_contact_forces_and_gravity(engine_on_device):
+    """Two spheres at rest, overlapping by 1e-3 d, one of them pressed 1e-4 d into the base (the other
+    just touching it): F.F from the
+    engine equals the sum over particles of (their contacts' net force - m g z)^2, from the snapshot's
+    own contact list. (At rest, as the contact list's damping force need not be the one applied at the
+    last step's half-step velocity: 0.25 % apart in LAMMPS for spheres 5 steps into a collision.)"""
+    eng = engine_on_device()
+    try:
+        eng.build(SlitSilo(20.0, 20.0), LAW, dt=DT, gravity=1.0, bottom=-5.0, top=20.0)
+        eng.insert([(-0.4995, 10.0, 0.4999), (0.4995, 10.0, 0.5)], np.zeros((2, 3)), np.zeros((2, 3)),
+                   diameter=2 * R, density=DENSITY)
+        eng.refresh()  # the forces of this state, without a step
+        frame = eng.snapshot(0.0)
+        power, v2, f2 = eng.velocity_force_sums()
+    finally:
+        eng.close()
+    force = net_contact_force(frame) - np.outer(frame.mass, [0.0, 0.0, 1.0])
+    assert len(frame.contacts.force) == 2, "the pair, and the lower sphere on the base (the other just touches it)"
+    assert f2 == pytest.approx(float(np.sum(force * force)), rel=1e-9)
+    assert f2 > 2 * (LAW.kn * 1e-3) ** 2, "the pair's spring force is in it"
+    assert power == 0.0 and v2 == 0.0

@@ -86,6 +86,19 @@ class Engine(Protocol):
     def quench(self) -> None:
         """Zero every velocity and spin, keeping positions and contact histories."""
 
+    def continue_advance(self, n_steps: int) -> None:
+        """Integrate ``n_steps`` steps continuing the last ones, where only velocities have changed since
+        (:meth:`mix_velocities`, :meth:`quench`): an engine may skip its per-run setup (FIRE's short
+        blocks, :mod:`granel.simulation.fire`)."""
+
+    def velocity_force_sums(self) -> tuple[float, float, float]:
+        """Sums over every particle of F.v, v.v and F.F (F: the total force of the last step, contacts,
+        walls and gravity together); the same on every MPI rank."""
+
+    def mix_velocities(self, keep: float, along_force: float) -> None:
+        """Set every velocity to ``keep`` v + ``along_force`` F (F as in :meth:`velocity_force_sums`);
+        spins are kept."""
+
     def set_friction(self, mu_particles: float, mu_walls: float) -> None:
         """Change the friction coefficients of the contact law (particles, walls) from now on."""
 

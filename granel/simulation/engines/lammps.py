@@ -405,6 +405,46 @@ class LammpsEngine:
         """Evaluate the forces anew without moving (``run 0``): the next snapshot describes this instant."""
         self.lmp.command("run 0 post no")
 
+    # ------------------------------------------------------------------ relaxation (granel.simulation.fire)
+
+    def continue_advance(self, n_steps: int) -> None:
+        """``n_steps`` steps continuing the last run (``run N pre no post no``: no setup, no new force
+        evaluation first): only velocities may have changed since it (:meth:`mix_velocities`, :meth:`quench`)."""
+        if n_steps > 0:
+            self.lmp.command(f"run {int(n_steps)} pre no post no")
+
+    def _define_fire(self):
+        lmp = self.lmp
+        if lmp.has_id("compute", "granel_fire"):
+            return
+        lmp.commands_list([
+            "variable granel_fire_p atom fx*vx+fy*vy+fz*vz",
+            "variable granel_fire_v2 atom vx*vx+vy*vy+vz*vz",
+            "variable granel_fire_f2 atom fx*fx+fy*fy+fz*fz",
+            "compute granel_fire all reduce sum v_granel_fire_p v_granel_fire_v2 v_granel_fire_f2",
+            "variable granel_fire_keep equal 1.0",
+            "variable granel_fire_along equal 0.0",
+            *(f"variable granel_fire_v{a} atom v_granel_fire_keep*v{a}+v_granel_fire_along*f{a}" for a in "xyz"),
+        ])
+
+    def velocity_force_sums(self) -> tuple[float, float, float]:
+        """Sums over every particle (all ranks) of F.v, v.v and F.F, with F the total force of the last
+        step (contacts, walls, gravity) and v the velocity after it."""
+        from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR  # noqa: PLC0415
+
+        if self.n_particles() == 0:
+            return 0.0, 0.0, 0.0
+        self._define_fire()
+        sums = self.lmp.extract_compute("granel_fire", LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR)
+        return float(sums[0]), float(sums[1]), float(sums[2])
+
+    def mix_velocities(self, keep: float, along_force: float) -> None:
+        """v <- keep v + along_force F for every particle (spins kept)."""
+        self._define_fire()
+        self.lmp.commands_list([f"variable granel_fire_keep equal {float(keep)!r}",
+                                f"variable granel_fire_along equal {float(along_force)!r}",
+                                "velocity all set v_granel_fire_vx v_granel_fire_vy v_granel_fire_vz units box"])
+
     # ------------------------------------------------------------------ output
 
     def wall_fix_ids(self) -> list[str]:

@@ -398,6 +398,32 @@ class NativeEngine:
     def kinetic_energy(self) -> float:
         return self._k.kinetic_energy(self.s)
 
+    # ------------------------------------------------------------------ relaxation (granel.simulation.fire)
+
+    def continue_advance(self, n_steps: int) -> None:
+        """As :meth:`advance` (whose forces are re-evaluated first only after a change that needs it)."""
+        self.advance(n_steps)
+
+    def velocity_force_sums(self) -> tuple[float, float, float]:
+        """Sums over every particle of F.v, v.v and F.F, with F the total force of the last step (contacts,
+        walls, gravity) and v the velocity after it; summed in particle order (the same for any threads)."""
+        if self.s is None or self.s.n == 0:
+            return 0.0, 0.0, 0.0
+        self._k.download(self.s)
+        v, f = self.s.v[: self.s.n].ravel(), self.s.f[: self.s.n].ravel()
+        return float(np.dot(f, v)), float(np.dot(v, v)), float(np.dot(f, f))
+
+    def mix_velocities(self, keep: float, along_force: float) -> None:
+        """v <- keep v + along_force F for every particle (spins kept). The forces stay those of the last
+        step, as LAMMPS's ``run N pre no`` keeps them (only their damping part depends on v)."""
+        if self.s is None or self.s.n == 0:
+            return
+        self._k.download(self.s)
+        v = self.s.v[: self.s.n]
+        v *= float(keep)
+        v += float(along_force) * self.s.f[: self.s.n]
+        self._k.upload(self.s)
+
     def _ensure_lists(self):
         if self._lists_stale:
             self._k.rebuild(self.s)

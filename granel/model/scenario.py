@@ -191,7 +191,7 @@ class Protocol:
     fill : "pour" (insert from the top at ``pour_rate`` particles per tau, as
         the study), "rain" (all particles placed loosely at once, under
         ``fill_top``) or "fast" (the default: all at once in a gas at packing
-        fraction 0.22, settled on a time step of a 25th of the collision
+        fraction ``fast_gas_phi``, settled on a time step of a 25th of the collision
         time; docs/reproduce.md compares the three).
     settle_friction : friction used while settling (particles and walls);
         the study's packings (phi = 0.635) are reached by settling
@@ -206,6 +206,9 @@ class Protocol:
         Off (0) by default; the paper-size presets set the study's 0.635: a 110d column settled
         frictionless keeps compacting under its own weight, to phi 0.640 within 6 tau of its landing
         and further (docs/reproduce.md), where the demo's 17d column stops near 0.635.
+    fast_gas_phi : the packing fraction of the gas a ``fast`` fill rains from (at most 0.3); where
+        granel's random insertion cannot place every particle in it, the gas is loosened to 0.25, then
+        0.22 (:data:`granel.simulation.fill.FAST_GAS_FALLBACKS`). The paper-size presets keep 0.22.
     settle_relax : how the frictionless settling removes energy once the particles have landed (kinetic
         energy below 1e-3 m g d per particle): "fire" (the default; :mod:`granel.simulation.fire`, FIRE
         velocity mixing every 10 steps, and the settling ends only once the rms force on a particle is
@@ -232,6 +235,7 @@ class Protocol:
     settle_phi: float = 0.0
     max_settle_time: float = 200.0
     fast_steps_per_collision: float = 25.0
+    fast_gas_phi: float = 0.27
     settle_relax: str = "fire"
     settle_force: float = 0.05
     flow_time: float = 20.0
@@ -249,6 +253,10 @@ class Protocol:
         _positive("protocol", "settle_friction", self.settle_friction, allow_zero=True)
         _positive("protocol", "settle_phi", self.settle_phi, allow_zero=True)
         _positive("protocol", "settle_force", self.settle_force)
+        _positive("protocol", "fast_gas_phi", self.fast_gas_phi)
+        if self.fast_gas_phi > 0.3:
+            raise ScenarioError(f"protocol.fast_gas_phi: at most 0.3 (random insertion placed 3,980 of 4,000 "
+                                f"spheres at 0.30), got {self.fast_gas_phi!r}")
         _positive("protocol", "fast_steps_per_collision", self.fast_steps_per_collision)
         if self.fast_steps_per_collision < MIN_STEPS_PER_COLLISION:
             raise ScenarioError(f"protocol.fast_steps_per_collision: at least {MIN_STEPS_PER_COLLISION} (a collision "
@@ -486,6 +494,8 @@ _PROTOCOL = {
 _FLOW_TIME = {"paper": 100.0, "quick": 10.0, "demo": 4.0}
 #: the frictionless settling ends at the study's bulk phi at the paper size (Protocol.settle_phi)
 _SETTLE_PHI = {"paper": 0.635, "quick": 0.0, "demo": 0.0}
+#: the fast fill's gas (Protocol.fast_gas_phi): the paper size keeps the 0.22 its fill was measured with
+_FAST_GAS_PHI = {"paper": 0.22, "quick": 0.27, "demo": 0.27}
 
 PRESETS = tuple(_PROTOCOL)
 
@@ -497,5 +507,6 @@ def preset(name: str, size: str = "demo") -> Scenario:
     if size not in SIZES:
         raise ScenarioError(f"unknown size {size!r}; sizes are {', '.join(SIZES)}")
     geometry = Geometry(**_GEOMETRY[name][size])
-    protocol = Protocol(flow_time=_FLOW_TIME[size], settle_phi=_SETTLE_PHI[size], **_PROTOCOL[name])
+    protocol = Protocol(flow_time=_FLOW_TIME[size], settle_phi=_SETTLE_PHI[size], fast_gas_phi=_FAST_GAS_PHI[size],
+                        **_PROTOCOL[name])
     return Scenario(name=f"{name}/{size}", geometry=geometry, protocol=protocol)

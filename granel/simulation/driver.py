@@ -6,12 +6,14 @@ physics:
 
 * **Phases.** Fill (``rain``: every particle at once, at random, in a loose
   gas under ``fill_top``; ``fast``: the same in a gas only as tall as a
-  packing fraction of :data:`FAST_GAS_PHI` needs, whatever ``fill_top``,
-  settled on a time step of a 25th of the collision time;
+  packing fraction of ``protocol.fast_gas_phi`` needs (0.27; looser where
+  that does not fit), whatever ``fill_top``, settled on a time step of
+  a 25th of the collision time;
   ``pour``: batches at ``protocol.pour_rate`` per tau from a 2d layer
   under ``fill_top``, falling at 1 d/tau), settle with
   ``protocol.settle_friction`` until the kinetic energy per particle is below
-  ``protocol.settle_ke``, quenching a landed packing every 2 tau; restore
+  ``protocol.settle_ke``, relaxing a landed packing by FIRE (or quenching it
+  every 2 tau: ``protocol.settle_relax``); restore
   the study's friction and settle briefly, quench, report the packing
   (:func:`granel.measurement.bulk_packing_fraction`) — these phases are in
   :mod:`granel.simulation.fill`; then the flow from t = 0, as the scenario's

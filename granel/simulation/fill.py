@@ -44,10 +44,14 @@ POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
 #: tau without a particle placed after which a pour has stalled (its region full): the poured particles
 #: fall clear of the 2 d pour region in well under 2 tau at POUR_SPEED and under gravity
 POUR_STALL = 5.0
-#: packing fraction of the gas a ``fast`` fill rains from: well below the 0.38 at which random sequential
-#: addition jams (granel.simulation.engines.insertion places it; LAMMPS's create_atoms random, which ``rain`` uses,
-#: placed 2,000 spheres at 0.24 but not at 0.30 with 1,000 tries each)
-FAST_GAS_PHI = 0.22
+#: packing fractions a ``fast`` fill's gas is loosened to, in turn, where granel's random insertion
+#: (granel.simulation.engines.insertion, 1,000 tries a particle) cannot place every particle at
+#: ``protocol.fast_gas_phi`` (default 0.27; all well below the 0.38 at which random sequential addition
+#: jams). At 0.27 the demo wide silo's FIRE fill took 80 and 40 s (seeds 1, 2) against 110 and 63 s at
+#: 0.22; 0.27 placed every preset at every size for seeds 1-3 but the demo tall silo's seed 2 (1,999 of
+#: 2,000), and 0.25 and 0.22 placed them all (LAMMPS's create_atoms random, which ``rain`` uses, placed
+#: 2,000 spheres at 0.24 but not at 0.30 with 1,000 tries each)
+FAST_GAS_FALLBACKS = (0.25, 0.22)
 INSERT_EPS = 1e-3  #: d, gap between an inserted particle and a wall
 
 
@@ -83,11 +87,35 @@ class Filling:
     @property
     def gas_top(self) -> float:
         """Top of the region the particles are rained or poured from (d): ``fill_top``, or for a ``fast``
-        fill the height of a gas at :data:`FAST_GAS_PHI` of the packing's particles."""
-        g = self.s.geometry
+        fill the height of the gas :meth:`_gas` places (at ``protocol.fast_gas_phi``, or looser)."""
         if self.s.protocol.fill != "fast":
-            return g.fill_top
-        return g.settled_height(FAST_GAS_PHI)
+            return self.s.geometry.fill_top
+        return self._gas()[1]
+
+    def _gas(self) -> tuple[np.ndarray, float]:
+        """The ``fast`` fill's gas: centres of every particle at random without overlap, placed by granel
+        (granel.simulation.engines.insertion: the same positions for every engine and rank count, in time
+        linear in n), at ``protocol.fast_gas_phi`` or, where not all fit, the first of
+        :data:`FAST_GAS_FALLBACKS` below it where all do; and its top (d)."""
+        cached = getattr(self, "_gas_cache", None)
+        if cached is not None:
+            return cached
+        from .engines.insertion import random_positions
+
+        g, m = self.s.geometry, self.s.material
+        r = m.diameter / 2.0
+        tries = [self.s.protocol.fast_gas_phi, *(phi for phi in FAST_GAS_FALLBACKS if phi < self.s.protocol.fast_gas_phi)]
+        x, top = np.zeros((0, 3)), g.settled_height(tries[-1])
+        for phi in tries:
+            top = g.settled_height(phi)
+            block = self.container.interior(r + INSERT_EPS, top, margin=r + INSERT_EPS)
+            lo = np.array([block.lo[0], 0.0, block.lo[2]])
+            hi = np.array([block.hi[0], g.depth, block.hi[2]])
+            x = random_positions(np.zeros((0, 3)), lo, hi, g.n_particles, m.diameter, 1000, self.s.seed, g.depth)
+            if len(x) == g.n_particles:
+                break
+        self._gas_cache = (x, top)
+        return self._gas_cache
 
     def build(self):
         self.engine.build(self.container, self.law, dt=self.dt, gravity=1.0, bottom=BOX_BOTTOM, top=self.gas_top + 2.0)
@@ -108,18 +136,13 @@ class Filling:
             self.max_id = int(ids.max())
         return len(ids)
 
-    def _insert_gas(self, block, n: int) -> int:
-        """``n`` spheres at random without overlap in ``block``, placed by granel (granel.simulation.engines.insertion:
-        the same positions for every engine and rank count, in time linear in n; LAMMPS's create_atoms
-        random took 0.9 s for 4,000 spheres and 13.8 s for 16,000) and inserted at rest in one call."""
-        from .engines.insertion import random_positions
-
-        m = self.s.material
-        lo = np.array([block.lo[0], 0.0, block.lo[2]])
-        hi = np.array([block.hi[0], self.s.geometry.depth, block.hi[2]])
-        x = random_positions(np.zeros((0, 3)), lo, hi, n, m.diameter, 1000, self.s.seed, self.s.geometry.depth)
+    def _insert_gas(self) -> int:
+        """The ``fast`` fill's gas (:meth:`_gas`), inserted at rest in one call (LAMMPS's create_atoms random
+        took 0.9 s for 4,000 spheres and 13.8 s for 16,000)."""
+        x, _ = self._gas()
         if len(x) == 0:
             return 0
+        m = self.s.material
         return self._take_ids(self.engine.insert(x, np.zeros_like(x), np.zeros_like(x), diameter=m.diameter,
                                                  density=m.density))
 
@@ -128,9 +151,14 @@ class Filling:
         top = self.gas_top
         block = self.container.interior(r + INSERT_EPS, top, margin=r + INSERT_EPS)
         if self.s.protocol.fill == "fast":
-            placed = self._insert_gas(block, g.n_particles)
+            placed = self._insert_gas()
         else:
             placed = self._insert(block, g.n_particles, self.s.seed, (0.0, 0.0, 0.0), 1000)
+        if placed != g.n_particles and self.s.protocol.fill == "fast":
+            raise EngineError(
+                f"fast fill placed {placed} of {g.n_particles} particles without overlap in a gas at packing "
+                f"fraction {FAST_GAS_FALLBACKS[-1]:g} or denser (below z = {top:.4g} d); use protocol.fill = 'rain' with a higher "
+                "geometry.fill_top, or protocol.fill = 'pour'")
         if placed != g.n_particles:
             raise EngineError(
                 f"{self.s.protocol.fill} fill placed {placed} of {g.n_particles} particles without overlap below "

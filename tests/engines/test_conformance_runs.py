@@ -121,10 +121,10 @@ def test_pour_creates_every_particle_with_fresh_ids(engine_name, tmp_path):
 
 
 def test_fast_fill_rains_from_a_denser_gas_on_a_coarser_step(engine_name, tmp_path):
-    from granel.simulation.fill import FAST_GAS_PHI
+    from granel.simulation.fill import FAST_GAS_FALLBACKS
 
     scenario = tiny_push(protocol__fill="fast", geometry__n_particles=300, protocol__max_settle_time=8.0)
-    gas_top = scenario.geometry.settled_height(FAST_GAS_PHI)
+    gas_top = scenario.geometry.settled_height(FAST_GAS_FALLBACKS[-1])  # the loosest gas it may fall back to
     assert gas_top < scenario.geometry.fill_top, "the fast fill's gas is lower than the rain's"
     with warnings.catch_warnings():  # settling is cut short on purpose
         warnings.filterwarnings("ignore", message="the packing did not settle")

@@ -8,12 +8,14 @@ fill made (bulk phi from the runs' fill records).
     python benchmarks/bench_reproduce.py                       # demo, fast and rain, 2 ranks
     python benchmarks/bench_reproduce.py --size quick --fills fast
     python benchmarks/bench_reproduce.py --fills fast fast/quench   # FIRE (default) against quenching
+    git worktree add /tmp/base COMMIT && python benchmarks/bench_reproduce.py --fills fast fast@/tmp/base
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -22,13 +24,17 @@ from pathlib import Path
 
 
 def one(size: str, fill: str, np_: int, folder: Path) -> dict:
-    """One reproduction; ``fill`` is a fill protocol, or NAME/RELAX (``--settle-relax RELAX`` too)."""
-    out = folder / f"repro-{size}-{fill.replace('/', '-')}"
-    name, _, relax = fill.partition("/")
+    """One reproduction; ``fill`` is a fill protocol, or NAME/RELAX (``--settle-relax RELAX`` too), either
+    followed by @DIR: the granel whose source is in DIR (a checkout of an earlier commit, on PYTHONPATH:
+    today's protocol side by side with the new one)."""
+    spec, _, source = fill.partition("@")
+    out = folder / f"repro-{size}-{len(list(folder.iterdir()))}"
+    name, _, relax = spec.partition("/")
+    env = dict(os.environ, PYTHONPATH=source) if source else None
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "granel.cli", "reproduce", "--size", size, "--out", str(out), "--np",
                     str(np_), "--fill", name, *(["--settle-relax", relax] if relax else []), "--quiet"], check=True,
-                   stdout=subprocess.DEVNULL)
+                   stdout=subprocess.DEVNULL, env=env)
     wall = time.perf_counter() - t0
     numbers = json.loads((out / "numbers.json").read_text())
     return {"fill": fill, "wall_s": wall, "stages": numbers["stage_seconds"],

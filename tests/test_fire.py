@@ -151,3 +151,29 @@ def test_quench_ignores_the_force_and_quenches_every_two_tau():
 def test_an_unknown_relaxation_is_refused():
     with pytest.raises(ScenarioError, match="settle_relax"):
         preset("tall-silo", "demo").replace(protocol__settle_relax="anneal")
+
+
+# the fast fill's gas: at protocol.fast_gas_phi, or looser where not every particle fits
+
+def _gas(**changes):
+    s = preset("tall-silo", "demo").replace(**changes)
+    driver = _Driver(s, SettlingEngine([(0.0, 0.0)]), False, {})
+    x, top = driver._gas()
+    return s, x, top
+
+
+def test_the_gas_is_placed_at_the_protocols_packing_fraction():
+    s, x, top = _gas(seed=1)
+    assert len(x) == s.geometry.n_particles
+    assert top == pytest.approx(s.geometry.settled_height(0.27))
+    assert x[:, 2].max() <= top
+
+
+def test_a_gas_that_does_not_fit_is_loosened():
+    from granel.simulation.fill import FAST_GAS_FALLBACKS
+
+    s, x, top = _gas(seed=2)  # 1,999 of 2,000 fit at 0.27 (measured)
+    assert len(x) == s.geometry.n_particles
+    assert top == pytest.approx(s.geometry.settled_height(FAST_GAS_FALLBACKS[0]))
+    with pytest.raises(ScenarioError, match="fast_gas_phi"):
+        preset("tall-silo", "demo").replace(protocol__fast_gas_phi=0.35)

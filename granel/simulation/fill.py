@@ -3,8 +3,9 @@
 :class:`Filling` holds the fill phases of the driver (:mod:`granel.simulation.driver`, whose ``_Driver``
 builds on it): build the container, rain a gas (``rain``; ``fast``: a denser gas on a coarser time step)
 or pour batches (``pour``), settle frictionless until the kinetic energy per particle is below
-``protocol.settle_ke`` (relaxing a landed packing by FIRE, or quenching it: ``protocol.settle_relax``), restore the study's friction, settle briefly, and
-report the packing (:class:`FillReport`); or start from a packing an earlier run settled.
+``protocol.settle_ke`` (relaxing a landed packing by FIRE, or quenching it: ``protocol.settle_relax``),
+restore the study's friction, settle briefly, and report the packing (:class:`FillReport`); or start
+from a packing an earlier run settled.
 """
 
 from __future__ import annotations
@@ -104,7 +105,8 @@ class Filling:
 
         g, m = self.s.geometry, self.s.material
         r = m.diameter / 2.0
-        tries = [self.s.protocol.fast_gas_phi, *(phi for phi in FAST_GAS_FALLBACKS if phi < self.s.protocol.fast_gas_phi)]
+        first = self.s.protocol.fast_gas_phi
+        tries = [first, *(phi for phi in FAST_GAS_FALLBACKS if phi < first)]
         x, top = np.zeros((0, 3)), g.settled_height(tries[-1])
         for phi in tries:
             top = g.settled_height(phi)
@@ -157,8 +159,8 @@ class Filling:
         if placed != g.n_particles and self.s.protocol.fill == "fast":
             raise EngineError(
                 f"fast fill placed {placed} of {g.n_particles} particles without overlap in a gas at packing "
-                f"fraction {FAST_GAS_FALLBACKS[-1]:g} or denser (below z = {top:.4g} d); use protocol.fill = 'rain' with a higher "
-                "geometry.fill_top, or protocol.fill = 'pour'")
+                f"fraction {FAST_GAS_FALLBACKS[-1]:g} or denser (below z = {top:.4g} d); use protocol.fill = "
+                "'rain' with a higher geometry.fill_top, or protocol.fill = 'pour'")
         if placed != g.n_particles:
             raise EngineError(
                 f"{self.s.protocol.fill} fill placed {placed} of {g.n_particles} particles without overlap below "
@@ -227,7 +229,8 @@ class Filling:
             bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d"
                            + (f", rms force {force:.2f} m g" if math.isfinite(force) else "")
                            + (f", bulk phi {phi:.4f}" if math.isfinite(phi) else ""))
-            if (ke < tol and not (fire is not None and force >= self.s.protocol.settle_force)) or phi >= phi_target > 0:
+            forces_low = fire is None or force < self.s.protocol.settle_force
+            if (ke < tol and forces_low) or phi >= phi_target > 0:
                 return t, True
             if phi > phi_target - PHI_NEAR:  # near the target: read it more often (NaN: not yet landed)
                 chunk = PHI_CHUNK

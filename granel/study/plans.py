@@ -128,8 +128,9 @@ FILL_TAU_PER_HEIGHT = 0.6
 #: a fast fill (a gas at phi 0.22) settled in 42 and 51 tau (seeds 1, 2) the 17.2d packing of the demo tall
 #: silo (benchmarks/bench_fill.py): about 2.7 tau per d of packing height, on its coarse time step
 FAST_FILL_TAU_PER_HEIGHT = 2.7
-#: the same with FIRE (protocol.settle_relax = "fire", the default): 25.5 and 26.5 tau (demo tall silo,
-#: 17.8 d), 40 and 32 tau (demo wide silo, 17.6 d), benchmarks/bench_fill.py, LAMMPS on 2 ranks
+#: the same with FIRE (protocol.settle_relax = "fire", the default) from a gas at 0.27: 25 tau (demo tall
+#: silo, 17.8 d), 38 tau (demo wide, 17.6 d), 60.5 tau (quick tall, 31.3 d), 28 tau (quick wide, 26.2 d):
+#: 1.1 to 2.2 tau per d (benchmarks/bench_reproduce.py, LAMMPS on 2 ranks)
 FAST_FILL_FIRE_TAU_PER_HEIGHT = 1.8
 #: with protocol.settle_phi (the paper presets) the paper tall silo's 112.6d packing settled in 44.5 tau
 #: (docs/reproduce.md): about 0.4 tau per d of packing height

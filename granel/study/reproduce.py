@@ -369,7 +369,8 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
                   f"{left / 60:.0f} min of simulation on {np} rank{'s' if np > 1 else ''}"
                   + (f" ({len(done)} simulation stage{'s' if len(done) > 1 else ''} already done)" if done else "")
                   + ", then the analysis", file=sys.stderr, flush=True)
-        main_width = flow_scenario(SERIES_FLOW, plan, fill, settle_relax).geometry.width if SERIES_FLOW in chosen else None
+        main_width = (flow_scenario(SERIES_FLOW, plan, fill, settle_relax).geometry.width
+                      if SERIES_FLOW in chosen else None)
         n_series = 3 * sum(1 for w in plan.series_widths if w != main_width) + 1 if size_series else 0
         reporter = _Reporter(progress, 3 * len(chosen) + 4 + n_series)
         sims = simulate_flows(store, plan, options, reporter)

@@ -112,10 +112,10 @@ def test_engine_refusals_are_one_line(work):
 def test_ctrl_c_is_one_line_and_leaves_inputs(work):
     """SIGINT during a measurement: exit 130, one line, no traceback, the run untouched, no output."""
     kept = Unchanged(work / "run.h5")
-    # the run's 11 frames, each 60 times: about 50 s of measuring at the 13 frames/s a fresh clone
-    # measures them at (11 frames alone took under a second there, and the measurement ended before
-    # the signal came)
-    frames = ",".join(str(k % 11) for k in range(660))
+    # the run's 11 frames, each 200 times: minutes of measuring (11 frames alone took under a second on a
+    # fresh clone, and the measurement ended before the signal came; 60 times each, 660 frames at 20-25
+    # frames/s, ended before the 30 s wait on an unloaded machine here). The signal comes within 30 s.
+    frames = ",".join(str(k % 11) for k in range(2200))
     cmd = [sys.executable, "-m", "granel.cli", "measure", str(work / "run.h5"), "--out", str(work / "o.nc"),
            "--cell", "0.5", "8", "0.5", "--frames", frames]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

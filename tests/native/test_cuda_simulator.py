@@ -76,8 +76,8 @@ def test_cuda_kernels_in_the_simulator_agree_with_the_cpu():
 
 
 def test_the_engine_conformance_collisions_pass_on_the_cuda_simulator():
-    """The conformance suite's single-collision checks, run on the native engine's CUDA device through the
-    simulator (in a child pytest, where NUMBA_ENABLE_CUDASIM is set before numba.cuda is imported): the
+    """The conformance suite's single-collision checks and FIRE's primitives, run on the native engine's CUDA
+    device through the simulator (in a child pytest, where NUMBA_ENABLE_CUDASIM is set before numba.cuda is imported): the
     same checks and tolerances as every engine on its CPU."""
     from pathlib import Path
 
@@ -88,4 +88,5 @@ def test_the_engine_conformance_collisions_pass_on_the_cuda_simulator():
                             cwd=root, env=env, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
     summary = result.stdout.strip().splitlines()[-1]
-    assert "6 passed" in summary and "skipped" not in summary, summary
+    # 6 collision checks and FIRE's two (its sums in free fall, its force sum against the contact list)
+    assert "8 passed" in summary and "skipped" not in summary, summary

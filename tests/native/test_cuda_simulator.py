@@ -77,8 +77,8 @@ def test_cuda_kernels_in_the_simulator_agree_with_the_cpu():
 
 def test_the_engine_conformance_collisions_pass_on_the_cuda_simulator():
     """The conformance suite's single-collision checks and FIRE's primitives, run on the native engine's CUDA
-    device through the simulator (in a child pytest, where NUMBA_ENABLE_CUDASIM is set before numba.cuda is imported): the
-    same checks and tolerances as every engine on its CPU."""
+    device through the simulator (in a child pytest, where NUMBA_ENABLE_CUDASIM is set before numba.cuda is
+    imported): the same checks and tolerances as every engine on its CPU."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]

@@ -158,7 +158,7 @@ def test_an_unknown_relaxation_is_refused():
 def _gas(**changes):
     s = preset("tall-silo", "demo").replace(**changes)
     driver = _Driver(s, SettlingEngine([(0.0, 0.0)]), False, {})
-    x, top = driver._gas()
+    x, top = driver._gas
     return s, x, top
 
 

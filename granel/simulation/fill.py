@@ -15,6 +15,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -88,19 +89,17 @@ class Filling:
     @property
     def gas_top(self) -> float:
         """Top of the region the particles are rained or poured from (d): ``fill_top``, or for a ``fast``
-        fill the height of the gas :meth:`_gas` places (at ``protocol.fast_gas_phi``, or looser)."""
+        fill the height of the gas :attr:`_gas` places (at ``protocol.fast_gas_phi``, or looser)."""
         if self.s.protocol.fill != "fast":
             return self.s.geometry.fill_top
-        return self._gas()[1]
+        return self._gas[1]
 
+    @cached_property
     def _gas(self) -> tuple[np.ndarray, float]:
         """The ``fast`` fill's gas: centres of every particle at random without overlap, placed by granel
         (granel.simulation.engines.insertion: the same positions for every engine and rank count, in time
         linear in n), at ``protocol.fast_gas_phi`` or, where not all fit, the first of
         :data:`FAST_GAS_FALLBACKS` below it where all do; and its top (d)."""
-        cached = getattr(self, "_gas_cache", None)
-        if cached is not None:
-            return cached
         from .engines.insertion import random_positions
 
         g, m = self.s.geometry, self.s.material
@@ -116,8 +115,7 @@ class Filling:
             x = random_positions(np.zeros((0, 3)), lo, hi, g.n_particles, m.diameter, 1000, self.s.seed, g.depth)
             if len(x) == g.n_particles:
                 break
-        self._gas_cache = (x, top)
-        return self._gas_cache
+        return x, top
 
     def build(self):
         self.engine.build(self.container, self.law, dt=self.dt, gravity=1.0, bottom=BOX_BOTTOM, top=self.gas_top + 2.0)
@@ -139,9 +137,9 @@ class Filling:
         return len(ids)
 
     def _insert_gas(self) -> int:
-        """The ``fast`` fill's gas (:meth:`_gas`), inserted at rest in one call (LAMMPS's create_atoms random
+        """The ``fast`` fill's gas (:attr:`_gas`), inserted at rest in one call (LAMMPS's create_atoms random
         took 0.9 s for 4,000 spheres and 13.8 s for 16,000)."""
-        x, _ = self._gas()
+        x, _ = self._gas
         if len(x) == 0:
             return 0
         m = self.s.material

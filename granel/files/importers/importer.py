@@ -48,6 +48,7 @@ def _from_script(script, variables, pair_files, files, columns, dt, notes):
     """The columns and the time step the input script gives (explicit --columns and --dt win)."""
     s = read_script(script, variables)
     notes.append(f"input script {s.path}")
+    notes += [f"  {line}" for line in s.notes]
     if pair_files is not None:
         mapping, said = s.columns(_first_columns(pair_files))
         notes += [f"  contact column {line}" for line in said]
@@ -56,7 +57,7 @@ def _from_script(script, variables, pair_files, files, columns, dt, notes):
     if dt is None:
         dt = s.dt
         if dt is not None:
-            notes.append(f"  time step {dt:g} (timestep)")
+            notes.append(f"  time step {dt:g} ({s.dt_source})")
     return s, columns, dt
 
 

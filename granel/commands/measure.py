@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError, MissingInputError, OutputExistsError
-from ..files.publish import check_png_output, refuse_inputs_as_outputs, write_new
+from ..files.publish import (check_png_output, forget_temporary, refuse_inputs_as_outputs, remove_stale_temporaries,
+                             write_new)
 
 __all__ = ['add_measure', 'add_tracers', 'add_plot']
 
@@ -42,7 +43,8 @@ def add_measure(sub):
                         "was imported with, else its box")
     p.add_argument("--plot", type=Path, metavar="PNG", help="also draw maps of phi, p, mu and |D0| of the last record")
     p.add_argument("--workers", type=int, default=1, metavar="N",
-                   help="measure frames in N processes (results identical to one process); default 1")
+                   help="measure frames in N processes (results identical to one process); default 1, at most the "
+                        "cores this process may use (more are warned of and not started)")
     p.add_argument("--threads", type=int, metavar="T",
                    help="threads per process for the per-cell sums (results identical for any T); "
                         "default: the cores this process may use, shared out among the --workers (1 per task "
@@ -65,7 +67,7 @@ def add_measure(sub):
 def _cmd_measure(args) -> int:
     from ..files.fields import FieldsWriter
     from ..plotting import field_maps
-    from ..measurement.run import measure_run, parse_frames, window_groups
+    from ..measurement.run import capped_workers, measure_run, parse_frames, window_groups
     from ..files.fields import provenance
     from ..files.runfile import load
 
@@ -79,7 +81,12 @@ def _cmd_measure(args) -> int:
         raise InputError("--scheduler measures on a Dask cluster and --workers in local processes: give one of them")
     if args.block_stride is not None and args.block is None:
         raise InputError("--block-stride steps between blocks, so it needs --block BX BY BZ (the block size in cells)")
+    if args.threads is not None:
+        _check_threads(args.threads, args.workers)
     refuse_inputs_as_outputs({"--out": args.out, "--plot": args.plot}, {"the run file": args.run})
+    for output in (args.out, args.plot):  # what a killed measurement of these outputs left
+        if output is not None:
+            remove_stale_temporaries(output)
     from ..files.importers.container_of import resolve_container
 
     run = load(args.run)
@@ -111,16 +118,23 @@ def _cmd_measure(args) -> int:
         "min_particles": args.min_particles,
         "container": "" if container is None else container.spec,
     }
-    last = None
-    with FieldsWriter(args.out, attrs=attrs, overwrite=args.overwrite) as writer:  # refuses an existing --out
-        for ds in measure_run(
-            run, cell=tuple(args.cell), frames=frames, window=args.window, window_stride=args.window_stride,
-            progress=not args.quiet, workers=args.workers, block=args.block, block_stride=args.block_stride,
-            min_particles=args.min_particles, threads=args.threads, scheduler=args.scheduler, container=container,
-            security=_tls_security(args),
-        ):
-            writer.append(ds)
-            last = ds
+    workers = args.workers if args.workers == 1 else capped_workers(args.workers, len(groups), "--workers")
+    last = writer = None
+    try:
+        with FieldsWriter(args.out, attrs=attrs, overwrite=args.overwrite) as writer:  # refuses an existing --out
+            for ds in measure_run(
+                run, cell=tuple(args.cell), frames=frames, window=args.window, window_stride=args.window_stride,
+                progress=not args.quiet, workers=workers, block=args.block, block_stride=args.block_stride,
+                min_particles=args.min_particles, threads=args.threads, scheduler=args.scheduler, container=container,
+                security=_tls_security(args),
+            ):
+                writer.append(ds)
+                last = ds
+    except KeyboardInterrupt:  # Ctrl-C: the partial fields go (the run is the data; measure it again)
+        if writer is not None and writer.part is not None:
+            writer.part.unlink(missing_ok=True)
+            forget_temporary(writer.part)
+        raise
     print(f"wrote {writer.n_records} records on a {dict(last.sizes)} grid to {args.out}")
     if args.plot is not None:
         write_new(args.plot, lambda tmp: field_maps(last, tmp), args.overwrite)
@@ -158,6 +172,7 @@ def _cmd_tracers(args) -> int:
     from ..lagrangian.tracers import Tracers
 
     refuse_inputs_as_outputs({"--out": args.out}, {"the run file": args.run, "--fields": args.fields})
+    remove_stale_temporaries(args.out)
     if args.out.exists() and not args.overwrite:
         raise OutputExistsError(f"{args.out} exists; choose another --out or pass --overwrite")
     check_replaceable_netcdf(args.out, "granel tracers")
@@ -178,6 +193,7 @@ def _cmd_tracers(args) -> int:
     except BaseException:
         if part.exists():
             part.unlink()
+        forget_temporary(part)
         raise
     alive = history.alive.values.astype(bool)
     print(f"wrote {args.out}: {history.sizes['tracer']} tracers over {history.sizes['time']} snapshots; "
@@ -214,6 +230,19 @@ def _cmd_plot(args) -> int:
     write_new(args.out, lambda tmp: field_maps(rec, tmp, variables=args.vars), args.overwrite)
     print(f"wrote {args.out}")
     return 0
+
+
+def _check_threads(threads: int, workers: int) -> None:
+    """Refuse, before any work, more measurement threads than the cap, per process or in all the workers."""
+    from ..measurement import threads as cap
+
+    cap.resolve_threads(threads)  # the cap per process, with its message
+    processes = min(workers, cap.available_cores())
+    if processes > 1 and threads * processes > cap.max_threads():
+        raise InputError(f"--threads {threads} in each of {processes} --workers is {threads * processes} threads, "
+                         f"more than {cap.max_threads()} ({cap.MAX_THREADS_PER_CORE} per core on this machine's "
+                         f"{cap.available_cores()}, at least {cap.MIN_THREAD_CAP}): give fewer --threads, or leave "
+                         "it out (the cores shared out among the workers)")
 
 
 def say_if_unfinished(run) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import warnings
 from collections import deque
 from typing import Iterator, Sequence
 
@@ -22,7 +23,36 @@ from .threads import available_cores
 
 from ..errors import InputError, RunFileError
 
-__all__ = ["parse_frames", "measure_run", "measure_windows", "window_groups"]
+__all__ = ["parse_frames", "measure_run", "measure_windows", "window_groups", "capped_workers"]
+
+
+def capped_workers(workers: int, n_windows: int, option: str = "workers") -> int:
+    """How many worker processes measure ``n_windows`` windows when ``workers`` are asked for.
+
+    Parameters
+    ----------
+    workers : int
+        The processes asked for (a whole number >= 1).
+    n_windows : int
+        The windows to measure: no more processes than windows are started.
+    option : str
+        The name the warning gives the setting (``--workers`` on the command line).
+
+    Returns
+    -------
+    int
+        At most the cores this process may use (:func:`~granel.measurement.threads.available_cores`),
+        with a warning when more were asked for (each process is a Python interpreter holding a window's
+        frames, and more processes than cores measure no faster), and at most ``n_windows``.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InputError(f"{option} must be a whole number >= 1, got {workers!r}")
+    cores = available_cores()
+    if workers > cores:
+        warnings.warn(f"{option} {int(workers)} is more than the {cores} cores this process may use: measuring in "
+                      f"{min(cores, max(1, n_windows))} worker processes (more than one per core measure no faster, "
+                      "and each holds a window's frames)", RuntimeWarning, stacklevel=2)
+    return int(max(1, min(workers, cores, n_windows)))
 
 
 def parse_frames(spec: str | None, n_frames: int) -> np.ndarray:
@@ -124,7 +154,8 @@ def measure_windows(measurement, run, groups, *, progress: bool = False, workers
     workers : measure windows in this many processes (each opens the run file itself: ``run`` must be a
         :class:`granel.files.runfile.Run`); the results, in order, are bitwise those of one process, and each
         worker holds one window's frames at a time. ``measurement.threads`` (None) then defaults to the
-        cores shared out among them.
+        cores shared out among them. At most one process per available core and per window is started
+        (:func:`capped_workers`, with a warning past the cores).
     scheduler : measure windows on a Dask cluster instead: the address of its scheduler
         (``tcp://host:8786``) or a ``distributed.Client``. Every worker opens the run file by its path
         (a file system they share); the results are yielded in order, bitwise those of one process.
@@ -147,6 +178,8 @@ def measure_windows(measurement, run, groups, *, progress: bool = False, workers
             measurement = measurement.with_threads(1)
         yield from _measure_on_dask(run, measurement, groups, scheduler, progress, window, security)
         return
+    if workers > 1:
+        workers = capped_workers(workers, len(groups))
     if workers > 1:
         if measurement.threads is None:
             measurement = measurement.with_threads(max(1, available_cores() // workers))

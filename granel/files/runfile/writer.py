@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 
 from ...model.frame import Box, Frame
-from ..publish import publish, temporary_beside
+from ..publish import forget_temporary, kept_path, publish, temporary_beside
 from ...errors import BusyError, GranelError, InputError, MissingInputError, OutputExistsError, RunFileError
 from .index import _salvage_advice, _scan_index
 from .lock import _Lock
@@ -276,7 +276,7 @@ class RunWriter:
             attrs["scenario_toml"] = self._scenario_toml
         tmp = _create_file(self.path, attrs, self.precision)
         try:
-            publish(tmp, self.path, replace)
+            publish(tmp, self.path, replace, keep=False)  # an empty run: removed, not kept, when refused
         except OutputExistsError:
             os.unlink(tmp)
             raise OutputExistsError(f"{self.path} was created by another writer after this one started; "
@@ -425,6 +425,7 @@ class RunWriter:
         if self._file is None and not complete:  # failed before the first frame: no (or the old) file
             if self._final is not None:
                 os.unlink(self.path)
+                forget_temporary(self.path)
             return
         try:
             if self._file is None:
@@ -441,15 +442,28 @@ class RunWriter:
     def _publish_staged(self, complete: bool) -> None:
         tmp, final = self.path, self._final
         if complete:
-            publish(tmp, final, self._overwrite)  # refused (tmp kept, and named) if final appeared meanwhile
+            try:
+                publish(tmp, final, self._overwrite)  # refused (tmp kept, and named) if final appeared meanwhile
+            except OutputExistsError:
+                if os.path.exists(kept_path(tmp)):
+                    self.path = kept_path(tmp)
+                raise
             self.path = final
             return
         if not os.path.exists(final):  # an error mid-way: the frames before it, at the name, marked unfinished
             try:
                 publish(tmp, final, False)
                 self.path = final
-            except OutputExistsError:
+            except OutputExistsError:  # publish kept them, renamed
                 pass
+        else:  # kept beside, for the user, under a name no later writer takes for a killed writer's
+            try:
+                os.rename(tmp, kept_path(tmp))
+            except OSError:
+                pass
+            forget_temporary(tmp)
+        if self.path != final and not os.path.exists(tmp) and os.path.exists(kept_path(tmp)):
+            self.path = tmp = kept_path(tmp)
         where = (f"in {final}, marked incomplete" if self.path == final else
                  f"in {tmp}, marked incomplete; {final} is left as it was")
         warnings.warn(f"{final}: the writer stopped before finishing; the {self._n} frames written are {where}",

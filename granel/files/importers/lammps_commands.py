@@ -28,6 +28,8 @@ __all__ = ["ScriptError", "Command", "Commands", "read_commands", "logical_lines
 
 #: characters of one command after variable substitution
 MAX_LINE = 1_000_000
+#: variable substitutions in one command
+MAX_EXPANSIONS = 1_000_000
 #: bytes of an input script granel reads
 MAX_SCRIPT = 50_000_000
 
@@ -138,27 +140,36 @@ class _Substitution:
         self.values, self.numbers, self.unresolved = values, numbers, unresolved
 
     def __call__(self, line_number: int, text: str) -> tuple[str, list[str]]:
-        """The line with its variables substituted, and what could not be (in words)."""
+        """The line with its variables substituted (a substituted value is scanned again, as LAMMPS
+        does), and what could not be substituted (in words)."""
         out: list[str] = []
-        size, k, n = 0, 0, len(text)
-        quote = None
+        size, expansions = 0, 0
         problems: list[str] = []
-        while k < n:
+        stack = [[text, 0, None]]  # segments being scanned: text, position, open quote
+        while stack:
+            segment = stack[-1]
+            text, k, quote = segment
+            n = len(text)
+            if k >= n:
+                stack.pop()
+                continue
             ch = text[k]
             if ch in "\"'" and quote in (None, ch):
-                quote = None if quote == ch else ch
-            if ch != "$" or quote is not None or k + 1 >= n:
+                segment[2] = None if quote == ch else ch
+            if ch != "$" or segment[2] is not None or k + 1 >= n:
                 out.append(ch)
                 size += 1
-                k += 1
+                segment[1] = k + 1
                 continue
             nxt = text[k + 1]
+            rescan = True
             if nxt == "{":
                 end = text.find("}", k + 2)
                 if end < 0:
                     out.append(text[k:])
-                    break
-                name, k = text[k + 2:end], end + 1
+                    segment[1] = n
+                    continue
+                name, segment[1] = text[k + 2:end], end + 1
                 piece = self._variable(name, line_number, "${" + name + "}", problems)
             elif nxt == "(":
                 depth, end = 0, k + 1
@@ -167,17 +178,25 @@ class _Substitution:
                     if depth == 0:
                         break
                     end += 1
-                body, k = text[k + 2:end], end + 1
+                body, segment[1] = text[k + 2:end], end + 1
                 expr, _, fmt = body.partition(":")
                 value = evaluate(expr, self.numbers)
+                rescan = False
                 if value is None:
                     problems.append(f"$({body}) is not an expression of numbers granel can evaluate")
                     piece = "$(" + body + ")"
                 else:
                     piece = _format(value, fmt or "%.20g")
             else:
-                name, k = nxt, k + 2
+                name, segment[1] = nxt, k + 2
                 piece = self._variable(name, line_number, "$" + name, problems)
+            expansions += 1
+            if expansions > MAX_EXPANSIONS:
+                raise ScriptError(f"line {line_number}: more than {MAX_EXPANSIONS:,} variable substitutions in one "
+                                  "command (a variable that names itself?); correct the variables")
+            if rescan and "$" in piece and piece not in ("${" + name + "}", "$" + name):
+                stack.append([piece, 0, None])
+                continue
             out.append(piece)
             size += len(piece)
             if size > MAX_LINE:

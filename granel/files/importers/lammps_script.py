@@ -241,6 +241,8 @@ class Script:
     def dt(self) -> float | None:
         """The ``timestep`` in place at the dumped runs; refused where they ran with different ones."""
         states = [s for s in self.dumped_runs() if s.dt is not None]
+        if not self._followed_all():  # a timestep may be in what was not followed: no default
+            states = [s for s in states if not s.dt_from.startswith("LAMMPS's default")]
         values = sorted({s.dt for s in states})
         if len(values) > 1:
             runs = "; ".join(f"{s.dt:g} at {s.command.at() if s.command else 'the end'}" for s in states)
@@ -250,7 +252,7 @@ class Script:
 
     @property
     def dt_source(self) -> str:
-        states = [s for s in self.dumped_runs() if s.dt is not None]
+        states = [s for s in self.dumped_runs() if s.dt is not None and s.dt == self.dt]
         return states[-1].dt_from if states else ""
 
     def pair_style(self) -> Command | None:

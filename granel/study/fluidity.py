@@ -25,6 +25,7 @@ Intervals: block bootstrap over the steady window's frames, each resample averag
 
 from __future__ import annotations
 
+import hashlib
 import math
 import warnings
 
@@ -205,12 +206,41 @@ def fluidity_of_flow(cells: xr.Dataset, n_boot: int = N_BOOT) -> dict | None:
     if fields["mask"].sum() < MIN_ELEMENTS:
         return {"skipped": f"{int(fields['mask'].sum())} elements inside the packing (phi > {INSIDE_PHI:g}) have a "
                            f"fluidity in the steady window's average; the tests need {MIN_ELEMENTS} or more"}
-    dx, dz = fields["dx"], fields["dz"]
     record = {"n_elements": int(fields["mask"].sum()), "n_frames": int(rows.shape[0]), "collapse": collapse(fields, d)}
     memo: dict = {}
+    stat = _statistics(shape, d, rho_s, fields["dx"], fields["dz"], memo)
+    faces = [kind for *_, kind in material_faces(fields["mask"], fields["g"])]
+    face_counts = {kind: faces.count(kind) for kind in sorted(set(faces))}
+    readings = [(m, "zero-gradient") for m in FIT_METHODS] + [("solution", b) for b in BOUNDARY_READINGS
+                                                                 if b != "zero-gradient"]
+    record["boundaries"] = {}
+    for method, boundary in readings:
+        if boundary == "outflow" and "opening" not in face_counts:
+            record["boundaries"][boundary] = {"same_as": "zero-gradient", "faces": face_counts}
+            continue
+        entry = _fit_entry(fields, rows, method, boundary, d, rho_s, stat, n_boot)
+        memo.clear()  # its resamples' fits: the next reading refits them all
+        if boundary == "zero-gradient":
+            record[method] = entry
+        else:
+            record["boundaries"][boundary] = {**entry, "faces": face_counts}
+    if "prediction" in record.get("solution", {}):
+        record["solution"]["faces"] = face_counts
+    return record
+
+
+def _statistics(shape, d: float, rho_s: float, dx: float, dz: float, memo: dict):
+    """stat(method, boundary, name): the statistic a block bootstrap of :func:`_series` rows takes, the
+    fitted parameter ``name`` of the resample's average, each resample fitted once for the three
+    parameters (``memo``).
+
+    The memo is keyed by a SHA-1 digest of the resample, not by its bytes: at the paper size a resample is
+    185 frames x 2,720 cells x 20 values (77 MiB), and keeping every resample's bytes as a key (4 readings x
+    101 fits) grew the analysis past 24 GB (docs/fluidity.md, "Memory")."""
 
     def refit(sample, method, boundary):
-        key = (sample.tobytes(), method, boundary)
+        key = (hashlib.sha1(np.ascontiguousarray(sample), usedforsecurity=False).digest(), sample.shape, method,
+               boundary)
         if key not in memo:
             f = _average(sample, shape, d, rho_s)
             try:
@@ -226,23 +256,7 @@ def fluidity_of_flow(cells: xr.Dataset, n_boot: int = N_BOOT) -> dict | None:
             return math.nan if fit is None else float(getattr(fit, name))
         return value
 
-    faces = [kind for *_, kind in material_faces(fields["mask"], fields["g"])]
-    face_counts = {kind: faces.count(kind) for kind in sorted(set(faces))}
-    readings = [(m, "zero-gradient") for m in FIT_METHODS] + [("solution", b) for b in BOUNDARY_READINGS
-                                                                 if b != "zero-gradient"]
-    record["boundaries"] = {}
-    for method, boundary in readings:
-        if boundary == "outflow" and "opening" not in face_counts:
-            record["boundaries"][boundary] = {"same_as": "zero-gradient", "faces": face_counts}
-            continue
-        entry = _fit_entry(fields, rows, method, boundary, d, rho_s, stat, n_boot)
-        if boundary == "zero-gradient":
-            record[method] = entry
-        else:
-            record["boundaries"][boundary] = {**entry, "faces": face_counts}
-    if "prediction" in record.get("solution", {}):
-        record["solution"]["faces"] = face_counts
-    return record
+    return stat
 
 
 def _fit_entry(fields, rows, method, boundary, d, rho_s, stat, n_boot) -> dict:

@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import InputError
 from .frame import Box, Frame
 
-__all__ = ["Container", "ContainerError", "ContainedRun", "STATIC_SPEED", "CROSSING_ALLOWED"]
+__all__ = ["Container", "ContainerError", "ContainedRun", "STATIC_SPEED", "CROSSING_ALLOWED", "OUTSIDE_ALLOWED"]
 
 #: d/tau: a particle beyond a plane slower than this is resting there, in the packing (one that falls
 #: through a slit, or out of the box, moves faster within a fraction of a d of its fall)
@@ -33,6 +33,9 @@ STATIC_SPEED = 0.5
 #: how many resting particles beyond a plane (at most; or 0.5 % of the frame's) are taken as rattlers
 #: caught at a wall rather than a plane that cuts the packing
 CROSSING_ALLOWED = 5
+#: a container with more than this share of a frame's particles wholly outside it, at any speed, is
+#: refused (it is not the one they flow in; real dumps: at most 9 % below a draining silo's base)
+OUTSIDE_ALLOWED = 0.5
 
 
 class ContainerError(InputError):
@@ -157,8 +160,32 @@ class Container:
                     out.append((f"{'xyz'[a]} = {value:g} ({side})", resting, int(np.count_nonzero(beyond))))
         return out
 
+    def outside(self, frame: Frame) -> tuple[int, list[str]]:
+        """The particles wholly outside the container in ``frame`` (beyond one of its planes by more
+        than their radius), at any speed, and the planes with particles beyond them."""
+        out = np.zeros(len(frame), bool)
+        planes = []
+        for a in range(3):
+            for side, value in (("lo", self.lo[a]), ("hi", self.hi[a])):
+                if value is None:
+                    continue
+                beyond = (frame.x[:, a] < value - frame.radius) if side == "lo" else (frame.x[:, a] > value + frame.radius)
+                if beyond.any():
+                    planes.append(f"{'xyz'[a]} = {value:g} ({side}): {int(np.count_nonzero(beyond))}")
+                out |= beyond
+        return int(np.count_nonzero(out)), planes
+
     def check(self, frame: Frame, where: str = "") -> None:
-        """Refuse (:class:`ContainerError`) a container one of whose planes cuts through the packing."""
+        """Refuse (:class:`ContainerError`) a container that leaves out most of the particles
+        (:data:`OUTSIDE_ALLOWED`, whatever their speed: a moving block rests nowhere) or one of whose
+        planes cuts through the packing."""
+        left, planes = self.outside(frame)
+        if len(frame) and left > OUTSIDE_ALLOWED * len(frame):
+            raise ContainerError(
+                f"{where + ': ' if where else ''}the container {self} ({self.source}) leaves out {left} of the "
+                f"{len(frame)} particles (more than {OUTSIDE_ALLOWED:.0%}, at any speed; beyond {'; '.join(planes)}): "
+                "it is not the container they are in. Give the planes the walls and base are at (--container "
+                "'x=LO:HI z=BASE:'), or leave the side open")
         bad = self.crossing(frame)
         if bad:
             plane, resting, total = bad[0]

@@ -14,11 +14,12 @@ from typing import Sequence
 
 import numpy as np
 
+from ...errors import InputError
 from ...model.container import STATIC_SPEED, Container
 from ...model.frame import Frame
 
 __all__ = ["container_from_planes", "container_from_contacts", "wall_contact_planes", "resolve_container", "TOUCH",
-           "PLANE_SHARE"]
+           "PLANE_SHARE", "PLANE_AGREE", "plane_disagreements", "check_planes_against_contacts"]
 
 #: d: how far a resting particle's surface may reach past a wall it presses on (its overlap, which is
 #: below 1e-2 d for the study's stiffness) for the wall still to count as below it
@@ -26,6 +27,9 @@ TOUCH = 0.05
 #: a coordinate shared (to 1e-3 d) by at least this fraction of the wall contacts (and by 5 or more) is
 #: a plane of the walls
 PLANE_SHARE = 0.02
+#: d: a container's plane and a plane of the wall contacts this close (plus 1e-5 of the coordinate: six
+#: printed digits) are the same wall
+PLANE_AGREE = 0.01
 
 
 def _extent(frame: Frame, axis: int) -> tuple[float, float] | None:
@@ -91,6 +95,49 @@ def container_from_contacts(frames: Sequence[Frame]) -> Container:
     n = sum(int(np.count_nonzero(f.contacts.j < 0)) for f in frames)
     return container_from_planes(wall_contact_planes(frames), frames[0],
                                  f"inferred from {n} wall contacts in {len(frames)} frames")
+
+
+def plane_disagreements(planes: dict, frames: Sequence[Frame]) -> list[str]:
+    """Where the container the candidate ``planes`` make (:func:`container_from_planes` around the
+    particles of ``frames[0]``) puts a plane on a side where the wall contacts of ``frames`` lie on
+    other planes (:func:`wall_contact_planes`, beyond the resting particles on that side) and none on
+    it: one line per such side, naming both."""
+    if not frames:
+        return []
+    container = container_from_planes(planes, frames[0], "candidate planes")
+    contact = wall_contact_planes(frames)
+    out = []
+    for axis in range(3):
+        extent = _extent(frames[0], axis)
+        if extent is None:
+            continue
+        low, high = extent
+        for side, value in (("lo", container.lo[axis]), ("hi", container.hi[axis])):
+            if value is None:
+                continue
+            there = [(v, w) for v, w in contact.get((axis, "any"), [])
+                     if (v <= low + TOUCH if side == "lo" else v >= high - TOUCH)]
+            if not there or any(abs(v - value) <= PLANE_AGREE + 1e-5 * abs(value) for v, _ in there):
+                continue
+            name = "xyz"[axis]
+            out.append(f"the {name} {side} plane at {name} = {value:g} "
+                       f"({container.planes.get(f'{name} {side}', 'the script')}) holds no wall contact, while "
+                       + "; ".join(w for _, w in there))
+    return out
+
+
+def check_planes_against_contacts(planes: dict, frames: Sequence[Frame], source: str = "the input script") -> None:
+    """Refuse (:class:`~granel.errors.InputError`, one line) candidate ``planes`` ((axis, side) ->
+    [(position, what)], as the script reader gives them) whose container disagrees with where the wall
+    contacts of ``frames`` lie (:func:`plane_disagreements`), naming both and the container the
+    contacts show."""
+    bad = plane_disagreements(planes, frames)
+    if bad:
+        shown = container_from_contacts(frames)
+        raise InputError(
+            f"{source}: its walls disagree with the dumps' wall contacts in the first {len(frames)} frames: "
+            + "; ".join(bad) + f". The script is not the one that wrote the dumps, or granel misread it: give "
+            f"the container (--container '{shown.spec}', where the contacts lie) or the script that ran")
 
 
 def resolve_container(spec: str | None, run, frames=None) -> Container | None:

@@ -14,7 +14,7 @@ from ...model.container import Container
 from ..publish import check_output_file
 from ..runfile import RunWriter
 from ..runfile.schema import check_replaceable
-from .container_of import container_from_contacts, container_from_planes
+from .container_of import check_planes_against_contacts, container_from_contacts, container_from_planes
 from .lammps import dump_files, frames_of
 from .lammps_script import read_script
 from .lammps_text import iter_dump
@@ -70,6 +70,7 @@ def _container_for(container, script, first: list, notes: list) -> Container | N
         raise InputError(f"container: a Container, 'infer' or 'script', got {container!r}")
     if script is not None:
         planes, other = script.container_planes()
+        check_planes_against_contacts(planes, first[:INFER_FRAMES], f"{script.path}")
         c = container_from_planes(planes, first[0], f"the wall fixes of {script.path}")
         if other:
             notes.append("  walls that are not axis-aligned planes, so not in the container: " + "; ".join(other))

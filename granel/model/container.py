@@ -33,8 +33,9 @@ STATIC_SPEED = 0.5
 #: how many resting particles beyond a plane (at most; or 0.5 % of the frame's) are taken as rattlers
 #: caught at a wall rather than a plane that cuts the packing
 CROSSING_ALLOWED = 5
-#: a container with more than this share of a frame's particles wholly outside it, at any speed, is
-#: refused (it is not the one they flow in; real dumps: at most 9 % below a draining silo's base)
+#: a container with more than this share of the first frame's particles wholly outside it, at any
+#: speed, is refused (it is not the one they flow in; real dumps: none outside in their first frame,
+#: up to 58 % below a draining silo's base in later frames, which are not checked for it)
 OUTSIDE_ALLOWED = 0.5
 
 
@@ -175,12 +176,13 @@ class Container:
                 out |= beyond
         return int(np.count_nonzero(out)), planes
 
-    def check(self, frame: Frame, where: str = "") -> None:
-        """Refuse (:class:`ContainerError`) a container that leaves out most of the particles
-        (:data:`OUTSIDE_ALLOWED`, whatever their speed: a moving block rests nowhere) or one of whose
-        planes cuts through the packing."""
+    def check(self, frame: Frame, where: str = "", outside: bool = True) -> None:
+        """Refuse (:class:`ContainerError`) a container one of whose planes cuts through the packing, or,
+        with ``outside`` (for the frame that chose the container: a draining silo's later frames may
+        hold most of their particles below the base, on their way out), one that leaves out most of the
+        particles (:data:`OUTSIDE_ALLOWED`, whatever their speed: a moving block rests nowhere)."""
         left, planes = self.outside(frame)
-        if len(frame) and left > OUTSIDE_ALLOWED * len(frame):
+        if outside and len(frame) and left > OUTSIDE_ALLOWED * len(frame):
             raise ContainerError(
                 f"{where + ': ' if where else ''}the container {self} ({self.source}) leaves out {left} of the "
                 f"{len(frame)} particles (more than {OUTSIDE_ALLOWED:.0%}, at any speed; beyond {'; '.join(planes)}): "

@@ -67,6 +67,10 @@ def runs(tmp_path_factory):
     narrow.write_text(SCRIPT.read_text().replace("xplane -5 5", "xplane -4.5 4.5")
                       .replace("fill block -4.4 4.4", "fill block -3.9 3.9"))
     out["narrow"] = _silo(root / "narrow", script=narrow)
+    deep = root / "in.deep"
+    deep.write_text(SCRIPT.read_text().replace("region          box block -6 6 0 8 -4 ", "region          box block -6 6 0 8 -60 "))
+    out["deep"] = _silo(root / "deep", script=deep, drain=40000, n=300)
+    out["deep-script"] = deep
     block = root / "block"
     block.mkdir()
     (root / "in.block").write_text(f"""\
@@ -228,6 +232,20 @@ def test_the_moving_block_in_a_container_around_it_is_accepted(runs, tmp_path):
     summary = import_run(tmp_path / "ok.h5", str(runs["block"] / "block.*.dump"),
                          container=Container.parse("x=-1:6 z=-1:"))
     assert summary.frames == 4
+
+
+def test_a_silo_drained_into_a_deep_box_is_accepted(runs, tmp_path):
+    """Its later frames hold most of the particles below the base (58 % at 4 tau), falling out: only the
+    frame that chose the container must hold most of them."""
+    summary = _import(tmp_path, runs["deep"], script=runs["deep-script"])
+    assert summary.frames == 41 and summary.container.lo[2] == 0.0
+    with pytest.raises(ContainerError, match="leaves out"):
+        Container.parse("x=-5:5 z=0:").check(read_last(runs["deep"]))
+
+
+def read_last(folder):
+    files = sorted(folder.glob("silo.*.dump"), key=lambda p: int(p.name.split(".")[1]))
+    return next(iter(read_lammps(files[-1], dt=1e-4)))
 
 
 def test_measure_with_a_container_leaving_out_the_block_is_refused(runs, tmp_path):

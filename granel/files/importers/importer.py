@@ -160,7 +160,7 @@ def import_run(out, particles, pairs=None, walls=None, *, columns=None, dt=None,
         try:
             for frame in frames:
                 if chosen is not None:
-                    chosen.check(frame, f"frame at t = {frame.time:g}")
+                    chosen.check(frame, f"frame at t = {frame.time:g}", outside=written == 0)
                     frame = chosen.apply(frame)
                 writer.append(frame)
                 written += 1

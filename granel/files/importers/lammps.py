@@ -353,12 +353,14 @@ def printed_precision(snap: DumpSnapshot, pc: _ParticleColumns, box: Box, pairs:
     return None if printed.exact else printed
 
 
-def _rounding(snap: DumpSnapshot, columns: list, box: Box) -> float:
-    """Largest rounding (d) of a point printed in the three ``columns`` of ``snap`` within ``box``."""
-    if snap.digits is None:
-        return 0.0
-    size = np.maximum(np.abs(box.lo), np.abs(box.hi))
-    return float(np.linalg.norm(relative_rounding(snap.digits[list(columns)]) * size))
+def _rounding(snap: DumpSnapshot, box: Box) -> tuple[float, float]:
+    """The rounding of a point printed in ``snap`` within ``box`` (d) and the relative rounding of its
+    numbers, at the precision of the snapshot's most precise column (its float format: a wall fix's
+    columns hold mostly zeros, whose digits tell nothing)."""
+    if snap.digits is None or not len(snap.digits):
+        return 0.0, 0.0
+    rel = float(relative_rounding(np.max(snap.digits)))
+    return rel * float(np.linalg.norm(np.maximum(np.abs(box.lo), np.abs(box.hi)))), rel
 
 
 def _frame(snap, overrides, dt, pair_stream, wall_stream, checks: DataChecks | None = None) -> Frame:
@@ -369,7 +371,7 @@ def _frame(snap, overrides, dt, pair_stream, wall_stream, checks: DataChecks | N
     ids, x, v, omega, radius, mass, box = particle_arrays(snap, pc)
     where = _where(snap)
     wall_arrays = _walls_of(snap, pc.walls, radius)
-    wall_rounding = {fix: _rounding(snap, cols[4:7], box) for fix, cols in pc.walls.items()}
+    wall_rounding = {fix: _rounding(snap, box) for fix in pc.walls}
     if wall_stream is not None:
         ws = wall_stream.at(snap.timestep, where)
         extra = _wall_columns(ws)
@@ -384,7 +386,7 @@ def _frame(snap, overrides, dt, pair_stream, wall_stream, checks: DataChecks | N
             full[:, 7] = radius
             full[rows] = arr
             wall_arrays[fix] = full
-            wall_rounding[fix] = _rounding(ws, extra[fix][4:7], box)
+            wall_rounding[fix] = _rounding(ws, box)
     pair_ids = pair_values = None
     ps = None
     if pair_stream is not None:
@@ -405,8 +407,7 @@ def _frame(snap, overrides, dt, pair_stream, wall_stream, checks: DataChecks | N
         assert pair_values.shape[1] == len(CONTACT_COLUMNS)
     printed = printed_precision(snap, pc, box, ps, pcols if ps is not None else None)
     position_error = 0.0 if printed is None else float(np.linalg.norm(printed.position))
-    check_wall_points(wall_arrays, ids, box.wrap(x), radius, box, where, wall_rounding, position_error,
-                      0.0 if printed is None else printed.radius)
+    check_wall_points(wall_arrays, ids, box.wrap(x), radius, box, where, wall_rounding, position_error)
     if checks is not None:
         checks.position_error = position_error
         checks.pair_columns = None if ps is None else (ps.columns[pcols[0]], ps.columns[pcols[1]])
@@ -418,15 +419,15 @@ def _frame(snap, overrides, dt, pair_stream, wall_stream, checks: DataChecks | N
         raise DumpError(f"{where}: {exc}") from None
 
 
-def check_wall_points(walls: dict, ids, x, radius, box: Box, where: str, point_error: dict,
-                      position_error: float, radius_rounding: float = 0.0) -> None:
+def check_wall_points(walls: dict, ids, x, radius, box: Box, where: str, rounding: dict,
+                      position_error: float) -> None:
     """Refuse wall contacts whose points do not lie on their sphere's surface.
 
     A wall fix's contact point (``f_ID[5..7]``) is the point of the wall the sphere touches: at R - delta
     from its centre, delta its overlap with the wall. Allowed: from (1 - :data:`WALL_OVERLAP`) R to R,
-    widened by the rounding of the printed point and centre (``point_error[fix]``, ``position_error``,
-    d, times the checks' safety factor) and of the radius. A point outside is another atom's or another
-    snapshot's (a ``--walls`` dump of another run, columns of another fix).
+    widened by the rounding of the printed point, centre and radius (times the checks' safety factor).
+    A point outside is another atom's or another snapshot's (a ``--walls`` dump of another run, columns
+    of another fix).
 
     Parameters
     ----------
@@ -438,8 +439,10 @@ def check_wall_points(walls: dict, ids, x, radius, box: Box, where: str, point_e
         The box; contact points are compared with the centres through the nearest periodic image.
     where : str
         The snapshot, for the message.
-    point_error, position_error, radius_rounding : dict, float, float
-        The printed rounding of each fix's points and of the centres (d), and the radii's relative one.
+    rounding : dict
+        Fix id -> (the rounding of its printed points in d, the relative rounding of its numbers).
+    position_error : float
+        The rounding of the printed centres (d).
     """
     for fix, arr in walls.items():
         rows = np.flatnonzero(arr[:, 0] > 0.5)
@@ -447,8 +450,9 @@ def check_wall_points(walls: dict, ids, x, radius, box: Box, where: str, point_e
             continue
         R = radius[rows]
         dist = np.linalg.norm(box.minimum_image(arr[rows, 4:7] - x[rows]), axis=1)
-        slack = SAFETY * (point_error.get(fix, 0.0) + position_error) + 1e-9 * R
-        high = R * (1.0 + SAFETY * radius_rounding) + slack
+        point_error, rel = rounding.get(fix, (0.0, 0.0))
+        slack = SAFETY * (point_error + position_error + rel * R) + 1e-9 * R
+        high = R + slack
         low = R * (1.0 - WALL_OVERLAP) - slack
         bad = np.flatnonzero((dist > high) | (dist < low))
         if bad.size:

@@ -291,3 +291,68 @@ def test_a_malformed_line_is_one_clear_line(tmp_path, line, message):
         s.write_text(f"units lj\nboundary f p f\nfix w all wall/gran {WALL} xplane -1\ndump d all custom 1 p.dump id x\n"
                      "run 0\n")
         read_script(s, through_lammps=False).container_planes()
+
+
+# ---------------------------------------------------------------------------------------------- falling back
+DATA = """LAMMPS data file written for the test
+
+2 atoms
+1 atom types
+
+-6 6 xlo xhi
+0 4 ylo yhi
+-2 12 zlo zhi
+
+Atoms # sphere
+
+1 1 1.0 1.909859317102744 0.0 1.0 1.0 0 0 0
+2 1 1.0 1.909859317102744 1.5 1.0 1.0 0 0 0
+"""
+TAIL = (f"fix sides all wall/gran {WALL} xplane -4.5 4.5 contacts\n" + COMPUTES
+        + "dump parts all custom 500 p.*.dump id x y z f_sides[1]\nrun 0\n")
+SPHERES = "units lj\natom_style sphere\nboundary f p f\n"
+GRAN = "pair_style gran/hooke/history 200000.0 57142.857142857145 50.0 50.0 0.5 1\npair_coeff * *\n"
+
+
+def test_a_data_file_in_the_script_folder_is_given_to_lammps(tmp_path):
+    skip_without_lammps()
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "silo.data").write_text(DATA)
+    script = tmp_path / "in.data"
+    script.write_text(SPHERES + "read_data data/silo.data\n" + GRAN + TAIL)
+    s = read_script(script)
+    assert s.how == "lammps" and "copied from the script's folder: data/silo.data" in s.notes[0]
+    assert not (tmp_path / "log.lammps").exists()  # nothing written beside the user's files
+    (tmp_path / "data" / "silo.data").unlink()
+    s = read_script(script)
+    assert s.how == "granel" and "Cannot open file data/silo.data" in s.notes[0]
+    assert s.container_planes()[0][(0, "lo")][0][0] == -4.5  # granel's reader still reads the walls
+
+
+@pytest.mark.parametrize("line, reason", [
+    ("echo none", "turns LAMMPS's echo to the screen off"),
+    ("shell touch made-by-the-script", "shell or python commands"),
+    ("fix extra all unknown/style 1", "LAMMPS could not run the script here: ERROR"),
+])
+def test_what_lammps_cannot_follow_falls_back_with_the_reason(tmp_path, line, reason):
+    skip_without_lammps()
+    script = tmp_path / "in.case"
+    script.write_text(SPHERES + "region box block -6 6 0 4 -2 12 units box\ncreate_box 1 box\n" + GRAN + line + "\n"
+                      + TAIL)
+    s = read_script(script)
+    assert s.how == "granel" and reason in s.notes[0], s.notes
+    assert not (tmp_path / "made-by-the-script").exists()
+    with pytest.raises(ScriptError, match=reason.split(":")[0]):
+        read_script(script, through_lammps=True)
+
+
+def test_an_endless_loop_is_stopped(tmp_path):
+    skip_without_lammps()
+    from granel.files.importers.lammps_echo import run_through_lammps
+
+    script = tmp_path / "in.loop"
+    script.write_text("units lj\nlabel again\nvariable x equal 1\njump SELF again\n")
+    start = time.monotonic()
+    echo = run_through_lammps(script, timeout=3)
+    assert echo.commands is None and "did not finish reading the script within 3 s" in echo.reason
+    assert time.monotonic() - start < 10

@@ -27,11 +27,13 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import warnings
 
 import numpy as np
 import xarray as xr
 
+from ..errors import InputError
 from ..measurement.principal import derive
 from ..rheology.fluidity import (BOUNDARY_READINGS, FIT_BOUNDS, FIT_METHODS, fit_nonlocal, local_fluidity,
                                  material_faces, solve_fluidity)
@@ -40,7 +42,7 @@ from .postulates import INSIDE_PHI
 from .records import estimate_dict, finite_or_none
 
 __all__ = ["fluidity_of_flow", "steady_average", "collapse", "collapse_across", "predict", "cross_prediction",
-           "reading_maps", "N_BOOT", "MIN_ELEMENTS"]
+           "reading_maps", "memory_needed", "available_memory", "check_memory", "N_BOOT", "MIN_ELEMENTS"]
 
 #: bootstrap resamples of the fluidity tests (each refits the model)
 N_BOOT = 100
@@ -57,6 +59,71 @@ def _series(cells: xr.Dataset) -> tuple[np.ndarray, tuple]:
     phi = c["phi"].transpose("time", "x", "z").values[..., None]
     dv2 = (c["dv"].transpose("time", "x", "z").values ** 2)[..., None]
     return np.concatenate([T, L, phi, dv2], axis=-1).reshape(nt, -1), (nx, nz)
+
+
+#: the fluidity tests' peak memory over the bytes of their :func:`_series` rows (the rows, one bootstrap
+#: resample of them, the averaging's temporaries), and what they need besides (operators, fits, scipy's
+#: solver): measured on the paper tall silo's grid, 140 MiB above rows of 77 MiB (docs/fluidity.md, "Memory")
+MEMORY_PER_ROW_BYTE = 3.0
+MEMORY_BESIDES = 200 * 2**20
+
+
+def memory_needed(cells: xr.Dataset) -> int:
+    """Bytes the fluidity tests of ``cells`` (:func:`fluidity_of_flow`) need beyond the cells themselves:
+    :data:`MEMORY_PER_ROW_BYTE` times their rows (20 float64 per cell and frame) plus
+    :data:`MEMORY_BESIDES`."""
+    n = cells.sizes["time"] * cells.sizes["x"] * cells.sizes["z"]
+    return int(MEMORY_PER_ROW_BYTE * n * 20 * 8 + MEMORY_BESIDES)
+
+
+def available_memory() -> int | None:
+    """Bytes this process can still allocate, as far as can be told: the least of the system's available
+    memory (``MemAvailable``), the headroom under an address-space limit (``ulimit -v``) and under a cgroup's
+    memory limit; None where none of them can be read."""
+    import resource
+
+    found = []
+    try:
+        with open("/proc/meminfo") as f:
+            info = {line.split(":")[0]: int(line.split()[1]) * 1024 for line in f if line.count(":") == 1}
+        found.append(info["MemAvailable"])
+    except (OSError, KeyError, ValueError, IndexError):
+        try:
+            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError, AttributeError):
+            pass
+    limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+    if limit != resource.RLIM_INFINITY:
+        try:
+            with open("/proc/self/statm") as f:
+                found.append(limit - int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE"))
+        except (OSError, ValueError):
+            pass
+    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        try:
+            with open(limit_file) as f, open(usage_file) as g:
+                cap = f.read().strip()
+                if cap != "max" and int(cap) < 2**60:
+                    found.append(int(cap) - int(g.read().strip()))
+            break
+        except (OSError, ValueError):
+            continue
+    return max(min(found), 0) if found else None
+
+
+def check_memory(cells: xr.Dataset, available: int | None = None) -> None:
+    """Raise :class:`InputError`, one line naming the size and the fix, where the fluidity tests of
+    ``cells`` need more memory (:func:`memory_needed`) than is available (``available`` bytes, default
+    :func:`available_memory`), before they allocate it."""
+    need = memory_needed(cells)
+    free = available_memory() if available is None else available
+    if free is not None and need > free:
+        n_t, n_cells = cells.sizes["time"], cells.sizes["x"] * cells.sizes["z"]
+        raise InputError(f"the fluidity tests need about {need / 2**30:.2f} GiB for {n_t} frames x {n_cells} cells "
+                         f"and {free / 2**30:.2f} GiB is free: free memory (close other programs), or analyse a "
+                         f"shorter steady window (granel study --steady T0:T1)")
 
 
 def _average(rows: np.ndarray, shape, diameter: float, rho_s: float) -> dict:
@@ -200,6 +267,7 @@ def fluidity_of_flow(cells: xr.Dataset, n_boot: int = N_BOOT) -> dict | None:
     """Tests 1-3 on one flow's steady cells (the pusher blanked as the other statistics blank it): a JSON
     record; where fewer than :data:`MIN_ELEMENTS` elements inside the packing have a fluidity, one that
     says so (``skipped``)."""
+    check_memory(cells)
     rows, shape = _series(cells)
     d, rho_s = float(cells.attrs["diameter"]), float(cells.attrs["rho_s"])
     fields = steady_average(cells, rows)

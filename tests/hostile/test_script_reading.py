@@ -188,6 +188,12 @@ def test_a_timestep_inside_if_and_a_loop_that_changes_it(tmp_path):
         imported(tmp_path / "loop", script)
     own = read_script(script, through_lammps=False)
     assert any(what.startswith("jump") for _, what in own.unfollowed)
+    # with the dumps' own times (dump_modify time yes) the time step is not needed
+    timed = dumps().replace("\ndump pairs", "\ndump_modify parts time yes\ndump pairs")
+    script = simulate(tmp_path / "timed", walls + "timestep 1e-4\n" + SETTLE + COMPUTES + timed, tail=loop)
+    run, summary = imported(tmp_path / "timed", script)
+    assert np.allclose(run.times, [6.0, 6.0 + 500 * 1e-4, 6.0 + 500 * 1e-4 + 500 * 2e-4], rtol=1e-6)
+    assert any("the dumps' own" in n for n in summary.notes)
 
 
 def test_variables_on_the_command_line_and_immediate_expressions(tmp_path):

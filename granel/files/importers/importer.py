@@ -16,7 +16,7 @@ from ..runfile import RunWriter
 from ..runfile.schema import check_replaceable
 from .container_of import check_planes_against_contacts, container_from_contacts, container_from_planes
 from .lammps import dump_files, frames_of
-from .lammps_script import read_script
+from .lammps_script import ScriptError, read_script
 from .lammps_text import iter_dump
 from .liggghts import liggghts_frames_of, wall_groups_of
 
@@ -55,10 +55,21 @@ def _from_script(script, variables, pair_files, files, columns, dt, notes):
         columns = {**mapping, **(columns or {})}
     notes += [f"  particle columns {line}" for line in s.check_fix_columns(_first_columns(files))]
     if dt is None:
-        dt = s.dt
+        try:
+            dt = s.dt
+        except ScriptError:
+            if not _dumps_have_time(files):
+                raise
+            notes.append("  time step: the dumped runs used several; the times are the dumps' own (ITEM: TIME)")
         if dt is not None:
             notes.append(f"  time step {dt:g} ({s.dt_source})")
     return s, columns, dt
+
+
+def _dumps_have_time(files) -> bool:
+    for snap in iter_dump(files[0]):
+        return snap.time is not None
+    return False
 
 
 def _container_for(container, script, first: list, notes: list) -> Container | None:

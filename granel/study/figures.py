@@ -6,7 +6,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..plotting import finite_pairs, label_axes, map_extent, xz_average
-from .maps import top_of_packing
+from .maps import NothingToDraw, plain_text, top_of_packing
 from .numbers import Numbers
 from .reasons import get_path as _at
 
@@ -30,7 +30,7 @@ def phi_I0_figure(flows: dict, fit, path, title: str | None = None, min_phi: flo
         inside = fields["phi"] > min_phi
         i0, phi = finite_pairs(fields[field].where(inside).values, fields["phi"].where(inside).values)
         if i0.size == 0:
-            raise InputError(f"phi_I0_figure: flow {name!r} has no cell inside the packing with a finite |I0|")
+            raise NothingToDraw("phi_I0_figure", f"flow {name!r} has no cell inside the packing with a finite |I0|")
         ax.scatter(i0, phi, s=4, alpha=0.35, label=f"{name} ({i0.size} cells)", rasterized=True)
         top = max(top, float(np.quantile(i0, 0.99)))
     line = np.linspace(0.0, top, 50)
@@ -68,7 +68,7 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, 
         stats = coaxiality_vs_threshold(ds, thresholds, plane=plane)
         first = stats[0]
         if first.n_elements == 0:
-            raise InputError(f"coaxiality_figure: {name!r} has no element with |D0| > {thresholds[0]:g} /tau")
+            raise NothingToDraw("coaxiality_figure", f"{name!r} has no element with |D0| > {thresholds[0]:g} /tau")
         density = first.histogram / first.histogram.sum() / np.diff(first.bin_edges)
         hist_ax.stairs(density, first.bin_edges, label=f"{name}: mean {first.mean:.1f} deg ({first.n_elements} elements)")
         means = np.array([s.mean for s in stats])
@@ -115,7 +115,7 @@ def lode_figure(fields, path, threshold: float, title: str | None = None, min_ph
             ax.hist(values, bins=edges, density=True, histtype="step", lw=1.8,
                     label=f"{name}: {values.size} cells, median b = {np.median(values):.2f}")
     if not ax.patches:
-        raise InputError("lode_figure: no cell inside the packing has a finite Lode parameter")
+        raise NothingToDraw("lode_figure", "no cell inside the packing has a finite Lode parameter")
     ax.set_xlabel("Lode parameter b = ($\\sigma_2-\\sigma_3$)/($\\sigma_1-\\sigma_3$) (dimensionless)")
     ax.set_ylabel("probability density")
     ax.legend(fontsize=8)
@@ -146,7 +146,7 @@ def lagrangian_figure(histories: dict, path, arrest_time: float = np.inf, title:
                 path_ax.plot(phi[k, ok], mu[k, ok], color=colour, lw=0.6, alpha=0.5)
                 n += 1
         if n == 0 and not np.isfinite(phi).any():
-            raise InputError(f"lagrangian_figure: flow {name!r} has no tracer with a history of phi")
+            raise NothingToDraw("lagrangian_figure", f"flow {name!r} has no tracer with a history of phi")
         if n == 0:  # phi and strain without a stress (a run without contact forces): the right panel only
             path_ax.text(0.5, 0.5 - 0.08 * len(path_ax.texts), f"{name}: no mu (the run has no contact forces)",
                          transform=path_ax.transAxes, ha="center", fontsize=8, color=colour)
@@ -180,7 +180,7 @@ def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold
             win_ax.plot(w, m, "o-", color=colour, label=name)
             drawn += 1
     if drawn == 0:
-        raise InputError("coaxiality_detail_figure: no flow has a mean angle at any window length")
+        raise NothingToDraw("coaxiality_detail_figure", "no flow has a mean angle at any window length")
     label_axes(win_ax, "window length (snapshots of 0.2 $\\tau$)",
            f"mean angle $T_0$-$D_0$, {'3D' if plane == '3d' else 'x-z plane'} (degree)",
            f"time averaging, |D$_0$| > {threshold:g}/$\\tau$", legend=True)
@@ -189,7 +189,7 @@ def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold
         angles = np.asarray(angles, dtype=np.float64)
         angles = angles[np.isfinite(angles)]
         if angles.size == 0:
-            raise InputError(f"coaxiality_detail_figure: flow {name!r} has no codirectionality angle")
+            raise NothingToDraw("coaxiality_detail_figure", f"flow {name!r} has no codirectionality angle")
         codir_ax.hist(angles, bins=edges, density=True, histtype="step", color=colour, lw=1.6,
                       label=f"{name}: mean {angles.mean():.1f} deg ({angles.size})")
     label_axes(codir_ax, "arccos($T_0$:$D_0$ / |$T_0$||$D_0$|) (degree)", "probability density (1/degree)",
@@ -206,7 +206,7 @@ def element_size_figure(sizes: dict, path, title: str | None = None):
 
     rows = [r for r in sizes["sizes"] if r["n_cells"]]
     if not rows:
-        raise InputError("element_size_figure: no element size has cells inside the packing")
+        raise NothingToDraw("element_size_figure", "no element size has cells inside the packing")
     s = np.array([r["size"] for r in rows])
     get = lambda key, stat: np.array([np.nan if r[key][stat] is None else r[key][stat] for r in rows])  # noqa: E731
     fig = Figure(figsize=(13, 3.8), layout="constrained")
@@ -252,7 +252,7 @@ def mu_I_figure(flows: dict, fit: dict, path, residual_map=None, title: str | No
         keep = i > 0
         i, mu = i[keep], mu[keep]
         if i.size == 0:
-            raise InputError(f"mu_I_figure: flow {name!r} has no cell with I > 0 and a finite mu")
+            raise NothingToDraw("mu_I_figure", f"flow {name!r} has no cell with I > 0 and a finite mu")
         axes[0].scatter(i, mu, s=3, alpha=0.3, color=colour, label=f"{name} ({i.size})", rasterized=True)
         lo, hi = min(lo, float(np.quantile(i, 0.01))), max(hi, float(i.max()))
         if all(p is not None for p in params):
@@ -305,7 +305,7 @@ def steady_figure(series: dict, path, title: str | None = None):
     for ax, (name, s) in zip(axes, series.items()):
         t, v = np.asarray(s["times"]), np.asarray(s["values"])
         if t.size == 0:
-            raise InputError(f"steady_figure: flow {name!r} has no frame")
+            raise NothingToDraw("steady_figure", f"flow {name!r} has no frame")
         ax.plot(t, v, "o-", ms=2)
         if s.get("steady"):
             ax.axvspan(*s["steady"], color="tab:green", alpha=0.2, label="steady window")
@@ -361,7 +361,7 @@ def walls_figure(numbers: Numbers, path, title: str | None = None):
 
     flows = {k: f for k, f in numbers.flows.items() if f.away_from_walls}
     if not flows:
-        raise InputError("walls_figure: no flow has a wall test (flows.*.away_from_walls)")
+        raise NothingToDraw("walls_figure", "no flow has a wall test (flows.*.away_from_walls)")
 
     def points(record, path_):
         """[(distance, estimate)]: all elements at 0, then each distance of the wall test."""
@@ -378,13 +378,14 @@ def walls_figure(numbers: Numbers, path, title: str | None = None):
 
     for n, (colour, (key, f)) in enumerate(zip(FLOW_COLOURS, flows.items())):
         off = 0.12 * (n - (len(flows) - 1) / 2)
+        name = plain_text(f.label)  # a run's name, drawn as it is spelled
         for q, marker in (("q05", "v"), ("median", "o"), ("q95", "^")):
-            plot(0, axes[0], points(f, ("mu_inside", q)), f"{f.label}, {q}" if q != "median" else f.label,
+            plot(0, axes[0], points(f, ("mu_inside", q)), f"{name}, {q}" if q != "median" else name,
                  colour, marker, off)
         for k, window in ((1, "instantaneous"), (2, "window20_tensors_overlapping")):
             for plane, marker in (("xz", "o"), ("3d", "s")):
                 plot(k, axes[k], points(f, ("coaxiality", "readings", f"{window}_{plane}", "estimate")),
-                     f"{f.label}, {'x-z' if plane == 'xz' else '3D'}", colour, marker, off)
+                     f"{name}, {'x-z' if plane == 'xz' else '3D'}", colour, marker, off)
     pooled = numbers.pooled or {}
     if pooled.get("away_from_walls"):
         for k, part in ((3, "slope"), (4, "intercept")):
@@ -404,7 +405,7 @@ def walls_figure(numbers: Numbers, path, title: str | None = None):
         label_axes(ax, "elements left out within (d) of walls,\nbase and free surface (0: none)", ylabels[k],
                legend=bool(drawn[k]) or k > 0, fontsize=6)
     if not any(drawn):
-        raise InputError("walls_figure: the wall test holds no value at any distance")
+        raise NothingToDraw("walls_figure", "the wall test holds no value at any distance")
     fig.suptitle(title or "the wall test: headline numbers without the elements near the boundaries")
     fig.savefig(path, dpi=110)
     return fig
@@ -423,7 +424,7 @@ def size_series_figure(numbers: Numbers, path, title: str | None = None):
 
     series = sorted(numbers.size_series or [], key=lambda e: e.width)
     if len(series) < 2:
-        raise InputError("size_series_figure: the size series needs two or more widths (numbers.json size_series)")
+        raise NothingToDraw("size_series_figure", "the size series needs two or more widths (numbers.json size_series)")
     key = next(iter(series[0].flows))
 
     fig = Figure(figsize=(17, 4.2), layout="constrained")
@@ -459,7 +460,7 @@ def size_series_figure(numbers: Numbers, path, title: str | None = None):
         ax.set_title(titles[k] + ("" if drawn[k] else "\n(no value at any width)"), fontsize=9)
         label_axes(ax, "container width (d)", ylabels[k], legend=bool(drawn[k]), fontsize=6)
     if not any(drawn):
-        raise InputError("size_series_figure: the size series holds no value at any width")
+        raise NothingToDraw("size_series_figure", "the size series holds no value at any width")
     fig.suptitle(title or f"the size series: the tall drain at {', '.join(f'{w:g}' for w in widths)} d, steady flow "
                           f"(dashed: the study's {study_width:g} d; dotted: its values)")
     fig.savefig(path, dpi=110)

@@ -190,7 +190,11 @@ def collapse(fields: dict, diameter: float = 1.0, shuffles: int = 50, seed: int 
     def lin_resid(q):
         return logy - np.log10(np.maximum(q[0] * (q[1] - phi), 1e-300))
 
-    fit = least_squares(lin_resid, start, bounds=([1e-6, phi.max() + 1e-6], [1e6, 2.0]))
+    low, high = [1e-6, phi.max() + 1e-6], [1e6, 2.0]
+    # the regression's start, inside the bounds: where the velocity barely fluctuates (a block sheared
+    # uniformly: dv near 0, g d / dv near 1e8) its slope lies far beyond them, and least_squares refused it
+    start = np.clip(np.nan_to_num(start, nan=1.0), low, high)
+    fit = least_squares(lin_resid, start, bounds=(low, high))
     a, phi_c = (float(v) for v in fit.x)
     linear = (lambda f: a * (phi_c - f))  # noqa: E731
     s_lin, s_exp = spread(phi, linear), spread(phi, expo)

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..plotting import label_axes
 from .figures import FLOW_COLOURS
+from .maps import NothingToDraw
 
 __all__ = ["fluidity_collapse_figure", "fluidity_maps_figure"]
 
@@ -20,10 +21,14 @@ def fluidity_collapse_figure(flows: dict, path, diameter: float = 1.0, title: st
     fig = Figure(figsize=(11, 4.4), layout="constrained")
     ax, control = fig.subplots(1, 2, sharey=True)
     rng = np.random.default_rng(0)
+    drawn = 0
     for colour, (name, (fields, rec)) in zip(FLOW_COLOURS, flows.items()):
         with np.errstate(invalid="ignore", divide="ignore"):
             y = fields["g"] * diameter / fields["dv"]
         ok = fields["mask"] & np.isfinite(y) & (y > 0)
+        if not ok.any():  # a packing at rest: no element with a fluidity and a velocity fluctuation
+            continue
+        drawn += 1
         phi = fields["phi"][ok]
         ax.scatter(phi, y[ok], s=8, alpha=0.6, color=colour, label=f"{name} ({ok.sum()})")
         control.scatter(rng.permutation(phi), y[ok], s=8, alpha=0.6, color=colour, label=name)
@@ -37,6 +42,9 @@ def fluidity_collapse_figure(flows: dict, path, diameter: float = 1.0, title: st
                 what = f"{rec['exponential']['F0']:.3g} exp(-$\\phi$/{rec['exponential']['phi_star']:.3g})"
             ax.plot(grid, curve, color=colour, lw=1.5, label=f"F = {what}: spread {rec['spread']:.3f} (log10)")
             control.plot([], [], " ", label=f"{name}: spread {rec['control_spread']:.3f}")
+    if not drawn:
+        raise NothingToDraw("fluidity_collapse_figure", "no element inside the packing has a shear rate and a "
+                                                        "velocity fluctuation (g > 0 and dv > 0) in steady flow")
     ax.set_yscale("log")
     label_axes(ax, "packing fraction $\\phi$ (dimensionless)", "g d / $\\delta v$ (dimensionless)",
                "the collapse (Zhang & Kamrin 2017)", legend=True)

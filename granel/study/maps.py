@@ -11,7 +11,24 @@ from ..errors import InputError
 from ..plotting import MAPS, cell_values_at, map_extent, map_norm, xz_average
 
 
-__all__ = ["element_figure", "flow_maps", "principal_figure", "top_of_packing"]
+__all__ = ["element_figure", "flow_maps", "principal_figure", "top_of_packing", "NothingToDraw", "plain_text"]
+
+
+class NothingToDraw(InputError):
+    """A figure whose data hold nothing to draw (no cell inside the packing, no flowing element, no frame):
+    the report says the figure is missing and why (:attr:`reason`) instead of stopping."""
+
+    def __init__(self, plot: str, reason: str):
+        super().__init__(f"{plot}: {reason}")
+        self.plot, self.reason = plot, reason
+
+
+def plain_text(text: str) -> str:
+    """``text`` as matplotlib is to draw it, letter for letter: every ``$`` escaped (``\\$``), so that a
+    name holding mathtext markup (a run file named ``run$_$1.h5``) is neither set as mathematics nor
+    fails to parse (matplotlib draws an escaped dollar as a dollar)."""
+    return str(text).replace("$", "\\$")
+
 
 def element_figure(frame, lo, hi, path, title: str | None = None):
     """One granular element (the study's fig. 1): the particles whose centres lie in the cuboid
@@ -24,7 +41,7 @@ def element_figure(frame, lo, hi, path, title: str | None = None):
     x = frame.box.wrap(frame.x)
     inside = np.all((x >= lo) & (x < hi), axis=1)
     if not inside.any():
-        raise InputError(f"element_figure: no particle centre lies in the cell {lo.tolist()} to {hi.tolist()} d")
+        raise NothingToDraw("element_figure", f"no particle centre lies in the cell {lo.tolist()} to {hi.tolist()} d")
     fig = Figure(figsize=(5.6, 5.6), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     u, v = np.mgrid[0 : 2 * np.pi : 16j, 0 : np.pi : 9j]
@@ -65,7 +82,7 @@ def flow_maps(panels: dict, path, variables=("mu", "phi", "D0_norm"), frames: di
     from matplotlib.figure import Figure
 
     if not panels:
-        raise InputError("flow_maps: no flow to draw")
+        raise NothingToDraw("flow_maps", "no flow to draw")
     heights = []
     for ds in panels.values():
         x0, x1, z0, z1 = map_extent(ds)
@@ -173,7 +190,7 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
     from matplotlib.lines import Line2D
 
     if not states:
-        raise InputError("principal_figure: no state to draw")
+        raise NothingToDraw("principal_figure", "no state to draw")
     n = len(states) + (network is not None)
     first = next(iter(states.values()))
     x0, x1, z0, z1 = map_extent(first)
@@ -208,7 +225,8 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
                 lengths = np.where(flowing, 0.6 * box, np.nan)
                 _segments(ax, x, z, dv[:, :, k], lengths, colors=colour, linewidths=1.4, linestyles="dashed")
         if drawn == 0:
-            raise InputError(f"principal_figure: {label!r} has no box with a finite stress")
+            raise NothingToDraw("principal_figure", f"{label!r} has no 5d box filled with particles (phi > 0.3) "
+                                                       "with a finite stress")
         ax.set_xlim(x0, x1)
         ax.set_ylim(max(z0, -1.0), top + 1.0)
         ax.set_aspect("equal")
@@ -239,7 +257,7 @@ def _force_network(ax, frame, region):
     x0, x1, z0, z1 = region
     c = frame.contacts
     if c is None or len(c.i) == 0:
-        raise InputError("principal_figure: the frame has no contacts for the force-network detail")
+        raise NothingToDraw("principal_figure", "the frame has no contacts for the force-network detail")
     pos = frame.box.wrap(frame.x)
     a = pos[c.i]
     wall = np.asarray(c.is_wall, bool)
@@ -248,7 +266,7 @@ def _force_network(ax, frame, region):
     inside = (mid[:, 0] >= x0) & (mid[:, 0] <= x1) & (mid[:, 2] >= z0) & (mid[:, 2] <= z1)
     force = np.linalg.norm(c.force, axis=1)
     if not inside.any():
-        raise InputError(f"principal_figure: no contact in the region x {x0:g}-{x1:g}, z {z0:g}-{z1:g} d")
+        raise NothingToDraw("principal_figure", f"no contact in the region x {x0:g}-{x1:g}, z {z0:g}-{z1:g} d")
     f = force[inside]
     widths = 3.0 * f / np.quantile(f, 0.99)
     lines = np.stack([a[inside][:, [0, 2]], b[inside][:, [0, 2]]], 1)

@@ -31,6 +31,7 @@ import json
 import math
 import sys
 import time
+import warnings
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -46,7 +47,7 @@ from .plans import PLANS, Plan
 from .stages import FolderLock, StageResult, StageStore
 from .steps import (BOX_BLOCK, FlowFiles, measure_stage, open_products, sizes_stage, tracers_stage)
 
-__all__ = ["study", "Shear", "FLOW_CHOICES", "flow_of", "study_plan", "MARKER"]
+__all__ = ["study", "Shear", "FLOW_CHOICES", "flow_of", "rising_group", "study_plan", "MARKER"]
 
 #: the file that marks a folder as a study's
 MARKER = "study.json"
@@ -69,21 +70,63 @@ class Shear(FlowProtocol):
                          "it simulates: simulate drain or push")
 
 
-def flow_of(run, choice: str) -> tuple[FlowProtocol, str]:
-    """The flow protocol of a run for ``--flow choice``, and why it was chosen."""
+def flow_of(run, choice: str, steady_given: bool = False) -> tuple[FlowProtocol, str]:
+    """The flow protocol of a run for ``--flow choice``, and why it was chosen. A protocol the run
+    contradicts is refused (:class:`InputError`, naming what was measured): ``push`` on a run whose
+    particle count falls by :data:`DRAINING` or more while no group of particles rises together as a
+    pusher would (:func:`rising_group`), ``drain`` on a run that loses no particle (where the steady window
+    is given, ``--steady``, only a warning: the window does not come from the discharge)."""
     if choice not in FLOW_CHOICES:
         raise InputError(f"--flow {choice!r}: expected one of {', '.join(FLOW_CHOICES)}")
     counts = np.asarray(run.particle_counts)
+    lost = int(counts[0] - counts.min()) if len(counts) else 0
+    draining = bool(len(counts)) and lost >= max(1, DRAINING * counts[0])
     if choice == "shear":
         return Shear(), "given (--flow shear): steady window from the mean particle speed"
+    if choice == "push" and draining:
+        rising, looked = rising_group(run)
+        if rising == 0:
+            raise InputError(f"--flow push: the particle count falls from {int(counts[0])} to {int(counts.min())} "
+                             f"({lost} particles, {100 * lost / counts[0]:.0f} %, leave the run) and no group of "
+                             f"particles is rising together as a pusher's floor would (none in the {looked} frames "
+                             "looked at): this run is a discharge; use --flow drain (or --flow auto)")
+    if choice == "drain" and lost == 0 and len(counts):
+        text = (f"--flow drain: the particle count stays at {int(counts[0])} in all {len(counts)} frames (no "
+                "particle leaves the run), so there is no discharge to find the steady window on")
+        if not steady_given:
+            raise InputError(f"{text}; use --flow shear (steady by the mean particle speed) or --flow push, or "
+                             "give the window with --steady T0:T1")
+        warnings.warn(f"{text}; the steady window given (--steady) is used as it is")
     if choice in ("drain", "push"):
         return flow_protocol(choice), f"given (--flow {choice})"
-    lost = int(counts[0] - counts.min()) if len(counts) else 0
-    if len(counts) and lost >= max(1, DRAINING * counts[0]):
+    if draining:
         return flow_protocol("drain"), (f"auto: the particle count falls from {int(counts[0])} to {int(counts[-1])}, "
                                         "so the steady window comes from the discharge")
     return Shear(), (f"auto: the particle count stays at {int(counts[0]) if len(counts) else 0} (no discharge), so "
                      "the steady window comes from the mean particle speed")
+
+
+#: a pusher's floor: at least this many particles (and 0.5 % of them) moving upward with one velocity
+RISING_GROUP = 5
+
+
+def rising_group(run, n_frames: int = 6) -> tuple[int, int]:
+    """The largest group of particles that move upward with one and the same velocity (a pusher's
+    floor, a moving wall made of particles: LAMMPS ``fix move``, granel's push) in up to ``n_frames``
+    frames spread over the run, and how many frames were looked at; 0 where no group has
+    :data:`RISING_GROUP` particles and 0.5 % of the frame's."""
+    frames = np.unique(np.linspace(0, len(run) - 1, min(n_frames, len(run))).round().astype(int))
+    largest = 0
+    for k in frames:
+        v = np.asarray(run[int(k)].v, dtype=float)
+        up = v[:, 2] > 1e-9
+        if up.sum() < RISING_GROUP:
+            continue
+        _, sizes = np.unique(np.round(v[up], 9), axis=0, return_counts=True)
+        group = int(sizes.max())
+        if group >= max(RISING_GROUP, 0.005 * len(v)):
+            largest = max(largest, group)
+    return largest, len(frames)
 
 
 def study_plan(run, scenario_arrest: float | None = None, base: Plan | None = None) -> Plan:
@@ -115,15 +158,22 @@ def parse_steady(spec: str | None) -> tuple[float, float] | None:
 
 
 def _open_folder(out: Path, run_path: Path) -> dict:
+    """Check (or create) the study folder ``out`` of the run ``run_path``; returns its marker. A damaged
+    marker is an :class:`InputError` naming it and the fix; a folder whose marker was removed is known
+    again by its stages' manifests (the run they studied), and its marker is written anew."""
     marker = out / MARKER
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file; give a folder for the study")
-    if marker.is_file():
-        record = json.loads(marker.read_text())
-        if Path(record.get("run", "")) != run_path:
-            raise InputError(f"{out} holds the study of {record.get('run')}, not of {run_path}; choose another --out")
+    if marker.is_file() or marker.is_symlink():
+        record = _read_marker(out)
+        if Path(record["run"]) != run_path:
+            raise InputError(f"{out} holds the study of {record['run']}, not of {run_path}; choose another --out")
         return record
-    if out.is_dir() and any(out.iterdir()):
+    studied = _studied_run(out)
+    if studied is not None and Path(studied) != run_path:
+        raise InputError(f"{out} holds the study of {studied} (its stages' records; {MARKER} is missing), not of "
+                         f"{run_path}; choose another --out")
+    if studied is None and out.is_dir() and any(out.iterdir()):
         raise InputError(f"--out {out} holds other files and no study; give a new or empty folder")
     if not out.parent.is_dir():
         raise MissingInputError(f"--out {out}: the folder {out.parent} does not exist; create it first")
@@ -131,6 +181,44 @@ def _open_folder(out: Path, run_path: Path) -> dict:
     record = {"run": str(run_path), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     write_atomically(marker, lambda tmp: tmp.write_text(json.dumps(record, indent=1)))
     return record
+
+
+def _read_marker(out: Path) -> dict:
+    """``out/study.json``, checked: a JSON object whose ``run`` is a path; else an :class:`InputError`
+    naming the file and the fix."""
+    marker = out / MARKER
+    try:
+        record = json.loads(marker.read_bytes().decode("utf-8"))
+        problem = (None if isinstance(record, dict) and isinstance(record.get("run"), str) and record["run"] else
+                   f"a JSON {type(record).__name__}, not an object" if not isinstance(record, dict) else
+                   f"run {record.get('run')!r} is not the path of a run file")
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError is a ValueError
+        problem = f"it cannot be read as JSON: {exc}"
+    if problem:
+        raise InputError(f"{marker} is damaged ({problem}); remove it (granel study then knows the folder by its "
+                         "stages' records, and writes it again), or choose another --out")
+    return record
+
+
+def _studied_run(out: Path) -> str | None:
+    """The run the stages in ``out`` studied, from their manifests' (or start markers') inputs; None where
+    no stage records one."""
+    if not out.is_dir():
+        return None
+    for name in ("measure", "tracers", "sizes", "analysis", "figures"):
+        for record_name in ("stage.json", "stage.started"):
+            try:
+                record = json.loads((out / name / record_name).read_bytes().decode("utf-8", errors="replace"))
+            except (OSError, ValueError):
+                continue
+            inputs = record.get("inputs") if isinstance(record, dict) else None
+            run = inputs.get("run") if isinstance(inputs, dict) else None
+            if isinstance(run, str) and run:
+                return run
+            subject = inputs.get("subject") if isinstance(inputs, dict) else None
+            if isinstance(subject, dict) and isinstance(subject.get("run"), str) and subject["run"]:
+                return subject["run"]
+    return None
 
 
 def _say(progress: bool, text: str) -> None:
@@ -163,7 +251,7 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
     with load(run_path) as run:
         if len(run) < 2:
             raise InputError(f"{run_path}: {len(run)} frame(s); the study needs a run of several snapshots")
-        protocol, why = flow_of(run, flow)
+        protocol, why = flow_of(run, flow, given_steady is not None)
         scenario = _scenario_of(run)
         if isinstance(container, str):
             container = resolve_container(container, run)

@@ -40,9 +40,10 @@ def _engine_text(numbers: Numbers, engine: str | None) -> str:
 
 
 def report_blocks(numbers: Numbers, figures: list[str], stage_times: list[tuple[str, float, bool]],
-                  engine: str | None = None) -> list[tuple]:
+                  engine: str | None = None, missing: dict[str, str] | None = None) -> list[tuple]:
     """The report as blocks: ("h1"|"h2"|"p", text), ("table", header, rows), ("img", file, caption).
-    ``engine`` names the simulation engine where numbers.json does not record it (``numbers.engine``)."""
+    ``engine`` names the simulation engine where numbers.json does not record it (``numbers.engine``);
+    ``missing``: the figures not drawn (file name -> why, :func:`granel.study.drawing.draw_figures`)."""
     numbers = Numbers.of(numbers)
     size = numbers.size
     subject = numbers.subject
@@ -119,6 +120,8 @@ def report_blocks(numbers: Numbers, figures: list[str], stage_times: list[tuple[
     blocks.append(("h2", "Figures"))
     for name in figures:
         blocks.append(("img", name, caption(name)))
+    for name, why in (missing or {}).items():
+        blocks.append(("p", f"{name} is missing: not drawn, as there is nothing to draw: {why}."))
     total = sum(t for _, t, _ in stage_times)
     blocks.append(("h2", "Stage times"))
     blocks.append(("table", ["stage", "seconds", "this run"],

@@ -25,10 +25,10 @@ threshold of the coaxiality statistics, the tolerance of the steady-flow detecti
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -42,7 +42,7 @@ from .plans import (FLOW_KEYS, FLOWS, PLANS, SERIES_FLOW, Flow, Plan, estimate_s
                     select_flows, series_scenario)
 from .drawing import draw_figures
 from .numbers import Numbers
-from .stages import FolderLock, StageResult, StageStore
+from .stages import FolderLock, StageResult, StageStore, remove_granel_files
 from .steps import (BOX_BLOCK, analysis_stage, figures_inputs, figures_stage, measure_stage, series_stage,
                     simulated_files, sizes_stage, tracers_stage)
 
@@ -82,16 +82,14 @@ MARKER = "reproduction.json"
 
 def open_folder(out: Path, size: str | None) -> dict:
     """Check (or create) the reproduction folder ``out``; returns its marker. ``size=None``: the folder
-    must already hold a reproduction (``granel figures``)."""
+    must already hold a reproduction (``granel figures``). A damaged marker is an :class:`InputError`
+    naming it and the fix; a folder whose marker was removed is known again by its stages' manifests
+    (``granel reproduce`` writes the marker anew)."""
     marker = out / MARKER
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file; give a folder for the reproduction")
-    if marker.is_file():
-        try:
-            record = json.loads(marker.read_text())
-        except (OSError, ValueError) as exc:
-            raise InputError(f"{marker} cannot be read ({exc}); it is not a reproduction's folder, or it is "
-                             "damaged: choose another --out") from None
+    if marker.is_file() or marker.is_symlink():
+        record = read_marker(out)
         if size is not None and record.get("size") != size:
             raise InputError(f"{out} holds a reproduction at size {record.get('size')!r}, not {size!r}; choose "
                              "another --out (or delete that folder)")
@@ -99,15 +97,89 @@ def open_folder(out: Path, size: str | None) -> dict:
     if size is None:
         raise MissingInputError(f"{out} is not a reproduction's folder (no {MARKER}); run granel reproduce "
                                 f"--out {out} first")
-    if out.is_dir() and any(out.iterdir()):
+    stages = _stage_folders(out)
+    if out.is_dir() and any(out.iterdir()) and not stages:
         raise InputError(f"--out {out} is a folder that holds other files and no reproduction; give a new or "
                          "empty folder (reproduce clears and rewrites its stage folders there)")
     if not out.parent.is_dir():
         raise MissingInputError(f"--out {out}: the folder {out.parent} does not exist; create it first")
     out.mkdir(exist_ok=True)
     record = {"size": size, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    if stages:  # its marker was removed (the fix a damaged one names): the stages check their own inputs
+        warnings.warn(f"{out} has no {MARKER} but holds a reproduction's stages ({', '.join(stages[:4])}"
+                      f"{', ...' if len(stages) > 4 else ''}): taken as a reproduction at size {size!r}, its "
+                      "marker written again (a stage made with other inputs is redone, a simulation refuses)")
     _write_marker(out, record)
     return record
+
+
+def _stage_folders(out: Path) -> list[str]:
+    """The folders in ``out`` that hold a stage's manifest or start marker (granel's own)."""
+    if not out.is_dir():
+        return []
+    return sorted(p.name for p in out.iterdir()
+                  if p.is_dir() and not p.is_symlink() and ((p / "stage.json").is_file() or (p / "stage.started").is_file()))
+
+
+def _damaged_marker(out: Path, what: str) -> InputError:
+    return InputError(f"{out / MARKER} is damaged ({what}); remove it and run granel reproduce --out {out} with the "
+                      "--size that made the folder (its stages are checked and reused where intact; a simulation "
+                      "whose inputs differ refuses, or is redone with --redo), or choose another --out")
+
+
+def read_marker(out: Path) -> dict:
+    """The marker of the reproduction folder ``out``, checked: a JSON object whose ``size`` is one of
+    :data:`PLANS`, whose ``flows`` (if recorded) are flows of the study and whose ``plan`` (if recorded)
+    has the fields and value types of :class:`Plan`; else an :class:`InputError` naming the file and the fix."""
+    marker = out / MARKER
+    try:
+        record = json.loads(marker.read_bytes().decode("utf-8"))
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError is a ValueError
+        raise _damaged_marker(out, f"it cannot be read as JSON: {exc}") from None
+    if not isinstance(record, dict):
+        raise _damaged_marker(out, f"a JSON {type(record).__name__}, not an object")
+    if not isinstance(record.get("size"), str) or record["size"] not in PLANS:
+        raise _damaged_marker(out, f"size {record.get('size')!r} is not one of {', '.join(PLANS)}")
+    flows = record.get("flows")
+    if flows is not None:
+        if not (isinstance(flows, list) and all(isinstance(k, str) for k in flows)):
+            raise _damaged_marker(out, f"flows {flows!r} is not a list of flow names")
+        try:
+            select_flows(flows)
+        except InputError as exc:
+            raise _damaged_marker(out, f"flows: {exc}") from None
+    if record.get("plan"):
+        problem = _plan_problem(record["plan"], PLANS[record["size"]])
+        if problem:
+            raise _damaged_marker(out, f"plan: {problem}")
+    return record
+
+
+def _plan_problem(stored, default: Plan) -> str | None:
+    """Why a stored plan is not one :class:`Plan` can be made from (its keys and value types against
+    ``default``'s), or None."""
+    if not isinstance(stored, dict):
+        return f"a JSON {type(stored).__name__}, not an object"
+    fields = asdict(default)
+    unknown = sorted(set(stored) - set(fields), key=str)
+    if unknown:
+        return f"unknown key {unknown[0]!r}"
+
+    def fits(value, like) -> bool:
+        if isinstance(like, bool):
+            return isinstance(value, bool)
+        if isinstance(like, (int, float)):
+            return isinstance(value, (int, float)) and not isinstance(value, bool)
+        if isinstance(like, str):
+            return isinstance(value, str)
+        if isinstance(like, tuple):
+            return isinstance(value, list)
+        return True
+
+    for key, value in stored.items():
+        if not fits(value, fields[key]):
+            return f"{key} = {json.dumps(value)[:40]} is not a {type(fields[key]).__name__}"
+    return None
 
 
 def _write_marker(out: Path, record: dict) -> None:
@@ -155,10 +227,8 @@ def _simulate_stage(flow: Flow, scenario: Scenario, options: Options, packing: P
             args.append("--resume")
             if options.progress:
                 print(f"      {folder.name}: continuing from its last checkpoint", file=sys.stderr, flush=True)
-        else:  # nothing to resume from (killed during the fill): start the stage afresh
-            for child in folder.iterdir():
-                if child.name not in ("stage.started",):
-                    child.unlink() if child.is_file() else shutil.rmtree(child)
+        else:  # nothing to resume from (killed during the fill): start the stage afresh, from what granel wrote
+            remove_granel_files(folder, markers=False)
             scenario.save(toml)
             if packing is not None:
                 args += ["--packing", str(packing)]
@@ -286,8 +356,11 @@ def write_report(out: Path, numbers: Numbers, figures: StageResult, results: lis
     """DIR/report.html (self-contained), DIR/report.md and DIR/numbers.json, written atomically."""
     from .report import report_blocks, write_html, write_markdown
 
+    from .drawing import missing_figures
+
     times = [(r.name, r.recorded_seconds, r.reused) for r in results]
-    blocks = report_blocks(numbers, [p for p in figures.products if p.endswith(".png")], times)
+    blocks = report_blocks(numbers, [p for p in figures.products if p.endswith(".png")], times,
+                           missing=missing_figures(figures.folder, figures.products))
     seconds = {n: t for n, t, _ in times}
     write_atomically(out / "report.md", lambda p: write_markdown(blocks, p, figure_dir=figures.folder.name))
     write_atomically(out / "numbers.json", lambda p: p.write_text(json.dumps({**numbers.to_dict(), "stage_seconds": seconds},

@@ -10,14 +10,21 @@ sizes and SHA-256, and the time it took. Running the stage again:
   with its recorded size and SHA-256;
 * calls it with ``resume=True`` when a run with the same inputs started and did not finish (its
   ``stage.started`` marker is there): a stage that checkpoints (a simulation) continues;
-* otherwise clears the folder and calls it afresh, except for a stage run with ``keep=True`` (a
-  simulation: hours of work): its folder is never cleared unasked. Where it would be (its inputs
-  changed, a product changed since it was made, or it was interrupted and ``resume`` is off) the stage
+* otherwise clears the folder of the files granel wrote there and calls it afresh, except for a stage
+  run with ``keep=True`` (a simulation: hours of work): its folder is never cleared unasked. Where it
+  would be (its inputs changed, a product changed since it was made, or it was interrupted and
+  ``resume`` is off) the stage
   refuses with :class:`StaleStageError`, which says what changed and how to go on; with ``redo=True``
   the old folder is moved to ``ROOT/superseded/`` and the stage runs afresh.
 
 Manifests are written atomically (a temporary file, then a rename), so a kill at any moment leaves
 either the old manifest or the new one.
+
+Clearing a stage removes only granel's own files (:func:`granel_files`): the products its manifest lists
+(``products``, ``written``) and, for a stage that was interrupted, what appeared in the folder after the
+stage started (``stage.started`` records the folder's other files, ``others``, when it starts). A file a
+user put into a stage's folder (notes beside the figures, a plot of their own) stays where it is; only a
+file put there while the stage runs is taken as the stage's.
 """
 
 from __future__ import annotations
@@ -35,11 +42,72 @@ from ..errors import InputError, MissingInputError, RunFileError
 from ..files.flock import try_flock
 from ..files.publish import write_atomically
 
-__all__ = ["StageResult", "StageStore", "StaleStageError", "FolderLock", "inputs_digest", "changed_inputs"]
+__all__ = ["StageResult", "StageStore", "StaleStageError", "FolderLock", "inputs_digest", "changed_inputs",
+           "granel_files", "remove_granel_files"]
 
 MANIFEST = "stage.json"
 STARTED = "stage.started"
 SUPERSEDED = "superseded"  #: where a kept stage's old folder goes when it is redone
+
+
+def _entries(folder: Path) -> list[str]:
+    """The names in a stage's folder besides its manifest and start marker."""
+    return sorted(p.name for p in folder.iterdir() if p.name not in (MANIFEST, STARTED))
+
+
+def _plain_names(value) -> set[str]:
+    """The plain file names (no separator, not ``.`` or ``..``) of a list or dict read from a record;
+    nothing where it is neither (a damaged record names no file, so none is removed for it)."""
+    if not isinstance(value, (list, dict)):
+        return set()
+    return {n for n in value if isinstance(n, str) and n not in ("", ".", "..") and "/" not in n and "\\" not in n
+            and "\0" not in n}
+
+
+def _loose_json(path: Path):
+    """A record's JSON, or None where it is missing or is not JSON."""
+    try:
+        return json.loads(path.read_bytes().decode("utf-8", errors="replace"))
+    except (OSError, ValueError):
+        return None
+
+
+def granel_files(folder) -> set[str]:
+    """The names in a stage's folder that granel wrote: the products (and ``written``) of its manifest, and,
+    where a start marker records the folder's other files (``others``), every
+    name that appeared after the stage started (a stage killed before it recorded its products). The
+    manifest and the start marker themselves are not listed. A damaged record contributes nothing: what
+    granel cannot tell from a user's file it leaves in place (a stage run again writes over its products)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return set()
+    here = set(_entries(folder))
+    manifest = _loose_json(folder / MANIFEST)
+    own = set()
+    if isinstance(manifest, dict):
+        own |= _plain_names(manifest.get("products")) | _plain_names(manifest.get("written"))
+    begun = _loose_json(folder / STARTED)
+    if isinstance(begun, dict) and isinstance(begun.get("others"), list):
+        own |= here - _plain_names(begun["others"])
+    return own & here
+
+
+def remove_granel_files(folder, markers: bool = True) -> list[str]:
+    """Remove what granel wrote in a stage's folder (:func:`granel_files`; with ``markers``, its manifest
+    and start marker too) and nothing else; the names removed."""
+    folder = Path(folder)
+    names = sorted(granel_files(folder)) + ([MANIFEST, STARTED] if markers else [])
+    removed = []
+    for name in names:
+        path = folder / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.is_symlink() or path.exists():
+            path.unlink()
+        else:
+            continue
+        removed.append(name)
+    return removed
 
 
 class StaleStageError(InputError):
@@ -254,10 +322,14 @@ class StageStore:
                 aside.parent.mkdir(exist_ok=True)
                 folder.rename(aside)
             else:
-                shutil.rmtree(folder)
+                remove_granel_files(folder)  # a user's files in the folder stay
         folder.mkdir(parents=True, exist_ok=True)
         (folder / MANIFEST).unlink(missing_ok=True)
-        started.write_text(json.dumps({"digest": digest, "inputs": inputs, "granel_version": _version()}) + "\n")
+        # the folder's other files (a user's, or what granel could not tell from one): never granel's to remove.
+        # A stage resumed keeps the record it started with (one started by a granel before these records: none)
+        others = (begun.get("others") if isinstance(begun.get("others"), list) else []) if resume else _entries(folder)
+        started.write_text(json.dumps({"digest": digest, "inputs": inputs, "granel_version": _version(),
+                                       "others": others}) + "\n")
         t0 = time.perf_counter()
         products = list(compute(folder, resume=resume))
         seconds = time.perf_counter() - t0
@@ -267,8 +339,11 @@ class StageStore:
             if not path.is_file():
                 raise InputError(f"stage {name} says it made {product!r}, but {path} is not a file")
             records[product] = {"size": path.stat().st_size, "sha256": _file_sha256(path)}
+        # what granel wrote: the products, and whatever else appeared while the stage ran (a checkpoint, a
+        # temporary); never a file that was there before it started
+        leftovers = set(_entries(folder)) - _plain_names(others)
         record = {"stage": name, "digest": digest, "inputs": inputs, "granel_version": _version(),
-                  "products": records, "seconds": seconds,
+                  "products": records, "written": sorted(set(records) | set(leftovers)), "seconds": seconds,
                   "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         write_atomically(folder / MANIFEST, lambda tmp: tmp.write_text(json.dumps(record, indent=1, sort_keys=True)))
         started.unlink(missing_ok=True)

@@ -16,7 +16,7 @@ characters is refused (variables that each double the last would otherwise fill 
 
 from __future__ import annotations
 
-import shlex
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,7 +29,7 @@ __all__ = ["ScriptError", "Command", "Commands", "read_commands", "logical_lines
 #: characters of one command after variable substitution
 MAX_LINE = 1_000_000
 #: variable substitutions in one command
-MAX_EXPANSIONS = 1_000_000
+MAX_EXPANSIONS = 100_000
 #: bytes of an input script granel reads
 MAX_SCRIPT = 50_000_000
 
@@ -114,12 +114,13 @@ def logical_lines(text: str) -> list[tuple[int, str]]:
     return out
 
 
+_WORD = re.compile(r'"""(.*?)"""(?=\s|$)|"([^"]*)"(?=\s|$)|\'([^\']*)\'(?=\s|$)|(\S+)', re.DOTALL)
+
+
 def split_words(text: str) -> tuple[str, ...]:
-    """The words of a command, quotes removed as LAMMPS removes them."""
-    try:
-        return tuple(shlex.split(text, posix=True))
-    except ValueError:
-        return tuple(text.split())
+    """The words of a command, as LAMMPS splits them: at white space, a word that starts with a quote
+    (single, double or triple) running to its closing quote, the quotes removed; linear in the length."""
+    return tuple(next(g for g in m.groups() if g is not None) for m in _WORD.finditer(text))
 
 
 def has_unquoted_dollar(text: str) -> bool:
@@ -131,6 +132,9 @@ def has_unquoted_dollar(text: str) -> bool:
         elif ch == "$" and quote is None:
             return True
     return False
+
+
+_SPECIAL = re.compile(r"[$\"']")
 
 
 class _Substitution:
@@ -152,6 +156,15 @@ class _Substitution:
             n = len(text)
             if k >= n:
                 stack.pop()
+                continue
+            m = _SPECIAL.search(text, k)
+            stop = m.start() if m else n
+            if stop > k:  # a run of plain characters, copied at once
+                out.append(text[k:stop])
+                size += stop - k
+                segment[1] = k = stop
+                if size > MAX_LINE:
+                    raise ScriptError(_too_long(line_number))
                 continue
             ch = text[k]
             if ch in "\"'" and quote in (None, ch):
@@ -200,9 +213,7 @@ class _Substitution:
             out.append(piece)
             size += len(piece)
             if size > MAX_LINE:
-                raise ScriptError(f"line {line_number}: variable substitution makes this command longer than "
-                                  f"{MAX_LINE:,} characters (variables that repeat each other?); shorten the "
-                                  "variables, or give the columns with --columns and the time step with --dt")
+                raise ScriptError(_too_long(line_number))
         return "".join(out), problems
 
     def _variable(self, name: str, line_number: int, as_written: str, problems: list[str]) -> str:
@@ -211,6 +222,12 @@ class _Substitution:
         self.unresolved.setdefault(name, line_number)
         problems.append(f"variable {name} is not defined in the script")
         return as_written
+
+
+def _too_long(line_number: int) -> str:
+    return (f"line {line_number}: variable substitution makes this command longer than {MAX_LINE:,} characters "
+            "(variables that repeat each other?); shorten the variables, or give the columns with --columns and the "
+            "time step with --dt")
 
 
 def _format(value: float, fmt: str) -> str:

@@ -346,8 +346,12 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
 
         figures = stage("figures", {"analysis": analysis.identity, "index": index, "analysis_version": ANALYSIS_VERSION},
                         figures_compute, "every figure as PNG")
+        from .drawing import missing_figures
         from .reproduce import write_report
 
         report = write_report(out, Numbers.load(analysis.path("numbers.json")), figures, results)
-        _say(progress, f"granel study: wrote {report} ({sum(r.reused for r in results)} of {len(results)} stages reused)")
+        missing = missing_figures(figures.folder, figures.products)
+        _say(progress, f"granel study: wrote {report} ({sum(r.reused for r in results)} of {len(results)} stages reused"
+                       + (f"; {len(missing)} figure{'s' if len(missing) > 1 else ''} with nothing to draw, not drawn: "
+                          "the report says why" if missing else "") + ")")
         return report

@@ -362,3 +362,18 @@ def test_an_endless_loop_is_stopped(tmp_path):
     echo = run_through_lammps(script, timeout=3)
     assert echo.commands is None and "did not finish reading the script within 3 s" in echo.reason
     assert time.monotonic() - start < 10
+    time.sleep(0.5)
+    assert _processes_naming(script) == []  # the lmp binary the wheel's launcher started is stopped too
+
+
+def _processes_naming(path: Path) -> list[int]:
+    """Pids of the processes whose command line names ``path``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if str(path).encode() in (entry / "cmdline").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:
+                pass
+    return found

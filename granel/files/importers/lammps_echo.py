@@ -25,6 +25,7 @@ import os
 import re
 import resource
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -85,24 +86,38 @@ def _run_once(script: Path, folder: Path, variables: dict[str, str], timeout: fl
     out_path = folder / ".granel-echo.txt"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     with open(out_path, "wb") as out:
+        # a session of its own: the wheel's launcher starts the lmp binary as its child, and both must go
         proc = subprocess.Popen(args, cwd=folder, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                 env=env, preexec_fn=_limit_memory, start_new_session=True)
-        start, status = time.monotonic(), None
-        while True:
-            try:
-                status = proc.wait(timeout=0.05)
-                break
-            except subprocess.TimeoutExpired:
-                pass
-            if time.monotonic() - start > timeout or out_path.stat().st_size > MAX_OUTPUT:
-                proc.kill()
-                proc.wait()
-                status = None
-                break
+        try:
+            status = _wait(proc, out_path, timeout)
+        finally:
+            _kill_group(proc)  # whatever happened, nothing of it stays behind
     with open(out_path, "rb") as f:
         text = f.read(MAX_OUTPUT).decode("utf-8", "replace")
     out_path.unlink()
     return status, text
+
+
+def _wait(proc: subprocess.Popen, out_path: Path, timeout: float) -> int | None:
+    """The exit status, or None where LAMMPS ran out of time or printed too much."""
+    start = time.monotonic()
+    while True:
+        try:
+            return proc.wait(timeout=0.05)
+        except subprocess.TimeoutExpired:
+            pass
+        if time.monotonic() - start > timeout or out_path.stat().st_size > MAX_OUTPUT:
+            return None
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """Stop LAMMPS: the wheel's launcher and the ``lmp`` binary it starts, its whole process group."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    proc.wait()
 
 
 def _error_of(text: str) -> str | None:

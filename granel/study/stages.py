@@ -13,9 +13,8 @@ sizes and SHA-256, and the time it took. Running the stage again:
 * otherwise clears the folder of the files granel wrote there and calls it afresh, except for a stage
   run with ``keep=True`` (a simulation: hours of work): its folder is never cleared unasked. Where it
   would be (its inputs changed, a product changed since it was made, or it was interrupted and
-  ``resume`` is off) the stage
-  refuses with :class:`StaleStageError`, which says what changed and how to go on; with ``redo=True``
-  the old folder is moved to ``ROOT/superseded/`` and the stage runs afresh.
+  ``resume`` is off) the stage refuses with :class:`StaleStageError`, which says what changed and how
+  to go on; with ``redo=True`` the old folder is moved to ``ROOT/superseded/`` and the stage runs afresh.
 
 Manifests are written atomically (a temporary file, then a rename), so a kill at any moment leaves
 either the old manifest or the new one.
@@ -74,10 +73,10 @@ def _loose_json(path: Path):
 
 def granel_files(folder) -> set[str]:
     """The names in a stage's folder that granel wrote: the products (and ``written``) of its manifest, and,
-    where a start marker records the folder's other files (``others``), every
-    name that appeared after the stage started (a stage killed before it recorded its products). The
-    manifest and the start marker themselves are not listed. A damaged record contributes nothing: what
-    granel cannot tell from a user's file it leaves in place (a stage run again writes over its products)."""
+    where a start marker records the folder's other files (``others``), every name that appeared after
+    the stage started (a stage killed before it recorded its products). The manifest and the start
+    marker themselves are not listed. A damaged record contributes nothing: what granel cannot tell from
+    a user's file it leaves in place (a stage run again writes over its products)."""
     folder = Path(folder)
     if not folder.is_dir():
         return set()

@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from granel.files.importers import import_run
-from granel.files.importers.container_of import container_from_contacts
 from granel.files.importers.lammps_commands import MAX_LINE, read_commands
 from granel.files.importers.lammps_expression import evaluate
 from granel.files.importers.lammps_script import ScriptError, read_script

@@ -23,7 +23,6 @@ from __future__ import annotations
 import importlib.util
 import os
 import re
-import resource
 import shutil
 import signal
 import subprocess
@@ -52,7 +51,10 @@ TRACKED = frozenset({"units", "lattice", "region", "fix", "unfix", "compute", "u
                      "timestep", "run", "rerun", "minimize", "pair_style", "clear", "echo", "print", "shell",
                      "boundary", "dump_modify"})
 
-_LAUNCH = "import sys; from lammps.executable import lmp; sys.argv[0] = 'lmp'; sys.exit(lmp())"
+#: the wheel's launcher, under the memory limit (set in the child itself: no preexec_fn, which is unsafe
+#: beside threads), inherited by the lmp binary it starts
+_LAUNCH = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, ({m}, {m})); "
+           "from lammps.executable import lmp; sys.argv[0] = 'lmp'; sys.exit(lmp())")
 _CANNOT_OPEN = re.compile(r"Cannot open (?:input script|[\w /-]*?file) (\S+?)(?::| \(|$)")
 _LATTICE = re.compile(r"^Lattice spacing in x,y,z = (\S+) (\S+) (\S+)")
 
@@ -73,13 +75,9 @@ def lammps_available() -> bool:
     return importlib.util.find_spec("lammps") is not None
 
 
-def _limit_memory():  # pragma: no cover - runs in the child
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY, MEMORY))
-
-
 def _run_once(script: Path, folder: Path, variables: dict[str, str], timeout: float) -> tuple[int | None, str]:
     """LAMMPS's exit status (None: stopped by granel) and printed output, at most MAX_OUTPUT bytes."""
-    args = [sys.executable, "-c", _LAUNCH, "-in", str(script), "-skiprun", "-echo", "screen", "-log", "none",
+    args = [sys.executable, "-c", _LAUNCH.format(m=MEMORY), "-in", str(script), "-skiprun", "-echo", "screen", "-log", "none",
             "-nocite"]
     for name, value in variables.items():
         args += ["-var", name, *split_words(str(value))]
@@ -88,7 +86,7 @@ def _run_once(script: Path, folder: Path, variables: dict[str, str], timeout: fl
     with open(out_path, "wb") as out:
         # a session of its own: the wheel's launcher starts the lmp binary as its child, and both must go
         proc = subprocess.Popen(args, cwd=folder, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                env=env, preexec_fn=_limit_memory, start_new_session=True)
+                                env=env, start_new_session=True)
         try:
             status = _wait(proc, out_path, timeout)
         finally:

@@ -488,7 +488,7 @@ def read_script(path, variables: dict[str, str] | None = None, *, through_lammps
             reason = echo.reason
         if through_lammps:
             raise ScriptError(f"{path}: {reason}")
-    notes = [f"read by granel's own reader" + (f", because {reason}" if reason else "")]
+    notes = ["read by granel's own reader" + (f", because {reason}" if reason else "")]
     if own.unfollowed:
         notes.append("granel's reader could not follow: " + "; ".join(f"line {n}: {w}" for n, w in own.unfollowed[:12])
                      + (f"; and {len(own.unfollowed) - 12} more" if len(own.unfollowed) > 12 else "")

@@ -259,6 +259,28 @@ def test_flow_push_on_a_push_is_accepted(runs):
     assert protocol.name == "push" and why.startswith("given")
 
 
+def test_flow_push_on_a_run_that_loses_particles_but_has_a_rising_floor_is_accepted(runs, tmp_path):
+    """What refuses a push is the pair: particles leaving, and nothing rising as a pusher's floor does."""
+    from granel.study.on_run import flow_of
+
+    frames = _frames(runs["drain"])
+    lifted = []
+    for frame in frames:
+        v = frame.v.copy()
+        v[:40] = (0.0, 0.0, 0.2)  # a floor of 40 particles pushed upward at 0.2 d/tau
+        lifted.append(_with(frame, v=v))
+    path = _write(tmp_path / "pushed.h5", lifted)
+    with granel.load(path) as run:
+        assert flow_of(run, "push")[0].name == "push"
+
+
+def test_flow_drain_with_a_given_window_on_a_run_that_loses_no_particle_warns(runs):
+    from granel.study.on_run import flow_of
+
+    with granel.load(runs["resting"]) as run, pytest.warns(UserWarning, match="--flow drain: the particle count stays"):
+        assert flow_of(run, "drain", steady_given=True)[0].name == "drain"
+
+
 def test_flow_drain_on_a_run_that_loses_no_particle_is_refused(runs, tmp_path):
     assert_refused(cli("study", runs["resting"], "--out", tmp_path / "s", "--flow", "drain", "-q", timeout=30),
                    "--flow drain", "1940", "--flow shear")

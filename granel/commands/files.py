@@ -109,7 +109,9 @@ def add_import(sub):
     p.add_argument("--compute", metavar="ID", help="liggghts: the pair compute's ID, if the contact dump holds several")
     p.add_argument("--input", type=Path, metavar="SCRIPT",
                    help="lammps: the input script that wrote the dumps; the contact columns (c_ID[k]), the time step "
-                        "and the container (its wall fixes) are read from it, and what was read is printed")
+                        "and the container (its wall fixes) are read from it as LAMMPS executes it (lmp -skiprun -echo, "
+                        "in an empty folder; granel's own reader where LAMMPS cannot run it here), and what was read "
+                        "is printed (docs/import.md)")
     p.add_argument("--var", nargs="+", default=[], metavar="NAME=VALUE",
                    help="lammps: values of the script's variables given on LAMMPS's command line (-var NAME VALUE)")
     p.add_argument("--container", metavar="SPEC",

@@ -351,6 +351,19 @@ def test_what_lammps_cannot_follow_falls_back_with_the_reason(tmp_path, line, re
         read_script(script, through_lammps=True)
 
 
+def test_a_shell_command_in_an_included_file_is_not_run(tmp_path):
+    skip_without_lammps()
+    (tmp_path / "in.inner").write_text("shell touch made-by-the-include\n")
+    (tmp_path / "in.outer").write_text("include in.inner\n")
+    script = tmp_path / "in.case"
+    script.write_text(SPHERES + "region box block -6 6 0 4 -2 12 units box\ncreate_box 1 box\n" + GRAN
+                      + "include in.outer\n" + TAIL)
+    s = read_script(script)
+    assert s.how == "granel" and "in.inner: line 1" in s.notes[0], s.notes
+    assert not list(tmp_path.rglob("made-by-the-include")) and not list(Path("/tmp").glob(
+        "granel-lammps-echo-*/made-by-the-include"))
+
+
 def test_an_endless_loop_is_stopped(tmp_path):
     skip_without_lammps()
     from granel.files.importers.lammps_echo import run_through_lammps

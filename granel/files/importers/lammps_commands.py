@@ -24,7 +24,7 @@ from ...errors import InputError
 from .lammps_expression import evaluate
 
 __all__ = ["ScriptError", "Command", "Commands", "read_commands", "logical_lines", "strip_comment", "split_words",
-           "MAX_LINE", "MAX_SCRIPT"]
+           "commands_outside", "MAX_LINE", "MAX_SCRIPT"]
 
 #: characters of one command after variable substitution
 MAX_LINE = 1_000_000
@@ -271,6 +271,35 @@ def read_commands(path: Path, variables: dict[str, str] | None = None) -> Comman
             unfollowed.append((number, f"{words[0]} ({' '.join(words)[:60]})"))
         commands.append(Command(number, words))
     return Commands(commands, values, unresolved, unfollowed)
+
+
+#: commands that act outside LAMMPS: a script holding one is not run through LAMMPS
+OUTSIDE = ("shell", "python")
+
+
+def commands_outside(path: Path, depth: int = 0, seen: set | None = None) -> list[str]:
+    """Where ``path``, or a file it includes by a literal name (relative to ``path``'s folder, as a user
+    runs LAMMPS there; 8 levels deep at most), runs ``shell`` or ``python``: ``FILE: line N`` each."""
+    seen = set() if seen is None else seen
+    path = Path(path)
+    try:
+        key = path.resolve()
+        if key in seen or depth > 8 or not path.is_file() or path.stat().st_size > MAX_SCRIPT:
+            return []
+        seen.add(key)
+        lines = logical_lines(path.read_text())
+    except (OSError, UnicodeDecodeError):
+        return []
+    found = []
+    for number, text in lines:
+        words = split_words(text)
+        if not words:
+            continue
+        if words[0] in OUTSIDE:
+            found.append(f"{path.name}: line {number}")
+        elif words[0] == "include" and len(words) > 1 and "$" not in words[1]:
+            found += commands_outside(path.parent / words[1], depth + 1, seen)
+    return found
 
 
 def _define(words, number, given, values, numbers, unfollowed) -> None:

@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .lammps_commands import Command, ScriptError, read_commands
+from .lammps_commands import Command, ScriptError, commands_outside, read_commands
 from .lammps_echo import run_through_lammps
 from .lammps_expression import evaluate
 
@@ -472,12 +472,11 @@ def read_script(path, variables: dict[str, str] | None = None, *, through_lammps
     (refused where it cannot), False uses granel's reader only."""
     path = Path(path)
     own = read_commands(path, variables)  # also checks the file: exists, text, size
-    shell = [n for n, what in own.unfollowed if what.startswith(("shell", "python"))]
+    shell = commands_outside(path)
     reason = None
     if through_lammps is not False:
         if shell:
-            reason = (f"the script runs shell or python commands (line {', '.join(map(str, shell))}), which granel "
-                      "does not run")
+            reason = f"the script runs shell or python commands ({'; '.join(shell[:4])}), which granel does not run"
         else:
             echo = run_through_lammps(path, variables)
             if echo.commands is not None:

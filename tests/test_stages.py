@@ -8,6 +8,7 @@ import signal
 import time
 
 import pytest
+from pathlib import Path
 
 from granel.errors import InputError
 from granel.study.stages import StageStore
@@ -230,7 +231,7 @@ def test_a_code_change_recomputes_a_stage_and_a_kept_one_says_so(tmp_path, monke
     store, stage = StageStore(tmp_path / "stages"), Counter()
     store.run("measure", {"cell": 2.5}, stage)
     store.run("sim", {"seed": 1}, stage, keep=True)
-    monkeypatch.setattr(stages, "_version", lambda: "0.1.0+edited")
+    monkeypatch.setattr(stages, "_version", lambda code=None: "0.1.0+edited")
     store.run("measure", {"cell": 2.5}, stage)
     assert stage.calls == 3
     with pytest.raises(StaleStageError, match=r"granel: 0\.1\.0\+[0-9a-f]{12} -> 0\.1\.0\+edited"):
@@ -259,3 +260,71 @@ def test_the_simulation_stage_depends_on_the_mpi_ranks_not_on_native_threads():
     native = [_simulation_inputs(scenario, Options("demo", "x", np=n, engine="native")) for n in (1, 2)]
     assert lammps[0] != lammps[1] and lammps[1]["np"] == 2
     assert native[0] == native[1] and "np" not in native[0]
+
+
+def _package_copy(tmp_path: Path) -> Path:
+    """A copy of the installed granel package (its source, not its caches) under ``tmp_path``."""
+    import shutil
+
+    import granel
+
+    copy = tmp_path / "site" / "granel"
+    shutil.copytree(Path(granel.__file__).parent, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    return copy
+
+
+def test_each_stage_hashes_the_code_it_runs(tmp_path):
+    """An edit to a figure module leaves the simulation's and the measurement's code digests as they
+    were (the whole package's changes); an edit to the contact law changes the simulation's; one to the
+    measurement kernels changes the measurement's."""
+    from granel.code_version import code_sha256, import_closure, source_sha256
+    from granel.study.element_steps import MEASURE_CODE, SIMULATION_CODE
+
+    root = _package_copy(tmp_path)
+    sim, meas, whole = code_sha256(SIMULATION_CODE, root), code_sha256(MEASURE_CODE, root), source_sha256(root)
+    names = {p.relative_to(root).as_posix() for p in import_closure(SIMULATION_CODE, root)}
+    assert "model/contact_law.py" in names and "simulation/engines/lammps.py" in names
+    assert not any(n.startswith("study/") for n in names)  # no figure, report or analysis code
+    with open(root / "study" / "figures.py", "a") as f:
+        f.write("\n# a caption edited\n")
+    assert (code_sha256(SIMULATION_CODE, root), code_sha256(MEASURE_CODE, root)) == (sim, meas)
+    assert source_sha256(root) != whole
+    with open(root / "model" / "contact_law.py", "a") as f:
+        f.write("\n# the contact law edited\n")
+    assert code_sha256(SIMULATION_CODE, root) != sim
+    with open(root / "measurement" / "kernels.py", "a") as f:
+        f.write("\n# a kernel edited\n")
+    assert code_sha256(MEASURE_CODE, root) != meas
+
+
+def test_an_edited_figure_module_remakes_the_figures_and_reuses_the_measurement(tmp_path):
+    """``granel study`` from a copy of the package, twice: after a figure module is edited the
+    measurement and the tracers are reused and the analysis and figures remade (an edit to the
+    measurement's own code changes its digest: test_each_stage_hashes_the_code_it_runs)."""
+    import os
+    import subprocess
+    import sys
+
+    root = _package_copy(tmp_path)
+    env = {**os.environ, "PYTHONPATH": str(root.parent)}
+    run = root / "data" / "example-push.h5"
+    where = subprocess.run([sys.executable, "-c", "import granel; print(granel.__file__)"], env=env, cwd=tmp_path,
+                           capture_output=True, text=True).stdout.strip()
+    assert where == str(root / "__init__.py")  # the copy is the granel that runs
+
+    def study():
+        done = subprocess.run([sys.executable, "-c", "import sys; from granel.cli import main; sys.exit(main())",
+                               "study", str(run), "--out", str(tmp_path / "study"), "--flow", "push"],
+                              env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-3000:]
+        return {line.split()[0]: "reused" in line for line in done.stderr.splitlines()
+                if line.startswith("      ") and line.split()[0] in ("measure", "tracers", "sizes", "analysis",
+                                                                     "figures")}
+
+    first = study()
+    assert first and not any(first.values())
+    with open(root / "study" / "figures.py", "a") as f:
+        f.write("\n# a caption edited\n")
+    second = study()
+    assert second["measure"] and second["tracers"]
+    assert not second["figures"] and not second["analysis"]

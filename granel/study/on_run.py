@@ -45,6 +45,7 @@ from .analysis import ANALYSIS_VERSION, rate_frames
 from .numbers import Numbers
 from .plans import PLANS, Plan
 from .stages import FolderLock, StageResult, StageStore
+from .element_steps import MEASURE_CODE
 from .steps import (BOX_BLOCK, FlowFiles, measure_stage, open_products, sizes_stage, tracers_stage)
 
 __all__ = ["study", "Shear", "FLOW_CHOICES", "flow_of", "rising_group", "study_plan", "MARKER"]
@@ -295,17 +296,19 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
             _say(progress, f"granel study: {line}")
         results: list[StageResult] = []
 
-        def stage(name, inputs, compute, what):
+        def stage(name, inputs, compute, what, code=None):
             _say(progress, f"[{len(results) + 1}/5] {name}: {what}")
-            result = store.run(name, inputs, compute)
+            result = store.run(name, inputs, compute, code=code)
             _say(progress, f"      {name} {'reused' if result.reused else f'done in {result.seconds:.0f} s'}")
             results.append(result)
             return result
 
         measured = stage("measure", {**options, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
-                         measure_stage(files, progress, threads), f"2.5d cells and 5d boxes, {n_frames} frames")
+                         measure_stage(files, progress, threads), f"2.5d cells and 5d boxes, {n_frames} frames",
+                         MEASURE_CODE)
         tracked = stage("tracers", {"measure": measured.identity, "spacing": 5.0},
-                        tracers_stage(files, measured.path("cells.nc"), progress), "5d lattice from the first frame")
+                        tracers_stage(files, measured.path("cells.nc"), progress), "5d lattice from the first frame",
+                        MEASURE_CODE)
         sizes = stage("sizes", {"measure": measured.identity, "plan": asdict(plan)},
                       sizes_stage({KEY: (files, measured.path("cells.nc"))}, plan, progress),
                       "cells of 1d to 10d on steady frames")

@@ -42,6 +42,7 @@ from .plans import (FLOW_KEYS, FLOWS, PLANS, SERIES_FLOW, Flow, Plan, estimate_s
                     select_flows, series_scenario)
 from .drawing import draw_figures
 from .numbers import Numbers
+from .element_steps import MEASURE_CODE, SIMULATION_CODE
 from .stages import FolderLock, StageResult, StageStore, remove_granel_files
 from .steps import (BOX_BLOCK, analysis_stage, figures_inputs, figures_stage, measure_stage, series_stage,
                     simulated_files, sizes_stage, tracers_stage)
@@ -269,7 +270,8 @@ def simulate_flows(store: StageStore, plan: Plan, options: Options, reporter: _R
                        f"{'from the ' + flow.packing_from + ' packing' if packing else 'fill and settle'}, "
                        f"flow {plan.arrest_time:g} tau, arrested, {plan.settle_after:g} tau more")
         result = store.run(f"sim-{flow.key}", inputs, _simulate_stage(flow, scenario, options, packing),
-                           resume=options.resume, keep=True, redo=options.redoes(f"sim-{flow.key}"))
+                           resume=options.resume, keep=True, redo=options.redoes(f"sim-{flow.key}"),
+                           code=SIMULATION_CODE)
         reporter.done(result)
         results[result.name] = result
     return results
@@ -283,12 +285,12 @@ def _measure_and_track(store, sim: StageResult, measure_name: str, tracers_name:
     reporter.start(measure_name, "2.5d cells and 5d boxes, every frame")
     files = simulated_files(sim)
     measured = store.run(measure_name, {"run": sim.identity, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
-                         measure_stage(files, options.progress), resume=options.resume)
+                         measure_stage(files, options.progress), resume=options.resume, code=MEASURE_CODE)
     reporter.done(measured)
     reporter.start(tracers_name, "5d lattice from t = 0")
     tracked = store.run(tracers_name, {"run": sim.identity, "fields": measured.identity, "spacing": 5.0},
                         tracers_stage(files, measured.path("cells.nc"), options.progress),
-                        resume=options.resume)
+                        resume=options.resume, code=MEASURE_CODE)
     reporter.done(tracked)
     return measured, tracked
 
@@ -321,7 +323,7 @@ def run_size_series(store, plan: Plan, options: Options, reporter, sims: dict, m
         reporter.start(f"{name}-sim", f"the tall drain {width:g}d wide, {scenario.geometry.n_particles} particles")
         sim = store.run(f"{name}-sim", _simulation_inputs(scenario, options),
                         _simulate_stage(label, scenario, options, None), resume=options.resume, keep=True,
-                        redo=options.redoes(f"{name}-sim"))
+                        redo=options.redoes(f"{name}-sim"), code=SIMULATION_CODE)
         reporter.done(sim)
         meas, trac = _measure_and_track(store, sim, f"{name}-measure", f"{name}-tracers", options, reporter)
         widths.append((width, scenario.geometry.n_particles, sim, meas, trac))

@@ -143,21 +143,28 @@ def _short(value, width: int = 60) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
-def inputs_digest(inputs: dict) -> str:
-    """SHA-256 of a stage's inputs, with granel's code version (any change to granel's code recomputes every stage)."""
+def inputs_digest(inputs: dict, code: tuple[str, ...] | None = None) -> str:
+    """SHA-256 of a stage's inputs with the code it runs: the modules ``code`` names and what they import
+    (:func:`granel.code_version.code_sha256`), or the whole package where ``code`` is None."""
     try:
-        text = json.dumps({"inputs": inputs, "granel_version": _version()}, sort_keys=True)
+        text = json.dumps({"inputs": inputs, "granel_version": _version(code)}, sort_keys=True)
     except (TypeError, ValueError) as exc:
         raise InputError(f"stage inputs must be JSON-able ({exc})") from None
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _version() -> str:
-    """granel's release and a hash of its source (:func:`granel.code_version.code_version`): an edited
-    granel recomputes every stage it reaches (a kept simulation refuses and says so)."""
-    from ..code_version import code_version
+def _version(code: tuple[str, ...] | None = None) -> str:
+    """The code a stage runs: granel's release and a hash of its whole source
+    (:func:`granel.code_version.code_version`), or, for a stage that names its ``code``, of the modules
+    it runs (``0.1.0+<12 hex> of granel.simulation, ...``): an edit to other modules does not make it
+    stale."""
+    from ..code_version import code_sha256, code_version
 
-    return code_version()
+    if code is None:
+        return code_version()
+    from .. import __version__
+
+    return f"{__version__}+{code_sha256(code)[:12]} (the code of {', '.join(code)})"
 
 
 def _file_sha256(path: Path) -> str:
@@ -281,7 +288,8 @@ class StageStore:
                            float(manifest.get("seconds", 0.0)))
 
     def run(self, name: str, inputs: dict, compute: Callable[..., list[str]], resume: bool = True,
-            force: bool = False, keep: bool = False, redo: bool = False) -> StageResult:
+            force: bool = False, keep: bool = False, redo: bool = False,
+            code: tuple[str, ...] | None = None) -> StageResult:
         """Run (or reuse) the stage ``name``: ``compute(folder, resume=bool)`` writes its products into
         ``folder`` and returns their names.
 
@@ -294,11 +302,14 @@ class StageStore:
         keep : never clear the folder unasked (:class:`StaleStageError` says what changed and what to
             do); for stages that take hours, the simulations.
         redo : with ``keep``, move the old folder to ``ROOT/superseded/`` and run the stage afresh.
+        code : the modules the stage runs (e.g. ``granel.simulation``), whose import closure is part of
+            its digest (:func:`inputs_digest`); None: the whole package.
         """
         if not name or "/" in name or name.startswith(".") or name == SUPERSEDED:
             raise InputError(f"stage name {name!r}: expected a plain folder name")
         folder = self.root / name
-        digest = inputs_digest(inputs)
+        digest = inputs_digest(inputs, code)
+        version = _version(code)
         try:
             manifest = self._manifest(folder) if folder.is_dir() else None
         except RunFileError:
@@ -316,7 +327,7 @@ class StageStore:
         if not resume and folder.exists():
             if keep and any(folder.iterdir()):  # work that is not to be lost: refused, or moved aside
                 if not (redo or force):
-                    raise StaleStageError(self._stale_text(name, folder, inputs, digest, manifest, begun))
+                    raise StaleStageError(self._stale_text(name, folder, inputs, digest, manifest, begun, version))
                 aside = self.root / SUPERSEDED / f"{name}-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}"
                 aside.parent.mkdir(exist_ok=True)
                 folder.rename(aside)
@@ -327,7 +338,7 @@ class StageStore:
         # the folder's other files (a user's, or what granel could not tell from one): never granel's to remove.
         # A stage resumed keeps the record it started with (one started by a granel before these records: none)
         others = (begun.get("others") if isinstance(begun.get("others"), list) else []) if resume else _entries(folder)
-        started.write_text(json.dumps({"digest": digest, "inputs": inputs, "granel_version": _version(),
+        started.write_text(json.dumps({"digest": digest, "inputs": inputs, "granel_version": version,
                                        "others": others}) + "\n")
         t0 = time.perf_counter()
         products = list(compute(folder, resume=resume))
@@ -341,14 +352,14 @@ class StageStore:
         # what granel wrote: the products, and whatever else appeared while the stage ran (a checkpoint, a
         # temporary); never a file that was there before it started
         leftovers = set(_entries(folder)) - _plain_names(others)
-        record = {"stage": name, "digest": digest, "inputs": inputs, "granel_version": _version(),
+        record = {"stage": name, "digest": digest, "inputs": inputs, "granel_version": version,
                   "products": records, "written": sorted(set(records) | set(leftovers)), "seconds": seconds,
                   "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         write_atomically(folder / MANIFEST, lambda tmp: tmp.write_text(json.dumps(record, indent=1, sort_keys=True)))
         started.unlink(missing_ok=True)
         return StageResult(name, folder, tuple(records), digest, False, seconds, seconds, _products_sha256(records))
 
-    def _stale_text(self, name, folder, inputs, digest, manifest, begun) -> str:
+    def _stale_text(self, name, folder, inputs, digest, manifest, begun, version) -> str:
         """Why a kept stage's folder would be cleared, and what to do."""
         redo = (f"run again with --redo {name} (the old folder moves to {self.root / SUPERSEDED}/), or move "
                 f"{folder} away yourself")
@@ -361,8 +372,8 @@ class StageStore:
         old = manifest if manifest is not None else begun
         lines = changed_inputs(None if old is None else old.get("inputs"), inputs)
         old_version = None if old is None else old.get("granel_version")
-        if old_version != _version():
-            lines.append(f"granel: {old_version or 'a version not recorded'} -> {_version()}")
+        if old_version != version:
+            lines.append(f"granel: {old_version or 'a version not recorded'} -> {version}")
         state = "finished" if manifest is not None else "started"
         return (f"{folder}: the stage {name} was {state} with other inputs, and it is kept, not remade. What "
                 f"changed:\n  " + "\n  ".join(lines) + f"\nTo remake it with these inputs, {redo}; to use it as it "

@@ -99,3 +99,68 @@ def test_cells_and_blocks_from_one_pass_are_bitwise_those_of_separate_calls(fram
     assert [ds.sizes["time"] for ds in series] == [3, 3]
     assert series[1].isel(time=2).drop_vars("time").equals(granel.measure(frames[2], grid, block=(2, 1, 2)))
     np.testing.assert_array_equal(series[0].time.values, [0.0, 0.2, 0.4])
+
+
+def _block_disagreements(frame) -> list[str]:
+    """The fields of ``frame`` on blocks of 2 x 1 x 2 study cells that differ from the same fields
+    measured directly on 5d x 8d x 5d cells (every field the measurement gives, from the registry)."""
+    grid = granel.CellGrid.for_box(frame.box)
+    blocks = granel.measure(frame, grid, block=(2, 1, 2))
+    direct = granel.measure(frame, granel.CellGrid.for_box(frame.box, cell=(5.0, 8.0, 5.0)))
+    nx, nz = blocks.sizes["x"], blocks.sizes["z"]
+    direct = direct.isel(x=slice(0, nx), z=slice(0, nz))  # the blocks leave out a last odd cell
+    names = [f.name for f in FIELDS if f.name in blocks.data_vars]
+    assert len(names) == len(FIELDS) - sum(f.name not in blocks.data_vars for f in FIELDS)
+    # an element at rest has a deformation rate of rounding noise (1e-18 /tau): its principal directions
+    # (and the angles from them) are noise, compared only where D0 is above 1e-6 of its largest
+    d0 = np.linalg.norm(direct["D0"].values, axis=(-2, -1))
+    moving = d0 > 1e-6 * np.nanmax(d0)
+    bad = []
+    for name in names:
+        a, b = blocks[name].values, direct[name].values
+        if a.dtype == bool or b.dtype == bool:
+            same = np.array_equal(a, b)
+        else:
+            if "dir" in name or "angle" in name:
+                a, b = a[moving], b[moving]
+            scale = np.nanmax(np.abs(b)) if np.isfinite(b).any() else 1.0
+            same = np.allclose(a, b, rtol=1e-9, atol=1e-9 * max(scale, 1e-300), equal_nan=True)
+        if not same:
+            bad.append(name)
+    return bad
+
+
+def test_every_field_on_blocks_equals_the_field_measured_on_larger_cells():
+    """Each sum declares how a block combines it (granel.measurement.elements.combine); on a LAMMPS
+    frame (the bundled example, its last snapshot) every field of the registry measured on 2 x 1 x 2
+    blocks equals the same field measured directly on 5d cells, so a sum whose rule is forgotten or
+    wrong fails here."""
+    from importlib import resources
+
+    with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
+        with granel.load(path) as run:
+            frame = run[len(run) - 1]
+    assert len(frame.contacts) > 100
+    assert _block_disagreements(frame) == []
+
+
+def test_a_forgotten_combine_rule_is_caught(monkeypatch):
+    """The check above fails where a sum's rule is wrong (the positions' first moment declared additive:
+    every block's centroid, so its velocity gradient, is off), and a sum without a declared rule is
+    refused when the rules are read (block_sums then has nothing to leave at 0)."""
+    from importlib import resources
+    from dataclasses import make_dataclass
+
+    from granel.measurement import elements
+
+    wrong = tuple((name, {"combine": "additive"} if name == "s_x" else rule) for name, rule in elements.SUMS)
+    monkeypatch.setattr(elements, "SUMS", wrong)
+    with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
+        with granel.load(path) as run:
+            frame = run[len(run) - 1]
+    bad = _block_disagreements(frame)
+    assert "L" in bad and "D0" in bad
+    bare = make_dataclass("Sums", [("centres", tuple), ("size", object), ("count", object)])
+    monkeypatch.setattr(elements, "ElementSums", bare)
+    with pytest.raises(TypeError, match="count declares no combine rule"):
+        elements._declared_sums()

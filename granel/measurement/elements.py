@@ -10,7 +10,7 @@ only through these moments.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -23,36 +23,74 @@ from .threads import resolve_threads, run_ranges, split_by_weight, split_evenly
 
 from ..errors import InputError
 
-__all__ = ["ElementSums", "cell_sums", "block_sums", "intensive_fields"]
+__all__ = ["ElementSums", "cell_sums", "block_sums", "intensive_fields", "combine", "COMBINE_RULES", "SUMS"]
+
+
+#: how a sum over a block's cells combines the cells' sums, each declared once on its field of
+#: :class:`ElementSums` (``field(metadata=combine(...))``); delta is a cell's centre less its block's:
+#:
+#: * ``additive``: the block's sum is the cells' sum (volumes, forces, masses, velocities);
+#: * ``first moment`` of positions (about each element's centre): sum_x + n delta, n the count;
+#: * ``second moment``: sum_xx + sum_x delta^T + delta sum_x^T + n delta delta^T;
+#: * ``cross moment`` of a vector v with positions: sum_vx + sum_v delta^T.
+COMBINE_RULES = ("additive", "first moment", "second moment", "cross moment")
+
+
+def combine(rule: str, **partners: str) -> dict:
+    """A sum's declared rule (one of :data:`COMBINE_RULES`) and the sums it needs: ``count`` for a first
+    moment, ``count`` and ``first`` for a second moment, ``vector`` for a cross moment."""
+    if rule not in COMBINE_RULES:
+        raise ValueError(f"combine rule {rule!r}: expected one of {COMBINE_RULES}")
+    return {"combine": rule, **partners}
 
 
 @dataclass(frozen=True)
 class ElementSums:
     """Extensive per-element sums on an (nx, ny, nz) array of elements.
 
-    Moments are taken about each element's centre. Units: d, tau, m, m g.
+    Moments are taken about each element's centre. Units: d, tau, m, m g. Every sum declares how a
+    block of cells combines it (:func:`combine`, :data:`COMBINE_RULES`): :func:`block_sums` reads the
+    declarations, and a sum without one is refused when the module loads.
     """
 
     centres: tuple  # three 1-D arrays: element centres along x, y, z (d)
     size: np.ndarray  # (3,) element edge lengths (d)
-    volume: np.ndarray  # (nx, ny, nz) element volume inside the box (d^3)
-    particle_volume: np.ndarray  # (nx, ny, nz) exact sphere volume inside (d^3)
-    stress: np.ndarray  # (nx, ny, nz, 3, 3) sum of dx F (m g d)
-    count: np.ndarray  # (nx, ny, nz) particles with centres inside
-    s_x: np.ndarray  # (..., 3) sum of dx
-    s_v: np.ndarray  # (..., 3) sum of v
-    s_xx: np.ndarray  # (..., 3, 3) sum of dx dx^T
-    s_vx: np.ndarray  # (..., 3, 3) sum of v dx^T
-    s_m: np.ndarray  # (...) sum of m
-    s_mv: np.ndarray  # (..., 3) sum of m v
-    s_mvv: np.ndarray  # (..., 3, 3) sum of m v v^T
-    s_vv: np.ndarray  # (...) sum of |v|^2
-    s_w: np.ndarray  # (..., 3) sum of omega
-    s_ww: np.ndarray  # (...) sum of |omega|^2
+    volume: np.ndarray = field(metadata=combine("additive"))  # (nx, ny, nz) element volume inside the box (d^3)
+    particle_volume: np.ndarray = field(metadata=combine("additive"))  # (nx, ny, nz) exact sphere volume inside (d^3)
+    stress: np.ndarray = field(metadata=combine("additive"))  # (nx, ny, nz, 3, 3) sum of dx F (m g d)
+    count: np.ndarray = field(metadata=combine("additive"))  # (nx, ny, nz) particles with centres inside
+    s_x: np.ndarray = field(metadata=combine("first moment", count="count"))  # (..., 3) sum of dx
+    s_v: np.ndarray = field(metadata=combine("additive"))  # (..., 3) sum of v
+    s_xx: np.ndarray = field(metadata=combine("second moment", count="count", first="s_x"))  # (..., 3, 3) sum of dx dx^T
+    s_vx: np.ndarray = field(metadata=combine("cross moment", vector="s_v"))  # (..., 3, 3) sum of v dx^T
+    s_m: np.ndarray = field(metadata=combine("additive"))  # (...) sum of m
+    s_mv: np.ndarray = field(metadata=combine("additive"))  # (..., 3) sum of m v
+    s_mvv: np.ndarray = field(metadata=combine("additive"))  # (..., 3, 3) sum of m v v^T
+    s_vv: np.ndarray = field(metadata=combine("additive"))  # (...) sum of |v|^2
+    s_w: np.ndarray = field(metadata=combine("additive"))  # (..., 3) sum of omega
+    s_ww: np.ndarray = field(metadata=combine("additive"))  # (...) sum of |omega|^2
 
     @property
     def shape(self):
         return self.volume.shape
+
+
+def _declared_sums() -> tuple:
+    """The sums of :class:`ElementSums` with their rules; refuses a sum without one (a forgotten rule
+    would leave that field 0 on every block)."""
+    out = []
+    for f in fields(ElementSums):
+        if f.name in ("centres", "size"):
+            continue
+        rule = f.metadata.get("combine")
+        if rule not in COMBINE_RULES:
+            raise TypeError(f"ElementSums.{f.name} declares no combine rule: give it field(metadata=combine(...))")
+        out.append((f.name, dict(f.metadata)))
+    return tuple(out)
+
+
+#: every sum and its rule, checked once when the module loads
+SUMS = _declared_sums()
 
 
 #: parameters of the least-squares fit of each velocity component (v0 and a row of L)
@@ -179,37 +217,33 @@ def block_sums(sums: ElementSums, block=(2, 1, 2), stride=None) -> ElementSums:
     centres = tuple(
         np.array([c[k * s : k * s + b].mean() for k in range(m)]) for c, b, s, m in zip(sums.centres, block, stride, n_out)
     )
-    out = {f.name: 0.0 for f in fields(ElementSums) if f.name not in ("centres", "size")}
+    out = {name: 0.0 for name, _ in SUMS}
     for ox in range(block[0]):
         for oy in range(block[1]):
             for oz in range(block[2]):
                 sl = tuple(slice(o, o + s * (m - 1) + 1, s) for o, s, m in zip((ox, oy, oz), stride, n_out))
                 # offset of this cell's centre from its element's centre (same for every element)
                 delta = np.array([(o - (b - 1) / 2.0) * h for o, b, h in zip((ox, oy, oz), block, sums.size)])
-                n = sums.count[sl][..., None]
-                sx = sums.s_x[sl]
-                sv = sums.s_v[sl]
-                out["volume"] = out["volume"] + sums.volume[sl]
-                out["particle_volume"] = out["particle_volume"] + sums.particle_volume[sl]
-                out["stress"] = out["stress"] + sums.stress[sl]
-                out["count"] = out["count"] + sums.count[sl]
-                out["s_x"] = out["s_x"] + sx + n * delta
-                out["s_v"] = out["s_v"] + sv
-                out["s_xx"] = (
-                    out["s_xx"]
-                    + sums.s_xx[sl]
-                    + sx[..., :, None] * delta[None, :]
-                    + delta[:, None] * sx[..., None, :]
-                    + n[..., None] * np.outer(delta, delta)
-                )
-                out["s_vx"] = out["s_vx"] + sums.s_vx[sl] + sv[..., :, None] * delta[None, :]
-                out["s_m"] = out["s_m"] + sums.s_m[sl]
-                out["s_mv"] = out["s_mv"] + sums.s_mv[sl]
-                out["s_mvv"] = out["s_mvv"] + sums.s_mvv[sl]
-                out["s_vv"] = out["s_vv"] + sums.s_vv[sl]  # sums of |v|^2 and omega: no moment, they just add
-                out["s_w"] = out["s_w"] + sums.s_w[sl]
-                out["s_ww"] = out["s_ww"] + sums.s_ww[sl]
+                for name, rule in SUMS:
+                    for term in _terms(sums, sl, delta, name, rule):  # added one by one: the same order as ever
+                        out[name] = out[name] + term
     return ElementSums(centres=centres, size=sums.size * np.array(block), **out)
+
+
+def _terms(sums: ElementSums, sl, delta: np.ndarray, name: str, rule: dict) -> list:
+    """One cell's contributions to its block's sum ``name`` by the sum's declared ``rule``."""
+    own = getattr(sums, name)[sl]
+    kind = rule["combine"]
+    if kind == "additive":
+        return [own]
+    if kind == "first moment":
+        return [own, getattr(sums, rule["count"])[sl][..., None] * delta]
+    if kind == "second moment":
+        n = getattr(sums, rule["count"])[sl][..., None]
+        first = getattr(sums, rule["first"])[sl]
+        return [own, first[..., :, None] * delta[None, :], delta[:, None] * first[..., None, :],
+                n[..., None] * np.outer(delta, delta)]
+    return [own, getattr(sums, rule["vector"])[sl][..., :, None] * delta[None, :]]  # a cross moment
 
 
 def intensive_fields(sums: ElementSums, min_particles: int = 4, rank_tol: float = 1e-4) -> dict:

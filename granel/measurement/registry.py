@@ -11,8 +11,9 @@ Adding a field is its kernel (in :mod:`~granel.measurement.elements` for a measu
 :func:`~granel.measurement.principal.derive` for a derived one) and one row here;
 ``tests/test_fields_registry.py`` fails when a field is missing from any of these consumers or a
 consumer names a field that has no row. How blocks of cells combine (volume-weighted sums, the
-velocity gradient refitted) is decided on the cell sums, before any field exists
-(:func:`~granel.measurement.elements.block_sums`).
+velocity gradient refitted) is decided on the cell sums, before any field exists: each sum of
+:class:`~granel.measurement.elements.ElementSums` declares its rule, which
+:func:`~granel.measurement.elements.block_sums` follows.
 """
 
 from __future__ import annotations

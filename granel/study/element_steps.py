@@ -13,7 +13,7 @@ from pathlib import Path
 from ..errors import InputError
 from ..model.container import Container, ContainedRun
 
-__all__ = ["BOX_BLOCK", "FlowFiles", "measure_stage", "tracers_stage", "MEASURE_CODE", "SIMULATION_CODE"]
+__all__ = ["StudyGrid", "STUDY_GRID", "BOX_BLOCK", "FlowFiles", "measure_stage", "tracers_stage", "MEASURE_CODE", "SIMULATION_CODE"]
 
 #: the modules a simulation stage runs (``granel run`` in a subprocess: the command line, the driver, the
 #: engines, the model); their import closure is the simulation stages' code (:func:`granel.code_version.code_sha256`)
@@ -21,8 +21,24 @@ SIMULATION_CODE = ("granel.cli", "granel.commands.run", "granel.simulation", "gr
 #: the modules the measure and tracers stages run: this one and what it imports
 MEASURE_CODE = ("granel.study.element_steps",)
 
+@dataclass(frozen=True)
+class StudyGrid:
+    """The study's elements, in one place: cells of ``cell`` (d), its larger elements of ``box_block``
+    cells, and the spacing of its Lagrangian tracers' lattice (d)."""
+
+    cell: tuple[float, float, float] = (2.5, 8.0, 2.5)
+    box_block: tuple[int, int, int] = (2, 1, 2)
+    tracer_spacing: float = 5.0
+
+    def measure_inputs(self) -> dict:
+        """What a measure stage's digest records of the grid."""
+        return {"cell": list(self.cell), "block": self.box_block}
+
+
+#: the study's grid: 2.5d x 8d x 2.5d cells, 5d x 8d x 5d boxes (2 x 1 x 2 cells), tracers 5d apart
+STUDY_GRID = StudyGrid()
 #: the study's larger elements: 2 x 1 x 2 cells of 2.5d x 8d x 2.5d
-BOX_BLOCK = (2, 1, 2)
+BOX_BLOCK = STUDY_GRID.box_block
 
 
 @dataclass(frozen=True)
@@ -57,8 +73,8 @@ def measure_stage(flow: FlowFiles, progress: bool = True, threads: int | None = 
 
         with flow.open() as run:
             frames = list(range(len(run)))
-            grid = CellGrid.for_box(run[0].box)
-            attrs = {**provenance(run, frames), "cell": [2.5, 8.0, 2.5], "window": 1, "window_stride": 1,
+            grid = CellGrid.for_box(run[0].box, STUDY_GRID.cell)
+            attrs = {**provenance(run, frames), "cell": list(STUDY_GRID.cell), "window": 1, "window_stride": 1,
                      "min_particles": 4}
             cells = FieldsWriter(folder / "cells.nc", attrs={**attrs, "block": ""}, overwrite=True)
             boxes = FieldsWriter(folder / "boxes.nc", attrs={**attrs, "block": list(BOX_BLOCK)}, overwrite=True)
@@ -97,7 +113,7 @@ def tracers_stage(flow: FlowFiles, cells_path: Path, progress: bool = True):
 
         with flow.open() as run:
             try:
-                history = Tracers(spacing=5.0, start=0).compute(run, load_fields(cells_path), progress=progress).history
+                history = Tracers(spacing=STUDY_GRID.tracer_spacing, start=0).compute(run, load_fields(cells_path), progress=progress).history
             except InputError as exc:  # a packing too shallow for one 5d element: no tracer, and the report says why
                 history = xr.Dataset(attrs={"no_tracers": str(exc)})
         history.to_netcdf(folder / "tracers.nc")

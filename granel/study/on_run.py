@@ -45,8 +45,8 @@ from .analysis import ANALYSIS_VERSION, rate_frames
 from .numbers import Numbers
 from .plans import PLANS, Plan
 from .stages import FolderLock, StageResult, StageStore
-from .element_steps import MEASURE_CODE
-from .steps import (BOX_BLOCK, FlowFiles, measure_stage, open_products, sizes_stage, tracers_stage)
+from .element_steps import MEASURE_CODE, STUDY_GRID
+from .steps import (FlowFiles, measure_stage, open_products, sizes_stage, tracers_stage)
 
 __all__ = ["study", "Shear", "FLOW_CHOICES", "flow_of", "rising_group", "study_plan", "MARKER"]
 
@@ -303,10 +303,10 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
             results.append(result)
             return result
 
-        measured = stage("measure", {**options, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
+        measured = stage("measure", {**options, **STUDY_GRID.measure_inputs()},
                          measure_stage(files, progress, threads), f"2.5d cells and 5d boxes, {n_frames} frames",
                          MEASURE_CODE)
-        tracked = stage("tracers", {"measure": measured.identity, "spacing": 5.0},
+        tracked = stage("tracers", {"measure": measured.identity, "spacing": STUDY_GRID.tracer_spacing},
                         tracers_stage(files, measured.path("cells.nc"), progress), "5d lattice from the first frame",
                         MEASURE_CODE)
         sizes = stage("sizes", {"measure": measured.identity, "plan": asdict(plan)},

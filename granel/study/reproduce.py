@@ -42,9 +42,9 @@ from .plans import (FLOW_KEYS, FLOWS, PLANS, SERIES_FLOW, Flow, Plan, estimate_s
                     select_flows, series_scenario)
 from .drawing import draw_figures
 from .numbers import Numbers
-from .element_steps import MEASURE_CODE, SIMULATION_CODE
+from .element_steps import MEASURE_CODE, SIMULATION_CODE, STUDY_GRID
 from .stages import FolderLock, StageResult, StageStore, remove_granel_files
-from .steps import (BOX_BLOCK, analysis_stage, figures_inputs, figures_stage, measure_stage, series_stage,
+from .steps import (analysis_stage, figures_inputs, figures_stage, measure_stage, series_stage,
                     simulated_files, sizes_stage, tracers_stage)
 
 __all__ = ["reproduce", "redraw", "draw_figures", "Options"]
@@ -284,11 +284,12 @@ def _measure_and_track(store, sim: StageResult, measure_name: str, tracers_name:
     """The measure stage (2.5d cells and 5d boxes, every frame) and the tracers stage of one simulation."""
     reporter.start(measure_name, "2.5d cells and 5d boxes, every frame")
     files = simulated_files(sim)
-    measured = store.run(measure_name, {"run": sim.identity, "cell": [2.5, 8.0, 2.5], "block": BOX_BLOCK},
+    measured = store.run(measure_name, {"run": sim.identity, **STUDY_GRID.measure_inputs()},
                          measure_stage(files, options.progress), resume=options.resume, code=MEASURE_CODE)
     reporter.done(measured)
     reporter.start(tracers_name, "5d lattice from t = 0")
-    tracked = store.run(tracers_name, {"run": sim.identity, "fields": measured.identity, "spacing": 5.0},
+    tracked = store.run(tracers_name, {"run": sim.identity, "fields": measured.identity,
+                                       "spacing": STUDY_GRID.tracer_spacing},
                         tracers_stage(files, measured.path("cells.nc"), options.progress),
                         resume=options.resume, code=MEASURE_CODE)
     reporter.done(tracked)

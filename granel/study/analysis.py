@@ -56,8 +56,7 @@ from .products import FlowData
 from .records import estimate_dict, finite_or_none
 
 __all__ = ["analyse", "steady_of", "rate_frames", "protocol_of", "given_window", "shown_frame", "without_pusher", "mu_I_fit", "material_tracers", "flow_tracers",
-           "steady_fields", "lagrangian", "lode", "inside_from", "size_statistics", "DILATION_DROP", "NEAR_CRITICAL",
-           "ANALYSIS_VERSION"]
+           "steady_fields", "lagrangian", "lode", "inside_from", "size_statistics", "DILATION_DROP", "NEAR_CRITICAL"]
 
 #: a tracer fails (dilates) once its phi has fallen this far below its value at the start
 DILATION_DROP = 0.01
@@ -392,15 +391,6 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
                    no_steady_window=[k for k in flows if records[k].steady is None], no_tracers=no_tracers,
                    pooled=pooled, lagrangian=lagrangian(tracked, plan.arrest_time) if tracked else None,
                    element_size=sizes)
-
-
-#: what the analysis computes, for the stage digests of granel reproduce (granel.study.stages): raise it when
-#: numbers.json changes, so a reproduction made by an older granel recomputes its analysis and figures
-#: instead of reusing them (2: every coaxiality reading, the wall test, the size series; 3: the steady
-#: window records the frames its rate was averaged over; 4: kinematics, stress tests said missing, the fluidity
-#: model; 5: no interval where fewer frames than two blocks carry data, n_independent counts those frames; 6: the
-#: fluidity model in every reading of its boundary condition)
-ANALYSIS_VERSION = 6
 
 
 #: what a flow without contact forces records instead of its stress statistics

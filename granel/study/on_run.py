@@ -41,7 +41,7 @@ from ..errors import InputError, MissingInputError
 from ..files.publish import write_atomically
 from ..model.container import Container
 from ..model.flows import FlowProtocol, flow_protocol
-from .analysis import ANALYSIS_VERSION, rate_frames
+from .analysis import rate_frames
 from .numbers import Numbers
 from .plans import PLANS, Plan
 from .stages import FolderLock, StageResult, StageStore
@@ -335,7 +335,7 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
             return ["numbers.json"]
 
         analysis = stage("analysis", {"measure": measured.identity, "tracers": tracked.identity, "sizes": sizes.identity,
-                                      "plan": asdict(plan), "subject": subject, "analysis_version": ANALYSIS_VERSION},
+                                      "plan": asdict(plan), "subject": subject},
                          analyse_compute, "steady window, postulates, fits, intervals")
 
         def figures_compute(folder: Path, resume: bool) -> list[str]:
@@ -347,7 +347,7 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
             finally:
                 flow_data.close()
 
-        figures = stage("figures", {"analysis": analysis.identity, "index": index, "analysis_version": ANALYSIS_VERSION},
+        figures = stage("figures", {"analysis": analysis.identity, "index": index},
                         figures_compute, "every figure as PNG")
         from .drawing import missing_figures
         from .reproduce import write_report

@@ -33,7 +33,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 
-from .analysis import ANALYSIS_VERSION
 from ..errors import EngineError, InputError, MissingInputError
 from ..files.publish import write_atomically
 from ..model.scenario import Scenario
@@ -330,7 +329,7 @@ def run_size_series(store, plan: Plan, options: Options, reporter, sims: dict, m
         widths.append((width, scenario.geometry.n_particles, sim, meas, trac))
     reporter.start("size-series", f"the tall drain at {', '.join(f'{w:g}d' for w in plan.series_widths)}, analysed")
     result = store.run("size-series", {"widths": [[w, n, m.identity, t.identity] for w, n, _, m, t in widths],
-                                       "plan": asdict(plan), "analysis_version": ANALYSIS_VERSION},
+                                       "plan": asdict(plan)},
                        series_stage(widths, plan, options.progress), resume=options.resume)
     reporter.done(result)
     return result
@@ -345,7 +344,7 @@ def analyse_flows(store, sims, measured, tracked, plan, options, reporter, serie
     reporter.done(sizes)
     reporter.start("analysis", "steady windows, postulates, fits, intervals")
     inputs = {"measured": [measured[f.key].identity for f in chosen], "tracked": [tracked[f.key].identity for f in chosen],
-              "sizes": sizes.identity, "plan": asdict(plan), "analysis_version": ANALYSIS_VERSION}
+              "sizes": sizes.identity, "plan": asdict(plan)}
     if series is not None:
         inputs["size_series"] = series.identity
     analysis = store.run("analysis", inputs,

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import ANALYSIS_VERSION
 from ..model.scenario import Scenario
 from .plans import FLOWS, SERIES_FLOW, Plan
 from .drawing import draw_figures
@@ -172,5 +171,4 @@ def figures_stage(sims, measured, tracked, analysis, plan, progress=True):
 
 def figures_inputs(analysis: StageResult, sims: dict) -> dict:
     """What the figures depend on: the numbers and the runs (whose frames some figures draw)."""
-    return {"analysis": analysis.identity, "runs": [sims[f"sim-{f.key}"].identity for f in FLOWS if f"sim-{f.key}" in sims],
-            "analysis_version": ANALYSIS_VERSION}
+    return {"analysis": analysis.identity, "runs": [sims[f"sim-{f.key}"].identity for f in FLOWS if f"sim-{f.key}" in sims]}

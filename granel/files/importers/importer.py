@@ -38,10 +38,14 @@ class ImportSummary:
     notes: list[str] = field(default_factory=list)  #: what was read from the input script, what was inferred
 
 
+def _first_snapshot(files):
+    """The first snapshot of the first dump file (its columns and time), None where it holds none."""
+    return next(iter(iter_dump(files[0])), None)
+
+
 def _first_columns(files) -> list[str]:
-    for snap in iter_dump(files[0]):
-        return list(snap.columns)
-    return []
+    snap = _first_snapshot(files)
+    return [] if snap is None else list(snap.columns)
 
 
 def _from_script(script, variables, pair_files, files, columns, dt, notes):
@@ -58,18 +62,12 @@ def _from_script(script, variables, pair_files, files, columns, dt, notes):
         try:
             dt = s.dt
         except ScriptError:
-            if not _dumps_have_time(files):
+            if getattr(_first_snapshot(files), "time", None) is None:
                 raise
             notes.append("  time step: the dumped runs used several; the times are the dumps' own (ITEM: TIME)")
         if dt is not None:
             notes.append(f"  time step {dt:g} ({s.dt_source})")
     return s, columns, dt
-
-
-def _dumps_have_time(files) -> bool:
-    for snap in iter_dump(files[0]):
-        return snap.time is not None
-    return False
 
 
 def _container_for(container, script, first: list, notes: list) -> Container | None:

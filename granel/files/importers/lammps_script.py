@@ -95,8 +95,8 @@ class RunState:
 class _Replay:
     """The script's commands executed in order with LAMMPS's rules of definition."""
 
-    def __init__(self, path: Path, commands: list[Command], exact_lattice: bool):
-        self.path, self.exact_lattice = path, exact_lattice
+    def __init__(self, path: Path, commands: list[Command]):
+        self.path = path
         self.runs: list[RunState] = []
         self.notes: list[str] = []
         self._reset()
@@ -109,6 +109,10 @@ class _Replay:
         self.units, self.dt, self.dt_from, self.pair_style = "lj", None, "", None
         self.lattice: tuple[float, float, float] | None = (1.0, 1.0, 1.0)  # LAMMPS's default: lattice none 1.0
         self.lattice_from: Command | None = None
+
+    def _table(self, kind: str) -> dict[str, Command]:
+        """The definitions of ``kind`` (compute, fix, dump) in place, by ID."""
+        return {"compute": self.computes, "fix": self.fixes, "dump": self.dumps}[kind]
 
     def _state(self, command):
         dt, dt_from = self.dt, self.dt_from
@@ -134,9 +138,9 @@ class _Replay:
         elif name == "lattice":
             self.lattice, self.lattice_from = self._lattice(c), c
         elif name in ("compute", "fix", "dump") and len(w) > 1:
-            getattr(self, name + ("s" if name != "fix" else "es"))[w[1]] = c
+            self._table(name)[w[1]] = c
         elif name in ("uncompute", "unfix", "undump") and len(w) > 1:
-            getattr(self, {"uncompute": "computes", "unfix": "fixes", "undump": "dumps"}[name]).pop(w[1], None)
+            self._table(name[2:]).pop(w[1], None)  # uncompute, unfix, undump
         elif name == "region" and len(w) > 2:
             if w[2] == "delete":
                 for rid in w[1:2] + w[3:]:
@@ -217,7 +221,7 @@ class Script:
     unfollowed: list[tuple[int, str]] = field(default_factory=list)
 
     def __post_init__(self):
-        self._replay = _Replay(self.path, self.commands, self.how == "lammps")
+        self._replay = _Replay(self.path, self.commands)
         self.notes = list(self.notes) + self._replay.notes
 
     # ------------------------------------------------------------------ the dumped runs
@@ -261,11 +265,6 @@ class Script:
 
     def _followed_all(self) -> bool:
         return self.how == "lammps" or not self.unfollowed
-
-    def _unresolved_hint(self, c: Command) -> str:
-        names = [n for n in self.unresolved if any(f"${{{n}}}" in w or f"${n}" in w for w in c.words)]
-        return (f" (variable {', '.join(names)} is not defined in the script: give it with --var NAME=VALUE)"
-                if names else "")
 
     # ------------------------------------------------------------------ the contact dump
     def local_columns(self, compute_id: str) -> tuple[Command, list[str]]:

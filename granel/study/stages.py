@@ -28,6 +28,7 @@ file put there while the stage runs is taken as the stage's.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -153,11 +154,13 @@ def inputs_digest(inputs: dict, code: tuple[str, ...] | None = None) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+@functools.cache
 def _version(code: tuple[str, ...] | None = None) -> str:
     """The code a stage runs: granel's release and a hash of its whole source
     (:func:`granel.code_version.code_version`), or, for a stage that names its ``code``, of the modules
     it runs (``0.1.0+<12 hex> of granel.simulation, ...``): an edit to other modules does not make it
-    stale."""
+    stale. Computed once per process and code, as :func:`~granel.code_version.code_version` is (each
+    stage asks twice: its digest and its record)."""
     from ..code_version import code_sha256, code_version
 
     if code is None:

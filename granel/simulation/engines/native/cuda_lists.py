@@ -44,7 +44,7 @@ carried_history = _rules.carried_history
 FIRST_FORWARD_CELL = neighbours.FIRST_FORWARD_CELL
 minimum_image = _dev(physics.minimum_image)
 
-#: the per-particle arrays a rebuild re-sorts into cell order (as ``_State.take`` on the host)
+#: the per-particle arrays a rebuild re-sorts into cell order (as ``State.take`` on the host)
 PER_PARTICLE = ("ids", "x", "v", "omega", "f", "torque", "radius", "mass", "kind", "vhold", "whist", "wforce", "wtouch",
                 "list_row")
 

@@ -95,9 +95,9 @@ def compile_force_passes() -> None:
     import numpy as np  # noqa: PLC0415
 
     from . import cpu  # noqa: PLC0415
-    from .engine import _State  # noqa: PLC0415
+    from .state import State  # noqa: PLC0415
 
-    s = _State(4)
+    s = State(4)
     s.append(np.arange(1, 3, dtype=np.int64), np.array([[0.0, 1.0, 1.0], [3.0, 1.0, 1.0]]), np.zeros((2, 3)),
              np.zeros((2, 3)), np.full(2, 0.5), np.ones(2))
     s.pair_start = np.zeros(3, np.int64)

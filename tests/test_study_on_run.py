@@ -78,7 +78,7 @@ def test_the_study_is_reproduces_analysis_of_the_same_frames(bundled):
         sizes = json.loads((out / "sizes" / "sizes.json").read_text())
         scenario = granel.Scenario.from_dict(run.metadata["scenario"])  # granel's push: its pusher is left out
         flow = FlowData(KEY, "push (shear)", None, run, cells, boxes, history,
-                        pusher=scenario.flow_protocol().boundary(scenario), protocol=Shear())
+                        boundary=scenario.flow_protocol().boundary(scenario), protocol=Shear())
         mine = analyse({KEY: flow}, plan, sizes).to_dict()
     stored.pop("subject")
     assert json.dumps(mine) == json.dumps(stored)

@@ -11,6 +11,9 @@ plus the geometry each engine needs for it (docs/extending.md).
 
 from __future__ import annotations
 
+from ..statistics.steady import DISCHARGE, MEAN_SPEED
+from .boundary import Boundary, RisingFloor
+
 __all__ = ["FlowProtocol", "Drain", "Push", "FLOW_PROTOCOLS", "flow_protocol", "BELOW_BASE"]
 
 BELOW_BASE = 2.0  #: particles this far below the base (d) have left the silo: deleted
@@ -21,17 +24,16 @@ class FlowProtocol:
 
     name : ``protocol.flow`` in a scenario.
     has_slit : the container has the slit in its base (closed until the flow opens it).
-    steady_signal : the function of :mod:`granel.statistics.steady` whose series tells a steady flow,
-        ``steady_cumulative`` whether that series is cumulative (its rate is what must be steady), and
-        ``steady_quantity`` what it is, with units.
+    steady_signal : the series that tells a steady flow (a :class:`~granel.statistics.steady.SteadySignal`:
+        called on a run, it gives the series; it says whether the series is cumulative and what it is).
+    moving_boundary : what the protocol's moving boundary is, where it has one (:meth:`boundary`), else None.
     """
 
     name = "none"
     description = ""
     has_slit = False
-    steady_signal = "mean_speed"
-    steady_cumulative = False
-    steady_quantity = "mean particle speed (d/tau)"
+    steady_signal = MEAN_SPEED
+    moving_boundary: str | None = None
 
     def start(self, engine, scenario) -> None:
         """At t = 0, on a settled packing."""
@@ -44,8 +46,8 @@ class FlowProtocol:
         """After each snapshot of the flow; returns the particles removed."""
         return 0
 
-    def boundary(self, scenario) -> tuple[float, float] | None:
-        """(frozen_below in d, speed in d/tau) of a moving boundary that statistics leave out, or None."""
+    def boundary(self, scenario) -> Boundary | None:
+        """The moving boundary of ``scenario``'s flow that statistics leave out (:class:`Boundary`), or None."""
         return None
 
 
@@ -57,9 +59,7 @@ class Drain(FlowProtocol):
     name = "drain"
     description = "open the slit at t = 0, remove particles that leave"
     has_slit = True
-    steady_signal = "discharge"
-    steady_cumulative = True
-    steady_quantity = "particles discharged"
+    steady_signal = DISCHARGE
 
     def start(self, engine, scenario) -> None:
         if scenario.container().has_slit:
@@ -78,6 +78,7 @@ class Push(FlowProtocol):
 
     name = "push"
     description = "freeze z < frozen_below, move the frozen x > 0 upward"
+    moving_boundary = "frozen layer and pusher"
 
     def start(self, engine, scenario) -> None:
         pusher = scenario.pusher()
@@ -88,8 +89,8 @@ class Push(FlowProtocol):
         engine.stop_moving()
         return 0
 
-    def boundary(self, scenario) -> tuple[float, float]:
-        return (scenario.geometry.frozen_below, scenario.geometry.push_speed)
+    def boundary(self, scenario) -> RisingFloor:
+        return RisingFloor(scenario.geometry.frozen_below, scenario.geometry.push_speed)
 
 
 #: name -> protocol: every flow a scenario may ask for

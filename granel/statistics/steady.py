@@ -7,18 +7,21 @@ the discharge rate; :func:`steady_window` finds the longest interval over
 which a rate series is constant within the tolerance. A pushing flow has no
 discharge; its steadiness is judged the same way on the mean particle speed
 (:func:`mean_speed`), which is constant once the pusher has set the packing
-in motion.
+in motion. A flow protocol names its series as a :class:`SteadySignal` (:data:`DISCHARGE`,
+:data:`MEAN_SPEED`): called on a run, it gives the series; it says whether the series is cumulative and
+what it measures.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["SteadyWindow", "discharge", "mean_speed", "steady_window"]
+__all__ = ["SteadyWindow", "SteadySignal", "DISCHARGE", "MEAN_SPEED", "discharge", "mean_speed", "steady_window"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,28 @@ def mean_speed(run) -> tuple[np.ndarray, np.ndarray]:
         times.append(frame.time)
         speeds.append(float(np.linalg.norm(frame.v, axis=1).mean()) if len(frame) else np.nan)
     return np.asarray(times), np.asarray(speeds)
+
+
+@dataclass(frozen=True)
+class SteadySignal:
+    """The series that tells a flow's steady state: ``series(run)`` gives (times, values); ``cumulative``
+    says whether the values accumulate (particles discharged: their rate must be steady) or are the rate
+    themselves (a mean speed); ``quantity`` is what they measure, with units."""
+
+    name: str
+    series: Callable
+    cumulative: bool
+    quantity: str
+
+    def __call__(self, run) -> tuple[np.ndarray, np.ndarray]:
+        """(times, values) of ``run`` (a :class:`granel.Run` or a sequence of Frames)."""
+        return self.series(run)
+
+
+#: a drain's signal: the particles discharged since the first frame, a cumulative count
+DISCHARGE = SteadySignal("discharge", discharge, True, "particles discharged")
+#: a flow without discharge: the mean particle speed, steady itself
+MEAN_SPEED = SteadySignal("mean_speed", mean_speed, False, "mean particle speed (d/tau)")
 
 
 def _windowed_rate(times, cumulative, window):

@@ -44,7 +44,7 @@ from .postulates import (INSIDE_PHI, I0_phi_fit, _frames, deformation_inside, ha
 from ..statistics.intervals import block_bootstrap, fit_mu_of_I, mu_of_I
 from ..errors import InputError
 from ..model.flows import FlowProtocol, flow_protocol
-from ..statistics.steady import SteadyWindow, discharge, mean_speed, steady_window
+from ..statistics.steady import SteadyWindow, steady_window
 from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 from . import verdicts  # noqa: F401  (the numbers table's rows add the study's values they compare with to STUDY)
@@ -87,9 +87,9 @@ def steady_of(run, protocol, plan, given: tuple[float, float] | None = None) -> 
     series it was detected on: rates over ``plan.steady_window`` tau constant within
     ``plan.steady_tolerance``. ``given``: (t_start, t_stop) in tau, a window chosen by the user, used as
     it is (its rate and deviation read from the same series)."""
-    signal = protocol if isinstance(protocol, FlowProtocol) else flow_protocol(protocol)
-    times, values = _STEADY_SIGNALS[signal.steady_signal](run)
-    cumulative, quantity = signal.steady_cumulative, signal.steady_quantity
+    signal = (protocol if isinstance(protocol, FlowProtocol) else flow_protocol(protocol)).steady_signal
+    times, values = signal(run)
+    cumulative, quantity = signal.cumulative, signal.quantity
     before = times < plan.arrest_time - 1e-9
     frames = rate_frames(times, plan)
     series = {"times": times.tolist(), "values": values.tolist(), "quantity": quantity, "cumulative": cumulative}
@@ -125,10 +125,6 @@ def given_window(times, values, given: tuple[float, float], cumulative: bool, to
     return SteadyWindow(start, stop, float(times[start]), float(times[stop - 1]), mean, deviation, tolerance, w)
 
 
-#: the series of granel.statistics.steady that a protocol's ``steady_signal`` names
-_STEADY_SIGNALS = {"discharge": discharge, "mean_speed": mean_speed}
-
-
 def _after_start_up(window: SteadyWindow, times, values, cumulative: bool, tolerance: float, frames: int):
     """The steady window without the flow's start-up, which a window-averaged rate can hide: a drain is
     steady only once particles have left; a push once every snapshot's speed, for ``frames`` snapshots
@@ -159,13 +155,12 @@ def shown_frame(times, window: SteadyWindow | None, study_time: float | None) ->
     return k
 
 
-def without_pusher(fields: xr.Dataset, frozen_below: float, speed: float, arrest_time: float) -> xr.Dataset:
-    """The fields with every element that overlaps the push's frozen layer or its moving block blanked
-    (NaN): elements whose bottom lies below frozen_below + speed min(t, arrest_time), the block's top at
-    that time. The pusher is a boundary, not the granular material the statistics are about."""
+def without_pusher(fields: xr.Dataset, boundary, arrest_time: float) -> xr.Dataset:
+    """The fields with every element that a flow's moving boundary (:class:`granel.model.boundary.Boundary`:
+    the push's frozen layer and moving block) excludes at its time blanked (NaN). The pusher is a
+    boundary, not the granular material the statistics are about."""
     dz = float(fields.z.values[1] - fields.z.values[0]) if fields.sizes["z"] > 1 else 0.0
-    top = frozen_below + speed * np.minimum(fields.time.values, arrest_time)
-    keep = (fields.z.values[None, :] - dz / 2) >= top[:, None]
+    keep = ~boundary.excludes_elements(fields.time.values, fields.z.values, dz, arrest_time)
     mask = xr.DataArray(keep, dims=("time", "z"), coords={"time": fields.time, "z": fields.z})
     return fields.where(mask)
 
@@ -214,14 +209,18 @@ def mu_I_fit(flows: Sequence[xr.Dataset], min_phi: float = INSIDE_PHI, n_boot: i
             "jop_forterre_pouliquen_2006": {k: v.value for k, v in JOP_FORTERRE_POULIQUEN_2006.items()}}
 
 
-def material_tracers(history: xr.Dataset, arrest_time: float, frozen_below: float | None = None,
+def material_tracers(history: xr.Dataset, arrest_time: float, boundary=None,
                      min_phi: float = INSIDE_PHI) -> xr.Dataset:
     """Tracer histories restricted to the granular material while it flows: up to the arrest, up to the
     tracer's first sample outside the packing (phi <= ``min_phi``: it has left through the slit or
-    reached the free surface), and without the tracers seeded in a push's frozen layer or pusher
-    (``z_start < frozen_below``). Excluded samples are NaN; excluded tracers are dropped."""
-    if frozen_below is not None:
-        history = history.isel(tracer=np.flatnonzero(history.z_start.values >= frozen_below))
+    reached the free surface), and without the tracers seeded inside a moving boundary (``boundary``, a
+    :class:`granel.model.boundary.Boundary`: a push's frozen layer or pusher, at the seed time).
+    Excluded samples are NaN; excluded tracers are dropped."""
+    if boundary is not None:
+        x, z = history.x_start.values, history.z_start.values  # (the seeds' y is not recorded)
+        seeds = np.stack([x, np.zeros_like(x), z], axis=1)
+        inside = boundary.excludes_points(float(history.time.values[0]), seeds, arrest_time)
+        history = history.isel(tracer=np.flatnonzero(~inside))
     phi = history.phi.values
     outside = ~(phi > min_phi)  # NaN counts as outside
     left = np.cumsum(outside, axis=1) > 0
@@ -236,7 +235,7 @@ def flow_tracers(flow: FlowData, arrest_time: float) -> xr.Dataset | None:
     history = flow.tracers
     if history is None or not history.sizes.get("tracer", 0):
         return None
-    return material_tracers(history, arrest_time, flow.frozen_below)
+    return material_tracers(history, arrest_time, flow.boundary)
 
 
 def steady_fields(flow: FlowData, steady: SteadyWindow | None,
@@ -248,8 +247,8 @@ def steady_fields(flow: FlowData, steady: SteadyWindow | None,
         return None
     sel = slice(steady.start, steady.stop)
     pair = (flow.cells.isel(time=sel), flow.boxes.isel(time=sel))
-    if flow.pusher is not None:  # (frozen_below, speed): statistics of the material only
-        pair = tuple(without_pusher(ds, *flow.pusher, arrest_time) for ds in pair)
+    if flow.boundary is not None:  # statistics of the material only
+        pair = tuple(without_pusher(ds, flow.boundary, arrest_time) for ds in pair)
     return pair
 
 
@@ -350,8 +349,8 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         if window is None:
             continue
         cells, boxes = steady_fields(f, record.steady, plan.arrest_time)
-        if f.pusher is not None:
-            record.pusher_excluded = {"frozen_below": f.pusher[0], "speed": f.pusher[1]}
+        if f.boundary is not None:
+            record.pusher_excluded = f.boundary.record()
         record.more["kinematics"] = {k: v if k == "n_cell_values" else estimate_dict(v)
                                      for k, v in deformation_inside(cells, threshold, n_boot=plan.n_boot).items()}
         if not has_stress(cells):
@@ -370,8 +369,7 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         say(f"{key}: without the elements near walls, the base and the free surface")
         walls, base = flow_boundaries(f, cells, plan.arrest_time)
         record.away_from_walls, kept_cells[key] = away_from_walls(cells, boxes, walls, base, plan, windows=series)
-        record.away_from_walls["base"] = "the top of the frozen layer and moving block" \
-            if f.pusher is not None else "z = 0"
+        record.away_from_walls["base"] = f.boundary.description if f.boundary is not None else "z = 0"
     pooled = None
     if steady_cells:
         say("all flows: phi-|I0| fits, mu(I), Lode parameter")

@@ -126,9 +126,8 @@ def flow_boundaries(flow, cells: xr.Dataset, arrest_time: float):
     walls = (float(box.lo[0]), float(box.hi[0]))
     container = (getattr(flow.run, "metadata", None) or {}).get("container") or {}
     floor = (container.get("lo") or [None, None, None])[2]
-    if flow.pusher is not None:
-        frozen_below, speed = flow.pusher
-        base = frozen_below + speed * np.minimum(cells.time.values, arrest_time)
+    if flow.boundary is not None:
+        base = flow.boundary.floor(cells.time.values, arrest_time)
     else:
         base = np.full(cells.sizes["time"], 0.0 if floor is None else float(floor))
     return walls, base

@@ -201,7 +201,7 @@ def principal(p: Products):
         during_frame = f.run[k]
         half = min(6.0, 0.4 * (during_frame.box.hi[0] - during_frame.box.lo[0]))
         top = float(np.quantile(during_frame.x[:, 2], 0.95))
-        base = 1.0 if f.frozen_below is None else f.frozen_below  # above a pusher's frozen layer
+        base = 1.0 if f.boundary is None else float(f.boundary.floor(0.0))  # above a pusher's frozen layer
         z0 = max(0.0, min(base, top - 2 * half))
         region = (-half, half, z0, z0 + 2 * half)
         for plane, suffix in p.planes:

@@ -259,7 +259,7 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
         if container is not None:
             container.check(run[0], f"{run_path}, frame 0")
         stored = run.metadata.get("container")
-        pusher = scenario.flow_protocol().boundary(scenario) if scenario is not None else None
+        boundary = scenario.flow_protocol().boundary(scenario) if scenario is not None else None
         plan = plan or study_plan(run, scenario.protocol.arrest_time if scenario is not None else None)
         times = np.asarray(run.times)
         dt = float(np.median(np.diff(times)))
@@ -273,9 +273,9 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
         engine = run.metadata.get("engine")
         n_frames, has_contacts = len(run), bool(np.any(np.asarray(run.contact_counts) > 0))
     notes = [f"flow: {protocol.name}, {why}"]
-    if protocol.name == "push" and pusher is None:
-        notes.append("push: the moving boundary (frozen layer and pusher) is known only for runs granel simulated; "
-                     "here no element is left out as the pusher")
+    if protocol.moving_boundary and boundary is None:
+        notes.append(f"{protocol.name}: the moving boundary ({protocol.moving_boundary}) is known only for runs granel "
+                     "simulated; here no element is left out as that boundary")
     if given_steady is not None:
         notes.append(f"steady window given: t = {given_steady[0]:g} to {given_steady[1]:g} tau")
     if container is not None:
@@ -319,7 +319,7 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
                        {"stored_container": stored} if stored and container is None else {})
 
         def open_flow():
-            return open_products(KEY, f"{name} ({protocol.name})", None, files, measured, tracked, pusher)
+            return open_products(KEY, f"{name} ({protocol.name})", None, files, measured, tracked, boundary)
 
         def analyse_compute(folder: Path, resume: bool) -> list[str]:
             from .analysis import analyse

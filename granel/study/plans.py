@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..errors import InputError
+from ..model.boundary import Boundary
 from ..model.scenario import Scenario, preset
 
 __all__ = ["Flow", "FLOWS", "FLOW_KEYS", "FLOW_BY_KEY", "Plan", "PLANS", "SERIES_FLOW", "estimate_seconds", "flow_scenario",
@@ -34,8 +35,8 @@ class Flow:
         return preset(self.preset).protocol.flow
 
     @property
-    def boundary(self) -> tuple[float, float] | None:
-        """(frozen_below in d, speed in d/tau) of its protocol's moving boundary, or None."""
+    def boundary(self) -> Boundary | None:
+        """Its protocol's moving boundary (:class:`~granel.model.boundary.Boundary`), or None."""
         scenario = preset(self.preset)
         return scenario.flow_protocol().boundary(scenario)
 

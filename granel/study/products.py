@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import xarray as xr
 
+from ..model.boundary import Boundary
+
 __all__ = ["FlowData"]
 
 
@@ -29,8 +31,8 @@ class FlowData:
         Fields of every frame on the 2.5d cells and on the 5d boxes.
     tracers:
         Tracer histories (:class:`granel.lagrangian.Tracers`), or None.
-    pusher:
-        ``(frozen_below, speed)`` (d, d/tau) of a moving boundary left out of the statistics (the
+    boundary:
+        The moving boundary left out of the statistics (:class:`granel.model.boundary.Boundary`: the
         push's frozen layer and block), or None.
     protocol:
         The flow protocol whose steady signal finds the steady window (a name of
@@ -48,14 +50,9 @@ class FlowData:
     cells: xr.Dataset
     boxes: xr.Dataset
     tracers: xr.Dataset | None = None
-    pusher: tuple[float, float] | None = None
+    boundary: Boundary | None = None
     protocol: object = None
     steady_times: tuple[float, float] | None = None
-
-    @property
-    def frozen_below(self) -> float | None:
-        """The top of a pusher's frozen layer (d), or None."""
-        return None if self.pusher is None else self.pusher[0]
 
     def close(self) -> None:
         self.run.close()

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..model.boundary import Boundary
 from ..model.scenario import Scenario
 from .plans import FLOWS, SERIES_FLOW, Plan
 from .drawing import draw_figures
@@ -64,7 +65,7 @@ def sizes_stage(flows: dict, plan: Plan, progress: bool = True):
 
 
 def open_products(key: str, label: str, study_time: float | None, files: FlowFiles, measured: StageResult,
-                  tracked: StageResult, pusher: tuple[float, float] | None = None) -> FlowData:
+                  tracked: StageResult, boundary: Boundary | None = None) -> FlowData:
     """One flow's products, opened: its run (through its container), fields and tracers."""
     import xarray as xr
 
@@ -87,7 +88,7 @@ def open_products(key: str, label: str, study_time: float | None, files: FlowFil
         run.close()
         raise
     return FlowData(key=key, label=label, study_time=study_time, run=run, cells=cells, boxes=boxes, tracers=tracers,
-                    pusher=pusher, protocol=files.protocol, steady_times=files.steady_times)
+                    boundary=boundary, protocol=files.protocol, steady_times=files.steady_times)
 
 
 def simulated_files(sim: StageResult) -> FlowFiles:

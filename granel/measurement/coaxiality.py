@@ -1,7 +1,15 @@
-"""Coaxiality of stress and deformation rate: statistics of the angle between principal axes."""
+"""Coaxiality of stress and deformation rate: statistics of the angle between principal axes.
+
+The angle is read in one of two planes (:class:`CoaxialityPlane`): in 3D (the principal directions of
+T0 and D0, ``coaxiality_angle``), or in the x-z plane of the flow (the major axes of the tensors' x-z
+blocks, ``coaxiality_angle_xz``). Everything that names a plane (the study's readings, figures and
+report) takes the typed value; its ``value`` ("3d", "xz") is what numbers.json's keys and file names
+carry.
+"""
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -9,7 +17,54 @@ import xarray as xr
 
 from ..errors import InputError
 
-__all__ = ["CoaxialityStats", "coaxiality", "coaxiality_vs_threshold"]
+__all__ = ["CoaxialityPlane", "CoaxialityStats", "coaxiality", "coaxiality_vs_threshold"]
+
+
+class CoaxialityPlane(enum.StrEnum):
+    """The plane in which the T0-D0 principal-direction angle is read. A ``str`` (its value, "3d" or
+    "xz"), so that it keys numbers.json and names files as the strings did."""
+
+    THREE_D = "3d"
+    XZ = "xz"
+
+    @classmethod
+    def of(cls, plane) -> CoaxialityPlane:
+        """The plane ``plane`` names (a :class:`CoaxialityPlane` or its value); an :class:`InputError`
+        for anything else."""
+        try:
+            return cls(plane)
+        except ValueError:
+            raise InputError(f"plane must be '3d' or 'xz', got {plane!r}") from None
+
+    @property
+    def components(self) -> tuple[int, ...]:
+        """The tensor components the angle uses: all three axes, or x and z (the x-z block)."""
+        return (0, 1, 2) if self is CoaxialityPlane.THREE_D else (0, 2)
+
+    @property
+    def field(self) -> str:
+        """The measured field that holds the angle in this plane."""
+        return "coaxiality_angle" if self is CoaxialityPlane.THREE_D else "coaxiality_angle_xz"
+
+    @property
+    def label(self) -> str:
+        """How a title or an axis says the plane: "3D" or "x-z plane"."""
+        return "3D" if self is CoaxialityPlane.THREE_D else "x-z plane"
+
+    @property
+    def short(self) -> str:
+        """The plane in a legend: "3D" or "x-z"."""
+        return "3D" if self is CoaxialityPlane.THREE_D else "x-z"
+
+    @property
+    def where(self) -> str:
+        """The plane after "in": "in 3D" or "in the x-z plane"."""
+        return "in 3D" if self is CoaxialityPlane.THREE_D else "in the x-z plane"
+
+    @property
+    def other(self) -> CoaxialityPlane:
+        """The other plane."""
+        return CoaxialityPlane.XZ if self is CoaxialityPlane.THREE_D else CoaxialityPlane.THREE_D
 
 
 @dataclass(frozen=True)
@@ -21,7 +76,7 @@ class CoaxialityStats:
     """
 
     threshold: float
-    plane: str
+    plane: CoaxialityPlane
     n_elements: int
     mean: float
     median: float
@@ -36,7 +91,8 @@ class CoaxialityStats:
         )
 
 
-def coaxiality(ds: xr.Dataset, threshold: float = 0.0, plane: str = "3d", bins=18, where=None) -> CoaxialityStats:
+def coaxiality(ds: xr.Dataset, threshold: float = 0.0, plane: CoaxialityPlane | str = CoaxialityPlane.THREE_D,
+               bins=18, where=None) -> CoaxialityStats:
     """Statistics of the angle between the principal directions of T0 and D0.
 
     Parameters
@@ -46,18 +102,17 @@ def coaxiality(ds: xr.Dataset, threshold: float = 0.0, plane: str = "3d", bins=1
     threshold : float
         Only elements with ``D0_norm > threshold`` (1/tau) count, as the
         principal axes of a nearly rigid element are noise.
-    plane : "3d" or "xz"
+    plane : :class:`CoaxialityPlane` (or "3d", "xz")
         The 3D angle (``coaxiality_angle``) or the angle in the x-z plane
         (``coaxiality_angle_xz``).
     bins : int or array of edges in degrees, for the histogram over [0, 90].
     where : boolean DataArray, optional
         A further selection (e.g. ``ds.p > 0.5`` or a region away from walls).
     """
-    if plane not in ("3d", "xz"):
-        raise InputError(f"plane must be '3d' or 'xz', got {plane!r}")
+    plane = CoaxialityPlane.of(plane)
     if not np.isfinite(threshold) or threshold < 0:
         raise InputError(f"threshold on D0_norm must be a non-negative rate in 1/tau, got {threshold}")
-    angle = ds["coaxiality_angle" if plane == "3d" else "coaxiality_angle_xz"]
+    angle = ds[plane.field]
     mask = (ds["D0_norm"] > threshold) & np.isfinite(angle)
     if where is not None:
         mask = mask & where
@@ -70,6 +125,7 @@ def coaxiality(ds: xr.Dataset, threshold: float = 0.0, plane: str = "3d", bins=1
     return CoaxialityStats(float(threshold), plane, int(values.size), mean, median, std, hist, edges)
 
 
-def coaxiality_vs_threshold(ds: xr.Dataset, thresholds, plane: str = "3d", where=None) -> list[CoaxialityStats]:
+def coaxiality_vs_threshold(ds: xr.Dataset, thresholds, plane: CoaxialityPlane | str = CoaxialityPlane.THREE_D,
+                            where=None) -> list[CoaxialityStats]:
     """:func:`coaxiality` for each threshold: how the mean angle depends on the cut."""
     return [coaxiality(ds, float(t), plane=plane, where=where) for t in thresholds]

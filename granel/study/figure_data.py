@@ -1,11 +1,15 @@
-"""What every figure of the report draws, derived once from the stage products and ``numbers.json``.
+"""What every figure of the report draws, selected from the analysis stage's products and ``numbers.json``.
 
 The plots (:mod:`granel.study.figures`, :mod:`granel.study.maps`) only draw: each takes the data
 and a path. This module holds the other half of each figure: a :class:`Figure` row of
 :data:`FIGURES`, with its captions and a function that turns the reproduction's products
-(:class:`Products`) into :class:`Drawing` objects, one per PNG file. A new figure of the
-reproduction is its plot in ``figures.py`` and its row here; :func:`granel.study.drawing.draw_figures`
-draws every row and the report (:mod:`granel.study.report`) takes the captions from the rows.
+(:class:`Products`) into :class:`Drawing` objects, one per PNG file. A row only selects: what a
+figure draws that is computed (the steady fields, the coaxiality's distributions, the fluidity
+model's solutions, the tracers in the material) the analysis stage computed and wrote
+(:mod:`granel.study.figure_products`); a row reads it there, the numbers and the run's frames.
+A new figure of the reproduction is its plot in ``figures.py``, what it needs computed in
+``figure_products.py`` and its row here; :func:`granel.study.drawing.draw_figures` draws every row
+and the report (:mod:`granel.study.report`) takes the captions from the rows.
 """
 
 from __future__ import annotations
@@ -14,11 +18,11 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
 import numpy as np
-import xarray as xr
 
+from ..measurement.coaxiality import CoaxialityPlane
 from . import figures as fg
 from . import maps as mp
-from .analysis import flow_tracers, steady_fields
+from .figure_products import FlowFigureData
 from .numbers import FlowNumbers, Numbers
 from .plans import Plan
 from .products import FlowData
@@ -41,28 +45,31 @@ class Drawing:
 
 @dataclass
 class Products:
-    """The reproduction's products as the figures read them: the opened flows, the numbers and the
-    plan, with what several figures share computed once (the steady fields, the tracers restricted to
-    the material, the steady windows as a title, the coaxiality's planes)."""
+    """The reproduction's products as the figures read them: the opened flows (their runs' frames), the
+    numbers, the plan and each flow's figure data (:class:`~granel.study.figure_products.FlowFigureData`,
+    the analysis stage's products; None: computed now from the flows, for a caller that holds opened
+    flows only)."""
 
     flows: dict[str, FlowData]
     numbers: Numbers
     plan: Plan
-    #: flow key -> (cells, boxes) over its steady window, the pusher blanked (as the numbers use them), for the
-    #: flows whose stress statistics the numbers hold (``numbers.steady_flows``)
-    steady: dict[str, tuple[xr.Dataset, xr.Dataset]] = field(init=False)
+    #: flow key -> what its figures draw besides the run's frames
+    data: dict[str, FlowFigureData] | None = None
+    #: flow key -> its figure data, for the flows with a steady window whose stress statistics the numbers
+    #: hold (``numbers.steady_flows``): what every figure of the flowing state draws
+    steady: dict[str, FlowFigureData] = field(init=False)
     #: flow label -> tracer histories restricted to the material
-    material: dict[str, xr.Dataset] = field(init=False)
+    material: dict = field(init=False)
 
     def __post_init__(self):
         self.numbers = Numbers.of(self.numbers)
-        info = self.numbers.flows
-        stressed = set(self.numbers.steady_flows)  # a flow without contact forces has no stress statistics to draw
-        pairs = {k: steady_fields(f, info[k].steady, self.plan.arrest_time) for k, f in self.flows.items()
-                 if k in stressed}
-        self.steady = {k: pair for k, pair in pairs.items() if pair is not None}
-        histories = {f.label: flow_tracers(f, self.plan.arrest_time) for f in self.flows.values()}
-        self.material = {k: h for k, h in histories.items() if h is not None}
+        if self.data is None:
+            from .figure_products import figure_data
+
+            self.data = figure_data(self.flows, self.numbers, self.plan)
+        self.steady = {k: self.data[k] for k in self.flows if self.data[k].steady is not None}
+        self.material = {self.flows[k].label: self.data[k].tracers for k in self.flows
+                         if self.data[k].tracers is not None}
 
     @property
     def info(self) -> dict[str, FlowNumbers]:
@@ -90,12 +97,11 @@ class Products:
         return self.during.replace(": ", ":\n", 1).replace("; ", "\n")
 
     @property
-    def planes(self) -> tuple[tuple[str, str], ...]:
+    def planes(self) -> tuple[tuple[CoaxialityPlane, str], ...]:
         """(plane, file suffix): the favoured reading of the coaxiality's plane in the main files, the other
         one in the files ending _3d or _xz."""
-        favoured = (self.numbers.favoured_reading or {}).get("plane", "xz")
-        other = "3d" if favoured == "xz" else "xz"
-        return (favoured, ""), (other, f"_{other}")
+        favoured = CoaxialityPlane.of((self.numbers.favoured_reading or {}).get("plane", CoaxialityPlane.XZ))
+        return (favoured, ""), (favoured.other, f"_{favoured.other}")
 
     def shown(self, key: str) -> tuple[float, int]:
         """(time, frame) at which a flow is shown."""
@@ -171,7 +177,7 @@ def maps(p: Products):
     panels, frames = {}, {}
     for key, f in p.flows.items():
         t, k = p.shown(key)
-        panels[_title(f, t)] = f.cells.isel(time=k)
+        panels[_title(f, t)] = p.data[key].shown
         frames[_title(f, t)] = f.run[k]
     yield Drawing("02_maps_cells.png", mp.flow_maps,
                   dict(panels=panels, title="cells 2.5d x 8d x 2.5d at the times shown"))
@@ -193,11 +199,11 @@ def principal(p: Products):
     arrest = p.plan.arrest_time
     for key, f in p.flows.items():
         t, k = p.shown(key)
-        states = {f"before the flow, t = {float(f.boxes.time[0]):.1f} tau": f.boxes.isel(time=0),
-                  f"during the flow, t = {t:.1f} tau": f.boxes.isel(time=k)}
-        a = p.info[key].after_frame
-        if a is not None:
-            states[f"after the arrest (at {arrest:g}), t = {float(f.boxes.time[a]):.1f} tau"] = f.boxes.isel(time=a)
+        boxes = p.data[key].states  # before the flow, at the time shown, after the arrest
+        states = {f"before the flow, t = {float(boxes.time[0]):.1f} tau": boxes.isel(time=0),
+                  f"during the flow, t = {t:.1f} tau": boxes.isel(time=1)}
+        if p.info[key].after_frame is not None:
+            states[f"after the arrest (at {arrest:g}), t = {float(boxes.time[2]):.1f} tau"] = boxes.isel(time=2)
         during_frame = f.run[k]
         half = min(6.0, 0.4 * (during_frame.box.hi[0] - during_frame.box.lo[0]))
         top = float(np.quantile(during_frame.x[:, 2], 0.95))
@@ -226,7 +232,7 @@ def phi_I0(p: Products):
                        rec["reading"])
         n_t = rec["n_frames_per_flow"]
         yield Drawing(f"05_phi_I0{suffix}.png", fg.phi_I0_figure, dict(
-            flows={p.label(k): c.isel(time=slice(0, n_t)) for k, (c, _) in p.steady.items()}, fit=fit,
+            flows={p.label(k): d.steady.isel(time=slice(0, n_t)) for k, d in p.steady.items()}, fit=fit,
             title=f"phi against |I0|, 2.5d cells inside the packing,\nthe first {n_t} frames of each {p.during_lines}"))
 
 
@@ -250,8 +256,6 @@ def coaxiality(p: Products):
     the |D0| threshold, in each plane."""
     from .published import STUDY
     from .readings import THRESHOLDS, WINDOW, reading_name
-    from .windows import windowed
-    from ..measurement import coaxiality as coaxiality_of
 
     if not p.steady:
         return
@@ -260,14 +264,14 @@ def coaxiality(p: Products):
                   f"the study, {WINDOW}-snapshot window": STUDY["coaxiality_window20"].value}
     for plane, suffix in p.planes:
         distributions, intervals = {}, {}  # the distributions that have an element above the threshold
-        for key, (_, boxes) in p.steady.items():
+        for key, d in p.steady.items():
             by_threshold = {r["threshold"]: r for r in p.info[key].coaxiality.get("by_threshold", [])}
-            for window, name, ds in ((1, "instantaneous", boxes),
-                                     (WINDOW, f"{WINDOW}-snapshot window", windowed(boxes, WINDOW))):
-                if ds is None or not coaxiality_of(ds, p.threshold, plane=plane).n_elements:
+            for window, name in ((1, "instantaneous"), (WINDOW, f"{WINDOW}-snapshot window")):
+                stats = d.coaxiality_stats(window, plane)
+                if stats is None or not stats[0].n_elements:
                     continue
                 label = f"{p.label(key)}, {name}"
-                distributions[label] = ds
+                distributions[label] = stats
                 reading = reading_name(window, plane)
                 bars = []
                 for t in thresholds:
@@ -277,31 +281,26 @@ def coaxiality(p: Products):
         if distributions:
             yield Drawing(f"07_coaxiality{suffix}.png", fg.coaxiality_figure, dict(
                 fields=distributions, thresholds=thresholds, plane=plane, intervals=intervals, references=references,
-                title=f"coaxiality of T0 and D0 on 5d boxes, {'3D' if plane == '3d' else 'x-z plane'}, "
-                      f"{p.during_lines}"))
+                title=f"coaxiality of T0 and D0 on 5d boxes, {plane.label}, {p.during_lines}"))
 
 
 @figure(files={"08_coaxiality_windows.png": "The mean angle in the favoured reading against the window length, and "
                                             "the codirectionality of T0 and D0 as tensors."})
 def coaxiality_windows(p: Products):
     """The mean angle against the window length, and the codirectionality of T0 and D0 as tensors."""
-    from ..statistics.intervals import tensor_angle
-
     codir = {}
-    for key, (_, boxes) in p.steady.items():
-        angle = tensor_angle(boxes["T0"].transpose(..., "i", "j").values, boxes["D0"].transpose(..., "i", "j").values)
-        angle = angle[boxes["D0_norm"].transpose(*boxes["T0"].dims[:-2]).values > p.threshold]
+    for key, d in p.steady.items():
+        angle = d.codirection["angle"].values
         if np.isfinite(angle).any():
             codir[p.label(key)] = angle
     for plane, suffix in p.planes:
-        column = "mean" if plane == "3d" else "mean_xz"
+        column = "mean" if plane is CoaxialityPlane.THREE_D else "mean_xz"
         by_window = {p.label(k): [(r["window"], r.get(column)) for r in p.info[k].coaxiality["by_window"]]
                      for k in p.steady}
         if codir and any(m is not None for rows in by_window.values() for _, m in rows):
             yield Drawing(f"08_coaxiality_windows{suffix}.png", fg.coaxiality_detail_figure, dict(
                 by_window=by_window, codirection=codir, threshold=p.threshold, plane=plane,
-                title=f"5d boxes, window length ({'3D' if plane == '3d' else 'x-z plane'}) and "
-                      f"codirectionality, {p.during_lines}"))
+                title=f"5d boxes, window length ({plane.label}) and codirectionality, {p.during_lines}"))
 
 
 @figure(files={"09_element_size.png": "Beyond the study: spread of mu, phi and the coaxiality angle, and the fraction "
@@ -320,13 +319,16 @@ def rheology(p: Products):
     """Beyond the study: the intermediate principal stress and the local mu(I) rheology."""
     if not p.steady:
         return
+    parts = [d.lode_values() for d in p.steady.values()]  # the flows pooled
     yield Drawing("10_lode.png", fg.lode_figure, dict(
-        fields=[c for c, _ in p.steady.values()], threshold=p.threshold,
+        fields={state: np.concatenate([v[state] for v in parts]) for state in ("flowing", "static")},
+        threshold=p.threshold,
         title=f"intermediate principal stress, 2.5d cells,\n{p.during_lines}"))
-    widest = max(p.steady, key=lambda k: p.steady[k][0].sizes["x"])
+    widest = max(p.steady, key=lambda k: p.steady[k].steady.sizes["x"])
     yield Drawing("11_mu_I.png", fg.mu_I_figure, dict(
-        flows={p.label(k): c for k, (c, _) in p.steady.items()}, fit=p.numbers.pooled["mu_I"],
-        residual_map=(p.label(widest), p.steady[widest][0]), title=f"local mu(I) rheology, 2.5d cells, {p.during_lines}"))
+        flows={p.label(k): d.steady for k, d in p.steady.items()}, fit=p.numbers.pooled["mu_I"],
+        residual_map=(p.label(widest), p.steady[widest].steady),
+        title=f"local mu(I) rheology, 2.5d cells, {p.during_lines}"))
 
 
 @figure(files={"12_steady.png": "The discharge (drains) and the mean speed (push) against time, with the detected "
@@ -366,11 +368,10 @@ def size_series(p: Products):
                                            "2017)."})
 def fluidity_collapse(p: Products):
     """Test 1 of the fluidity model: does g d / dv collapse onto a function of phi?"""
-    from .fluidity import steady_average
     from .fluidity_figures import fluidity_collapse_figure
 
-    flows = {p.label(k): (steady_average(c), (p.info[k].more.get("fluidity") or {}).get("collapse"))
-             for k, (c, _) in p.steady.items() if (p.info[k].more.get("fluidity") or {}).get("collapse")}
+    flows = {p.label(k): (d.fluidity_fields(), (p.info[k].more.get("fluidity") or {}).get("collapse"))
+             for k, d in p.steady.items() if (p.info[k].more.get("fluidity") or {}).get("collapse")}
     if flows:
         yield Drawing("15_fluidity_collapse.png", fluidity_collapse_figure, dict(
             flows=flows, title=f"g d / $\\delta v$ against $\\phi$, 2.5d cells, time-averaged, {p.during_lines}"))
@@ -385,19 +386,13 @@ def fluidity_collapse(p: Products):
                                                   "(tall silo drainage)."})
 def fluidity_maps(p: Products):
     """Tests 2 and 3 of the fluidity model, as maps: the model's g and gamma_dot against the measured."""
-    from .fluidity import predict, reading_maps, steady_average
     from .fluidity_figures import fluidity_maps_figure
 
-    for key, (cells, _) in p.steady.items():
-        record = p.info[key].more.get("fluidity") or {}
-        fit = record.get("solution") or {}
+    for key, d in p.steady.items():
+        fit = (p.info[key].more.get("fluidity") or {}).get("solution") or {}
         if "A" not in fit:
             continue
-        fields = steady_average(cells)
-        d, rho_s = float(cells.attrs["diameter"]), float(cells.attrs["rho_s"])
-        pred = predict(fields, fit["A"]["value"], fit["mu_s"]["value"], fit["b"]["value"],
-                       (fit["local"]["mu_s"], fit["local"]["b"]), d, rho_s)
         yield Drawing(f"16_fluidity_maps_{key}.png", fluidity_maps_figure, dict(
-            fields=fields, predicted=pred, readings=reading_maps(fields, record, d, rho_s),
+            fields=d.fluidity_fields(), predicted=d.predicted(), readings=d.readings(),
             title=f"{p.label(key)}: the nonlocal fluidity model (zero gradient at the faces: A "
             f"{fit['A']['value']:.3g}, mu_s {fit['mu_s']['value']:.3g}, b {fit['b']['value']:.3g}) against the DEM"))

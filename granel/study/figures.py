@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
+from ..measurement.coaxiality import CoaxialityPlane
 from ..plotting import finite_pairs, label_axes, map_extent, xz_average
 from .maps import NothingToDraw, plain_text, top_of_packing
 from .numbers import Numbers
@@ -48,24 +49,30 @@ def phi_I0_figure(flows: dict, fit, path, title: str | None = None, min_phi: flo
     return fig
 
 
-def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, plane: str = "3d",
+def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None,
+                      plane: CoaxialityPlane | str = CoaxialityPlane.THREE_D,
                       intervals: dict | None = None, references: dict | None = None):
-    """The T0-D0 principal-direction angle (``plane``: "3d" or "xz"): its distribution for each entry of
-    ``fields`` (e.g. "instantaneous" and "20-snapshot window") above the first threshold, and the mean
-    angle against the |D0| threshold. ``intervals`` (optional): entry -> [(low, high) or None per
+    """The T0-D0 principal-direction angle (``plane``: a :class:`CoaxialityPlane`): its distribution for
+    each entry of ``fields`` (e.g. "instantaneous" and "20-snapshot window") above the first threshold,
+    and the mean angle against the |D0| threshold. Each entry is a Dataset of boxes (its statistics
+    are computed here) or its statistics already computed, one
+    :class:`~granel.measurement.CoaxialityStats` per threshold (what the study's figure rows pass). ``intervals`` (optional): entry -> [(low, high) or None per
     threshold], drawn as error bars; ``references``: label -> angle (degrees), drawn as horizontal
     lines (e.g. the study's values). Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
     from ..measurement import coaxiality_vs_threshold
 
+    plane = CoaxialityPlane.of(plane)
     thresholds = [float(t) for t in thresholds]
     if not thresholds:
         raise InputError("coaxiality_figure: give at least one |D0| threshold")
     fig = Figure(figsize=(10.5, 4.2), layout="constrained")
     hist_ax, mean_ax = fig.subplots(1, 2)
     for name, ds in fields.items():
-        stats = coaxiality_vs_threshold(ds, thresholds, plane=plane)
+        stats = list(ds) if isinstance(ds, (list, tuple)) else coaxiality_vs_threshold(ds, thresholds, plane=plane)
+        if len(stats) != len(thresholds):
+            raise InputError(f"coaxiality_figure: {len(stats)} statistics for {name!r}, {len(thresholds)} thresholds")
         first = stats[0]
         if first.n_elements == 0:
             raise NothingToDraw("coaxiality_figure", f"{name!r} has no element with |D0| > {thresholds[0]:g} /tau")
@@ -88,8 +95,7 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, 
         mean_ax.axhline(value, color="k", ls=style, lw=1, label=label)
     mean_ax.set_xscale("log")
     hist_ax.set_xlim(0, 90)
-    where = "in 3D" if plane == "3d" else "in the x-z plane"
-    label_axes(hist_ax, f"angle between the principal directions of $T_0$ and $D_0$, {where} (degree)",
+    label_axes(hist_ax, f"angle between the principal directions of $T_0$ and $D_0$, {plane.where} (degree)",
            "probability density (1/degree)", f"|D$_0$| > {thresholds[0]:g} /$\\tau$", legend=True)
     label_axes(mean_ax, "threshold on |D$_0$| (1/$\\tau$)", "mean angle (degree)",
            "dependence on the threshold" + (" (95 % intervals)" if intervals else ""), legend=True)
@@ -101,7 +107,9 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None, 
 def lode_figure(fields, path, threshold: float, title: str | None = None, min_phi: float = 0.5):
     """The Lode parameter b = (sigma_2 - sigma_3)/(sigma_1 - sigma_3) of the stress (sigma the
     eigenvalues of -sym(T)) in cells inside the packing, flowing (|D0| > ``threshold``) against static.
-    ``fields``: one Dataset, or several (e.g. the steady windows of every flow) pooled.
+    ``fields``: one Dataset, or several (e.g. the steady windows of every flow) pooled, or the values
+    already split ({"flowing": b, "static": b}, as :func:`~granel.study.postulates.lode_by_state` returns
+    them: what the study's figure rows pass).
     Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
@@ -110,7 +118,8 @@ def lode_figure(fields, path, threshold: float, title: str | None = None, min_ph
     fig = Figure(figsize=(6.2, 4.4), layout="constrained")
     ax = fig.subplots()
     edges = np.linspace(0.0, 1.0, 21)
-    for name, values in lode_by_state(fields, threshold, min_phi).items():
+    split = fields if isinstance(fields, dict) else lode_by_state(fields, threshold, min_phi)
+    for name, values in split.items():
         if values.size:
             ax.hist(values, bins=edges, density=True, histtype="step", lw=1.8,
                     label=f"{name}: {values.size} cells, median b = {np.median(values):.2f}")
@@ -164,12 +173,13 @@ def lagrangian_figure(histories: dict, path, arrest_time: float = np.inf, title:
 
 
 def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold: float, title: str | None = None,
-                             plane: str = "3d"):
+                             plane: CoaxialityPlane | str = CoaxialityPlane.THREE_D):
     """The mean T0-D0 angle against the window length (``by_window``: flow -> [(window, mean angle)])
     and the distribution of the codirectionality angle arccos(T0:D0/(|T0||D0|)) (``codirection``: flow
     -> angles in degrees). Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
+    plane = CoaxialityPlane.of(plane)
     fig = Figure(figsize=(10.5, 4.2), layout="constrained")
     win_ax, codir_ax = fig.subplots(1, 2)
     drawn = 0
@@ -182,7 +192,7 @@ def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold
     if drawn == 0:
         raise NothingToDraw("coaxiality_detail_figure", "no flow has a mean angle at any window length")
     label_axes(win_ax, "window length (snapshots of 0.2 $\\tau$)",
-           f"mean angle $T_0$-$D_0$, {'3D' if plane == '3d' else 'x-z plane'} (degree)",
+           f"mean angle $T_0$-$D_0$, {plane.label} (degree)",
            f"time averaging, |D$_0$| > {threshold:g}/$\\tau$", legend=True)
     edges = np.linspace(0, 180, 37)
     for colour, (name, angles) in zip(FLOW_COLOURS, codirection.items()):
@@ -383,9 +393,9 @@ def walls_figure(numbers: Numbers, path, title: str | None = None):
             plot(0, axes[0], points(f, ("mu_inside", q)), f"{name}, {q}" if q != "median" else name,
                  colour, marker, off)
         for k, window in ((1, "instantaneous"), (2, "window20_tensors_overlapping")):
-            for plane, marker in (("xz", "o"), ("3d", "s")):
+            for plane, marker in ((CoaxialityPlane.XZ, "o"), (CoaxialityPlane.THREE_D, "s")):
                 plot(k, axes[k], points(f, ("coaxiality", "readings", f"{window}_{plane}", "estimate")),
-                     f"{name}, {'x-z' if plane == 'xz' else '3D'}", colour, marker, off)
+                     f"{name}, {plane.short}", colour, marker, off)
     pooled = numbers.pooled or {}
     if pooled.get("away_from_walls"):
         for k, part in ((3, "slope"), (4, "intercept")):
@@ -440,8 +450,8 @@ def size_series_figure(numbers: Numbers, path, title: str | None = None):
     for q, marker in (("q05", "v"), ("median", "o"), ("q95", "^")):
         plot(0, ("mu_inside", q), q, FLOW_COLOURS[0], marker)
     for k, window in ((1, "instantaneous"), (2, "window20_tensors_overlapping")):
-        for n, (plane, marker) in enumerate((("xz", "o"), ("3d", "s"))):
-            plot(k, ("coaxiality", "readings", f"{window}_{plane}", "estimate"), "x-z plane" if plane == "xz" else "3D",
+        for n, (plane, marker) in enumerate(((CoaxialityPlane.XZ, "o"), (CoaxialityPlane.THREE_D, "s"))):
+            plot(k, ("coaxiality", "readings", f"{window}_{plane}", "estimate"), plane.label,
                  FLOW_COLOURS[n], marker, offset=0.15 * n)
     plot(3, ("phi_I0", "frobenius", "slope"), "slope b", FLOW_COLOURS[0], "o", source="pooled")
     plot(4, ("phi_I0", "frobenius", "intercept"), "intercept a", FLOW_COLOURS[0], "o", source="pooled")

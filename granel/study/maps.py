@@ -8,6 +8,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import InputError
+from ..measurement.coaxiality import CoaxialityPlane
 from ..plotting import MAPS, cell_values_at, map_extent, map_norm, xz_average
 
 
@@ -149,17 +150,19 @@ def _eigen(tensors: np.ndarray):
     return vals, vecs
 
 
-def _principal(tensors: np.ndarray, plane: str):
+def _principal(tensors: np.ndarray, plane: CoaxialityPlane | str):
     """Eigenvalues (descending) and eigenvectors (columns, 3 components) of tensors (..., 3, 3): in 3D,
-    or (``plane="xz"``) of their x-z blocks, the major and minor axes that the in-plane coaxiality angle
-    (``coaxiality_angle_xz``) compares (two of them, with no y component)."""
-    if plane not in ("3d", "xz"):
-        raise InputError(f"plane must be '3d' or 'xz', got {plane!r}")
-    if plane == "3d":
+    or (:attr:`CoaxialityPlane.XZ`) of their blocks on the plane's components, the major and minor axes
+    that the in-plane coaxiality angle (``coaxiality_angle_xz``) compares (two of them, with no y
+    component)."""
+    plane = CoaxialityPlane.of(plane)
+    if plane is CoaxialityPlane.THREE_D:
         return _eigen(tensors)
-    vals, block_vecs = _eigen(tensors[..., [0, 2], :][..., :, [0, 2]])
+    axes = list(plane.components)
+    vals, block_vecs = _eigen(tensors[..., axes, :][..., :, axes])
     vecs = np.zeros(tensors.shape[:-2] + (3, 2))
-    vecs[..., 0, :], vecs[..., 2, :] = block_vecs[..., 0, :], block_vecs[..., 1, :]
+    for row, axis in enumerate(axes):
+        vecs[..., axis, :] = block_vecs[..., row, :]
     return vals, vecs
 
 
@@ -175,20 +178,22 @@ def _segments(ax, x, z, vectors, lengths, **style):
 
 
 def principal_figure(states: dict, threshold: float, path, network=None, title: str | None = None,
-                     plane: str = "3d"):
+                     plane: CoaxialityPlane | str = CoaxialityPlane.THREE_D):
     """Principal directions on 5d boxes (the study's fig. 4 and S1-S4), one panel per state.
 
     ``states`` maps a panel title (e.g. "before flow, t = 0") to one time of box fields. Each box shows
     the principal axes of the deviatoric stress T0, of length proportional to the square root of the
     eigenvalue's magnitude (the maximal one, most tensile, in red; capped at 1.1 box where the stress
     concentrates); where |D0| > ``threshold`` (1/tau) the maximal (blue) and minimal (green) D0
-    directions. ``plane``: "xz", the axes of the tensors' x-z blocks (what the in-plane coaxiality angle
-    compares), or "3d", the 3D eigenvectors projected onto x-z (shortened by their y component).
+    directions. ``plane`` (:class:`~granel.measurement.coaxiality.CoaxialityPlane`): ``XZ``, the axes of the
+    tensors' x-z blocks (what the in-plane coaxiality angle compares), or ``THREE_D``, the 3D eigenvectors
+    projected onto x-z (shortened by their y component).
     ``network``: (frame, (x0, x1, z0, z1)) adds a detail of the contact-force network in that region,
     line width proportional to the force. Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
+    plane = CoaxialityPlane.of(plane)
     if not states:
         raise NothingToDraw("principal_figure", "no state to draw")
     n = len(states) + (network is not None)
@@ -241,7 +246,7 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
     if network is not None:
         frame, region = network
         _force_network(axes[-1], frame, region)
-    how = ("x-z plane: the axes of the tensors' x-z blocks" if plane == "xz" else
+    how = ("x-z plane: the axes of the tensors' x-z blocks" if plane is CoaxialityPlane.XZ else
            "3D eigenvectors, projected onto the x-z plane")
     fig.suptitle(f"{title or 'principal directions of stress and deformation rate, 5d x 8d x 5d boxes'} ({how})")
     fig.savefig(path, dpi=110)

@@ -89,10 +89,11 @@ def has_stress(fields: xr.Dataset) -> bool:
 
 def mean_coaxiality(fields: xr.Dataset, threshold: float, plane: str = "3d", n_boot: int = 1000,
                     seed: int = 0) -> Estimate:
-    """Mean T0-D0 principal-direction angle (degrees) over the elements with |D0| > ``threshold`` (1/tau)."""
-    if plane not in ("3d", "xz"):
-        raise InputError(f"plane must be '3d' or 'xz', got {plane!r}")
-    name = "coaxiality_angle" if plane == "3d" else "coaxiality_angle_xz"
+    """Mean T0-D0 principal-direction angle (degrees) over the elements with |D0| > ``threshold`` (1/tau),
+    in the ``plane`` (a :class:`~granel.measurement.coaxiality.CoaxialityPlane` or its value)."""
+    from ..measurement.coaxiality import CoaxialityPlane
+
+    name = CoaxialityPlane.of(plane).field
     angle = np.where(_frames(fields["D0_norm"]) > threshold, _frames(fields[name]), np.nan)
     return block_bootstrap(angle, _over_finite(np.nanmean), n_boot=n_boot, seed=seed)
 

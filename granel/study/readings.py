@@ -11,6 +11,7 @@ import warnings
 import numpy as np
 import xarray as xr
 
+from ..measurement.coaxiality import CoaxialityPlane
 from .postulates import _frames, _over_finite, codirectionality
 from ..statistics.intervals import Estimate, block_bootstrap, integrated_autocorrelation_time
 from .published import STUDY
@@ -18,7 +19,7 @@ from .records import estimate_dict, finite_or_none
 from .windows import windowed
 
 
-__all__ = ["THRESHOLDS", "WINDOW", "READINGS", "FAVOURED", "OUT_OF_PLANE_DEG", "reading_name", "Windows", "coaxiality_readings", "threshold_verdicts", "out_of_plane", "coaxiality_of_flow"]
+__all__ = ["CoaxialityPlane", "THRESHOLDS", "WINDOW", "READINGS", "FAVOURED", "OUT_OF_PLANE_DEG", "reading_name", "Windows", "coaxiality_readings", "threshold_verdicts", "out_of_plane", "coaxiality_of_flow"]
 
 #: |D0| thresholds (1/tau) of the coaxiality's dependence on the threshold
 THRESHOLDS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
@@ -30,30 +31,31 @@ WINDOW = 20
 #: "tensors": T and L averaged over the window first, the angle derived after (granel.time_average);
 #: "angles": each snapshot's angle averaged over the window. "overlapping": a new window every snapshot;
 #: "disjoint": a new window every WINDOW snapshots.
+THREE_D, XZ = CoaxialityPlane.THREE_D, CoaxialityPlane.XZ
 READINGS = {
-    "instantaneous_3d": (1, None, None, "3d"),
-    "instantaneous_xz": (1, None, None, "xz"),
-    "window20_tensors_overlapping_3d": (WINDOW, "tensors", "overlapping", "3d"),
-    "window20_tensors_overlapping_xz": (WINDOW, "tensors", "overlapping", "xz"),
-    "window20_tensors_disjoint_3d": (WINDOW, "tensors", "disjoint", "3d"),
-    "window20_tensors_disjoint_xz": (WINDOW, "tensors", "disjoint", "xz"),
-    "window20_angles_overlapping_3d": (WINDOW, "angles", "overlapping", "3d"),
-    "window20_angles_overlapping_xz": (WINDOW, "angles", "overlapping", "xz"),
-    "window20_angles_disjoint_3d": (WINDOW, "angles", "disjoint", "3d"),
-    "window20_angles_disjoint_xz": (WINDOW, "angles", "disjoint", "xz"),
+    "instantaneous_3d": (1, None, None, THREE_D),
+    "instantaneous_xz": (1, None, None, XZ),
+    "window20_tensors_overlapping_3d": (WINDOW, "tensors", "overlapping", THREE_D),
+    "window20_tensors_overlapping_xz": (WINDOW, "tensors", "overlapping", XZ),
+    "window20_tensors_disjoint_3d": (WINDOW, "tensors", "disjoint", THREE_D),
+    "window20_tensors_disjoint_xz": (WINDOW, "tensors", "disjoint", XZ),
+    "window20_angles_overlapping_3d": (WINDOW, "angles", "overlapping", THREE_D),
+    "window20_angles_overlapping_xz": (WINDOW, "angles", "overlapping", XZ),
+    "window20_angles_disjoint_3d": (WINDOW, "angles", "disjoint", THREE_D),
+    "window20_angles_disjoint_xz": (WINDOW, "angles", "disjoint", XZ),
 }
 
 
 #: the reading granel's figures and verdicts at a glance use (docs/reproduce.md, the report's
 #: "Which reading"): the angle in the x-z plane, tensors averaged first, overlapping windows
-FAVOURED = {"plane": "xz", "averaged": "tensors", "windows": "overlapping"}
+FAVOURED = {"plane": XZ, "averaged": "tensors", "windows": "overlapping"}
 
 
 #: a principal direction counts as out of the x-z plane when its y component exceeds sin(30 degrees)
 OUT_OF_PLANE_DEG = 30.0
 
 
-def reading_name(window: int, plane: str, averaged: str = "tensors", windows: str = "overlapping") -> str:
+def reading_name(window: int, plane: CoaxialityPlane, averaged: str = "tensors", windows: str = "overlapping") -> str:
     """The key of a reading in :data:`READINGS` (and in numbers.json's ``coaxiality.readings``)."""
     return f"instantaneous_{plane}" if window == 1 else f"window{window}_{averaged}_{windows}_{plane}"
 
@@ -120,7 +122,7 @@ class Windows:
 
     @staticmethod
     def _of(ds: xr.Dataset, keep: np.ndarray):
-        return ({"3d": _frames(ds["coaxiality_angle"]), "xz": _frames(ds["coaxiality_angle_xz"])},
+        return ({plane: _frames(ds[plane.field]) for plane in CoaxialityPlane},
                 _frames(ds["D0_norm"]), keep)
 
     def rows(self, reading: str, threshold: float) -> np.ndarray | None:
@@ -242,7 +244,7 @@ def coaxiality_of_flow(boxes: xr.Dataset, plan, series: Windows) -> dict:
         if avg is None:
             by_window.append({"window": w, "mean": None, "mean_xz": None, "n_windows": 0})
             continue
-        stats, stats_xz = coaxiality(avg, threshold), coaxiality(avg, threshold, plane="xz")
+        stats, stats_xz = coaxiality(avg, threshold), coaxiality(avg, threshold, plane=XZ)
         by_window.append({"window": w, "mean": finite_or_none(stats.mean), "mean_xz": finite_or_none(stats_xz.mean),
                           "n_windows": int(avg.sizes["time"]), "n_elements": stats.n_elements})
     res["by_window"] = by_window

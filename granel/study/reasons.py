@@ -198,7 +198,7 @@ def favoured_reading(numbers: Numbers) -> dict:
 
 def describe_reading(name: str) -> str:
     window, averaged, windows, plane = READINGS[name]
-    where = "3D" if plane == "3d" else "x-z plane"
+    where = plane.label  # a CoaxialityPlane
     if window == 1:
         return f"instantaneous, {where}"
     what = "tensors averaged, then the angle" if averaged == "tensors" else "snapshots' angles averaged"

@@ -107,7 +107,7 @@ def main():
         fill_rate = len(x) * steps / fill_seconds
         packing = os.path.join(args.out, f"{flow}.npz")
         gpu.save(packing)
-        gpu.open_slit()
+        gpu.remove_part("slit")
         drain = {}
         rebuilds = gpu.rebuilds
         drain_rate = timed_drain(gpu, args.drain, m.dt, drain)
@@ -118,7 +118,7 @@ def main():
         gpu.close()
         cpu = NativeEngine(device="cpu")
         cpu.restore(packing, s.container(), s.contact_law(), dt=m.dt, state=None)
-        cpu.open_slit()
+        cpu.remove_part("slit")
         cpu_rate = timed_drain(cpu, args.cpu_drain, m.dt)
         cores = cpu.versions().get("threads")
         cpu.close()

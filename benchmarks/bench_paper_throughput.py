@@ -69,7 +69,7 @@ def plain_lammps(packing: Path, flow_time: float) -> None:
     s = preset("tall-silo", "paper")
     engine = make_engine("lammps")
     engine.restore(packing, s.container(), s.contact_law(), dt=s.material.dt, gravity=1.0, state=None)
-    engine.open_slit()
+    engine.remove_part("slit")
     from granel.model.flows import BELOW_BASE
 
     chunk = int(round(s.output.snapshot_interval / s.material.dt))

@@ -61,6 +61,9 @@ class Container:
     hi: tuple = (None, None, None)
     source: str = "given"
     planes: dict = field(default_factory=dict)  #: "x lo" -> what put the plane there
+    #: walls that are not axis-aligned planes (:class:`granel.model.geometry.InclinedWall`): the cells they
+    #: cut hold less space (:func:`granel.measurement.packing.cell_volumes`)
+    walls: tuple = ()
 
     def __post_init__(self):
         lo, hi = tuple(_bound(v) for v in self.lo), tuple(_bound(v) for v in self.hi)
@@ -72,6 +75,7 @@ class Container:
                                  f"{hi[a]:g}")
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
+        object.__setattr__(self, "walls", tuple(self.walls))
 
     @classmethod
     def parse(cls, spec: str, source: str = "given") -> Container:
@@ -99,13 +103,38 @@ class Container:
         return cls(tuple(lo), tuple(hi), source, planes)
 
     def to_dict(self) -> dict:
-        return {"lo": list(self.lo), "hi": list(self.hi), "source": self.source, "planes": dict(self.planes)}
+        """The run file's ``container`` record (``walls`` only where there are any: an older granel's
+        records, without it, read back the same)."""
+        d = {"lo": list(self.lo), "hi": list(self.hi), "source": self.source, "planes": dict(self.planes)}
+        if self.walls:
+            d["walls"] = [w.to_dict() for w in self.walls]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> Container:
-        return cls(tuple(d["lo"]), tuple(d["hi"]), d.get("source", "given"), dict(d.get("planes", {})))
+        from .geometry import surface_from_dict  # noqa: PLC0415
+
+        return cls(tuple(d["lo"]), tuple(d["hi"]), d.get("source", "given"), dict(d.get("planes", {})),
+                   tuple(surface_from_dict(w) for w in d.get("walls", ())))
+
+    def in_walls(self, x: np.ndarray, margin=0.0) -> np.ndarray:
+        """(N,) True where a point (N, 3) lies inside one of :attr:`walls` by more than ``margin`` (d, or
+        one per point): a particle wholly inside an inclined wall's solid."""
+        from .geometry import _in_polygon, _polygon_distance  # noqa: PLC0415
+
+        x = np.asarray(x, float).reshape(-1, 3)
+        out = np.zeros(len(x), bool)
+        for w in self.walls:
+            p = w.polygon()
+            out |= _in_polygon(p, x[:, 0], x[:, 2]) & (_polygon_distance(p, x[:, 0], x[:, 2]) > margin)
+        return out
 
     def __str__(self) -> str:
+        return self.spec + "".join(f" + {w.kind} {w.name}" for w in self.walls)
+
+    @property
+    def spec(self) -> str:
+        """The ``--container`` text that gives this container's planes again (the inclined walls have none)."""
         parts = []
         for a in range(3):
             if self.lo[a] is None and self.hi[a] is None:
@@ -114,11 +143,6 @@ class Container:
             hi = "" if self.hi[a] is None else f"{self.hi[a]:g}"
             parts.append(f"{'xyz'[a]}={lo}:{hi}")
         return " ".join(parts) or "(open on every axis: the box)"
-
-    @property
-    def spec(self) -> str:
-        """The ``--container`` text that gives this container again."""
-        return str(self)
 
     def box(self, box: Box) -> Box:
         """``box`` with its bounds on the non-periodic axes replaced by this container's planes (a
@@ -174,6 +198,10 @@ class Container:
                 if beyond.any():
                     planes.append(f"{'xyz'[a]} = {value:g} ({side}): {int(np.count_nonzero(beyond))}")
                 out |= beyond
+        walled = self.in_walls(frame.x, frame.radius)
+        if walled.any():
+            planes.append(f"the inclined walls: {int(np.count_nonzero(walled))}")
+        out |= walled
         return int(np.count_nonzero(out)), planes
 
     def check(self, frame: Frame, where: str = "", outside: bool = True) -> None:

@@ -14,6 +14,8 @@ from __future__ import annotations
 from ..statistics.steady import DISCHARGE, MEAN_SPEED
 from .boundary import Boundary, RisingFloor
 
+from .geometry import SLIT
+
 __all__ = ["FlowProtocol", "Drain", "Push", "FLOW_PROTOCOLS", "flow_protocol", "BELOW_BASE"]
 
 BELOW_BASE = 2.0  #: particles this far below the base (d) have left the silo: deleted
@@ -52,9 +54,10 @@ class FlowProtocol:
 
 
 class Drain(FlowProtocol):
-    """Open the slit at t = 0; particles more than :data:`BELOW_BASE` below the base have left and are
-    deleted after each snapshot (a snapshot may still show a few falling); the arrest closes the slit,
-    removing the particles in the opening (a closing gate cannot overlap them)."""
+    """Open the slit at t = 0 (the container's part :data:`~granel.model.geometry.SLIT`, its plug, removed);
+    particles more than :data:`BELOW_BASE` below the base have left and are deleted after each snapshot (a
+    snapshot may still show a few falling); the arrest puts the plug back, removing the particles in the
+    opening (a closing gate cannot overlap them)."""
 
     name = "drain"
     description = "open the slit at t = 0, remove particles that leave"
@@ -63,10 +66,10 @@ class Drain(FlowProtocol):
 
     def start(self, engine, scenario) -> None:
         if scenario.container().has_slit:
-            engine.open_slit()
+            engine.remove_part(SLIT)
 
     def arrest(self, engine, scenario) -> int:
-        return engine.close_slit() if scenario.container().has_slit else 0
+        return engine.restore_part(SLIT) if scenario.container().has_slit else 0
 
     def after_snapshot(self, engine, scenario) -> int:
         return engine.delete_below(-BELOW_BASE)

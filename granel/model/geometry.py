@@ -1,21 +1,46 @@
-"""Flow geometries as data: the silo with a slit in its base, the pusher, and blocks of space.
+"""Containers as data: typed wall surfaces with named removable parts, the pusher, and blocks of space.
 
 Coordinates (docs/physics.md): side walls at x = -width/2 and +width/2, the
-base at z = 0, periodic in y with period ``depth``; gravity along -z. An
-engine turns these into its own walls and groups (LAMMPS: in
-:mod:`granel.simulation.engines.lammps_input`).
+base at z = 0, periodic in y with period ``depth``; gravity along -z. A
+:class:`Walls` is the container: a tuple of typed surfaces, the first the side
+planes. A surface may belong to a named *part* (the slit silo's plug, ``"slit"``)
+that a flow removes and restores (``Engine.remove_part`` / ``restore_part``).
+Each engine maps the surface kinds to its own walls in one place (LAMMPS:
+:func:`granel.simulation.engines.lammps_input.wall_commands`; the native
+engine: its wall table, :meth:`granel.simulation.engines.native.engine.NativeEngine._geometry`).
+
+Surface kinds (``Surface.kind``):
+
+========  ==============================================================  ==============================
+kind      the surface                                                     LAMMPS
+========  ==============================================================  ==============================
+planes    two parallel walls x = lo and x = hi (only the nearer acts)      ``wall/gran ... xplane lo hi``
+floor     the plane z = z, particles above it                             ``wall/gran ... zplane z NULL``
+block     the solid xlo <= x <= xhi, z <= ztop, all of y (``side out``)    ``region block``, wall/gran/region
+prism     a solid parallelogram in xz, all of y (an inclined wall)        ``region prism``, wall/gran/region
+cylinder  a cylinder along y (room for one: no engine builds it yet)      --
+========  ==============================================================  ==============================
+
+The contact of a solid (block, prism) is with its nearest point (a face, an edge or a corner), as
+LAMMPS's ``surface_exterior`` of region_block.cpp and region_prism.cpp.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Block", "SlitSilo", "Pusher"]
+__all__ = ["Block", "Surface", "SidePlanes", "FlatBase", "BaseBlock", "InclinedWall", "Cylinder", "Walls",
+           "SlitSilo", "WedgeHopper", "Pusher", "SURFACE_KINDS", "SLIT"]
 
 _INF = math.inf
+#: the part name of the slit's plug: the piece of base under the slit a drainage removes
+SLIT = "slit"
 
 
 @dataclass(frozen=True)
@@ -40,38 +65,309 @@ class Block:
         return cls(hi=(_INF, _INF, z))
 
 
-@dataclass(frozen=True)
-class SlitSilo:
-    """A quasi-3D silo: flat frictional side walls and base, periodic in y, a slit |x| < slit_width/2 in the base.
+# ---------------------------------------------------------------------- surfaces
 
-    ``slit_width = 0``: a closed, flat base (the pushing flow, or a packing
-    that never drains). The slit is closed until the engine's ``open_slit``.
+
+@dataclass(frozen=True, kw_only=True)
+class Surface:
+    """One wall of a container. ``name``: the engine's id for it (LAMMPS's fix and region id), unique in
+    the container; ``part``: the removable part it belongs to (None: always there)."""
+
+    kind: ClassVar[str] = ""
+    name: str
+    part: str | None = None
+
+    def to_dict(self) -> dict:
+        from dataclasses import asdict  # noqa: PLC0415
+
+        return {"kind": self.kind, **asdict(self)}
+
+
+@dataclass(frozen=True, kw_only=True)
+class SidePlanes(Surface):
+    """The side walls x = ``lo`` and x = ``hi``; a particle feels only the nearer (LAMMPS's ``xplane``)."""
+
+    kind: ClassVar[str] = "planes"
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlatBase(Surface):
+    """A flat base z = ``z``, particles above it."""
+
+    kind: ClassVar[str] = "floor"
+    z: float = 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class BaseBlock(Surface):
+    """A solid piece of base: xlo <= x <= xhi, z <= ztop, all of y; particles outside it (``side out``)."""
+
+    kind: ClassVar[str] = "block"
+    xlo: float
+    xhi: float
+    ztop: float = 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class InclinedWall(Surface):
+    """An inclined wall: the solid parallelogram in xz whose bottom edge runs from (xlo, zlo) to (xhi, zlo)
+    and whose top edge is that edge moved by (``tilt``, zhi - zlo), all of y (LAMMPS's ``region prism``
+    with xz tilt ``tilt``, ``side out``). Its faces x = xlo + tilt s and x = xhi + tilt s (s = (z - zlo) /
+    (zhi - zlo)) are the inclined ones."""
+
+    kind: ClassVar[str] = "prism"
+    xlo: float
+    xhi: float
+    zlo: float
+    zhi: float
+    tilt: float
+
+    def __post_init__(self):
+        if not (self.xlo < self.xhi and self.zlo < self.zhi) or not all(
+                math.isfinite(v) for v in (self.xlo, self.xhi, self.zlo, self.zhi, self.tilt)):
+            raise InputError(f"InclinedWall {self.name}: needs finite xlo < xhi and zlo < zhi, got {self}")
+
+    def polygon(self) -> np.ndarray:
+        """(4, 2) its corners in xz, counter-clockwise."""
+        return np.array([(self.xlo, self.zlo), (self.xhi, self.zlo), (self.xhi + self.tilt, self.zhi),
+                         (self.xlo + self.tilt, self.zhi)], dtype=float)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Cylinder(Surface):
+    """A cylinder of ``radius`` along y through (x, z) = ``centre``; ``inside``: particles fill it (a
+    drum), else they flow around it (an obstacle). No engine builds it yet: they refuse it."""
+
+    kind: ClassVar[str] = "cylinder"
+    centre: tuple[float, float] = (0.0, 0.0)
+    radius: float = 1.0
+    inside: bool = False
+
+
+SURFACE_KINDS: dict[str, type[Surface]] = {c.kind: c for c in (SidePlanes, FlatBase, BaseBlock, InclinedWall, Cylinder)}
+
+
+def surface_from_dict(d: dict) -> Surface:
+    d = dict(d)
+    kind = SURFACE_KINDS.get(d.pop("kind", None))
+    if kind is None:
+        raise InputError(f"container: unknown wall kind in {d!r}; kinds are {', '.join(SURFACE_KINDS)}")
+    if "centre" in d:
+        d["centre"] = tuple(d["centre"])
+    return kind(**d)
+
+
+# ---------------------------------------------------------------------- the container
+
+
+@dataclass(frozen=True)
+class Walls:
+    """A quasi-3D container, periodic in y with period ``depth``, between side walls ``width`` apart:
+    its typed ``surfaces``, the first the side planes (:class:`SidePlanes` at x = -width/2, width/2).
+
+    Build the study's with :func:`SlitSilo` or the worked example's with :func:`WedgeHopper`.
     """
 
     width: float
     depth: float
+    surfaces: tuple = field(default=())
+    #: the width of the slit under the plug (d; 0: none), for the code that asks where a drainage leaves
     slit_width: float = 0.0
 
     def __post_init__(self):
         for name in ("width", "depth"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise InputError(f"SlitSilo {name}: expected a positive number of d, got {value!r}")
+                raise InputError(f"container {name}: expected a positive number of d, got {value!r}")
         if not 0 <= self.slit_width < self.width:
-            raise InputError(f"SlitSilo slit_width: must be >= 0 and below the width {self.width}, got {self.slit_width!r}")
+            raise InputError(f"container slit_width: must be >= 0 and below the width {self.width}, got "
+                             f"{self.slit_width!r}")
+        surfaces = tuple(self.surfaces)
+        if not surfaces or not isinstance(surfaces[0], SidePlanes):
+            raise InputError("container: its first surface must be the side planes (SidePlanes)")
+        names = [s.name for s in surfaces]
+        if len(set(names)) != len(names):
+            raise InputError(f"container: surface names must be unique, got {names}")
+        object.__setattr__(self, "surfaces", surfaces)
 
     @property
     def half_width(self) -> float:
         return 0.5 * self.width
 
     @property
+    def parts(self) -> tuple[str, ...]:
+        """The names of the removable parts, in the order of their surfaces."""
+        return tuple(dict.fromkeys(s.part for s in self.surfaces if s.part is not None))
+
+    def has_part(self, part: str) -> bool:
+        return part in self.parts
+
+    @property
     def has_slit(self) -> bool:
-        return self.slit_width > 0
+        return self.has_part(SLIT)
+
+    def of_part(self, part: str) -> tuple[Surface, ...]:
+        return tuple(s for s in self.surfaces if s.part == part)
+
+    def check_part(self, part: str, what: str) -> None:
+        from ..errors import EngineError  # noqa: PLC0415
+
+        if not self.has_part(part):
+            raise EngineError(f"{what}: this container has no part {part!r} (its parts: "
+                              f"{', '.join(self.parts) or 'none'})")
+
+    @property
+    def inclined(self) -> tuple[InclinedWall, ...]:
+        return tuple(s for s in self.surfaces if isinstance(s, InclinedWall))
+
+    @property
+    def open_above(self) -> float:
+        """The height (d) above which only the side walls bound the interior: 0 for a silo, the top of the
+        inclined walls' faces inside the side walls for a hopper (a fill's gas starts there)."""
+        top = 0.0
+        for w in self.inclined:
+            top = max(top, _face_top_inside(w, self.half_width))
+        return top
 
     def interior(self, z_lo: float, z_hi: float, margin: float = 0.0) -> Block:
         """The block between the side walls (``margin`` away from them), all of y, from z_lo to z_hi."""
         h = self.half_width - margin
         return Block((-h, 0.0, z_lo), (h, self.depth, z_hi))
+
+    def cross_section(self, z: float) -> float:
+        """Width (d) of the interior at height ``z`` >= 0: between the side walls, less the inclined walls."""
+        x = np.linspace(-self.half_width, self.half_width, 4001)
+        free = ~self.in_solid(x, np.full_like(x, z))
+        return float(np.mean(free) * self.width)
+
+    def in_solid(self, x, z) -> np.ndarray:
+        """True where (x, z) lies inside one of the inclined walls."""
+        x, z = np.asarray(x, float), np.asarray(z, float)
+        out = np.zeros(np.broadcast(x, z).shape, bool)
+        for w in self.inclined:
+            out |= _in_polygon(w.polygon(), x, z)
+        return out
+
+    def clearance(self, x: np.ndarray) -> np.ndarray:
+        """(N,) distance (d) from each point (N, 3) to the nearest side wall or inclined wall, negative
+        inside one (beyond a side wall, or in an inclined wall's solid)."""
+        x = np.asarray(x, float).reshape(-1, 3)
+        d = np.minimum(x[:, 0] + self.half_width, self.half_width - x[:, 0])
+        for w in self.inclined:
+            dist = _polygon_distance(w.polygon(), x[:, 0], x[:, 2])
+            d = np.minimum(d, np.where(_in_polygon(w.polygon(), x[:, 0], x[:, 2]), -dist, dist))
+        return d
+
+    def container(self, source: str = "the scenario's walls"):
+        """This container as the measurement's and importer's :class:`granel.model.container.Container`:
+        the side walls' and the base's planes, and the inclined walls."""
+        from .container import Container  # noqa: PLC0415
+
+        h = self.half_width
+        planes = {"x lo": source, "x hi": source, "z lo": source}
+        return Container((-h, None, 0.0), (h, None, None), source, planes, walls=self.inclined)
+
+    def to_dict(self) -> dict:
+        return {"width": self.width, "depth": self.depth, "slit_width": self.slit_width,
+                "surfaces": [s.to_dict() for s in self.surfaces]}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Walls":
+        return cls(float(d["width"]), float(d["depth"]), tuple(surface_from_dict(s) for s in d["surfaces"]),
+                   float(d.get("slit_width", 0.0)))
+
+
+def SlitSilo(width: float, depth: float, slit_width: float = 0.0) -> Walls:  # noqa: N802 - the study's container
+    """The study's quasi-3D silo: flat frictional side walls and base, periodic in y, a slit
+    |x| < slit_width/2 in the base whose plug (part :data:`SLIT`) a drainage removes.
+
+    ``slit_width = 0``: a closed, flat base (the pushing flow, or a packing that never drains). Surface
+    names are the LAMMPS ids granel has always used (``walls``; ``base`` or ``base_left``,
+    ``base_slit``, ``base_right``).
+    """
+    _check_size(width, depth, slit_width)
+    h = 0.5 * width
+    surfaces = [SidePlanes(name="walls", lo=-h, hi=h)]
+    if slit_width > 0:
+        w = 0.5 * slit_width
+        surfaces += [BaseBlock(name="base_left", xlo=-_INF, xhi=-w), BaseBlock(name="base_slit", xlo=-w, xhi=w,
+                     part=SLIT), BaseBlock(name="base_right", xlo=w, xhi=_INF)]
+    else:
+        surfaces.append(FlatBase(name="base"))
+    return Walls(float(width), float(depth), tuple(surfaces), float(slit_width))
+
+
+#: d: how far the inclined walls' solids reach behind the side walls (beyond a particle's reach)
+_BEHIND = 2.0
+
+
+def WedgeHopper(width: float, depth: float, slit_width: float = 6.0, angle: float = 30.0) -> Walls:  # noqa: N802
+    """A quasi-3D wedge hopper: two inclined walls at ``angle`` degrees from vertical converge on the slit
+    |x| < slit_width/2 at z = 0, meeting the vertical side walls x = -width/2, width/2 at
+    z = (width - slit_width) / (2 tan(angle)); periodic in y. The slit's plug (part :data:`SLIT`) is a
+    block below z = 0 between the walls' lower edges.
+
+    Each inclined wall is a solid parallelogram (a LAMMPS ``prism``) with a horizontal bottom at z = 0 and
+    top above the junction, reaching :data:`_BEHIND` d behind the side wall so that a particle inside
+    touches only its inclined face (and, at the junction, the side wall too); below z = 0 it ends, so a
+    particle that has fallen through the slit is never trapped.
+    """
+    _check_size(width, depth, slit_width)
+    if not (isinstance(angle, (int, float)) and 0 < angle < 90):
+        raise InputError(f"WedgeHopper angle: degrees from vertical between 0 and 90, got {angle!r}")
+    if not slit_width > 0:
+        raise InputError("WedgeHopper slit_width: a hopper needs a slit (> 0 d)")
+    h, w = 0.5 * width, 0.5 * slit_width
+    t = math.tan(math.radians(angle))
+    top = (h - w) / t + _BEHIND  # the face passes x = -h at (h - w) / t and ends _BEHIND d higher
+    tilt = top * t
+    left = InclinedWall(name="hopper_left", xlo=-h - _BEHIND, xhi=-w, zlo=0.0, zhi=top, tilt=-tilt)
+    right = InclinedWall(name="hopper_right", xlo=w, xhi=h + _BEHIND, zlo=0.0, zhi=top, tilt=tilt)
+    plug = BaseBlock(name="base_slit", xlo=-w, xhi=w, part=SLIT)
+    return Walls(float(width), float(depth), (SidePlanes(name="walls", lo=-h, hi=h), left, right, plug),
+                 float(slit_width))
+
+
+def _check_size(width, depth, slit_width):
+    for name, value in (("width", width), ("depth", depth)):
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise InputError(f"container {name}: expected a positive number of d, got {value!r}")
+    if not 0 <= slit_width < width:
+        raise InputError(f"container slit_width: must be >= 0 and below the width {width}, got {slit_width!r}")
+
+
+def _face_top_inside(w: InclinedWall, half_width: float) -> float:
+    """The height where the wall's inner inclined face reaches a side wall (its top if it never does)."""
+    p = w.polygon()
+    inner = (p[1], p[2]) if abs(p[1][0]) < abs(p[0][0]) else (p[0], p[3])  # the face nearer the centre
+    (x0, z0), (x1, z1) = inner
+    target = half_width if x1 > x0 else -half_width
+    if x1 == x0:
+        return float(z1)
+    s = (target - x0) / (x1 - x0)
+    return float(z0 + min(max(s, 0.0), 1.0) * (z1 - z0))
+
+
+def _in_polygon(p: np.ndarray, x, z) -> np.ndarray:
+    """Inside (or on) the convex counter-clockwise polygon ``p``."""
+    inside = np.ones(np.broadcast(x, z).shape, bool)
+    for k in range(len(p)):
+        (ax, az), (bx, bz) = p[k], p[(k + 1) % len(p)]
+        inside &= (bx - ax) * (z - az) - (bz - az) * (x - ax) >= 0
+    return inside
+
+
+def _polygon_distance(p: np.ndarray, x, z) -> np.ndarray:
+    """Distance from (x, z) to the boundary of polygon ``p``."""
+    best = np.full(np.broadcast(x, z).shape, np.inf)
+    for k in range(len(p)):
+        (ax, az), (bx, bz) = p[k], p[(k + 1) % len(p)]
+        ex, ez = bx - ax, bz - az
+        s = np.clip(((x - ax) * ex + (z - az) * ez) / (ex * ex + ez * ez), 0.0, 1.0)
+        best = np.minimum(best, np.hypot(x - ax - s * ex, z - az - s * ez))
+    return best
 
 
 @dataclass(frozen=True)

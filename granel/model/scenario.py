@@ -29,7 +29,7 @@ from pathlib import Path
 
 from .contact_law import HookeanHistory
 from .flows import FLOW_PROTOCOLS
-from .geometry import Pusher, SlitSilo
+from .geometry import Pusher, SlitSilo, WedgeHopper
 from ..errors import InputError, MissingInputError
 
 _STUDY_LAW = HookeanHistory()
@@ -78,6 +78,8 @@ class Geometry:
     frozen_below, push_speed : the pushing flow: particles with centres
         below ``frozen_below`` are frozen; those with x > 0 move up at
         ``push_speed`` (d/tau).
+    hopper_angle : 0 (a silo with a flat base), or a wedge hopper's inclined walls' angle from vertical
+        (degrees): they converge on the slit (:func:`granel.model.geometry.WedgeHopper`).
     """
 
     width: float = 50.0
@@ -87,6 +89,7 @@ class Geometry:
     fill_top: float = 160.0
     frozen_below: float = 7.5
     push_speed: float = 0.2
+    hopper_angle: float = 0.0
 
     def validate(self):
         for name in ("width", "depth", "fill_top", "frozen_below", "push_speed"):
@@ -111,6 +114,11 @@ class Geometry:
                 raise ScenarioError(
                     f"geometry.{name}: must be at least 2 d (two particle diameters), got {getattr(self, name)!r}"
                 )
+        _positive("geometry", "hopper_angle", self.hopper_angle, allow_zero=True)
+        if self.hopper_angle and not (self.hopper_angle < 80 and self.orifice_width > 0):
+            raise ScenarioError(f"geometry.hopper_angle: a hopper's walls lie below 80 degrees from vertical and "
+                                f"converge on a slit (orifice_width > 0); got {self.hopper_angle!r} degrees and "
+                                f"a {self.orifice_width!r} d slit")
         settled = self.settled_height()
         if self.fill_top <= settled:
             raise ScenarioError(
@@ -119,8 +127,24 @@ class Geometry:
             )
 
     def settled_height(self, phi: float = 0.635) -> float:
-        """Expected height of the settled packing at packing fraction phi (d)."""
-        return self.n_particles * (math.pi / 6.0) / (phi * self.width * self.depth)
+        """Expected height of the settled packing at packing fraction phi (d) above the top of a hopper's
+        wedge (:meth:`wedge_top`; a silo's is its base)."""
+        if not self.hopper_angle:
+            return self.n_particles * (math.pi / 6.0) / (phi * self.width * self.depth)
+        volume = self.n_particles * (math.pi / 6.0) / phi - self.wedge_volume()
+        if volume <= 0:  # the packing stays within the wedge (a bound: the wedge's volume grows faster than z)
+            return self.wedge_top()
+        return self.wedge_top() + volume / (self.width * self.depth)
+
+    def wedge_top(self) -> float:
+        """Height (d) where a hopper's inclined walls meet the side walls; 0 without a hopper."""
+        if not self.hopper_angle:
+            return 0.0
+        return 0.5 * (self.width - self.orifice_width) / math.tan(math.radians(self.hopper_angle))
+
+    def wedge_volume(self) -> float:
+        """The space (d^3) between a hopper's inclined walls (0 without a hopper)."""
+        return 0.5 * (self.width + self.orifice_width) * self.wedge_top() * self.depth
 
 
 #: the range of every material parameter (and the particle mass): in granel's units the study's
@@ -344,9 +368,12 @@ class Scenario:
         return HookeanHistory(m.kn, m.kt, m.gamma_n, m.gamma_t, m.mu_particles, m.mu_walls)
 
     def container(self):
-        """The geometry as a :class:`granel.model.geometry.SlitSilo` (with its slit only for a flow that opens
-        one, :attr:`granel.model.flows.FlowProtocol.has_slit`)."""
+        """The geometry as a :class:`granel.model.geometry.Walls`: a :func:`~granel.model.geometry.SlitSilo`
+        (its slit only for a flow that opens one, :attr:`granel.model.flows.FlowProtocol.has_slit`), or with
+        ``geometry.hopper_angle`` a :func:`~granel.model.geometry.WedgeHopper`."""
         g = self.geometry
+        if g.hopper_angle > 0:
+            return WedgeHopper(g.width, g.depth, g.orifice_width, g.hopper_angle)
         return SlitSilo(g.width, g.depth, g.orifice_width if self.flow_protocol().has_slit else 0.0)
 
     def flow_protocol(self):

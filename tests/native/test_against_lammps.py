@@ -44,7 +44,7 @@ def _engines(x, v, omega):
     for engine in (LammpsEngine(), NativeEngine(threads=1)):
         engine.build(container, law, dt=1e-4, bottom=-10.0, top=60.0)
         engine.insert(x, v, omega, diameter=1.0, density=6.0 / np.pi)
-        engine.open_slit()
+        engine.remove_part("slit")
         out.append(engine)
     return out
 

@@ -20,7 +20,7 @@ def _engine(threads=1):
     engine.build(SlitSilo(width=10.0, depth=8.0, slit_width=6.0), HookeanHistory(), dt=1e-4, bottom=-10.0, top=60.0)
     engine.insert(frame.x, 2.0 * rng.standard_normal(frame.x.shape), rng.standard_normal(frame.x.shape),
                   diameter=1.0, density=6.0 / np.pi)
-    engine.open_slit()
+    engine.remove_part("slit")
     return engine
 
 

@@ -50,7 +50,7 @@ LISTS = '''
     e = NativeEngine(device="cpu", threads=1, skin=0.1)
     e.build(SlitSilo(width=10.0, depth=8.0, slit_width=6.0), HookeanHistory(), dt=1e-4, bottom=-10.0, top=30.0)
     e.insert(x, 0.2 * rng.standard_normal((70, 3)), rng.standard_normal((70, 3)), diameter=1.0, density=6.0 / np.pi)
-    e.open_slit()
+    e.remove_part("slit")
     e.advance(300)  # histories to carry over
     s = e.s
     s.x += rng.uniform(-0.06, 0.06, s.x.shape)  # moved: the next lists differ from these

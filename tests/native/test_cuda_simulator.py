@@ -40,7 +40,7 @@ CHILD = textwrap.dedent('''
         e = NativeEngine(device=device, threads=1, skin=0.02)
         e.build(SlitSilo(width=10.0, depth=8.0, slit_width=6.0), HookeanHistory(), dt=1e-4, bottom=-10.0, top=30.0)
         e.insert(x, v, w, diameter=1.0, density=6.0 / np.pi)
-        e.open_slit()
+        e.remove_part("slit")
         e.advance(20)
         e.freeze(Block(hi=(-3.0, 99.0, 0.8)))
         e.delete_below(cut)

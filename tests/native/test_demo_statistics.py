@@ -26,7 +26,7 @@ import pytest
 import granel
 from granel.study.analysis import steady_of
 from granel.measurement import CellGrid
-from granel.measurement.run import measure_run
+from granel.measurement import measure_run
 from granel.study.plans import FLOWS, PLANS, flow_scenario
 
 

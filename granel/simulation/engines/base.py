@@ -3,7 +3,7 @@
 An engine owns one simulation's state (particles, contact histories, walls,
 groups) and knows nothing of phases, schedules or files beyond its own
 checkpoint format: the driver decides when to fill, settle, restore
-friction, open the slit, push, delete, snapshot and checkpoint, and the
+friction, remove and restore a part of the container (the slit's plug), push, delete, snapshot and checkpoint, and the
 same driver runs every engine.
 
 Rules every engine follows (checked by ``tests/engines/``, the conformance
@@ -26,7 +26,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ...model.contact_law import HookeanHistory
-from ...model.geometry import Block, SlitSilo
+from ...model.geometry import Block, Walls
 from ...model.frame import Frame
 
 __all__ = ["Engine"]
@@ -41,17 +41,19 @@ class Engine(Protocol):
     #: True on the process that writes files (rank 0); always True for a single process
     is_root: bool
 
-    def build(self, container: SlitSilo, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
+    def build(self, container: Walls, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
               bottom: float = -10.0, top: float) -> None:
-        """Create an empty container between z = ``bottom`` and ``top`` with the contact law; the slit is closed."""
+        """Create an empty container between z = ``bottom`` and ``top`` with the contact law: every surface of
+        ``container`` a wall (:mod:`granel.model.geometry`; an engine refuses a kind it cannot build with an
+        :class:`~granel.errors.EngineError`), every part in place."""
 
-    def restore(self, path, container: SlitSilo, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
+    def restore(self, path, container: Walls, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
                 state: dict | None = None) -> None:
         """Continue from what :meth:`save` wrote to ``path``; ``state`` is what it returned (None: a packing)."""
 
     def save(self, path) -> dict:
         """Write the whole simulation state to ``path`` (atomically) and return a JSON-serialisable dict that
-        :meth:`restore` needs with it (friction, slit, groups, the largest id used)."""
+        :meth:`restore` needs with it (friction, removed parts, groups, the largest id used)."""
 
     def close(self) -> None:
         """Release the engine's resources; the instance cannot be used afterwards."""
@@ -105,13 +107,14 @@ class Engine(Protocol):
     def set_timestep(self, dt: float) -> None:
         """Integrate with the time step ``dt`` (tau) from now on (a fill may settle on a coarser one)."""
 
-    def open_slit(self) -> None:
-        """Remove the base under the slit of the container."""
+    def remove_part(self, part: str) -> None:
+        """Remove the walls of the container's part ``part`` (the slit's plug, ``"slit"``: the slit opens);
+        an :class:`~granel.errors.EngineError` if the container has no such part."""
 
-    def close_slit(self) -> int:
-        """Put the base back under the slit (arresting a drainage). Particles whose centres lie in the
-        opening below one radius above the base are deleted first (the wall would overlap them);
-        returns how many."""
+    def restore_part(self, part: str) -> int:
+        """Put the walls of part ``part`` back (the plug: arresting a drainage). Particles whose centres
+        lie in a restored piece of base or less than the largest radius above its top are deleted first
+        (the wall would overlap them); returns how many."""
 
     def stop_moving(self) -> None:
         """The rigidly moved particles stop and stay where they are (arresting a push)."""

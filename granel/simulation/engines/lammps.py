@@ -28,18 +28,17 @@ from pathlib import Path
 import numpy as np
 
 from ...model.contact_law import HookeanHistory
-from ...model.geometry import Block, SlitSilo
+from ...model.geometry import BaseBlock, Block, Walls
 from ...errors import EngineError, InputError
 from .lammps_extract import define_contact_computes, frame_from_lammps, snapshot_via_dumps
 from .lammps_input import (
-    SIDE_WALLS,
-    base_fix_ids,
     base_region_commands,
     block_region,
     box_commands,
     pair_commands,
     particle_commands,
     wall_commands,
+    wall_fix_ids,
 )
 from .lammps_library import lammps_versions, new_lammps
 
@@ -100,7 +99,7 @@ class LammpsEngine:
         )
         self.lmp.commands_list(base_region_commands(self.container))
 
-    def build(self, container: SlitSilo, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
+    def build(self, container: Walls, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
               bottom: float = -10.0, top: float) -> None:
         """An empty container (walls, base with its slit closed) with the contact law at its own friction."""
         self.container, self.law, self.dt, self.gravity = container, law, float(dt), float(gravity)
@@ -110,7 +109,7 @@ class LammpsEngine:
         self.state = self._initial_state()
         self._define_dynamics()
 
-    def restore(self, path, container: SlitSilo, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
+    def restore(self, path, container: Walls, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
                 state: dict | None = None) -> None:
         """Continue from a file written by :meth:`save` (or a settled packing), with the state it returned.
 
@@ -129,14 +128,14 @@ class LammpsEngine:
                 f"{container.width:g} x {container.depth:g} d"
             )
         self._settings(dt)
-        self.state = dict(state) if state else self._initial_state()
+        self.state = _removed_parts(dict(state)) if state else self._initial_state()
         self._max_id = max(int(self.state.get("max_id", 0)), self._tag_max())
         self._define_dynamics()
         self.lmp.command("run 0 post no")
 
     def _initial_state(self) -> dict:
         """The dynamics of a new container or a packing: the law's friction, the slit closed, nothing held."""
-        return {"mu_particles": self.law.mu_particles, "mu_walls": self.law.mu_walls, "slit_open": False, "groups": []}
+        return {"mu_particles": self.law.mu_particles, "mu_walls": self.law.mu_walls, "removed": [], "groups": []}
 
     def save(self, path) -> dict:
         """Write the whole state (LAMMPS restart file, atomically) and return what :meth:`restore` needs with it."""
@@ -165,7 +164,7 @@ class LammpsEngine:
         """(Re)define pair style, integrator, gravity, walls, freeze and move, in the order docs/lammps.md asks."""
         lmp, st = self.lmp, self.state
         lmp.commands_list(pair_commands(self.law, st["mu_particles"]))
-        fixes = ["integrate", "gravity", SIDE_WALLS, *base_fix_ids(self.container)]
+        fixes = ["integrate", "gravity", *wall_fix_ids(self.container)]
         fixes += [f"granel_{g['kind']}{k}" for k, g in enumerate(st["groups"])]
         for fid in fixes:
             if lmp.has_id("fix", fid):
@@ -178,7 +177,7 @@ class LammpsEngine:
         lmp.command(f"fix integrate {'granel_mobile' if held else 'all'} nve/sphere")
         if self.gravity:
             lmp.command(f"fix gravity all gravity {self.gravity!r} vector 0 0 -1")
-        lmp.commands_list(wall_commands(self.container, self.law, st["mu_walls"], slit_open=st["slit_open"]))
+        lmp.commands_list(wall_commands(self.container, self.law, st["mu_walls"], removed=st["removed"]))
         for k, g in enumerate(st["groups"]):  # after gravity and walls: a frozen particle feels nothing
             hold = self._hold_fix(k, g)
             if hold is not None:
@@ -199,35 +198,38 @@ class LammpsEngine:
         self.dt = dt
         self.lmp.command(f"timestep {dt!r}")
 
-    def open_slit(self) -> None:
-        if not self.container.has_slit:
-            raise EngineError("open_slit: this container's base has no slit (slit_width = 0)")
-        if not self.state["slit_open"]:
-            self.lmp.command("unfix base_slit")
-            self.state["slit_open"] = True
+    def remove_part(self, part: str) -> None:
+        self.container.check_part(part, "remove_part")
+        if part not in self.state["removed"]:
+            for w in self.container.of_part(part):
+                self.lmp.command(f"unfix {w.name}")
+            self.state["removed"] = [*self.state["removed"], part]
 
-    def close_slit(self) -> int:
-        if not self.container.has_slit:
-            raise EngineError("close_slit: this container's base has no slit (slit_width = 0)")
-        if not self.state["slit_open"]:
+    def restore_part(self, part: str) -> int:
+        self.container.check_part(part, "restore_part")
+        if part not in self.state["removed"]:
             return 0
         from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR  # noqa: PLC0415
 
         n_before = self.n_particles()
-        w = 0.5 * self.container.slit_width
         if not self.lmp.has_id("compute", "granel_rmax"):
             self.lmp.command("variable granel_radius atom radius")
             self.lmp.command("compute granel_rmax all reduce max v_granel_radius")
         r_max = float(self.lmp.extract_compute("granel_rmax", LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR))
-        if self.lmp.has_id("region", "granel_plug"):
-            self.lmp.command("region granel_plug delete")
-        self.lmp.command(block_region("granel_plug", Block((-w, -math.inf, -math.inf), (w, math.inf, r_max))))
-        self.lmp.command("delete_atoms region granel_plug compress no")
-        # only the slit's wall is added (redefining the others would drop their shear histories); the
+        for w in self.container.of_part(part):
+            if not isinstance(w, BaseBlock):
+                raise EngineError(f"restore_part: only pieces of base can be put back, not the {w.kind} {w.name}")
+            if self.lmp.has_id("region", "granel_plug"):
+                self.lmp.command("region granel_plug delete")
+            self.lmp.command(block_region("granel_plug", Block((w.xlo, -math.inf, -math.inf),
+                                                               (w.xhi, math.inf, w.ztop + r_max))))
+            self.lmp.command("delete_atoms region granel_plug compress no")
+        # only the part's walls are added (redefining the others would drop their shear histories); the
         # freeze and move fixes are redefined after it, so that held particles still feel nothing
+        names = {w.name for w in self.container.of_part(part)}
         self.lmp.commands_list([c for c in wall_commands(self.container, self.law, self.state["mu_walls"])
-                                if c.startswith("fix base_slit ")])
-        self.state["slit_open"] = False
+                                if c.split()[1] in names])
+        self.state["removed"] = [p for p in self.state["removed"] if p != part]
         for k, g in enumerate(self.state["groups"]):
             hold = self._hold_fix(k, g)
             if hold is not None:
@@ -448,7 +450,7 @@ class LammpsEngine:
     # ------------------------------------------------------------------ output
 
     def wall_fix_ids(self) -> list[str]:
-        return [SIDE_WALLS] + base_fix_ids(self.container, self.state["slit_open"])
+        return wall_fix_ids(self.container, self.state["removed"])
 
     def positions(self) -> np.ndarray:
         """Every particle's centre on every rank (LAMMPS's gather_atoms, ordered by id), y wrapped into the
@@ -470,3 +472,10 @@ class LammpsEngine:
                                      wall_fixes=walls)
         folder = self._dump_dir if self.is_root else Path("granel-unused")
         return snapshot_via_dumps(self.lmp, time, folder, walls, contacts)
+
+
+def _removed_parts(state: dict) -> dict:
+    """An engine state with its removed parts (a state of an older granel says ``slit_open`` instead)."""
+    if "removed" not in state:
+        state["removed"] = ["slit"] if state.pop("slit_open", False) else []
+    return state

@@ -1,7 +1,7 @@
 """Every LAMMPS command granel issues for the model and the geometry, in one place.
 
 The contact law (:class:`granel.model.contact_law.HookeanHistory`), the container
-(:class:`granel.model.geometry.SlitSilo`) and blocks of space
+(:class:`granel.model.geometry.Walls`: its typed surfaces) and blocks of space
 (:class:`granel.model.geometry.Block`) become LAMMPS input here, as lists of
 command strings; :class:`granel.simulation.engines.lammps.LammpsEngine` and the tests
 that drive LAMMPS directly build their input from these functions and
@@ -13,10 +13,12 @@ docs/lammps.md:
 * walls: the ``granular`` form, ``fix wall/gran granular hooke kn gamma_n
   tangential linear_history kt xgamma_t mu damping mass_velocity`` (the
   classic ``hooke/history`` wall form is wrong in this release);
-* a base with a slit: three block regions with ``side out`` (left of the
-  slit, the slit, right of it), one ``fix wall/gran/region`` each, so that
-  the slit opens by ``unfix`` of the middle piece (``fix wall/gran`` refuses
-  dynamic groups); a base without a slit is one ``zplane`` wall;
+* the container's surfaces, one fix each named after the surface: side
+  planes an ``xplane`` wall, a flat base a ``zplane`` wall, solid pieces
+  (a slit's base pieces: blocks; inclined walls: prisms with xz tilt) a
+  region with ``side out`` and ``fix wall/gran/region``, so that a removable
+  part (the slit's plug) goes by ``unfix`` of its fix (``fix wall/gran``
+  refuses dynamic groups);
 * fixes in the order gravity, walls, then freeze (a frozen particle must
   not feel the walls).
 
@@ -28,7 +30,9 @@ from __future__ import annotations
 import math
 
 from ...model.contact_law import HookeanHistory
-from ...model.geometry import Block, SlitSilo
+from ...errors import EngineError
+from ...files.lammps_convert import CONTACT_COLUMNS
+from ...model.geometry import SLIT, BaseBlock, Block, FlatBase, InclinedWall, SidePlanes, Walls
 
 __all__ = [
     "BASE_PIECES",
@@ -42,6 +46,7 @@ __all__ = [
     "pair_commands",
     "particle_commands",
     "wall_commands",
+    "wall_fix_ids",
     "wall_law",
 ]
 
@@ -49,8 +54,6 @@ __all__ = [
 SIDE_WALLS = "walls"
 #: IDs of the base's pieces when it has a slit (left, slit, right); regions and fixes share them.
 BASE_PIECES = ("base_left", "base_slit", "base_right")
-#: Columns of the ``compute pair/local`` the frame converter reads, in order.
-CONTACT_COLUMNS = ("p1", "p2", "p3", "fx", "fy", "fz", "dist")
 
 
 def _num(value: float) -> str:
@@ -61,7 +64,7 @@ def _num(value: float) -> str:
     return repr(value)
 
 
-def box_commands(container: SlitSilo, bottom: float, top: float) -> list[str]:
+def box_commands(container: Walls, bottom: float, top: float) -> list[str]:
     """Units, atom style and the simulation box: walls' x range, periodic y, z from ``bottom`` to ``top``.
 
     ``boundary f p fm``: the top grows if a particle rises above it.
@@ -106,41 +109,57 @@ def wall_law(law: HookeanHistory, mu_walls: float | None = None) -> str:
     )
 
 
-def base_fix_ids(container: SlitSilo, slit_open: bool = False) -> list[str]:
-    """IDs of the base's wall fixes: the three pieces (two once the slit is open), or one plane."""
-    if not container.has_slit:
-        return ["base"]
-    return [p for p in BASE_PIECES if not (slit_open and p == "base_slit")]
+def wall_fix_ids(container: Walls, removed=()) -> list[str]:
+    """IDs of the container's wall fixes (one per surface, its name) without those of the ``removed`` parts."""
+    return [w.name for w in container.surfaces if w.part not in removed]
 
 
-def base_region_commands(container: SlitSilo) -> list[str]:
-    """Regions of the base's pieces (only for a base with a slit): blocks below z = 0 with ``side out``."""
-    if not container.has_slit:
-        return []
-    w = 0.5 * container.slit_width
-    inf = math.inf
-    pieces = {
-        "base_left": Block((-inf, -inf, -inf), (-w, inf, 0.0)),
-        "base_slit": Block((-w, -inf, -inf), (w, inf, 0.0)),
-        "base_right": Block((w, -inf, -inf), (inf, inf, 0.0)),
-    }
-    return [block_region(pid, pieces[pid], side="out") for pid in BASE_PIECES]
+def base_fix_ids(container: Walls, slit_open: bool = False) -> list[str]:
+    """IDs of the base's wall fixes: every surface but the side walls (the slit's plug left out once open)."""
+    return wall_fix_ids(container, (SLIT,) if slit_open else ())[1:]
 
 
-def wall_commands(container: SlitSilo, law: HookeanHistory, mu_walls: float | None = None,
-                  slit_open: bool = False, contacts: bool = True) -> list[str]:
-    """The side walls and the base as wall fixes (``contacts``: with the per-atom arrays granel reads).
+def _region(w, depth: float) -> str | None:
+    """The ``region`` command of a solid surface (``side out``), None for a plane."""
+    if isinstance(w, BaseBlock):
+        return block_region(w.name, Block((w.xlo, -math.inf, -math.inf), (w.xhi, math.inf, w.ztop)), side="out")
+    if isinstance(w, InclinedWall):
+        # y bounded (with INF the prism's face normals overflow to 0): one period beyond the box on each
+        # side, farther than any particle's reach, so only the xz faces, edges and corners are touched
+        return (f"region {w.name} prism {_num(w.xlo)} {_num(w.xhi)} {_num(-depth)} {_num(2.0 * depth)} "
+                f"{_num(w.zlo)} {_num(w.zhi)} 0.0 {_num(w.tilt)} 0.0 side out units box")
+    return None
+
+
+def base_region_commands(container: Walls) -> list[str]:
+    """Regions of the container's solid walls (blocks and prisms, ``side out``); issue them once."""
+    return [r for r in (_region(w, container.depth) for w in container.surfaces) if r is not None]
+
+
+def wall_commands(container: Walls, law: HookeanHistory, mu_walls: float | None = None,
+                  slit_open: bool = False, contacts: bool = True, removed=()) -> list[str]:
+    """Every surface of the container as a wall fix (``contacts``: with the per-atom arrays granel reads),
+    without those of the ``removed`` parts (``slit_open``: the slit's plug). The one place that maps
+    surface kinds to LAMMPS walls (with :func:`_region`).
 
     Issue :func:`base_region_commands` once before the first call.
     """
     model = wall_law(law, mu_walls)
     tail = " contacts" if contacts else ""
-    h = container.half_width
-    cmds = [f"fix {SIDE_WALLS} all wall/gran {model} xplane {_num(-h)} {_num(h)}{tail}"]
-    if container.has_slit:
-        cmds += [f"fix {p} all wall/gran/region {model} region {p}{tail}" for p in base_fix_ids(container, slit_open)]
-    else:
-        cmds.append(f"fix base all wall/gran {model} zplane 0.0 NULL{tail}")
+    gone = set(removed) | ({SLIT} if slit_open else set())
+    cmds = []
+    for w in container.surfaces:
+        if w.part in gone:
+            continue
+        if isinstance(w, SidePlanes):
+            cmds.append(f"fix {w.name} all wall/gran {model} xplane {_num(w.lo)} {_num(w.hi)}{tail}")
+        elif isinstance(w, FlatBase):
+            cmds.append(f"fix {w.name} all wall/gran {model} zplane {_num(w.z)} NULL{tail}")
+        elif isinstance(w, (BaseBlock, InclinedWall)):
+            cmds.append(f"fix {w.name} all wall/gran/region {model} region {w.name}{tail}")
+        else:
+            raise EngineError(f"the LAMMPS engine builds no {w.kind} wall yet ({w.name}); its walls are "
+                              "planes, blocks and inclined walls (prisms)")
     return cmds
 
 

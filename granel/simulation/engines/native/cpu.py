@@ -13,10 +13,11 @@ does not touch, so pass 2 reads each partner's pairs as one contiguous run:
 subtracting a zero leaves a sum bitwise as it was, so this is the same result
 as skipping the pairs apart (8 % of an evaluation, measured).
 
-Wall slots (per particle, ``wall_slot``): 0 the side walls (``xplane``: the
-nearer one acts), then the base: one ``zplane`` at z = 0 (no slit), or the
-block pieces left of the slit, the slit, right of it (each a ``block`` region
-with ``side out``, below z = 0; ``wall_active`` switches one on and off).
+Wall slots (per particle): one per surface of the container, in its order
+(the wall table, :mod:`.walls`: slot 0 the side walls, ``xplane``, the nearer
+one acts; then the base's pieces, ``zplane`` or ``block`` regions with ``side
+out``, and inclined walls, ``prism`` regions; ``wall_active`` switches a
+removed part's slots off).
 Particle kinds: 0 integrated, 1 frozen (forces zeroed, not moved; partners
 see its partner's mass as the effective mass), 2 moved rigidly at its
 group's velocity.
@@ -148,8 +149,7 @@ def gather_forces(x, v, omega, radius, mass, kind, rev_start, pforce, ptorque, w
     """Pass 2: each particle adds the pairs it is the partner of (-F; torque -R t, pass 1's slots
     ``rev_start[i]`` to ``rev_start[i + 1]``, zero for a pair apart) to pass 1's sum, then
     gravity and its walls, in a fixed order (no two threads add to one particle). ``wall_geom``
-    (n_walls, 5): slot 0 the side planes (lo, hi); then a plane (kind 0, z) or blocks (kind 1, xlo,
-    xhi, zlo, zhi). Each wall
+    (n_walls, 6): one row per surface, (kind, a, b, c, d, e) as :mod:`.walls` writes them. Each wall
     contact's force is kept in ``wforce``/``wtouch``; a frozen particle's force and torque are zeroed.
 
     ``integrate`` 1: then the particle's final half kick of this step; 2: that, and the next step's half
@@ -182,8 +182,8 @@ def gather_forces(x, v, omega, radius, mass, kind, rev_start, pforce, ptorque, w
             wy = 0.0
             wz = 0.0
             if wall_active[w]:
-                touching, dx, dy, dz, r = wall_gap(w, wall_geom[w, 0], wall_geom[w, 1], wall_geom[w, 2],
-                                                   wall_geom[w, 3], wall_geom[w, 4], xi0, xi1, xi2, radi)
+                touching, dx, dy, dz, r = wall_gap(wall_geom[w, 0], wall_geom[w, 1], wall_geom[w, 2], wall_geom[w, 3],
+                                                   wall_geom[w, 4], wall_geom[w, 5], xi0, xi1, xi2, radi)
             if touching:
                 wx, wy, wz, wtx, wty, wtz, h1, h2, h3 = wall_contact(
                     dx, dy, dz, r, v[i, 0], v[i, 1], v[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],

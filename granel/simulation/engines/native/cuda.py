@@ -171,8 +171,8 @@ def _gather_kernel(x, v, omega, radius, mass, kind, rev_start, rev_pair, pforce,
         dz = 0.0
         r = 0.0
         if wall_active[w]:
-            touching, dx, dy, dz, r = wall_gap(w, wall_geom[w, 0], wall_geom[w, 1], wall_geom[w, 2], wall_geom[w, 3],
-                                               wall_geom[w, 4], x[i, 0], x[i, 1], x[i, 2], radi)
+            touching, dx, dy, dz, r = wall_gap(wall_geom[w, 0], wall_geom[w, 1], wall_geom[w, 2], wall_geom[w, 3],
+                                               wall_geom[w, 4], wall_geom[w, 5], x[i, 0], x[i, 1], x[i, 2], radi)
         if touching:
             wx, wy, wz, wtx, wty, wtz, h1, h2, h3 = wall_contact(
                 dx, dy, dz, r, v[i, 0], v[i, 1], v[i, 2], omega[i, 0], omega[i, 1], omega[i, 2],

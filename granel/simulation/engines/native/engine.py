@@ -31,10 +31,11 @@ from pathlib import Path
 import numpy as np
 
 from ....model.contact_law import HookeanHistory
-from ....model.geometry import Block, SlitSilo
+from ....model.geometry import BaseBlock, Block, Walls
 from ....errors import EngineError, InputError
 from ....model.frame import Box, Contacts, Frame
 from .state import FROZEN, LISTS, MOBILE, MOVING, PER_PARTICLE, State
+from .walls import check_buildable, wall_table
 
 __all__ = ["NativeEngine"]
 
@@ -83,39 +84,31 @@ class NativeEngine:
 
     # ------------------------------------------------------------------ set-up
 
-    def _configure(self, container: SlitSilo, law: HookeanHistory, dt: float, gravity: float):
+    def _configure(self, container: Walls, law: HookeanHistory, dt: float, gravity: float):
         self.container, self.law, self.dt, self.gravity = container, law, float(dt), float(gravity)
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise InputError(f"native engine: dt must be a positive number of tau, got {dt!r}")
-        self.n_walls = 4 if container.has_slit else 2
+        check_buildable(container)
+        self.n_walls = len(container.surfaces)
 
     def _geometry(self):
-        """Wall table and parameters of the state from the container, the law and the friction now."""
+        """Wall table (:func:`.walls.wall_table`) and parameters of the state from the container, the
+        removed parts, the law and the friction now."""
         s, c = self.s, self.container
-        h, w = c.half_width, 0.5 * c.slit_width
-        inf = math.inf
-        s.wall_geom[0] = (0.0, -h, h, 0.0, 0.0)
-        if c.has_slit:
-            s.wall_geom[1] = (1.0, -inf, -w, -inf, 0.0)
-            s.wall_geom[2] = (1.0, -w, w, -inf, 0.0)
-            s.wall_geom[3] = (1.0, w, inf, -inf, 0.0)
-            s.wall_active[:] = (True, True, not self.slit_open, True)
-        else:
-            s.wall_geom[1] = (0.0, 0.0, 0.0, 0.0, 0.0)
-            s.wall_active[:] = True
+        s.wall_geom[:], s.wall_active[:] = wall_table(c, self.removed)
         law = self.law
         s.params[:] = (law.kn, law.kt, law.gamma_n, law.gamma_t, self.mu_particles, self.mu_walls,
                        law.wall_damping_ratio, self.dt, self.gravity, c.depth)
         s.skin, s.dt = self.skin, self.dt
         self._stale = True
 
-    def build(self, container: SlitSilo, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
+    def build(self, container: Walls, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
               bottom: float = -10.0, top: float) -> None:
         """An empty container with the law at its own friction, the slit closed."""
         self._configure(container, law, dt, gravity)
         self.bottom, self.top = float(bottom), float(top)
         self.s = State(self.n_walls)
-        self.mu_particles, self.mu_walls, self.slit_open = law.mu_particles, law.mu_walls, False
+        self.mu_particles, self.mu_walls, self.removed = law.mu_particles, law.mu_walls, []
         self._step, self._max_id = 0, 0
         self._geometry()
         self._k.upload(self.s)
@@ -129,19 +122,19 @@ class NativeEngine:
         arrays["pforce"], arrays["ptorque"] = self._k.pair_forces_in_pair_order(s)  # on disk: indexed by pair
         meta = {"format": _FORMAT, "step": self._step, "max_id": self._max_id, "stale": self._stale,
                 "lists_stale": self._lists_stale, "mu_particles": self.mu_particles,
-                "mu_walls": self.mu_walls, "slit_open": self.slit_open, "width": self.container.width,
+                "mu_walls": self.mu_walls, "removed": list(self.removed), "width": self.container.width,
                 "depth": self.container.depth, "slit_width": self.container.slit_width, "device": self.device,
-                "bottom": self.bottom, "top": self.top}
+                "bottom": self.bottom, "top": self.top, "walls": [w.name for w in self.container.surfaces]}
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as fh:
             np.savez(fh, meta=np.array(repr(meta)), **arrays)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-        return {"mu_particles": self.mu_particles, "mu_walls": self.mu_walls, "slit_open": self.slit_open,
+        return {"mu_particles": self.mu_particles, "mu_walls": self.mu_walls, "removed": list(self.removed),
                 "max_id": self._max_id}
 
-    def restore(self, path, container: SlitSilo, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
+    def restore(self, path, container: Walls, law: HookeanHistory, *, dt: float, gravity: float = 1.0,
                 state: dict | None = None) -> None:
         """Continue from :meth:`save`'s file. ``state`` None: a packing (the law's friction, slit closed,
         nothing held); otherwise exactly where it was saved."""
@@ -153,25 +146,28 @@ class NativeEngine:
                               f"{container.width:g} x {container.depth:g} d")
         self._configure(container, law, dt, gravity)
         self.bottom, self.top = float(meta.get("bottom", -10.0)), float(meta.get("top", 0.0))
-        saved_walls = 4 if meta["slit_width"] > 0 else 2
+        saved_walls = _saved_wall_names(meta)
+        names = [w.name for w in container.surfaces]
         self.s = s = State(self.n_walls)
         for name, value in arrays.items():
             setattr(s, name, np.ascontiguousarray(value))
-        if saved_walls != self.n_walls:  # a packing made with another base: the base's histories restart
+        if saved_walls != names:  # a packing made with another base: the other walls' histories restart
             for name, dtype in (("whist", float), ("wforce", float), ("wtouch", np.bool_)):
                 old = getattr(s, name)
                 new = np.zeros((s.n, self.n_walls) + old.shape[2:], dtype)
-                new[:, 0] = old[:, 0]
+                for k, wall in enumerate(names):
+                    if wall in saved_walls:
+                        new[:, k] = old[:, saved_walls.index(wall)]
                 setattr(s, name, new)
         self._step, self._max_id = int(meta["step"]), int(meta["max_id"])
-        self._lists_stale = bool(meta["lists_stale"]) or saved_walls != self.n_walls
+        self._lists_stale = bool(meta["lists_stale"]) or saved_walls != names
         if state is None:
-            self.mu_particles, self.mu_walls, self.slit_open = law.mu_particles, law.mu_walls, False
+            self.mu_particles, self.mu_walls, self.removed = law.mu_particles, law.mu_walls, []
             s.kind[:] = MOBILE
             s.vhold[:] = 0.0
         else:
             self.mu_particles, self.mu_walls = float(state["mu_particles"]), float(state["mu_walls"])
-            self.slit_open = bool(state["slit_open"])
+            self.removed = list(state["removed"]) if "removed" in state else (["slit"] if state["slit_open"] else [])
             self._max_id = max(self._max_id, int(state.get("max_id", 0)))
         self._geometry()  # marks the forces stale: right for a packing, whose friction may have changed
         if state is not None:
@@ -279,28 +275,33 @@ class NativeEngine:
         self._geometry()
         self._changed()
 
-    def open_slit(self) -> None:
-        if not self.container.has_slit:
-            raise EngineError("open_slit: this container's base has no slit (slit_width = 0)")
-        if not self.slit_open:
+    def _slots(self, part: str) -> list[int]:
+        return [k for k, w in enumerate(self.container.surfaces) if w.part == part]
+
+    def remove_part(self, part: str) -> None:
+        self.container.check_part(part, "remove_part")
+        if part not in self.removed:
             self._k.download(self.s)
-            self.slit_open = True
-            self.s.whist[:, 2] = 0.0
+            self.removed = [*self.removed, part]
+            self.s.whist[:, self._slots(part)] = 0.0
             self._geometry()
             self._changed()
 
-    def close_slit(self) -> int:
-        if not self.container.has_slit:
-            raise EngineError("close_slit: this container's base has no slit (slit_width = 0)")
-        if not self.slit_open:
+    def restore_part(self, part: str) -> int:
+        self.container.check_part(part, "restore_part")
+        if part not in self.removed:
             return 0
         self._k.download(self.s)
-        s, w = self.s, 0.5 * self.container.slit_width
+        s = self.s
         r_max = float(s.radius.max()) if s.n else 0.0
-        plug = (np.abs(s.x[:, 0]) <= w) & (s.x[:, 2] <= r_max)
-        gone = self._keep(np.flatnonzero(~plug))
-        self.slit_open = False
-        self.s.whist[:, 2] = 0.0
+        inside = np.zeros(s.n, bool)
+        for w in self.container.of_part(part):
+            if not isinstance(w, BaseBlock):
+                raise EngineError(f"restore_part: only pieces of base can be put back, not the {w.kind} {w.name}")
+            inside |= (s.x[:, 0] >= w.xlo) & (s.x[:, 0] <= w.xhi) & (s.x[:, 2] <= w.ztop + r_max)
+        gone = self._keep(np.flatnonzero(~inside))
+        self.removed = [p for p in self.removed if p != part]
+        self.s.whist[:, self._slots(part)] = 0.0
         self._geometry()
         self._changed()
         return gone
@@ -438,9 +439,16 @@ class NativeEngine:
         for w in range(self.n_walls):
             rows = np.flatnonzero(s.wtouch[:, w])
             g = s.wall_geom[w]
-            gaps = [wall_gap(w, *g, *x[i], s.radius[i])[1:4] for i in rows]
+            gaps = [wall_gap(*g, *x[i], s.radius[i])[1:4] for i in rows]
             ci.append(rows)
             cj.append(np.full(len(rows), -1, np.int64))
             cp.append(x[rows] - np.asarray(gaps, dtype=np.float64).reshape(-1, 3))
             cf.append(s.wforce[rows, w])
         return Contacts(np.concatenate(ci), np.concatenate(cj), np.concatenate(cp), np.concatenate(cf))
+
+
+def _saved_wall_names(meta: dict) -> list[str]:
+    """The walls of a saved state, by name (an older granel's: from its slit width)."""
+    if "walls" in meta:
+        return list(meta["walls"])
+    return ["walls", "base_left", "base_slit", "base_right"] if meta["slit_width"] > 0 else ["walls", "base"]

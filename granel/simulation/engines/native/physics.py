@@ -1,7 +1,7 @@
 """The native engine's physics, written once as scalar functions (compiled for the CPU and for CUDA).
 
 Each function takes and returns plain floats (tuples of them) and calls no
-other function but ``math``'s, so that the same source compiles with
+other function but ``math``'s (and :func:`wall_gap` :func:`prism_gap`, compiled with it), so that the same source compiles with
 ``numba.njit`` (:mod:`.cpu`) and as a CUDA device function (:mod:`.cuda`):
 :func:`compiled` compiles them for a target. Only the loops that map them
 over particles and pairs differ between the targets. The formulas are LAMMPS
@@ -16,8 +16,9 @@ operations, so that the two engines agree to round-off from the same state:
   tangent plane keeping its length, then incremented; the effective mass is
   the particle's);
 * :func:`wall_gap`: the contact geometry of LAMMPS's ``xplane``/``zplane``
-  walls (only the nearer of two planes acts) and of a ``block`` region with
-  ``side out`` (the nearest point of the block: a face, an edge or a corner);
+  walls (only the nearer of two planes acts), of a ``block`` region with
+  ``side out`` (the nearest point of the block: a face, an edge or a corner)
+  and of a ``prism`` region with ``side out`` (:func:`prism_gap`, an inclined wall);
 * :func:`minimum_image`: the periodic separation along y;
 * :func:`nve_sphere`: ``fix nve/sphere``'s half kicks and drift.
 
@@ -184,18 +185,20 @@ def wall_contact(dx, dy, dz, r, v1, v2, v3, o1, o2, o3, radi, meff, h1, h2, h3,
     return fx, fy, fz, tx, ty, tz, h1, h2, h3
 
 
-def wall_gap(w, kind, a, b, zlo, zhi, x, y, z, radius):
-    """Contact geometry of particle (x, y, z) with slot ``w`` of the wall table:
+def wall_gap(kind, a, b, c, d, e, x, y, z, radius):
+    """Contact geometry of particle (x, y, z) with one row ``(kind, a, b, c, d, e)`` of the wall table
+    (:mod:`.walls`):
 
-    * slot 0: the side planes x = a and x = b (``xplane a b``: only the nearer plane acts);
+    * ``kind`` 2: the side planes x = a and x = b (``xplane a b``: only the nearer plane acts);
     * ``kind`` 0: the plane z = a, particles above it (``zplane a NULL``, the base without a slit);
-    * ``kind`` 1: the block a <= x <= b, zlo <= z <= zhi, unbounded in y, with ``side out`` (a piece of
+    * ``kind`` 1: the block a <= x <= b, c <= z <= d, unbounded in y, with ``side out`` (a piece of
       the base): the nearest point of the block, on a face, an edge or a corner (region_block.cpp); a
-      point inside or on the block gets no contact.
+      point inside or on the block gets no contact;
+    * ``kind`` 3: the prism (:func:`prism_gap`): an inclined wall.
 
     Returns ``(touching, dx, dy, dz, r)``: d = the centre minus the touching point, r = |d|.
     """
-    if w == 0:
+    if kind == 2.0:
         del1 = x - a
         del2 = b - x
         dx = del1 if del1 < del2 else -del2
@@ -203,14 +206,70 @@ def wall_gap(w, kind, a, b, zlo, zhi, x, y, z, radius):
     if kind == 0.0:
         dz = z - a
         return dz * dz < radius * radius, 0.0, 0.0, dz, math.fabs(dz)
-    if z - zhi >= radius:  # above the block's top by a radius: no contact
+    if kind == 3.0:
+        return prism_gap(a, b, c, d, e, x, z, radius)
+    if z - d >= radius:  # above the block's top by a radius: no contact
         return False, 0.0, 0.0, 0.0, 0.0
-    if a <= x <= b and zlo <= z <= zhi:
+    if a <= x <= b and c <= z <= d:
         return False, 0.0, 0.0, 0.0, 0.0
     px = a if x < a else (b if x > b else x)
-    pz = zlo if z < zlo else (zhi if z > zhi else z)
+    pz = c if z < c else (d if z > d else z)
     dx = x - px
     dz = z - pz
+    r = math.sqrt(dx * dx + dz * dz)
+    return r < radius, dx, 0.0, dz, r
+
+
+def prism_gap(xlo, xhi, zlo, zhi, tilt, x, z, radius):
+    """Contact with the solid parallelogram in xz with corners (xlo, zlo), (xhi, zlo), (xhi + tilt, zhi),
+    (xlo + tilt, zhi), unbounded in y, ``side out``: LAMMPS's ``region prism xlo xhi ylo yhi zlo zhi 0
+    tilt 0 side out`` (region_prism.cpp ``surface_exterior``) with its y faces beyond reach.
+
+    As LAMMPS: no contact where the centre lies a radius or more outside one face's plane, or strictly
+    inside every face (inside the solid); else the nearest point of the surface: for each face, in
+    LAMMPS's order (bottom, top, the xlo face, the xhi face), the centre projected onto the face's plane
+    (x - (x - corner).n n, n the unit inward normal) where that lies on the face, otherwise the face's
+    nearer corner; the nearest of them (the first of equals). Returns ``(touching, dx, dy, dz, r)``.
+    """
+    hz = zhi - zlo
+    norm = math.sqrt(hz * hz + tilt * tilt)
+    nx = hz / norm  # the xlo face's inward unit normal (nx, nz); the xhi face's is its negative
+    nz = -tilt / norm
+    d_bot = z - zlo
+    d_top = zhi - z
+    d_lo = (x - xlo) * nx + (z - zlo) * nz
+    d_hi = -((x - xhi) * nx + (z - zlo) * nz)
+    if d_bot <= -radius or d_top <= -radius or d_lo <= -radius or d_hi <= -radius:
+        return False, 0.0, 0.0, 0.0, 0.0
+    if d_bot > 0.0 and d_top > 0.0 and d_lo > 0.0 and d_hi > 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0
+    best = 1.0e300
+    bx = 0.0
+    bz = 0.0
+    for face in range(4):
+        if face == 0:  # bottom: (xlo, zlo) -> (xhi, zlo), inward normal +z
+            ax, az, ex, ez, fx, fz = xlo, zlo, xhi - xlo, 0.0, 0.0, 1.0
+        elif face == 1:  # top: (xlo + tilt, zhi) -> (xhi + tilt, zhi), inward normal -z
+            ax, az, ex, ez, fx, fz = xlo + tilt, zhi, xhi - xlo, 0.0, 0.0, -1.0
+        elif face == 2:  # the xlo face: (xlo, zlo) -> (xlo + tilt, zhi)
+            ax, az, ex, ez, fx, fz = xlo, zlo, tilt, hz, nx, nz
+        else:  # the xhi face: (xhi, zlo) -> (xhi + tilt, zhi)
+            ax, az, ex, ez, fx, fz = xhi, zlo, tilt, hz, -nx, -nz
+        dot = (x - ax) * fx + (z - az) * fz
+        qx = x - dot * fx
+        qz = z - dot * fz
+        s = ((qx - ax) * ex + (qz - az) * ez) / (ex * ex + ez * ez)
+        if s <= 0.0:
+            qx, qz = ax, az
+        elif s >= 1.0:
+            qx, qz = ax + ex, az + ez
+        rsq = (x - qx) * (x - qx) + (z - qz) * (z - qz)
+        if rsq < best:
+            best = rsq
+            bx = qx
+            bz = qz
+    dx = x - bx
+    dz = z - bz
     r = math.sqrt(dx * dx + dz * dz)
     return r < radius, dx, 0.0, dz, r
 
@@ -244,5 +303,10 @@ def compiled(jit):
     """The physics compiled by ``jit`` (``numba.njit(...)`` or ``numba.cuda.jit(device=True)``), as a namespace."""
     from types import SimpleNamespace  # noqa: PLC0415
 
-    return SimpleNamespace(pair_contact=jit(pair_contact), wall_contact=jit(wall_contact), wall_gap=jit(wall_gap),
-                           minimum_image=jit(minimum_image), nve_sphere=jit(nve_sphere))
+    # wall_gap calls prism_gap: compile it first and let wall_gap see the compiled one (a CUDA device function
+    # may call only device functions)
+    prism = jit(prism_gap)
+    scope = dict(wall_gap.__globals__, prism_gap=prism)
+    gap = type(wall_gap)(wall_gap.__code__, scope, wall_gap.__name__, wall_gap.__defaults__, wall_gap.__closure__)
+    return SimpleNamespace(pair_contact=jit(pair_contact), wall_contact=jit(wall_contact), wall_gap=jit(gap),
+                           prism_gap=prism, minimum_image=jit(minimum_image), nve_sphere=jit(nve_sphere))

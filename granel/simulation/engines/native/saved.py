@@ -34,7 +34,7 @@ SCHEMA = {
     "list_ids": ("int64", ("m",)), "x_built": ("float64", ("n", 3)),
 }
 _META = {"format": str, "step": int, "max_id": int, "stale": bool, "lists_stale": bool, "mu_particles": float,
-         "mu_walls": float, "slit_open": bool, "width": float, "depth": float, "slit_width": float}
+         "mu_walls": float, "width": float, "depth": float, "slit_width": float}
 
 
 def read_saved_state(path, expected_format: str) -> tuple[dict, dict[str, np.ndarray]]:

@@ -44,7 +44,7 @@ class State:
         self.list_ids = np.zeros(0, np.int64)
         self.x_built = z3.copy()
         self.params = np.zeros(10)
-        self.wall_geom = np.zeros((n_walls, 5))
+        self.wall_geom = np.zeros((n_walls, 6))  # granel.simulation.engines.native.walls
         self.wall_active = np.zeros(n_walls, np.bool_)
         self.skin = 0.2
         self.dt = 1e-4

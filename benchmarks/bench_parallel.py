@@ -22,7 +22,7 @@ from synthetic import synthetic_silo_frame  # noqa: E402
 
 import granel  # noqa: E402
 from granel.measurement.threads import available_cores  # noqa: E402
-from granel.measurement.run import measure_run  # noqa: E402
+from granel.measurement import measure_run  # noqa: E402
 from granel.files.runfile import RunWriter  # noqa: E402
 
 

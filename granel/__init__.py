@@ -10,8 +10,7 @@ from .model.frame import Box, Contacts, Frame, FrameError
 from .measurement import CellGrid, Measurement, coaxiality, coaxiality_vs_threshold, measure, time_average
 from .files.runfile import Run, RunWriter, load
 from .model.scenario import Scenario, ScenarioError, preset
-
-__version__ = "0.1.0"
+from .version import __version__
 
 __all__ = [
     "Box",

@@ -38,7 +38,7 @@ def source_sha256(root: Path = PACKAGE) -> str:
 @functools.cache
 def code_version() -> str:
     """``"<release>+<first 12 hex digits of source_sha256()>"``, computed once per process."""
-    from . import __version__
+    from .version import __version__
 
     return f"{__version__}+{source_sha256()[:12]}"
 
@@ -104,7 +104,7 @@ def import_closure(entries, root: Path = PACKAGE) -> list[Path]:
 def code_sha256(entries, root: Path = PACKAGE) -> str:
     """The release and the SHA-256 of :func:`import_closure` (each file's path in the package and bytes):
     what a piece of work that starts at ``entries`` runs."""
-    from . import __version__
+    from .version import __version__
 
     digest = hashlib.sha256(f"{__version__}\0".encode())
     for path in import_closure(tuple(entries), root):

@@ -12,7 +12,8 @@ import pytest
 import xarray as xr
 
 import granel
-from granel.measurement.fields import PRIMARY, _dataset
+from granel.measurement.datasets import _dataset
+from granel.measurement.registry import PRIMARY
 
 
 def _rot_y(a):

@@ -10,7 +10,7 @@ import pytest
 
 import granel
 from granel.cli import main
-from granel.files.exporters.particles import CELL_COLUMNS, CELL_FIELDS
+from granel.measurement.per_particle import CELL_COLUMNS, CELL_FIELDS
 from granel.files.fields import load_fields
 from granel.files.importers import read_lammps
 

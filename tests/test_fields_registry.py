@@ -64,7 +64,7 @@ def test_a_window_combines_each_measured_field_by_its_rule(frames):
 
 
 def test_every_consumer_reads_the_registry():
-    from granel.files.exporters import particles
+    from granel.measurement import per_particle as particles
     from granel.lagrangian import tracers
     from granel.plotting import MAPS
 

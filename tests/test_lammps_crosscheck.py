@@ -25,7 +25,7 @@ import pytest
 
 from granel import Box
 from granel.model.geometry import SlitSilo
-from granel.simulation.engines.lammps_convert import LammpsFrameError
+from granel.files.lammps_convert import LammpsFrameError
 from granel.simulation.engines.lammps_extract import define_contact_computes, frame_from_lammps
 from granel.simulation.engines.lammps_input import box_commands, pair_commands, particle_commands, wall_commands
 from granel.simulation.engines.lammps_library import new_lammps

@@ -9,7 +9,7 @@ import xarray as xr
 
 import granel
 from granel.cli import main
-from granel.measurement.run import measure_run
+from granel.measurement import measure_run
 
 EXAMPLE = files("granel") / "data/example-push.h5"
 

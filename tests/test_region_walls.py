@@ -35,7 +35,7 @@ import numpy as np
 import pytest
 
 from granel.model.geometry import Block, SlitSilo
-from granel.simulation.engines.lammps_convert import LammpsFrameError
+from granel.files.lammps_convert import LammpsFrameError
 from granel.simulation.engines.lammps_extract import (
     define_contact_computes,
     frame_from_lammps,

@@ -215,7 +215,8 @@ def add_export(sub):
 
 
 def _cmd_export(args) -> int:
-    from ..files.exporters import fields_to_vtk, particles_dump
+    from ..files.exporters import fields_to_vtk
+    from ..measurement.per_particle import particles_dump
 
     if args.format == "particles":
         if args.fields is None:

@@ -67,7 +67,8 @@ def add_measure(sub):
 def _cmd_measure(args) -> int:
     from ..files.fields import FieldsWriter
     from ..plotting import field_maps
-    from ..measurement.run import capped_workers, measure_run, parse_frames, window_groups
+    from ..measurement.fields import measure_run
+    from ..measurement.run import capped_workers, parse_frames, window_groups
     from ..files.fields import provenance
     from ..files.runfile import load
 

@@ -207,7 +207,7 @@ def load_fields(path) -> xr.Dataset:
     """
     path = Path(path)
     if not path.exists():
-        raise MissingInputError(f"{path}: no such fields file (measure a run into it first: granel.measurement.run.measure_run and granel.files.fields.FieldsWriter, or the measure command)")
+        raise MissingInputError(f"{path}: no such fields file (measure a run into it first: granel.measurement.measure_run and granel.files.fields.FieldsWriter, or the measure command)")
     if path.is_dir():
         raise InputError(f"{path} is a directory, not a fields file; give the .nc file itself")
     with open(path, "rb") as f:

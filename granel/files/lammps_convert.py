@@ -1,8 +1,9 @@
 """LAMMPS's raw arrays -> :class:`granel.Frame`: pure numpy, testable without LAMMPS.
 
-Both the in-process extraction (:mod:`granel.simulation.engines.lammps_extract`) and the
-reader of dump files written under MPI hand their arrays to
-:func:`build_frame`.
+The in-process extraction (:mod:`granel.simulation.engines.lammps_extract`), the reader of dump files
+written under MPI and the importers of LAMMPS and LIGGGHTS dumps (:mod:`granel.files.importers`) hand
+their arrays to :func:`build_frame`; it is here, in the file layer, as the format of LAMMPS's columns
+that the engine and the importers share (the engines use :mod:`granel.files`, never the other way).
 
 Conventions of the frame
 ------------------------
@@ -27,12 +28,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...errors import EngineError
-from ...model.frame import Contacts, Frame
-from .lammps_input import CONTACT_COLUMNS
+from ..errors import EngineError
+from ..model.frame import Contacts, Frame
 
 __all__ = ["CONTACT_COLUMNS", "LammpsFrameError", "build_frame", "has_repeated_pair", "overlap_midpoints",
            "rows_of_ids"]
+
+
+#: Columns of the ``compute pair/local`` the frame converter reads, in order (the LAMMPS input,
+#: :mod:`granel.simulation.engines.lammps_input`, writes its computes with them).
+CONTACT_COLUMNS = ("p1", "p2", "p3", "fx", "fy", "fz", "dist")
 
 
 class LammpsFrameError(EngineError):

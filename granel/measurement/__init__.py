@@ -1,11 +1,12 @@
 """Measurement of granular elements on a grid of cells (docs/physics.md, "Measuring a granular element")."""
 
+from .averaging import time_average
 from .bulk import bulk_packing_fraction, packing_structure
 from .coaxiality import CoaxialityStats, coaxiality, coaxiality_vs_threshold
-from .fields import PRIMARY, VARIABLES, Measurement, measure, time_average
+from .fields import Measurement, measure, measure_run
 from .grid import DEFAULT_CELL, CellGrid
 from .packing import sphere_cuboid_volume
-from .registry import FIELDS, Field
+from .registry import FIELDS, PRIMARY, VARIABLES, Field
 
 __all__ = [
     "bulk_packing_fraction",
@@ -21,6 +22,7 @@ __all__ = [
     "coaxiality",
     "coaxiality_vs_threshold",
     "measure",
+    "measure_run",
     "sphere_cuboid_volume",
     "time_average",
 ]

@@ -1,4 +1,6 @@
-"""measure(): one frame on a grid of granular elements -> xarray.Dataset."""
+"""measure(): one frame on a grid of granular elements -> xarray.Dataset; :class:`Measurement`: every element
+size of a frame from one pass, and of a run's frames window by window (through the one loop,
+:func:`granel.measurement.run.measure_windows`), of which :func:`measure_run` is the face at one size."""
 
 from __future__ import annotations
 
@@ -9,17 +11,15 @@ import numpy as np
 import xarray as xr
 
 from ..model.frame import Frame
+from .datasets import fields_dataset
 from .elements import block_sums, cell_sums, intensive_fields
-from .grid import CellGrid
+from .grid import DEFAULT_CELL, CellGrid
 from .principal import derive
-from .registry import FIELD, FIELDS, PRIMARY, VARIABLES
+from .run import measure_windows, window_groups
 
 from ..errors import InputError
 
-__all__ = ["measure", "Measurement", "time_average", "VARIABLES", "PRIMARY"]
-
-#: the tensor dimensions of each field beyond (x, y, z), from the registry
-_DIMS = {f.name: f.dims for f in FIELDS if f.dims}
+__all__ = ["measure", "measure_run", "Measurement"]
 
 
 def _material_scales(frame: Frame, diameter, rho_s):
@@ -33,29 +33,6 @@ def _material_scales(frame: Frame, diameter, rho_s):
     if not (np.isfinite(rho_s) and rho_s > 0):
         raise InputError(f"rho_s must be a positive density in m/d^3, got {rho_s}")
     return float(diameter), float(rho_s)
-
-
-def _dataset(arrays: dict, centres, attrs: dict) -> xr.Dataset:
-    x, y, z = centres
-    data_vars = {}
-    for name, values in arrays.items():
-        dims = ("x", "y", "z") + _DIMS.get(name, ())
-        units, description = VARIABLES[name]
-        if values.dtype == bool:
-            values = values.astype(np.int8)
-        data_vars[name] = xr.Variable(dims, values, attrs={"units": units, "long_name": description})
-    coords = {
-        "x": ("x", x, {"units": "d", "long_name": "element centre x"}),
-        "y": ("y", y, {"units": "d", "long_name": "element centre y"}),
-        "z": ("z", z, {"units": "d", "long_name": "element centre z"}),
-        "i": ("i", np.array(["x", "y", "z"])),
-        "j": ("j", np.array(["x", "y", "z"])),
-    }
-    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
-
-
-def _order(arrays: dict) -> dict:
-    return {name: arrays[name] for name in VARIABLES if name in arrays}
 
 
 def measure(
@@ -159,7 +136,7 @@ class Measurement:
                 "min_particles": int(self.min_particles),
                 "n_frames_averaged": 1,
             }
-            out.append(_dataset(_order(arrays), these.centres, attrs))
+            out.append(fields_dataset(arrays, these.centres, attrs))
         return tuple(out)
 
     def with_threads(self, threads: int | None) -> Measurement:
@@ -175,8 +152,6 @@ class Measurement:
         ``window``), one Dataset per element size, averaged over its frames. ``workers`` processes or a
         Dask ``scheduler`` measure the windows in parallel, the results in order and bitwise those of one
         process (:func:`granel.measurement.run.measure_windows`)."""
-        from .run import measure_windows, window_groups  # noqa: PLC0415
-
         indices = list(range(len(run))) if frames is None else [int(k) for k in frames]
         yield from measure_windows(self, run, window_groups(indices, window, window_stride), progress=progress,
                                    workers=workers, scheduler=scheduler)
@@ -195,56 +170,46 @@ class Measurement:
                      for k in range(len(self.blocks)))
 
 
-def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:
-    """Average consecutive measurements: tensors first, derived quantities after.
+def measure_run(
+    run,
+    grid: CellGrid | None = None,
+    *,
+    cell=DEFAULT_CELL,
+    frames: Sequence[int] | None = None,
+    window: int = 1,
+    window_stride: int | None = None,
+    progress: bool = False,
+    workers: int = 1,
+    scheduler=None,
+    security=None,
+    **measure_kwargs,
+) -> Iterator[xr.Dataset]:
+    """Measure frames of ``run`` (a sequence of Frames) at one element size, yielding one Dataset per
+    window (:func:`~granel.measurement.run.measure_windows` with a :class:`Measurement` of one size).
 
-    Each measured field is combined by its registry row's window rule
-    (:mod:`granel.measurement.registry`): phi, n_particles and T are averaged over the frames,
-    T_kinetic, v0, L and the granular temperature over the frames in which they were measured, the
-    fluctuations dv and dw as root mean squares over those frames; p, mu, D0, principal directions,
-    angles and I0 are then derived from the averaged tensors, never averaged themselves.
-    ``kinematics_valid`` holds 1 where L was measured in at least one frame; ``n_kinematic_frames``
-    counts them.
+    Parameters
+    ----------
+    run : a :class:`granel.files.runfile.Run` or any sequence of Frames.
+    grid : the cells; default ``CellGrid.for_box(box of the first selected frame, cell)``.
+    frames : indices to measure (default: all).
+    window, window_stride : average ``window`` consecutive selected frames,
+        a new window every ``window_stride`` frames (default: no overlap).
+    progress : show a progress bar (simulated time, frames per second, ETA) on stderr.
+    workers, scheduler, security : as :func:`~granel.measurement.run.measure_windows`.
+    measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles,
+        threads) and to :class:`Measurement` (container). With several workers,
+        ``threads`` defaults to the cores shared out among them.
     """
-    datasets = list(datasets)
-    if not datasets:
-        raise InputError("time_average: no datasets given")
-    first = datasets[0]
-    for k, ds in enumerate(datasets[1:], start=1):
-        if ds.sizes != first.sizes or not all(np.array_equal(ds[c].values, first[c].values) for c in ("x", "y", "z")):
-            raise InputError(f"time_average: dataset {k} is on a different grid from dataset 0")
-    stack = {name: np.stack([ds[name].values for ds in datasets]) for name in PRIMARY}
-    with np.errstate(invalid="ignore"):
-        n_kin = np.sum(stack["kinematics_valid"] > 0, axis=0)
-        averaged = {name: _COMBINE[FIELD[name].window](stack[name]) for name in PRIMARY}
-    diameter, rho_s = first.attrs["diameter"], first.attrs["rho_s"]
-    arrays = {**averaged, **derive(averaged["T"], averaged["L"], diameter, rho_s)}
-    times = [float(ds.attrs["time"]) for ds in datasets]
-    attrs = dict(first.attrs)
-    attrs.update(time=float(np.mean(times)), time_first=times[0], time_last=times[-1], n_frames_averaged=len(datasets))
-    out = _dataset(_order(arrays), (first.x.values, first.y.values, first.z.values), attrs)
-    out["n_particles"].attrs["long_name"] = "mean number of particles whose centres lie in the element"
-    out["n_kinematic_frames"] = xr.Variable(("x", "y", "z"), n_kin.astype(np.int32), attrs={"units": "1", "long_name": "frames of the window in which L was measured"})
-    return out
-
-
-def _measured_in_any(a):
-    return np.sum(a > 0, axis=0) > 0
-
-
-def _nanmean(a):
-    """Mean over axis 0 ignoring NaN; NaN where every entry is NaN (no warning)."""
-    finite = np.isfinite(a)
-    n = finite.sum(axis=0)
-    total = np.where(finite, a, 0.0).sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, total / np.where(n > 0, n, 1), np.nan)
-
-
-#: how a window combines each measured field, by the registry's rule (granel.measurement.registry)
-_COMBINE = {
-    "mean": lambda a: np.mean(a, axis=0),
-    "mean where measured": _nanmean,
-    "measured in any": _measured_in_any,
-    "rms where measured": lambda a: np.sqrt(_nanmean(a * a)),
-}
+    indices = list(range(len(run))) if frames is None else [int(k) for k in frames]
+    groups = window_groups(indices, window, window_stride)
+    if not groups:
+        return
+    container = measure_kwargs.get("container")
+    if grid is None:
+        box = run[groups[0][0]].box
+        grid = CellGrid.for_box(box if container is None else container.box(box), cell)
+    block = measure_kwargs.pop("block", None)
+    measurement = Measurement(grid, (block,), **measure_kwargs)
+    for fields in measure_windows(measurement, run, groups, progress=progress, workers=workers, scheduler=scheduler,
+                                  security=security):
+        yield fields[0]

@@ -1,9 +1,11 @@
 """Orchestration: measure the frames of a run, with time windows, in one process, in worker
 processes or on a Dask cluster.
 
-source (run file) -> :class:`~granel.measurement.fields.Measurement` (per frame: every element size
-from one pass) -> time windows -> fields. :func:`measure_windows` is the one loop;
-:meth:`Measurement.stream` and :func:`measure_run` (one element size) are its faces.
+source (run file) -> a :class:`~granel.measurement.fields.Measurement` (per frame: every element size
+from one pass) -> time windows -> fields. :func:`measure_windows` is the one loop; its faces,
+:meth:`Measurement.stream` and :func:`~granel.measurement.fields.measure_run` (one element size), are in
+:mod:`granel.measurement.fields`, which this module never imports: a measurement is anything with
+``compute(frame)``, ``threads`` and ``with_threads``.
 """
 
 from __future__ import annotations
@@ -18,12 +20,12 @@ import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
 
-from . import DEFAULT_CELL, CellGrid, time_average
+from .averaging import time_average
 from .threads import available_cores
 
 from ..errors import InputError, RunFileError
 
-__all__ = ["parse_frames", "measure_run", "measure_windows", "window_groups", "capped_workers"]
+__all__ = ["parse_frames", "measure_windows", "window_groups", "capped_workers", "run_identity"]
 
 
 def capped_workers(workers: int, n_windows: int, option: str = "workers") -> int:
@@ -92,53 +94,6 @@ def window_groups(indices: Sequence[int], window: int, stride: int | None = None
         raise InputError(f"window stride must be at least 1, got {stride}")
     indices = list(indices)
     return [indices[s : s + window] for s in range(0, len(indices) - window + 1, stride)]
-
-
-def measure_run(
-    run,
-    grid: CellGrid | None = None,
-    *,
-    cell=DEFAULT_CELL,
-    frames: Sequence[int] | None = None,
-    window: int = 1,
-    window_stride: int | None = None,
-    progress: bool = False,
-    workers: int = 1,
-    scheduler=None,
-    security=None,
-    **measure_kwargs,
-) -> Iterator[xr.Dataset]:
-    """Measure frames of ``run`` (a sequence of Frames) at one element size, yielding one Dataset per
-    window (:func:`measure_windows` with a :class:`~granel.measurement.fields.Measurement` of one size).
-
-    Parameters
-    ----------
-    run : a :class:`granel.files.runfile.Run` or any sequence of Frames.
-    grid : the cells; default ``CellGrid.for_box(box of the first selected frame, cell)``.
-    frames : indices to measure (default: all).
-    window, window_stride : average ``window`` consecutive selected frames,
-        a new window every ``window_stride`` frames (default: no overlap).
-    progress : show a progress bar (simulated time, frames per second, ETA) on stderr.
-    workers, scheduler, security : as :func:`measure_windows`.
-    measure_kwargs : passed to :func:`granel.measure` (block, block_stride, diameter, rho_s, min_particles,
-        threads) and to :class:`~granel.measurement.fields.Measurement` (container). With several workers,
-        ``threads`` defaults to the cores shared out among them.
-    """
-    from .fields import Measurement  # noqa: PLC0415
-
-    indices = list(range(len(run))) if frames is None else [int(k) for k in frames]
-    groups = window_groups(indices, window, window_stride)
-    if not groups:
-        return
-    container = measure_kwargs.get("container")
-    if grid is None:
-        box = run[groups[0][0]].box
-        grid = CellGrid.for_box(box if container is None else container.box(box), cell)
-    block = measure_kwargs.pop("block", None)
-    measurement = Measurement(grid, (block,), **measure_kwargs)
-    for fields in measure_windows(measurement, run, groups, progress=progress, workers=workers, scheduler=scheduler,
-                                  security=security):
-        yield fields[0]
 
 
 def measure_windows(measurement, run, groups, *, progress: bool = False, workers: int = 1,

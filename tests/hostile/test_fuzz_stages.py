@@ -150,7 +150,7 @@ field_damage = st.one_of(
 
 
 def _export(fields, run, out):
-    from granel.files.exporters.particles import particles_dump
+    from granel.measurement.per_particle import particles_dump
     from granel.files.exporters.vtk import fields_to_vtk
 
     fields_to_vtk(fields, os.path.join(out, "vtk"))

@@ -26,7 +26,7 @@ import pytest
 import granel
 from granel.files.importers import import_run, read_lammps
 from granel.files.importers.lammps_script import ScriptError, read_script
-from granel.files.importers.lammps_text import DumpError
+from granel.files.importers.snapshot import DumpError
 from granel.measurement import CellGrid
 from granel.model.container import Container, ContainerError
 

@@ -8,6 +8,6 @@ run file that ``measure``, ``tracers`` and the figures take as they take granel'
 from .importer import import_run
 from .lammps import read_lammps
 from .liggghts import read_liggghts
-from .lammps_text import DumpError
+from .snapshot import DumpError
 
 __all__ = ["DumpError", "import_run", "read_lammps", "read_liggghts"]

@@ -18,7 +18,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .lammps_text import DumpError, DumpSnapshot
+from .snapshot import DumpError, DumpSnapshot
 
 __all__ = ["iter_binary_dump"]
 

@@ -6,7 +6,9 @@ TIME``, which ``dump_modify time yes`` writes before it). Read here:
 BOUNDS`` with its boundary flags (``pp ff fm``; a triclinic box, ``xy xz
 yz``, is refused), and the ``ATOMS`` / ``ENTRIES`` rows with their column
 names; other ``ITEM:`` lines (``UNITS``...) are skipped. Every error names
-the file and the line.
+the file and the line. :func:`iter_dump` reads a binary dump (a name ending in ``.bin``) through
+:mod:`~granel.files.importers.lammps_binary`; both give
+:class:`~granel.files.importers.snapshot.DumpSnapshot`.
 """
 
 from __future__ import annotations
@@ -16,49 +18,16 @@ import gzip
 import io
 import itertools
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 
-from ...errors import InputError
+from .lammps_binary import iter_binary_dump
 from .printed import significant_digits
+from .snapshot import DumpError, DumpSnapshot
 
-__all__ = ["DumpError", "DumpSnapshot", "iter_dump", "first_timestep", "location"]
-
-
-class DumpError(InputError):
-    """A dump file cannot be read as LAMMPS wrote it; the message names the file and the line."""
-
-
-@dataclass
-class DumpSnapshot:
-    """One snapshot of a dump: ``data`` (n, len(columns)) float64, rows in the file's order."""
-
-    path: Path
-    line: int  # 1-based line of the snapshot's first ITEM
-    timestep: int
-    time: float | None
-    columns: list[str]
-    data: np.ndarray
-    box_lo: np.ndarray | None = None
-    box_hi: np.ndarray | None = None
-    boundary: tuple[str, str, str] | None = None
-    kind: str = "atoms"  # "atoms" (dump custom) or "entries" (dump local)
-    extra: dict = field(default_factory=dict)
-    #: significant digits each column was printed with (granel.files.importers.printed); None: binary,
-    #: at full precision
-    digits: np.ndarray | None = None
-
-    def column(self, name: str) -> np.ndarray:
-        return self.data[:, self.columns.index(name)]
-
-
-def location(snap: DumpSnapshot) -> str:
-    """Where a snapshot starts: file and line (text) or byte offset (binary), and its timestep."""
-    at = f"byte {snap.extra['offset']}" if "offset" in snap.extra else f"line {snap.line}"
-    return f"{snap.path}: {at} (timestep {snap.timestep})"
+__all__ = ["iter_dump", "first_timestep"]
 
 
 def _open(path: Path):
@@ -126,8 +95,6 @@ def iter_dump(path) -> Iterator[DumpSnapshot]:
     if not path.is_file():
         raise DumpError(f"{path}: no such file")
     if path.suffix == ".bin":
-        from .lammps_binary import iter_binary_dump  # noqa: PLC0415
-
         yield from iter_binary_dump(path)
         return
     lines = _Lines(path)

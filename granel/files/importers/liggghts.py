@@ -37,11 +37,11 @@ from typing import Iterator
 
 import numpy as np
 
-from ...simulation.engines.lammps_convert import LammpsFrameError, has_repeated_pair, overlap_midpoints, rows_of_ids
+from ..lammps_convert import LammpsFrameError, has_repeated_pair, overlap_midpoints, rows_of_ids
 from ...errors import InputError
 from ...model.frame import Contacts, Frame
 from .lammps import PARTICLE_NAMES, Follower, dump_files, frame_stream, particle_columns, particle_arrays, snapshot_time
-from .lammps_text import DumpError, DumpSnapshot, location
+from .snapshot import DumpError, DumpSnapshot, location
 
 __all__ = ["read_liggghts", "liggghts_frames_of", "wall_groups_of", "BLOCKS", "DEFAULT_KEYWORDS", "local_layout"]
 

@@ -3,7 +3,7 @@
 LAMMPS writes floats with ``%g`` (six significant digits) unless ``dump_modify format`` says otherwise,
 so a position of 23.4567 d is known to 5e-5 d and a distance recomputed from two such positions to about
 2e-4 d. The checks that pair the rows of ``compute pair/local`` with the atoms they name
-(:func:`granel.simulation.engines.lammps_convert.build_frame`) compare such recomputed numbers with the
+(:func:`granel.files.lammps_convert.build_frame`) compare such recomputed numbers with the
 printed ones, so their tolerances must follow the printing: :func:`significant_digits` reads how many
 digits each column has, :class:`Printed` turns that into error bounds.
 

@@ -123,7 +123,7 @@ from pathlib import Path
 import numpy as np
 
 from ...model.frame import Box, Frame
-from .lammps_convert import LammpsFrameError, build_frame
+from ...files.lammps_convert import LammpsFrameError, build_frame
 from .lammps_input import CONTACT_COLUMNS, contact_compute_commands
 
 __all__ = [

@@ -106,10 +106,11 @@ class Filling:
         r = m.diameter / 2.0
         first = self.s.protocol.fast_gas_phi
         tries = [first, *(phi for phi in FAST_GAS_FALLBACKS if phi < first)]
-        x, top = np.zeros((0, 3)), g.settled_height(tries[-1])
+        floor = self.container.open_above  # a hopper's gas starts above its inclined walls
+        x, top = np.zeros((0, 3)), floor + g.gas_height(tries[-1])
         for phi in tries:
-            top = g.settled_height(phi)
-            block = self.container.interior(r + INSERT_EPS, top, margin=r + INSERT_EPS)
+            top = floor + g.gas_height(phi)
+            block = self.container.interior(floor + r + INSERT_EPS, top, margin=r + INSERT_EPS)
             lo = np.array([block.lo[0], 0.0, block.lo[2]])
             hi = np.array([block.hi[0], g.depth, block.hi[2]])
             x = random_positions(np.zeros((0, 3)), lo, hi, g.n_particles, m.diameter, 1000, self.s.seed, g.depth)
@@ -149,7 +150,7 @@ class Filling:
     def rain(self):
         g, r = self.s.geometry, self.s.material.diameter / 2.0
         top = self.gas_top
-        block = self.container.interior(r + INSERT_EPS, top, margin=r + INSERT_EPS)
+        block = self.container.interior(self.container.open_above + r + INSERT_EPS, top, margin=r + INSERT_EPS)
         if self.s.protocol.fill == "fast":
             placed = self._insert_gas()
         else:

@@ -2,8 +2,9 @@
 
 Runs are session-scoped and shared by the checks: a small drainage (filled
 once, then drained from its packing in process, across a crash and
-``resume``, and on 2 MPI ranks), a pour, a push, and a packing settled to
-static equilibrium through the Engine primitives alone.
+``resume``, and on 2 MPI ranks), a pour, a push, a small wedge hopper (the
+inclined walls), and a packing settled to static equilibrium through the
+Engine primitives alone.
 """
 
 from __future__ import annotations
@@ -89,6 +90,26 @@ def tiny_push(**changes):
                 protocol__max_settle_time=12.0, protocol__flow_time=0.6, output__checkpoint_interval=0.2)
     base.update(changes)
     return preset("wide-push", "demo").replace(**base)
+
+
+def tiny_hopper(**changes):
+    """A 400-particle wedge hopper 10d wide: walls at 30 degrees from vertical onto the 6d slit, meeting
+    the side walls at z = 3.46d (granel.model.geometry.WedgeHopper), draining for 4 tau (the first
+    particles fall 2d below the base, where they are deleted, after about 2 tau). Settling cut at 10 tau."""
+    base = dict(geometry__width=10.0, geometry__n_particles=400, geometry__fill_top=30.0,
+                protocol__max_settle_time=10.0, protocol__flow_time=4.0, output__checkpoint_interval=1.0)
+    base.update(changes)
+    return preset("wedge-hopper", "demo").replace(**base)
+
+
+@pytest.fixture(scope="session")
+def hopper(engine_name, tmp_path_factory):
+    """Fill the tiny wedge hopper, then drain it: the run file, its summary and its scenario."""
+    out = tmp_path_factory.mktemp(f"hopper-{engine_name}") / "hopper.h5"
+    with warnings.catch_warnings():  # settling is cut short on purpose
+        warnings.filterwarnings("ignore", message="the packing did not settle")
+        summary = simulate(tiny_hopper(), make_engine(engine_name), out, progress=False)
+    return {"out": out, "summary": summary, "scenario": tiny_hopper()}
 
 
 @pytest.fixture(scope="session")

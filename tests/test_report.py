@@ -359,16 +359,16 @@ def test_a_new_number_is_its_record_and_its_table_rows(reproduction):
     """docs/extending.md's recipe for a number: the analysis adds a record to FlowNumbers.more, a row group
     registered with table_rows shows it beside its published value; numbers.json keeps the record (after the
     flow's fields) and the value, and a second, different value under the same key is refused."""
-    from granel.study import verdicts
+    from granel.study import table, verdicts
     from granel.study.numbers import Numbers
     from granel.study.published import STUDY, Published, publish
     from granel.study.reasons import get_path
 
     _, stored, _ = reproduction
     value = Published("a throwaway number", 0.5, "1", "this test")
-    groups = len(verdicts.TABLE)
+    groups = len(table.TABLE)
     try:
-        @verdicts.table_rows(per_flow=True, published={"throwaway": value})
+        @table.table_rows(per_flow=True, published={"throwaway": value})
         def throwaway_rows(numbers, key, f, where):
             got = f.more.get("throwaway")
             return [] if got is None else [[f"throwaway, {f.label}", f"{STUDY['throwaway'].value:g}", f"{got:.3f}",
@@ -394,5 +394,5 @@ def test_a_new_number_is_its_record_and_its_table_rows(reproduction):
         with pytest.raises(ValueError, match="fields of their own"):
             numbers.to_dict()
     finally:
-        del verdicts.TABLE[groups:]
+        del table.TABLE[groups:]
         STUDY.pop("throwaway", None)

@@ -153,14 +153,7 @@ class Tracers:
 
     def compute(self, run, fields: xr.Dataset, progress: bool = False) -> "Tracers":
         """Follow the tracers through ``run`` (a granel Run) using ``fields`` (from ``granel measure``)."""
-        if "time" not in fields.dims:
-            raise InputError("fields must have a time dimension (a fields file written by `granel measure`)")
-        missing = [name for name in ("v0", "phi", "x", "z") if name not in fields.variables]
-        if missing:
-            raise InputError(f"the fields lack {', '.join(missing)}; give fields measured by `granel measure`")
-        if fields.sizes.get("x", 0) < 2 or fields.sizes.get("z", 0) < 2:
-            raise InputError(f"tracers need a grid of at least 2 x 2 cells in x and z, the fields have "
-                             f"{fields.sizes.get('x', 0)} x {fields.sizes.get('z', 0)}; measure with smaller cells")
+        _check_fields(fields)
         self._run_id = getattr(run, "run_id", None)
         self._fields_run = {key: str(fields.attrs.get(key, "")) for key in ("run_index_sha256", "run_particles_sha256")}
         frames = self._frame_indices(run, fields)
@@ -173,8 +166,40 @@ class Tracers:
         if self.window > 1:
             sampled = {k: v.rolling(time=self.window, center=True, min_periods=1).mean() for k, v in sampled.items()}
         sampled = {k: v.transpose("time", "x", "z").values for k, v in sampled.items()}
+        sx, sz = self._seeds(xc, zc, sampled["phi"][self.start], v0[self.start])
+        n_tr = sx.size
+        times = fields.time.values
+        out = _empty_history(n_tr, n_t, sampled)
+        f0 = run[frames[self.start]]
+        box = f0.box
+        label_ids, X0, counts = self._labelled(f0, sx, sz)
+        x_prev = X0.copy()  # unwrapped positions, followed snapshot by snapshot
+        element_alive = counts >= self.min_particles
 
-        # seeds: a lattice over the grid where the packing is, at the start
+        px, pz = sx.copy(), sz.copy()
+        tracer_alive = np.ones(n_tr, bool)
+        bar = tqdm(total=n_t - self.start, unit="snapshot", desc="tracers", disable=not progress, file=sys.stderr)
+        try:
+            for k in range(self.start, n_t):
+                if k > self.start:
+                    px, pz, tracer_alive = _advected(xc, zc, v0[k - 1], v0[k], times[k] - times[k - 1], px, pz,
+                                                     tracer_alive)
+                out["alive"][:, k] = tracer_alive
+                out["x"][:, k] = np.where(tracer_alive, px, np.nan)
+                out["z"][:, k] = np.where(tracer_alive, pz, np.nan)
+                for name, vals in sampled.items():
+                    out[name][:, k] = np.where(tracer_alive, bilinear(xc, zc, vals[k], px, pz), np.nan)
+                x_prev, element_alive = self._strain_into(out, k, run[frames[k]], box, label_ids, X0, x_prev,
+                                                          element_alive)
+                bar.update(1)
+        finally:
+            bar.close()
+        self._history = _history_dataset(out, times, sx, sz, self)
+        return self
+
+    def _seeds(self, xc, zc, phi, v0):
+        """The tracers' start: a lattice of ``spacing`` over the grid (from z = 0 up), kept where the packing
+        is (``phi`` above ``min_phi``) and its velocity ``v0`` is measured, at the start."""
         n_seeds = math.ceil((xc[-1] - xc[0] + (xc[1] - xc[0])) / self.spacing) * \
             math.ceil((zc[-1] - zc[0] + (zc[1] - zc[0])) / self.spacing)
         if n_seeds > MAX_TRACERS:
@@ -185,32 +210,17 @@ class Tracers:
         gx = np.arange(lo_x + self.spacing / 2, hi_x, self.spacing)
         gz = np.arange(max(lo_z, 0.0) + self.spacing / 2, hi_z, self.spacing)
         sx, sz = (a.ravel() for a in np.meshgrid(gx, gz, indexing="ij"))
-        phi0 = bilinear(xc, zc, sampled["phi"][self.start], sx, sz)
+        phi0 = bilinear(xc, zc, phi, sx, sz)
         keep = np.isfinite(phi0) & (phi0 > self.min_phi)
-        keep &= np.all(np.isfinite(bilinear(xc, zc, v0[self.start], sx, sz)), axis=-1)
+        keep &= np.all(np.isfinite(bilinear(xc, zc, v0, sx, sz)), axis=-1)
         sx, sz = sx[keep], sz[keep]
-        n_tr = sx.size
-        if n_tr == 0:
+        if sx.size == 0:
             raise InputError("no tracer seed lies inside the packing at the start (phi > min_phi)")
+        return sx, sz
 
-        times = fields.time.values
-        out = {
-            "x": np.full((n_tr, n_t), np.nan),
-            "z": np.full((n_tr, n_t), np.nan),
-            "alive": np.zeros((n_tr, n_t), bool),
-            "n_labelled": np.zeros((n_tr, n_t), np.int32),
-            "fit_residual": np.full((n_tr, n_t), np.nan),
-            "F": np.full((n_tr, n_t, 3, 3), np.nan),
-            "R": np.full((n_tr, n_t, 3, 3), np.nan),
-            "U": np.full((n_tr, n_t, 3, 3), np.nan),
-            "E": np.full((n_tr, n_t, 3, 3), np.nan),
-            "E_norm": np.full((n_tr, n_t), np.nan),
-        }
-        for name in sampled:
-            out[name] = np.full((n_tr, n_t), np.nan)
-
-        # label the particles of each element at the start
-        f0 = run[frames[self.start]]
+    def _labelled(self, f0, sx, sz):
+        """The particles of each tracer's element in the first frame ``f0``: their ids (rows padded with -1),
+        their wrapped positions (NaN for the padding) and how many each element holds."""
         box = f0.box
         x0 = box.wrap(f0.x)
         hx, hz = self.element[0] / 2, self.element[1] / 2
@@ -218,7 +228,7 @@ class Tracers:
         # seeds x particles distances, a chunk of seeds at a time: the whole matrix was 77 GB at spacing 0.5
         # on the paper-size wide silo (issue 22); the chunks give the same rows
         chunk = max(1, int(LABEL_CHUNK_BYTES // (8 * max(len(x0), 1))))
-        for a in range(0, n_tr, chunk):
+        for a in range(0, sx.size, chunk):
             dxp = x0[None, :, 0] - sx[a:a + chunk, None]
             if box.periodic[0]:
                 dxp -= box.lengths[0] * np.round(dxp / box.lengths[0])
@@ -226,60 +236,80 @@ class Tracers:
             members += [np.flatnonzero(row) for row in inside]
         counts = np.array([m.size for m in members], dtype=np.int64)
         width = int(counts.max()) if counts.size else 0
-        label_rows = np.full((n_tr, max(width, 1)), -1)
+        label_rows = np.full((sx.size, max(width, 1)), -1)
         for e, rows in enumerate(members):
             label_rows[e, : rows.size] = rows
         label_ids = np.where(label_rows >= 0, f0.ids[np.maximum(label_rows, 0)], -1)
         X0 = np.where((label_rows >= 0)[..., None], x0[np.maximum(label_rows, 0)], np.nan)
-        x_prev = X0.copy()  # unwrapped positions, followed snapshot by snapshot
-        element_alive = counts >= self.min_particles
+        return label_ids, X0, counts
 
-        px, pz = sx.copy(), sz.copy()
-        tracer_alive = np.ones(n_tr, bool)
-        bar = tqdm(total=n_t - self.start, unit="snapshot", desc="tracers", disable=not progress, file=sys.stderr)
-        try:
-            for k in range(self.start, n_t):
-                if k > self.start:
-                    dt = times[k] - times[k - 1]
-                    va = bilinear(xc, zc, v0[k - 1], px, pz)
-                    qx, qz = px + dt * va[:, 0], pz + dt * va[:, 1]
-                    vb = bilinear(xc, zc, v0[k], qx, qz)
-                    nx, nz = px + 0.5 * dt * (va[:, 0] + vb[:, 0]), pz + 0.5 * dt * (va[:, 1] + vb[:, 1])
-                    moved = np.all(np.isfinite(va), axis=1) & np.all(np.isfinite(vb), axis=1)
-                    tracer_alive &= moved & np.isfinite(nx) & np.isfinite(nz)
-                    px = np.where(tracer_alive, nx, px)
-                    pz = np.where(tracer_alive, nz, pz)
-                out["alive"][:, k] = tracer_alive
-                out["x"][:, k] = np.where(tracer_alive, px, np.nan)
-                out["z"][:, k] = np.where(tracer_alive, pz, np.nan)
-                for name, vals in sampled.items():
-                    out[name][:, k] = np.where(tracer_alive, bilinear(xc, zc, vals[k], px, pz), np.nan)
+    def _strain_into(self, out, k, frame, box, label_ids, X0, x_prev, element_alive):
+        """The strain of the labelled elements at snapshot ``k`` (``frame``) into ``out``: the particles still
+        there, matched by id and unwrapped from ``x_prev`` across ``box``'s periodic axes, fitted against
+        their start ``X0``; returns the positions followed to ``frame`` and the elements still alive."""
+        order = np.argsort(frame.ids)
+        sorted_ids = frame.ids[order]
+        pos = np.searchsorted(sorted_ids, np.maximum(label_ids, 0))
+        pos = np.clip(pos, 0, max(len(sorted_ids) - 1, 0))
+        present = (label_ids >= 0) & (len(sorted_ids) > 0)
+        present &= sorted_ids[pos] == label_ids if len(sorted_ids) else False
+        x_now = np.where(present[..., None], frame.x[order[pos]], np.nan)
+        x_prev = np.where(present[..., None], unwrap_step(x_prev, x_now, box.lengths, box.periodic), np.nan)
+        n_present = present.sum(axis=1)
+        element_alive = element_alive & (n_present >= self.min_particles)
+        F, _, residual, _ = fit_deformation(X0, x_prev, present & element_alive[:, None])
+        R, U = polar_decomposition(F)
+        E = hencky_strain(U)
+        out["n_labelled"][:, k] = np.where(element_alive, n_present, 0)
+        for name, val in (("F", F), ("R", R), ("U", U), ("E", E)):
+            out[name][:, k] = np.where(element_alive[:, None, None], val, np.nan)
+        out["fit_residual"][:, k] = np.where(element_alive, residual, np.nan)
+        out["E_norm"][:, k] = np.where(element_alive, strain_norm(E), np.nan)
+        return x_prev, element_alive
 
-                # strain of the labelled elements
-                frame = run[frames[k]]
-                order = np.argsort(frame.ids)
-                sorted_ids = frame.ids[order]
-                pos = np.searchsorted(sorted_ids, np.maximum(label_ids, 0))
-                pos = np.clip(pos, 0, max(len(sorted_ids) - 1, 0))
-                present = (label_ids >= 0) & (len(sorted_ids) > 0)
-                present &= sorted_ids[pos] == label_ids if len(sorted_ids) else False
-                x_now = np.where(present[..., None], frame.x[order[pos]], np.nan)
-                x_prev = np.where(present[..., None], unwrap_step(x_prev, x_now, box.lengths, box.periodic), np.nan)
-                n_present = present.sum(axis=1)
-                element_alive &= n_present >= self.min_particles
-                F, _, residual, _ = fit_deformation(X0, x_prev, present & element_alive[:, None])
-                R, U = polar_decomposition(F)
-                E = hencky_strain(U)
-                out["n_labelled"][:, k] = np.where(element_alive, n_present, 0)
-                for name, val in (("F", F), ("R", R), ("U", U), ("E", E)):
-                    out[name][:, k] = np.where(element_alive[:, None, None], val, np.nan)
-                out["fit_residual"][:, k] = np.where(element_alive, residual, np.nan)
-                out["E_norm"][:, k] = np.where(element_alive, strain_norm(E), np.nan)
-                bar.update(1)
-        finally:
-            bar.close()
-        self._history = _history_dataset(out, times, sx, sz, self)
-        return self
+
+def _check_fields(fields: xr.Dataset) -> None:
+    """Refuse fields that tracers cannot follow: no time, no v0 or phi, fewer than 2 x 2 cells in x-z."""
+    if "time" not in fields.dims:
+        raise InputError("fields must have a time dimension (a fields file written by `granel measure`)")
+    missing = [name for name in ("v0", "phi", "x", "z") if name not in fields.variables]
+    if missing:
+        raise InputError(f"the fields lack {', '.join(missing)}; give fields measured by `granel measure`")
+    if fields.sizes.get("x", 0) < 2 or fields.sizes.get("z", 0) < 2:
+        raise InputError(f"tracers need a grid of at least 2 x 2 cells in x and z, the fields have "
+                         f"{fields.sizes.get('x', 0)} x {fields.sizes.get('z', 0)}; measure with smaller cells")
+
+
+def _empty_history(n_tr: int, n_t: int, sampled) -> dict:
+    """Every variable of a history of ``n_tr`` tracers over ``n_t`` snapshots, not yet known (NaN, False, 0)."""
+    out = {
+        "x": np.full((n_tr, n_t), np.nan),
+        "z": np.full((n_tr, n_t), np.nan),
+        "alive": np.zeros((n_tr, n_t), bool),
+        "n_labelled": np.zeros((n_tr, n_t), np.int32),
+        "fit_residual": np.full((n_tr, n_t), np.nan),
+        "F": np.full((n_tr, n_t, 3, 3), np.nan),
+        "R": np.full((n_tr, n_t, 3, 3), np.nan),
+        "U": np.full((n_tr, n_t, 3, 3), np.nan),
+        "E": np.full((n_tr, n_t, 3, 3), np.nan),
+        "E_norm": np.full((n_tr, n_t), np.nan),
+    }
+    for name in sampled:
+        out[name] = np.full((n_tr, n_t), np.nan)
+    return out
+
+
+def _advected(xc, zc, v_before, v_after, dt, px, pz, alive):
+    """One step of Heun's scheme in the velocity fields ``v_before`` and ``v_after`` (x-z, on the cell centres)
+    ``dt`` apart: the new positions, and which tracers are still alive (a tracer whose velocity is not
+    measured at either stage ends where it is)."""
+    va = bilinear(xc, zc, v_before, px, pz)
+    qx, qz = px + dt * va[:, 0], pz + dt * va[:, 1]
+    vb = bilinear(xc, zc, v_after, qx, qz)
+    nx, nz = px + 0.5 * dt * (va[:, 0] + vb[:, 0]), pz + 0.5 * dt * (va[:, 1] + vb[:, 1])
+    moved = np.all(np.isfinite(va), axis=1) & np.all(np.isfinite(vb), axis=1)
+    alive = alive & moved & np.isfinite(nx) & np.isfinite(nz)
+    return np.where(alive, nx, px), np.where(alive, nz, pz), alive
 
 
 #: units and descriptions of a history's variables other than the sampled fields (whose rows in

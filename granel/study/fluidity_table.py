@@ -6,7 +6,7 @@ from __future__ import annotations
 from .numbers import Numbers
 from .published import STUDY, Published
 from .reasons import fmt, interval_text
-from .verdicts import table_rows
+from .table import table_rows
 
 __all__: list[str] = []
 

@@ -47,7 +47,7 @@ STUDY = {
 
 def publish(key: str, value: Published) -> Published:
     """Add a published value to :data:`STUDY` (a row of the numbers table declares the values it compares
-    with: :func:`granel.study.verdicts.table_rows`); a key already there with another value is refused."""
+    with: :func:`granel.study.table.table_rows`); a key already there with another value is refused."""
     if key in STUDY and STUDY[key] != value:
         raise ValueError(f"the study's value {key!r} is published twice, as {STUDY[key]} and as {value}; "
                          "give the new one a key of its own")

@@ -21,8 +21,9 @@ from pathlib import Path
 
 from .figure_data import caption
 from .numbers import Numbers
-from .verdicts import (HEADER, numbers_table, readings_paragraphs, size_series_blocks, verdicts_at_a_glance,
-                       walls_paragraph)
+from .paragraphs import readings_paragraphs, size_series_blocks, walls_paragraph
+from .table import HEADER
+from .verdicts import numbers_table, verdicts_at_a_glance
 
 __all__ = ["report_blocks", "numbers_table", "verdicts_at_a_glance", "write_markdown", "write_html"]
 

@@ -1,0 +1,130 @@
+"""The report's paragraphs beside the numbers table: which reading of each open definition the evidence
+favours and why (:func:`readings_paragraphs`), the walls test (:func:`walls_paragraph`) and the container
+size series (:func:`size_series_blocks`)."""
+
+from __future__ import annotations
+
+from .numbers import Numbers
+from .reasons import favoured_reading, fmt, get_path, readings_of, short_text
+
+__all__ = ["readings_paragraphs", "walls_paragraph", "size_series_blocks"]
+
+
+def _mean_of(numbers: Numbers, name: str) -> list[str]:
+    out = []
+    for k in numbers.steady_flows:
+        co = numbers.flows[k].coaxiality or {}
+        e = get_path(readings_of(co), (name, "estimate"))
+        if e and e.get("value") is not None:
+            out.append(f"{numbers.flows[k].label} {short_text(e)}")
+    return out
+
+
+def readings_paragraphs(numbers: Numbers) -> list[str]:
+    """Which reading of each open definition the evidence favours, and why: the study's text and
+    figures, and the measurements of this report."""
+    numbers = Numbers.of(numbers)
+    fav = favoured_reading(numbers)
+    thr = numbers.threshold
+    paras = []
+    plane = {"xz": "the x-z plane", "3d": "3D"}[fav["plane"]]
+    off = []
+    for k in numbers.steady_flows:
+        o = get_path(numbers.flows[k], ("coaxiality", "out_of_plane", "instantaneous"))
+        if o and o["T0"]["fraction"] is not None and o["D0"]["fraction"] is not None:
+            off.append(f"{numbers.flows[k].label}: T0 {100 * o['T0']['fraction']:.0f} %, D0 "
+                       f"{100 * o['D0']['fraction']:.0f} % (either {100 * (o.get('either_fraction') or 0):.0f} %)")
+    lode = get_path(numbers, ("pooled", "lode_boxes", "flowing", "median"))
+    paras.append(
+        f"Coaxiality, the plane of the angle: granel favours {plane}. The study's fig. 4 draws the eigenvectors of "
+        "both tensors in the x-z plane of its quasi-2D flows (periodic in y, 8d deep, no mean flow along y), and "
+        "its text compares \"the angular differential between the maximal eigenvectors\": reading that angle as "
+        "the in-plane one, between the major axes of the tensors' x-z blocks, is an interpretation, not a "
+        "statement of the study's. What this report measures: the maximal 3D eigenvector leaves the x-z plane "
+        f"by more than 30 deg in {'; '.join(off) or 'n/a'} of the deforming boxes (instantaneous, |D0| > {thr:g}/tau)"
+        + (f"; the median Lode parameter of the flowing boxes is {fmt(lode, 2)} (b near 0 makes the least "
+           "compressive direction, T0's maximal, nearly degenerate with the intermediate one)" if lode is not None
+           else "")
+        + ". Those out-of-plane directions cannot appear in a drawing like the study's, and they set the 3D angle "
+        "apart from the in-plane one: instantaneous, 3D " + ("; ".join(_mean_of(numbers, "instantaneous_3d")) or
+                                                             "n/a")
+        + " deg against x-z " + ("; ".join(_mean_of(numbers, "instantaneous_xz")) or "n/a") + " deg. Both "
+        "readings are in the table and in the figures (fig. 04, 07 and 08 in the favoured plane, the files "
+        "ending _3d in the other).")
+    inst = _mean_of(numbers, f"instantaneous_{fav['plane']}")
+    tens = _mean_of(numbers, f"window20_tensors_overlapping_{fav['plane']}")
+    angs = _mean_of(numbers, f"window20_angles_overlapping_{fav['plane']}")
+    paras.append(
+        "Coaxiality, what a 20-snapshot window averages: granel favours the tensors (T and L averaged over the "
+        "window, the angle derived after), granel's definition (docs/physics.md). The study reports 12 deg "
+        "instantaneous and 6.7 deg with the window. A mean over windows of angles averaged over each window is "
+        "the mean of the snapshots' angles again (only which elements count changes), so averaging angles "
+        "cannot lower the mean angle much; averaging the tensors removes their noise before the angle is taken, "
+        "and can. This is our inference from the study's numbers; the measurement here, in "
+        f"{plane}: instantaneous {'; '.join(inst) or 'n/a'}; tensors averaged {'; '.join(tens) or 'n/a (no window)'}"
+        f"; angles averaged {'; '.join(angs) or 'n/a (no window)'} deg.")
+    paras.append(
+        "Coaxiality, overlapping or disjoint windows: the study does not say. Both are in the table. Overlapping "
+        "windows (a new one every snapshot) use every snapshot, and their interval accounts for their overlap "
+        "(blocks of at least the window plus the instantaneous block length); disjoint windows (a new one every "
+        "20 snapshots) are independent but few, and where fewer than two blocks fit the table says \"no "
+        "interval\". granel favours overlapping windows for the value; the verdict rests on the interval.")
+    paras.append(
+        f"Coaxiality, the |D0| threshold: the study gives none. granel uses |D0| > {thr:g}/tau and shows, for every "
+        "reading, the thresholds (0.005 to 0.5/tau) at which its verdict holds (the table's verdicts; "
+        "flows.*.coaxiality.threshold_verdicts and by_threshold in numbers.json, with intervals at each "
+        "threshold; fig. 07).")
+    pooled = numbers.pooled
+    if pooled:
+        readings = {norm: pooled["phi_I0"][norm]["reading"] for norm in ("frobenius", "gamma_dot")}
+        paras.append(
+            "phi-|I0|: the study's printed fit cannot hold as printed; both readings are fitted (phi regressed on "
+            "|I0|, and |I0| regressed on phi as the second reading is written). The slope is closer to the "
+            f"reading {readings['frobenius']} with the Frobenius |D0| and to {readings['gamma_dot']} with "
+            "gamma_dot = sqrt(2 D0:D0); which norm the study used is not stated, and the two differ by sqrt(2) in "
+            "|I0|: both are in the table.")
+    return paras
+
+
+def walls_paragraph(numbers: Numbers) -> str | None:
+    numbers = Numbers.of(numbers)
+    first = next((f.away_from_walls for f in numbers.flows.values() if f.away_from_walls), None)
+    if not first:
+        return None
+    return (f"Walls and the free surface, measured: every headline number is recomputed without the elements "
+            f"within {', '.join(f'{d:g}' for d in first['distances'])} d of a boundary ({first['rule']}). The "
+            f"table's wall column gives {first['headline']:g}d first, the others after; fig. 13 draws each number "
+            "against the distance. A verdict that blames the walls cites this test: where leaving those elements "
+            "out does not move the number toward the study's beyond its all-cells interval, the walls "
+            "explanation is refuted.")
+
+
+def size_series_blocks(numbers: Numbers) -> list[tuple]:
+    numbers = Numbers.of(numbers)
+    series = numbers.size_series
+    if not series:
+        return [("p", "Container size: no size series in these numbers, so every explanation that appeals to "
+                      "the container's size says \"not tested\".")]
+    rows = []
+    for entry in sorted(series, key=lambda e: e.width):
+        f = entry.flows.get("tall-drain")
+        mu = (f.mu_inside if f else None) or {}
+        co = readings_of((f.coaxiality if f else None) or {})
+        rows.append([f"{entry.width:g}", short_text(mu.get("q05")), short_text(mu.get("median")), short_text(mu.get("q95")),
+                     short_text(get_path(co, ("instantaneous_xz", "estimate"))),
+                     short_text(get_path(co, ("instantaneous_3d", "estimate"))),
+                     short_text(get_path(co, ("window20_tensors_overlapping_xz", "estimate"))),
+                     short_text(get_path(co, ("window20_tensors_overlapping_3d", "estimate"))),
+                     short_text(get_path(f, ("fluidity", "solution", "A")) if f else None),
+                     _ratio_text(get_path(f, ("fluidity", "solution")) if f else None)])
+    return [("table", ["width (d)", "mu 5 %", "mu median", "mu 95 %", "angle, inst. x-z", "angle, inst. 3D",
+                       "angle, window x-z", "angle, window 3D", "fluidity A", "nonlocal / local rms"], rows),
+            ("p", "The last two columns: the nonlocal fluidity model fitted on each width (docs/fluidity.md). Its "
+                  "effects should weaken as the container widens relative to xi = A d / sqrt(|mu - mu_s|): the "
+                  "ratio of its residual to the local law's then rises toward 1.")]
+
+
+def _ratio_text(fit: dict | None) -> str:
+    if not fit or fit.get("rms_nonlocal") is None or not fit.get("rms_local"):
+        return "n/a"
+    return f"{fit['rms_nonlocal'] / fit['rms_local']:.2f}"

@@ -1,0 +1,208 @@
+"""The numbers table's rows of the study's numbers (section ``study``): each number beside the study's,
+with its interval, the reading used and a verdict whose reason is measured in the same report."""
+
+from __future__ import annotations
+
+from .numbers import Numbers
+from .readings import READINGS
+from .plans import FLOW_BY_KEY
+from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
+from .reasons import (SIZE_NOT_TESTED, away_cell, describe_reading, fmt, interval_text, is_favoured, n_away, not_tested,
+                      readings_of, reasons_text, study_coaxiality, study_value_inside, thresholds_text, verdict_text)
+from .table import table_rows
+
+__all__: list[str] = []
+
+
+@table_rows(per_flow=True)
+def _bulk_phi_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
+    if key in FLOW_BY_KEY and FLOW_BY_KEY[key].packing_from is not None:  # the packing of another flow
+        return []
+    phi = f.bulk_phi
+    agrees = None if phi is None else abs(phi - STUDY["bulk_phi"].value) <= 0.005
+    verdict = ("cannot tell (the packing has no bulk region to measure)" if agrees is None else
+               "agrees (within 0.005)" if agrees else
+               f"differs. Why: {not_tested('the fill protocol')}. {SIZE_NOT_TESTED}.")
+    return [[f"initial bulk phi, {f.label}", fmt(STUDY["bulk_phi"].value), fmt(phi, 4), "-", verdict,
+             "the settled packing before the flow (one packing, no interval)"]]
+
+
+@table_rows(per_flow=True)
+def _mu_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
+    mu = f.mu_inside
+    if not mu:
+        return []
+    lo, hi = STUDY["mu_range"].value
+    q05, q95 = mu["q05"]["value"], mu["q95"]["value"]
+    if q05 is None or q95 is None:
+        verdict = "cannot tell"
+    else:
+        spread = f"mu is not constant (5-95 % spread {q95 - q05:.2f}): incipient yield fails"
+        shifted = [(name, q, ref) for name, q, ref in (("q05", mu["q05"], lo), ("q95", mu["q95"], hi))
+                   if study_value_inside(q, ref) is False and abs(q["value"] - ref) > 0.1]
+        verdict = ("agrees: " if q95 - q05 >= 0.2 else "differs: ") + spread
+        if shifted:
+            verdict += "; the range differs (" + ", ".join(
+                f"{'5 %' if n == 'q05' else '95 %'} {q['value']:.2f} vs {ref:g}" for n, q, ref in shifted) + \
+                "). " + " ".join(f"{'5 %' if n == 'q05' else '95 %'}: " + reasons_text(numbers, key, ("mu_inside", n), ref)
+                                 for n, _, ref in shifted)
+    return [[f"mu inside the packing, {f.label}: 5 %, median, 95 %", f"{lo:g} to {hi:g}",
+             f"{interval_text(mu['q05'])}; {interval_text(mu['median'])}; {interval_text(mu['q95'])}",
+             "; ".join(f"{name}: {away_cell(f, ('mu_inside', q))}" for name, q in
+                       (("5 %", "q05"), ("median", "median"), ("95 %", "q95"))),
+             verdict, f"2.5d cells with phi > 0.5, {where}{n_away(f, 'n_cell_values')}"],
+            [f"fraction of cells with mu within 0.05 of {STUDY['dilation_mu'].value:g}, {f.label}",
+             "n/a (the study's failure mu)", fmt(f.near_critical_fraction), "-", "-",
+             f"2.5d cells with phi > 0.5, {where}"]]
+
+
+@table_rows(per_flow=True)
+def _coaxiality_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
+    co = f.coaxiality
+    if not co:
+        return []
+    rows, thr = [], numbers.threshold
+    readings = readings_of(co)
+    for name in READINGS:
+        rec = readings.get(name)
+        study = study_coaxiality(name)
+        fav = " (favoured reading)" if is_favoured(name, numbers) else ""
+        label = f"mean T0-D0 angle, {describe_reading(name)}{fav}, {f.label}"
+        if not rec:
+            rows.append([label, f"{study:g} deg", "n/a (steady window shorter than 20 frames)", "-", "-",
+                         f"5d boxes, {where}"])
+            continue
+        e = rec["estimate"]
+        path = ("coaxiality", "readings", name, "estimate")
+        reasons = reasons_text(numbers, key, path, study, untested=(
+            "least-squares gradient noise in 5d boxes",), all_cells=e)
+        thresholds = thresholds_text(co, name)
+        verdict = verdict_text(study_value_inside(e, study), reasons[:-1] + (f". {thresholds}." if thresholds else "."), e)
+        if not verdict.startswith("differs") and thresholds:
+            verdict += f" ({thresholds})"
+        samples = rec.get("n_samples")
+        rows.append([label, f"{study:g} deg", interval_text(e) + " deg", away_cell(f, path) + " deg", verdict,
+                     f"5d boxes, |D0| > {thr:g}/tau, {where}"
+                     + (f"; {samples} {'windows' if READINGS[name][0] > 1 else 'frames'}, "
+                        f"{rec.get('n_values')} box values" if samples is not None else "")
+                     + n_away(f, "n_box_values")])
+    cd = co["codirectionality"]
+    rows.append([f"codirectionality arccos(T0:D0/|T0||D0|), {f.label}: mean, sd", "not given",
+                 f"{interval_text(cd['mean'])} deg; sd {interval_text(cd['std'])} deg", "-", "-",
+                 f"5d boxes, instantaneous, |D0| > {thr:g}/tau, {where}"])
+    return rows
+
+
+@table_rows(per_flow=True)
+def _kinematics_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
+    """The tests that need no contact forces, and, where the run has none, why the stress tests are missing."""
+    rows = []
+    if f.more.get("stress_tests"):
+        rows.append([f"stress tests (mu, coaxiality, phi-|I0|), {f.label}", "-", "n/a", "-",
+                     "cannot tell: " + f.more["stress_tests"], where])
+    k = f.more.get("kinematics")
+    if k:
+        rows.append([f"median |D0| inside the packing; fraction of cells deforming (|D0| > {numbers.threshold:g}/tau), "
+                     f"{f.label}", "not given", f"{interval_text(k['D0_median'])} /tau; "
+                     f"{interval_text(k['deforming_fraction'])}", "-", "-",
+                     f"2.5d cells with phi > 0.5 and a velocity gradient, {where} ({k['n_cell_values']} cell values)"])
+    return rows
+
+
+@table_rows(per_flow=False)
+def _pooled_rows(numbers: Numbers) -> list[list[str]]:
+    pooled = numbers.pooled
+    if not pooled:
+        return []
+    rows, thr = [], numbers.threshold
+    flows = ", ".join(numbers.flows[k].label for k in numbers.steady_flows)
+    printed = STUDY["phi_I0_slope"].value
+    intercept = STUDY["phi_I0_intercept"].value
+    for norm, name in (("frobenius", "|D0| (Frobenius)"), ("gamma_dot", "gamma_dot")):
+        fit = pooled["phi_I0"][norm]
+        a, b = fit["intercept"], fit["slope"]
+        path_a, path_b = ("phi_I0", norm, "intercept"), ("phi_I0", norm, "slope")
+        rows.append([f"phi-|I0| fit with {name}: intercept", fmt(intercept), interval_text(a),
+                     away_cell(pooled, path_a),
+                     verdict_text(study_value_inside(a, intercept), reasons_text(numbers, None, path_a, intercept), a),
+                     f"2.5d cells, phi > 0.5, steady windows of {flows} ({fit['n_cells']} cell-frames)"])
+        target = -printed if fit["reading"].startswith("phi =") else -1.0 / printed
+        rows.append([f"phi-|I0| fit with {name}: slope (phi = a + b |I0|)",
+                     f"{-printed:g} (reading phi = {intercept:g} - {printed:g} |I0|) or {-1 / printed:.3g} "
+                     f"(reading |I0| = {printed:g} ({intercept:g} - phi))",
+                     interval_text(b), away_cell(pooled, path_b),
+                     _slope_verdict(b, fit["reading"], reasons_text(numbers, None, path_b, target)), "as above"])
+        second = fit.get("second_reading")
+        if second:
+            rows.append([f"second reading fitted as written, {name}: |I0| = k (phi_0 - phi), k; phi_0",
+                         f"{printed:g}; {intercept:g}", f"{interval_text(second['k'])}; {interval_text(second['phi_0'])}",
+                         "-", verdict_text(study_value_inside(second["k"], printed), "The data do not follow this reading "
+                                       "(a measurement: the regression as written).", second["k"]),
+                         "|I0| regressed on phi, same cells"])
+    mi = pooled["mu_I"]
+    for k in ("mu_s", "mu_2", "I_0"):
+        rows.append([f"mu(I) fit: {k}", f"{JOP_FORTERRE_POULIQUEN_2006[k].value:g} (glass beads, Jop et al. "
+                     "2006; context only)", interval_text(mi["parameters"][k]), "-", "-",
+                     f"2.5d cells, phi > 0.5, steady windows of {flows}; rms residual {fmt(mi['rms_residual'])}"])
+    lode = pooled["lode"]
+    rows.append(["Lode parameter b, median (flowing; static)", "not given (an open question)",
+                 f"{fmt(lode['flowing']['median'])}; {fmt(lode['static']['median'])}", "-", "-",
+                 f"2.5d cells, phi > 0.5, flowing |D0| > {thr:g}/tau ({lode['flowing']['n']}; "
+                 f"{lode['static']['n']} cells)"])
+    return rows
+
+
+@table_rows(per_flow=False)
+def _lagrangian_rows(numbers: Numbers) -> list[list[str]]:
+    lag = numbers.lagrangian
+    if not lag:
+        return []
+    d = lag["dilation_mu"]
+    ref = STUDY["dilation_mu"].value
+    why = ("Why: " + ". ".join([not_tested("few tracers and a short flow"),
+                                "walls and free surface: not tested for tracers", SIZE_NOT_TESTED]) + ".")
+    return [["mu at which failing elements start to dilate", f"about {ref:g}",
+             "n/a" if not d else f"{fmt(d['value'])} [{fmt(d['low'])}, {fmt(d['high'])}]", "-",
+             "-" if not d else ("agrees" if d["low"] <= ref <= d["high"] else f"differs. {why}"),
+             "tracers on a 5d lattice from t = 0, up to the arrest; failing: phi 0.01 below its start; "
+             f"largest 3-snapshot mean mu before that ({d['n'] if d else 0} tracers; interval: bootstrap over "
+             "tracers, which are not independent)"],
+            ["spread of the phi-|E| collapse across flows (sd of binned mean phi)", "collapses sharply",
+             fmt(lag["phi_E"]["mean_spread"]), "-", "-",
+             "tracers' phi binned in |E|, mean over bins with 2+ flows"]]
+
+
+@table_rows(per_flow=False)
+def _element_size_rows(numbers: Numbers) -> list[list[str]]:
+    sizes = numbers.element_size
+    if not sizes:
+        return []
+    good = [r["size"] for r in sizes["sizes"] if r["degenerate_fraction"] is not None and r["degenerate_fraction"] < 0.05]
+    rows = [["smallest element with under 5 % degenerate cells", "3-5 d (claimed)",
+             f"{good[0]:g} d" if good else "none", "-", "-",
+             f"cells s x 8 x s d, {len(sizes['flows'])} flows, a few steady frames each"]]
+    spreads = [(r["phi"]["std"], r["size"]) for r in sizes["sizes"] if r["phi"]["std"] is not None]
+    if spreads:
+        best, at = min(spreads)
+        rows.append(["element size where phi scatters least (noise falls, gradients grow with size)",
+                     "3-5 d (claimed)", f"{at:g} d (sd of phi {best:.3f}; no interval)", "-",
+                     "agrees (no interval: not a test)" if 3.0 <= at <= 5.0 else
+                     f"differs (no interval: not a test). Why: {not_tested('few frames')}. {SIZE_NOT_TESTED}.",
+                     "as above, cells inside the packing"])
+    return rows
+
+
+def _slope_verdict(b: dict, reading: str, why: str) -> str:
+    if b.get("value") is None:
+        return "cannot tell"
+    printed = STUDY["phi_I0_slope"].value
+    text = f"closer to the reading {reading}"
+    target = -printed if reading.startswith("phi =") else (-1.0 / printed if reading.startswith("|I0|") else None)
+    if target is None:
+        return text
+    inside = study_value_inside(b, target)
+    if inside is None:
+        return text + " (no interval)"
+    return text + ("; its slope agrees" if inside else
+                   f"; but the interval excludes {target:.3g} (slope {b['value'] / target:.2g} times the "
+                   f"reading's). {why}")

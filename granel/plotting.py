@@ -12,12 +12,40 @@ import numpy as np
 import xarray as xr
 
 from .errors import InputError
-from .measurement.registry import maps
+from .measurement.registry import ColourRange, colour_range, maps
 
-__all__ = ["MAPS", "field_maps", "label_axes", "finite_pairs", "xz_average", "map_extent", "map_norm", "cell_values_at"]
+__all__ = ["MAPS", "field_maps", "label_axes", "finite_pairs", "xz_average", "map_extent", "map_norm", "colour_norm",
+           "cell_values_at"]
 
 #: Default maps: variable -> (label with units, colour map), from the field registry.
 MAPS = maps()
+
+
+def colour_norm(name: str, values, limits: ColourRange | None = None):
+    """The matplotlib norm of a map of the field ``name`` drawing ``values``: the colour range of the field's
+    registry row (:class:`granel.measurement.registry.ColourRange`; ``limits`` instead, where given), or the
+    registry's default for a field without one. None where the values cannot set the range (no finite
+    value, or none positive on a log scale) and the range names no ``empty`` limits: matplotlib's own."""
+    from matplotlib.colors import LogNorm, Normalize
+
+    r = colour_range(name) if limits is None else limits
+    make = LogNorm if r.scale == "log" else Normalize
+    if r.limits is not None:
+        return make(*r.limits)
+    values = np.asarray(values, dtype=np.float64)
+    finite = values[np.isfinite(values)]
+    data = finite[finite > 0] if r.positive else finite
+    if data.size == 0 or (r.scale == "log" and not np.max(data) > 0):
+        return make(*r.empty) if r.empty is not None else None
+    low_q, high_q = r.quantiles
+    high = float(np.max(data)) if high_q == 1 else float(np.quantile(data, high_q))
+    low = None if low_q is None else float(np.quantile(data, low_q))
+    if r.decades is not None:
+        bottom = high * 10.0 ** -r.decades
+        low = bottom if low is None else max(low, bottom)
+    if r.floor is not None:
+        low, high = max(low, r.floor), max(high, 2 * r.floor)
+    return make(low, high)
 
 
 def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), title: str | None = None) -> Path:
@@ -26,7 +54,6 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
     ``ds`` is one measured time (a Dataset from :func:`granel.measure`, or
     one ``time`` of a fields file).
     """
-    from matplotlib.colors import LogNorm, Normalize
     from matplotlib.figure import Figure
 
     unknown = [v for v in variables if v not in ds]
@@ -48,16 +75,7 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
         if name != "phi" and "n_particles" in ds:
             da = da.where(ds.n_particles > 0)  # empty cells: blank, not zero
         values = da.mean("y", skipna=True).transpose("z", "x").values if "y" in da.dims else da.values.T
-        finite = values[np.isfinite(values)]
-        norm = None
-        if name == "phi":
-            norm = Normalize(0.5, 0.7)
-        elif name == "p" and finite.size and finite.max() > 0:
-            # pressure spans decades (a few cells where frozen and moving particles grind): log scale
-            positive = finite[finite > 0]
-            norm = LogNorm(max(np.percentile(positive, 2), positive.max() * 1e-4), positive.max())
-        elif finite.size:
-            norm = Normalize(*np.percentile(finite, [2, 98]))
+        norm = colour_norm(name, values)  # the field's colour range, from its registry row
         im = ax.imshow(values, origin="lower", extent=extent, cmap=cmap, norm=norm, interpolation="nearest")
         ax.set_xlabel("x (d)")
         ax.set_ylabel("z (d)")
@@ -99,17 +117,9 @@ def map_extent(ds: xr.Dataset):
 
 
 def map_norm(name, values):
-    from matplotlib.colors import LogNorm, Normalize
-
-    finite = values[np.isfinite(values)]
-    if name == "phi":
-        return Normalize(0.5, 0.68)
-    if name == "mu":
-        return Normalize(0.0, 0.8)
-    if name in ("D0_norm", "I0") and finite.size and np.nanmax(finite) > 0:
-        top = float(np.nanquantile(finite, 0.99))
-        return LogNorm(max(top * 1e-3, 1e-6), max(top, 2e-6))
-    return None
+    """:func:`colour_norm`: the field's colour range from its registry row (the name the study's maps
+    call it by)."""
+    return colour_norm(name, values)
 
 
 def cell_values_at(ds: xr.Dataset, name: str, x, z) -> np.ndarray:

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Field", "FIELDS", "FIELD", "VARIABLES", "PRIMARY", "WINDOW_RULES", "sampled_by_tracers",
-           "exported_with_particles", "maps"]
+__all__ = ["ColourRange", "Field", "FIELDS", "FIELD", "VARIABLES", "PRIMARY", "WINDOW_RULES", "sampled_by_tracers",
+           "exported_with_particles", "maps", "colour_range", "DEFAULT_RANGE"]
 
 #: how a time window combines a measured field (derived fields are derived again from the averages)
 WINDOW_RULES = {
@@ -32,6 +32,41 @@ WINDOW_RULES = {
                           "squares, the variances, are what average)",
     "derived": "derived again from the window's mean T and L, never averaged itself",
 }
+
+
+@dataclass(frozen=True)
+class ColourRange:
+    """The colour limits of a field's maps, chosen once for every map that draws it
+    (:func:`granel.plotting.colour_norm` turns it into a matplotlib norm for the values drawn).
+
+    scale : "linear" or "log".
+    limits : fixed (low, high); the values drawn do not move them.
+    quantiles : else (low, high) quantiles of the values drawn (finite ones; ``positive``: the positive
+        ones only), low None where ``decades`` sets it; high 1 is the largest value.
+    decades : a log scale spans at most this many decades below its top.
+    floor : the lowest low limit (the top at least twice it), for values that are all nearly zero.
+    empty : the limits where no value can set them (None: the map's own).
+    """
+
+    scale: str = "linear"
+    limits: tuple[float, float] | None = None
+    quantiles: tuple[float | None, float] = (0.02, 0.98)
+    positive: bool = False
+    decades: float | None = None
+    floor: float | None = None
+    empty: tuple[float, float] | None = None
+
+    def __post_init__(self):
+        if self.scale not in ("linear", "log"):
+            raise ValueError(f"colour range: scale must be 'linear' or 'log', got {self.scale!r}")
+        if self.quantiles[0] is None and self.decades is None and self.limits is None:
+            raise ValueError("colour range: a range without a low quantile needs its decades")
+
+
+#: a map's colour limits where its field's row gives none: the 2 % and 98 % quantiles, linear
+DEFAULT_RANGE = ColourRange()
+#: |D0| and |I0|: a log scale of 3 decades below the 99 % quantile (a deforming band beside material at rest)
+_RATE_RANGE = ColourRange("log", quantiles=(None, 0.99), decades=3, floor=1e-6)
 
 
 @dataclass(frozen=True)
@@ -47,6 +82,7 @@ class Field:
     dump_column : its column in the particles' OVITO dump, or None (not exported).
     colour_map, map_label : its default map (matplotlib colour map, and the colour bar's label with
         units), or None (drawn with viridis and its units).
+    colour_range : the colour limits of its maps (:class:`ColourRange`), or None (:data:`DEFAULT_RANGE`).
     """
 
     name: str
@@ -59,6 +95,7 @@ class Field:
     dump_column: str | None = None
     colour_map: str | None = None
     map_label: str | None = None
+    colour_range: ColourRange | None = None
 
     def __post_init__(self):
         if self.window not in WINDOW_RULES:
@@ -76,18 +113,21 @@ _MU_LABEL = "$\\mu = (\\sigma_1-\\sigma_3)/(\\sigma_1+\\sigma_3)$"
 FIELDS = (
     Field("phi", "1", "packing fraction: exact sphere volume inside the element / element volume inside the box",
           measured=True, window="mean", tracer=True, dump_column="phi", colour_map="viridis",
-          map_label="packing fraction $\\phi$"),
+          map_label="packing fraction $\\phi$", colour_range=ColourRange(limits=(0.5, 0.68))),
     Field("n_particles", "1", "number of particles whose centres lie in the element", measured=True, window="mean"),
     Field("T", "m g / d^2", "contact stress (1/V) sum dx F over the element's particles and their contacts, walls "
           "included; tension positive", ("i", "j"), measured=True, window="mean"),
     Field("T_kinetic", "m g / d^2", "kinetic stress -(1/V) sum m (v - v0)(v - v0)^T; not included in T", ("i", "j"),
           measured=True, window="mean where measured"),
     Field("p", "m g / d^2", "pressure -tr(T)/3", tracer=True, dump_column="p", colour_map="magma",
-          map_label="pressure $p$ ($mg/d^2$)"),
+          map_label="pressure $p$ ($mg/d^2$)",
+          # pressure spans decades (a few cells where frozen and moving particles grind): log scale
+          colour_range=ColourRange("log", quantiles=(0.02, 1.0), positive=True, decades=4)),
     Field("T0", "m g / d^2", "deviatoric stress sym(T) + p 1", ("i", "j")),
     Field("T_asym", "1", "|skew(T)| / |sym(T)| (Frobenius): size of the antisymmetric part, a diagnostic"),
     Field("mu", "1", "Mohr-Coulomb stress ratio (sigma_1 - sigma_3)/(sigma_1 + sigma_3), sigma = eigenvalues of "
-          "-sym(T)", tracer=True, dump_column="mu_mc", colour_map="coolwarm", map_label=_MU_LABEL),
+          "-sym(T)", tracer=True, dump_column="mu_mc", colour_map="coolwarm", map_label=_MU_LABEL,
+          colour_range=ColourRange(limits=(0.0, 0.8))),
     Field("mu_eq", "1", "sqrt(T0:T0/2)/p"),
     Field("v0", "d / tau", "mean velocity of the element's particles", ("i",), measured=True,
           window="mean where measured"),
@@ -105,13 +145,14 @@ FIELDS = (
     Field("D", "1 / tau", "deformation rate (L + L^T)/2", ("i", "j")),
     Field("D0", "1 / tau", "deviatoric deformation rate D - tr(D)/3 1", ("i", "j")),
     Field("D0_norm", "1 / tau", "|D0| = sqrt(D0:D0) (Frobenius)", tracer=True, dump_column="d0_norm",
-          colour_map="cividis", map_label="$|D_0|$ ($1/\\tau$)"),
+          colour_map="cividis", map_label="$|D_0|$ ($1/\\tau$)", colour_range=_RATE_RANGE),
     Field("gamma_dot", "1 / tau", "shear rate sqrt(2 D0:D0)"),
     Field("fluidity", "1 / tau", "operational granular fluidity g = gamma_dot / mu_eq (Kamrin & Koval 2012; mu_eq = "
           "sqrt(T0:T0/2)/p, the fluidity models' tau/p)", tracer=True, colour_map="inferno",
-          map_label="fluidity $g = \\dot\\gamma/\\mu$ ($1/\\tau$)"),
+          map_label="fluidity $g = \\dot\\gamma/\\mu$ ($1/\\tau$)",
+          colour_range=ColourRange("log", quantiles=(0.02, 0.999), positive=True, empty=(1e-4, 1.0))),
     Field("I0", "1", "normalised deformation rate |D0| d sqrt(rho_s/p)", tracer=True, dump_column="i0",
-          colour_map="cividis", map_label="$|I_0|$"),
+          colour_map="cividis", map_label="$|I_0|$", colour_range=_RATE_RANGE),
     Field("I0_gamma", "1", "gamma_dot d sqrt(rho_s/p): the inertial number of mu(I) rheology"),
     Field("T0_dir", "1", "unit eigenvector of T0 for its largest eigenvalue (most tensile direction), largest "
           "component positive", ("i",)),
@@ -139,6 +180,13 @@ def sampled_by_tracers() -> tuple[str, ...]:
 def exported_with_particles() -> tuple[tuple[str, str], ...]:
     """(field, dump column) of the fields each particle carries in an OVITO dump."""
     return tuple((f.name, f.dump_column) for f in FIELDS if f.dump_column is not None)
+
+
+def colour_range(name: str) -> ColourRange:
+    """The colour limits of a field's maps: its row's, or :data:`DEFAULT_RANGE` (also for a name without a
+    row: a variable a user added)."""
+    row = FIELD.get(name)
+    return row.colour_range if row is not None and row.colour_range is not None else DEFAULT_RANGE
 
 
 def maps() -> dict[str, tuple[str, str]]:

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..plotting import label_axes
+from ..measurement.registry import FIELD
+from ..plotting import colour_norm, label_axes
 from .figures import FLOW_COLOURS
 from .maps import NothingToDraw
 
@@ -59,7 +60,6 @@ def fluidity_maps_figure(fields: dict, predicted: dict, path, title: str | None 
     """Maps on the x-z grid: the measured fluidity g and the nonlocal and local models' (``predicted``:
     g_nonlocal, g_local), and the measured and predicted shear rates; ``readings`` (name -> (label, g)): the
     nonlocal model's g in other readings of the boundary condition, a third row of gamma_dot maps."""
-    from matplotlib.colors import LogNorm
     from matplotlib.figure import Figure
 
     x, z, mask = fields["x"], fields["z"], fields["mask"]
@@ -70,9 +70,9 @@ def fluidity_maps_figure(fields: dict, predicted: dict, path, title: str | None 
               ("$\\dot\\gamma$ = $\\mu$ g, local", fields["mu"] * predicted["g_local"])]
     extra = list((readings or {}).values())[:3]
     panels += [(f"$\\dot\\gamma$ = $\\mu$ g, nonlocal, {label}", fields["mu"] * g) for label, g in extra]
-    finite = np.concatenate([np.ravel(v[mask]) for _, v in panels])
-    finite = finite[np.isfinite(finite) & (finite > 0)]
-    lo, hi = (np.quantile(finite, 0.02), np.quantile(finite, 0.999)) if finite.size else (1e-4, 1.0)
+    # one colour scale for every panel, g and gamma_dot alike (both 1/tau): the fluidity's range (its registry row)
+    drawn = np.concatenate([np.ravel(v[mask]) for _, v in panels])
+    cmap = FIELD["fluidity"].colour_map
     n_rows = 3 if extra else 2
     fig = Figure(figsize=(13, 3.75 * n_rows), layout="constrained")
     axes = fig.subplots(n_rows, 3)
@@ -82,7 +82,7 @@ def fluidity_maps_figure(fields: dict, predicted: dict, path, title: str | None 
         ax.set_axis_off()
     for ax, (name, values) in zip(axes.ravel(), panels):
         shown = np.where(mask & (values > 0), values, np.nan)
-        im = ax.imshow(shown.T, origin="lower", extent=extent, cmap="inferno", norm=LogNorm(lo, hi),
+        im = ax.imshow(shown.T, origin="lower", extent=extent, cmap=cmap, norm=colour_norm("fluidity", drawn),
                        interpolation="nearest", aspect="auto")
         ax.set_ylim(extent[2], top)
         ax.set_title(name, fontsize=9)

@@ -143,3 +143,75 @@ def xr_volume(vol):
     import xarray as xr
 
     return xr.DataArray(vol, dims=("x", "y", "z"))
+
+
+# ---------------------------------------------------------------------- cells cut by inclined walls
+
+
+def _hopper_box_and_container():
+    from granel.model.frame import Box
+    from granel.model.geometry import WedgeHopper
+
+    walls = WedgeHopper(10.0, 8.0, 6.0, 30.0)
+    return Box((-5.0, 0.0, 0.0), (5.0, 8.0, 12.0), (False, True, False)), walls.container(), walls
+
+
+def _midpoint_volumes(grid, box, container, n=400):
+    """The same volumes by a midpoint rule: n x n points per cell in xz, each inside the box and
+    outside every inclined wall counting (cell area / n^2) x the cell's y extent. Its error in a cell is
+    at most the length of the boundary inside it times the point spacing (a point's square straddles it)."""
+    ex, ez = grid.edges(0), grid.edges(2)
+    out, bound = np.zeros((len(ex) - 1, len(ez) - 1)), np.zeros((len(ex) - 1, len(ez) - 1))
+    for i in range(len(ex) - 1):
+        for k in range(len(ez) - 1):
+            hx, hz = (ex[i + 1] - ex[i]) / n, (ez[k + 1] - ez[k]) / n
+            x, z = np.meshgrid(ex[i] + hx * (np.arange(n) + 0.5), ez[k] + hz * (np.arange(n) + 0.5), indexing="ij")
+            free = (x > box.lo[0]) & (x < box.hi[0]) & (z > box.lo[2]) & (z < box.hi[2])
+            points = np.stack([x.ravel(), np.zeros(x.size), z.ravel()], axis=1)
+            free &= ~container.in_walls(points).reshape(x.shape)
+            out[i, k] = free.sum() * hx * hz
+            bound[i, k] = 4.0 * (ex[i + 1] - ex[i] + ez[k + 1] - ez[k]) * max(hx, hz)
+    return out[:, None, :] * grid.cell[1], bound[:, None, :] * grid.cell[1]
+
+
+@pytest.mark.parametrize("cell, origin", [((2.5, 8.0, 2.5), None), ((1.3, 8.0, 0.9), (0.31, 0.0, 0.17))])
+def test_cell_volumes_inside_the_inclined_walls_match_a_quadrature(cell, origin):
+    """Cells cut by the wedge hopper's inclined walls (the study's cells, and cells misaligned with every
+    corner): the clipped-polygon volume equals a 400 x 400 midpoint rule within its error bound, and the
+    cells' total is the box less the walls' area inside it (exactly)."""
+    from granel.measurement import CellGrid
+    from granel.measurement.packing import cell_volumes
+
+    box, container, _ = _hopper_box_and_container()
+    grid = CellGrid.for_box(box, cell, align=origin) if origin else CellGrid.for_box(box, cell)
+    exact = cell_volumes(grid, box, container)
+    quad, bound = _midpoint_volumes(grid, box, container)
+    cut = (exact < grid.volume_in_box(box) - 1e-12) & (exact > 1e-12)
+    assert cut.sum() >= 4, "some cells are cut by the inclined walls"
+    assert np.all(np.abs(exact - quad) <= bound)
+    assert np.max(np.abs(exact - quad)[cut]) / grid.cell_volume < 2e-3
+    # the wedge holds (10 + 6) / 2 x 5.196 of area; the box's 10 x 12 less the two triangles
+    t = 2.0 / math.tan(math.radians(30.0))
+    np.testing.assert_allclose(exact.sum(), (10.0 * 12.0 - 2.0 * t) * 8.0, rtol=1e-12)
+
+
+def test_measured_phi_of_cells_cut_by_the_inclined_walls_counts_only_the_free_space():
+    """A Measurement given the hopper's container divides each cell's sphere volume by its volume outside
+    the inclined walls (:func:`granel.measurement.packing.cell_volumes`), not by the whole cell."""
+    from granel.measurement import CellGrid, Measurement
+    from granel.measurement.packing import cell_volumes
+
+    box, container, walls = _hopper_box_and_container()
+    rng = np.random.default_rng(2)
+    x = np.column_stack([rng.uniform(-4.5, 4.5, 400), rng.uniform(0, 8, 400), rng.uniform(0.5, 11.5, 400)])
+    x = x[walls.clearance(x) > 0.5][:150]
+    n = len(x)
+    frame = granel.Frame(0.0, np.arange(n), x, np.zeros((n, 3)), np.zeros((n, 3)), np.full(n, 0.5), np.ones(n), box)
+    grid = CellGrid.for_box(box, (2.5, 8.0, 2.5))
+    with_walls = Measurement(grid, container=container).compute(frame)[0]
+    plain = Measurement(grid).compute(frame)[0]
+    ratio = grid.volume_in_box(box) / cell_volumes(grid, box, container)
+    phi_w, phi_p = with_walls["phi"].values, plain["phi"].values
+    ok = np.isfinite(phi_p) & (phi_p > 0)
+    np.testing.assert_allclose(phi_w[ok], (phi_p * ratio)[ok], rtol=1e-12)
+    assert np.any(ok & (ratio > 1.1)), "cells cut by the walls hold particles"

@@ -5,6 +5,7 @@ size of a frame from one pass, and of a run's frames window by window (through t
 from __future__ import annotations
 
 import copy
+import dataclasses
 from typing import Iterator, Sequence
 
 import numpy as np
@@ -14,6 +15,7 @@ from ..model.frame import Frame
 from .datasets import fields_dataset
 from .elements import block_sums, cell_sums, intensive_fields
 from .grid import DEFAULT_CELL, CellGrid
+from .packing import cell_volumes
 from .principal import derive
 from .run import measure_windows, window_groups
 
@@ -123,6 +125,8 @@ class Measurement:
             frame = self.container.apply(frame)
         diameter, rho_s = _material_scales(frame, self.diameter, self.rho_s)
         sums = cell_sums(frame, self.grid, threads=self.threads)
+        if getattr(self.container, "walls", ()):  # cells cut by inclined walls: only the space outside them
+            sums = dataclasses.replace(sums, volume=cell_volumes(self.grid, frame.box, self.container))
         out = []
         for block in self.blocks:
             these = sums if block is None else block_sums(sums, block, self.block_stride)

@@ -28,7 +28,8 @@ import numpy as np
 
 from .threads import run_ranges, split_evenly
 
-__all__ = ["sphere_cuboid_volume", "deposit_volumes", "count_pieces", "fill_pieces", "add_pieces"]
+__all__ = ["sphere_cuboid_volume", "deposit_volumes", "count_pieces", "fill_pieces", "add_pieces", "cell_volumes",
+           "clipped_area"]
 
 _PI = math.pi
 
@@ -234,6 +235,29 @@ def _wrap(c, lo, length, periodic):
     return lo + t
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _corner_pieces(faces, lower_left, mx, my, mz, base, ny, nz, r3, piece_cell, piece_volume, k):
+    """The pieces of one sphere image cut along two or three axes, from the lower-left volumes at the
+    corners of its cells (inclusion-exclusion), stored from row ``k``; returns the next row."""
+    for i in range(mx + 1):
+        for j in range(my + 1):
+            for q in range(mz + 1):
+                lower_left[i, j, q] = _lower_left(faces[0, i], faces[1, j], faces[2, q])
+    for i in range(mx):
+        for j in range(my):
+            for q in range(mz):
+                v = (lower_left[i + 1, j + 1, q + 1] - lower_left[i, j + 1, q + 1]
+                     - lower_left[i + 1, j, q + 1] - lower_left[i + 1, j + 1, q]
+                     + lower_left[i, j, q + 1] + lower_left[i, j + 1, q] + lower_left[i + 1, j, q]
+                     - lower_left[i, j, q])
+                piece_cell[k] = base + (i * ny + j) * nz + q
+                # a difference of volumes near 4/3 pi: a piece that only grazes its
+                # cell can come out a round-off below zero (1e-16 of the ball)
+                piece_volume[k] = max(v, 0.0) * r3
+                k += 1
+    return k
+
+
 @nb.njit(cache=True, nogil=True)
 def _pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, start, stop, write, counts, first,
             piece_cell, piece_volume):
@@ -321,22 +345,7 @@ def _pieces(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, start, s
                                 piece_volume[k] = _slab(faces[axis, q], faces[axis, q + 1]) * r3
                             k += 1
                         continue
-                    for i in range(mx + 1):
-                        for j in range(my + 1):
-                            for q in range(mz + 1):
-                                lower_left[i, j, q] = _lower_left(faces[0, i], faces[1, j], faces[2, q])
-                    for i in range(mx):
-                        for j in range(my):
-                            for q in range(mz):
-                                v = (lower_left[i + 1, j + 1, q + 1] - lower_left[i, j + 1, q + 1]
-                                     - lower_left[i + 1, j, q + 1] - lower_left[i + 1, j + 1, q]
-                                     + lower_left[i, j, q + 1] + lower_left[i, j + 1, q] + lower_left[i + 1, j, q]
-                                     - lower_left[i, j, q])
-                                piece_cell[k] = base + (i * ny + j) * nz + q
-                                # a difference of volumes near 4/3 pi: a piece that only grazes its
-                                # cell can come out a round-off below zero (1e-16 of the ball)
-                                piece_volume[k] = max(v, 0.0) * r3
-                                k += 1
+                    k = _corner_pieces(faces, lower_left, mx, my, mz, base, ny, nz, r3, piece_cell, piece_volume, k)
         if not write:
             counts[p] = k
 
@@ -415,3 +424,62 @@ def deposit_volumes(x, radius, grid_lo, cell, shape, box_lo, box_len, periodic, 
     run_ranges(lambda a, b: fill_pieces(*args, a, b, first, piece_cell, piece_volume), ranges)
     nx, ny, nz = (int(k) for k in shape)
     return add_pieces(piece_cell, piece_volume, nx * ny * nz).reshape((nx, ny, nz))
+
+
+# ---------------------------------------------------------------------- cells cut by inclined walls
+
+
+def clipped_area(polygon: np.ndarray, x0: float, x1: float, z0: float, z1: float) -> float:
+    """Area (d^2) of the convex ``polygon`` ((k, 2) corners in xz, either orientation) inside the
+    rectangle [x0, x1] x [z0, z1]: the polygon clipped by the rectangle's four half-planes in turn
+    (Sutherland-Hodgman), then the shoelace formula. Exact to round-off."""
+    pts = [tuple(map(float, p)) for p in polygon]
+    for axis, bound, keep_below in ((0, x0, False), (0, x1, True), (1, z0, False), (1, z1, True)):
+        if not pts:
+            break
+        out = []
+        for k, cur in enumerate(pts):
+            prev = pts[k - 1]
+            cur_in = cur[axis] <= bound if keep_below else cur[axis] >= bound
+            prev_in = prev[axis] <= bound if keep_below else prev[axis] >= bound
+            if cur_in != prev_in:  # the edge crosses the line: add the crossing
+                t = (bound - prev[axis]) / (cur[axis] - prev[axis])
+                cross = [prev[0] + t * (cur[0] - prev[0]), prev[1] + t * (cur[1] - prev[1])]
+                cross[axis] = bound
+                out.append(tuple(cross))
+            if cur_in:
+                out.append(cur)
+        pts = out
+    if len(pts) < 3:
+        return 0.0
+    area = 0.0
+    for k, (x, z) in enumerate(pts):
+        xp, zp = pts[k - 1]
+        area += xp * z - x * zp
+    return abs(0.5 * area)
+
+
+def cell_volumes(grid, box, container=None) -> np.ndarray:
+    """(nx, ny, nz) the volume (d^3) of each cell of ``grid`` that particles can occupy: inside ``box``
+    (:meth:`granel.measurement.CellGrid.volume_in_box`: the walls' planes) and outside the solids of the
+    container's inclined walls (:attr:`granel.model.container.Container.walls`, each a convex polygon in xz
+    spanning all of y): per cell its xz rectangle within the box less its area inside each polygon
+    (:func:`clipped_area`; the walls do not overlap), times the cell's extent in y. Without inclined walls
+    it is ``grid.volume_in_box(box)`` itself."""
+    volume = grid.volume_in_box(box)
+    walls = () if container is None else tuple(getattr(container, "walls", ()))
+    if not walls:
+        return volume
+    ex, ey, ez = grid.edges(0), grid.edges(1), grid.edges(2)
+    x0, x1 = np.maximum(ex[:-1], box.lo[0]), np.minimum(ex[1:], box.hi[0])
+    z0, z1 = np.maximum(ez[:-1], box.lo[2]), np.minimum(ez[1:], box.hi[2])
+    dy = np.diff(ey) if box.periodic[1] else np.clip(np.minimum(ey[1:], box.hi[1]) - np.maximum(ey[:-1], box.lo[1]),
+                                                      0.0, None)
+    cut = np.zeros((len(x0), len(z0)))
+    for w in walls:
+        poly = w.polygon()
+        (pxlo, pzlo), (pxhi, pzhi) = poly.min(axis=0), poly.max(axis=0)
+        for i in np.flatnonzero((x1 > pxlo) & (x0 < pxhi) & (x1 > x0)):
+            for k in np.flatnonzero((z1 > pzlo) & (z0 < pzhi) & (z1 > z0)):
+                cut[i, k] += clipped_area(poly, x0[i], x1[i], z0[k], z1[k])
+    return np.clip(volume - cut[:, None, :] * dy[None, :, None], 0.0, None)

@@ -56,9 +56,10 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None,
     each entry of ``fields`` (e.g. "instantaneous" and "20-snapshot window") above the first threshold,
     and the mean angle against the |D0| threshold. Each entry is a Dataset of boxes (its statistics
     are computed here) or its statistics already computed, one
-    :class:`~granel.measurement.CoaxialityStats` per threshold (what the study's figure rows pass). ``intervals`` (optional): entry -> [(low, high) or None per
-    threshold], drawn as error bars; ``references``: label -> angle (degrees), drawn as horizontal
-    lines (e.g. the study's values). Returns the Figure (also saved as a PNG at ``path``)."""
+    :class:`~granel.measurement.CoaxialityStats` per threshold (what the study's figure rows pass).
+    ``intervals`` (optional): entry -> [(low, high) or None per threshold], drawn as error bars;
+    ``references``: label -> angle (degrees), drawn as horizontal lines (e.g. the study's values).
+    Returns the Figure (also saved as a PNG at ``path``)."""
     from matplotlib.figure import Figure
 
     from ..measurement import coaxiality_vs_threshold

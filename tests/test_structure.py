@@ -323,7 +323,6 @@ ALLOWED: dict[str, str] = {}
 
 #: over the limits today, being split by other changes of issue 33 (the coordinator empties this set)
 PENDING = {
-    "granel/measurement/packing.py::_pieces",  # helper A: the cell volume inside inclined walls
     "granel/simulation/engines/lammps_extract.py::frame_from_lammps",  # helper A
     "granel/study/on_run.py::study",  # helper B: granel study on the one pipeline
 }

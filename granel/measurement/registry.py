@@ -5,7 +5,7 @@ obtained (measured from the cell sums, or derived from T and L by
 :func:`granel.measurement.principal.derive`), how a time window combines it
 (:func:`granel.measurement.time_average`), and who else carries it by default: the tracers' samples
 (:mod:`granel.lagrangian.tracers`), the particles' columns in an OVITO dump
-(:mod:`granel.files.exporters.particles`) and the field maps (:mod:`granel.plotting`).
+(:mod:`granel.measurement.per_particle`) and the field maps (:mod:`granel.plotting`).
 
 Adding a field is its kernel (in :mod:`~granel.measurement.elements` for a measured one, in
 :func:`~granel.measurement.principal.derive` for a derived one) and one row here;

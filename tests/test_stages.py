@@ -253,7 +253,8 @@ def test_a_code_change_recomputes_a_stage_and_a_kept_one_says_so(tmp_path, monke
 
 def test_the_simulation_stage_depends_on_the_mpi_ranks_not_on_native_threads():
     from granel.model.scenario import preset
-    from granel.study.reproduce import Options, _simulation_inputs
+    from granel.study.reproduce import Options
+    from granel.study.simulation_stage import simulation_inputs as _simulation_inputs
 
     scenario = preset("tall-silo", size="demo")
     lammps = [_simulation_inputs(scenario, Options("demo", "x", np=n, engine="lammps")) for n in (1, 2)]

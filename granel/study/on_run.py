@@ -1,7 +1,7 @@
 """``granel study``: the study's tests on any run file, simulated by granel or imported from LAMMPS or LIGGGHTS.
 
-The same stages and the same analysis as ``granel reproduce`` (:mod:`granel.study.steps`,
-:func:`granel.study.analysis.analyse`), applied to one run instead of three simulated flows::
+The same pipeline as ``granel reproduce`` (:class:`granel.study.pipeline.Pipeline`: its stages, in its
+order, with the same analysis), applied to one run read from its file instead of three simulated flows::
 
     DIR/measure/    cells.nc (2.5d cells), boxes.nc (5d boxes), every frame
     DIR/tracers/    tracers.nc (Lagrangian elements from the run's first frame)
@@ -29,10 +29,9 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 import warnings
-from dataclasses import asdict, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -42,11 +41,11 @@ from ..files.publish import write_atomically
 from ..model.container import Container
 from ..model.flows import FlowProtocol, flow_protocol
 from .analysis import rate_frames
-from .numbers import Numbers
+from .drawing import missing_figures
+from .element_steps import FlowFiles
+from .pipeline import Pipeline, Reporter, StudiedFlow
 from .plans import PLANS, Plan
-from .stages import FolderLock, StageResult, StageStore
-from .element_steps import MEASURE_CODE, STUDY_GRID
-from .steps import (FlowFiles, measure_stage, open_products, sizes_stage, tracers_stage)
+from .stages import FolderLock
 
 __all__ = ["study", "Shear", "FLOW_CHOICES", "flow_of", "rising_group", "study_plan", "MARKER"]
 
@@ -222,11 +221,6 @@ def _studied_run(out: Path) -> str | None:
     return None
 
 
-def _say(progress: bool, text: str) -> None:
-    if progress:
-        print(text, file=sys.stderr, flush=True)
-
-
 def _scenario_of(run):
     """The scenario granel simulated the run with, or None (an imported run)."""
     from ..model.scenario import Scenario
@@ -235,20 +229,28 @@ def _scenario_of(run):
     return Scenario.from_dict(stored) if isinstance(stored, dict) else None
 
 
-def study(run_path, out, *, flow: str = "auto", steady: str | None = None, container: str | Container | None = None,
-          progress: bool = True, plan: Plan | None = None, label: str | None = None, threads: int | None = None) -> Path:
-    """Run (or continue) the study's tests on the run file ``run_path`` into the folder ``out``; returns
-    the report's path. ``flow``: :data:`FLOW_CHOICES`; ``steady``: None/"auto" or "T0:T1" (tau);
-    ``container``: a :class:`Container`, its ``--container`` text, "infer", or None (the run's own);
-    ``plan``: the statistics' plan (default :func:`study_plan`); ``threads``: the measurement's."""
+@dataclass
+class _Run:
+    """What the study reads of the run before its stages: the protocol (and why), the container, the
+    moving boundary, the plan and the run's index."""
+
+    protocol: FlowProtocol
+    why: str
+    container: Container | None
+    stored_container: dict | None
+    boundary: object
+    plan: Plan
+    index: str
+    engine: str | None
+    has_contacts: bool
+
+
+def _read_run(run_path: Path, flow: str, given_steady, container, plan: Plan | None) -> _Run:
+    """Open the run once: its flow protocol (:func:`flow_of`), its container, its moving boundary (where
+    granel simulated it), the study's plan, and enough frames to detect a steady window."""
     from ..files.importers.container_of import resolve_container
     from ..files.runfile import load
 
-    run_path = Path(run_path).resolve()
-    if not run_path.is_file():
-        raise MissingInputError(f"{run_path}: no such run file")
-    out = Path(out)
-    given_steady = parse_steady(steady)
     with load(run_path) as run:
         if len(run) < 2:
             raise InputError(f"{run_path}: {len(run)} frame(s); the study needs a run of several snapshots")
@@ -258,7 +260,6 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
             container = resolve_container(container, run)
         if container is not None:
             container.check(run[0], f"{run_path}, frame 0")
-        stored = run.metadata.get("container")
         boundary = scenario.flow_protocol().boundary(scenario) if scenario is not None else None
         plan = plan or study_plan(run, scenario.protocol.arrest_time if scenario is not None else None)
         times = np.asarray(run.times)
@@ -269,11 +270,16 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
                              f"too few to detect a steady window, which needs {needed} (rates over "
                              f"{plan.steady_window:g} tau, then 4 frames more); give the window with --steady T0:T1, "
                              "or dump more snapshots")
-        index = run.index_digest()
-        engine = run.metadata.get("engine")
-        n_frames, has_contacts = len(run), bool(np.any(np.asarray(run.contact_counts) > 0))
-    notes = [f"flow: {protocol.name}, {why}"]
-    if protocol.moving_boundary and boundary is None:
+        return _Run(protocol, why, container, run.metadata.get("container"), boundary, plan, run.index_digest(),
+                    run.metadata.get("engine"), bool(np.any(np.asarray(run.contact_counts) > 0)))
+
+
+def _notes(seen: _Run, given_steady) -> list[str]:
+    """What the report says of how the run was read: the flow and why, the boundary, the window, the
+    container, the tests a run without contacts cannot have, no arrest."""
+    protocol, container, stored = seen.protocol, seen.container, seen.stored_container
+    notes = [f"flow: {protocol.name}, {seen.why}"]
+    if protocol.moving_boundary and seen.boundary is None:
         notes.append(f"{protocol.name}: the moving boundary ({protocol.moving_boundary}) is known only for runs granel "
                      "simulated; here no element is left out as that boundary")
     if given_steady is not None:
@@ -282,79 +288,47 @@ def study(run_path, out, *, flow: str = "auto", steady: str | None = None, conta
         notes.append(f"container {container} ({container.source}), applied to every frame")
     elif stored:
         notes.append(f"container {Container.from_dict(stored)} (stored in the run: {stored.get('source')})")
-    if not has_contacts:
+    if not seen.has_contacts:
         notes.append("the run has no contacts: only the kinematic tests (velocity gradient, |D0|, tracers, strain)")
-    if not math.isfinite(plan.arrest_time):
+    if not math.isfinite(seen.plan.arrest_time):
         notes.append("no arrest: tracers and the Lagrangian dilation from the run's first frame to its last")
+    return notes
+
+
+def study(run_path, out, *, flow: str = "auto", steady: str | None = None, container: str | Container | None = None,
+          progress: bool = True, plan: Plan | None = None, label: str | None = None, threads: int | None = None) -> Path:
+    """Run (or continue) the study's tests on the run file ``run_path`` into the folder ``out``; returns
+    the report's path. ``flow``: :data:`FLOW_CHOICES`; ``steady``: None/"auto" or "T0:T1" (tau);
+    ``container``: a :class:`Container`, its ``--container`` text, "infer", or None (the run's own);
+    ``plan``: the statistics' plan (default :func:`study_plan`); ``threads``: the measurement's.
+    The stages are :class:`~granel.study.pipeline.Pipeline`'s, as ``granel reproduce`` runs them, on the
+    one flow read from the run file (no simulation)."""
+    run_path = Path(run_path).resolve()
+    if not run_path.is_file():
+        raise MissingInputError(f"{run_path}: no such run file")
+    out = Path(out)
+    given_steady = parse_steady(steady)
+    seen = _read_run(run_path, flow, given_steady, container, plan)
+    protocol, container, stored = seen.protocol, seen.container, seen.stored_container
+    notes = _notes(seen, given_steady)
     _open_folder(out, run_path)
     with FolderLock(out):
-        store = StageStore(out)
-        files = FlowFiles(run_path, protocol, given_steady, container)
-        options = {"run": str(run_path), "index": index, "flow": protocol.name, "steady": given_steady,
-                   "container": None if container is None else container.to_dict()}
+        reporter = Reporter(progress, 6)
         for line in notes:
-            _say(progress, f"granel study: {line}")
-        results: list[StageResult] = []
-
-        def stage(name, inputs, compute, what, code=None):
-            _say(progress, f"[{len(results) + 1}/5] {name}: {what}")
-            result = store.run(name, inputs, compute, code=code)
-            _say(progress, f"      {name} {'reused' if result.reused else f'done in {result.seconds:.0f} s'}")
-            results.append(result)
-            return result
-
-        measured = stage("measure", {**options, **STUDY_GRID.measure_inputs()},
-                         measure_stage(files, progress, threads), f"2.5d cells and 5d boxes, {n_frames} frames",
-                         MEASURE_CODE)
-        tracked = stage("tracers", {"measure": measured.identity, "spacing": STUDY_GRID.tracer_spacing},
-                        tracers_stage(files, measured.path("cells.nc"), progress), "5d lattice from the first frame",
-                        MEASURE_CODE)
-        sizes = stage("sizes", {"measure": measured.identity, "plan": asdict(plan)},
-                      sizes_stage({KEY: (files, measured.path("cells.nc"))}, plan, progress),
-                      "cells of 1d to 10d on steady frames")
-        name = label or run_path.stem
-        subject = {"run": str(run_path), "engine": engine, "flow": protocol.name, "flow_reason": why,
+            reporter.say(f"granel study: {line}")
+        files = FlowFiles(run_path, protocol, given_steady, container)
+        options = {"run": str(run_path), "index": seen.index, "flow": protocol.name, "steady": given_steady,
+                   "container": None if container is None else container.to_dict()}
+        subject = {"run": str(run_path), "engine": seen.engine, "flow": protocol.name, "flow_reason": seen.why,
                    "steady": "given" if given_steady is not None else "detected", "notes": notes,
                    "container": None if container is None else container.to_dict()} | (
                        {"stored_container": stored} if stored and container is None else {})
-
-        def open_flow():
-            return open_products(KEY, f"{name} ({protocol.name})", None, files, measured, tracked, boundary)
-
-        def analyse_compute(folder: Path, resume: bool) -> list[str]:
-            from .analysis import analyse
-
-            flow_data = open_flow()
-            try:
-                numbers = analyse({KEY: flow_data}, plan, json.loads(sizes.path("sizes.json").read_text()),
-                                  progress=progress)
-            finally:
-                flow_data.close()
-            numbers.subject = subject
-            numbers.save(folder / "numbers.json")
-            return ["numbers.json"]
-
-        analysis = stage("analysis", {"measure": measured.identity, "tracers": tracked.identity, "sizes": sizes.identity,
-                                      "plan": asdict(plan), "subject": subject},
-                         analyse_compute, "steady window, postulates, fits, intervals")
-
-        def figures_compute(folder: Path, resume: bool) -> list[str]:
-            from .drawing import draw_figures
-
-            flow_data = open_flow()
-            try:
-                return draw_figures({KEY: flow_data}, Numbers.load(analysis.path("numbers.json")), folder, plan, progress)
-            finally:
-                flow_data.close()
-
-        figures = stage("figures", {"analysis": analysis.identity, "index": index},
-                        figures_compute, "every figure as PNG")
-        from .drawing import missing_figures
-        from .reproduce import write_report
-
-        report = write_report(out, Numbers.load(analysis.path("numbers.json")), figures, results)
-        missing = missing_figures(figures.folder, figures.products)
-        _say(progress, f"granel study: wrote {report} ({sum(r.reused for r in results)} of {len(results)} stages reused"
-                       + (f"; {len(missing)} figure{'s' if len(missing) > 1 else ''} with nothing to draw, not drawn: "
-                          "the report says why" if missing else "") + ")")
-        return report
+        studied = StudiedFlow(KEY, f"{label or run_path.stem} ({protocol.name})", None, files, run_inputs=options,
+                              run_identity=seen.index, boundary=seen.boundary)
+        done = Pipeline(out, seen.plan, reporter, threads=threads).run([studied], subject=subject)
+        missing = missing_figures(done.figures.folder, done.figures.products)
+        reused = sum(r.reused for r in done.results)
+        reporter.say(f"granel study: wrote {done.report} ({reused} of {len(done.results)} stages reused"
+                     + (f"; {len(missing)} figure{'s' if len(missing) > 1 else ''} with nothing to draw, not drawn: "
+                        "the report says why" if missing else "") + ")")
+        return done.report

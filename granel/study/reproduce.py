@@ -2,7 +2,7 @@
 
 The reproduction is a chain of stages (:mod:`granel.study.stages`) under one output folder::
 
-    DIR/sim-tall-drain/   run.h5, scenario.toml, the packing      (granel run, a subprocess)
+    DIR/sim-tall-drain/   run.h5, scenario.toml, the packing      (in process; granel run for MPI ranks)
     DIR/sim-wide-drain/   run.h5, scenario.toml, the packing
     DIR/sim-push/         run.h5, scenario.toml                   (from the wide packing)
     DIR/measure-FLOW/     cells.nc (2.5d cells), boxes.nc (5d boxes), every frame, instantaneous
@@ -15,7 +15,9 @@ and, written afresh by every run, ``DIR/report.html`` (self-contained), ``DIR/re
 ``DIR/numbers.json`` (the analysis' numbers with each stage's time). Each
 stage is reused while its inputs (scenario, options, granel's version, the stages it reads) are
 unchanged; an interrupted reproduction continues where it stopped (a simulation from its last
-checkpoint). ``granel figures DIR`` redraws the figures and the report from the stored data.
+checkpoint). ``granel figures DIR`` redraws the figures and the report from the stored data. The stages
+run in the order :class:`~granel.study.pipeline.Pipeline` gives them, the same as ``granel study``'s; here
+each flow's run comes from its simulation stage (:mod:`granel.study.simulation_stage`).
 
 What the study leaves open is decided here, in :data:`PLANS` and :class:`Plan` (docs/reproduce.md):
 how long each flow runs at each size, when it is arrested, how long it settles after, the |D0|
@@ -25,28 +27,26 @@ threshold of the coaxiality statistics, the tolerance of the steady-flow detecti
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import time
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 
-from ..errors import EngineError, InputError, MissingInputError
+from ..errors import InputError, MissingInputError
 from ..files.publish import write_atomically
-from ..model.scenario import Scenario
 from ..simulation.engines import engine_spec
 from .plans import (FLOW_KEYS, FLOWS, PLANS, SERIES_FLOW, Flow, Plan, estimate_seconds, flow_scenario,
                     select_flows, series_scenario)
 from .drawing import draw_figures
+from .pipeline import Pipeline, Reporter, StudiedFlow, write_report
+from .simulation_stage import simulation_inputs, simulation_stage
 from .numbers import Numbers
-from .element_steps import MEASURE_CODE, SIMULATION_CODE, STUDY_GRID
-from .stages import FolderLock, StageResult, StageStore, remove_granel_files
-from .steps import (analysis_stage, figures_inputs, figures_stage, measure_stage, series_stage,
-                    simulated_files, sizes_stage, tracers_stage)
+from .stages import FolderLock, StageResult, StageStore
+from .steps import series_stage, simulated_boundary, simulated_files
 
-__all__ = ["reproduce", "redraw", "draw_figures", "Options"]
+__all__ = ["reproduce", "redraw", "draw_figures", "write_report", "Options", "simulated_flow"]
 
 
 @dataclass
@@ -186,124 +186,39 @@ def _write_marker(out: Path, record: dict) -> None:
     write_atomically(out / MARKER, lambda tmp: tmp.write_text(json.dumps(record, indent=1)))
 
 
-class _Reporter:
-    """Stage-by-stage progress on stderr: which stage, reused or run, how long it took."""
-
-    def __init__(self, enabled: bool, total: int):
-        self.enabled, self.total, self.k = enabled, total, 0
-
-    def start(self, name: str, note: str = ""):
-        self.k += 1
-        if self.enabled:
-            print(f"[{self.k}/{self.total}] {name}{': ' + note if note else ''}", file=sys.stderr, flush=True)
-
-    def done(self, result: StageResult):
-        if self.enabled:
-            what = (f"reused (it took {result.recorded_seconds:.0f} s when it ran)" if result.reused
-                    else f"done in {result.seconds:.0f} s")
-            print(f"      {result.name} {what}", file=sys.stderr, flush=True)
+def _from_simulation(flow: StudiedFlow, sim: StageResult) -> StageResult:
+    """Fill ``flow`` in from its simulation stage: its run, the moving boundary its scenario leaves out,
+    and what its measure stage and the figures record of it."""
+    flow.files, flow.boundary = simulated_files(sim), simulated_boundary(sim)
+    flow.run_inputs, flow.run_identity = {"run": sim.identity}, sim.identity
+    return sim
 
 
-def _run_granel(args: list[str], what: str) -> None:
-    """Run ``python -m granel.cli ARGS`` (progress on this terminal); a failure is an EngineError."""
-    cmd = [sys.executable, "-m", "granel.cli", *args]
-    result = subprocess.run(cmd)
-    if result.returncode != 0:
-        raise EngineError(f"{what} failed (exit status {result.returncode}); its messages are above. "
-                          "Rerun the same reproduce command with --resume to continue from the last checkpoint")
+def simulated_flow(flow: Flow, plan: Plan, options: Options) -> StudiedFlow:
+    """One of the study's flows as the pipeline studies it: simulated first by its stage ``sim-KEY`` (the
+    push from the wide drain's packing)."""
+    scenario = flow_scenario(flow, plan, options.fill, options.settle_relax)
 
-
-def _simulate_stage(flow: Flow, scenario: Scenario, options: Options, packing: Path | None):
-    """The compute function of a simulation stage: ``granel run`` on the stage's scenario file."""
-
-    def compute(folder: Path, resume: bool) -> list[str]:
-        run = folder / "run.h5"
-        toml = folder / "scenario.toml"
-        restart, state = folder / "run.h5.restart", folder / "run.h5.state.json"
-        args = ["run", str(toml), "--out", str(run), *options.engine_args()]
-        if not options.progress:
-            args.append("--quiet")
-        if resume and run.is_file() and restart.is_file() and state.is_file() and toml.is_file():
-            args.append("--resume")
-            if options.progress:
-                print(f"      {folder.name}: continuing from its last checkpoint", file=sys.stderr, flush=True)
-        else:  # nothing to resume from (killed during the fill): start the stage afresh, from what granel wrote
-            remove_granel_files(folder, markers=False)
-            scenario.save(toml)
-            if packing is not None:
-                args += ["--packing", str(packing)]
-        _run_granel(args, f"the simulation of the {flow.label}")
-        products = ["run.h5", "scenario.toml"]
-        if packing is None:
-            products += ["run.h5.packing", "run.h5.packing.json"]
-        return products
-
-    return compute
-
-
-def _simulation_inputs(scenario: Scenario, options: Options) -> dict:
-    """What a simulation stage depends on: its scenario and the engine (with the native engine's device),
-    and an MPI engine's number of ranks (LAMMPS sums forces in another order on another decomposition, so
-    the flow differs past the first steps; the native engine is bitwise the same on any number of
-    threads, docs/native.md, so its threads are not an input)."""
-    inputs = {"scenario": scenario.to_toml(), "engine": options.engine}
-    if engine_spec(options.engine).mpi:
-        inputs["np"] = options.np
-    if len(engine_spec(options.engine).devices) > 1:
-        inputs["device"] = options.device
-    return inputs
-
-
-def simulate_flows(store: StageStore, plan: Plan, options: Options, reporter: _Reporter) -> dict[str, StageResult]:
-    """The three simulation stages; the push starts from the wide drain's packing."""
-    results: dict[str, StageResult] = {}
-    for flow in options.flows:
-        scenario = flow_scenario(flow, plan, options.fill, options.settle_relax)
-        packing = None
-        inputs = _simulation_inputs(scenario, options)
+    def simulate(pipeline: Pipeline, studied: StudiedFlow) -> StageResult:
+        inputs, packing = simulation_inputs(scenario, options), None
         if flow.packing_from is not None:
-            source = results[f"sim-{flow.packing_from}"]
+            source = pipeline.done[f"sim-{flow.packing_from}"]
             packing = source.path("run.h5.packing")
             inputs["packing_stage"] = source.digest
-        reporter.start(f"sim-{flow.key}", f"{scenario.geometry.n_particles} particles, "
-                       f"{'from the ' + flow.packing_from + ' packing' if packing else 'fill and settle'}, "
-                       f"flow {plan.arrest_time:g} tau, arrested, {plan.settle_after:g} tau more")
-        result = store.run(f"sim-{flow.key}", inputs, _simulate_stage(flow, scenario, options, packing),
-                           resume=options.resume, keep=True, redo=options.redoes(f"sim-{flow.key}"),
-                           code=SIMULATION_CODE)
-        reporter.done(result)
-        results[result.name] = result
-    return results
+        note = (f"{scenario.geometry.n_particles} particles, "
+                f"{'from the ' + flow.packing_from + ' packing' if packing else 'fill and settle'}, "
+                f"flow {plan.arrest_time:g} tau, arrested, {plan.settle_after:g} tau more")
+        name = f"sim-{flow.key}"
+        return _from_simulation(studied, pipeline.simulate(name, note, inputs, simulation_stage(flow.label, scenario,
+                                                                                                 options, packing),
+                                                           redo=options.redoes(name)))
+
+    return StudiedFlow(flow.key, flow.label, flow.study_time, measure_name=f"measure-{flow.key}",
+                       tracers_name=f"tracers-{flow.key}", source=simulate)
 
 
-
-
-def _measure_and_track(store, sim: StageResult, measure_name: str, tracers_name: str, options,
-                       reporter) -> tuple[StageResult, StageResult]:
-    """The measure stage (2.5d cells and 5d boxes, every frame) and the tracers stage of one simulation."""
-    reporter.start(measure_name, "2.5d cells and 5d boxes, every frame")
-    files = simulated_files(sim)
-    measured = store.run(measure_name, {"run": sim.identity, **STUDY_GRID.measure_inputs()},
-                         measure_stage(files, options.progress), resume=options.resume, code=MEASURE_CODE)
-    reporter.done(measured)
-    reporter.start(tracers_name, "5d lattice from t = 0")
-    tracked = store.run(tracers_name, {"run": sim.identity, "fields": measured.identity,
-                                       "spacing": STUDY_GRID.tracer_spacing},
-                        tracers_stage(files, measured.path("cells.nc"), options.progress),
-                        resume=options.resume, code=MEASURE_CODE)
-    reporter.done(tracked)
-    return measured, tracked
-
-
-def measure_flows(store, sims, options, reporter) -> tuple[dict, dict]:
-    measured, tracked = {}, {}
-    for flow in options.flows:
-        measured[flow.key], tracked[flow.key] = _measure_and_track(
-            store, sims[f"sim-{flow.key}"], f"measure-{flow.key}", f"tracers-{flow.key}", options, reporter)
-    return measured, tracked
-
-
-def run_size_series(store, plan: Plan, options: Options, reporter, sims: dict, measured: dict, tracked: dict) -> StageResult:
+def run_size_series(pipeline: Pipeline, plan: Plan, options: Options, flows: list[StudiedFlow], measured: dict,
+                    tracked: dict) -> StageResult:
     """The size series: the tall drain at each of ``plan.series_widths`` (the main tall drain's stages
     where its width is one of them), each simulated, measured and tracked as the main flows are, then
     analysed on its own (stage ``size-series``, ``series.json``)."""
@@ -311,63 +226,28 @@ def run_size_series(store, plan: Plan, options: Options, reporter, sims: dict, m
         raise InputError(f"the size series needs two or more widths; the {plan.size} plan has "
                          f"{list(plan.series_widths)}")
     main = flow_scenario(SERIES_FLOW, plan, options.fill, options.settle_relax)
+    mains = {f.key: f for f in flows}
     widths = []
     for width in plan.series_widths:
         scenario = series_scenario(width, plan, options.fill, options.settle_relax)
-        if scenario.geometry.width == main.geometry.width and f"sim-{SERIES_FLOW.key}" in sims:
-            widths.append((width, scenario.geometry.n_particles, sims[f"sim-{SERIES_FLOW.key}"],
+        label = f"{SERIES_FLOW.label}, {width:g}d wide"
+        if scenario.geometry.width == main.geometry.width and SERIES_FLOW.key in mains:
+            widths.append((width, scenario.geometry.n_particles, replace(mains[SERIES_FLOW.key], label=label),
                            measured[SERIES_FLOW.key], tracked[SERIES_FLOW.key]))
             continue
         name = f"series-{width:g}d"
-        label = Flow(SERIES_FLOW.key, SERIES_FLOW.preset, f"{SERIES_FLOW.label} {width:g}d wide", SERIES_FLOW.study_time)
-        reporter.start(f"{name}-sim", f"the tall drain {width:g}d wide, {scenario.geometry.n_particles} particles")
-        sim = store.run(f"{name}-sim", _simulation_inputs(scenario, options),
-                        _simulate_stage(label, scenario, options, None), resume=options.resume, keep=True,
-                        redo=options.redoes(f"{name}-sim"), code=SIMULATION_CODE)
-        reporter.done(sim)
-        meas, trac = _measure_and_track(store, sim, f"{name}-measure", f"{name}-tracers", options, reporter)
-        widths.append((width, scenario.geometry.n_particles, sim, meas, trac))
-    reporter.start("size-series", f"the tall drain at {', '.join(f'{w:g}d' for w in plan.series_widths)}, analysed")
-    result = store.run("size-series", {"widths": [[w, n, m.identity, t.identity] for w, n, _, m, t in widths],
+        sim = pipeline.simulate(f"{name}-sim", f"the tall drain {width:g}d wide, {scenario.geometry.n_particles} "
+                                "particles", simulation_inputs(scenario, options),
+                                simulation_stage(f"{SERIES_FLOW.label} {width:g}d wide", scenario, options, None),
+                                redo=options.redoes(f"{name}-sim"))
+        flow = StudiedFlow(SERIES_FLOW.key, label, SERIES_FLOW.study_time, measure_name=f"{name}-measure",
+                           tracers_name=f"{name}-tracers")
+        _from_simulation(flow, sim)
+        widths.append((width, scenario.geometry.n_particles, flow, *pipeline.measure(flow)))
+    return pipeline.stage("size-series", f"the tall drain at {', '.join(f'{w:g}d' for w in plan.series_widths)}, "
+                          "analysed", {"widths": [[w, n, m.identity, t.identity] for w, n, _, m, t in widths],
                                        "plan": asdict(plan)},
-                       series_stage(widths, plan, options.progress), resume=options.resume)
-    reporter.done(result)
-    return result
-
-
-def analyse_flows(store, sims, measured, tracked, plan, options, reporter, series: StageResult | None = None):
-    chosen = options.flows
-    flows = {f.key: (simulated_files(sims[f"sim-{f.key}"]), measured[f.key].path("cells.nc")) for f in chosen}
-    reporter.start("sizes", f"cells of {plan.element_sizes[0]:g}d to {plan.element_sizes[-1]:g}d on steady frames")
-    sizes = store.run("sizes", {"measured": [measured[f.key].identity for f in chosen], "plan": asdict(plan)},
-                      sizes_stage(flows, plan, options.progress), resume=options.resume)
-    reporter.done(sizes)
-    reporter.start("analysis", "steady windows, postulates, fits, intervals")
-    inputs = {"measured": [measured[f.key].identity for f in chosen], "tracked": [tracked[f.key].identity for f in chosen],
-              "sizes": sizes.identity, "plan": asdict(plan)}
-    if series is not None:
-        inputs["size_series"] = series.identity
-    analysis = store.run("analysis", inputs,
-                         analysis_stage(sims, measured, tracked, sizes, plan, options.progress, series),
-                         resume=options.resume)
-    reporter.done(analysis)
-    return sizes, analysis
-
-
-def write_report(out: Path, numbers: Numbers, figures: StageResult, results: list[StageResult]) -> Path:
-    """DIR/report.html (self-contained), DIR/report.md and DIR/numbers.json, written atomically."""
-    from .report import report_blocks, write_html, write_markdown
-
-    from .drawing import missing_figures
-
-    times = [(r.name, r.recorded_seconds, r.reused) for r in results]
-    blocks = report_blocks(numbers, [p for p in figures.products if p.endswith(".png")], times,
-                           missing=missing_figures(figures.folder, figures.products))
-    seconds = {n: t for n, t, _ in times}
-    write_atomically(out / "report.md", lambda p: write_markdown(blocks, p, figure_dir=figures.folder.name))
-    write_atomically(out / "numbers.json", lambda p: p.write_text(json.dumps({**numbers.to_dict(), "stage_seconds": seconds},
-                                                                             indent=1)))
-    return write_atomically(out / "report.html", lambda p: write_html(blocks, p, figures.folder))
+                          series_stage(widths, plan, pipeline.progress))
 
 
 def _stored(store: StageStore, flows: tuple[Flow, ...] = FLOWS) -> dict:
@@ -394,11 +274,13 @@ def redraw(out) -> Path:
         store = StageStore(out)
         flows = select_flows(record.get("flows"))
         stored = _stored(store, flows)
-        sims = {k: v for k, v in stored.items() if k.startswith("sim-")}
+        studied = [StudiedFlow(f.key, f.label, f.study_time) for f in flows]
+        for flow in studied:
+            _from_simulation(flow, stored[f"sim-{flow.key}"])
         measured = {f.key: stored[f"measure-{f.key}"] for f in flows}
         tracked = {f.key: stored[f"tracers-{f.key}"] for f in flows}
-        figures = store.run("figures", figures_inputs(stored["analysis"], sims),
-                            figures_stage(sims, measured, tracked, stored["analysis"], plan), force=True)
+        pipeline = Pipeline(out, plan, Reporter(False, 1), progress=True)
+        figures = pipeline.figures(studied, measured, tracked, stored["analysis"], force=True)
         numbers = Numbers.load(stored["analysis"].path("numbers.json"))
         return write_report(out, numbers, figures, [*stored.values(), figures])
 
@@ -434,7 +316,6 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
             record["plan"] = asdict(plan)
             record["flows"] = keys
             _write_marker(options.out, record)
-        store = StageStore(options.out)
         if progress:
             estimate = estimate_seconds(plan, np, chosen, fill, settle_relax)
             done = [name for name in estimate if (options.out / name / "stage.json").is_file()]
@@ -447,22 +328,15 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
         main_width = (flow_scenario(SERIES_FLOW, plan, fill, settle_relax).geometry.width
                       if SERIES_FLOW in chosen else None)
         n_series = 3 * sum(1 for w in plan.series_widths if w != main_width) + 1 if size_series else 0
-        reporter = _Reporter(progress, 3 * len(chosen) + 4 + n_series)
-        sims = simulate_flows(store, plan, options, reporter)
-        measured, tracked = measure_flows(store, sims, options, reporter)
-        series = run_size_series(store, plan, options, reporter, sims, measured, tracked) if size_series else None
-        sizes, analysis = analyse_flows(store, sims, measured, tracked, plan, options, reporter, series)
-        reporter.start("figures", "every figure as PNG")
-        figures = store.run("figures", figures_inputs(analysis, sims),
-                            figures_stage(sims, measured, tracked, analysis, plan, progress))
-        reporter.done(figures)
-        reporter.start("report", "report.html, report.md, numbers.json")
-        numbers = Numbers.load(analysis.path("numbers.json"))
-        results = [*sims.values(), *measured.values(), *tracked.values(), *([series] if series else []), sizes,
-                   analysis, figures]
-        report = write_report(options.out, numbers, figures, results)
+        pipeline = Pipeline(options.out, plan, Reporter(progress, 3 * len(chosen) + 4 + n_series), resume=resume)
+        flows = [simulated_flow(f, plan, options) for f in chosen]
+
+        def series(pipeline, measured, tracked):
+            return run_size_series(pipeline, plan, options, flows, measured, tracked)
+
+        done = pipeline.run(flows, series=series if size_series else None)
         if progress:
-            total = sum(r.seconds for r in results)
-            print(f"      reproduction finished: {total:.0f} s in this run ({sum(r.reused for r in results)} of "
-                  f"{len(results)} stages reused)", file=sys.stderr)
-        return report
+            total = sum(r.seconds for r in done.results)
+            print(f"      reproduction finished: {total:.0f} s in this run ({sum(r.reused for r in done.results)} of "
+                  f"{len(done.results)} stages reused)", file=sys.stderr)
+        return done.report

@@ -1,6 +1,6 @@
 """What each stage of a reproduction computes (the functions :class:`~granel.study.stages.StageStore` runs and
 caches): measuring a run on cells and boxes, following tracers, the element-size study, the analysis, the
-size series and the figures. :mod:`granel.study.reproduce` chains them."""
+size series and the figures. :class:`granel.study.pipeline.Pipeline` chains them."""
 
 from __future__ import annotations
 
@@ -12,14 +12,15 @@ import numpy as np
 
 from ..model.boundary import Boundary
 from ..model.scenario import Scenario
-from .plans import FLOWS, SERIES_FLOW, Plan
+from .plans import SERIES_FLOW, Plan
 from .drawing import draw_figures
 from .numbers import Numbers, SeriesEntry
 from .products import FlowData
 from .stages import StageResult
 from .element_steps import BOX_BLOCK, FlowFiles, measure_stage, tracers_stage
 
-__all__ = ["BOX_BLOCK", "FlowFiles", "measure_stage", "tracers_stage", "open_products", "simulated_files"]
+__all__ = ["BOX_BLOCK", "FlowFiles", "measure_stage", "tracers_stage", "open_products", "open_flows",
+           "simulated_files", "simulated_boundary", "sizes_stage", "analysis_stage", "series_stage", "figures_stage"]
 
 def sizes_stage(flows: dict, plan: Plan, progress: bool = True):
     """The element-size study: a few steady frames of every flow, measured on cells of 1d to 10d
@@ -97,19 +98,30 @@ def simulated_files(sim: StageResult) -> FlowFiles:
     return FlowFiles(sim.path("run.h5"), scenario.protocol.flow)
 
 
-def open_flow(key: str, label: str, study_time: float, sim: StageResult, measured: StageResult,
-              tracked: StageResult) -> FlowData:
-    """One simulated flow's products, opened: its run, fields and tracers, and the moving boundary its
-    scenario's flow protocol leaves out of the statistics (the push's frozen layer and block)."""
+def simulated_boundary(sim: StageResult) -> Boundary | None:
+    """The moving boundary a simulation stage's scenario leaves out of the statistics (the push's frozen
+    layer and block), or None."""
     scenario = Scenario.from_toml(sim.path("scenario.toml").read_text())
-    return open_products(key, label, study_time, simulated_files(sim), measured, tracked,
-                         scenario.flow_protocol().boundary(scenario))
+    return scenario.flow_protocol().boundary(scenario)
 
 
-def open_flows(sims: dict, measured: dict, tracked: dict) -> dict[str, FlowData]:
-    """Everything the analysis and the figures read, opened: runs, fields, tracers."""
-    return {flow.key: open_flow(flow.key, flow.label, flow.study_time, sims[f"sim-{flow.key}"], measured[flow.key],
-                                tracked[flow.key]) for flow in FLOWS if flow.key in measured}
+def open_flow(flow, measured: StageResult, tracked: StageResult) -> FlowData:
+    """One flow's products, opened (a :class:`granel.study.pipeline.StudiedFlow`): its run, fields and
+    tracers, and the moving boundary its flow leaves out of the statistics."""
+    return open_products(flow.key, flow.label, flow.study_time, flow.files, measured, tracked, flow.boundary)
+
+
+def open_flows(flows, measured: dict, tracked: dict) -> dict[str, FlowData]:
+    """Everything the analysis and the figures read, opened: runs, fields, tracers (``flows``: the
+    pipeline's :class:`~granel.study.pipeline.StudiedFlow`, in their order)."""
+    opened: dict[str, FlowData] = {}
+    try:
+        for flow in flows:
+            opened[flow.key] = open_flow(flow, measured[flow.key], tracked[flow.key])
+    except BaseException:
+        close_flows(opened)
+        raise
+    return opened
 
 
 def close_flows(flows: dict[str, FlowData]) -> None:
@@ -117,40 +129,48 @@ def close_flows(flows: dict[str, FlowData]) -> None:
         f.close()
 
 
-def analysis_stage(sims, measured, tracked, sizes, plan, progress=True, series: StageResult | None = None):
+def analysis_stage(flows, measured, tracked, sizes, plan, progress=True, series: StageResult | None = None,
+                   subject: dict | None = None):
+    """The analysis: every flow's numbers (:func:`granel.study.analysis.analyse`), with the size series'
+    entries (``series``) or the studied run's description (``subject``) where there is one."""
+
     def compute(folder: Path, resume: bool) -> list[str]:
         from .analysis import analyse
+        from .figure_products import write_figure_products
 
-        flows = open_flows(sims, measured, tracked)
+        opened = open_flows(flows, measured, tracked)
         try:
-            numbers = analyse(flows, plan, json.loads(sizes.path("sizes.json").read_text()), progress=progress)
+            numbers = analyse(opened, plan, json.loads(sizes.path("sizes.json").read_text()), progress=progress)
+            figure_data = write_figure_products(opened, numbers, plan, folder)  # what the figures draw
         finally:
-            close_flows(flows)
+            close_flows(opened)
         if series is not None:
             numbers.size_series = [SeriesEntry.from_dict(e) for e in
                                    json.loads(series.path("series.json").read_text())["series"]]
+        if subject is not None:
+            numbers.subject = subject
         numbers.save(folder / "numbers.json")
-        return ["numbers.json"]
+        return ["numbers.json", *figure_data]
 
     return compute
 
 
-def series_stage(widths: list[tuple[float, int, StageResult, StageResult, StageResult]], plan: Plan, progress=True):
-    """The size series' numbers: each width's tall drain analysed on its own, as the main flows are."""
+def series_stage(widths: list[tuple[float, int, object, StageResult, StageResult]], plan: Plan, progress=True):
+    """The size series' numbers: each width's tall drain (a :class:`~granel.study.pipeline.StudiedFlow`,
+    its measure and tracers stages) analysed on its own, as the main flows are."""
 
     def compute(folder: Path, resume: bool) -> list[str]:
         from .analysis import analyse
 
         entries = []
-        for width, n, sim, meas, trac in widths:
+        for width, n, flow, meas, trac in widths:
             if progress:
                 print(f"      size series: the tall drain {width:g}d wide ({n} particles)", file=sys.stderr, flush=True)
-            flow = open_flow(SERIES_FLOW.key, f"{SERIES_FLOW.label}, {width:g}d wide", SERIES_FLOW.study_time,
-                             sim, meas, trac)
+            opened = open_flow(flow, meas, trac)
             try:
-                numbers = analyse({SERIES_FLOW.key: flow}, plan)
+                numbers = analyse({flow.key: opened}, plan)
             finally:
-                flow.close()
+                opened.close()
             entries.append(SeriesEntry(width, n, numbers.flows, numbers.pooled, numbers.lagrangian).to_dict())
         (folder / "series.json").write_text(json.dumps({"flow": SERIES_FLOW.key, "series": entries}, indent=1))
         return ["series.json"]
@@ -158,18 +178,15 @@ def series_stage(widths: list[tuple[float, int, StageResult, StageResult, StageR
     return compute
 
 
-def figures_stage(sims, measured, tracked, analysis, plan, progress=True):
+def figures_stage(flows, measured, tracked, analysis, plan, progress=True):
+    """Every figure, from the analysis' numbers and the flows' products, opened."""
+
     def compute(folder: Path, resume: bool) -> list[str]:
         numbers = Numbers.load(analysis.path("numbers.json"))
-        flows = open_flows(sims, measured, tracked)
+        opened = open_flows(flows, measured, tracked)
         try:
-            return draw_figures(flows, numbers, folder, plan, progress)
+            return draw_figures(opened, numbers, folder, plan, progress, products=analysis)
         finally:
-            close_flows(flows)
+            close_flows(opened)
 
     return compute
-
-
-def figures_inputs(analysis: StageResult, sims: dict) -> dict:
-    """What the figures depend on: the numbers and the runs (whose frames some figures draw)."""
-    return {"analysis": analysis.identity, "runs": [sims[f"sim-{f.key}"].identity for f in FLOWS if f"sim-{f.key}" in sims]}

@@ -117,6 +117,12 @@ class Container:
         return cls(tuple(d["lo"]), tuple(d["hi"]), d.get("source", "given"), dict(d.get("planes", {})),
                    tuple(surface_from_dict(w) for w in d.get("walls", ())))
 
+    @classmethod
+    def stored(cls, run) -> Container | None:
+        """The container a run file keeps in its metadata (an imported run's, or a simulated hopper's), or None."""
+        d = (getattr(run, "metadata", None) or {}).get("container")
+        return cls.from_dict(d) if d else None
+
     def in_walls(self, x: np.ndarray, margin=0.0) -> np.ndarray:
         """(N,) True where a point (N, 3) lies inside one of :attr:`walls` by more than ``margin`` (d, or
         one per point): a particle wholly inside an inclined wall's solid."""

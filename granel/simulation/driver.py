@@ -349,6 +349,8 @@ def _simulate(scenario, engine, out, paths, until, resume, overwrite, packing, p
                 "packing": None if packing is None else str(packing),
                 "warnings": [] if report.settled else ["the packing did not settle within protocol.max_settle_time"],
             }
+            if d.container.inclined:  # walls the box does not show (a hopper's): measurement and study read them
+                metadata["container"] = d.container.container().to_dict()
             if engine.is_root:
                 writer = RunWriter(out, metadata=metadata, scenario_toml=scenario.to_toml(),
                                    precision=scenario.output.precision, overwrite=overwrite)

@@ -9,6 +9,8 @@ import numpy as np
 import xarray as xr
 
 from ..errors import InputError
+from ..measurement.packing import clipped_area
+from ..model.container import Container
 from .postulates import INSIDE_PHI, _frames, mu_inside, phi_I0_fit
 from .readings import Windows, coaxiality_readings
 from .records import estimate_dict, finite_or_none
@@ -24,13 +26,51 @@ EXCLUSION_DISTANCES = (2.5, 5.0, 7.5)
 EXCLUSION_HEADLINE = 5.0
 
 
-#: how the wall test's boundaries are found (the report and numbers.json say it)
+#: how the wall test's boundaries are found (the report and numbers.json say it; a run whose container has
+#: inclined walls, a hopper's, also leaves out the elements near them: :func:`inclined_distance`)
 EXCLUSION_RULE = ("an element is left out when any part of it lies closer than the distance to a side wall "
                   "(x = the run box's x limits), the base (z = 0; in the push the top of the frozen layer and "
                   "moving block, z = frozen_below + speed min(t, arrest)), or the free surface; the free surface "
                   "of each frame and 2.5d column is the top face of the column's highest cell with phi > 0.5 "
                   "(for a 5d box the lower of its columns' surfaces); a window keeps an element kept in all its "
                   "snapshots")
+
+
+class SideWalls(tuple):
+    """The side walls' x (lo, hi), a pair as before, and ``inclined``: the container's inclined walls
+    (:class:`granel.model.geometry.InclinedWall`; a hopper's), which an element near them is near a wall."""
+
+    def __new__(cls, lo: float, hi: float, inclined=()):
+        self = super().__new__(cls, (lo, hi))
+        self.inclined = tuple(inclined)
+        return self
+
+
+def _segment_distance(px, pz, ax, az, bx, bz):
+    ex, ez = bx - ax, bz - az
+    s = np.clip(((px - ax) * ex + (pz - az) * ez) / (ex * ex + ez * ez), 0.0, 1.0)
+    return np.hypot(px - ax - s * ex, pz - az - s * ez)
+
+
+def inclined_distance(xl, xr, zb, zt, inclined) -> np.ndarray:
+    """(x, z) the distance (d) from each element (faces ``xl``/``xr`` along x, ``zb``/``zt`` along z) to
+    the nearest inclined wall's solid, 0 where they overlap (inf without inclined walls). Two disjoint
+    convex shapes are nearest at a corner of one and an edge of the other."""
+    d = np.full((len(xl), len(zb)), np.inf)
+    for w in inclined:
+        poly = w.polygon()
+        for i in range(len(xl)):
+            for k in range(len(zb)):
+                if clipped_area(poly, xl[i], xr[i], zb[k], zt[k]) > 0.0:
+                    d[i, k] = 0.0
+                    continue
+                rect = np.array([(xl[i], zb[k]), (xr[i], zb[k]), (xr[i], zt[k]), (xl[i], zt[k])])
+                best = np.inf
+                for a, b in ((poly, rect), (rect, poly)):  # corners of one against edges of the other
+                    for q in range(len(b)):
+                        best = min(best, float(np.min(_segment_distance(a[:, 0], a[:, 1], *b[q], *b[(q + 1) % len(b)]))))
+                d[i, k] = min(d[i, k], best)
+    return d
 
 
 def _faces(fields: xr.Dataset, axis: str) -> tuple[np.ndarray, np.ndarray]:
@@ -59,7 +99,7 @@ def free_surface(cells: xr.Dataset, min_phi: float = INSIDE_PHI) -> np.ndarray:
 def boundary_distance(fields: xr.Dataset, cells: xr.Dataset, walls: tuple[float, float],
                       base) -> xr.DataArray:
     """(time, x, z) the distance (d) from each element of ``fields`` to the nearest boundary of the
-    packing: a side wall at x = ``walls``, the base at z = ``base`` (a number, or one per frame), or the
+    packing: a side wall at x = ``walls`` (or an inclined wall of a :class:`SideWalls`), the base at z = ``base`` (a number, or one per frame), or the
     free surface found on ``cells`` (:func:`free_surface`, the same frames). Measured from the element's
     nearest face, 0 where the element reaches past a boundary; NaN where its columns hold no packing."""
     if fields.sizes["time"] != cells.sizes["time"]:
@@ -76,9 +116,10 @@ def boundary_distance(fields: xr.Dataset, cells: xr.Dataset, walls: tuple[float,
                         else np.full(surface.shape[0], np.nan) for k in range(len(xl))], axis=1)  # (time, x)
     base = np.broadcast_to(np.asarray(base, dtype=np.float64), (fields.sizes["time"],))
     side = np.minimum(xl - walls[0], walls[1] - xr_)  # (x,)
+    side = np.minimum(side[:, None], inclined_distance(xl, xr_, zb, zt, getattr(walls, "inclined", ())))  # (x, z)
     below = zb[None, :] - base[:, None]  # (time, z)
     above = top[:, :, None] - zt[None, None, :]  # (time, x, z)
-    d = np.minimum(np.minimum(side[None, :, None], below[:, None, :]), above)
+    d = np.minimum(np.minimum(side[None, :, :], below[:, None, :]), above)
     d = np.where(np.isnan(above), np.nan, np.maximum(d, 0.0))
     return xr.DataArray(d, dims=("time", "x", "z"), coords={"time": fields.time, "x": fields.x, "z": fields.z})
 
@@ -118,13 +159,14 @@ def away_from_walls(cells: xr.Dataset, boxes: xr.Dataset, walls: tuple[float, fl
 
 
 def flow_boundaries(flow, cells: xr.Dataset, arrest_time: float):
-    """The side walls (x of the run box's limits) and the base of a flow's packing
-    (:class:`granel.study.products.FlowData`), one per frame of ``cells``: z = 0 (a run with a container,
-    :mod:`granel.model.container`: its lower z plane), or in the push the top of the frozen layer and
-    moving block."""
+    """The side walls (x of the run box's limits, with the inclined walls of the run's container,
+    :class:`SideWalls`) and the base of a flow's packing (:class:`granel.study.products.FlowData`), one
+    per frame of ``cells``: z = 0 (a run with a container, :mod:`granel.model.container`: its lower z
+    plane), or in the push the top of the frozen layer and moving block."""
     box = flow.run[0].box
-    walls = (float(box.lo[0]), float(box.hi[0]))
     container = (getattr(flow.run, "metadata", None) or {}).get("container") or {}
+    walls = SideWalls(float(box.lo[0]), float(box.hi[0]),
+                      Container.from_dict(container).walls if container else ())
     floor = (container.get("lo") or [None, None, None])[2]
     if flow.boundary is not None:
         base = flow.boundary.floor(cells.time.values, arrest_time)

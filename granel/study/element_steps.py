@@ -80,7 +80,9 @@ def measure_stage(flow: FlowFiles, progress: bool = True, threads: int | None = 
             boxes = FieldsWriter(folder / "boxes.nc", attrs={**attrs, "block": list(BOX_BLOCK)}, overwrite=True)
             bar = tqdm(total=len(frames), unit="frame", desc=f"measure {run_path.parent.name}", file=sys.stderr,
                        dynamic_ncols=True, disable=not progress)
-            both = Measurement(grid, blocks=(None, BOX_BLOCK), threads=threads)  # cells and boxes from the same sums
+            walled = flow.container or Container.stored(run)  # the cells cut by a hopper's inclined walls
+            both = Measurement(grid, blocks=(None, BOX_BLOCK), threads=threads,  # cells and boxes from the same sums
+                               container=walled if walled is not None and walled.walls else None)
             try:
                 for k in frames:
                     frame = run[k]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import itertools
 import sys
 from dataclasses import dataclass, field
@@ -81,6 +83,9 @@ def _container_for(container, script, first: list, notes: list) -> Container | N
         planes, other = script.container_planes()
         check_planes_against_contacts(planes, first[:INFER_FRAMES], f"{script.path}")
         c = container_from_planes(planes, first[0], f"the wall fixes of {script.path}")
+        inclined = script.inclined_walls()
+        if inclined:  # a hopper's: the cells they cut hold less space
+            c = dataclasses.replace(c, walls=tuple(inclined))
         if other:
             notes.append("  walls that are not axis-aligned planes, so not in the container: " + "; ".join(other))
         return c

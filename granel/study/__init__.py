@@ -12,7 +12,9 @@ Everything that belongs to that one study lives here, and nothing in the rest of
   :mod:`~granel.study.drawing` — all drawn from the stored
   products; :mod:`~granel.study.verdicts` (with :mod:`~granel.study.reasons`) — the numbers table and
   the verdicts; :mod:`~granel.study.report` — the report;
-* :mod:`~granel.study.stages` — cached, resumable stages, :mod:`~granel.study.steps` — what each
-  computes, :mod:`~granel.study.reproduce` — ``granel reproduce`` end to end; :mod:`~granel.study.cli`
-  — its commands.
+* :mod:`~granel.study.stages` — cached, resumable stages, :mod:`~granel.study.steps` (and
+  :mod:`~granel.study.element_steps`, :mod:`~granel.study.simulation_stage`) — what each computes,
+  :mod:`~granel.study.pipeline` — the one chain of stages that :mod:`~granel.study.reproduce`
+  (``granel reproduce``: the three flows simulated) and :mod:`~granel.study.on_run` (``granel study``: a
+  run file) run; :mod:`~granel.study.cli` — their commands.
 """

@@ -4,8 +4,8 @@
 flow's run comes from (:class:`StudiedFlow`: simulated by a stage of the pipeline, or a user's run file)
 and in what they say around it. :meth:`Pipeline.run` is the chain::
 
-    for each flow:  its run (reproduce: sim-KEY, a simulation stage)  ->  measure  ->  tracers
-    then:           the size series (reproduce --size-series)  ->  sizes  ->  analysis  ->  figures  ->  report
+    for each flow:  its run (reproduce: sim-KEY, a simulation stage) -> measure -> tracers
+    then:           the size series (reproduce --size-series) -> sizes -> analysis -> figures -> report
 
 Each stage is a :class:`~granel.study.stages.StageStore` stage: kept in its folder, reused while its
 inputs (and the code it runs) are unchanged; what each computes is in :mod:`granel.study.steps` and

@@ -57,6 +57,29 @@ def test_coaxiality_figure(boxes, tmp_path):
     assert (tmp_path / "coax.png").stat().st_size > 10_000
 
 
+def test_coaxiality_and_lode_figures_draw_the_same_from_statistics_computed_before(boxes, tmp_path):
+    """What the study's rows pass (the analysis' products): the statistics already computed, drawn byte for
+    byte as the figure draws them from the boxes."""
+    from granel.measurement import coaxiality_vs_threshold
+    from granel.measurement.coaxiality import CoaxialityPlane
+    from granel.study.figures import coaxiality_figure, lode_figure
+    from granel.study.postulates import lode_by_state
+
+    fields, window = boxes
+    thresholds = [0.005, 0.01, 0.02]
+    for plane in CoaxialityPlane:
+        coaxiality_figure({"instantaneous": fields, "window": window}, thresholds, tmp_path / "a.png", plane=plane)
+        stats = {name: coaxiality_vs_threshold(ds, thresholds, plane=plane)
+                 for name, ds in (("instantaneous", fields), ("window", window))}
+        coaxiality_figure(stats, thresholds, tmp_path / "b.png", plane=plane)
+        assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes(), plane
+    with pytest.raises(granel.errors.InputError, match="statistics"):
+        coaxiality_figure({"instantaneous": stats["instantaneous"][:2]}, thresholds, tmp_path / "c.png")
+    lode_figure(fields, tmp_path / "a.png", threshold=0.01)
+    lode_figure(lode_by_state(fields, 0.01), tmp_path / "b.png", threshold=0.01)
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
+
+
 def test_element_figure(tmp_path):
     from granel.study.maps import element_figure
 

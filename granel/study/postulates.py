@@ -25,6 +25,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import InputError
+from ..measurement.coaxiality import CoaxialityPlane
 from ..statistics.intervals import Estimate, block_bootstrap, fit_line, tensor_angle
 from .published import STUDY
 
@@ -87,12 +88,10 @@ def has_stress(fields: xr.Dataset) -> bool:
     return bool(np.any(np.isfinite(p) & (p != 0)))
 
 
-def mean_coaxiality(fields: xr.Dataset, threshold: float, plane: str = "3d", n_boot: int = 1000,
-                    seed: int = 0) -> Estimate:
+def mean_coaxiality(fields: xr.Dataset, threshold: float, plane: CoaxialityPlane | str = CoaxialityPlane.THREE_D,
+                    n_boot: int = 1000, seed: int = 0) -> Estimate:
     """Mean T0-D0 principal-direction angle (degrees) over the elements with |D0| > ``threshold`` (1/tau),
     in the ``plane`` (a :class:`~granel.measurement.coaxiality.CoaxialityPlane` or its value)."""
-    from ..measurement.coaxiality import CoaxialityPlane
-
     name = CoaxialityPlane.of(plane).field
     angle = np.where(_frames(fields["D0_norm"]) > threshold, _frames(fields[name]), np.nan)
     return block_bootstrap(angle, _over_finite(np.nanmean), n_boot=n_boot, seed=seed)

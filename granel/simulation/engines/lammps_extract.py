@@ -218,6 +218,52 @@ def _local_array(lmp, cid: str, ncols: int, what: str, pair_compute: str) -> np.
     return np.array(arr, dtype=np.float64, copy=True).reshape(-1, ncols)
 
 
+def _particle_arrays(lmp, n: int):
+    """(ids, x, v, omega, radius, mass) of the ``n`` local atoms, copied (per-type masses where LAMMPS keeps
+    no per-atom ones)."""
+    ex = lmp.numpy.extract_atom  # arrays of nmax rows: the first nlocal are the atoms
+    ids = _nlocal_rows(ex("id"), n, "id").astype(np.int64).reshape(n)
+    x = _nlocal_rows(ex("x"), n, "x").reshape(n, 3)
+    v = _nlocal_rows(ex("v"), n, "v").reshape(n, 3)
+    om = ex("omega")
+    omega = np.zeros((n, 3)) if om is None else np.array(om[:n], copy=True).reshape(n, 3)
+    radius = _nlocal_rows(ex("radius"), n, "radius").reshape(n)
+    rm = ex("rmass")
+    if rm is not None and lmp.extract_setting("rmass_flag"):
+        mass = np.array(rm[:n], copy=True).reshape(n)
+    else:  # per-type masses
+        types = _nlocal_rows(ex("type"), n, "type").reshape(n)
+        mtype = np.asarray(ex("mass")).reshape(-1)
+        mass = mtype[types]
+    return ids, x, v, omega, radius, mass
+
+
+def _wall_arrays(lmp, wall_fixes, n: int) -> dict:
+    """fix id -> (n, columns) per-atom contact array of each wall fix (default: every wall/gran fix)."""
+    from lammps import LMP_SIZE_COLS, LMP_STYLE_ATOM, LMP_TYPE_ARRAY  # noqa: PLC0415
+
+    if wall_fixes is None:
+        wall_fixes = wall_gran_fix_ids(lmp)
+    elif isinstance(wall_fixes, str):
+        wall_fixes = (wall_fixes,)
+    walls = {}
+    for fid in wall_fixes:
+        if not lmp.has_id("fix", fid):
+            raise LammpsFrameError(f"LAMMPS has no fix {fid!r}")
+        try:  # LAMMPS raises (not returns 0) for a fix without per-atom data
+            ncols = lmp.extract_fix(fid, LMP_STYLE_ATOM, LMP_SIZE_COLS)
+            arr = lmp.numpy.extract_fix(fid, LMP_STYLE_ATOM, LMP_TYPE_ARRAY) if ncols else None
+        except Exception:  # noqa: BLE001 - the lammps module raises a bare Exception
+            ncols, arr = 0, None
+        if not ncols or ncols < 8 or arr is None:
+            raise LammpsFrameError(
+                f"fix {fid} has no per-atom contact array: give the fix wall/gran (or wall/gran/region) "
+                "the `contacts` keyword"
+            )
+        walls[fid] = np.array(arr[:n], dtype=np.float64, copy=True).reshape(n, ncols)
+    return walls
+
+
 def frame_from_lammps(
     lmp,
     time: float | None = None,
@@ -265,8 +311,6 @@ def frame_from_lammps(
         compute with other columns, or rows of the two computes that do not
         correspond.
     """
-    from lammps import LMP_SIZE_COLS, LMP_STYLE_ATOM, LMP_TYPE_ARRAY  # noqa: PLC0415
-
     nprocs = lmp.extract_setting("world_size")
     if nprocs != 1:
         raise LammpsFrameError(
@@ -276,21 +320,7 @@ def frame_from_lammps(
     if n != lmp.get_natoms():
         raise LammpsFrameError(f"{lmp.get_natoms()} atoms in total but {n} local ones")
 
-    # --- particles -------------------------------------------------------
-    ex = lmp.numpy.extract_atom  # arrays of nmax rows: the first nlocal are the atoms
-    ids = _nlocal_rows(ex("id"), n, "id").astype(np.int64).reshape(n)
-    x = _nlocal_rows(ex("x"), n, "x").reshape(n, 3)
-    v = _nlocal_rows(ex("v"), n, "v").reshape(n, 3)
-    om = ex("omega")
-    omega = np.zeros((n, 3)) if om is None else np.array(om[:n], copy=True).reshape(n, 3)
-    radius = _nlocal_rows(ex("radius"), n, "radius").reshape(n)
-    rm = ex("rmass")
-    if rm is not None and lmp.extract_setting("rmass_flag"):
-        mass = np.array(rm[:n], copy=True).reshape(n)
-    else:  # per-type masses
-        types = _nlocal_rows(ex("type"), n, "type").reshape(n)
-        mtype = np.asarray(ex("mass")).reshape(-1)
-        mass = mtype[types]
+    ids, x, v, omega, radius, mass = _particle_arrays(lmp, n)
 
     boxlo, boxhi, xy, yz, xz, periodicity, _ = lmp.extract_box()
     if xy or yz or xz:
@@ -304,25 +334,7 @@ def frame_from_lammps(
         pair_values = _local_array(lmp, pair_compute, len(CONTACT_COLUMNS), "pair", pair_compute)
         pair_ids = _local_array(lmp, ids_compute, 2, "ids", pair_compute)
 
-    if wall_fixes is None:
-        wall_fixes = wall_gran_fix_ids(lmp)
-    elif isinstance(wall_fixes, str):
-        wall_fixes = (wall_fixes,)
-    walls = {}
-    for fid in wall_fixes:
-        if not lmp.has_id("fix", fid):
-            raise LammpsFrameError(f"LAMMPS has no fix {fid!r}")
-        try:  # LAMMPS raises (not returns 0) for a fix without per-atom data
-            ncols = lmp.extract_fix(fid, LMP_STYLE_ATOM, LMP_SIZE_COLS)
-            arr = lmp.numpy.extract_fix(fid, LMP_STYLE_ATOM, LMP_TYPE_ARRAY) if ncols else None
-        except Exception:  # noqa: BLE001 - the lammps module raises a bare Exception
-            ncols, arr = 0, None
-        if not ncols or ncols < 8 or arr is None:
-            raise LammpsFrameError(
-                f"fix {fid} has no per-atom contact array: give the fix wall/gran (or wall/gran/region) "
-                "the `contacts` keyword"
-            )
-        walls[fid] = np.array(arr[:n], dtype=np.float64, copy=True).reshape(n, ncols)
+    walls = _wall_arrays(lmp, wall_fixes, n)
 
     if time is None:
         time = float(lmp.extract_global("atime"))

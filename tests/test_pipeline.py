@@ -140,13 +140,6 @@ def test_a_native_reproduction_simulates_in_process(monkeypatch, tmp_path):
     assert calls[0][2] == {"resume": False, "packing": None, "progress": False}
 
 
-_PARENT = """
-import sys
-from granel.study.simulation_stage import run_granel
-run_granel(sys.argv[2:], "the test's simulation")
-"""
-
-
 def _marked(mark: str) -> list[int]:
     """The processes whose environment carries ``mark``."""
     found = []
@@ -164,22 +157,22 @@ def _marked(mark: str) -> list[int]:
 
 
 @pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="reads /proc")
-@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
 def test_a_killed_reproduction_leaves_no_launched_simulation(tmp_path, how):
-    """A simulation under mpiexec (LAMMPS on 2 ranks) started as reproduce starts it: the parent killed
-    (SIGKILL: nothing of it runs; SIGTERM: its default), the child, mpiexec and its ranks go too."""
+    """``granel reproduce --np 2`` (LAMMPS on 2 ranks: its simulation under mpiexec, a child) killed during
+    its first simulation: SIGKILL (nothing of it runs), SIGTERM (its default), SIGINT (Ctrl-C); the
+    child, mpiexec and its ranks go too."""
     skip_without_lammps()
     mark = f"GRANEL_TEST_{uuid.uuid4().hex}"
     env = {**os.environ, mark: "1"}
-    args = ["run", "tall-silo", "--size", "demo", "--out", str(tmp_path / "run.h5"), "--engine", "lammps", "--np", "2",
-            "--quiet"]
-    parent = subprocess.Popen([sys.executable, "-c", _PARENT, "x", *args], env=env, start_new_session=True,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    parent = subprocess.Popen([sys.executable, "-m", "granel.cli", "reproduce", "--size", "demo", "--out",
+                               str(tmp_path / "r"), "--np", "2", "--flows", "tall-drain", "--quiet"], env=env,
+                              start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.time() + 120
-        while time.time() < deadline and len(_marked(mark)) < 4:  # parent, granel run, mpiexec, ranks
+        while time.time() < deadline and len(_marked(mark)) < 5:  # reproduce, granel run, mpiexec, its proxy, ranks
             time.sleep(0.2)
-        assert parent.poll() is None and len(_marked(mark)) >= 4, "the simulation did not start"
+        assert parent.poll() is None and len(_marked(mark)) >= 5, "the simulation did not start"
         time.sleep(1.0)
         os.kill(parent.pid, how)
         parent.wait(timeout=30)

@@ -6,6 +6,7 @@ import os
 import sys
 from pathlib import Path
 
+from ..model.fills import FILL_PROTOCOLS
 from ..errors import GranelError, InputError, OutputExistsError
 from ..files.publish import refuse_inputs_as_outputs
 from ..simulation.engines.mpi import launcher_rank, under_launcher
@@ -24,7 +25,7 @@ def add_run(sub):
         ),
         epilog="example: granel run tall-silo --size demo --out tall.h5",
     )
-    p.add_argument("scenario", help="a preset (tall-silo, wide-silo, wide-push) or a scenario TOML file")
+    p.add_argument("scenario", help="a preset (tall-silo, wide-silo, wide-push, wedge-hopper) or a scenario TOML file")
     p.add_argument("--size", choices=("demo", "quick", "paper"), default="demo", help="preset size (default demo)")
     p.add_argument("--engine", default="lammps", metavar="NAME",
                    help="simulation engine (default lammps; granel.simulation.engines.ENGINES lists them: "
@@ -37,7 +38,7 @@ def add_run(sub):
                         + _devices_text() + ")")
     p.add_argument("--until", type=float, metavar="T", help="stop the flow at t = T tau (default: the scenario's flow_time)")
     p.add_argument("--seed", type=int, help="override the scenario's random seed")
-    p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
+    p.add_argument("--fill", choices=tuple(FILL_PROTOCOLS), default=None,
                    help="how the container is filled (default: the scenario's; every preset's is fast): fast (a "
                         "denser gas, settled on a coarser time step), rain (the protocol of earlier versions) or "
                         "pour (as the study); docs/reproduce.md compares them")

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from .contact_law import HookeanHistory
+from .fills import FILL_PROTOCOLS
 from .flows import FLOW_PROTOCOLS
 from .material import MIN_STEPS_PER_COLLISION, Material, ScenarioError, _positive
 from .geometry import Pusher, SlitSilo, WedgeHopper
@@ -37,7 +38,7 @@ __all__ = ["Geometry", "Material", "Protocol", "Output", "Scenario", "ScenarioEr
 
 #: the flows a scenario may ask for (granel.model.flows)
 FLOWS = tuple(FLOW_PROTOCOLS)
-FILLS = ("pour", "rain", "fast")
+FILLS = tuple(FILL_PROTOCOLS)  #: the fills a scenario may ask for (granel.model.fills)
 SETTLE_RELAX = ("fire", "quench")  #: Protocol.settle_relax
 SIZES = ("paper", "quick", "demo")
 
@@ -270,7 +271,7 @@ class Scenario:
         if dt_out < 1 - 1e-9:
             raise ScenarioError(f"output.snapshot_interval: {self.output.snapshot_interval} tau is shorter than "
                                 f"one time step ({self.material.dt} tau)")
-        pour = self.geometry.n_particles / self.protocol.pour_rate if self.protocol.fill == "pour" else 0.0
+        pour = self.fill_protocol().insertion_time(self)
         steps = (pour + self.protocol.max_settle_time + self.protocol.flow_time) / self.material.dt
         if steps > MAX_STEPS:
             raise ScenarioError("protocol.max_settle_time + protocol.flow_time"
@@ -287,10 +288,7 @@ class Scenario:
     def fill_timestep(self) -> float:
         """The time step of the fill (tau): for a ``fast`` fill the collision time over
         ``protocol.fast_steps_per_collision`` (never finer than ``material.dt``), else ``material.dt``."""
-        m = self.material
-        if self.protocol.fill != "fast":
-            return m.dt
-        return max(m.dt, m.collision_time() / self.protocol.fast_steps_per_collision)
+        return self.fill_protocol().timestep(self)
 
     def contact_law(self):
         """The material's contact law as a :class:`granel.model.contact_law.HookeanHistory`."""
@@ -305,6 +303,10 @@ class Scenario:
         if g.hopper_angle > 0:
             return WedgeHopper(g.width, g.depth, g.orifice_width, g.hopper_angle)
         return SlitSilo(g.width, g.depth, g.orifice_width if self.flow_protocol().has_slit else 0.0)
+
+    def fill_protocol(self):
+        """The :class:`granel.model.fills.FillProtocol` of ``protocol.fill``: how the container is filled."""
+        return FILL_PROTOCOLS[self.protocol.fill]
 
     def flow_protocol(self):
         """The :class:`granel.model.flows.FlowProtocol` of ``protocol.flow``: what the flow does."""

@@ -90,7 +90,7 @@ class Filling:
     def gas_top(self) -> float:
         """Top of the region the particles are rained or poured from (d): ``fill_top``, or for a ``fast``
         fill the height of the gas :attr:`_gas` places (at ``protocol.fast_gas_phi``, or looser)."""
-        if self.s.protocol.fill != "fast":
+        if not self.s.fill_protocol().places_gas:
             return self.s.geometry.fill_top
         return self._gas[1]
 
@@ -148,24 +148,27 @@ class Filling:
                                                  density=m.density))
 
     def rain(self):
+        """Every particle at once at random, without overlap, under ``fill_top`` (the ``rain`` fill)."""
         g, r = self.s.geometry, self.s.material.diameter / 2.0
         top = self.gas_top
         block = self.container.interior(self.container.open_above + r + INSERT_EPS, top, margin=r + INSERT_EPS)
-        if self.s.protocol.fill == "fast":
-            placed = self._insert_gas()
-        else:
-            placed = self._insert(block, g.n_particles, self.s.seed, (0.0, 0.0, 0.0), 1000)
-        if placed != g.n_particles and self.s.protocol.fill == "fast":
-            raise EngineError(
-                f"fast fill placed {placed} of {g.n_particles} particles without overlap in a gas at packing "
-                f"fraction {FAST_GAS_FALLBACKS[-1]:g} or denser (below z = {top:.4g} d); use protocol.fill = "
-                "'rain' with a higher geometry.fill_top, or protocol.fill = 'pour'")
+        placed = self._insert(block, g.n_particles, self.s.seed, (0.0, 0.0, 0.0), 1000)
         if placed != g.n_particles:
             raise EngineError(
                 f"{self.s.protocol.fill} fill placed {placed} of {g.n_particles} particles without overlap below "
                 f"z = {top:.4g} d; raise geometry.fill_top (a loose gas needs about three times the packing's "
                 "height) or use protocol.fill = 'pour'"
             )
+
+    def rain_gas(self):
+        """The gas :attr:`_gas` placed by granel, inserted at once (the ``fast`` fill)."""
+        g = self.s.geometry
+        placed = self._insert_gas()
+        if placed != g.n_particles:
+            raise EngineError(
+                f"fast fill placed {placed} of {g.n_particles} particles without overlap in a gas at packing "
+                f"fraction {FAST_GAS_FALLBACKS[-1]:g} or denser (below z = {self.gas_top:.4g} d); use protocol.fill = "
+                "'rain' with a higher geometry.fill_top, or protocol.fill = 'pour'")
 
     def pour(self, bar: Progress) -> float:
         g, p = self.s.geometry, self.s.protocol
@@ -280,14 +283,10 @@ class Filling:
         self.build()
         self.use_timestep(self.coarse_timestep())
         self.engine.set_friction(p.settle_friction, p.settle_friction)
-        pour_estimate = s.geometry.n_particles / p.pour_rate if p.fill == "pour" else 0.0
-        bar = Progress(self.show, pour_estimate + p.max_settle_time + self.second_settle_time, "fill+settle")
+        how = s.fill_protocol()
+        bar = Progress(self.show, how.insertion_time(s) + p.max_settle_time + self.second_settle_time, "fill+settle")
         try:
-            poured = 0.0
-            if p.fill in ("rain", "fast"):
-                self.rain()
-            else:
-                poured = self.pour(bar)
+            poured = how.insert(self, bar)
             t, settled = self.settle_then_restore_friction(bar, poured)
         finally:
             bar.close()

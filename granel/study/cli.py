@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..simulation.engines.mpi import under_launcher
+from ..model.fills import FILL_PROTOCOLS
 from ..errors import InputError
 from ..simulation.engines import ENGINES, devices_text
 
@@ -53,7 +54,7 @@ def _add_reproduce(sub):
                    help="remake these simulation stages (e.g. sim-tall-drain; all: every one) although they hold "
                         "work; their old folders move to OUT/superseded/. A simulation is otherwise never cleared: "
                         "where its inputs changed or it was interrupted, the reproduction stops and says what to do")
-    p.add_argument("--fill", choices=("rain", "fast", "pour"), default=None,
+    p.add_argument("--fill", choices=tuple(FILL_PROTOCOLS), default=None,
                    help="how every container is filled (default fast: a denser gas, settled on a coarser time "
                         "step; rain: the protocol of earlier versions; pour: as the study; docs/reproduce.md)")
     p.add_argument("--settle-relax", choices=("fire", "quench"), default=None,

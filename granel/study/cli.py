@@ -76,8 +76,8 @@ def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
     if under_launcher():
-        raise InputError("granel reproduce starts its own mpiexec for each simulation; do not start it under an "
-                         "MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
+        raise InputError("granel reproduce starts its own mpiexec for each simulation on several ranks; do not start "
+                         "it under an MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
     report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
                        progress=not args.quiet, device=args.device, flows=args.flows,
                        fill=args.fill, size_series=args.size_series, redo=args.redo,

@@ -99,9 +99,10 @@ def free_surface(cells: xr.Dataset, min_phi: float = INSIDE_PHI) -> np.ndarray:
 def boundary_distance(fields: xr.Dataset, cells: xr.Dataset, walls: tuple[float, float],
                       base) -> xr.DataArray:
     """(time, x, z) the distance (d) from each element of ``fields`` to the nearest boundary of the
-    packing: a side wall at x = ``walls`` (or an inclined wall of a :class:`SideWalls`), the base at z = ``base`` (a number, or one per frame), or the
-    free surface found on ``cells`` (:func:`free_surface`, the same frames). Measured from the element's
-    nearest face, 0 where the element reaches past a boundary; NaN where its columns hold no packing."""
+    packing: a side wall at x = ``walls`` (or an inclined wall of a :class:`SideWalls`), the base at
+    z = ``base`` (a number, or one per frame), or the free surface found on ``cells``
+    (:func:`free_surface`, the same frames). Measured from the element's nearest face, 0 where the
+    element reaches past a boundary; NaN where its columns hold no packing."""
     if fields.sizes["time"] != cells.sizes["time"]:
         raise InputError(f"boundary_distance: {fields.sizes['time']} frames of elements but "
                          f"{cells.sizes['time']} of cells; give the same frames")

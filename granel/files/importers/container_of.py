@@ -10,6 +10,7 @@ without such a candidate stays open (the box's bound).
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -149,3 +150,39 @@ def resolve_container(spec: str | None, run, frames=None) -> Container | None:
         chosen = list(range(len(run)) if frames is None else frames)[:10]
         return container_from_contacts([run[int(k)] for k in chosen])
     return Container.parse(spec, source="--container")
+
+
+def inclined_walls(script) -> list:
+    """The container's inclined walls in a LAMMPS script
+    (:class:`granel.files.importers.lammps_script.Script`): each wall fix on a fixed ``region prism ...
+    side out`` tilted in xz only (``xy`` = ``yz`` = 0), as a :class:`granel.model.geometry.InclinedWall`
+    named after its region (a wedge hopper's; the script's ``container_planes`` names them among the
+    other walls)."""
+    regions = script.dumped_runs()[-1].regions
+    out = []
+    for c in script.wall_fixes().values():
+        w = list(c.words)
+        if c.words[3] == "wall/gran" or "region" not in w[4:] or w.index("region", 4) + 1 >= len(w):
+            continue
+        rid = w[w.index("region", 4) + 1]
+        wall = _prism_wall(rid, regions.get(rid))
+        if wall is not None:
+            out.append(wall)
+    return out
+
+
+def _prism_wall(rid: str, region):
+    """The :class:`granel.model.geometry.InclinedWall` a fixed ``prism`` region with ``side out`` and only
+    an xz tilt is (box units), or None."""
+    from ...model.geometry import InclinedWall  # noqa: PLC0415
+    from .lammps_expression import evaluate  # noqa: PLC0415
+
+    if region is None or region.style != "prism" or not region.side_out or region.moving or region.scale is None:
+        return None
+    values = [evaluate(v) if isinstance(v, str) else v for v in region.args[:9]]
+    if len(values) < 9 or any(v is None or not math.isfinite(v) for v in values[:2] + values[4:]) or values[6] \
+            or values[8]:
+        return None
+    sx, _, sz = region.scale
+    return InclinedWall(name=rid, xlo=values[0] * sx, xhi=values[1] * sx, zlo=values[4] * sz, zhi=values[5] * sz,
+                        tilt=values[7] * sx)

@@ -16,7 +16,7 @@ from ...model.container import Container
 from ..publish import check_output_file
 from ..runfile import RunWriter
 from ..runfile.schema import check_replaceable
-from .container_of import check_planes_against_contacts, container_from_contacts, container_from_planes
+from .container_of import check_planes_against_contacts, container_from_contacts, container_from_planes, inclined_walls
 from .lammps import dump_files, frames_of
 from .lammps_script import ScriptError, read_script
 from .lammps_text import iter_dump
@@ -83,9 +83,10 @@ def _container_for(container, script, first: list, notes: list) -> Container | N
         planes, other = script.container_planes()
         check_planes_against_contacts(planes, first[:INFER_FRAMES], f"{script.path}")
         c = container_from_planes(planes, first[0], f"the wall fixes of {script.path}")
-        inclined = script.inclined_walls()
+        inclined = inclined_walls(script)
         if inclined:  # a hopper's: the cells they cut hold less space
             c = dataclasses.replace(c, walls=tuple(inclined))
+            other = [o for o in other if not any(f" region {w.name} " in o for w in inclined)]
         if other:
             notes.append("  walls that are not axis-aligned planes, so not in the container: " + "; ".join(other))
         return c

@@ -3,7 +3,8 @@
 An engine owns one simulation's state (particles, contact histories, walls,
 groups) and knows nothing of phases, schedules or files beyond its own
 checkpoint format: the driver decides when to fill, settle, restore
-friction, remove and restore a part of the container (the slit's plug), push, delete, snapshot and checkpoint, and the
+friction, remove and restore a part of the container (the slit's plug), push,
+delete, snapshot and checkpoint, and the
 same driver runs every engine.
 
 Rules every engine follows (checked by ``tests/engines/``, the conformance

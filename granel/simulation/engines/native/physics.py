@@ -1,7 +1,8 @@
 """The native engine's physics, written once as scalar functions (compiled for the CPU and for CUDA).
 
 Each function takes and returns plain floats (tuples of them) and calls no
-other function but ``math``'s (and :func:`wall_gap` :func:`prism_gap`, compiled with it), so that the same source compiles with
+other function but ``math``'s (and :func:`wall_gap` :func:`prism_gap`, compiled with
+it), so that the same source compiles with
 ``numba.njit`` (:mod:`.cpu`) and as a CUDA device function (:mod:`.cuda`):
 :func:`compiled` compiles them for a target. Only the loops that map them
 over particles and pairs differ between the targets. The formulas are LAMMPS

@@ -59,3 +59,28 @@ def test_hopper_wall_contacts_lie_on_the_walls(hopper):
             assert np.all(d < 1e-6), (frame.time, p[d >= 1e-6][:5])
             seen += len(p)
     assert seen > 50
+
+
+def test_unknown_parts_and_unbuilt_wall_kinds_are_refused(engine_name):
+    """Every engine refuses, with an EngineError, to remove a part its container lacks and to build a
+    wall kind it has no geometry for (the cylinder, which exists only as a kind for now)."""
+    from granel.errors import EngineError
+    from granel.model.contact_law import HookeanHistory
+    from granel.model.geometry import Cylinder, FlatBase, SidePlanes, SlitSilo, Walls
+    from granel.simulation.engines import make_engine
+
+    engine = make_engine(engine_name)
+    try:
+        engine.build(SlitSilo(10.0, 8.0), HookeanHistory(), dt=1e-4, bottom=-2.0, top=10.0)
+        with pytest.raises(EngineError, match="no part 'slit'"):
+            engine.remove_part("slit")
+    finally:
+        engine.close()
+    drum = Walls(10.0, 8.0, (SidePlanes(name="walls", lo=-5.0, hi=5.0), FlatBase(name="base"),
+                             Cylinder(name="drum", centre=(0.0, 5.0), radius=2.0)))
+    engine = make_engine(engine_name)
+    try:
+        with pytest.raises(EngineError, match="cylinder"):
+            engine.build(drum, HookeanHistory(), dt=1e-4, bottom=-2.0, top=10.0)
+    finally:
+        engine.close()

@@ -143,9 +143,12 @@ def check_planes_against_contacts(planes: dict, frames: Sequence[Frame], source:
 
 def resolve_container(spec: str | None, run, frames=None) -> Container | None:
     """``--container``: None, the planes it gives (:meth:`Container.parse`), or ``infer``
-    (:func:`container_from_contacts` on the first 10 of ``frames``, default the run's)."""
+    (:func:`container_from_contacts` on the first 10 of ``frames``, default the run's). None gives the
+    run's own container where it has inclined walls (a hopper's: the cells they cut hold less space,
+    which the frames' boxes do not show), else None (the frames' boxes)."""
     if spec is None:
-        return None
+        stored = Container.stored(run)
+        return stored if stored is not None and stored.walls else None
     if spec.strip() == "infer":
         chosen = list(range(len(run)) if frames is None else frames)[:10]
         return container_from_contacts([run[int(k)] for k in chosen])

@@ -147,6 +147,9 @@ class NativeEngine:
         self._configure(container, law, dt, gravity)
         self.bottom, self.top = float(meta.get("bottom", -10.0)), float(meta.get("top", 0.0))
         saved_walls = _saved_wall_names(meta)
+        if not all(isinstance(w, str) for w in saved_walls) or len(saved_walls) != arrays["whist"].shape[1]:
+            raise EngineError(f"{path}: the saved state names {len(saved_walls)} walls for "
+                              f"{arrays['whist'].shape[1]} wall histories: damaged")
         names = [w.name for w in container.surfaces]
         self.s = s = State(self.n_walls)
         for name, value in arrays.items():
@@ -450,5 +453,5 @@ class NativeEngine:
 def _saved_wall_names(meta: dict) -> list[str]:
     """The walls of a saved state, by name (an older granel's: from its slit width)."""
     if "walls" in meta:
-        return list(meta["walls"])
+        return list(meta["walls"]) if isinstance(meta["walls"], (list, tuple)) else [None]
     return ["walls", "base_left", "base_slit", "base_right"] if meta["slit_width"] > 0 else ["walls", "base"]

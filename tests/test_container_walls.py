@@ -62,3 +62,20 @@ def test_an_old_container_record_reads_back_the_same():
            "planes": {"x lo": "fix walls", "x hi": "fix walls", "z lo": "fix base"}}
     c = Container.from_dict(old)
     assert c.walls == () and c.to_dict() == old
+
+
+def test_the_wall_test_measures_elements_from_the_inclined_walls():
+    """granel.study.boundaries.inclined_distance: an element 0.5d off the left wall's face is 0.5d from
+    it; one that overlaps it is at 0; without inclined walls every element is infinitely far."""
+    from granel.study.boundaries import SideWalls, inclined_distance
+
+    hopper = WedgeHopper(10.0, 8.0, 6.0, 30.0)
+    xl, xr = np.array([-3.0, -4.5, 0.0]), np.array([-2.0, -3.5, 1.0])
+    zb, zt = np.array([1.0]), np.array([2.0])
+    d = inclined_distance(xl, xr, zb, zt, hopper.inclined)
+    assert d[0, 0] == pytest.approx(0.5)  # its corner (-3, 1): 1 x sin 30 from the face through (-3, 0)
+    assert d[1, 0] == 0.0
+    assert d[2, 0] == pytest.approx(math.hypot(2.0, 1.0))  # (1, 1) to the right wall's lower edge (3, 0)
+    assert np.all(np.isinf(inclined_distance(xl, xr, zb, zt, ())))
+    walls = SideWalls(-5.0, 5.0, hopper.inclined)
+    assert tuple(walls) == (-5.0, 5.0) and walls.inclined == hopper.inclined

@@ -124,8 +124,8 @@ def _region(w, depth: float) -> str | None:
     if isinstance(w, BaseBlock):
         return block_region(w.name, Block((w.xlo, -math.inf, -math.inf), (w.xhi, math.inf, w.ztop)), side="out")
     if isinstance(w, InclinedWall):
-        # y bounded (with INF the prism's face normals overflow to 0): one period beyond the box on each
-        # side, farther than any particle's reach, so only the xz faces, edges and corners are touched
+        # y bounded, one period beyond the box on each side (farther than any particle's reach), so that
+        # only the xz faces, edges and corners act; a finite solid is what region_prism.cpp is written for
         return (f"region {w.name} prism {_num(w.xlo)} {_num(w.xhi)} {_num(-depth)} {_num(2.0 * depth)} "
                 f"{_num(w.zlo)} {_num(w.zhi)} 0.0 {_num(w.tilt)} 0.0 side out units box")
     return None

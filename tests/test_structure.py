@@ -247,16 +247,8 @@ def subpackage_cycles(package: Path = PACKAGE) -> list[list[str]]:
     return cycles(subpackage_graph(package))
 
 
-#: import cycles that another change of issue 33 brought in and is cutting (the coordinator empties this)
-PENDING_CYCLES = [
-    # item 2's container object (a23b0d1): Container.from_dict reads surfaces through geometry, and
-    # Walls.container builds a Container (both imports lazy)
-    ["granel.model.container", "granel.model.geometry"],
-]
-
-
 def test_no_import_cycles():
-    assert [c for c in module_cycles() if c not in PENDING_CYCLES] == []
+    assert module_cycles() == []
 
 
 def test_no_cycles_between_subpackages():
@@ -321,12 +313,6 @@ MAX_FUNCTION_LINES = 100
 #: whose code is back under the limit fails the test, so the list only shrinks. None is needed today.
 ALLOWED: dict[str, str] = {}
 
-#: over the limits today, being split by other changes of issue 33 (the coordinator empties this set)
-PENDING = {
-    "granel/simulation/engines/lammps_extract.py::frame_from_lammps",  # helper A
-    "granel/study/on_run.py::study",  # helper B: granel study on the one pipeline
-}
-
 
 def _functions(tree: ast.AST, prefix: str = ""):
     """(qualified name, node) of every function in ``tree``, methods as ``Class.name``, nested ones as
@@ -357,19 +343,19 @@ def sizes(package: Path = PACKAGE) -> dict[str, int]:
     return found
 
 
-def size_problems(package: Path = PACKAGE, allowed=(), pending=()) -> list[str]:
+def size_problems(package: Path = PACKAGE, allowed=()) -> list[str]:
     """Each module over :data:`MAX_MODULE_LINES` and function over :data:`MAX_FUNCTION_LINES` lines but
-    those ``allowed`` or ``pending``, and each ``allowed`` entry no longer over its limit."""
+    those ``allowed``, and each ``allowed`` entry no longer over its limit."""
     over = sizes(package)
     bad = [f"{where}: {n} lines (the limit: {MAX_FUNCTION_LINES if '::' in where else MAX_MODULE_LINES})"
-           for where, n in over.items() if where not in allowed and where not in pending]
+           for where, n in over.items() if where not in allowed]
     bad += [f"{where}: an allowed exception no longer over the limit (remove it from ALLOWED)"
             for where in allowed if where not in over]
     return bad
 
 
 def test_modules_and_functions_are_short():
-    assert size_problems(allowed=ALLOWED, pending=PENDING) == []
+    assert size_problems(allowed=ALLOWED) == []
 
 
 def test_the_size_check_finds_long_code(tmp_path):

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..errors import InputError
 from .frame import Box, Frame
+from .surfaces import in_polygon, polygon_distance, surface_from_dict
 
 __all__ = ["Container", "ContainerError", "ContainedRun", "STATIC_SPEED", "CROSSING_ALLOWED", "OUTSIDE_ALLOWED"]
 
@@ -112,8 +113,6 @@ class Container:
 
     @classmethod
     def from_dict(cls, d: dict) -> Container:
-        from .geometry import surface_from_dict  # noqa: PLC0415
-
         return cls(tuple(d["lo"]), tuple(d["hi"]), d.get("source", "given"), dict(d.get("planes", {})),
                    tuple(surface_from_dict(w) for w in d.get("walls", ())))
 
@@ -126,13 +125,11 @@ class Container:
     def in_walls(self, x: np.ndarray, margin=0.0) -> np.ndarray:
         """(N,) True where a point (N, 3) lies inside one of :attr:`walls` by more than ``margin`` (d, or
         one per point): a particle wholly inside an inclined wall's solid."""
-        from .geometry import _in_polygon, _polygon_distance  # noqa: PLC0415
-
         x = np.asarray(x, float).reshape(-1, 3)
         out = np.zeros(len(x), bool)
         for w in self.walls:
             p = w.polygon()
-            out |= _in_polygon(p, x[:, 0], x[:, 2]) & (_polygon_distance(p, x[:, 0], x[:, 2]) > margin)
+            out |= in_polygon(p, x[:, 0], x[:, 2]) & (polygon_distance(p, x[:, 0], x[:, 2]) > margin)
         return out
 
     def __str__(self) -> str:

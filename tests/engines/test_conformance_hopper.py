@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import granel
-from granel.model.geometry import _polygon_distance
+from granel.model.surfaces import polygon_distance as _polygon_distance
 
 pytestmark = pytest.mark.engine
 

@@ -50,7 +50,7 @@ def test_prism_gap_is_the_nearest_point_of_the_solid():
         x, z = rng.uniform(-11.0, -1.5), rng.uniform(-1.5, 7.0)
         touching, dx, dy, dz, r = prism_gap(*w, x, z, 0.9)
         dist, point = _nearest_by_sampling(poly, x, z)
-        from granel.model.geometry import _in_polygon
+        from granel.model.surfaces import in_polygon as _in_polygon
         if _in_polygon(poly, x, z):
             assert not touching
             inside += 1

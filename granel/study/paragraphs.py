@@ -4,6 +4,7 @@ size series (:func:`size_series_blocks`)."""
 
 from __future__ import annotations
 
+from ..measurement.coaxiality import CoaxialityPlane
 from .numbers import Numbers
 from .reasons import favoured_reading, fmt, get_path, readings_of, short_text
 
@@ -27,7 +28,7 @@ def readings_paragraphs(numbers: Numbers) -> list[str]:
     fav = favoured_reading(numbers)
     thr = numbers.threshold
     paras = []
-    plane = {"xz": "the x-z plane", "3d": "3D"}[fav["plane"]]
+    plane = CoaxialityPlane.of(fav["plane"]).where.removeprefix("in ")  # "3D" or "the x-z plane"
     off = []
     for k in numbers.steady_flows:
         o = get_path(numbers.flows[k], ("coaxiality", "out_of_plane", "instantaneous"))

@@ -181,16 +181,16 @@ def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fi
         fill = 0.0
         if flow.packing_from is None:
             settle = FILL_TAU_PER_HEIGHT * s.geometry.fill_top
-            if s.protocol.fill == "pour":
-                fill = 0.5 * n * n / s.protocol.pour_rate + n * 0.5 * settle
-            elif s.protocol.fill == "fast":  # on a coarser step: in units of the scenario's steps
+            protocol = s.fill_protocol()
+            if protocol.places_gas:  # on a coarser step: in units of the scenario's steps
                 coarse = s.fill_timestep()
                 per_height = (FAST_FILL_PHI_TAU_PER_HEIGHT if s.protocol.settle_phi > 0 else
                               FAST_FILL_FIRE_TAU_PER_HEIGHT if s.protocol.settle_relax == "fire" else
                               FAST_FILL_TAU_PER_HEIGHT)
                 fill = n * per_height * s.geometry.settled_height() * s.material.dt / coarse
-            else:
-                fill = n * settle
+            else:  # an insertion over time has half the particles present on average, then settles them
+                inserting = protocol.insertion_time(s) * steps_per_tau
+                fill = 0.5 * n * inserting / steps_per_tau + n * (0.5 if inserting > 0 else 1.0) * settle
         seconds = (fill / RATE_PER_RANK_FILL + n * s.protocol.flow_time / RATE_PER_RANK_FLOW) * steps_per_tau / scale
         out[f"sim-{flow.key}"] = seconds
     return out

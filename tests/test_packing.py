@@ -215,3 +215,20 @@ def test_measured_phi_of_cells_cut_by_the_inclined_walls_counts_only_the_free_sp
     ok = np.isfinite(phi_p) & (phi_p > 0)
     np.testing.assert_allclose(phi_w[ok], (phi_p * ratio)[ok], rtol=1e-12)
     assert np.any(ok & (ratio > 1.1)), "cells cut by the walls hold particles"
+
+
+def test_bulk_packing_fraction_leaves_out_the_cells_of_inclined_walls():
+    """A simple cubic lattice (phi = pi/6) filling a wedge hopper: its bulk phi is pi/6 once the cells the
+    inclined walls cut or hold are left out (0.39 with them, the walls' solids counted as empty)."""
+    from granel.measurement import bulk_packing_fraction
+    from granel.model.frame import Box, Frame
+    from granel.model.geometry import WedgeHopper
+
+    container = WedgeHopper(40.0, 8.0, 6.0, 30.0).container()
+    lattice = np.mgrid[-19.5:20:1.0, 0.5:8:1.0, 0.5:40:1.0].reshape(3, -1).T
+    x = lattice[~container.in_walls(lattice, margin=-0.5)]
+    n = len(x)
+    frame = Frame(0.0, np.arange(n), x, np.zeros_like(x), np.zeros_like(x), np.full(n, 0.5), np.ones(n),
+                  Box((-20.0, 0.0, 0.0), (20.0, 8.0, 41.0), (False, True, False)))
+    assert bulk_packing_fraction(frame, container=container)[0] == pytest.approx(np.pi / 6, rel=1e-9)
+    assert bulk_packing_fraction(frame)[0] < 0.45

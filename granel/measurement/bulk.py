@@ -6,13 +6,17 @@ import numpy as np
 
 from .fields import measure
 from .grid import CellGrid
+from .packing import cell_volumes
 
 __all__ = ["bulk_packing_fraction"]
 
 
-def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margin=5.0) -> tuple[float, float]:
+def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margin=5.0,
+                          container=None) -> tuple[float, float]:
     """Mean phi over the cells at least ``margin_cells`` from the side walls and the base and ``top_margin`` (d)
-    below the free surface.
+    below the free surface; with a ``container`` (:class:`granel.model.container.Container`) that has
+    inclined walls, also leaving out every cell they cut or hold (a hopper's wedge: such a cell's phi
+    against its whole volume would count the wall's solid as empty space).
 
     Returns (bulk phi, packing height in d), the height being the 99th
     percentile of the particles' tops; (nan, 0) for an empty frame.
@@ -24,8 +28,12 @@ def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margi
     ds = measure(frame, grid)
     z = ds.z.values
     keep_z = (z - grid.cell[2] / 2 >= margin_cells * grid.cell[2]) & (z + grid.cell[2] / 2 <= height - top_margin)
-    sel = ds.phi.isel(x=slice(margin_cells, ds.sizes["x"] - margin_cells)).isel(z=np.flatnonzero(keep_z))
-    return (float(sel.mean()) if sel.size else float("nan")), height
+    phi = ds.phi
+    if getattr(container, "walls", ()):
+        whole = grid.volume_in_box(frame.box)
+        phi = phi.where(cell_volumes(grid, frame.box, container) >= whole * (1.0 - 1e-9))
+    sel = phi.isel(x=slice(margin_cells, ds.sizes["x"] - margin_cells)).isel(z=np.flatnonzero(keep_z))
+    return (float(sel.mean()) if sel.count() else float("nan")), height
 
 
 def packing_structure(frame, wall_margin: float = 2.5, top_margin: float = 5.0, bins: int = 5) -> dict:

@@ -266,7 +266,7 @@ class Filling:
                   (False, True, False))
         zeros = np.zeros_like(x)
         frame = Frame(0.0, np.arange(n), x, zeros, zeros, np.full(n, r), np.ones(n), box)
-        return bulk_packing_fraction(frame)[0]
+        return bulk_packing_fraction(frame, container=self.container.container())[0]
 
     def coarse_timestep(self):
         """The fill's time step (tau): :meth:`granel.model.scenario.Scenario.fill_timestep`."""
@@ -323,7 +323,7 @@ class Filling:
 
     def report(self, settle_time: float, t0: float, settled: bool = True) -> FillReport:
         frame = self.engine.snapshot(0.0, contacts=False)
-        phi, height = bulk_packing_fraction(frame) if frame is not None else (float("nan"), float("nan"))
+        phi, height = bulk_packing_fraction(frame, container=self.container.container()) if frame is not None else (float("nan"), float("nan"))
         return FillReport(self.engine.n_particles(), phi, settle_time, height, time.perf_counter() - t0, settled)
 
     def from_packing(self, packing: Path) -> FillReport:

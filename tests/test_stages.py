@@ -3,6 +3,7 @@ intact, recomputed otherwise, resumed after a kill mid-stage (in a forked child,
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import signal
 import time
@@ -329,3 +330,56 @@ def test_an_edited_figure_module_remakes_the_figures_and_reuses_the_measurement(
     second = study()
     assert second["measure"] and second["tracers"]
     assert not second["figures"] and not second["analysis"]
+
+
+#: a reproduction of the tall drain alone, small enough to run three times in a test (LAMMPS on one rank, in
+#: process), from whatever granel is first on the path
+_TINY_PUSH = """
+import sys
+from granel.study.plans import Plan
+from granel.study.reproduce import reproduce
+plan = Plan("demo", arrest_time=1.6, settle_after=0.4, size_frames=2, n_boot=20, windows=(1, 2),
+            element_sizes=(2.5, 5.0),
+            scenario_changes=(("geometry__n_particles", 500), ("geometry__fill_top", 20.0),
+                              ("geometry__width", 12.0), ("geometry__frozen_below", 2.0),
+                              ("protocol__settle_ke", 1e-3)))
+reproduce("demo", sys.argv[1], plan=plan, flows=["tall-drain"], redo=sys.argv[2:], progress=True)
+"""
+
+
+@pytest.mark.skipif(importlib.util.find_spec("lammps") is None, reason="the lammps extra is not installed")
+def test_an_edited_figure_reuses_a_kept_simulation_and_an_edited_contact_law_remakes_it(tmp_path):
+    """``granel reproduce`` (the tall drain alone, tiny) from a copy of the package, three times: after a figure
+    module is edited the kept simulation and its measurement are reused and the figures remade; after the
+    contact law is edited the kept simulation no longer matches, the reproduction stops and says so,
+    and with ``--redo`` it is simulated again."""
+    import os
+    import subprocess
+    import sys
+
+    root = _package_copy(tmp_path)
+    env = {**os.environ, "PYTHONPATH": str(root.parent)}
+    out = tmp_path / "repro"
+
+    def reproduce(*redo, ok=True):
+        done = subprocess.run([sys.executable, "-c", _TINY_PUSH, str(out), *redo], env=env, cwd=tmp_path,
+                              capture_output=True, text=True, timeout=900)
+        assert (done.returncode == 0) == ok, done.stderr[-3000:]
+        return done.stderr, {line.split()[0]: "reused" in line for line in done.stderr.splitlines()
+                             if line.startswith("      ") and line.split()[0] in
+                             ("sim-tall-drain", "measure-tall-drain", "tracers-tall-drain", "analysis", "figures")}
+
+    _, first = reproduce()
+    assert set(first) == {"sim-tall-drain", "measure-tall-drain", "tracers-tall-drain", "analysis", "figures"}
+    assert not any(first.values())
+    with open(root / "study" / "figures.py", "a") as f:
+        f.write("\n# a caption edited\n")
+    _, second = reproduce()
+    assert second["sim-tall-drain"] and second["measure-tall-drain"] and second["tracers-tall-drain"]
+    assert not second["figures"]
+    with open(root / "model" / "contact_law.py", "a") as f:
+        f.write("\n# the contact law edited\n")
+    said, _ = reproduce(ok=False)
+    assert "sim-tall-drain" in said and "--redo" in said
+    _, fourth = reproduce("sim-tall-drain")
+    assert not fourth["sim-tall-drain"] and not fourth["measure-tall-drain"]

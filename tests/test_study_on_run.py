@@ -263,3 +263,18 @@ def test_granel_study_on_liggghts_dumps_at_its_default_precision(tmp_path):
         t = r.times
     report = study(run, tmp_path / "study", steady=f"{t[0]:g}:{t[-1]:g}", progress=False, plan=_plan(run))
     assert "imported from LIGGGHTS dumps" in (report.parent / "report.md").read_text()
+
+
+def test_auto_takes_the_protocol_of_a_run_granel_simulated_and_the_choices_come_from_the_registry():
+    """The bundled run, a push granel simulated, is studied as its own protocol (it loses no particle,
+    so without its scenario --flow auto takes it as a shear flow); --flow offers every registered flow."""
+    from granel.model.flows import FLOW_PROTOCOLS, Push
+    from granel.study.on_run import FLOW_CHOICES, _scenario_of, flow_of
+
+    assert FLOW_CHOICES == ("auto", *FLOW_PROTOCOLS, "shear")
+    with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
+        with granel.load(path) as run:
+            protocol, why = flow_of(run, "auto", scenario=_scenario_of(run))
+            assert isinstance(protocol, Push) and why == "auto: the run's own scenario (protocol.flow = push)"
+            imported, why = flow_of(run, "auto")
+            assert imported.name == "shear" and "no discharge" in why

@@ -40,8 +40,13 @@ class FlowProtocol:
     def start(self, engine, scenario) -> None:
         """At t = 0, on a settled packing."""
 
+    def arrest_at(self, scenario) -> float:
+        """When the flow is arrested (tau after t = 0; inf: never): ``protocol.arrest_time`` by default.
+        The driver and the study ask this, never the scenario's key."""
+        return scenario.protocol.arrest_time
+
     def arrest(self, engine, scenario) -> int:
-        """At ``protocol.arrest_time``: stop the flow; returns the particles removed."""
+        """At :meth:`arrest_at`: stop the flow; returns the particles removed."""
         return 0
 
     def after_snapshot(self, engine, scenario) -> int:

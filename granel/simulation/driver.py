@@ -110,7 +110,7 @@ class _Driver(Filling):
         self.flow_protocol.start(self.engine, self.s)
 
     def arrest(self, state: dict):
-        """Stop the flow (protocol.arrest_time) as its protocol does (close the slit, stop the pusher); the
+        """Stop the flow (at its protocol's ``arrest_at``) as its protocol does (close the slit, stop the pusher); the
         packing then settles under gravity while snapshots go on."""
         self.deleted += self.flow_protocol.arrest(self.engine, self.s)
         self.engine.refresh()
@@ -133,8 +133,9 @@ class _Driver(Filling):
         last_step = step0 + int(math.floor(until / s.output.snapshot_interval + 1e-9)) * s.steps_per_snapshot
         step = self.engine.step
         arrest_step = None
-        if math.isfinite(s.protocol.arrest_time):
-            arrest_step = step0 + int(round(s.protocol.arrest_time / s.output.snapshot_interval)) * s.steps_per_snapshot
+        arrest_time = self.flow_protocol.arrest_at(s)
+        if math.isfinite(arrest_time):
+            arrest_step = step0 + int(round(arrest_time / s.output.snapshot_interval)) * s.steps_per_snapshot
         bar = Progress(self.show, until, "flow", initial=(step - step0) * self.dt)
         t_start = time.perf_counter()
         frames = 0

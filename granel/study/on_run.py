@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import InputError, MissingInputError
 from ..files.publish import write_atomically
 from ..model.container import Container
-from ..model.flows import FlowProtocol, flow_protocol
+from ..model.flows import FLOW_PROTOCOLS, FlowProtocol, flow_protocol
 from .analysis import rate_frames
 from .drawing import missing_figures
 from .element_steps import FlowFiles
@@ -51,7 +51,6 @@ __all__ = ["study", "Shear", "FLOW_CHOICES", "flow_of", "rising_group", "study_p
 
 #: the file that marks a folder as a study's
 MARKER = "study.json"
-FLOW_CHOICES = ("auto", "drain", "push", "shear")
 #: ``--flow auto`` takes a run as a drain when its particle count falls by this fraction or more
 DRAINING = 0.01
 #: the key the studied run's flow has in numbers.json
@@ -70,35 +69,46 @@ class Shear(FlowProtocol):
                          "it simulates: simulate drain or push")
 
 
-def flow_of(run, choice: str, steady_given: bool = False) -> tuple[FlowProtocol, str]:
-    """The flow protocol of a run for ``--flow choice``, and why it was chosen. A protocol the run
-    contradicts is refused (:class:`InputError`, naming what was measured): ``push`` on a run whose
-    particle count falls by :data:`DRAINING` or more while no group of particles rises together as a
-    pusher would (:func:`rising_group`), ``drain`` on a run that loses no particle (where the steady window
-    is given, ``--steady``, only a warning: the window does not come from the discharge)."""
+#: ``granel study --flow``: auto, every flow protocol granel simulates (:data:`FLOW_PROTOCOLS`), and shear
+FLOW_CHOICES = ("auto", *FLOW_PROTOCOLS, Shear.name)
+
+
+def flow_of(run, choice: str, steady_given: bool = False, scenario=None) -> tuple[FlowProtocol, str]:
+    """The flow protocol of a run for ``--flow choice``, and why it was chosen. ``auto`` takes the run's
+    own protocol where granel simulated it (``scenario``, the run's; unless it drains and the run loses no
+    particle), else a drain where the particle count falls by :data:`DRAINING` or more and a shear flow
+    otherwise. A protocol the run contradicts is refused (:class:`InputError`, naming what was measured):
+    one with a moving boundary (push) on a run whose particle count falls by :data:`DRAINING` or more
+    while no group of particles rises together as a pusher would (:func:`rising_group`), one that drains
+    (its container has the slit) on a run that loses no particle (where the steady window is given,
+    ``--steady``, only a warning: the window does not come from the discharge)."""
     if choice not in FLOW_CHOICES:
         raise InputError(f"--flow {choice!r}: expected one of {', '.join(FLOW_CHOICES)}")
     counts = np.asarray(run.particle_counts)
     lost = int(counts[0] - counts.min()) if len(counts) else 0
     draining = bool(len(counts)) and lost >= max(1, DRAINING * counts[0])
-    if choice == "shear":
+    if choice == Shear.name:
         return Shear(), "given (--flow shear): steady window from the mean particle speed"
-    if choice == "push" and draining:
+    if choice == "auto" and scenario is not None and not (scenario.flow_protocol().has_slit and lost == 0):
+        own = scenario.flow_protocol()
+        return own, f"auto: the run's own scenario (protocol.flow = {own.name})"
+    given = flow_protocol(choice) if choice in FLOW_PROTOCOLS else None
+    if given is not None and given.moving_boundary and draining:
         rising, looked = rising_group(run)
         if rising == 0:
             raise InputError(f"--flow push: the particle count falls from {int(counts[0])} to {int(counts.min())} "
                              f"({lost} particles, {100 * lost / counts[0]:.0f} %, leave the run) and no group of "
                              f"particles is rising together as a pusher's floor would (none in the {looked} frames "
                              "looked at): this run is a discharge; use --flow drain (or --flow auto)")
-    if choice == "drain" and lost == 0 and len(counts):
-        text = (f"--flow drain: the particle count stays at {int(counts[0])} in all {len(counts)} frames (no "
+    if given is not None and given.has_slit and lost == 0 and len(counts):
+        text = (f"--flow {choice}: the particle count stays at {int(counts[0])} in all {len(counts)} frames (no "
                 "particle leaves the run), so there is no discharge to find the steady window on")
         if not steady_given:
             raise InputError(f"{text}; use --flow shear (steady by the mean particle speed) or --flow push, or "
                              "give the window with --steady T0:T1")
         warnings.warn(f"{text}; the steady window given (--steady) is used as it is")
-    if choice in ("drain", "push"):
-        return flow_protocol(choice), f"given (--flow {choice})"
+    if given is not None:
+        return given, f"given (--flow {choice})"
     if draining:
         return flow_protocol("drain"), (f"auto: the particle count falls from {int(counts[0])} to {int(counts[-1])}, "
                                         "so the steady window comes from the discharge")
@@ -254,14 +264,14 @@ def _read_run(run_path: Path, flow: str, given_steady, container, plan: Plan | N
     with load(run_path) as run:
         if len(run) < 2:
             raise InputError(f"{run_path}: {len(run)} frame(s); the study needs a run of several snapshots")
-        protocol, why = flow_of(run, flow, given_steady is not None)
         scenario = _scenario_of(run)
+        protocol, why = flow_of(run, flow, given_steady is not None, scenario)
         if isinstance(container, str):
             container = resolve_container(container, run)
         if container is not None:
             container.check(run[0], f"{run_path}, frame 0")
         boundary = scenario.flow_protocol().boundary(scenario) if scenario is not None else None
-        plan = plan or study_plan(run, scenario.protocol.arrest_time if scenario is not None else None)
+        plan = plan or study_plan(run, scenario.flow_protocol().arrest_at(scenario) if scenario is not None else None)
         times = np.asarray(run.times)
         dt = float(np.median(np.diff(times)))
         needed = rate_frames(times, plan) + 4  # the detection's shortest window (steady_of)

@@ -228,3 +228,17 @@ def test_flows_selection_and_the_size_series_scenarios():
     assert max(heights) - min(heights) < 0.02, "the same packing height at every width"
     s = series_scenario(24.0, plan, "fast")
     assert s.geometry.width == 24.0 and s.protocol.fill == "fast" and s.geometry.n_particles == 4000
+
+
+def test_a_threaded_engine_simulates_on_every_core_by_default(monkeypatch):
+    """``granel reproduce`` without --np: LAMMPS on one MPI rank, the native engine on every core the
+    process may use (as granel run), and the stage lines say which."""
+    import granel.study.reproduce as rep
+
+    monkeypatch.setattr(rep, "available_cores", lambda: 6)
+    assert rep.simulation_workers("lammps", None) == 1 and rep.simulation_workers("native", None) == 6
+    assert rep.simulation_workers("native", 2) == 2
+    with pytest.raises(Exception, match="--np must be at least 1"):
+        rep.simulation_workers("native", 0)
+    assert rep.Options(engine="native", np=6).workers_text() == "native on 6 threads"
+    assert rep.Options(engine="lammps", np=1).workers_text() == "lammps on 1 MPI rank"

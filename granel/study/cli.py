@@ -40,9 +40,9 @@ def _add_reproduce(sub):
                    help="demo (about 4.5 min on 2 cores with --np 2), quick (about 21 min), paper (the study's sizes: "
                         "hours; docs/reproduce.md)")
     p.add_argument("--out", "-o", type=Path, required=True, help="folder for the stages, figures and report")
-    p.add_argument("--np", type=int, default=1, metavar="N",
-                   help="parallel workers of each simulation (default 1): MPI ranks for an engine that runs under "
-                        "MPI (lammps), else CPU threads")
+    p.add_argument("--np", type=int, default=None, metavar="N",
+                   help="parallel workers of each simulation: MPI ranks for an engine that runs under MPI (lammps; "
+                        "default 1), else CPU threads (default every core, as granel run)")
     p.add_argument("--engine", default="lammps", metavar="NAME",
                    help=f"simulation engine (default lammps; registered: {', '.join(sorted(ENGINES))})")
     p.add_argument("--device", default="cpu",

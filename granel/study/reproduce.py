@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 
+from ..measurement.threads import available_cores
 from ..errors import InputError, MissingInputError
 from ..files.publish import write_atomically
 from ..simulation.engines import engine_spec
@@ -69,6 +70,11 @@ class Options:
     def redoes(self, stage: str) -> bool:
         """Whether the kept stage ``stage`` is to be redone (its old folder moved aside)."""
         return stage in self.redo or "all" in self.redo
+
+    def workers_text(self) -> str:
+        """How the simulations run, for the stage lines: ``lammps on 2 MPI ranks``, ``native on 2 threads``."""
+        mpi = engine_spec(self.engine).mpi
+        return f"{self.engine} on {self.np} {'MPI rank' if mpi else 'thread'}{'s' if self.np > 1 else ''}"
 
     def engine_args(self) -> list[str]:
         """``granel run``'s engine options, as the engine declares them: ``np`` MPI ranks for an MPI engine
@@ -207,7 +213,7 @@ def simulated_flow(flow: Flow, plan: Plan, options: Options) -> StudiedFlow:
             inputs["packing_stage"] = source.digest
         note = (f"{scenario.geometry.n_particles} particles, "
                 f"{'from the ' + flow.packing_from + ' packing' if packing else 'fill and settle'}, "
-                f"flow {plan.arrest_time:g} tau, arrested, {plan.settle_after:g} tau more")
+                f"flow {plan.arrest_time:g} tau, arrested, {plan.settle_after:g} tau more; {options.workers_text()}")
         name = f"sim-{flow.key}"
         return _from_simulation(studied, pipeline.simulate(name, note, inputs, simulation_stage(flow.label, scenario,
                                                                                                  options, packing),
@@ -237,7 +243,7 @@ def run_size_series(pipeline: Pipeline, plan: Plan, options: Options, flows: lis
             continue
         name = f"series-{width:g}d"
         sim = pipeline.simulate(f"{name}-sim", f"the tall drain {width:g}d wide, {scenario.geometry.n_particles} "
-                                "particles", simulation_inputs(scenario, options),
+                                f"particles; {options.workers_text()}", simulation_inputs(scenario, options),
                                 simulation_stage(f"{SERIES_FLOW.label} {width:g}d wide", scenario, options, None),
                                 redo=options.redoes(f"{name}-sim"))
         flow = StudiedFlow(SERIES_FLOW.key, label, SERIES_FLOW.study_time, measure_name=f"{name}-measure",
@@ -285,13 +291,25 @@ def redraw(out) -> Path:
         return write_report(out, numbers, figures, [*stored.values(), figures])
 
 
-def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: str = "lammps",
+def simulation_workers(engine: str, np: int | None) -> int:
+    """The workers of each simulation for ``--np np``: as given, else one MPI rank for an engine that runs
+    under MPI (more ranks are asked for) and every core this process may use for a threaded one (as
+    ``granel run`` gives it)."""
+    if np is None:
+        np = 1 if engine_spec(engine).mpi else available_cores()
+    if np < 1:
+        raise InputError(f"--np must be at least 1, got {np}")
+    return np
+
+
+def reproduce(size: str = "demo", out="reproduction", *, np: int | None = None, engine: str = "lammps",
               resume: bool = False, progress: bool = True, plan: Plan | None = None, device: str = "cpu",
               flows=None, fill: str | None = None, size_series: bool = False, redo=(),
               settle_relax: str | None = None) -> Path:
     """Run (or continue) the reproduction at ``size`` into the folder ``out``; returns the report's path.
     ``plan`` replaces :data:`PLANS` [size] (its ``size`` must be ``size``). ``np``: MPI ranks for LAMMPS,
-    CPU threads for the native engine; ``device``: the native engine's (cpu or cuda); ``flows``: the keys
+    CPU threads for the native engine (default :func:`simulation_workers`: 1 rank, every core);
+    ``device``: the native engine's (cpu or cuda); ``flows``: the keys
     of the flows to run (default all three, :data:`FLOW_KEYS`); ``fill``: the fill protocol of every
     container (default the presets': fast); ``settle_relax``: how every fill's frictionless settling removes
     energy (default the presets': fire; ``protocol.settle_relax``); ``size_series``: also the tall drain
@@ -301,9 +319,9 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
     interrupted without ``resume`` or a product changed, the reproduction stops and says so)."""
     if size not in PLANS:
         raise InputError(f"size {size!r}: expected one of {', '.join(PLANS)}")
-    if np < 1:
-        raise InputError(f"--np must be at least 1, got {np}")
-    engine_spec(engine).options(device=device)  # an unknown engine, or a device it lacks: said now
+    spec = engine_spec(engine)
+    spec.options(device=device)  # an unknown engine, or a device it lacks: said now
+    np = simulation_workers(engine, np)
     plan = PLANS[size] if plan is None else plan
     if plan.size != size:
         raise InputError(f"the plan is for size {plan.size!r}, not {size!r}")
@@ -322,7 +340,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int = 1, engine: st
             left = sum(v for k, v in estimate.items() if k not in done)
             print(f"granel reproduce --size {size}: {len(chosen)} flow{'s' if len(chosen) > 1 else ''} "
                   f"({', '.join(keys)}); estimated "
-                  f"{left / 60:.0f} min of simulation on {np} rank{'s' if np > 1 else ''}"
+                  f"{left / 60:.0f} min of simulation on {np} {'MPI rank' if spec.mpi else 'thread'}{'s' if np > 1 else ''}"
                   + (f" ({len(done)} simulation stage{'s' if len(done) > 1 else ''} already done)" if done else "")
                   + ", then the analysis", file=sys.stderr, flush=True)
         main_width = (flow_scenario(SERIES_FLOW, plan, fill, settle_relax).geometry.width

@@ -41,3 +41,12 @@ def skip_without_lammps():
         import_lammps()
     except ImportError as exc:  # pragma: no cover - depends on the environment
         pytest.skip(f"LAMMPS is not usable here ({exc})", allow_module_level=True)
+
+
+def sigint_as_default():
+    """``preexec_fn`` for a child a test interrupts with SIGINT: its disposition back to the default. A
+    shell without job control starts background commands with SIGINT ignored (``nohup ... &``), the child
+    inherits that, and Python then installs no KeyboardInterrupt handler: the signal would do nothing."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

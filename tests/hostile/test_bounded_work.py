@@ -16,6 +16,7 @@ import time
 
 import pytest
 
+from tests.helpers import sigint_as_default
 from .conftest import assert_no_traceback, assert_refused, cli
 
 #: seconds to wait for a measurement to start writing its temporary
@@ -39,7 +40,8 @@ def _long_measure(work, out="o.nc"):
     frames = ",".join(str(k % 11) for k in range(2200))  # the run's 11 frames, 200 times each: minutes
     cmd = [sys.executable, "-m", "granel.cli", "measure", str(work / "run.h5"), "--out", str(work / out),
            "--cell", "0.5", "8", "0.5", "--frames", frames, "-q"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=sigint_as_default)
     deadline = time.monotonic() + START_WAIT
     while time.monotonic() < deadline and proc.poll() is None and not _parts(work, out):
         time.sleep(0.1)

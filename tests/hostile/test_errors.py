@@ -17,6 +17,7 @@ from granel.errors import InputError
 from granel.model.frame import FrameError
 from granel.model.scenario import ScenarioError, preset
 
+from tests.helpers import sigint_as_default
 from .conftest import Unchanged, assert_api_refused, assert_no_traceback, assert_refused, cli, isolated
 from .damage import delete_dataset, flip_byte
 
@@ -118,7 +119,8 @@ def test_ctrl_c_is_one_line_and_leaves_inputs(work):
     frames = ",".join(str(k % 11) for k in range(2200))
     cmd = [sys.executable, "-m", "granel.cli", "measure", str(work / "run.h5"), "--out", str(work / "o.nc"),
            "--cell", "0.5", "8", "0.5", "--frames", frames]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=sigint_as_default)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:  # wait for the progress bar: the measurement has started
         time.sleep(0.2)

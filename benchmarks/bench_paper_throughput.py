@@ -14,8 +14,9 @@ from the same saved packing and simulate the same ``--flow-time`` tau of it, wit
 
     python benchmarks/bench_paper_throughput.py [--np 2] [--flow-time 2] [--workdir bench-paper]
 
-Prints particle-steps per second of both, their ratio, and the ETA of every stage of the paper
-reproduction from the measured rate.
+and ``granel run`` with each of ``--engines`` (default lammps on ``--np`` ranks, then native on ``--np``
+threads) on the same packing. Prints particle-steps per second of each, their ratios, and the ETA of every
+stage of the paper reproduction from the measured rate.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 HEIGHT = 138.0  #: lattice height (d): 50 x 8 particles per layer, 137.5 layers
 
@@ -56,8 +59,27 @@ def make_packing(path: Path) -> None:
     lmp.command("displace_atoms all random 0.02 0.0 0.02 12345 units box")
     lmp.command("run 0 post no")
     engine.save(path)
-    if engine.is_root:
+    frame = engine.snapshot(0.0, contacts=False)
+    if engine.is_root:  # the same positions for the other engines' packings (native_packing)
+        np.save(path.with_suffix(".positions.npy"), frame.x[np.argsort(frame.ids)])
         print(f"packing: {engine.n_particles()} particles on a lattice to z = {HEIGHT} d", flush=True)
+    engine.close()
+
+
+def native_packing(lammps_packing: Path, path: Path) -> None:
+    """The native engine's packing of the same particles at the same positions as the LAMMPS one."""
+    from granel.model.scenario import preset
+    from granel.simulation.engines import make_engine
+    from granel.simulation.fill import BOX_BOTTOM
+
+    s = preset("tall-silo", "paper")
+    x = np.load(lammps_packing.with_suffix(".positions.npy"))
+    engine = make_engine("native")
+    engine.build(s.container(), s.contact_law(), dt=s.material.dt, gravity=1.0, bottom=BOX_BOTTOM,
+                 top=s.geometry.fill_top + 5.0)
+    zeros = np.zeros_like(x)
+    engine.insert(x, zeros, zeros, diameter=s.material.diameter, density=s.material.density)
+    engine.save(path)
     engine.close()
 
 
@@ -100,6 +122,8 @@ def main():
     ap.add_argument("--np", type=int, default=2)
     ap.add_argument("--flow-time", type=float, default=2.0)
     ap.add_argument("--workdir", type=Path, default=Path("bench-paper"))
+    ap.add_argument("--engines", default="lammps,native",
+                    help="engines granel runs on the packing, one after the other (native: --np threads)")
     ap.add_argument("--worker", choices=("packing", "plain"), help=argparse.SUPPRESS)
     ap.add_argument("--packing", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -123,21 +147,32 @@ def main():
     print(f"plain LAMMPS, {args.np} ranks: {args.flow_time:g} tau in {plain['wall']:.0f} s, "
           f"{plain_rate:.3g} particle-steps/s ({plain['n0']} to {plain['n1']} particles)")
 
-    out = args.workdir / "granel.h5"
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "granel.cli", "run", "tall-silo", "--size", "paper", "--packing", str(packing),
-                    "--until", str(args.flow_time), "--out", str(out), "--overwrite", "--quiet", "--np", str(args.np)],
-                   check=True, stdout=subprocess.DEVNULL)
-    wall = time.perf_counter() - t0
-    with granel.load(out) as run:
-        counts = run.particle_counts
-        steps = 0.2 / 1e-4
-        particle_steps = float(sum(counts[:-1])) * steps
-    rate = particle_steps / wall
-    print(f"granel run, {args.np} ranks:   {args.flow_time:g} tau in {wall:.0f} s (start-up and the run file "
-          f"included), {rate:.3g} particle-steps/s ({counts[0]} to {counts[-1]} particles, "
-          f"{out.stat().st_size / 1e6:.0f} MB)")
-    print(f"ratio granel / plain LAMMPS: {rate / plain_rate:.2f}")
+    rates = {}
+    for engine in args.engines.split(","):
+        workers = ["--np", str(args.np)] if engine == "lammps" else ["--engine", engine, "--threads", str(args.np)]
+        out = args.workdir / f"granel-{engine}.h5"
+        start = packing
+        if engine == "native":
+            start = args.workdir / "lattice-native.packing"
+            native_packing(packing, start)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "granel.cli", "run", "tall-silo", "--size", "paper", "--packing",
+                        str(start), "--until", str(args.flow_time), "--out", str(out), "--overwrite", "--quiet",
+                        *workers], check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        with granel.load(out) as run:
+            counts = run.particle_counts
+            steps = 0.2 / 1e-4
+            particle_steps = float(sum(counts[:-1])) * steps
+        rates[engine] = rate = particle_steps / wall
+        what = f"{args.np} ranks" if engine == "lammps" else f"{engine}, {args.np} threads"
+        print(f"granel run, {what}: {args.flow_time:g} tau in {wall:.0f} s (start-up and the run file "
+              f"included), {rate:.3g} particle-steps/s ({counts[0]} to {counts[-1]} particles, "
+              f"{out.stat().st_size / 1e6:.0f} MB)")
+        print(f"  ratio to plain LAMMPS: {rate / plain_rate:.2f}"
+              + (f"; to granel run with LAMMPS: {rate / rates['lammps']:.2f}" if "lammps" in rates and engine != "lammps"
+                 else ""))
+    rate = rates.get("lammps", next(iter(rates.values())))
     per_rank = rate / args.np ** 0.9
     eta = estimate_seconds(PLANS["paper"], args.np)
     print(f"ETA of granel reproduce --size paper --np {args.np} (from granel.study.plans.estimate_seconds, "

@@ -96,8 +96,9 @@ def _check(stats):
 @pytest.mark.xfail(strict=False, reason=(
     "measured 2026-12-24 (it had not run since the study's flows became a tuple in issue 19): the discharge "
     "rate of the native demo tall drain is 69.8 and 69.4 particles/tau (seeds 1, 2) against LAMMPS's 64.5 and "
-    "65.3, 7-8 % above the 5 % bound in both seeds, unexplained (issue 34, item 4: the same physics at full "
-    "size); its fill phi differs from LAMMPS's by 0.0058 in seed 1, within its own seeds' spread (0.6315, "
+    "65.3, 7-8 % above the 5 % bound in both seeds; it follows the fill: from one packing's positions the "
+    "two engines drain within 2 % (LAMMPS's packing: 62.9 and 64.0; native's: 70.6 and 69.0), so the native "
+    "fill's packings drain faster, why not yet measured (docs/native.md; issue 34, item 4); its fill phi differs from LAMMPS's by 0.0058 in seed 1, within its own seeds' spread (0.6315, "
     "0.6369; LAMMPS 0.6373, 0.6356), so the 0.005 bound on one seed each is tighter than the seed noise"))
 def test_native_drain_matches_lammps_statistically(tmp_path):
     from tests.helpers import skip_without_lammps

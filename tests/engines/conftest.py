@@ -149,6 +149,25 @@ def push(engine_name, tmp_path_factory):
     return {"out": out, "summary": summary, "scenario": tiny_push()}
 
 
+def simulate_until_crash(monkeypatch, frames_written: int, scenario, engine_name: str, out, **kwargs) -> None:
+    """``simulate`` that dies (a KeyboardInterrupt) while writing its frame ``frames_written`` + 1, the
+    frames before it in the run file; the writer is the real one again afterwards, for the resume."""
+    import granel
+
+    real_append, calls = granel.RunWriter.append, {"n": 0}
+
+    def crashing_append(self, frame):
+        calls["n"] += 1
+        if calls["n"] == frames_written + 1:
+            raise KeyboardInterrupt("simulated crash")
+        real_append(self, frame)
+
+    monkeypatch.setattr(granel.RunWriter, "append", crashing_append)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(scenario, make_engine(engine_name), out, **kwargs)
+    monkeypatch.setattr(granel.RunWriter, "append", real_append)
+
+
 def consecutive(run):
     """Pairs of consecutive frames of a run."""
     frames = list(run)

@@ -15,7 +15,7 @@ from granel.simulation.engines import make_engine
 from granel.study.numbers import Numbers
 from granel.study.on_run import KEY, study
 
-from .conftest import tiny_drain
+from .conftest import simulate_until_crash, tiny_drain
 
 pytestmark = [pytest.mark.engine, pytest.mark.filterwarnings("ignore:the packing did not settle")]
 
@@ -42,18 +42,8 @@ def test_a_protocol_s_own_arrest_is_kept_across_a_resume_and_by_the_study(engine
     scenario = tiny_drain(protocol__flow=half_drain, protocol__flow_time=6.0)
     assert scenario.flow_protocol().arrest_at(scenario) == 3.0 and scenario.protocol.arrest_time > 6.0
     out = tmp_path / "half.h5"
-    real_append, calls = granel.RunWriter.append, {"n": 0}
-
-    def crashing_append(self, frame):
-        calls["n"] += 1
-        if calls["n"] == 9:  # frames 0 .. 1.4 written; dies writing t = 1.6, before the arrest
-            raise KeyboardInterrupt("simulated crash")
-        real_append(self, frame)
-
-    monkeypatch.setattr(granel.RunWriter, "append", crashing_append)
-    with pytest.raises(KeyboardInterrupt):
-        simulate(scenario, make_engine(engine_name), out, packing=drain["packing"])
-    monkeypatch.setattr(granel.RunWriter, "append", real_append)
+    # frames 0 .. 1.4 written; dies writing t = 1.6, before the arrest
+    simulate_until_crash(monkeypatch, 8, scenario, engine_name, out, packing=drain["packing"])
     summary = simulate(scenario, make_engine(engine_name), out, resume=True)
     with granel.load(out) as run:
         times, counts, last = np.asarray(run.times), np.asarray(run.particle_counts), run[-1]

@@ -22,7 +22,7 @@ from granel.model.flows import BELOW_BASE
 from granel.simulation.driver import simulate
 from granel.simulation.engines import make_engine
 
-from .conftest import consecutive, match_by_id, tiny_drain
+from .conftest import consecutive, match_by_id, simulate_until_crash, tiny_drain
 
 pytestmark = pytest.mark.engine
 
@@ -100,19 +100,8 @@ def test_first_flow_frame_is_the_packing(engine_name, drain, tmp_path):
 def test_ids_follow_particles_across_a_resume(engine_name, drain, tmp_path, monkeypatch):
     out = tmp_path / "crash.h5"
     scenario = tiny_drain()
-    real_append = granel.RunWriter.append
-    calls = {"n": 0}
-
-    def crashing_append(self, frame):
-        calls["n"] += 1
-        if calls["n"] == 9:  # frames 0 .. 1.4 written; die while writing t = 1.6
-            raise KeyboardInterrupt("simulated crash")
-        real_append(self, frame)
-
-    monkeypatch.setattr(granel.RunWriter, "append", crashing_append)
-    with pytest.raises(KeyboardInterrupt):
-        simulate(scenario, make_engine(engine_name), out, packing=drain["packing"])
-    monkeypatch.setattr(granel.RunWriter, "append", real_append)
+    # frames 0 .. 1.4 written; dies while writing t = 1.6
+    simulate_until_crash(monkeypatch, 8, scenario, engine_name, out, packing=drain["packing"])
     with granel.load(out) as run:
         assert np.allclose(run.times, np.arange(8) * 0.2)
     simulate(scenario, make_engine(engine_name), out, resume=True)

@@ -14,7 +14,7 @@ from granel.simulation.engines import make_engine
 from granel.errors import GranelError, InputError, OutputExistsError
 from granel.simulation.driver import simulate
 
-from .conftest import tiny_drain, tiny_push
+from .conftest import simulate_until_crash, tiny_drain, tiny_push
 
 # the tiny packings are cut short of settling on purpose (their checks do not need rest)
 pytestmark = [pytest.mark.engine, pytest.mark.filterwarnings("ignore:the packing did not settle")]
@@ -80,19 +80,7 @@ def test_push_moves_the_right_half_of_the_frozen_layer(push):
 def test_push_resume_carries_the_pusher(engine_name, tmp_path, monkeypatch):
     out = tmp_path / "r.h5"
     scenario = tiny_push(protocol__flow_time=1.0)
-    real_append = granel.RunWriter.append
-    calls = {"n": 0}
-
-    def crashing_append(self, frame):
-        calls["n"] += 1
-        if calls["n"] == 4:  # frames 0, 0.2, 0.4 written; die while writing 0.6
-            raise KeyboardInterrupt("simulated crash")
-        real_append(self, frame)
-
-    monkeypatch.setattr(granel.RunWriter, "append", crashing_append)
-    with pytest.raises(KeyboardInterrupt):
-        simulate(scenario, make_engine(engine_name), out)
-    monkeypatch.setattr(granel.RunWriter, "append", real_append)
+    simulate_until_crash(monkeypatch, 3, scenario, engine_name, out)  # frames 0, 0.2, 0.4; dies writing 0.6
     state = json.loads(out.with_name(out.name + ".state.json").read_text())
     assert state["flow_started"] and state["engine"] == engine_name
     simulate(scenario, make_engine(engine_name), out, resume=True)

@@ -1,4 +1,6 @@
-"""Small builders of synthetic frames for the tests."""
+"""Small builders for the tests: synthetic frames, the bundled run as the study's flows, child processes."""
+
+import contextlib
 
 import numpy as np
 import pytest
@@ -50,3 +52,31 @@ def sigint_as_default():
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+#: the statistics' plan the study's tests use on the bundled push run (11 frames: short windows)
+BUNDLED_PUSH_PLAN = dict(arrest_time=1.8, settle_after=0.2, n_boot=60, windows=(1, 2, 5), coaxiality_threshold=0.01,
+                         steady_window=0.6, steady_tolerance=0.3)
+
+
+@contextlib.contextmanager
+def bundled_push_flows():
+    """The bundled push run measured on the study's cells and boxes and tracked on a 5d lattice, as the
+    study's ``FlowData`` (key ``push``) with the demo plan of :data:`BUNDLED_PUSH_PLAN`; yields (flows,
+    plan) and closes the run after."""
+    from importlib import resources
+
+    from granel.lagrangian.tracers import Tracers
+    from granel.measurement import CellGrid
+    from granel.study.plans import Plan
+    from granel.study.products import FlowData
+
+    with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
+        run = granel.load(path)
+        try:
+            cells, boxes = granel.Measurement(CellGrid.for_box(run[0].box), blocks=(None, (2, 1, 2))).run(run)
+            history = Tracers(spacing=5.0).compute(run, cells).history
+            flows = {"push": FlowData("push", "wide silo pushing", 25.0, run, cells, boxes, history)}
+            yield flows, Plan("demo", **BUNDLED_PUSH_PLAN)
+        finally:
+            run.close()

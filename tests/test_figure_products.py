@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-import granel
-from granel.measurement import CellGrid
+from tests.helpers import bundled_push_flows
 
 #: the functions that compute what a figure draws; the figures stage calls none of them
 ANALYSIS = [("granel.study.figure_products", "figure_data"), ("granel.study.analysis", "analyse"),
@@ -42,21 +41,12 @@ def _forbid(monkeypatch):
 def analysed(tmp_path_factory):
     """The bundled push run measured, analysed, its figure products written and its figures drawn by
     computing them in memory (the reference)."""
-    from granel.lagrangian.tracers import Tracers
     from granel.study.analysis import analyse
     from granel.study.drawing import draw_figures
     from granel.study.figure_products import write_figure_products
-    from granel.study.plans import Plan
-    from granel.study.products import FlowData
 
     root = tmp_path_factory.mktemp("products")
-    with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
-        run = granel.load(path)
-        cells, boxes = granel.Measurement(CellGrid.for_box(run[0].box), blocks=(None, (2, 1, 2))).run(run)
-        history = Tracers(spacing=5.0).compute(run, cells).history
-        plan = Plan("demo", arrest_time=1.8, settle_after=0.2, n_boot=60, windows=(1, 2, 5),
-                    coaxiality_threshold=0.01, steady_window=0.6, steady_tolerance=0.3)
-        flows = {"push": FlowData("push", "wide silo pushing", 25.0, run, cells, boxes, history)}
+    with bundled_push_flows() as (flows, plan):
         numbers = analyse(flows, plan)
         (root / "analysis").mkdir()
         written = write_figure_products(flows, numbers, plan, root / "analysis")
@@ -64,7 +54,6 @@ def analysed(tmp_path_factory):
         (root / "computed").mkdir()
         computed = draw_figures(flows, stored, root / "computed", plan)
         yield root, flows, stored, plan, written, computed
-        run.close()
 
 
 def test_the_analysis_writes_one_product_per_flow(analysed):

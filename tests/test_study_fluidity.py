@@ -11,27 +11,18 @@ import pytest
 
 import granel
 from granel.measurement import CellGrid
+from tests.helpers import bundled_push_flows
 
 
 @pytest.fixture(scope="module")
 def analysed(tmp_path_factory):
-    from granel.lagrangian.tracers import Tracers
     from granel.study.analysis import analyse
     from granel.study.drawing import draw_figures
-    from granel.study.plans import Plan
-    from granel.study.products import FlowData
 
     out = tmp_path_factory.mktemp("fluidity")
-    with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
-        run = granel.load(path)
-        cells, boxes = granel.Measurement(CellGrid.for_box(run[0].box), blocks=(None, (2, 1, 2))).run(run)
-        history = Tracers(spacing=5.0).compute(run, cells).history
-        plan = Plan("demo", arrest_time=1.8, settle_after=0.2, n_boot=60, windows=(1, 2, 5),
-                    coaxiality_threshold=0.01, steady_window=0.6, steady_tolerance=0.3)
-        flows = {"push": FlowData("push", "wide silo pushing", 25.0, run, cells, boxes, history)}
+    with bundled_push_flows() as (flows, plan):
         numbers = analyse(flows, plan)
         figures = draw_figures(flows, json.loads(json.dumps(numbers.to_dict())), out, plan)
-        run.close()
     return numbers, figures, out
 
 

@@ -84,13 +84,7 @@ class Walls:
     slit_width: float = 0.0
 
     def __post_init__(self):
-        for name in ("width", "depth"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise InputError(f"container {name}: expected a positive number of d, got {value!r}")
-        if not 0 <= self.slit_width < self.width:
-            raise InputError(f"container slit_width: must be >= 0 and below the width {self.width}, got "
-                             f"{self.slit_width!r}")
+        _check_size(self.width, self.depth, self.slit_width)
         surfaces = tuple(self.surfaces)
         if not surfaces or not isinstance(surfaces[0], SidePlanes):
             raise InputError("container: its first surface must be the side planes (SidePlanes)")

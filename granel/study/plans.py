@@ -189,8 +189,8 @@ def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fi
                               FAST_FILL_TAU_PER_HEIGHT)
                 fill = n * per_height * s.geometry.settled_height() * s.material.dt / coarse
             else:  # an insertion over time has half the particles present on average, then settles them
-                inserting = protocol.insertion_time(s) * steps_per_tau
-                fill = 0.5 * n * inserting / steps_per_tau + n * (0.5 if inserting > 0 else 1.0) * settle
+                inserting = protocol.insertion_time(s)
+                fill = 0.5 * n * inserting + n * (0.5 if inserting > 0 else 1.0) * settle
         seconds = (fill / RATE_PER_RANK_FILL + n * s.protocol.flow_time / RATE_PER_RANK_FLOW) * steps_per_tau / scale
         out[f"sim-{flow.key}"] = seconds
     return out

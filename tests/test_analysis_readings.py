@@ -185,7 +185,8 @@ def _boxes(cells, near_angle=40.0, far_angle=10.0):
                        coords={"time": cells.time, "x": xb, "y": [4.0], "z": zb}, attrs={"element_size": [5.0, 8.0, 5.0]})
     d = boundary_distance(boxes, cells, (-10.0, 10.0), np.zeros(n_t)).transpose("time", "x", "z").values[:, :, None, :]
     angle = np.where(d >= 5.0, far_angle, near_angle)
-    return boxes.assign(coaxiality_angle=(dims, angle), coaxiality_angle_xz=(dims, angle / 2))
+    return boxes.assign(coaxiality_angle=(dims, angle), coaxiality_angle_xz=(dims, angle / 2),
+                        coaxiality_angle_compressive=(dims, angle * 0.75), coaxiality_angle_projected=(dims, angle / 3))
 
 
 def test_free_surface_and_boundary_distance():

@@ -51,7 +51,8 @@ def test_every_figure_is_drawn(reproduction):
                 "07_coaxiality.png", "08_coaxiality_windows.png", "10_lode.png", "11_mu_I.png", "12_steady.png",
                 "04_principal_tall-drain.png", "04_principal_wide-drain.png", "04_principal_push.png",
                 # the other reading of the coaxiality's plane, drawn beside the favoured one; the wall test
-                "04_principal_push_3d.png", "07_coaxiality_3d.png", "08_coaxiality_windows_3d.png", "13_walls.png"}
+                "04_principal_push_3d.png", "07_coaxiality_3d.png", "08_coaxiality_windows_3d.png", "13_walls.png",
+                "04_principal_push_xz.png", "07_coaxiality_xz.png", "07_coaxiality_projected.png"}
     assert expected <= set(figures)
     assert all((out / "figures" / name).stat().st_size > 10_000 for name in figures)
 
@@ -115,18 +116,25 @@ def test_table_says_plainly_where_granel_differs(reproduction):
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
     inst = changed["flows"]["push"]["coaxiality"]["readings"]["instantaneous_3d"]["estimate"]
-    label = "mean T0-D0 angle, instantaneous, 3D, wide silo pushing"
+    label = "mean T0-D0 angle, instantaneous, 3D, tensile axes, wide silo pushing"
     inst.update(value=35.0, low=30.0, high=40.0)
-    rows = {r[0]: r for r in numbers_table(changed)}
+    rows = {r[0]: r for r in _all_rows(changed)}
     row = rows[label]
     assert row[1] == "12 deg" and row[4].startswith("differs.") and "thresholds: measured" in row[4]
     assert "container size: not tested (hypothesis: container size; the size series tests it)" in row[4]
     inst.update(value=12.5, low=9.0, high=16.0)
-    rows = {r[0]: r for r in numbers_table(changed)}
+    rows = {r[0]: r for r in _all_rows(changed)}
     assert rows[label][4].startswith("agrees")
     inst.update(low=None, high=None)
-    rows = {r[0]: r for r in numbers_table(changed)}
+    rows = {r[0]: r for r in _all_rows(changed)}
     assert "no interval" in rows[label][2]
+
+
+def _all_rows(numbers):
+    """The numbers table's rows, the folded readings' included."""
+    from granel.study.verdicts import numbers_table
+
+    return numbers_table(numbers) + numbers_table(numbers, section="readings")
 
 
 def test_every_coaxiality_reading_has_its_row(reproduction):
@@ -134,11 +142,17 @@ def test_every_coaxiality_reading_has_its_row(reproduction):
     from granel.study.verdicts import numbers_table
 
     _, numbers, _ = reproduction
-    labels = [r[0] for r in numbers_table(numbers)]
+    labels = [r[0] for r in _all_rows(numbers)]
     push = [lab for lab in labels if lab.startswith("mean T0-D0 angle") and lab.endswith("wide silo pushing")]
-    assert len(push) == len(READINGS) == 10
-    assert sum("(favoured reading)" in lab for lab in push) == 2  # x-z: instantaneous; window of tensors, overlapping
-    assert any("x-z plane" in lab for lab in push) and any("3D" in lab for lab in push)
+    assert len(push) == len(READINGS) == 20  # 4 readings of the axes x (instantaneous + 4 windows)
+    # the main table holds the favoured reading only (instantaneous; window of tensors, overlapping)
+    main = [r[0] for r in numbers_table(numbers) if r[0].startswith("mean T0-D0") and r[0].endswith("wide silo pushing")]
+    assert len(main) == 2 and all("3D, compressive axes (favoured reading)" in lab for lab in main)
+    for words in ("x-z plane", "3D, tensile axes", "compressive axes projected on x-z", "3D, compressive axes"):
+        assert any(words in lab for lab in push), words
+    # the readings pooled over the flows: favoured in the main table, the others folded
+    pooled = [lab for lab in labels if lab.startswith("mean T0-D0") and lab.endswith("the flows pooled")]
+    assert len(pooled) == 20
 
 
 #: reasons the report once gave that nothing measured
@@ -158,9 +172,10 @@ def test_no_verdict_gives_an_unmeasured_reason(reproduction):
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
     for e in (changed["flows"]["push"]["coaxiality"]["readings"]["instantaneous_xz"]["estimate"],
+              changed["flows"]["push"]["coaxiality"]["readings"]["instantaneous_3d_compressive"]["estimate"],
               changed["pooled"]["phi_I0"]["frobenius"]["intercept"]):
         e.update(value=e["value"] + 50.0, low=e["value"] + 49.0, high=e["value"] + 51.0)  # far from the study
-    rows = numbers_table(changed)
+    rows = _all_rows(changed)
     assert len(_differs(rows)) >= 2
     for row in rows:
         assert not any(text in row[4] for text in _UNMEASURED), row
@@ -178,10 +193,10 @@ def test_the_wall_test_is_cited_and_can_refute(reproduction):
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
     flow = changed["flows"]["push"]
-    label = "mean T0-D0 angle, instantaneous, x-z plane (favoured reading), wide silo pushing"
-    flow["coaxiality"]["readings"]["instantaneous_xz"]["estimate"].update(value=30.0, low=28.0, high=32.0)
+    label = "mean T0-D0 angle, instantaneous, 3D, compressive axes (favoured reading), wide silo pushing"
+    flow["coaxiality"]["readings"]["instantaneous_3d_compressive"]["estimate"].update(value=30.0, low=28.0, high=32.0)
     row5 = next(r for r in flow["away_from_walls"]["by_distance"] if r["distance"] == 5.0)
-    away = row5["coaxiality"]["readings"]["instantaneous_xz"]["estimate"]
+    away = row5["coaxiality"]["readings"]["instantaneous_3d_compressive"]["estimate"]
     away.update(value=12.5, low=10.0, high=15.0)
     verdict = {r[0]: r for r in numbers_table(changed)}[label][4]
     assert "walls and free surface: measured, 5d from them 12.5 [10, 15] against 30 [28, 32]" in verdict
@@ -202,15 +217,15 @@ def test_a_size_series_is_cited_once_it_exists(reproduction):
     _, numbers, _ = reproduction
     changed = copy.deepcopy(numbers)
     flow = changed["flows"]["push"]
-    flow["coaxiality"]["readings"]["instantaneous_xz"]["estimate"].update(value=30.0, low=28.0, high=32.0)
+    flow["coaxiality"]["readings"]["instantaneous_3d_compressive"]["estimate"].update(value=30.0, low=28.0, high=32.0)
     series = []
     for width, value in ((12.0, 30.0), (24.0, 20.0), (50.0, 13.0)):
         entry = copy.deepcopy(flow)
-        entry["coaxiality"]["readings"]["instantaneous_xz"]["estimate"].update(value=value, low=value - 2,
-                                                                               high=value + 2)
+        entry["coaxiality"]["readings"]["instantaneous_3d_compressive"]["estimate"].update(
+            value=value, low=value - 2, high=value + 2)
         series.append({"width": width, "flows": {"push": entry, "tall-drain": entry}})
     changed["size_series"] = series
-    label = "mean T0-D0 angle, instantaneous, x-z plane (favoured reading), wide silo pushing"
+    label = "mean T0-D0 angle, instantaneous, 3D, compressive axes (favoured reading), wide silo pushing"
     verdict = {r[0]: r for r in numbers_table(changed)}[label][4]
     assert "container size: measured, 12d: 30 [28, 32]; 24d: 20 [18, 22]; 50d: 13 [11, 15]: the widest agrees" in verdict
     blocks = report_blocks(changed, [], [])
@@ -233,7 +248,8 @@ def test_verdicts_at_a_glance_come_first(reproduction):
     for row in rows:
         assert row[1].split(" ")[0].rstrip(",:") in ("holds", "fails", "cannot"), row
     coax = rows[1]
-    assert "x-z plane" in coax[3] and "the other plane" in coax[2]
+    assert "3D, compressive axes" in coax[3] and "other readings: 3D tensile" in coax[2] and "x-z " in coax[2]
+    assert "in the others, flow by flow:" in coax[1]
     assert [b[1] for b in blocks if b[0] == "h2"].index("Numbers: the study against granel") == 1
 
 

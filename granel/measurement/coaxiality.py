@@ -1,10 +1,15 @@
 """Coaxiality of stress and deformation rate: statistics of the angle between principal axes.
 
-The angle is read in one of two planes (:class:`CoaxialityPlane`): in 3D (the principal directions of
-T0 and D0, ``coaxiality_angle``), or in the x-z plane of the flow (the major axes of the tensors' x-z
-blocks, ``coaxiality_angle_xz``). Everything that names a plane (the study's readings, figures and
-report) takes the typed value; its ``value`` ("3d", "xz") is what numbers.json's keys and file names
-carry.
+The study leaves open which axes it compares, so the angle is read four ways
+(:class:`CoaxialityPlane`): the most tensile axis of T0 against D0's most extensional one in 3D
+(``coaxiality_angle``); the most compressive axes of both in 3D (``coaxiality_angle_compressive``:
+the study's "maximal" eigenvectors, compression counted positive as in its mu); those compressive 3D
+axes projected on the x-z plane (``coaxiality_angle_projected``: the angle a drawing of the 3D axes
+in the plane of the flow shows, as the study's fig. 4); and the major axes of the tensors' x-z blocks
+(``coaxiality_angle_xz``). In 3D the tensile and the compressive pairs differ (where the intermediate
+eigenvalue is near one end, its axis and that end's mix); in the x-z block they are one pair.
+Everything that names a reading (the study's readings, figures and report) takes the typed value; its
+``value`` ("3d", "3d_compressive", "projected", "xz") is what numbers.json's keys and file names carry.
 """
 
 from __future__ import annotations
@@ -19,52 +24,65 @@ from ..errors import InputError
 
 __all__ = ["CoaxialityPlane", "CoaxialityStats", "coaxiality", "coaxiality_vs_threshold"]
 
+#: reading -> (field, title label, legend label, "in ..." phrase)
+_READING_WORDS = {
+    "3d": ("coaxiality_angle", "3D, tensile axes", "3D tensile", "in 3D (tensile axes)"),
+    "3d_compressive": ("coaxiality_angle_compressive", "3D, compressive axes", "3D compressive",
+                       "in 3D (compressive axes)"),
+    "projected": ("coaxiality_angle_projected", "compressive axes projected on x-z", "projected",
+                  "between the compressive 3D axes projected on the x-z plane"),
+    "xz": ("coaxiality_angle_xz", "x-z plane", "x-z", "in the x-z plane"),
+}
+
 
 class CoaxialityPlane(enum.StrEnum):
-    """The plane in which the T0-D0 principal-direction angle is read. A ``str`` (its value, "3d" or
-    "xz"), so that it keys numbers.json and names files as the strings did."""
+    """Which axes the T0-D0 principal-direction angle compares, and in which plane. A ``str`` (its
+    value), so that it keys numbers.json and names files as strings did. The name is kept from when
+    there were two readings (3D and x-z)."""
 
-    THREE_D = "3d"
-    XZ = "xz"
+    THREE_D = "3d"  #: the most tensile T0 axis against the most extensional D0 axis, in 3D
+    COMPRESSIVE = "3d_compressive"  #: the most compressive axes of T0 and D0, in 3D
+    PROJECTED = "projected"  #: the most compressive 3D axes, projected on the x-z plane
+    XZ = "xz"  #: the major axes of the tensors' x-z blocks
 
     @classmethod
     def of(cls, plane) -> CoaxialityPlane:
-        """The plane ``plane`` names (a :class:`CoaxialityPlane` or its value); an :class:`InputError`
+        """The reading ``plane`` names (a :class:`CoaxialityPlane` or its value); an :class:`InputError`
         for anything else."""
         try:
             return cls(plane)
         except ValueError:
-            raise InputError(f"plane must be '3d' or 'xz', got {plane!r}") from None
+            raise InputError(f"plane must be one of {', '.join(repr(p.value) for p in cls)}, got {plane!r}") from None
 
     @property
     def components(self) -> tuple[int, ...]:
-        """The tensor components the angle uses: all three axes, or x and z (the x-z block)."""
-        return (0, 1, 2) if self is CoaxialityPlane.THREE_D else (0, 2)
+        """The tensor components the angle uses: all three axes, or x and z."""
+        return (0, 2) if self in (CoaxialityPlane.XZ, CoaxialityPlane.PROJECTED) else (0, 1, 2)
 
     @property
     def field(self) -> str:
-        """The measured field that holds the angle in this plane."""
-        return "coaxiality_angle" if self is CoaxialityPlane.THREE_D else "coaxiality_angle_xz"
+        """The measured field that holds the angle in this reading."""
+        return _READING_WORDS[self.value][0]
 
     @property
     def label(self) -> str:
-        """How a title or an axis says the plane: "3D" or "x-z plane"."""
-        return "3D" if self is CoaxialityPlane.THREE_D else "x-z plane"
+        """How a title or an axis says the reading, e.g. "3D, tensile axes" or "x-z plane"."""
+        return _READING_WORDS[self.value][1]
 
     @property
     def short(self) -> str:
-        """The plane in a legend: "3D" or "x-z"."""
-        return "3D" if self is CoaxialityPlane.THREE_D else "x-z"
+        """The reading in a legend, e.g. "3D tensile" or "x-z"."""
+        return _READING_WORDS[self.value][2]
 
     @property
     def where(self) -> str:
-        """The plane after "in": "in 3D" or "in the x-z plane"."""
-        return "in 3D" if self is CoaxialityPlane.THREE_D else "in the x-z plane"
+        """The reading after "the angle": "in 3D (tensile axes)", "in the x-z plane", ..."""
+        return _READING_WORDS[self.value][3]
 
     @property
-    def other(self) -> CoaxialityPlane:
-        """The other plane."""
-        return CoaxialityPlane.XZ if self is CoaxialityPlane.THREE_D else CoaxialityPlane.THREE_D
+    def others(self) -> tuple[CoaxialityPlane, ...]:
+        """The other readings, in their order."""
+        return tuple(p for p in CoaxialityPlane if p is not self)
 
 
 @dataclass(frozen=True)
@@ -102,9 +120,8 @@ def coaxiality(ds: xr.Dataset, threshold: float = 0.0, plane: CoaxialityPlane | 
     threshold : float
         Only elements with ``D0_norm > threshold`` (1/tau) count, as the
         principal axes of a nearly rigid element are noise.
-    plane : :class:`CoaxialityPlane` (or "3d", "xz")
-        The 3D angle (``coaxiality_angle``) or the angle in the x-z plane
-        (``coaxiality_angle_xz``).
+    plane : :class:`CoaxialityPlane` (or its value: "3d", "3d_compressive", "projected", "xz")
+        Which axes the angle compares (the field :attr:`CoaxialityPlane.field` holds it).
     bins : int or array of edges in degrees, for the histogram over [0, 90].
     where : boolean DataArray, optional
         A further selection (e.g. ``ds.p > 0.5`` or a region away from walls).

@@ -4,8 +4,12 @@ Conventions (docs/physics.md): tension positive; eigenvalue-based quantities use
 the symmetric part of T; mu is Mohr-Coulomb's (sigma_1 - sigma_3) /
 (sigma_1 + sigma_3) of the compressive principal stresses; principal
 directions are the eigenvectors of the largest eigenvalue of T0 and of D0
-(tension / extension); directions are defined up to sign, and angles
-between them are folded into [0, 90] degrees.
+(tension / extension), and of their smallest (the most compressive axes, the
+study's "maximal" ones with compression counted positive); directions are
+defined up to sign, and angles between them are folded into [0, 90] degrees.
+The angle is read four ways (the study leaves it open): the tensile pair in
+3D, the compressive pair in 3D, the compressive pair projected on the x-z
+plane, and the major axes of the tensors' x-z blocks.
 """
 
 from __future__ import annotations
@@ -14,7 +18,8 @@ import numpy as np
 
 from .eigen import sym_eigh3, sym_eigvalsh3
 
-__all__ = ["derive", "mohr_coulomb_mu", "principal_direction", "axis_angle_deg", "in_plane_angle_deg"]
+__all__ = ["derive", "mohr_coulomb_mu", "principal_direction", "axis_angle_deg", "in_plane_angle_deg",
+           "projected_angle_deg"]
 
 
 def _sym(A):
@@ -40,18 +45,21 @@ def mohr_coulomb_mu(T):
         return np.where(s1 + s3 > 0, (s1 - s3) / (s1 + s3), np.nan)
 
 
-def principal_direction(A):
-    """Unit eigenvector of the largest eigenvalue of sym(A), (..., 3).
+def principal_direction(A, which: str = "largest"):
+    """Unit eigenvector of the largest (``which="largest"``) or the smallest (``"smallest"``)
+    eigenvalue of sym(A), (..., 3).
 
     The sign is fixed so that the largest-magnitude component is positive.
     NaN where A is not finite or is zero.
     """
+    if which not in ("largest", "smallest"):
+        raise ValueError(f"which must be 'largest' or 'smallest', got {which!r}")
     A = np.asarray(A, dtype=np.float64)
     out = np.full(A.shape[:-1], np.nan)
     ok = np.all(np.isfinite(A), axis=(-1, -2)) & (_frob(A) > 0)
     if np.any(ok):
         _, vecs = sym_eigh3(_sym(A[ok]))
-        e = vecs[..., :, 2]
+        e = vecs[..., :, 2 if which == "largest" else 0]
         big = np.take_along_axis(e, np.argmax(np.abs(e), axis=-1)[..., None], axis=-1)
         out[ok] = e * np.sign(big)
     return out
@@ -61,6 +69,22 @@ def axis_angle_deg(e1, e2):
     """Angle between two axes (unsigned directions) in degrees, in [0, 90]."""
     c = np.abs(np.einsum("...i,...i->...", e1, e2))
     return np.degrees(np.arccos(np.clip(c, 0.0, 1.0)))
+
+
+#: an x-z projection shorter than this (of a unit axis) has no orientation in the plane
+_SHORT_PROJECTION = 1e-9
+
+
+def projected_angle_deg(e1, e2):
+    """Angle in [0, 90] degrees between the projections on the x-z plane of two axes (unit vectors
+    (..., 3), unsigned): the angle a drawing of the 3D axes in the x-z plane shows. NaN where an
+    axis lies along y (no projection)."""
+    e1, e2 = np.asarray(e1, dtype=np.float64), np.asarray(e2, dtype=np.float64)
+    a1, a2 = np.arctan2(e1[..., 2], e1[..., 0]), np.arctan2(e2[..., 2], e2[..., 0])
+    short = (np.hypot(e1[..., 0], e1[..., 2]) < _SHORT_PROJECTION) | (np.hypot(e2[..., 0], e2[..., 2]) < _SHORT_PROJECTION)
+    d = np.degrees(np.abs(a1 - a2)) % 180.0
+    with np.errstate(invalid="ignore"):
+        return np.where(short, np.nan, np.minimum(d, 180.0 - d))
 
 
 def _in_plane_axis(A):
@@ -111,6 +135,8 @@ def derive(T, L, diameter: float, rho_s: float) -> dict:
     T0_for_dir = np.where(compressed[..., None, None], T0, np.nan)
     T0_dir = principal_direction(T0_for_dir)
     D0_dir = principal_direction(D0)
+    T0_dir_c = principal_direction(T0_for_dir, "smallest")
+    D0_dir_c = principal_direction(D0, "smallest")
     angle = axis_angle_deg(T0_dir, D0_dir)
     angle_xz = in_plane_angle_deg(T0_for_dir, D0)
     return {
@@ -129,5 +155,9 @@ def derive(T, L, diameter: float, rho_s: float) -> dict:
         "T0_dir": T0_dir,
         "D0_dir": D0_dir,
         "coaxiality_angle": angle,
+        "T0_dir_compressive": T0_dir_c,
+        "D0_dir_compressive": D0_dir_c,
+        "coaxiality_angle_compressive": axis_angle_deg(T0_dir_c, D0_dir_c),
+        "coaxiality_angle_projected": projected_angle_deg(T0_dir_c, D0_dir_c),
         "coaxiality_angle_xz": angle_xz,
     }

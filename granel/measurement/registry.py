@@ -160,6 +160,14 @@ FIELDS = (
           "component positive", ("i",)),
     Field("coaxiality_angle", "degree", "angle between T0_dir and D0_dir, folded into [0, 90]", colour_map="twilight",
           map_label="angle $T_0$-$D_0$ (deg)"),
+    Field("T0_dir_compressive", "1", "unit eigenvector of T0 for its smallest eigenvalue (most compressive "
+          "direction: the study's maximal stress axis), largest component positive", ("i",)),
+    Field("D0_dir_compressive", "1", "unit eigenvector of D0 for its smallest eigenvalue (most compressive "
+          "deformation-rate direction), largest component positive", ("i",)),
+    Field("coaxiality_angle_compressive", "degree", "angle between T0_dir_compressive and D0_dir_compressive, "
+          "folded into [0, 90]"),
+    Field("coaxiality_angle_projected", "degree", "angle between the projections on the x-z plane of "
+          "T0_dir_compressive and D0_dir_compressive, folded into [0, 90]; NaN where an axis lies along y"),
     Field("coaxiality_angle_xz", "degree", "angle between the major axes of the x-z blocks of T0 and D0, folded into "
           "[0, 90]; NaN where a block is isotropic"),
 )

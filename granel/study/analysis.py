@@ -53,7 +53,7 @@ from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 from . import verdicts  # noqa: F401  (the numbers table's rows add the study's values they compare with to STUDY)
 from .boundaries import away_from_walls, flow_boundaries, pooled_away
 from .fluidity import N_BOOT as FLUIDITY_BOOT, collapse_across, cross_prediction, fluidity_of_flow
-from .readings import FAVOURED, Windows, coaxiality_of_flow
+from .readings import FAVOURED, Windows, coaxiality_of_flow, pooled_readings
 from .numbers import FlowNumbers, Numbers
 from .products import FlowData
 from .records import estimate_dict, finite_or_none
@@ -396,6 +396,8 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         pooled["fluidity_across_flows"] = cross_prediction(
             {k: (c, records[k].more.get("fluidity")) for k, c in fluidity_cells.items()})
         pooled["fluidity_collapse"] = collapse_across(fluidity_cells)
+        pooled["coaxiality"] = pooled_readings({k: records[k].coaxiality for k in steady_cells
+                                                if records[k].coaxiality})
     material = {k: flow_tracers(f, plan.arrest_time) for k, f in flows.items()}
     tracked = {k: h for k, h in material.items() if h is not None}
     no_tracers = {k: "no tracers" if f.tracers is None else str(f.tracers.attrs.get("no_tracers", "no tracers"))

@@ -99,10 +99,10 @@ class Products:
 
     @property
     def planes(self) -> tuple[tuple[CoaxialityPlane, str], ...]:
-        """(plane, file suffix): the favoured reading of the coaxiality's plane in the main files, the other
-        one in the files ending _3d or _xz."""
-        favoured = CoaxialityPlane.of((self.numbers.favoured_reading or {}).get("plane", CoaxialityPlane.XZ))
-        return (favoured, ""), (favoured.other, f"_{favoured.other}")
+        """(reading, file suffix): the favoured reading of the coaxiality's axes in the main files, each
+        other one in the files ending _3d, _3d_compressive, _projected or _xz."""
+        favoured = CoaxialityPlane.of((self.numbers.favoured_reading or {}).get("plane", CoaxialityPlane.COMPRESSIVE))
+        return ((favoured, ""),) + tuple((other, f"_{other}") for other in favoured.others)
 
     def shown(self, key: str) -> tuple[float, int]:
         """(time, frame) at which a flow is shown."""
@@ -134,9 +134,10 @@ def figure(files: dict[str, str]):
 
 
 #: the caption of a flow's principal-direction file where the flow is not one of the study's (granel study)
-PRINCIPAL_CAPTION = ("Principal directions on 5d boxes in the favoured reading (the x-z plane): at the first frame, "
-                     "during the steady flow and, where the flow was arrested, after; and the contact-force network "
-                     "(as the study's fig. 4).")
+PRINCIPAL_CAPTION = ("Principal directions on 5d boxes in the favoured reading (T0's and D0's most compressive "
+                     "axes, the study's maximal eigenvectors, marked among the 3D axes drawn on x-z): at the first "
+                     "frame, during the steady flow and, where the flow was arrested, after; and the contact-force "
+                     "network (as the study's fig. 4).")
 
 
 def caption(name: str) -> str:
@@ -145,13 +146,17 @@ def caption(name: str) -> str:
     captions = {n: c for f in FIGURES for n, c in f.captions.items()}
     if name in captions:
         return captions[name]
-    if name.startswith("04_principal_") and not name.endswith("_3d.png"):
+    twin = next((p for p in sorted(CoaxialityPlane, key=lambda p: -len(p.value)) if name.endswith(f"_{p}.png")), None)
+    if name.startswith("04_principal_") and twin is None:
         return PRINCIPAL_CAPTION
     if name.startswith("16_fluidity_maps_"):
         return captions["16_fluidity_maps_tall-drain.png"].replace(" (tall silo drainage)", "") + \
             f" ({name[len('16_fluidity_maps_'):-4]})"
-    if name.endswith("_3d.png") and name.replace("_3d.png", ".png") in captions:
-        return captions[name.replace("_3d.png", ".png")] + " The other reading: principal directions in 3D."
+    if twin is not None:
+        main = name[: -len(f"_{twin}.png")] + ".png"
+        text = captions.get(main) or (PRINCIPAL_CAPTION if main.startswith("04_principal_") else None)
+        if text:
+            return text + f" Another reading of the axes: {twin.label}."
     return name
 
 
@@ -187,14 +192,17 @@ def maps(p: Products):
 
 
 @figure(files={
-    "04_principal_tall-drain.png": "Principal directions on 5d boxes in the favoured reading (the x-z plane: the "
-                                   "major and minor axes of the tensors' x-z blocks), tall silo drainage: before the "
-                                   "flow, during it, after the arrest; and the contact-force network above the slit "
-                                   "(study fig. 4, S1-S4).",
-    "04_principal_wide-drain.png": "Principal directions on 5d boxes in the favoured reading, wide silo drainage "
-                                   "(study fig. S2, S4).",
-    "04_principal_push.png": "Principal directions on 5d boxes in the favoured reading, pushing (study fig. S3, S4); "
-                             "force network above the pusher's edge."})
+    "04_principal_tall-drain.png": "Principal directions on 5d boxes in the favoured reading (the 3D axes drawn on "
+                                   "the x-z plane, T0's and D0's most compressive axes, the study's maximal "
+                                   "eigenvectors, in red and blue), tall silo drainage: before the flow, during it "
+                                   "(study fig. 4), after the arrest (study fig. S4); and the contact-force network "
+                                   "above the slit.",
+    "04_principal_wide-drain.png": "Principal directions on 5d boxes in the favoured reading, wide silo drainage: before "
+                                   "the flow (the wide silo's initial state, study fig. S1), during it (fig. S2), after "
+                                   "the arrest (fig. S4).",
+    "04_principal_push.png": "Principal directions on 5d boxes in the favoured reading, pushing: before the flow "
+                             "(study fig. S1), during it (fig. S3), after the arrest (fig. S4); force network above "
+                             "the pusher's edge."})
 def principal(p: Products):
     """Principal directions before the flow, during it and after the arrest (study fig. 4 and S1-S4)."""
     arrest = p.plan.arrest_time
@@ -211,7 +219,11 @@ def principal(p: Products):
         base = 1.0 if f.boundary is None else float(f.boundary.floor(0.0))  # above a pusher's frozen layer
         z0 = max(0.0, min(base, top - 2 * half))
         region = (-half, half, z0, z0 + 2 * half)
+        drawn = set()  # the compressive pair in 3D and projected draw the same axes: one file
         for plane, suffix in p.planes:
+            if mp.drawing_of(plane) in drawn:
+                continue
+            drawn.add(mp.drawing_of(plane))
             network = (during_frame, region) if len(during_frame.contacts) else None  # no contacts: no network
             yield Drawing(f"04_principal_{key}{suffix}.png", mp.principal_figure, dict(
                 states=states, threshold=p.threshold, network=network, plane=plane,
@@ -257,9 +269,10 @@ def lagrangian(p: Products):
             title=f"Lagrangian elements (5d x 8d x 5d) from t = 0 to {until}"))
 
 
-@figure(files={"07_coaxiality.png": "The T0-D0 principal-direction angle on 5d boxes in the favoured reading (the x-z "
-                                    "plane), instantaneous and with a 20-snapshot window, and its mean against the "
-                                    "|D0| threshold with 95 % intervals and the study's values."})
+@figure(files={"07_coaxiality.png": "The T0-D0 principal-direction angle on 5d boxes in the favoured reading (the "
+                                    "most compressive axes in 3D; the study gives numbers, no figure), "
+                                    "instantaneous and with a 20-snapshot window, and its mean against the |D0| "
+                                    "threshold with 95 % intervals and the study's values."})
 def coaxiality(p: Products):
     """The distributions of the coaxiality angle (instantaneous, 20-snapshot window) and its mean against
     the |D0| threshold, in each plane."""
@@ -303,8 +316,9 @@ def coaxiality_windows(p: Products):
         if np.isfinite(angle).any():
             codir[p.label(key)] = angle
     for plane, suffix in p.planes:
-        column = "mean" if plane is CoaxialityPlane.THREE_D else "mean_xz"
-        by_window = {p.label(k): [(r["window"], r.get(column)) for r in p.info[k].coaxiality["by_window"]]
+        old_column = "mean" if plane is CoaxialityPlane.THREE_D else "mean_xz"  # reports before the four readings
+        by_window = {p.label(k): [(r["window"], (r.get("means") or {}).get(str(plane), r.get(old_column)))
+                                  for r in p.info[k].coaxiality["by_window"]]
                      for k in p.steady}
         if codir and any(m is not None for rows in by_window.values() for _, m in rows):
             yield Drawing(f"08_coaxiality_windows{suffix}.png", fg.coaxiality_detail_figure, dict(

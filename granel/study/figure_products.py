@@ -163,6 +163,8 @@ def _coaxiality(boxes: xr.Dataset, threshold: float) -> xr.Dataset:
         if ds is None:
             continue
         for plane in CoaxialityPlane:
+            if plane.field not in ds:  # boxes measured by an earlier granel
+                continue
             stats = coaxiality_vs_threshold(ds, thresholds, plane=plane)
             edges = stats[0].bin_edges
             for part in ("n", "mean", "median", "std"):

@@ -12,7 +12,7 @@ from ..measurement.coaxiality import CoaxialityPlane
 from ..plotting import MAPS, cell_values_at, map_extent, map_norm, xz_average
 
 
-__all__ = ["element_figure", "flow_maps", "principal_figure", "top_of_packing", "NothingToDraw", "plain_text"]
+__all__ = ["element_figure", "flow_maps", "principal_figure", "drawing_of", "top_of_packing", "NothingToDraw", "plain_text"]
 
 
 class NothingToDraw(InputError):
@@ -156,7 +156,7 @@ def _principal(tensors: np.ndarray, plane: CoaxialityPlane | str):
     that the in-plane coaxiality angle (``coaxiality_angle_xz``) compares (two of them, with no y
     component)."""
     plane = CoaxialityPlane.of(plane)
-    if plane is CoaxialityPlane.THREE_D:
+    if plane is not CoaxialityPlane.XZ:  # the 3D eigenvectors (drawn projected on x-z)
         return _eigen(tensors)
     axes = list(plane.components)
     vals, block_vecs = _eigen(tensors[..., axes, :][..., :, axes])
@@ -164,6 +164,16 @@ def _principal(tensors: np.ndarray, plane: CoaxialityPlane | str):
     for row, axis in enumerate(axes):
         vecs[..., axis, :] = block_vecs[..., row, :]
     return vals, vecs
+
+
+def drawing_of(plane: CoaxialityPlane | str) -> str:
+    """What :func:`principal_figure` draws for a reading: the x-z blocks' axes ("xz"), or the 3D axes
+    with the tensile ("tensile") or the compressive pair ("compressive", the 3D and projected
+    readings alike) marked."""
+    plane = CoaxialityPlane.of(plane)
+    if plane is CoaxialityPlane.XZ:
+        return "xz"
+    return "tensile" if plane is CoaxialityPlane.THREE_D else "compressive"
 
 
 def _segments(ax, x, z, vectors, lengths, **style):
@@ -183,10 +193,12 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
 
     ``states`` maps a panel title (e.g. "before flow, t = 0") to one time of box fields. Each box shows
     the principal axes of the deviatoric stress T0, of length proportional to the square root of the
-    eigenvalue's magnitude (the maximal one, most tensile, in red; capped at 1.1 box where the stress
-    concentrates); where |D0| > ``threshold`` (1/tau) the maximal (blue) and minimal (green) D0
-    directions. ``plane`` (:class:`~granel.measurement.coaxiality.CoaxialityPlane`): ``XZ``, the axes of the
-    tensors' x-z blocks (what the in-plane coaxiality angle compares), or ``THREE_D``, the 3D eigenvectors
+    eigenvalue's magnitude (capped at 1.1 box where the stress concentrates), the axis the reading
+    compares in red (the most tensile one for ``THREE_D`` and ``XZ``, the most compressive one, the
+    study's "maximal stress eigenvector", for ``COMPRESSIVE`` and ``PROJECTED``), the other axes in
+    grey; where |D0| > ``threshold`` (1/tau) the D0 axis the reading compares (blue) and the opposite
+    one (green). ``plane`` (:class:`~granel.measurement.coaxiality.CoaxialityPlane`): ``XZ``, the axes
+    of the tensors' x-z blocks (what the in-plane angle compares), otherwise the 3D eigenvectors
     projected onto x-z (shortened by their y component).
     ``network``: (frame, (x0, x1, z0, z1)) adds a detail of the contact-force network in that region,
     line width proportional to the force. Returns the Figure (also saved as a PNG at ``path``)."""
@@ -194,6 +206,7 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
     from matplotlib.lines import Line2D
 
     plane = CoaxialityPlane.of(plane)
+    compressive = plane in (CoaxialityPlane.COMPRESSIVE, CoaxialityPlane.PROJECTED)
     if not states:
         raise NothingToDraw("principal_figure", "no state to draw")
     n = len(states) + (network is not None)
@@ -219,14 +232,15 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
         finite = scale[filled][np.isfinite(scale[filled])]
         top_scale = float(np.quantile(finite, 0.9)) if finite.size and np.quantile(finite, 0.9) > 0 else 1.0
         drawn = 0
-        others = [(k, dict(colors="0.45", linewidths=1.0)) for k in range(w.shape[-1] - 1, 0, -1)]
-        for k, style in (*others, (0, dict(colors="tab:red", linewidths=2.0))):
+        compared = w.shape[-1] - 1 if compressive else 0  # eigenvalues descending: the last is the most compressive
+        others = [(k, dict(colors="0.45", linewidths=1.0)) for k in range(w.shape[-1]) if k != compared]
+        for k, style in (*others, (compared, dict(colors="tab:red", linewidths=2.0))):
             lengths = np.where(filled, np.minimum(0.8 * box * scale[:, k] / top_scale, 1.1 * box), np.nan)
             drawn += _segments(ax, x, z, v[:, :, k], lengths, **style)
         flowing = filled & (rate > threshold)
         if flowing.any():
             _, dv = _principal(d0, plane)
-            for k, colour in ((0, "tab:blue"), (dv.shape[-1] - 1, "tab:green")):
+            for k, colour in ((compared, "tab:blue"), (dv.shape[-1] - 1 - compared, "tab:green")):
                 lengths = np.where(flowing, 0.6 * box, np.nan)
                 _segments(ax, x, z, dv[:, :, k], lengths, colors=colour, linewidths=1.4, linestyles="dashed")
         if drawn == 0:
@@ -238,16 +252,20 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
         ax.set_xlabel("x (d)")
         ax.set_ylabel("z (d)")
         ax.set_title(f"{label}\n{int(flowing.sum())} boxes with |D$_0$| > {threshold:g}/$\\tau$", fontsize=9)
-    axes[0].legend(handles=[Line2D([], [], color="tab:red", lw=2, label="T$_0$ maximal (length $\\propto\\sqrt{|\\lambda|}$)"),
+    ends = ("most compressive", "most extensional") if compressive else ("most tensile", "most compressive")
+    axes[0].legend(handles=[Line2D([], [], color="tab:red", lw=2,
+                                   label=f"T$_0$ {ends[0]} (length $\\propto\\sqrt{{|\\lambda|}}$)"),
                             Line2D([], [], color="0.45", lw=1, label="T$_0$ other axes"),
-                            Line2D([], [], color="tab:blue", lw=1.4, ls="--", label="D$_0$ maximal"),
-                            Line2D([], [], color="tab:green", lw=1.4, ls="--", label="D$_0$ minimal")],
+                            Line2D([], [], color="tab:blue", lw=1.4, ls="--",
+                                   label=f"D$_0$ {'most compressive' if compressive else 'most extensional'}"),
+                            Line2D([], [], color="tab:green", lw=1.4, ls="--", label=f"D$_0$ {ends[1]}")],
                    fontsize=7, loc="upper right")
     if network is not None:
         frame, region = network
         _force_network(axes[-1], frame, region)
     how = ("x-z plane: the axes of the tensors' x-z blocks" if plane is CoaxialityPlane.XZ else
-           "3D eigenvectors, projected onto the x-z plane")
+           f"3D eigenvectors, projected onto the x-z plane; red and blue: the {ends[0].split()[-1]} pair the "
+           f"reading compares")
     fig.suptitle(f"{title or 'principal directions of stress and deformation rate, 5d x 8d x 5d boxes'} ({how})")
     fig.savefig(path, dpi=110)
     return fig

@@ -28,30 +28,44 @@ def readings_paragraphs(numbers: Numbers) -> list[str]:
     fav = favoured_reading(numbers)
     thr = numbers.threshold
     paras = []
-    plane = CoaxialityPlane.of(fav["plane"]).where.removeprefix("in ")  # "3D" or "the x-z plane"
+    favoured = CoaxialityPlane.of(fav["plane"])
+    plane = favoured.where.removeprefix("in ")  # e.g. "3D (compressive axes)" or "the x-z plane"
     off = []
     for k in numbers.steady_flows:
         o = get_path(numbers.flows[k], ("coaxiality", "out_of_plane", "instantaneous"))
-        if o and o["T0"]["fraction"] is not None and o["D0"]["fraction"] is not None:
-            off.append(f"{numbers.flows[k].label}: T0 {100 * o['T0']['fraction']:.0f} %, D0 "
-                       f"{100 * o['D0']['fraction']:.0f} % (either {100 * (o.get('either_fraction') or 0):.0f} %)")
+        if not o:
+            continue
+        said = []
+        for suffix, what in (("", "tensile"), ("_compressive", "compressive")):
+            t, d = o.get(f"T0{suffix}") or {}, o.get(f"D0{suffix}") or {}
+            if t.get("fraction") is not None and d.get("fraction") is not None:
+                said.append(f"{what} axes T0 {100 * t['fraction']:.0f} %, D0 {100 * d['fraction']:.0f} %")
+        if said:
+            off.append(f"{numbers.flows[k].label}: {', '.join(said)}")
     lode = get_path(numbers, ("pooled", "lode_boxes", "flowing", "median"))
+    means = "; ".join(f"{p.short} " + (", ".join(_mean_of(numbers, f"instantaneous_{p}")) or "n/a")
+                      for p in CoaxialityPlane)
     paras.append(
-        f"Coaxiality, the plane of the angle: granel favours {plane}. The study's fig. 4 draws the eigenvectors of "
-        "both tensors in the x-z plane of its quasi-2D flows (periodic in y, 8d deep, no mean flow along y), and "
-        "its text compares \"the angular differential between the maximal eigenvectors\": reading that angle as "
-        "the in-plane one, between the major axes of the tensors' x-z blocks, is an interpretation, not a "
-        "statement of the study's. What this report measures: the maximal 3D eigenvector leaves the x-z plane "
-        f"by more than 30 deg in {'; '.join(off) or 'n/a'} of the deforming boxes (instantaneous, |D0| > {thr:g}/tau)"
+        f"Coaxiality, which axes: granel favours {plane}. The study's own words: its mu is "
+        "\"(lambda3 - lambda1)/(lambda3 + lambda1)\" with lambda1 < lambda2 < lambda3, positive only when "
+        "compression counts positive, so its \"maximal stress eigenvector\" is the most compressive axis; its "
+        "fig. 4 draws \"the maximal stress eigenvector ... with the other two eigenvectors\", three axes, the 3D "
+        "eigenvectors drawn on the x-z plane, not the two axes of an x-z block; and it compares \"the angular "
+        "differential between the maximal eigenvectors\", which with the same sign convention for the "
+        "deformation rate pairs the most compressive axes of both (a most compressive stress axis against the "
+        "most extensional rate axis would be near 90 deg for a coaxial flow, not the 12 deg it reports). The "
+        "study does not say that it projects the axes before taking the angle: the projected reading is what "
+        "its drawing shows, the 3D one what it names. The tensile pair and the x-z block are readings of "
+        "granel's earlier defaults. What this report measures: the 3D axes leave the x-z plane by more than "
+        f"30 deg in {'; '.join(off) or 'n/a'} of the deforming boxes (instantaneous, |D0| > {thr:g}/tau)"
         + (f"; the median Lode parameter of the flowing boxes is {fmt(lode, 2)} (b near 0 makes the least "
-           "compressive direction, T0's maximal, nearly degenerate with the intermediate one)" if lode is not None
+           "compressive direction, T0's most tensile, nearly degenerate with the intermediate one, so the "
+           "tensile axis is the ill-defined one and the compressive one the study's)" if lode is not None
            else "")
-        + ". Those out-of-plane directions cannot appear in a drawing like the study's, and they set the 3D angle "
-        "apart from the in-plane one: instantaneous, 3D " + ("; ".join(_mean_of(numbers, "instantaneous_3d")) or
-                                                             "n/a")
-        + " deg against x-z " + ("; ".join(_mean_of(numbers, "instantaneous_xz")) or "n/a") + " deg. Both "
-        "readings are in the table and in the figures (fig. 04, 07 and 08 in the favoured plane, the files "
-        "ending _3d in the other).")
+        + ". The mean angle, instantaneous, in each reading: " + means + " deg. All four readings are in the "
+        "table, numbers.json and the figures (fig. 04, 07 and 08 in the favoured reading, the files ending "
+        "_3d, _3d_compressive, _projected or _xz in the others; fig. 04 draws the compressive 3D and projected "
+        "readings as one file).")
     inst = _mean_of(numbers, f"instantaneous_{fav['plane']}")
     tens = _mean_of(numbers, f"window20_tensors_overlapping_{fav['plane']}")
     angs = _mean_of(numbers, f"window20_angles_overlapping_{fav['plane']}")

@@ -1,4 +1,5 @@
-"""The readings of the study's open coaxiality definition: the angle in 3D or in the x-z plane,
+"""The readings of the study's open coaxiality definition: the angle between the tensile or the
+compressive axes in 3D, between the compressive axes projected on x-z, or in the x-z plane,
 instantaneous or over a 20-snapshot window (tensors or angles averaged, windows overlapping or
 disjoint), each with its block-bootstrap interval, the |D0| thresholds a verdict holds for, and how
 far the 3D directions leave the plane."""
@@ -19,7 +20,8 @@ from .records import estimate_dict, finite_or_none
 from .windows import windowed
 
 
-__all__ = ["CoaxialityPlane", "THRESHOLDS", "WINDOW", "READINGS", "FAVOURED", "OUT_OF_PLANE_DEG", "reading_name", "Windows", "coaxiality_readings", "threshold_verdicts", "out_of_plane", "coaxiality_of_flow"]
+__all__ = ["CoaxialityPlane", "THRESHOLDS", "WINDOW", "READINGS", "FAVOURED", "OUT_OF_PLANE_DEG", "reading_name", "Windows", "coaxiality_readings", "threshold_verdicts", "out_of_plane", "coaxiality_of_flow",
+           "pooled_readings"]
 
 #: |D0| thresholds (1/tau) of the coaxiality's dependence on the threshold
 THRESHOLDS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
@@ -32,23 +34,20 @@ WINDOW = 20
 #: "angles": each snapshot's angle averaged over the window. "overlapping": a new window every snapshot;
 #: "disjoint": a new window every WINDOW snapshots.
 THREE_D, XZ = CoaxialityPlane.THREE_D, CoaxialityPlane.XZ
-READINGS = {
-    "instantaneous_3d": (1, None, None, THREE_D),
-    "instantaneous_xz": (1, None, None, XZ),
-    "window20_tensors_overlapping_3d": (WINDOW, "tensors", "overlapping", THREE_D),
-    "window20_tensors_overlapping_xz": (WINDOW, "tensors", "overlapping", XZ),
-    "window20_tensors_disjoint_3d": (WINDOW, "tensors", "disjoint", THREE_D),
-    "window20_tensors_disjoint_xz": (WINDOW, "tensors", "disjoint", XZ),
-    "window20_angles_overlapping_3d": (WINDOW, "angles", "overlapping", THREE_D),
-    "window20_angles_overlapping_xz": (WINDOW, "angles", "overlapping", XZ),
-    "window20_angles_disjoint_3d": (WINDOW, "angles", "disjoint", THREE_D),
-    "window20_angles_disjoint_xz": (WINDOW, "angles", "disjoint", XZ),
-}
+COMPRESSIVE, PROJECTED = CoaxialityPlane.COMPRESSIVE, CoaxialityPlane.PROJECTED
+READINGS = {}
+for _plane in CoaxialityPlane:  # every pair of axes (CoaxialityPlane), instantaneous and in each window
+    READINGS[f"instantaneous_{_plane}"] = (1, None, None, _plane)
+    for _averaged in ("tensors", "angles"):
+        for _windows in ("overlapping", "disjoint"):
+            READINGS[f"window{WINDOW}_{_averaged}_{_windows}_{_plane}"] = (WINDOW, _averaged, _windows, _plane)
+del _plane, _averaged, _windows
 
 
 #: the reading granel's figures and verdicts at a glance use (docs/reproduce.md, the report's
-#: "Which reading"): the angle in the x-z plane, tensors averaged first, overlapping windows
-FAVOURED = {"plane": XZ, "averaged": "tensors", "windows": "overlapping"}
+#: "Which reading"): the most compressive axes of T0 and D0 in 3D (the study's "maximal" eigenvectors,
+#: compression counted positive as in its mu), tensors averaged first, overlapping windows
+FAVOURED = {"plane": COMPRESSIVE, "averaged": "tensors", "windows": "overlapping"}
 
 
 #: a principal direction counts as out of the x-z plane when its y component exceeds sin(30 degrees)
@@ -122,7 +121,8 @@ class Windows:
 
     @staticmethod
     def _of(ds: xr.Dataset, keep: np.ndarray):
-        return ({plane: _frames(ds[plane.field]) for plane in CoaxialityPlane},
+        # a reading whose field the boxes lack (measured by an earlier granel) has no series
+        return ({plane: _frames(ds[plane.field]) for plane in CoaxialityPlane if plane.field in ds},
                 _frames(ds["D0_norm"]), keep)
 
     def rows(self, reading: str, threshold: float) -> np.ndarray | None:
@@ -133,6 +133,8 @@ class Windows:
         if found is None:
             return None
         angle, rate, keep = found
+        if plane not in angle:
+            return None
         return np.where((rate > threshold) & keep, angle[plane], np.nan)
 
     def estimate(self, reading: str, threshold: float, n_boot: int, seed: int = 0) -> tuple[Estimate, int] | None:
@@ -204,19 +206,24 @@ def threshold_verdicts(by_threshold: list[dict]) -> dict:
 def out_of_plane(fields: xr.Dataset, threshold: float) -> dict:
     """How often the 3D principal directions of T0 and D0 leave the x-z plane (the plane of the flow and
     of the study's fig. 4): over the deforming elements (|D0| > ``threshold``, 1/tau), the fraction whose
-    maximal eigenvector's y component exceeds sin(:data:`OUT_OF_PLANE_DEG`) and the median |y| component."""
+    axis' y component exceeds sin(:data:`OUT_OF_PLANE_DEG`) and the median |y| component, for the most
+    tensile axes ("T0", "D0", and "either" of the pair) and the most compressive ones ("T0_compressive",
+    "D0_compressive", "either_compressive")."""
     rate = _frames(fields["D0_norm"])
     limit = math.sin(math.radians(OUT_OF_PLANE_DEG))
     out = {"limit_deg": OUT_OF_PLANE_DEG}
-    for name in ("T0", "D0"):
-        y = np.abs(_frames(fields[f"{name}_dir"].sel(i="y")))
-        v = y[(rate > threshold) & np.isfinite(y)]
-        out[name] = {"n": int(v.size), "fraction": finite_or_none(np.mean(v > limit)) if v.size else None,
-                     "median_abs_y": finite_or_none(np.median(v)) if v.size else None}
-    both = np.abs(_frames(fields["T0_dir"].sel(i="y"))), np.abs(_frames(fields["D0_dir"].sel(i="y")))
-    ok = (rate > threshold) & np.isfinite(both[0]) & np.isfinite(both[1])
-    either = (both[0] > limit) | (both[1] > limit)
-    out["either_fraction"] = finite_or_none(np.mean(either[ok])) if ok.any() else None
+    for suffix in ("", "_compressive"):
+        if f"T0_dir{suffix}" not in fields:
+            continue
+        ys = {}
+        for name in ("T0", "D0"):
+            y = ys[name] = np.abs(_frames(fields[f"{name}_dir{suffix}"].sel(i="y")))
+            v = y[(rate > threshold) & np.isfinite(y)]
+            out[f"{name}{suffix}"] = {"n": int(v.size), "fraction": finite_or_none(np.mean(v > limit)) if v.size else None,
+                                      "median_abs_y": finite_or_none(np.median(v)) if v.size else None}
+        ok = (rate > threshold) & np.isfinite(ys["T0"]) & np.isfinite(ys["D0"])
+        either = (ys["T0"] > limit) | (ys["D0"] > limit)
+        out[f"either{suffix}_fraction"] = finite_or_none(np.mean(either[ok])) if ok.any() else None
     return out
 
 
@@ -242,10 +249,14 @@ def coaxiality_of_flow(boxes: xr.Dataset, plan, series: Windows) -> dict:
     for w in plan.windows:
         avg = windowed(boxes, w, stride=max(1, w // 4))
         if avg is None:
-            by_window.append({"window": w, "mean": None, "mean_xz": None, "n_windows": 0})
+            by_window.append({"window": w, "mean": None, "mean_xz": None, "means": {str(p): None for p in CoaxialityPlane},
+                              "n_windows": 0})
             continue
         stats, stats_xz = coaxiality(avg, threshold), coaxiality(avg, threshold, plane=XZ)
+        means = {str(p): finite_or_none(coaxiality(avg, threshold, plane=p).mean) if p.field in avg else None
+                 for p in CoaxialityPlane}
         by_window.append({"window": w, "mean": finite_or_none(stats.mean), "mean_xz": finite_or_none(stats_xz.mean),
+                          "means": means,
                           "n_windows": int(avg.sizes["time"]), "n_elements": stats.n_elements})
     res["by_window"] = by_window
     res["by_threshold"] = []
@@ -259,3 +270,39 @@ def coaxiality_of_flow(boxes: xr.Dataset, plan, series: Windows) -> dict:
         res["by_threshold"].append(row)
     res["threshold_verdicts"] = threshold_verdicts(res["by_threshold"])
     return res
+
+
+def pooled_readings(coaxiality_by_flow: dict) -> dict:
+    """Every reading pooled over the flows (``coaxiality_by_flow``: flow -> its :func:`coaxiality_of_flow`
+    record), at the flows' threshold and at each of :data:`THRESHOLDS`: the mean angle over all the
+    flows' values (each flow weighted by its number of values), with an interval combined from the
+    flows' independent intervals (each side's half-widths added in quadrature with the same weights).
+    None where no flow has the reading; no interval where a flow with values has none."""
+
+    def pool(records: list[dict | None]) -> dict | None:
+        found = [r for r in records if r and r["estimate"]["value"] is not None and r["n_values"]]
+        if not found:
+            return None
+        n = np.array([r["n_values"] for r in found], float)
+        w = n / n.sum()
+        e = [r["estimate"] for r in found]
+        value = float(np.sum(w * [x["value"] for x in e]))
+        if any(x["low"] is None or x["high"] is None for x in e):
+            low = high = None
+        else:
+            low = value - float(np.sqrt(np.sum((w * [x["value"] - x["low"] for x in e]) ** 2)))
+            high = value + float(np.sqrt(np.sum((w * [x["high"] - x["value"] for x in e]) ** 2)))
+        n_ind = [x.get("n_independent") for x in e]
+        return {"estimate": {"value": value, "low": low, "high": high, "level": e[0]["level"], "block_length": None,
+                             "n_independent": float(sum(n_ind)) if all(v is not None for v in n_ind) else None},
+                "n_values": int(n.sum()), "flows": len(found)}
+
+    flows = list(coaxiality_by_flow.values())
+    out = {"readings": {name: pool([(f.get("readings") or {}).get(name) for f in flows]) for name in READINGS},
+           "by_threshold": []}
+    for t in THRESHOLDS:
+        rows = [next((r for r in f.get("by_threshold", []) if r["threshold"] == t), {}) for f in flows]
+        out["by_threshold"].append({"threshold": t, "readings": {
+            name: pool([(r.get("readings") or {}).get(name) for r in rows]) for name in READINGS}})
+    out["threshold_verdicts"] = threshold_verdicts(out["by_threshold"])
+    return out

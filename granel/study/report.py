@@ -81,6 +81,11 @@ def report_blocks(numbers: Numbers, figures: list[str], stage_times: list[tuple[
                       f"{f.shown_time:.1f}" + ("" if f.study_time is None else f" (study: {f.study_time:g})")])
     blocks.append(("h2", "Numbers: the study against granel"))
     blocks.append(("table", HEADER, numbers_table(numbers)))
+    others = numbers_table(numbers, section="readings")
+    if others:
+        blocks.append(("details", f"Every other reading ({len(others)} rows): the coaxiality's other axes and "
+                                  "windows, per flow and pooled (the rows above use the favoured reading)",
+                       HEADER, others))
     blocks.append(("p", f"Coaxiality counts the boxes with |D0| > {numbers.threshold:g}/tau; the study gives no "
                         "threshold, so the dependence on it is drawn below (fig. 07) and listed in numbers.json "
                         "(flows.*.coaxiality.by_threshold, with intervals)."))
@@ -141,13 +146,18 @@ def write_markdown(blocks, path, figure_dir: str = "figures") -> Path:
             lines += [f"## {block[1]}", ""]
         elif kind == "p":
             lines += [block[1], ""]
-        elif kind == "table":
+        elif kind in ("table", "details"):
+            if kind == "details":  # GitHub's markdown folds it as HTML does
+                lines += ["<details>", f"<summary>{html.escape(block[1])}</summary>", ""]
+                block = block[1:]
             header, rows = block[1], block[2]
             cell = lambda s: str(s).replace("|", "\\|")  # noqa: E731
             lines.append("| " + " | ".join(cell(h) for h in header) + " |")
             lines.append("|" + "---|" * len(header))
             lines += ["| " + " | ".join(cell(c) for c in row) + " |" for row in rows]
             lines.append("")
+            if kind == "details":
+                lines += ["</details>", ""]
         elif kind == "img":
             lines += [f"![{block[2]}]({figure_dir}/{block[1]})", "", f"*{block[2]}*", ""]
     Path(path).write_text("\n".join(lines))
@@ -157,7 +167,7 @@ def write_markdown(blocks, path, figure_dir: str = "figures") -> Path:
 _STYLE = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:1em 0;font-size:0.9em}td,th{border:1px solid #bbb;padding:4px 8px;
 vertical-align:top;text-align:left}th{background:#eee}img{max-width:100%;border:1px solid #ddd}
-figure{margin:1.5em 0}figcaption{font-style:italic;color:#444}"""
+figure{margin:1.5em 0}figcaption{font-style:italic;color:#444}summary{cursor:pointer;font-weight:600;margin:1em 0}"""
 
 
 def write_html(blocks, path, figure_dir) -> Path:
@@ -171,10 +181,15 @@ def write_html(blocks, path, figure_dir) -> Path:
             parts.append(f"<{kind}>{e(block[1])}</{kind}>")
         elif kind == "p":
             parts.append(f"<p>{e(block[1])}</p>")
-        elif kind == "table":
+        elif kind in ("table", "details"):
+            if kind == "details":
+                parts.append(f"<details><summary>{e(block[1])}</summary>")
+                block = block[1:]
             parts.append("<table><thead><tr>" + "".join(f"<th>{e(str(h))}</th>" for h in block[1]) + "</tr></thead><tbody>")
             parts += ["<tr>" + "".join(f"<td>{e(str(c))}</td>" for c in row) + "</tr>" for row in block[2]]
             parts.append("</tbody></table>")
+            if kind == "details":
+                parts.append("</details>")
         elif kind == "img":
             data = base64.b64encode((Path(figure_dir) / block[1]).read_bytes()).decode("ascii")
             parts.append(f"<figure><img alt=\"{e(block[2])}\" src=\"data:image/png;base64,{data}\">"

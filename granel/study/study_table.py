@@ -7,7 +7,8 @@ from .numbers import Numbers
 from .readings import READINGS
 from .plans import FLOW_BY_KEY
 from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
-from .reasons import (SIZE_NOT_TESTED, away_cell, describe_reading, fmt, interval_text, is_favoured, n_away, not_tested,
+from .reasons import (SIZE_NOT_TESTED, away_cell, describe_reading, fmt, get_path, interval_text, is_favoured, n_away,
+                      not_tested,
                       readings_of, reasons_text, study_coaxiality, study_value_inside, thresholds_text, verdict_text)
 from .collapse_test import shared_line_verdict
 from .table import table_rows
@@ -57,14 +58,12 @@ def _mu_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
              f"2.5d cells with phi > 0.5, {where}"]]
 
 
-@table_rows(per_flow=True)
-def _coaxiality_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
+def _reading_rows(numbers: Numbers, key: str, f, where: str, names) -> list[list[str]]:
+    """One row per coaxiality reading in ``names`` of one flow."""
     co = f.coaxiality
-    if not co:
-        return []
     rows, thr = [], numbers.threshold
     readings = readings_of(co)
-    for name in READINGS:
+    for name in names:
         rec = readings.get(name)
         study = study_coaxiality(name)
         fav = " (favoured reading)" if is_favoured(name, numbers) else ""
@@ -87,6 +86,65 @@ def _coaxiality_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str
                      + (f"; {samples} {'windows' if READINGS[name][0] > 1 else 'frames'}, "
                         f"{rec.get('n_values')} box values" if samples is not None else "")
                      + n_away(f, "n_box_values")])
+    return rows
+
+
+def _favoured_names(numbers: Numbers) -> list[str]:
+    return [name for name in READINGS if is_favoured(name, numbers)]
+
+
+@table_rows(per_flow=True, section="readings")
+def _other_coaxiality_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
+    """Every reading of the coaxiality that the glance does not use (they fold away in the report)."""
+    if not f.coaxiality:
+        return []
+    return _reading_rows(numbers, key, f, where, [n for n in READINGS if not is_favoured(n, numbers)])
+
+
+@table_rows(per_flow=False, section="readings")
+def _pooled_other_coaxiality_rows(numbers: Numbers) -> list[list[str]]:
+    return _pooled_coaxiality_rows(numbers, [n for n in READINGS if not is_favoured(n, numbers)])
+
+
+@table_rows(per_flow=False)
+def _pooled_favoured_coaxiality_rows(numbers: Numbers) -> list[list[str]]:
+    return _pooled_coaxiality_rows(numbers, _favoured_names(numbers))
+
+
+def _pooled_coaxiality_rows(numbers: Numbers, names) -> list[list[str]]:
+    """The coaxiality readings pooled over the flows (each flow weighted by its box values, the
+    intervals combined as independent)."""
+    pooled = get_path(numbers, ("pooled", "coaxiality"))
+    if not pooled:
+        return []
+    rows = []
+    for name in names:
+        rec = pooled["readings"].get(name)
+        study = study_coaxiality(name)
+        fav = " (favoured reading)" if is_favoured(name, numbers) else ""
+        label = f"mean T0-D0 angle, {describe_reading(name)}{fav}, the flows pooled"
+        if not rec:
+            rows.append([label, f"{study:g} deg", "n/a (no flow has this reading)", "-", "-", "5d boxes"])
+            continue
+        e = rec["estimate"]
+        v = (pooled.get("threshold_verdicts") or {}).get(name) or {}
+        inside = [f"{t:g}" for t in v.get("inside", [])]
+        verdict = verdict_text(study_value_inside(e, study), "", e).rstrip(". ")
+        rows.append([label, f"{study:g} deg", interval_text(e) + " deg", "-",
+                     verdict + (f" (the study's value inside the interval for |D0| > {', '.join(inside)}/tau)"
+                                if inside else " (at no |D0| threshold inside the interval)"),
+                     f"5d boxes, |D0| > {numbers.threshold:g}/tau, {rec['flows']} flows, {rec['n_values']} box "
+                     "values; each flow weighted by its values, the flows' intervals combined as independent"])
+    return rows
+
+
+@table_rows(per_flow=True)
+def _coaxiality_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
+    co = f.coaxiality
+    if not co:
+        return []
+    thr = numbers.threshold
+    rows = _reading_rows(numbers, key, f, where, _favoured_names(numbers))
     cd = co["codirectionality"]
     rows.append([f"codirectionality arccos(T0:D0/|T0||D0|), {f.label}: mean, sd", "not given",
                  f"{interval_text(cd['mean'])} deg; sd {interval_text(cd['std'])} deg", "-", "-",

@@ -99,10 +99,21 @@ def _incipient_yield(numbers: Numbers, steady: list[str]) -> list[str]:
             f"fails: mu spans about {lo:g} to {hi:g}"]
 
 
+def _coaxiality_decision(e: dict | None, study: float) -> bool | None:
+    """Whether a coaxiality estimate holds (its interval reaches down to the study's value), fails, or
+    cannot tell (None: no interval, or one wider than the value)."""
+    if not e or e.get("value") is None or e.get("low") is None or (e["low"] <= study and is_wide(e)):
+        return None
+    return e["low"] <= study
+
+
 def _coaxiality(numbers: Numbers, steady: list[str]) -> list[str]:
-    """Coaxiality of T0 and D0, in the favoured reading."""
+    """Coaxiality of T0 and D0, in the favoured reading; beside it, the same window in every other
+    reading of the axes, and how the verdict changes across them."""
+    from .readings import READINGS, CoaxialityPlane, reading_name
+
     flows = numbers.flows
-    found, decided, used = [], [], set()
+    found, decided, used, across = [], [], set(), {}
     for k in steady:
         co = flows[k].coaxiality
         picked = _favoured_coaxiality(numbers, co) if co else None
@@ -111,12 +122,18 @@ def _coaxiality(numbers: Numbers, steady: list[str]) -> list[str]:
         name, e = picked
         study = study_coaxiality(name)
         used.add(describe_reading(name))
-        other = name.replace("_xz", "_3d") if name.endswith("_xz") else name.replace("_3d", "_xz")
-        other_e = get_path(readings_of(co), (other, "estimate"))
-        found.append(f"{flows[k].label}: {short_text(e)} deg (study {study:g}; the other plane "
-                     f"{short_text(other_e)})")
-        decided.append((flows[k].label, None if e.get("low") is None or (e["low"] <= study and is_wide(e))
-                        else e["low"] <= study))
+        window, averaged, windows, plane = READINGS[name]
+        others = []
+        for other in CoaxialityPlane.of(plane).others:
+            other_name = reading_name(window, other, averaged or "tensors", windows or "overlapping")
+            other_e = get_path(readings_of(co), (other_name, "estimate"))
+            if other_e:
+                others.append(f"{other.short} {short_text(other_e)}")
+                d = _coaxiality_decision(other_e, study)
+                across.setdefault(other.short, []).append("cannot tell" if d is None else "holds" if d else "fails")
+        found.append(f"{flows[k].label}: {short_text(e)} deg (study {study:g}; other readings: "
+                     f"{'; '.join(others) or 'n/a'})")
+        decided.append((flows[k].label, _coaxiality_decision(e, study)))
     outcomes = [d for _, d in decided]
     verdict = (_no_steady_flow(numbers) if not steady else
                "cannot tell at this size (no interval, or one wider than the value)" if not decided or
@@ -126,6 +143,9 @@ def _coaxiality(numbers: Numbers, steady: list[str]) -> list[str]:
                None not in outcomes else
                "; ".join(f"{label}: {'cannot tell (interval too wide)' if d is None else 'holds' if d else 'fails'}"
                          for label, d in decided))
+    if across and steady:
+        verdict += (" (favoured reading; in the others, flow by flow: "
+                    + "; ".join(f"{short}: {', '.join(v)}" for short, v in across.items()) + ")")
     return ["coaxiality of T0 and D0", verdict, "; ".join(found) or "n/a",
             f"{' / '.join(sorted(used)) or 'n/a'}; 5d boxes, |D0| > {numbers.threshold:g}/tau; holds when "
             "granel's interval reaches down to the study's value",

@@ -163,15 +163,20 @@ def test_principal_figure_draws_every_box_and_the_force_network(example, tmp_pat
 
 
 def test_lagrangian_figure(example, tmp_path):
-    from granel.study.figures import lagrangian_figure
+    from granel.study.dilation_figures import lagrangian_figure
     from granel.lagrangian.tracers import Tracers
 
     history = Tracers(spacing=5.0).compute(example["run"], example["cells"]).history
-    fig = lagrangian_figure({"push": history, "push again": history}, tmp_path / "lagrangian.png")
+    fig = lagrangian_figure({"push": history, "push again": history}, tmp_path / "lagrangian.png", critical_mu=0.6)
     _panels_with_data(fig)
-    paths = [line for line in fig.axes[0].get_lines() if len(line.get_xdata())]
+    paths = [line for line in fig.axes[0].get_lines() if len(line.get_xdata()) >= 2 and line.get_linestyle() == "-"]
     assert len(paths) == 2 * int((np.isfinite(history.phi).sum("time") >= 2).sum())
     assert len(fig.axes[1].collections) == 2
+    # raw mu (as the study reads it), the study's critical mu drawn, the failing tracers' falls marked
+    assert "raw" in fig.axes[0].get_ylabel()
+    assert any(line.get_linestyle() == "--" and list(line.get_ydata()) == [0.6, 0.6] for line in fig.axes[0].get_lines())
+    legend = " ".join(t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    assert "failing: bold" in legend and "critical" in legend
 
 
 def test_coaxiality_detail_figure(example, tmp_path):

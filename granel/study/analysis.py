@@ -17,17 +17,19 @@ Choices the study leaves open (docs/reproduce.md):
 * **Inside the packing**: cells with phi > 0.5; in the push, not the cells that overlap the frozen
   layer or the moving block (:func:`without_pusher`).
 * **Deforming**: |D0| above the plan's threshold (1/tau) for the coaxiality statistics.
-* **Every reading of the coaxiality** (:data:`READINGS`): the angle in 3D and in the x-z plane,
+* **Every reading of the coaxiality** (:data:`READINGS`): the angle between the tensile or the
+  compressive 3D axes, the compressive axes projected on x-z, or the x-z blocks' axes,
   instantaneous and over windows of 20 snapshots, the window averaging the tensors (then the angle) or
   the snapshots' angles, a new window every snapshot (overlapping) or every 20 (disjoint), each with its
   own interval (:class:`Windows`: blocks of overlapping windows span at least the window), at every
   threshold of :data:`THRESHOLDS` (``threshold_verdicts``: where each verdict holds). The favoured
-  reading (:data:`FAVOURED`, argued in the report) is the x-z plane, tensors averaged, overlapping.
+  reading (:data:`FAVOURED`, argued in the report): the 3D compressive axes, tensors averaged, overlapping.
 * **The wall test** (:func:`away_from_walls`): the headline numbers again without the elements within
   2.5, 5 or 7.5 d of a side wall, the base or the free surface (:data:`EXCLUSION_RULE`).
 * **Failing Lagrangian elements**: tracers whose phi (3-snapshot running mean) falls 0.01 below its
-  value at the start; their dilation mu is the largest mu (3-snapshot running mean) before that fall.
-  Tracers count while they are inside the packing (:func:`material_tracers`)."""
+  value at the start; their dilation mu is the largest mu (3-snapshot running mean) before that fall;
+  every other reading of the claim in :mod:`granel.study.dilation`. Tracers count while they are
+  inside the packing (:func:`material_tracers`)."""
 
 from __future__ import annotations
 
@@ -53,6 +55,7 @@ from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 from . import verdicts  # noqa: F401  (the numbers table's rows add the study's values they compare with to STUDY)
 from .boundaries import away_from_walls, flow_boundaries, pooled_away
 from .fluidity import N_BOOT as FLUIDITY_BOOT, collapse_across, cross_prediction, fluidity_of_flow
+from .dilation import DILATION_DROP, dilation_readings, flow_inputs, lagrangian
 from .readings import FAVOURED, Windows, coaxiality_of_flow, pooled_readings
 from .numbers import FlowNumbers, Numbers
 from .products import FlowData
@@ -61,8 +64,6 @@ from .records import estimate_dict, finite_or_none
 __all__ = ["analyse", "steady_of", "rate_frames", "protocol_of", "given_window", "shown_frame", "without_pusher", "mu_I_fit", "material_tracers", "flow_tracers",
            "steady_fields", "lagrangian", "lode", "inside_from", "size_statistics", "DILATION_DROP", "NEAR_CRITICAL"]
 
-#: a tracer fails (dilates) once its phi has fallen this far below its value at the start
-DILATION_DROP = 0.01
 #: cells with |mu - STUDY dilation mu| below this count as near the study's critical value
 NEAR_CRITICAL = 0.05
 
@@ -269,56 +270,6 @@ def _arrested(flow: FlowData, cells: xr.Dataset, boxes: xr.Dataset, plan) -> dic
     return arrested_state(cells, boxes, *after)
 
 
-def lagrangian(tracers: dict, arrest_time: float) -> dict:
-    """Dilation mu of failing elements, and the spread of the phi-|E| collapse across flows, from
-    histories already restricted to the material (:func:`material_tracers`)."""
-    peaks, per_flow = [], {}
-    curves = {}
-    edges = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0])
-    for key, history in tracers.items():
-        t = history.time.values
-        before = t < arrest_time - 1e-9
-        smooth = lambda name: history[name].rolling(time=3, center=True, min_periods=1).mean().values[:, before]  # noqa: E731
-        phi, mu = smooth("phi"), smooth("mu")  # 3-snapshot running means: a fluctuation is not a fall
-        flow_peaks = []
-        for e in range(phi.shape[0]):
-            ok = np.isfinite(phi[e])
-            if ok.sum() < 3 or not np.isfinite(phi[e, 0]):
-                continue
-            fallen = np.flatnonzero(ok & (phi[e] < phi[e, 0] - DILATION_DROP))
-            if fallen.size == 0 or fallen[0] < 1:
-                continue
-            before_fall = mu[e, : fallen[0] + 1]
-            if np.isfinite(before_fall).any():
-                flow_peaks.append(float(np.nanmax(before_fall)))
-        per_flow[key] = {"failing": len(flow_peaks), "tracers": int(phi.shape[0]),
-                         "median_dilation_mu": finite_or_none(np.median(flow_peaks)) if flow_peaks else None}
-        peaks += flow_peaks
-        e_norm = history.E_norm.values[:, before].ravel()
-        phis = history.phi.values[:, before].ravel()
-        ok = np.isfinite(e_norm) & np.isfinite(phis)
-        means = []
-        for a, b in zip(edges[:-1], edges[1:]):
-            sel = ok & (e_norm >= a) & (e_norm < b)
-            means.append(float(np.mean(phis[sel])) if sel.sum() >= 5 else np.nan)
-        curves[key] = means
-    table = np.array(list(curves.values()))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # a bin no flow reaches: NaN, left out below
-        spread = np.nanstd(table, axis=0) if table.size else np.array([])
-    counted = np.sum(np.isfinite(table), axis=0) >= 2 if table.size else np.array([], bool)
-    dilation = None
-    if len(peaks) >= 2:
-        rng = np.random.default_rng(0)
-        boots = [np.median(rng.choice(peaks, len(peaks))) for _ in range(1000)]
-        dilation = {"value": float(np.median(peaks)), "low": float(np.quantile(boots, 0.025)),
-                    "high": float(np.quantile(boots, 0.975)), "n": len(peaks)}
-    return {"dilation_mu": dilation, "per_flow": per_flow,
-            "phi_E": {"E_edges": edges.tolist(), "mean_phi": {k: [finite_or_none(v) for v in c] for k, c in curves.items()},
-                      "spread_across_flows": [finite_or_none(s) if c else None for s, c in zip(spread, counted)],
-                      "mean_spread": finite_or_none(np.nanmean(spread[counted])) if counted.any() else None}}
-
-
 def lode(fields: Sequence[xr.Dataset], threshold: float, min_phi: float = INSIDE_PHI) -> dict:
     """Median and quartiles of the Lode parameter, flowing (|D0| > ``threshold``) and static cells."""
     out = {}
@@ -403,11 +354,15 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
     no_tracers = {k: "no tracers" if f.tracers is None else str(f.tracers.attrs.get("no_tracers", "no tracers"))
                   for k, f in flows.items() if k not in tracked}
     if tracked:
-        say("Lagrangian elements")
+        say("Lagrangian elements: the dilation mu in every reading")
+        lag = lagrangian(tracked, plan.arrest_time)
+        lag["dilation_readings"] = dilation_readings(
+            {k: flow_inputs(flows[k], h, records[k].steady, plan.arrest_time) for k, h in tracked.items()},
+            STUDY["dilation_mu"].value, n_boot=min(plan.n_boot, 500))
     return Numbers(size=plan.size, threshold=threshold, flows=records, study=study, favoured_reading=dict(FAVOURED),
                    engine=engine, steady_flows=sorted(steady_cells),
                    no_steady_window=[k for k in flows if records[k].steady is None], no_tracers=no_tracers,
-                   pooled=pooled, lagrangian=lagrangian(tracked, plan.arrest_time) if tracked else None,
+                   pooled=pooled, lagrangian=lag if tracked else None,
                    element_size=sizes)
 
 

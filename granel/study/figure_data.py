@@ -257,16 +257,28 @@ def phi_I0(p: Products):
             title=f"phi against |I0|, 2.5d cells inside the packing,\nthe first {n_t} frames of each {p.during_lines}"))
 
 
-@figure(files={"06_lagrangian.png": "Lagrangian elements: paths in (phi, mu), and phi against the Hencky strain |E| "
-                                    "(study fig. 6)."})
+@figure(files={"06_lagrangian.png": "Lagrangian elements: paths in (phi, raw mu), the failing tracers bold with "
+                                    "their fall marked and the study's critical mu 0.6 drawn, and phi against "
+                                    "the Hencky strain |E| (study fig. 6).",
+               "17_dilation_readings.png": "Beyond the study's reading: the critical mu of the failing tracers in "
+                                           "every reading (mu smoothing, the fall, its reference, the estimator), "
+                                           "median with interval, upper quartile and 90 % point, against 0.6; and "
+                                           "the peak mu of the tracers that never dilate."})
 def lagrangian(p: Products):
-    """Lagrangian elements from the start to the arrest (study fig. 6)."""
+    """Lagrangian elements from the start to the arrest (study fig. 6), and the dilation mu's readings."""
+    from . import dilation_figures as dfg
+    from .published import STUDY
+
     if p.material:
         arrest = p.plan.arrest_time
         until = f"the arrest at {arrest:g} tau" if np.isfinite(arrest) else "the end of the run (no arrest)"
-        yield Drawing("06_lagrangian.png", fg.lagrangian_figure, dict(
-            histories=p.material, arrest_time=arrest,
+        yield Drawing("06_lagrangian.png", dfg.lagrangian_figure, dict(
+            histories=p.material, arrest_time=arrest, critical_mu=STUDY["dilation_mu"].value,
             title=f"Lagrangian elements (5d x 8d x 5d) from t = 0 to {until}"))
+    family = (p.numbers.lagrangian or {}).get("dilation_readings")
+    if family:
+        yield Drawing("17_dilation_readings.png", dfg.dilation_readings_figure, dict(
+            family=family, title="the dilation mu of failing Lagrangian elements in every reading, the flows pooled"))
 
 
 @figure(files={"07_coaxiality.png": "The T0-D0 principal-direction angle on 5d boxes in the favoured reading (the "

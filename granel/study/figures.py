@@ -12,7 +12,7 @@ from .numbers import Numbers
 from .reasons import get_path as _at
 
 __all__ = ["phi_I0_figure", "coaxiality_figure", "lode_figure",
-           "lagrangian_figure", "coaxiality_detail_figure", "element_size_figure", "mu_I_figure",
+           "coaxiality_detail_figure", "element_size_figure", "mu_I_figure",
            "steady_figure", "walls_figure", "size_series_figure"]
 
 
@@ -146,42 +146,6 @@ def lode_figure(fields, path, threshold: float, title: str | None = None, min_ph
 
 
 FLOW_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
-
-
-def lagrangian_figure(histories: dict, path, arrest_time: float = np.inf, title: str | None = None):
-    """Lagrangian elements (the study's fig. 6), one colour per flow: tracer paths in (phi, mu), and
-    phi against the Hencky strain |E|, up to the arrest. Returns the Figure (also saved at ``path``)."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(11, 4.4), layout="constrained")
-    path_ax, strain_ax = fig.subplots(1, 2)
-    for colour, (name, h) in zip(FLOW_COLOURS, histories.items()):
-        keep = h.time.values < arrest_time - 1e-9
-        phi = h.phi.values[:, keep]
-        mu = h.mu.rolling(time=3, center=True, min_periods=1).mean().values[:, keep]
-        e = h.E_norm.values[:, keep]
-        n = 0
-        for k in range(phi.shape[0]):
-            ok = np.isfinite(phi[k]) & np.isfinite(mu[k])
-            if ok.sum() >= 2:
-                path_ax.plot(phi[k, ok], mu[k, ok], color=colour, lw=0.6, alpha=0.5)
-                n += 1
-        if n == 0 and not np.isfinite(phi).any():
-            raise NothingToDraw("lagrangian_figure", f"flow {name!r} has no tracer with a history of phi")
-        if n == 0:  # phi and strain without a stress (a run without contact forces): the right panel only
-            path_ax.text(0.5, 0.5 - 0.08 * len(path_ax.texts), f"{name}: no mu (the run has no contact forces)",
-                         transform=path_ax.transAxes, ha="center", fontsize=8, color=colour)
-        else:
-            path_ax.plot([], [], color=colour, label=f"{name} ({n} tracers)")
-        ee, pp = finite_pairs(e, phi)
-        strain_ax.scatter(ee, pp, s=3, alpha=0.3, color=colour, label=name, rasterized=True)
-    label_axes(path_ax, "packing fraction $\\phi$ (dimensionless)", "$\\mu$ (3-snapshot running mean, dimensionless)",
-           "tracer paths in ($\\phi$, $\\mu$)", legend=bool(path_ax.get_legend_handles_labels()[0]))
-    label_axes(strain_ax, "Hencky strain |E| = $\\sqrt{E:E}$ (dimensionless)", "packing fraction $\\phi$ (dimensionless)",
-           "$\\phi$ against |E|", legend=True, markerscale=3)
-    fig.suptitle(title or "Lagrangian granular elements (5d x 8d x 5d, from t = 0)")
-    fig.savefig(path, dpi=110)
-    return fig
 
 
 def coaxiality_detail_figure(by_window: dict, codirection: dict, path, threshold: float, title: str | None = None,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from .numbers import Numbers
 from .collapse_test import shared_line_verdict
+from .dilation import sampling_text
 from .published import STUDY
 from .reasons import (describe_reading, favoured_reading, fmt, get_path, is_wide, readings_of, short_text,
                       study_coaxiality, study_value_inside)
@@ -195,17 +196,47 @@ def _phi_I0_shared(numbers: Numbers) -> list[str]:
             study]
 
 
+def _what_would_hold(inside: list[str], family: dict) -> str:
+    """The readings that hold the study's value, said by what they share (each part of the reading that
+    is not free among them)."""
+    from .dilation import DROPS, ESTIMATORS, REFERENCES, SMOOTHINGS
+
+    parts = []
+    keys = set(inside)
+    for name, values, make in (("mu smoothed over", SMOOTHINGS, lambda v: f"mu{v}_"),
+                               ("a fall of", DROPS, lambda v: f"_drop{v:g}_"),
+                               ("from", REFERENCES, lambda v: f"_{v}_"), ("estimator", ESTIMATORS, lambda v: f"_{v}")):
+        held = [v for v in values if any(make(v) in k + "_" for k in keys)]
+        if len(held) < len(values):
+            parts.append(f"{name} {' or '.join(str(v) for v in held)}")
+    return "; ".join(parts) or "any reading"
+
+
 def _dilation(numbers: Numbers) -> list[str]:
-    """Lagrangian elements dilate at a critical mu."""
-    lag = (numbers.lagrangian or {}).get("dilation_mu")
+    """Lagrangian elements dilate at a critical mu: the headline reading, and how the verdict changes
+    across the family of readings (:mod:`granel.study.dilation`)."""
+    lagr = numbers.lagrangian or {}
+    lag = lagr.get("dilation_mu")
+    fam = lagr.get("dilation_readings")
     ref = STUDY["dilation_mu"].value
-    return ["Lagrangian elements dilate at a critical mu", "cannot tell at this size (fewer than two failing "
-            "tracers)" if not lag else ("holds: the study's value lies in the interval" if lag["low"] <= ref <=
-                                        lag["high"] else "fails: the interval excludes the study's value"),
+    unresolved = sampling_text(lagr)
+    if unresolved:
+        verdict = f"cannot tell: {unresolved}"
+    elif not lag:
+        verdict = "cannot tell at this size (fewer than two failing tracers)"
+    else:
+        verdict = ("holds: the study's value lies in the interval" if lag["low"] <= ref <= lag["high"]
+                   else "fails: the interval excludes the study's value")
+        if fam:
+            inside = fam["spread"]["all"]["reference_inside"]
+            n = fam["spread"]["all"]["with_failures"]
+            verdict += (f" (headline reading; across {n} readings with failing tracers {ref:g} lies in {len(inside)}"
+                        + (f": it would hold with {_what_would_hold(inside, fam)})" if 0 < len(inside) < n else ")"))
+    return ["Lagrangian elements dilate at a critical mu", verdict,
             "n/a" if not lag else f"median dilation mu {fmt(lag['value'])} [{fmt(lag['low'])}, {fmt(lag['high'])}] "
             f"({lag['n']} failing tracers)",
-            "tracers on a 5d lattice; failing: phi 0.01 below its start; the largest 3-snapshot mean mu before "
-            "that; interval over tracers, which are not independent",
+            "headline reading: tracers on a 5d lattice; failing: phi 0.01 below its start; the largest 3-snapshot "
+            "mean mu before that; interval over tracers, which are not independent",
             f"failing elements reach mu of about {ref:g} before they dilate"]
 
 

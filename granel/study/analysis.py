@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import math
 import sys
-import warnings
 from typing import Sequence
 
 import numpy as np
@@ -55,6 +54,7 @@ from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 from . import verdicts  # noqa: F401  (the numbers table's rows add the study's values they compare with to STUDY)
 from .boundaries import away_from_walls, flow_boundaries, pooled_away
 from .fluidity import N_BOOT as FLUIDITY_BOOT, collapse_across, cross_prediction, fluidity_of_flow
+from .claims import deforming_by_window, mu_windowed, recompaction, strain_and_rate
 from .dilation import DILATION_DROP, dilation_readings, flow_inputs, lagrangian
 from .readings import FAVOURED, Windows, coaxiality_of_flow, pooled_readings
 from .numbers import FlowNumbers, Numbers
@@ -332,6 +332,8 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         series = Windows(boxes)
         record.coaxiality = coaxiality_of_flow(boxes, plan, series)
         record.more["arrested"] = _arrested(f, cells, boxes, plan)
+        record.more["claims"] = {"deforming_by_window": deforming_by_window(boxes, threshold, plan.windows),
+                                 "mu_window20": mu_windowed(cells, 20, n_boot=min(plan.n_boot, 400))}
         say(f"{key}: the nonlocal fluidity model")
         record.more["fluidity"] = fluidity_of_flow(cells, n_boot=min(plan.n_boot, FLUIDITY_BOOT))
         fluidity_cells[key] = cells
@@ -359,6 +361,8 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
         lag["dilation_readings"] = dilation_readings(
             {k: flow_inputs(flows[k], h, records[k].steady, plan.arrest_time) for k, h in tracked.items()},
             STUDY["dilation_mu"].value, n_boot=min(plan.n_boot, 500))
+        lag["recompaction"] = recompaction(tracked, plan.arrest_time, n_boot=min(plan.n_boot, 500))
+        lag["strain_and_rate"] = strain_and_rate(tracked, plan.arrest_time, n_boot=min(plan.n_boot, 200))
     return Numbers(size=plan.size, threshold=threshold, flows=records, study=study, favoured_reading=dict(FAVOURED),
                    engine=engine, steady_flows=sorted(steady_cells),
                    no_steady_window=[k for k in flows if records[k].steady is None], no_tracers=no_tracers,

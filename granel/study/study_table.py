@@ -11,7 +11,6 @@ from .reasons import (SIZE_NOT_TESTED, away_cell, describe_reading, fmt, get_pat
                       not_tested,
                       readings_of, reasons_text, study_coaxiality, study_value_inside, thresholds_text, verdict_text)
 from .collapse_test import shared_line_verdict
-from .dilation import sampling_text
 from .table import table_rows
 
 __all__: list[str] = []
@@ -292,102 +291,6 @@ def _mu_by_rate_rows(numbers: Numbers) -> list[list[str]]:
              "higher mu at the plug's edge (intermediate rates; not measured)", means, "-",
              f"measured: {verdict}", f"2.5d cells, phi > 0.5, the steady windows of every flow pooled "
                                      f"({m['n_cells']} cell-frames); frames resampled in blocks"]]
-
-
-@table_rows(per_flow=False)
-def _lagrangian_rows(numbers: Numbers) -> list[list[str]]:
-    lag = numbers.lagrangian
-    if not lag:
-        return []
-    d = lag["dilation_mu"]
-    ref = STUDY["dilation_mu"].value
-    why = ("Why: " + ". ".join([not_tested("few tracers and a short flow"),
-                                "walls and free surface: not tested for tracers", SIZE_NOT_TESTED]) + ".")
-    unresolved = sampling_text(lag)
-    return [["mu at which failing elements start to dilate", f"about {ref:g}",
-             "n/a" if not d else f"{fmt(d['value'])} [{fmt(d['low'])}, {fmt(d['high'])}]", "-",
-             f"cannot tell: {unresolved}" if unresolved else
-             "-" if not d else ("agrees" if d["low"] <= ref <= d["high"] else f"differs. {why}"),
-             "tracers on a 5d lattice from t = 0, up to the arrest; failing: phi 0.01 below its start; "
-             f"largest 3-snapshot mean mu before that ({d['n'] if d else 0} tracers; interval: bootstrap over "
-             "tracers, which are not independent)"],
-            ["spread of the phi-|E| collapse across flows (sd of binned mean phi)", "collapses sharply",
-             fmt(lag["phi_E"]["mean_spread"]), "-", "-",
-             "tracers' phi binned in |E|, mean over bins with 2+ flows"]]
-
-
-def _dilation_family(numbers: Numbers) -> dict | None:
-    return get_path(numbers, ("lagrangian", "dilation_readings"))
-
-
-def _q(rec: dict) -> str:
-    """Median [interval], quartiles and the 90 % point of a dilation summary."""
-    if not rec or rec.get("median") is None:
-        return "n/a (no failing tracer)"
-    interval = f" [{fmt(rec['low'])}, {fmt(rec['high'])}]" if rec.get("low") is not None else " (no interval)"
-    return (f"median {fmt(rec['median'])}{interval}; quartiles {fmt(rec['q25'])}-{fmt(rec['q75'])}; 90 % "
-            f"{fmt(rec['q90'])} ({rec['n']} tracers)")
-
-
-@table_rows(per_flow=False)
-def _dilation_family_rows(numbers: Numbers) -> list[list[str]]:
-    """The dilation claim across its readings, and its converse (the tracers that never dilate)."""
-    fam = _dilation_family(numbers)
-    if not fam:
-        return []
-    ref = fam["reference"]
-    spread, n = fam["spread"]["all"], fam["spread"]["all"]["n_readings"]
-    inside = spread["reference_inside"]
-    by_est = "; ".join(f"{est}: {len([k for k in inside if k.endswith('_' + est)])} of "
-                       f"{fam['spread'][est]['n_readings']}" for est in ("max_before", "changepoint", "apex"))
-    med = spread["median"]
-    unresolved = sampling_text(numbers.lagrangian)
-    rows = [[f"dilation mu across its {n} readings (mu raw or smoothed over 3 or 5 snapshots; a fall of "
-             "0.005, 0.01 or 0.02 from the start, from 0.635 or from the running maximum; the largest mu "
-             "before it, the mean over 1 tau before phi's change point, or the (phi, mu) path's apex)",
-             f"about {ref:g}",
-             "n/a" if not med else f"medians {fmt(med[0])} to {fmt(med[1])}; upper quartiles "
-             f"{fmt(spread['q75'][0])} to {fmt(spread['q75'][1])}; 90 % points {fmt(spread['q90'][0])} to "
-             f"{fmt(spread['q90'][1])}", "-",
-             f"cannot tell: {unresolved}" if unresolved else
-             (f"depends on the reading: {ref:g} inside the median's interval in {len(inside)} of {n} readings "
-              f"({by_est})" if inside and len(inside) < spread["with_failures"] else
-              f"agrees in every reading with failing tracers ({len(inside)})" if inside else
-              f"differs in every reading: {ref:g} lies in no median's interval"),
-             "all failing tracers of the flows pooled; intervals: bootstrap over tracers, which are not "
-             "independent (each reading's row in the folded table)"]]
-    conv = fam["readings"][fam["default"]]["converse"]
-    failing = fam["readings"][fam["default"]]["all"]
-    rows.append(["peak mu of the tracers that never dilate (the converse: they stay below the critical mu)",
-                 f"below about {ref:g} (\"only if\")", _q(conv), "-",
-                 "n/a" if conv.get("median") is None or failing.get("median") is None else
-                 (f"{100 * conv['above_failing_median']:.0f} % of them peak above the failing tracers' median "
-                  f"{fmt(failing['median'])}, {100 * conv['above_reference']:.0f} % above {ref:g}: "
-                  + ("the converse holds" if conv["above_failing_median"] <= 0.1 else
-                     "the converse fails (a high mu without a fall)")),
-                 "headline reading (mu over 3 snapshots, a fall of 0.01 from the start); tracers with 3+ "
-                 "samples in the material that never fall"])
-    return rows
-
-
-@table_rows(per_flow=False, section="readings")
-def _dilation_reading_rows(numbers: Numbers) -> list[list[str]]:
-    """Every reading of the dilation mu, each subset of tracers."""
-    fam = _dilation_family(numbers)
-    if not fam:
-        return []
-    ref = fam["reference"]
-    rows = []
-    for key, rec in fam["readings"].items():
-        r = rec["all"]
-        med = lambda sub: fmt(rec[sub]["median"]) if rec[sub]["median"] is not None else "n/a"  # noqa: E731
-        rows.append([f"dilation mu, {key.replace('_', ' ')}", f"about {ref:g}", _q(r),
-                     f"{med('away')} (median; {rec['away']['n']} tracers at least 5 d from the side walls and the "
-                     "base)", "-" if r.get("low") is None else ("agrees" if r.get("inside") else "differs"),
-                     f"tracers of the flows pooled; without the start-up's failures {med('no_startup')} "
-                     f"({rec['no_startup']['n']}), without either {med('no_startup_away')} "
-                     f"({rec['no_startup_away']['n']}); interval: bootstrap over tracers"])
-    return rows
 
 
 @table_rows(per_flow=False)

@@ -11,13 +11,14 @@ from .published import STUDY
 from .reasons import (describe_reading, favoured_reading, fmt, get_path, is_wide, readings_of, short_text,
                       study_coaxiality, study_value_inside)
 from . import study_table  # the study's rows register first: TABLE is in the order printed
+from . import claims_table
 from . import fluidity_table
 from .table import TABLE
 
 __all__ = ["numbers_table", "verdicts_at_a_glance", "ROW_MODULES"]
 
 #: the modules whose row groups the numbers table prints: each registers them into :data:`TABLE` when imported
-ROW_MODULES = (study_table, fluidity_table)
+ROW_MODULES = (study_table, claims_table, fluidity_table)
 
 
 def numbers_table(numbers: Numbers, section: str = "study") -> list[list[str]]:

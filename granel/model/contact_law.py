@@ -40,8 +40,11 @@ class HookeanHistory:
     tangential damping factor xgamma_t = gamma_t / gamma_n.
 
     Units: k in m g / d, gamma in sqrt(g / d), friction coefficients are pure
-    numbers. The defaults are the study's: k_n = 2e5, k_t = 2/7 k_n,
-    gamma_n = gamma_t = 50, mu = 0.5 between particles and with the walls.
+    numbers. The defaults: k_n = 2e5, k_t = 2/7 k_n, gamma_n = gamma_t = 50
+    (the study's), mu = 0.5 between particles and with the walls (the team's
+    physics page lists it among the paper's parameters, but a reading of the
+    study's text finds no friction coefficient: an assumption, which the
+    report's "What the study gives and what granel assumes" says).
     """
 
     kn: float = 2.0e5

@@ -36,8 +36,10 @@ MATERIAL_MIN, MATERIAL_MAX = 1e-12, 1e12
 
 @dataclass(frozen=True)
 class Material:
-    """Contact law of docs/physics.md (LAMMPS ``pair gran/hooke/history``; defaults: the study's, those of
-    :class:`granel.model.contact_law.HookeanHistory`), particle size and density, and the time step."""
+    """Contact law of docs/physics.md (LAMMPS ``pair gran/hooke/history``; defaults those of
+    :class:`granel.model.contact_law.HookeanHistory`: the study's stiffness and damping, friction 0.5
+    assumed), particle size and density, and the time step (1e-4 tau: assumed where the study's text
+    gives none; granel.study.assumptions)."""
 
     kn: float = _STUDY_LAW.kn
     kt: float = _STUDY_LAW.kt

@@ -54,6 +54,7 @@ from .published import JOP_FORTERRE_POULIQUEN_2006, STUDY
 from . import verdicts  # noqa: F401  (the numbers table's rows add the study's values they compare with to STUDY)
 from .boundaries import away_from_walls, flow_boundaries, pooled_away
 from .fluidity import N_BOOT as FLUIDITY_BOOT, collapse_across, cross_prediction, fluidity_of_flow
+from .assumptions import assumptions_of
 from .claims import deforming_by_window, mu_windowed, recompaction, strain_and_rate
 from .dilation import DILATION_DROP, dilation_readings, flow_inputs, lagrangian
 from .readings import FAVOURED, Windows, coaxiality_of_flow, pooled_readings
@@ -367,7 +368,8 @@ def analyse(flows: dict, plan, sizes: dict | None = None, progress: bool = False
                    engine=engine, steady_flows=sorted(steady_cells),
                    no_steady_window=[k for k in flows if records[k].steady is None], no_tracers=no_tracers,
                    pooled=pooled, lagrangian=lag if tracked else None,
-                   element_size=sizes)
+                   element_size=sizes, assumptions=assumptions_of(next(iter(flows.values())).run.metadata, plan)
+                   or None)
 
 
 #: what a flow without contact forces records instead of its stress statistics

@@ -100,7 +100,7 @@ class SeriesEntry:
 
 
 #: the top-level fields numbers.json leaves out where they are None
-_OPTIONAL = ("pooled", "lagrangian", "element_size", "size_series", "subject")
+_OPTIONAL = ("pooled", "lagrangian", "element_size", "size_series", "subject", "assumptions")
 
 
 @dataclass
@@ -123,6 +123,8 @@ class Numbers:
     #: what ``granel study`` studied (None: the reproduction's simulated flows): the run file, its engine,
     #: the flow protocol and why, the steady window's source, the container
     subject: dict | None = None
+    #: what the study gives and what granel assumes (granel.study.assumptions), from the first flow's run
+    assumptions: list | None = None
 
     def to_dict(self) -> dict:
         d = {"size": self.size, "threshold": self.threshold, "flows": {k: f.to_dict() for k, f in self.flows.items()},
@@ -130,7 +132,7 @@ class Numbers:
              "steady_flows": self.steady_flows, "no_steady_window": self.no_steady_window, "pooled": self.pooled,
              "no_tracers": self.no_tracers, "lagrangian": self.lagrangian, "element_size": self.element_size,
              "size_series": None if self.size_series is None else [e.to_dict() for e in self.size_series],
-             "subject": self.subject}
+             "subject": self.subject, "assumptions": self.assumptions}
         return {k: v for k, v in d.items() if not (k in _OPTIONAL and v is None) and not (k == "engine" and v is None)}
 
     @classmethod

@@ -19,6 +19,7 @@ import base64
 import html
 from pathlib import Path
 
+from .assumptions import ASSUMPTION_HEADER, assumptions_rows
 from .figure_data import caption
 from .numbers import Numbers
 from .paragraphs import readings_paragraphs, size_series_blocks, walls_paragraph
@@ -91,6 +92,9 @@ def report_blocks(numbers: Numbers, figures: list[str], stage_times: list[tuple[
                         "(flows.*.coaxiality.by_threshold, with intervals)."))
     blocks.append(("h2", "Which reading the evidence favours"))
     blocks += [("p", text) for text in readings_paragraphs(numbers)]
+    if numbers.assumptions:
+        blocks.append(("h2", "What the study gives and what granel assumes"))
+        blocks.append(("table", ASSUMPTION_HEADER, assumptions_rows(numbers.assumptions)))
     blocks.append(("h2", "Explanations, measured"))
     walls = walls_paragraph(numbers)
     if walls:

@@ -85,7 +85,8 @@ def report_blocks(numbers: Numbers, figures: list[str], stage_times: list[tuple[
     others = numbers_table(numbers, section="readings")
     if others:
         blocks.append(("details", f"Every other reading ({len(others)} rows): the coaxiality's other axes and "
-                                  "windows, per flow and pooled (the rows above use the favoured reading)",
+                                  "windows, per flow and pooled, and the dilation mu's 81 readings (the rows above use the "
+                                  "favoured and the headline readings)",
                        HEADER, others))
     blocks.append(("p", f"Coaxiality counts the boxes with |D0| > {numbers.threshold:g}/tau; the study gives no "
                         "threshold, so the dependence on it is drawn below (fig. 07) and listed in numbers.json "

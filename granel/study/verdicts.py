@@ -209,7 +209,9 @@ def _what_would_hold(inside: list[str], family: dict) -> str:
                                ("from", REFERENCES, lambda v: f"_{v}_"), ("estimator", ESTIMATORS, lambda v: f"_{v}")):
         held = [v for v in values if any(make(v) in k + "_" for k in keys)]
         if len(held) < len(values):
-            parts.append(f"{name} {' or '.join(str(v) for v in held)}")
+            said = ["raw" if name == "mu smoothed over" and v == 1 else f"{v}" for v in held]
+            parts.append(("mu " if name == "mu smoothed over" and said == ["raw"] else f"{name} ")
+                         + " or ".join(said))
     return "; ".join(parts) or "any reading"
 
 

@@ -45,6 +45,11 @@ def test_strain_and_rate_on_tracers():
     assert dev["phi_I0_given_E"]["high"] < -0.8
     assert dev["phi_E_given_I0"]["low"] < 0 < dev["phi_E_given_I0"]["high"] or abs(dev["phi_E_given_I0"]["value"]) < 0.1
     assert out["n_tracers"] == n
+    assert dev["rate_over_strain"]["low"] > 0.5  # the rate sets phi: the gap's interval far above 0
+    # the claim reversed (phi set by the strain, the rate noise) gives a gap below 0
+    phi_strain = 0.635 - 0.05 * e + rng.normal(0, 0.002, (n, m))
+    rev = strain_and_rate({"a": _histories(phi_strain, np.full((n, m), 0.4), e, i0)}, np.inf, n_boot=100)
+    assert rev["developed"]["rate_over_strain"]["high"] < 0
 
 
 def test_recompaction_low_mu_recompacts_more():

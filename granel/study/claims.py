@@ -141,6 +141,9 @@ def strain_and_rate(histories: dict, arrest_time: float, n_boot: int = 500) -> d
 
         out[name] = {"phi_E_given_I0": _interval(index, lambda idx: pooled(idx, "strain"), n_boot),
                      "phi_I0_given_E": _interval(index, lambda idx: pooled(idx, "rate"), n_boot, seed=1),
+                     # how much more phi follows the rate than the strain: |r(phi, I0 | E)| - |r(phi, E | I0)|
+                     "rate_over_strain": _interval(index, lambda idx: abs(pooled(idx, "rate")) -
+                                                   abs(pooled(idx, "strain")), n_boot, seed=2),
                      "n_samples": int(sum(len(s) for s in chosen))}
     return out
 

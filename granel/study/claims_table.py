@@ -182,11 +182,12 @@ def _lagrangian_claims_rows(numbers: Numbers) -> list[list[str]]:
                 parts.append(f"{words}: phi-|E| given |I0| {_e(r['phi_E_given_I0'], 2)}, phi-|I0| given |E| "
                              f"{_e(r['phi_I0_given_E'], 2)}")
         dev = sr.get("developed")
-        if dev and dev["phi_I0_given_E"].get("high") is not None and dev["phi_E_given_I0"].get("low") is not None:
-            rate, strain = dev["phi_I0_given_E"], dev["phi_E_given_I0"]
-            rate_sets = rate["high"] < 0 and abs(rate["value"]) > abs(strain["value"])
-            verdict = ("holds: past the strain, phi follows |I0| (negatively) more than |E|" if rate_sets else
-                       "fails: past the strain, |I0| does not set phi more than |E| does")
+        gap = (dev or {}).get("rate_over_strain") or {}
+        if gap.get("low") is not None:
+            verdict = ("holds: past the strain, phi follows |I0| more than |E| (the gap's interval above 0)"
+                       if gap["low"] > 0 and dev["phi_I0_given_E"]["value"] < 0 else
+                       "fails: past the strain, |E| sets phi at least as much as |I0|" if gap["high"] < 0 else
+                       f"cannot tell: |r(phi, I0 | E)| - |r(phi, E | I0)| = {_e(gap, 2)} holds 0")
         rows.append(["strain against rate: partial rank correlations of the tracers' phi",
                      "strain instrumental, rate sets the final phi", "; ".join(parts) or "n/a", "-", verdict,
                      f"{sr['n_tracers']} tracers of the flows pooled, samples before the arrest; Spearman partial "

@@ -95,6 +95,17 @@ def _incipient_yield(numbers: Numbers, steady: list[str]) -> list[str]:
                "cannot tell at this size (an interval too wide)" if any(d is None for d in decided) else
                "holds (mu's 5 % and 95 % lie within 0.1 of each other)" if not any(decided) else
                "fails in some flows, holds in others")
+    averaged = []  # the reading on 20-snapshot averages of mu (tensors first): does the verdict change?
+    for k in steady:
+        w = (flows[k].more.get("claims") or {}).get("mu_window20")
+        if w and w["q05"].get("value") is not None:
+            apart = w["q95"].get("low") is not None and w["q05"].get("high") is not None and \
+                w["q95"]["low"] - w["q05"]["high"] >= 0.1
+            averaged.append(f"{flows[k].label}: {'fails' if apart else 'cannot tell'}")
+            found.append(f"{flows[k].label}, 20-snapshot mu: 5 % {short_text(w['q05'])}, 95 % {short_text(w['q95'])}")
+    if steady:
+        verdict += (" (instantaneous mu; on 20-snapshot averages: " + "; ".join(averaged) + ")" if averaged else
+                    " (instantaneous mu; no flow's steady window holds two 20-snapshot windows)")
     return ["incipient yield (is mu constant inside the packing?)", verdict, "; ".join(found) or "n/a",
             "2.5d cells with phi > 0.5, steady flow; fails when the 95 % quantile's interval lies 0.1 or more "
             "above the 5 % quantile's, holds when both intervals lie within 0.1",

@@ -294,7 +294,10 @@ e.apply(console,a)};window.addEventListener('error',ev=>__errors.push('error: '+
 _PROBE_TAIL = """<script>window.addEventListener('load',()=>{const imgs=[...document.images];
 const r={images:imgs.length,loaded:imgs.filter(i=>i.complete&&i.naturalWidth>0).length,
 widths:imgs.map(i=>i.naturalWidth),errors:__errors,tables:document.querySelectorAll('table').length,
-title:document.title,height:document.body.scrollHeight};
+title:document.title,height:document.body.scrollHeight,details:document.querySelectorAll('details').length,
+open:document.querySelectorAll('details[open]').length,
+folded:[...document.querySelectorAll('details tr')].filter(t=>t.checkVisibility?!t.checkVisibility():t.offsetHeight===0).length,
+folded_total:document.querySelectorAll('details tr').length};
 const p=document.createElement('pre');p.id='probe';p.textContent=JSON.stringify(r);document.body.appendChild(p);});
 </script>"""
 
@@ -345,6 +348,9 @@ def test_report_html_renders_in_a_real_browser(reproduction, tmp_path):
     assert probe["errors"] == [], probe["errors"]
     assert "Uncaught" not in log, log[-2000:]
     assert probe["tables"] >= 3 and probe["title"].startswith("granel: reproduction")
+    # the readings beside the favoured ones fold away: a closed <details>, its rows not drawn
+    assert probe["details"] == 1 and probe["open"] == 0, probe
+    assert probe["folded"] == probe["folded_total"] > 100, probe
     shot = tmp_path / "report.png"
     subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}",
                     "--window-size=1280,2400", (out / "report.html").as_uri()], capture_output=True, timeout=120)

@@ -299,6 +299,7 @@ def test_each_stage_hashes_the_code_it_runs(tmp_path):
     assert code_sha256(MEASURE_CODE, root) != meas
 
 
+@pytest.mark.slow  # two whole `granel study` runs (2-3 minutes); the digests are tested without runs above
 def test_an_edited_figure_module_remakes_the_figures_and_reuses_the_measurement(tmp_path):
     """``granel study`` from a copy of the package, twice: after a figure module is edited the
     measurement and the tracers are reused and the analysis and figures remade (an edit to the

@@ -75,6 +75,7 @@ def test_cuda_kernels_in_the_simulator_agree_with_the_cpu():
     assert abs(cpu["ke"] - gpu["ke"]) <= 1e-12 * cpu["ke"]
 
 
+@pytest.mark.slow  # 3-6 minutes on the simulator (2 cores); the kernels' agreement with the CPU stays in CI
 def test_the_engine_conformance_collisions_pass_on_the_cuda_simulator():
     """The conformance suite's single-collision checks and FIRE's primitives, run on the native engine's CUDA
     device through the simulator (in a child pytest, where NUMBA_ENABLE_CUDASIM is set before numba.cuda is

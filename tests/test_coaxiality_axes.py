@@ -91,3 +91,24 @@ def test_each_reading_names_its_field_and_the_broken_reading_is_caught():
     fields = {p.field for p in CoaxialityPlane}
     assert len(fields) == 4 and fields <= set(out)
     assert abs(out[CoaxialityPlane.THREE_D.field] - out[CoaxialityPlane.COMPRESSIVE.field]) == pytest.approx(78.0, abs=1e-6)
+
+
+def test_readings_pooled_over_flows():
+    """Two flows with intervals pool to the value-weighted mean, the half-widths in quadrature with the
+    same weights; a flow without an interval is left out and named."""
+    from granel.study.readings import READINGS, pooled_readings
+
+    def rec(value, low, high, n):
+        return {"estimate": {"value": value, "low": low, "high": high, "level": 0.95, "block_length": 3,
+                             "n_independent": 10.0}, "n_values": n}
+
+    name = "instantaneous_3d_compressive"
+    flows = {"a": {"readings": {name: rec(10.0, 8.0, 12.0, 100)}},
+             "b": {"readings": {name: rec(20.0, 17.0, 23.0, 300)}},
+             "c": {"readings": {name: rec(50.0, None, None, 5)}}}
+    out = pooled_readings(flows)
+    e = out["readings"][name]["estimate"]
+    assert e["value"] == pytest.approx(0.25 * 10 + 0.75 * 20)
+    assert e["value"] - e["low"] == pytest.approx(np.hypot(0.25 * 2, 0.75 * 3))
+    assert out["readings"][name]["left_out"] == ["c"] and out["readings"][name]["flows"] == 2
+    assert set(out["readings"]) == set(READINGS) and out["readings"]["instantaneous_xz"] is None

@@ -276,18 +276,24 @@ def pooled_readings(coaxiality_by_flow: dict) -> dict:
     """Every reading pooled over the flows (``coaxiality_by_flow``: flow -> its :func:`coaxiality_of_flow`
     record), at the flows' threshold and at each of :data:`THRESHOLDS`: the mean angle over all the
     flows' values (each flow weighted by its number of values), with an interval combined from the
-    flows' independent intervals (each side's half-widths added in quadrature with the same weights).
-    None where no flow has the reading; no interval where a flow with values has none."""
+    flows' independent intervals (each side's half-widths added in quadrature with the same weights),
+    over the flows that have an interval (the others named in ``left_out``; all flows, without an
+    interval, where none has one). None where no flow has the reading."""
 
-    def pool(records: list[dict | None]) -> dict | None:
-        found = [r for r in records if r and r["estimate"]["value"] is not None and r["n_values"]]
-        if not found:
+    def pool(records: list[tuple[str, dict | None]]) -> dict | None:
+        found = [(k, r) for k, r in records if r and r["estimate"]["value"] is not None and r["n_values"]]
+        # a flow without an interval (too few independent samples) cannot lend the pool one: it is left
+        # out and named, so that the pooled interval rests on the flows that have theirs
+        with_interval = [(k, r) for k, r in found if r["estimate"]["low"] is not None and r["estimate"]["high"] is not None]
+        left_out = [k for k, r in found if (k, r) not in with_interval]
+        used = with_interval or found
+        if not used:
             return None
-        n = np.array([r["n_values"] for r in found], float)
+        n = np.array([r["n_values"] for _, r in used], float)
         w = n / n.sum()
-        e = [r["estimate"] for r in found]
+        e = [r["estimate"] for _, r in used]
         value = float(np.sum(w * [x["value"] for x in e]))
-        if any(x["low"] is None or x["high"] is None for x in e):
+        if not with_interval:
             low = high = None
         else:
             low = value - float(np.sqrt(np.sum((w * [x["value"] - x["low"] for x in e]) ** 2)))
@@ -295,14 +301,14 @@ def pooled_readings(coaxiality_by_flow: dict) -> dict:
         n_ind = [x.get("n_independent") for x in e]
         return {"estimate": {"value": value, "low": low, "high": high, "level": e[0]["level"], "block_length": None,
                              "n_independent": float(sum(n_ind)) if all(v is not None for v in n_ind) else None},
-                "n_values": int(n.sum()), "flows": len(found)}
+                "n_values": int(n.sum()), "flows": len(used), "left_out": left_out if with_interval else []}
 
-    flows = list(coaxiality_by_flow.values())
-    out = {"readings": {name: pool([(f.get("readings") or {}).get(name) for f in flows]) for name in READINGS},
-           "by_threshold": []}
+    flows = coaxiality_by_flow
+    out = {"readings": {name: pool([(k, (f.get("readings") or {}).get(name)) for k, f in flows.items()])
+                        for name in READINGS}, "by_threshold": []}
     for t in THRESHOLDS:
-        rows = [next((r for r in f.get("by_threshold", []) if r["threshold"] == t), {}) for f in flows]
+        rows = {k: next((r for r in f.get("by_threshold", []) if r["threshold"] == t), {}) for k, f in flows.items()}
         out["by_threshold"].append({"threshold": t, "readings": {
-            name: pool([(r.get("readings") or {}).get(name) for r in rows]) for name in READINGS}})
+            name: pool([(k, (r.get("readings") or {}).get(name)) for k, r in rows.items()]) for name in READINGS}})
     out["threshold_verdicts"] = threshold_verdicts(out["by_threshold"])
     return out

@@ -134,7 +134,9 @@ def _pooled_coaxiality_rows(numbers: Numbers, names) -> list[list[str]]:
                      verdict + (f" (the study's value inside the interval for |D0| > {', '.join(inside)}/tau)"
                                 if inside else " (at no |D0| threshold inside the interval)"),
                      f"5d boxes, |D0| > {numbers.threshold:g}/tau, {rec['flows']} flows, {rec['n_values']} box "
-                     "values; each flow weighted by its values, the flows' intervals combined as independent"])
+                     "values; each flow weighted by its values, the flows' intervals combined as independent"
+                     + (f"; left out, without an interval of their own: {', '.join(rec['left_out'])}"
+                        if rec.get("left_out") else "")])
     return rows
 
 

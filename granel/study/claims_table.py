@@ -142,13 +142,14 @@ def _claims_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
                      + ("incipient yield still fails (the 95 % lies 0.1 or more above the 5 %)" if fails else
                         "the averaged spread no longer decides (intervals within 0.1 or too wide)"),
                      f"2.5d cells with phi > 0.5, {where}; {w['n_windows']} {w['windows']} windows"])
-    by_w = claims.get("deforming_by_window") or []
-    said = [f"{r['window']}: {100 * r['fraction']:.0f} %" for r in by_w if r.get("fraction") is not None]
-    if said:
+    by_w = [r for r in claims.get("deforming_by_window") or [] if r.get("fraction") is not None]
+    if by_w:
+        said = "; ".join(f"{r['window']}: {100 * r['fraction']:.0f} %" for r in by_w)
+        w20 = next((r for r in by_w if r["window"] == 20), by_w[-1])  # the study's window, else the longest
         rows.append([f"boxes deforming (|D0| > {numbers.threshold:g}/tau) against the window length, {f.label}",
-                     "not given", "; ".join(said), "-",
-                     "-" if len(said) < 2 else (f"the windowed angle rests on {said[-1].split(': ')[1]} of the box "
-                                                f"values against {said[0].split(': ')[1]} instantaneous"),
+                     "not given", said, "-",
+                     "-" if len(by_w) < 2 else (f"over {w20['window']} snapshots {100 * w20['fraction']:.0f} % of the box "
+                                                f"values deform, against {100 * by_w[0]['fraction']:.0f} % instantaneous"),
                      f"5d boxes, {where}; windows of that many snapshots, a new one every quarter window"])
     return rows
 

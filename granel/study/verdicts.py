@@ -184,6 +184,17 @@ def _phi_I0_collapse(numbers: Numbers) -> list[str]:
                if failed else
                "cannot tell at this size (no interval, or one wider than the value)" if None in checks else
                "holds: intercept and slope agree with the study's line")
+    test = pooled.get("phi_I0_collapse") or {}
+    others = [(f"intercept fixed at {test['fixed_intercept']['phi0']:g}", test["fixed_intercept"]["slope"])] \
+        if test.get("fixed_intercept") else []
+    others += [(f"|I0| > {c}", v["slope"]) for c, v in (test.get("cutoffs") or {}).items() if c != "0"]
+    if test.get("binned"):
+        others.append((f"{test['binned']['bins']} bins", test["binned"]["slope"]))
+    if others:
+        inside = {True: "inside", False: "outside", None: "no interval"}
+        said = [f"{w} {short_text(e)} ({inside[study_value_inside(e, target)]})" for w, e in others]
+        verdict += (f" (pooled fit, every cell; the study's slope {target:.3g} in the other readings of the fit: "
+                    + "; ".join(said) + ")")
     return ["phi-|I0| collapse onto the study's line", verdict,
             f"intercept {short_text(a)} (study {intercept:g}); slope {short_text(b)} (reading's {target:.3g}); "
             f"gamma_dot: slope {short_text(pooled['phi_I0']['gamma_dot']['slope'])}",

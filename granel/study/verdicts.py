@@ -191,8 +191,8 @@ def _phi_I0_collapse(numbers: Numbers) -> list[str]:
     if test.get("binned"):
         others.append((f"{test['binned']['bins']} bins", test["binned"]["slope"]))
     if others:
-        inside = {True: "inside", False: "outside", None: "no interval"}
-        said = [f"{w} {short_text(e)} ({inside[study_value_inside(e, target)]})" for w, e in others]
+        inside = {True: " (inside)", False: " (outside)", None: ""}  # None: short_text says "no interval"
+        said = [f"{w} {short_text(e)}{inside[study_value_inside(e, target)]}" for w, e in others]
         verdict += (f" (pooled fit, every cell; the study's slope {target:.3g} in the other readings of the fit: "
                     + "; ".join(said) + ")")
     return ["phi-|I0| collapse onto the study's line", verdict,

@@ -106,8 +106,11 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None,
     for (label, value), style in zip((references or {}).items(), (":", "--", "-.")):
         mean_ax.axhline(value, color="k", ls=style, lw=1, label=label)
     mean_ax.set_xscale("log")
+    from matplotlib.ticker import NullFormatter
+
+    mean_ax.xaxis.set_minor_formatter(NullFormatter())  # the minor ticks' labels overlap on a short decade
     hist_ax.set_xlim(0, 90)
-    label_axes(hist_ax, f"angle between the principal directions of $T_0$ and $D_0$, {plane.where} (degree)",
+    label_axes(hist_ax, f"angle $T_0$-$D_0$, {plane.label} (degree)",
            "probability density (1/degree)", f"|D$_0$| > {thresholds[0]:g} /$\\tau$", legend=True)
     label_axes(mean_ax, "threshold on |D$_0$| (1/$\\tau$)", "mean angle (degree)",
            "dependence on the threshold" + (" (95 % intervals)" if intervals else ""), legend=True)

@@ -18,8 +18,8 @@ import numpy as np
 
 from .eigen import sym_eigh3, sym_eigvalsh3
 
-__all__ = ["derive", "mohr_coulomb_mu", "principal_direction", "axis_angle_deg", "in_plane_angle_deg",
-           "projected_angle_deg"]
+__all__ = ["derive", "mohr_coulomb_mu", "principal_direction", "principal_directions", "axis_angle_deg",
+           "in_plane_angle_deg", "projected_angle_deg"]
 
 
 def _sym(A):
@@ -45,24 +45,31 @@ def mohr_coulomb_mu(T):
         return np.where(s1 + s3 > 0, (s1 - s3) / (s1 + s3), np.nan)
 
 
-def principal_direction(A, which: str = "largest"):
-    """Unit eigenvector of the largest (``which="largest"``) or the smallest (``"smallest"``)
-    eigenvalue of sym(A), (..., 3).
+def principal_directions(A):
+    """Unit eigenvectors of the largest and of the smallest eigenvalue of sym(A), each (..., 3), from one
+    eigendecomposition.
 
     The sign is fixed so that the largest-magnitude component is positive.
     NaN where A is not finite or is zero.
     """
-    if which not in ("largest", "smallest"):
-        raise ValueError(f"which must be 'largest' or 'smallest', got {which!r}")
     A = np.asarray(A, dtype=np.float64)
-    out = np.full(A.shape[:-1], np.nan)
+    largest, smallest = np.full(A.shape[:-1], np.nan), np.full(A.shape[:-1], np.nan)
     ok = np.all(np.isfinite(A), axis=(-1, -2)) & (_frob(A) > 0)
     if np.any(ok):
         _, vecs = sym_eigh3(_sym(A[ok]))
-        e = vecs[..., :, 2 if which == "largest" else 0]
-        big = np.take_along_axis(e, np.argmax(np.abs(e), axis=-1)[..., None], axis=-1)
-        out[ok] = e * np.sign(big)
-    return out
+        for out, column in ((largest, 2), (smallest, 0)):
+            e = vecs[..., :, column]
+            big = np.take_along_axis(e, np.argmax(np.abs(e), axis=-1)[..., None], axis=-1)
+            out[ok] = e * np.sign(big)
+    return largest, smallest
+
+
+def principal_direction(A, which: str = "largest"):
+    """Unit eigenvector of the largest (``which="largest"``) or the smallest (``"smallest"``)
+    eigenvalue of sym(A), (..., 3) (:func:`principal_directions`)."""
+    if which not in ("largest", "smallest"):
+        raise ValueError(f"which must be 'largest' or 'smallest', got {which!r}")
+    return principal_directions(A)[0 if which == "largest" else 1]
 
 
 def axis_angle_deg(e1, e2):
@@ -133,10 +140,8 @@ def derive(T, L, diameter: float, rho_s: float) -> dict:
         sym_norm = _frob(Ts)
         T_asym = np.where(sym_norm > 0, _frob(0.5 * (T - np.swapaxes(T, -1, -2))) / np.where(sym_norm > 0, sym_norm, 1.0), np.nan)
     T0_for_dir = np.where(compressed[..., None, None], T0, np.nan)
-    T0_dir = principal_direction(T0_for_dir)
-    D0_dir = principal_direction(D0)
-    T0_dir_c = principal_direction(T0_for_dir, "smallest")
-    D0_dir_c = principal_direction(D0, "smallest")
+    T0_dir, T0_dir_c = principal_directions(T0_for_dir)
+    D0_dir, D0_dir_c = principal_directions(D0)
     angle = axis_angle_deg(T0_dir, D0_dir)
     angle_xz = in_plane_angle_deg(T0_for_dir, D0)
     return {

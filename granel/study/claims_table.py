@@ -8,7 +8,7 @@ from __future__ import annotations
 from .dilation import sampling_text
 from .numbers import Numbers
 from .published import STUDY
-from .reasons import SIZE_NOT_TESTED, fmt, get_path, interval_text, not_tested
+from .reasons import SIZE_NOT_TESTED, fmt, get_path, incipient_yield_fails, interval_text, not_tested, short_text
 from .table import table_rows
 
 __all__: list[str] = []
@@ -110,15 +110,6 @@ def _dilation_reading_rows(numbers: Numbers) -> list[list[str]]:
     return rows
 
 
-def _e(d: dict | None, digits: int = 3) -> str:
-    """A value [low, high] from a claims record."""
-    if not d or d.get("value") is None:
-        return "n/a"
-    if d.get("low") is None:
-        return f"{fmt(d['value'], digits)} (no interval)"
-    return f"{fmt(d['value'], digits)} [{fmt(d['low'], digits)}, {fmt(d['high'], digits)}]"
-
-
 @table_rows(per_flow=True)
 def _claims_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
     """Incipient yield on 20-snapshot mu, and how many boxes deform at each window length."""
@@ -133,8 +124,7 @@ def _claims_rows(numbers: Numbers, key: str, f, where: str) -> list[list[str]]:
             w["q05"]["value"] is not None else None
         inst_spread = (inst["q95"]["value"] - inst["q05"]["value"]) if inst.get("q95") and \
             inst["q95"].get("value") is not None else None
-        fails = w["q95"].get("low") is not None and w["q05"].get("high") is not None and \
-            w["q95"]["low"] - w["q05"]["high"] >= 0.1
+        fails = incipient_yield_fails(w["q05"], w["q95"])
         rows.append([f"mu's 5 % and 95 % on {w['window']}-snapshot averages (tensors first), {f.label}",
                      "spread blamed partly on noise in a ratio", f"5 % {interval_text(w['q05'])}; 95 % "
                      f"{interval_text(w['q95'])}", "-",
@@ -169,9 +159,9 @@ def _lagrangian_claims_rows(numbers: Numbers) -> list[list[str]]:
                    "fails: low-mu tracers do not recompact more" if diff.get("high") is not None and diff["high"] < 0
                    else "cannot tell (the difference's interval holds 0)")
         rows.append(["recompaction of dilated tracers at low mu (phi's rise after its minimum)", "\"slightly\"",
-                     "n/a" if not diff else f"low mu (< {fmt(rec['mu_split'])}): {_e(rec['low_mu'], 2)}; high mu: "
-                     f"{_e(rec['high_mu'], 2)}; difference {_e(diff, 2)}; recompacting by "
-                     f"{rec['recompacted']:g}+: {_e(rec['fraction_recompacting'], 2)}", "-", verdict,
+                     "n/a" if not diff else f"low mu (< {fmt(rec['mu_split'])}): {short_text(rec['low_mu'], 2)}; high mu: "
+                     f"{short_text(rec['high_mu'], 2)}; difference {short_text(diff, 2)}; recompacting by "
+                     f"{rec['recompacted']:g}+: {short_text(rec['fraction_recompacting'], 2)}", "-", verdict,
                      f"{rec['n_failing']} failing tracers (headline reading) of the flows pooled; mean 3-snapshot mu "
                      "after the minimum; intervals: bootstrap over tracers"])
     sr = lag.get("strain_and_rate")
@@ -180,15 +170,15 @@ def _lagrangian_claims_rows(numbers: Numbers) -> list[list[str]]:
         for name, words in (("all", "all samples"), ("developed", f"|E| > {sr['developed_strain']:g}")):
             r = sr.get(name)
             if r:
-                parts.append(f"{words}: phi-|E| given |I0| {_e(r['phi_E_given_I0'], 2)}, phi-|I0| given |E| "
-                             f"{_e(r['phi_I0_given_E'], 2)}")
+                parts.append(f"{words}: phi-|E| given |I0| {short_text(r['phi_E_given_I0'], 2)}, phi-|I0| given |E| "
+                             f"{short_text(r['phi_I0_given_E'], 2)}")
         dev = sr.get("developed")
         gap = (dev or {}).get("rate_over_strain") or {}
         if gap.get("low") is not None:
             verdict = ("holds: past the strain, phi follows |I0| more than |E| (the gap's interval above 0)"
                        if gap["low"] > 0 and dev["phi_I0_given_E"]["value"] < 0 else
                        "fails: past the strain, |E| sets phi at least as much as |I0|" if gap["high"] < 0 else
-                       f"cannot tell: |r(phi, I0 | E)| - |r(phi, E | I0)| = {_e(gap, 2)} holds 0")
+                       f"cannot tell: |r(phi, I0 | E)| - |r(phi, E | I0)| = {short_text(gap, 2)} holds 0")
         rows.append(["strain against rate: partial rank correlations of the tracers' phi",
                      "strain instrumental, rate sets the final phi", "; ".join(parts) or "n/a", "-", verdict,
                      f"{sr['n_tracers']} tracers of the flows pooled, samples before the arrest; Spearman partial "

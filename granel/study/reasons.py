@@ -37,6 +37,23 @@ def short_text(e: dict | None, digits=3) -> str:
     return f"{fmt(e['value'], digits)} [{fmt(e['low'], digits)}, {fmt(e['high'], digits)}]"
 
 
+#: mu's 95 % and 5 % quantiles this far apart (or closer) decide incipient yield (fails, holds)
+YIELD_SPREAD = 0.1
+
+
+def incipient_yield_fails(q05: dict, q95: dict) -> bool | None:
+    """Incipient yield's rule on mu's quantiles (estimate dicts): True (fails) when the 95 % quantile's
+    interval lies :data:`YIELD_SPREAD` or more above the 5 % quantile's, False (holds) when both
+    intervals lie within it, None (cannot tell) otherwise or without intervals."""
+    if q05.get("high") is None or q95.get("low") is None:
+        return None
+    if q95["low"] - q05["high"] >= YIELD_SPREAD:
+        return True
+    if q95["high"] - q05["low"] < YIELD_SPREAD:
+        return False
+    return None
+
+
 def study_value_inside(e: dict | None, value: float) -> bool | None:
     if not e or e.get("value") is None or e.get("low") is None or e.get("high") is None:
         return None

@@ -8,8 +8,8 @@ from .numbers import Numbers
 from .collapse_test import shared_line_verdict
 from .dilation import sampling_text
 from .published import STUDY
-from .reasons import (describe_reading, favoured_reading, fmt, get_path, is_wide, readings_of, short_text,
-                      study_coaxiality, study_value_inside)
+from .reasons import (describe_reading, favoured_reading, fmt, get_path, incipient_yield_fails, is_wide, readings_of,
+                      short_text, study_coaxiality, study_value_inside)
 from . import study_table  # the study's rows register first: TABLE is in the order printed
 from . import claims_table
 from . import fluidity_table
@@ -82,14 +82,7 @@ def _incipient_yield(numbers: Numbers, steady: list[str]) -> list[str]:
         mu = flows[k].mu_inside
         q05, q95 = mu["q05"], mu["q95"]
         found.append(f"{flows[k].label}: 5 % {short_text(q05)}, 95 % {short_text(q95)}")
-        if q05.get("high") is None or q95.get("low") is None:
-            decided.append(None)
-        elif q95["low"] - q05["high"] >= 0.1:
-            decided.append(True)  # fails
-        elif q95["high"] - q05["low"] < 0.1:
-            decided.append(False)  # holds
-        else:
-            decided.append(None)
+        decided.append(incipient_yield_fails(q05, q95))
     verdict = (_no_steady_flow(numbers) if not decided else
                "fails (mu is not constant), as in the study" if all(d is True for d in decided) else
                "cannot tell at this size (an interval too wide)" if any(d is None for d in decided) else
@@ -99,9 +92,8 @@ def _incipient_yield(numbers: Numbers, steady: list[str]) -> list[str]:
     for k in steady:
         w = (flows[k].more.get("claims") or {}).get("mu_window20")
         if w and w["q05"].get("value") is not None:
-            apart = w["q95"].get("low") is not None and w["q05"].get("high") is not None and \
-                w["q95"]["low"] - w["q05"]["high"] >= 0.1
-            averaged.append(f"{flows[k].label}: {'fails' if apart else 'cannot tell'}")
+            said = {True: "fails", False: "holds", None: "cannot tell"}[incipient_yield_fails(w["q05"], w["q95"])]
+            averaged.append(f"{flows[k].label}: {said}")
             found.append(f"{flows[k].label}, 20-snapshot mu: 5 % {short_text(w['q05'])}, 95 % {short_text(w['q95'])}")
     if steady:
         verdict += (" (instantaneous mu; on 20-snapshot averages: " + "; ".join(averaged) + ")" if averaged else

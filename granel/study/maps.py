@@ -206,7 +206,7 @@ def principal_figure(states: dict, threshold: float, path, network=None, title: 
     from matplotlib.lines import Line2D
 
     plane = CoaxialityPlane.of(plane)
-    compressive = plane in (CoaxialityPlane.COMPRESSIVE, CoaxialityPlane.PROJECTED)
+    compressive = drawing_of(plane) == "compressive"
     if not states:
         raise NothingToDraw("principal_figure", "no state to draw")
     n = len(states) + (network is not None)

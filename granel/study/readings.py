@@ -252,12 +252,10 @@ def coaxiality_of_flow(boxes: xr.Dataset, plan, series: Windows) -> dict:
             by_window.append({"window": w, "mean": None, "mean_xz": None, "means": {str(p): None for p in CoaxialityPlane},
                               "n_windows": 0})
             continue
-        stats, stats_xz = coaxiality(avg, threshold), coaxiality(avg, threshold, plane=XZ)
-        means = {str(p): finite_or_none(coaxiality(avg, threshold, plane=p).mean) if p.field in avg else None
-                 for p in CoaxialityPlane}
-        by_window.append({"window": w, "mean": finite_or_none(stats.mean), "mean_xz": finite_or_none(stats_xz.mean),
-                          "means": means,
-                          "n_windows": int(avg.sizes["time"]), "n_elements": stats.n_elements})
+        stats = {p: coaxiality(avg, threshold, plane=p) for p in CoaxialityPlane if p.field in avg}
+        means = {str(p): finite_or_none(stats[p].mean) if p in stats else None for p in CoaxialityPlane}
+        by_window.append({"window": w, "mean": means[str(THREE_D)], "mean_xz": means[str(XZ)], "means": means,
+                          "n_windows": int(avg.sizes["time"]), "n_elements": stats[THREE_D].n_elements})
     res["by_window"] = by_window
     res["by_threshold"] = []
     for t in THRESHOLDS:
@@ -285,7 +283,7 @@ def pooled_readings(coaxiality_by_flow: dict) -> dict:
         # a flow without an interval (too few independent samples) cannot lend the pool one: it is left
         # out and named, so that the pooled interval rests on the flows that have theirs
         with_interval = [(k, r) for k, r in found if r["estimate"]["low"] is not None and r["estimate"]["high"] is not None]
-        left_out = [k for k, r in found if (k, r) not in with_interval]
+        left_out = [k for k, _ in found if k not in dict(with_interval)]
         used = with_interval or found
         if not used:
             return None

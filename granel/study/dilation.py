@@ -350,19 +350,15 @@ def lagrangian(tracers: dict, arrest_time: float) -> dict:
         t = history.time.values
         before = t < arrest_time - 1e-9
         sampling[key] = tracer_sampling(history.x.values[:, before], history.z.values[:, before], t[before])
-        smooth = lambda name: history[name].rolling(time=3, center=True, min_periods=1).mean().values[:, before]  # noqa: E731
-        phi, mu = smooth("phi"), smooth("mu")  # 3-snapshot running means: a fluctuation is not a fall
-        flow_peaks = []
-        for e in range(phi.shape[0]):
-            ok = np.isfinite(phi[e])
-            if ok.sum() < 3 or not np.isfinite(phi[e, 0]):
-                continue
-            fallen = np.flatnonzero(ok & (phi[e] < phi[e, 0] - DILATION_DROP))
-            if fallen.size == 0 or fallen[0] < 1:
-                continue
-            before_fall = mu[e, : fallen[0] + 1]
-            if np.isfinite(before_fall).any():
-                flow_peaks.append(float(np.nanmax(before_fall)))
+        # 3-snapshot running means (a fluctuation is not a fall), over the whole history, then cut at the arrest
+        smooth = lambda name: running_mean(history[name].values, PHI_SMOOTHING)[:, before]  # noqa: E731
+        phi, mu = smooth("phi"), smooth("mu")
+        # the headline reading of the family: a fall of DILATION_DROP from the start, the largest mu before it;
+        # a tracer needs 3 samples and a first one in the material
+        fall = failure_index(phi, DILATION_DROP, "start")
+        fall = np.where((np.isfinite(phi).sum(axis=1) >= 3) & np.isfinite(phi[:, 0]), fall, -1)
+        crit = critical_mu(t[before], phi, mu, fall, "max_before")
+        flow_peaks = [float(v) for v in crit[np.isfinite(crit)]]
         per_flow[key] = {"failing": len(flow_peaks), "tracers": int(phi.shape[0]),
                          "median_dilation_mu": finite_or_none(np.median(flow_peaks)) if flow_peaks else None}
         peaks += flow_peaks

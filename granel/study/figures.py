@@ -109,6 +109,7 @@ def coaxiality_figure(fields: dict, thresholds, path, title: str | None = None,
     from matplotlib.ticker import NullFormatter
 
     mean_ax.xaxis.set_minor_formatter(NullFormatter())  # the minor ticks' labels overlap on a short decade
+    mean_ax.set_xticks(list(thresholds), [f"{t:g}" for t in thresholds])  # the thresholds themselves, labelled
     hist_ax.set_xlim(0, 90)
     label_axes(hist_ax, f"angle $T_0$-$D_0$, {plane.label} (degree)",
            "probability density (1/degree)", f"|D$_0$| > {thresholds[0]:g} /$\\tau$", legend=True)

@@ -12,11 +12,15 @@ __all__ = ["bulk_packing_fraction"]
 
 
 def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margin=5.0,
-                          container=None) -> tuple[float, float]:
+                          container=None, max_height: float | None = None) -> tuple[float, float]:
     """Mean phi over the cells at least ``margin_cells`` from the side walls and the base and ``top_margin`` (d)
     below the free surface; with a ``container`` (:class:`granel.model.container.Container`) that has
     inclined walls, also leaving out every cell they cut or hold (a hopper's wedge: such a cell's phi
     against its whole volume would count the wall's solid as empty space).
+
+    ``max_height`` (d), where given, caps the surface the top margin is counted from: a region that does
+    not rise with particles still landing on a settling packing (their tops lift the 99th percentile, and
+    the loose cells under them then enter the mean).
 
     Returns (bulk phi, packing height in d), the height being the 99th
     percentile of the particles' tops; (nan, 0) for an empty frame.
@@ -27,7 +31,8 @@ def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margi
     grid = CellGrid.for_box(frame.box, cell)
     ds = measure(frame, grid)
     z = ds.z.values
-    keep_z = (z - grid.cell[2] / 2 >= margin_cells * grid.cell[2]) & (z + grid.cell[2] / 2 <= height - top_margin)
+    surface = height if max_height is None else min(height, max_height)
+    keep_z = (z - grid.cell[2] / 2 >= margin_cells * grid.cell[2]) & (z + grid.cell[2] / 2 <= surface - top_margin)
     phi = ds.phi
     if getattr(container, "walls", ()):
         whole = grid.volume_in_box(frame.box)

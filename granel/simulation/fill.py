@@ -227,7 +227,7 @@ class Filling:
             force = self.rms_force() if fire is not None else math.nan
             # the packing fraction counts once the gas has landed: during the landing the bed is compressed by
             # the impacts (the paper tall silo read 0.639 at 21 tau, with 4.5 m g d per particle still falling)
-            phi = self.bulk_phi_now() if phi_target > 0 and ke < LANDED_KE else math.nan
+            phi = self.bulk_phi_now(phi_target) if phi_target > 0 and ke < LANDED_KE else math.nan
             bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d"
                            + (f", rms force {force:.2f} m g" if math.isfinite(force) else "")
                            + (f", bulk phi {phi:.4f}" if math.isfinite(phi) else ""))
@@ -254,9 +254,12 @@ class Filling:
         _, _, f2 = self.engine.velocity_force_sums()
         return math.sqrt(f2 / n) / self.s.material.mass
 
-    def bulk_phi_now(self) -> float:
+    def bulk_phi_now(self, phi_target: float = 0.0) -> float:
         """The bulk packing fraction of the particles as they are (:func:`bulk_packing_fraction`), computed
-        alike on every MPI rank from :meth:`Engine.positions`, in the box the container is built in."""
+        alike on every MPI rank from :meth:`Engine.positions`, in the box the container is built in. With a
+        ``phi_target`` the region's top is held at or below the packing's height at that target
+        (:meth:`height_at_phi`), so particles still landing do not move it: on the paper tall silo a reading
+        that followed the surface jumped 0.005 in 0.1 tau as the last particles landed (docs/reproduce.md)."""
         x = self.engine.positions()
         n, g = len(x), self.s.geometry
         if n == 0:
@@ -266,7 +269,17 @@ class Filling:
                   (False, True, False))
         zeros = np.zeros_like(x)
         frame = Frame(0.0, np.arange(n), x, zeros, zeros, np.full(n, r), np.ones(n), box)
-        return bulk_packing_fraction(frame, container=self.container.container())[0]
+        return bulk_packing_fraction(frame, container=self.container.container(),
+                                     max_height=self.height_at_phi(n, phi_target))[0]
+
+    def height_at_phi(self, n: int, phi: float) -> float | None:
+        """The height (d) n particles would fill at packing fraction phi between the side walls, above a
+        hopper's inclined walls (whose interior they fill first); None without a target (phi 0)."""
+        if phi <= 0:
+            return None
+        g = self.s.geometry
+        volume = n * (math.pi / 6.0) * self.s.material.diameter ** 3 / phi
+        return self.container.open_above + max(0.0, volume - g.wedge_volume()) / (g.width * g.depth)
 
     def coarse_timestep(self):
         """The fill's time step (tau): :meth:`granel.model.scenario.Scenario.fill_timestep`."""

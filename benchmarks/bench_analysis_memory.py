@@ -162,26 +162,20 @@ def main(argv=None):
     print(f"  {int(fields['mask'].sum())} elements inside the packing; rows {series.nbytes / 2**20:.0f} MiB", flush=True)
     part("test 1: the collapse", lambda: study.collapse(fields, 1.0))
     d, rho_s = 1.0, float(cells.attrs["rho_s"])
-    memo: dict = {}
-    stat = study._statistics(shape, d, rho_s, fields["dx"], fields["dz"], memo) \
-        if hasattr(study, "_statistics") else None
     readings = [(m, "zero-gradient") for m in FIT_METHODS] + [("solution", b) for b in BOUNDARY_READINGS
                                                                  if b != "zero-gradient"]
     faces = {kind for *_, kind in material_faces(fields["mask"], fields["g"])}
     record = {}
-    if stat is None:  # the code before the fix: the whole of fluidity_of_flow, as the analysis calls it
-        record = part(f"fluidity_of_flow ({n_boot} resamples)", lambda: study.fluidity_of_flow(cells, n_boot=n_boot))
-    else:
-        for method, boundary in readings:
-            if boundary == "outflow" and "opening" not in faces:
-                continue
-            entry = part(f"fit + bootstrap: {method}, {boundary}",
-                         lambda: study._fit_entry(fields, series, method, boundary, d, rho_s, stat, n_boot))
-            memo.clear()
-            record[f"{method}/{boundary}"] = entry
-        if args.whole:
-            part(f"fluidity_of_flow, whole ({n_boot} resamples)",
-                 lambda: study.fluidity_of_flow(cells, n_boot=n_boot))
+    prepared = part("rows for weighted means (_Rows)", lambda: study._Rows(series, shape))
+    for method, boundary in readings:
+        if boundary == "outflow" and "opening" not in faces:
+            continue
+        entry = part(f"fit + bootstrap: {method}, {boundary}",
+                     lambda: study._fit_entry(fields, series, prepared, method, boundary, d, rho_s, n_boot))
+        record[f"{method}/{boundary}"] = entry
+    if args.whole:
+        part(f"fluidity_of_flow, whole ({n_boot} resamples)",
+             lambda: study.fluidity_of_flow(cells, n_boot=n_boot))
     part("cross prediction and pooled collapse",
          lambda: (study.cross_prediction({"a": (cells, record.get("solution/zero-gradient", record)),
                                           "b": (cells, record.get("solution/zero-gradient", record))}),

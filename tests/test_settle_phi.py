@@ -102,3 +102,35 @@ def test_near_the_target_the_packing_fraction_is_read_every_tenth_of_a_tau():
     far = dense_phi + 2 * PHI_NEAR
     t, settled = _settle([(0.05, DENSE), (0.05, DENSE), (0.05, DENSE), (1e-6, DENSE)], settle_phi=far)
     assert settled and t == pytest.approx(4 * SETTLE_CHUNK)
+
+
+def test_particles_still_landing_do_not_lift_the_region_the_target_is_read_on():
+    """A settled bed under a loose layer of particles still falling onto it: read with the top of its
+    region following the particles' tops, the loose cells enter the mean and the target is missed; held
+    at the height the particles fill at the target (Filling.height_at_phi), the reading is the bed's.
+    (On the paper tall silo a reading that followed the tops jumped 0.005 in 0.1 tau as the last
+    particles landed, and friction came back at 0.638 for a target of 0.635: docs/reproduce.md.)"""
+    s = preset("tall-silo", "demo").replace(protocol__fill="rain")
+    bed = _lattice(0.9, height=20.0)
+    above = _lattice(1.6, height=20.0) + np.array([0.0, 0.0, 21.0])  # a gas at phi 0.13, 21-41 d
+    landing = np.concatenate([bed, above])
+    probe = _Driver(s, ScriptedEngine([(0.05, bed)]), False, {})
+    probe.engine.advance(1)
+    bed_phi = probe.bulk_phi_now()
+    target = bed_phi - 0.005
+    probe = _Driver(s, ScriptedEngine([(0.05, landing)]), False, {})
+    probe.engine.advance(1)
+    followed, held = probe.bulk_phi_now(), probe.bulk_phi_now(target)
+    assert followed < bed_phi - 0.1, "the region that follows the tops takes in the loose cells"
+    assert probe.height_at_phi(len(landing), target) < 41.0
+    assert held == pytest.approx(bed_phi, abs=0.02), "held at the target's height, the region is (nearly) the bed"
+    t, settled = _settle([(0.05, landing), (1e-3, landing)], settle_phi=target)
+    assert settled and t == pytest.approx(0.5), "the target is met at the first landed reading"
+
+
+def test_the_height_at_the_target_is_the_volume_over_the_cross_section():
+    s = preset("tall-silo", "demo")
+    probe = _Driver(s, ScriptedEngine([(0.05, DENSE)]), False, {})
+    g = s.geometry
+    assert probe.height_at_phi(2000, 0.635) == pytest.approx(2000 * (np.pi / 6) / (0.635 * g.width * g.depth))
+    assert probe.height_at_phi(2000, 0.0) is None

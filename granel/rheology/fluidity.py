@@ -25,8 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from .banded import band_cholesky_solve
 
-__all__ = ["local_fluidity", "laplacian_matrix", "laplacian_operator", "laplacian", "material_faces", "solve_fluidity",
+__all__ = ["BandedLaplacian", "local_fluidity", "laplacian_matrix", "laplacian_operator", "laplacian", "material_faces",
+           "solve_fluidity",
            "nonlocal_residual", "fit_nonlocal", "NonlocalFit", "FIT_METHODS", "FIT_BOUNDS", "BOUNDARY_READINGS",
            "FACE_KINDS"]
 
@@ -159,6 +161,48 @@ def laplacian(g: np.ndarray, mask: np.ndarray, dx: float, dz: float, boundary: s
     return out
 
 
+class BandedLaplacian:
+    """A symmetric Laplacian (:func:`laplacian_operator`'s M) held as the upper band of its matrix with the
+    unknowns in reverse Cuthill-McKee order, so that the model's system |mu - mu_s| - A^2 d^2 M, symmetric
+    positive definite, is solved by a banded Cholesky factorisation (:meth:`solve`): about a tenth of a
+    sparse LU's time on the paper tall silo's 900 elements (bandwidth 21 against the 45 of the elements'
+    (x, z) order), where a fit solves hundreds of times (benchmarks/bench_analysis_memory.py)."""
+
+    def __init__(self, matrix):
+        from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+        matrix = matrix.tocsr()
+        self.order = np.asarray(reverse_cuthill_mckee(matrix, symmetric_mode=True), np.int64)
+        coo = matrix[self.order][:, self.order].tocoo()
+        upper = coo.col >= coo.row
+        self.bandwidth = int((coo.col - coo.row)[upper].max(initial=0))
+        self.n = matrix.shape[0]
+        self.band = np.zeros((self.bandwidth + 1, self.n))
+        self.band[self.bandwidth + coo.row[upper] - coo.col[upper], coo.col[upper]] = coo.data[upper]
+        self.matrix = matrix
+
+    @staticmethod
+    def symmetric(matrix, rtol: float = 1e-12) -> bool:
+        """Whether ``matrix`` (sparse) is symmetric to ``rtol`` of its largest entry."""
+        diff = abs(matrix - matrix.T)
+        return diff.nnz == 0 or float(diff.max()) <= rtol * float(abs(matrix).max())
+
+    def solve(self, diagonal: np.ndarray, a2: float, rhs: np.ndarray) -> np.ndarray:
+        """x of (diag(``diagonal``) - a2 M) x = ``rhs``: Cholesky on the band
+        (:func:`granel.rheology.banded.band_cholesky_solve`); a sparse LU where the system is not positive
+        definite (no element off the yield, |mu - mu_s| = 0 everywhere)."""
+        system = -a2 * self.band
+        system[-1] += diagonal[self.order]
+        solved = band_cholesky_solve(np.ascontiguousarray(system.T), np.ascontiguousarray(rhs[self.order], float))
+        if solved.size == 0:
+            from scipy import sparse
+            from scipy.sparse.linalg import spsolve
+            return spsolve((sparse.diags(diagonal) - a2 * self.matrix).tocsc(), rhs)
+        x = np.empty(self.n)
+        x[self.order] = solved
+        return x
+
+
 def solve_fluidity(mu, p, mask, dx: float, dz: float, A: float, mu_s: float, b: float, d: float = 1.0,
                    rho_s: float = 6.0 / np.pi, boundary: str = "zero-gradient", g_beyond=None,
                    operator=None) -> np.ndarray:
@@ -166,8 +210,8 @@ def solve_fluidity(mu, p, mask, dx: float, dz: float, A: float, mu_s: float, b: 
     |mu - mu_s| g - A^2 d^2 lap(g) = |mu - mu_s| g_loc(mu, p), with the ``boundary`` reading at the
     material's faces (:func:`laplacian_operator`; default a zero normal gradient). (nx, nz) arrays in; g
     (1/tau) out, NaN outside ``mask``. ``operator``: :func:`laplacian_operator`'s (M, c) for this mask and
-    boundary, where already made (a fit solves many times on one mask); M may be a dense array, solved
-    densely (faster below a few hundred elements, :data:`DENSE_BELOW`)."""
+    boundary, where already made (a fit solves many times on one mask); M may be a
+    :class:`BandedLaplacian` (a fit's: solved by banded Cholesky) or a dense array (solved densely)."""
     from scipy import sparse
     from scipy.sparse.linalg import spsolve
 
@@ -179,12 +223,15 @@ def solve_fluidity(mu, p, mask, dx: float, dz: float, A: float, mu_s: float, b: 
     lap, const = operator if operator is not None else laplacian_operator(mask, dx, dz, boundary, g_beyond)
     a2 = A * A * d * d
     g = np.full(mask.shape, np.nan)
-    if isinstance(lap, np.ndarray):
+    rhs = dmu * g_loc + a2 * const
+    if isinstance(lap, BandedLaplacian):
+        g[mask] = lap.solve(dmu, a2, rhs)
+    elif isinstance(lap, np.ndarray):
         system = -a2 * lap
         system[np.diag_indices_from(system)] += dmu
-        g[mask] = np.linalg.solve(system, dmu * g_loc + a2 * const)
+        g[mask] = np.linalg.solve(system, rhs)
     else:
-        g[mask] = spsolve((sparse.diags(dmu) - a2 * lap).tocsc(), dmu * g_loc + a2 * const)
+        g[mask] = spsolve((sparse.diags(dmu) - a2 * lap).tocsc(), rhs)
     return g
 
 
@@ -197,8 +244,6 @@ def nonlocal_residual(g, mu, p, mask, dx, dz, A, mu_s, b, d=1.0, rho_s=6.0 / np.
     return dmu * (np.asarray(g, float) - g_loc) - (A * A * d * d) * laplacian(g, mask, dx, dz, boundary, g_beyond)
 
 
-#: a fit solves the model densely on fewer masked elements than this (a sparse solve's overhead dominates there)
-DENSE_BELOW = 250
 #: the two ways of fitting the model to a measured g (docs/fluidity.md): the equation's residual with the
 #: measured g's Laplacian, or the model's solution against the measured g
 FIT_METHODS = ("equation", "solution")
@@ -253,8 +298,8 @@ def fit_nonlocal(g, mu, p, mask, dx: float, dz: float, d: float = 1.0, rho_s: fl
     operator = laplacian_operator(mask, dx, dz, boundary, beyond)
     lap_g = np.full(g.shape, np.nan)
     lap_g[mask] = operator[0] @ g[mask] + operator[1]
-    if mask.sum() < DENSE_BELOW:
-        operator = (operator[0].toarray(), operator[1])
+    if BandedLaplacian.symmetric(operator[0]):  # every reading's M is (tests/test_fluidity.py)
+        operator = (BandedLaplacian(operator[0]), operator[1])
     if method == "equation":
         fit = fit & np.isfinite(lap_g)
     if fit.sum() < 4:

@@ -22,6 +22,7 @@ __all__ = [
     "Estimate",
     "integrated_autocorrelation_time",
     "block_bootstrap",
+    "block_bootstrap_weighted",
     "fit_line",
     "lode_parameter",
     "tensor_angle",
@@ -97,43 +98,74 @@ def block_bootstrap(series, statistic: Callable[[np.ndarray], float] = np.mean, 
     fewer frames than two blocks carry a finite value, or where more than :data:`EMPTY_RESAMPLES` of the
     resamples drew none of them; ``n_independent`` counts only the frames with a finite value.
     """
-    from scipy import stats
-
     data = np.asarray(series, dtype=np.float64)
-    if data.ndim == 0 or data.shape[0] < 2:
-        raise InputError("block_bootstrap: expected a series of at least 2 frames")
-    if not 0.0 < level < 1.0:
-        raise InputError(f"block_bootstrap: level must be in (0, 1), got {level}")
+    plan = _BlockPlan(data, n_boot, level, block_length, seed)
+    drawn = np.array([statistic(data[rows]) for rows in plan.index], dtype=np.float64)
+    return plan.estimate(float(statistic(data)), drawn)
+
+
+def block_bootstrap_weighted(series, statistic: Callable[[np.ndarray], np.ndarray], *, n_boot: int = 2000,
+                             level: float = 0.95, block_length: int | None = None, seed: int = 0) -> list[Estimate]:
+    """:func:`block_bootstrap` of several statistics at once, each resample given as frame weights.
+
+    ``statistic`` maps the (n_frames,) weights of a resample (how many times it drew each frame; all ones
+    for the series itself) to an array of k numbers; returns their k :class:`Estimate`. The resamples,
+    blocks and intervals are :func:`block_bootstrap`'s with the same arguments, so a statistic that is a
+    weighted mean of the rows gives its intervals (to round-off). For a statistic of a mean over frames
+    this spares each resample's copy of the rows, and a costly statistic (a model fit) is computed once
+    per resample for all its numbers."""
+    data = np.asarray(series, dtype=np.float64)
+    plan = _BlockPlan(data, n_boot, level, block_length, seed)
     n = data.shape[0]
-    if data.ndim > 1:
-        with np.errstate(invalid="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # a frame with no selected cell: NaN, dropped below
-            row_means = np.nanmean(data.reshape(n, -1), axis=1)
-    else:
-        row_means = data
-    finite = row_means[np.isfinite(row_means)]
-    tau = integrated_autocorrelation_time(finite) if finite.size >= 4 else 0.5
-    if block_length is None:
-        block_length = int(math.ceil(6.0 * tau)) + 1
-    block_length = int(min(max(1, block_length), n))
-    rng = np.random.default_rng(seed)
-    n_blocks = int(math.ceil(n / block_length))
-    starts = rng.integers(0, n, size=(n_boot, n_blocks))
-    index = ((starts[:, :, None] + np.arange(block_length)[None, None, :]) % n).reshape(n_boot, -1)[:, :n]
-    drawn = np.array([statistic(data[rows]) for rows in index], dtype=np.float64)
-    values = drawn[np.isfinite(drawn)]
-    value = float(statistic(data))
-    # the frames that carry a finite value are what the interval rests on (a frame with none adds nothing)
-    n_finite = int(np.isfinite(row_means).sum())
-    independent = n_finite / (2.0 * tau)
-    # no honest interval: one block is the whole (circular) series; fewer frames with data than two blocks;
-    # or resamples that miss the data (a NaN statistic) are more than EMPTY_RESAMPLES of them, so the
-    # others would be a selection (1 frame of 40 with data gave [v, v] before)
-    if (values.size < 2 or n_blocks < 2 or n_finite < 2 * block_length
-            or values.size < (1.0 - EMPTY_RESAMPLES) * drawn.size):
-        return Estimate(value, math.nan, math.nan, level, block_length, independent)
-    half = float(stats.t.ppf(0.5 + level / 2, max(n_blocks - 1, 1))) * float(np.std(values, ddof=1))
-    return Estimate(value, value - half, value + half, level, block_length, independent)
+    value = np.atleast_1d(np.asarray(statistic(np.ones(n)), dtype=np.float64))
+    drawn = np.array([np.atleast_1d(statistic(np.bincount(rows, minlength=n).astype(np.float64)))
+                      for rows in plan.index], dtype=np.float64).reshape(len(plan.index), value.size)
+    return [plan.estimate(float(v), drawn[:, k]) for k, v in enumerate(value)]
+
+
+class _BlockPlan:
+    """The resamples of a circular block bootstrap of ``data``'s rows (``index``: (n_boot, n_frames) frame
+    indices) and the interval they give (:meth:`estimate`); see :func:`block_bootstrap`."""
+
+    def __init__(self, data: np.ndarray, n_boot: int, level: float, block_length: int | None, seed: int):
+        if data.ndim == 0 or data.shape[0] < 2:
+            raise InputError("block_bootstrap: expected a series of at least 2 frames")
+        if not 0.0 < level < 1.0:
+            raise InputError(f"block_bootstrap: level must be in (0, 1), got {level}")
+        n = data.shape[0]
+        if data.ndim > 1:
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a frame with no selected cell: NaN, dropped below
+                row_means = np.nanmean(data.reshape(n, -1), axis=1)
+        else:
+            row_means = data
+        finite = row_means[np.isfinite(row_means)]
+        self.tau = integrated_autocorrelation_time(finite) if finite.size >= 4 else 0.5
+        if block_length is None:
+            block_length = int(math.ceil(6.0 * self.tau)) + 1
+        self.block_length = int(min(max(1, block_length), n))
+        rng = np.random.default_rng(seed)
+        self.n_blocks = int(math.ceil(n / self.block_length))
+        starts = rng.integers(0, n, size=(n_boot, self.n_blocks))
+        self.index = ((starts[:, :, None] + np.arange(self.block_length)[None, None, :]) % n).reshape(n_boot, -1)[:, :n]
+        self.level = level
+        # the frames that carry a finite value are what the interval rests on (a frame with none adds nothing)
+        self.n_finite = int(np.isfinite(row_means).sum())
+
+    def estimate(self, value: float, drawn: np.ndarray) -> Estimate:
+        """The interval of ``value`` from the resamples' statistics ``drawn`` (n_boot,)."""
+        from scipy import stats
+
+        values = drawn[np.isfinite(drawn)]
+        independent = self.n_finite / (2.0 * self.tau)
+        # no honest interval: one block is the whole (circular) series; fewer frames with data than two blocks;
+        # or resamples that miss the data (a NaN statistic) are more than EMPTY_RESAMPLES of them, so the
+        # others would be a selection (1 frame of 40 with data gave [v, v] before)
+        if (values.size < 2 or self.n_blocks < 2 or self.n_finite < 2 * self.block_length
+                or values.size < (1.0 - EMPTY_RESAMPLES) * drawn.size):
+            return Estimate(value, math.nan, math.nan, self.level, self.block_length, independent)
+        half = float(stats.t.ppf(0.5 + self.level / 2, max(self.n_blocks - 1, 1))) * float(np.std(values, ddof=1))
+        return Estimate(value, value - half, value + half, self.level, self.block_length, independent)
 
 
 def fit_line(x, y) -> tuple[float, float]:

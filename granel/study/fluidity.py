@@ -25,7 +25,6 @@ Intervals: block bootstrap over the steady window's frames, each resample averag
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 import warnings
@@ -37,7 +36,7 @@ from ..errors import InputError
 from ..measurement.principal import derive
 from ..rheology.fluidity import (BOUNDARY_READINGS, FIT_BOUNDS, FIT_METHODS, fit_nonlocal, local_fluidity,
                                  material_faces, solve_fluidity)
-from ..statistics.intervals import block_bootstrap
+from ..statistics.intervals import block_bootstrap_weighted
 from .postulates import INSIDE_PHI
 from .records import estimate_dict, finite_or_none
 
@@ -126,18 +125,48 @@ def check_memory(cells: xr.Dataset, available: int | None = None) -> None:
                          f"shorter steady window (granel study --steady T0:T1)")
 
 
-def _average(rows: np.ndarray, shape, diameter: float, rho_s: float) -> dict:
-    """The fields of the mean of ``rows`` (:func:`_series`): T averaged, L and dv^2 over the frames that
-    measured them, then mu_eq, p, gamma_dot, g derived; (nx, nz) arrays, phi > INSIDE_PHI as the mask."""
+class _Rows:
+    """A flow's :func:`_series` rows ready for weighted means over frames (a bootstrap resample as the
+    number of times it drew each frame, :func:`granel.statistics.intervals.block_bootstrap_weighted`):
+    the rows with NaN as 0, and for the columns that hold a NaN, which frames measured them."""
+
+    def __init__(self, rows: np.ndarray, shape):
+        finite = np.isfinite(rows)
+        self.shape = shape
+        self.filled = np.where(finite, rows, 0.0)
+        self.nan_columns = np.flatnonzero(~finite.all(axis=0))
+        self.measured = finite[:, self.nan_columns].astype(np.float64)
+
+    def means(self, weights: np.ndarray) -> np.ndarray:
+        """(nx, nz, 20): each column's mean over the frames with ``weights``: NaN where a drawn frame is
+        NaN (T, phi: ``np.mean``'s rule), and over the drawn frames that measured it (L, dv^2: ``np.nanmean``'s)."""
+        nx, nz = self.shape
+        total = float(weights.sum())
+        sums = weights @ self.filled
+        counts = np.full(sums.shape, total)
+        counts[self.nan_columns] = weights @ self.measured
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(counts > 0, sums / np.where(counts > 0, counts, 1.0), np.nan).reshape(nx, nz, 20)
+        full = (counts == total).reshape(nx, nz, 20)
+        plain = np.r_[0:9, 18]  # T and phi: NaN wherever a drawn frame lacks them
+        mean[..., plain] = np.where(full[..., plain], mean[..., plain], np.nan)
+        return mean
+
+
+def _average(rows: "np.ndarray | _Rows", shape, diameter: float, rho_s: float, weights=None) -> dict:
+    """The fields of the mean of ``rows`` (:func:`_series`, or its :class:`_Rows`), each frame counted
+    ``weights`` times (default once): T averaged, L and dv^2 over the frames that measured them, then mu_eq,
+    p, gamma_dot, g derived; (nx, nz) arrays, phi > INSIDE_PHI as the mask."""
     nx, nz = shape
-    data = rows.reshape(rows.shape[0], nx, nz, 20)
+    prepared = rows if isinstance(rows, _Rows) else _Rows(rows, shape)
+    mean = prepared.means(np.ones(prepared.filled.shape[0]) if weights is None else np.asarray(weights, float))
+    T = mean[..., :9].reshape(nx, nz, 3, 3)
+    L = mean[..., 9:18].reshape(nx, nz, 3, 3)
+    phi = mean[..., 18]
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # an element no frame measured: NaN
-        T = np.mean(data[..., :9], axis=0).reshape(nx, nz, 3, 3)
-        L = np.nanmean(data[..., 9:18], axis=0).reshape(nx, nz, 3, 3)
-        phi = np.mean(data[..., 18], axis=0)
-        dv = np.sqrt(np.nanmean(data[..., 19], axis=0))
-    out = derive(T, L, diameter, rho_s)
+        dv = np.sqrt(mean[..., 19])
+        out = derive(T, L, diameter, rho_s)
     mask = (phi > INSIDE_PHI) & np.isfinite(out["fluidity"]) & np.isfinite(out["p"]) & (out["p"] > 0)
     return {"phi": phi, "dv": dv, "p": out["p"], "mu": out["mu_eq"], "gamma_dot": out["gamma_dot"],
             "g": out["fluidity"], "mask": mask}
@@ -279,8 +308,7 @@ def fluidity_of_flow(cells: xr.Dataset, n_boot: int = N_BOOT) -> dict | None:
         return {"skipped": f"{int(fields['mask'].sum())} elements inside the packing (phi > {INSIDE_PHI:g}) have a "
                            f"fluidity in the steady window's average; the tests need {MIN_ELEMENTS} or more"}
     record = {"n_elements": int(fields["mask"].sum()), "n_frames": int(rows.shape[0]), "collapse": collapse(fields, d)}
-    memo: dict = {}
-    stat = _statistics(shape, d, rho_s, fields["dx"], fields["dz"], memo)
+    prepared = _Rows(rows, shape)
     faces = [kind for *_, kind in material_faces(fields["mask"], fields["g"])]
     face_counts = {kind: faces.count(kind) for kind in sorted(set(faces))}
     readings = [(m, "zero-gradient") for m in FIT_METHODS] + [("solution", b) for b in BOUNDARY_READINGS
@@ -290,8 +318,7 @@ def fluidity_of_flow(cells: xr.Dataset, n_boot: int = N_BOOT) -> dict | None:
         if boundary == "outflow" and "opening" not in face_counts:
             record["boundaries"][boundary] = {"same_as": "zero-gradient", "faces": face_counts}
             continue
-        entry = _fit_entry(fields, rows, method, boundary, d, rho_s, stat, n_boot)
-        memo.clear()  # its resamples' fits: the next reading refits them all
+        entry = _fit_entry(fields, rows, prepared, method, boundary, d, rho_s, n_boot)
         if boundary == "zero-gradient":
             record[method] = entry
         else:
@@ -301,40 +328,29 @@ def fluidity_of_flow(cells: xr.Dataset, n_boot: int = N_BOOT) -> dict | None:
     return record
 
 
-def _statistics(shape, d: float, rho_s: float, dx: float, dz: float, memo: dict):
-    """stat(method, boundary, name): the statistic a block bootstrap of :func:`_series` rows takes, the
-    fitted parameter ``name`` of the resample's average, each resample fitted once for the three
-    parameters (``memo``).
+def _resample_fit(prepared: _Rows, method: str, boundary: str, d: float, rho_s: float, dx: float, dz: float):
+    """The statistic a weighted block bootstrap of a flow's rows takes: the resample's average (frames
+    counted by their weights) fitted once, its (A, mu_s, b); NaN where the resample has too few elements.
 
-    The memo is keyed by a SHA-1 digest of the resample, not by its bytes: at the paper size a resample is
-    185 frames x 2,720 cells x 20 values (77 MiB), and keeping every resample's bytes as a key (4 readings x
-    101 fits) grew the analysis past 24 GB (docs/fluidity.md, "Memory")."""
+    Each resample is a weighted mean of the rows, not a copy of them (at the paper size a copy is 185
+    frames x 2,720 cells x 20 values, 77 MiB, and a memo keyed by it grew the analysis past 24 GB once:
+    docs/fluidity.md, "Memory")."""
 
-    def refit(sample, method, boundary):
-        key = (hashlib.sha1(np.ascontiguousarray(sample), usedforsecurity=False).digest(), sample.shape, method,
-               boundary)
-        if key not in memo:
-            f = _average(sample, shape, d, rho_s)
-            try:
-                memo[key] = fit_nonlocal(f["g"], f["mu"], f["p"], f["mask"], dx, dz, d, rho_s, method=method,
-                                         boundary=boundary)
-            except Exception:  # noqa: BLE001 - a resample without enough elements: its statistic is NaN
-                memo[key] = None
-        return memo[key]
+    def statistic(weights):
+        f = _average(prepared, prepared.shape, d, rho_s, weights)
+        try:
+            fit = fit_nonlocal(f["g"], f["mu"], f["p"], f["mask"], dx, dz, d, rho_s, method=method, boundary=boundary)
+        except Exception:  # noqa: BLE001 - a resample without enough elements: its statistic is NaN
+            return np.full(3, math.nan)
+        return np.array([fit.A, fit.mu_s, fit.b])
 
-    def stat(method, boundary, name):
-        def value(sample):
-            fit = refit(sample, method, boundary)
-            return math.nan if fit is None else float(getattr(fit, name))
-        return value
-
-    return stat
+    return statistic
 
 
-def _fit_entry(fields, rows, method, boundary, d, rho_s, stat, n_boot) -> dict:
+def _fit_entry(fields, rows, prepared, method, boundary, d, rho_s, n_boot) -> dict:
     """One reading's fit of the nonlocal model (method, boundary): its parameters with block-bootstrap
-    intervals, the residuals against the local law's, and (``solution``) its prediction; ``error`` where the
-    fit fails (recorded, not raised: the other tests stand)."""
+    intervals (every resample fitted once for the three), the residuals against the local law's, and
+    (``solution``) its prediction; ``error`` where the fit fails (recorded, not raised: the other tests stand)."""
     try:
         fit = fit_nonlocal(fields["g"], fields["mu"], fields["p"], fields["mask"], fields["dx"], fields["dz"], d, rho_s,
                            method=method, boundary=boundary)
@@ -342,8 +358,9 @@ def _fit_entry(fields, rows, method, boundary, d, rho_s, stat, n_boot) -> dict:
         return {"error": str(exc)}
     entry = {"boundary": boundary, "n": fit.n, "local": {"mu_s": fit.local[0], "b": fit.local[1]},
              "rms_nonlocal": finite_or_none(fit.rms_nonlocal), "rms_local": finite_or_none(fit.rms_local)}
-    for name in ("A", "mu_s", "b"):
-        e = block_bootstrap(rows, stat(method, boundary, name), n_boot=n_boot, seed=1)
+    statistic = _resample_fit(prepared, method, boundary, d, rho_s, fields["dx"], fields["dz"])
+    estimates = block_bootstrap_weighted(rows, statistic, n_boot=n_boot, seed=1)
+    for name, e in zip(("A", "mu_s", "b"), estimates):
         entry[name] = {**estimate_dict(e), "value": finite_or_none(getattr(fit, name))}
     entry["at_bound"] = [n for n, (lo, hi) in zip(("A", "mu_s", "b"), FIT_BOUNDS)
                          if n != "A" and np.isclose(getattr(fit, n), (lo, hi)).any() or n == "A" and

@@ -1,0 +1,122 @@
+"""The fluidity analysis's fast paths against the plain computations they replace: the banded Cholesky
+solve against scipy's sparse LU, a bootstrap of frame weights against one of copied rows, and the weighted
+means of a flow's rows against numpy's mean and nanmean of the frames drawn."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse.linalg import spsolve
+
+from granel.rheology.banded import band_cholesky_solve
+from granel.rheology.fluidity import BOUNDARY_READINGS, BandedLaplacian, laplacian_operator, solve_fluidity
+from granel.statistics.intervals import block_bootstrap, block_bootstrap_weighted
+from granel.study.fluidity import _average, _Rows
+
+
+def _band_of(a: np.ndarray, u: int) -> np.ndarray:
+    n = a.shape[0]
+    low = np.zeros((n, u + 1))
+    for i in range(n):
+        for m in range(u + 1):
+            k = i - u + m
+            if k >= 0:
+                low[i, m] = a[i, k]
+    return low
+
+
+@pytest.mark.parametrize("n, u", [(1, 0), (7, 2), (60, 5), (200, 17)])
+def test_the_banded_cholesky_solves_a_random_spd_band_system(n, u):
+    rng = np.random.default_rng(n + u)
+    a = np.zeros((n, n))
+    for i in range(n):
+        for k in range(max(0, i - u), i):
+            a[i, k] = a[k, i] = rng.normal()
+    a += np.diag(np.abs(a).sum(axis=1) + rng.uniform(0.1, 1.0, n))  # diagonally dominant: positive definite
+    b = rng.normal(size=n)
+    x = band_cholesky_solve(_band_of(a, u), b)
+    np.testing.assert_allclose(x, np.linalg.solve(a, b), rtol=1e-10, atol=1e-12)
+
+
+def test_a_matrix_that_is_not_positive_definite_is_refused():
+    a = np.array([[1.0, 2.0], [2.0, 1.0]])  # eigenvalues 3 and -1
+    assert band_cholesky_solve(_band_of(a, 1), np.ones(2)).size == 0
+
+
+def _silo_mask():
+    mask = np.zeros((14, 30), bool)
+    mask[:, :24] = True
+    mask[6:8, 0] = False  # a slit's mouth
+    mask[3, 10] = False  # a hole inside the material
+    return mask
+
+
+@pytest.mark.parametrize("boundary", BOUNDARY_READINGS)
+def test_the_banded_solve_is_the_sparse_solve_in_every_boundary_reading(boundary):
+    mask = _silo_mask()
+    rng = np.random.default_rng(3)
+    mu = rng.uniform(0.2, 0.6, mask.shape)
+    p = rng.uniform(1.0, 20.0, mask.shape)
+    g_beyond = np.where(mask, 0.0, 0.3)
+    matrix, const = laplacian_operator(mask, 2.5, 2.5, boundary, g_beyond)
+    assert BandedLaplacian.symmetric(matrix)
+    banded = BandedLaplacian(matrix)
+    assert banded.bandwidth < 20, "reverse Cuthill-McKee keeps the band near the grid's narrow side (14)"
+    for A in (0.2, 1.0, 6.0):
+        sparse_g = solve_fluidity(mu, p, mask, 2.5, 2.5, A, 0.4, 0.9, operator=(matrix, const))
+        banded_g = solve_fluidity(mu, p, mask, 2.5, 2.5, A, 0.4, 0.9, operator=(banded, const))
+        np.testing.assert_allclose(banded_g[mask], sparse_g[mask], rtol=1e-11, atol=1e-14)
+        assert np.isnan(banded_g[~mask]).all()
+
+
+def test_a_system_that_is_not_positive_definite_falls_back_to_the_sparse_lu():
+    from scipy import sparse
+
+    mask = _silo_mask()
+    matrix, _ = laplacian_operator(mask, 2.5, 2.5)
+    banded = BandedLaplacian(matrix)
+    diagonal = np.full(banded.n, -0.05)  # indefinite (never a model's |mu - mu_s|): no Cholesky factor
+    rhs = np.random.default_rng(2).normal(size=banded.n)
+    want = spsolve((sparse.diags(diagonal) - 1.0 * matrix).tocsc(), rhs)
+    np.testing.assert_allclose(banded.solve(diagonal, 1.0, rhs), want, rtol=1e-12)
+
+
+def test_a_bootstrap_of_frame_weights_is_the_bootstrap_of_the_rows():
+    rng = np.random.default_rng(5)
+    rows = rng.normal(size=(120, 6)).cumsum(axis=0) * 0.1 + rng.normal(size=(120, 6))
+
+    def weighted(w):
+        mean = w @ rows / w.sum()
+        return np.array([mean[0], mean[1:].sum()])
+
+    one = block_bootstrap(rows, lambda r: float(r.mean(axis=0)[0]), n_boot=300, seed=4)
+    two = block_bootstrap(rows, lambda r: float(r.mean(axis=0)[1:].sum()), n_boot=300, seed=4)
+    got = block_bootstrap_weighted(rows, weighted, n_boot=300, seed=4)
+    for want, have in zip((one, two), got):
+        assert have.block_length == want.block_length and have.n_independent == pytest.approx(want.n_independent)
+        assert (have.value, have.low, have.high) == pytest.approx((want.value, want.low, want.high), rel=1e-12)
+
+
+def test_the_weighted_means_follow_numpys_rules_for_the_frames_drawn():
+    """T and phi: NaN where a drawn frame lacks them (np.mean); L and dv^2: over the drawn frames that
+    measured them (np.nanmean); an undrawn frame's NaN changes nothing."""
+    rng = np.random.default_rng(7)
+    nx, nz, nt = 3, 4, 9
+    rows = rng.normal(size=(nt, nx * nz * 20))
+    data = rows.reshape(nt, nx, nz, 20)
+    data[2, 0, 0, 9:18] = np.nan  # frame 2 did not measure L in one element
+    data[:, 1, 1, 9:18] = np.nan  # no frame measured L in another
+    data[5, 2, 3, 0] = np.nan  # frame 5 lacks a stress
+    prepared = _Rows(rows, (nx, nz))
+    draws = np.array([0, 0, 2, 3, 3, 3, 6, 8, 8])  # frame 5 not drawn, frame 2 once
+    weights = np.bincount(draws, minlength=nt).astype(float)
+    got = prepared.means(weights)
+    picked = data[draws]
+    with np.errstate(invalid="ignore"), pytest.warns(RuntimeWarning):
+        want = np.concatenate([np.mean(picked[..., :9], axis=0), np.nanmean(picked[..., 9:18], axis=0),
+                               np.mean(picked[..., 18:19], axis=0), np.nanmean(picked[..., 19:], axis=0)], axis=-1)
+    np.testing.assert_allclose(got, want, rtol=1e-12, equal_nan=True)
+    everything = prepared.means(np.ones(nt))
+    assert np.isnan(everything[2, 3, 0]), "with frame 5 drawn, its missing stress makes the mean NaN"
+    fields = _average(rows, (nx, nz), 1.0, 6 / np.pi, weights)
+    assert fields["phi"] == pytest.approx(want[..., 18], rel=1e-12)

@@ -13,7 +13,6 @@ import pytest
 from granel.errors import InputError
 from granel.model.scenario import Scenario, preset
 from granel.simulation.driver import _Driver
-from granel.simulation.fill import LANDED_KE
 from granel.simulation.triggers import Progress
 
 
@@ -61,10 +60,11 @@ DENSE = _lattice(0.9)   # simple cubic at spacing 0.9 d: phi = (pi/6)/0.729 = 0.
 LOOSE = _lattice(1.2)   # phi = 0.303
 
 
-def test_the_target_ends_the_settling_once_the_gas_has_landed():
-    t, settled = _settle([(5.0, DENSE), (2.0, DENSE), (0.05, DENSE), (1e-3, DENSE)], settle_phi=0.7)
-    assert settled and t == pytest.approx(1.5), "not during the landing (KE above LANDED_KE), at the first chunk after"
-    assert LANDED_KE == pytest.approx(0.1)
+def test_the_target_ends_the_settling_while_the_gas_is_still_landing():
+    """The bed passes the target before the last particles land (the paper tall silo's bed read 0.6393
+    when the kinetic energy first fell below 0.1 m g d per particle), so the target is read from the start."""
+    t, settled = _settle([(5.0, LOOSE), (5.0, DENSE), (2.0, DENSE), (1e-3, DENSE)], settle_phi=0.7)
+    assert settled and t == pytest.approx(1.0), "at the first chunk whose bed reaches it, kinetic energy or not"
 
 
 def test_a_loose_packing_settles_by_its_kinetic_energy_only():
@@ -124,8 +124,8 @@ def test_particles_still_landing_do_not_lift_the_region_the_target_is_read_on():
     assert followed < bed_phi - 0.1, "the region that follows the tops takes in the loose cells"
     assert probe.height_at_phi(len(landing), target) < 41.0
     assert held == pytest.approx(bed_phi, abs=0.02), "held at the target's height, the region is (nearly) the bed"
-    t, settled = _settle([(0.05, landing), (1e-3, landing)], settle_phi=target)
-    assert settled and t == pytest.approx(0.5), "the target is met at the first landed reading"
+    t, settled = _settle([(2.0, landing), (1e-3, landing)], settle_phi=target)
+    assert settled and t == pytest.approx(0.5), "the target is met at the first reading"
 
 
 def test_the_height_at_the_target_is_the_volume_over_the_cross_section():

@@ -156,8 +156,8 @@ class Protocol:
         frictionless packing's slow creep leaves it; its packing fraction no
         longer changes there (the 2,000-particle demo tall silo: 0.636 at 1e-5, 0.637 at 1e-6).
     settle_phi : if above 0, the settling with ``settle_friction`` also ends once the bulk packing
-        fraction (:func:`granel.measurement.bulk_packing_fraction`, read every 0.5 tau, every 0.1 tau
-        within 0.01 of it) reaches this.
+        fraction (:func:`granel.measurement.bulk_packing_fraction` below the height the particles fill
+        at this phi, read every 0.5 tau from the start, every 0.1 tau within 0.01 of it) reaches this.
         Off (0) by default; the paper-size presets set the study's 0.635: a 110d column settled
         frictionless keeps compacting under its own weight, to phi 0.640 within 6 tau of its landing
         and further (docs/reproduce.md), where the demo's 17d column stops near 0.635.

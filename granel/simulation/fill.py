@@ -31,15 +31,12 @@ __all__ = ["FillReport", "Filling"]
 BOX_BOTTOM = -10.0  #: bottom of the simulation box (d), room for particles falling out of the slit
 SETTLE_CHUNK = 0.5  #: tau between kinetic-energy checks while settling
 #: with a packing-fraction target (protocol.settle_phi), once the bulk reads within PHI_NEAR of it the
-#: checks come every PHI_CHUNK tau. Measured on the paper tall silo: the reading still jumps 0.005 in one
-#: 0.1 tau (0.6325 to 0.6378 at 27 tau), so the jump is the bulk region's top moving while the last
-#: particles land, not a compaction a finer reading could catch (docs/reproduce.md)
+#: checks come every PHI_CHUNK tau. (On the paper tall silo a reading whose region followed the particles'
+#: tops jumped 0.005 in one 0.1 tau, 0.6325 to 0.6378 at 27 tau, as the last particles landed: the region
+#: is now held at the packing's height at the target, Filling.bulk_phi_now; docs/reproduce.md)
 PHI_NEAR = 0.01
 PHI_CHUNK = 0.1
 QUENCH_BELOW = 1e-3  #: m g d per particle: the particles have landed; quench from here on
-#: m g d per particle: below this the gas has landed (it falls tens of d, at tens of m g d per particle)
-#: and a packing fraction target (protocol.settle_phi) is read
-LANDED_KE = 0.1
 QUENCH_EVERY = 2.0  #: tau between quenches of a settling packing (protocol.settle_relax = "quench")
 POUR_BATCH = 0.1  #: tau between batches of a pour
 POUR_SPEED = 1.0  #: d/tau, downward speed of poured particles
@@ -197,8 +194,8 @@ class Filling:
     def settle(self, max_time: float, bar: Progress, t_offset: float, label: str,
                phi_target: float = 0.0, relax: str = "quench") -> tuple[float, bool]:
         """Run until the kinetic energy per particle is below ``protocol.settle_ke``, or (``phi_target``
-        above 0) the bulk packing fraction reaches ``phi_target`` (read every SETTLE_CHUNK tau once the
-        gas has landed, every PHI_CHUNK within PHI_NEAR of the target); returns (time, settled).
+        above 0) the bulk packing fraction reaches ``phi_target`` (:meth:`bulk_phi_now`, read every
+        SETTLE_CHUNK tau, every PHI_CHUNK within PHI_NEAR of the target); returns (time, settled).
 
         Once the particles have landed (KE below QUENCH_BELOW) energy is removed by ``relax``:
 
@@ -225,16 +222,17 @@ class Filling:
             n = self.engine.n_particles()
             ke = self.engine.kinetic_energy() / n if n else 0.0
             force = self.rms_force() if fire is not None else math.nan
-            # the packing fraction counts once the gas has landed: during the landing the bed is compressed by
-            # the impacts (the paper tall silo read 0.639 at 21 tau, with 4.5 m g d per particle still falling)
-            phi = self.bulk_phi_now(phi_target) if phi_target > 0 and ke < LANDED_KE else math.nan
+            # the packing fraction is read from the start, on a region that stops at the packing's height at the
+            # target: the bed passes the target while the gas is still landing (the paper tall silo read 0.6393
+            # on that region at its first chunk below 0.1 m g d per particle; docs/reproduce.md)
+            phi = self.bulk_phi_now(phi_target) if phi_target > 0 else math.nan
             bar.advance_to(t_offset + t, f"{label}: KE/particle {ke:.1e} m g d"
                            + (f", rms force {force:.2f} m g" if math.isfinite(force) else "")
                            + (f", bulk phi {phi:.4f}" if math.isfinite(phi) else ""))
             forces_low = fire is None or force < self.s.protocol.settle_force
             if (ke < tol and forces_low) or phi >= phi_target > 0:
                 return t, True
-            if phi > phi_target - PHI_NEAR:  # near the target: read it more often (NaN: not yet landed)
+            if phi > phi_target - PHI_NEAR:  # near the target: read it more often (NaN: no target)
                 chunk = PHI_CHUNK
             if t >= max_time - 1e-9:
                 return t, False

@@ -5,7 +5,7 @@ fit per bootstrap resample, on a few hundred to a few thousand elements whose st
 Cuthill-McKee, has a band of 10 to 60. scipy's banded Cholesky (LAPACK ``pbtrf``) calls a threaded BLAS,
 which on a machine whose cores are busy (a simulation beside the analysis) took 100 ms for what one
 thread does in 0.15 ms (measured on the paper tall silo's 900 elements); this kernel runs on the calling
-thread, deterministic, in time n u^2.
+thread, deterministic, in time n u^2 (``fastmath``: its inner products may be summed in SIMD lanes).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from numba import njit
 __all__ = ["band_cholesky_solve"]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=True)
 def band_cholesky_solve(low: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """x of A x = rhs, A symmetric positive definite with half-bandwidth u, given as ``low`` (n, u + 1):
     low[i, m] = A[i, i - u + m] (row i's entries from column i - u to the diagonal; entries of columns

@@ -23,6 +23,8 @@ __all__ = [
     "integrated_autocorrelation_time",
     "block_bootstrap",
     "block_bootstrap_weighted",
+    "block_bootstrap_mean",
+    "block_bootstrap_line",
     "fit_line",
     "lode_parameter",
     "tensor_angle",
@@ -123,6 +125,60 @@ def block_bootstrap_weighted(series, statistic: Callable[[np.ndarray], np.ndarra
     return [plan.estimate(float(v), drawn[:, k]) for k, v in enumerate(value)]
 
 
+def block_bootstrap_mean(series, *, n_boot: int = 2000, level: float = 0.95, block_length: int | None = None,
+                         seed: int = 0) -> Estimate:
+    """:func:`block_bootstrap` of the mean of the finite entries of the drawn rows (NaN where they hold
+    none), with its resamples, blocks and interval, computed for every resample at once: each frame's
+    sum and count of finite entries, weighted by how often the resample drew it. The same numbers as
+    ``block_bootstrap(series, nanmean of the finite entries)`` to round-off, without a copy of the rows
+    per resample (1,000 copies of every 2.5d cell of a paper-size run)."""
+    data = np.asarray(series, dtype=np.float64)
+    plan = _BlockPlan(data, n_boot, level, block_length, seed)
+    n = data.shape[0]
+    rows = data.reshape(n, -1)
+    finite = np.isfinite(rows)
+    sums = np.where(finite, rows, 0.0).sum(axis=1)
+    counts = finite.sum(axis=1).astype(np.float64)
+    weights = plan.weights()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        drawn = (weights @ sums) / (weights @ counts)
+        value = float(sums.sum() / counts.sum()) if counts.sum() > 0 else math.nan
+    return plan.estimate(value, np.where(weights @ counts > 0, drawn, math.nan))
+
+
+def block_bootstrap_line(series, x, y, transform: Callable | None = None, *, n_boot: int = 2000, level: float = 0.95,
+                         block_length: int | None = None, seed: int = 0) -> list[Estimate]:
+    """:func:`block_bootstrap` of the least-squares line y = slope x + intercept through the finite pairs
+    of the drawn frames of ``x`` and ``y`` ((n_frames, ...) each), with the resamples and blocks of
+    ``series`` (whose rows' means choose the block length), every resample at once from each frame's
+    sums (n, x, y, x^2, xy of its finite pairs) weighted by how often the resample drew it. Returns the
+    Estimates of ``transform(slope, intercept)`` (arrays in, a tuple of arrays out; default the slope and
+    the intercept themselves); NaN where fewer than 2 pairs were drawn or x does not vary. The same line
+    as :func:`fit_line` on the drawn rows, to round-off."""
+    data = np.asarray(series, dtype=np.float64)
+    plan = _BlockPlan(data, n_boot, level, block_length, seed)
+    n = data.shape[0]
+    x = np.asarray(x, dtype=np.float64).reshape(n, -1)
+    y = np.asarray(y, dtype=np.float64).reshape(n, -1)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x0, y0 = np.where(ok, x, 0.0), np.where(ok, y, 0.0)
+    sums = np.stack([ok.sum(axis=1), x0.sum(axis=1), y0.sum(axis=1), (x0 * x0).sum(axis=1), (x0 * y0).sum(axis=1)],
+                    axis=1).astype(np.float64)
+
+    def line(total):
+        count, sx, sy, sxx, sxy = total.T
+        with np.errstate(invalid="ignore", divide="ignore"):
+            spread = count * sxx - sx * sx
+            good = (count >= 2) & (spread > 1e-12 * np.maximum(count * sxx, 1e-300))
+            slope = np.where(good, (count * sxy - sx * sy) / np.where(good, spread, 1.0), np.nan)
+            intercept = np.where(good, (sy - slope * sx) / np.where(good, count, 1.0), np.nan)
+        return (slope, intercept) if transform is None else transform(slope, intercept)
+
+    values = line(sums.sum(axis=0, keepdims=True))
+    drawn = line(plan.weights() @ sums)
+    return [plan.estimate(float(np.asarray(v)[0]), np.asarray(d, dtype=np.float64)) for v, d in zip(values, drawn)]
+
+
 class _BlockPlan:
     """The resamples of a circular block bootstrap of ``data``'s rows (``index``: (n_boot, n_frames) frame
     indices) and the interval they give (:meth:`estimate`); see :func:`block_bootstrap`."""
@@ -151,6 +207,13 @@ class _BlockPlan:
         self.level = level
         # the frames that carry a finite value are what the interval rests on (a frame with none adds nothing)
         self.n_finite = int(np.isfinite(row_means).sum())
+
+    def weights(self) -> np.ndarray:
+        """(n_boot, n_frames): how many times each resample drew each frame."""
+        n_boot, n = self.index.shape
+        out = np.zeros((n_boot, n))
+        np.add.at(out, (np.repeat(np.arange(n_boot), n), self.index.ravel()), 1.0)
+        return out
 
     def estimate(self, value: float, drawn: np.ndarray) -> Estimate:
         """The interval of ``value`` from the resamples' statistics ``drawn`` (n_boot,)."""

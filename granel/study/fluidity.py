@@ -328,15 +328,21 @@ def fluidity_of_flow(cells: xr.Dataset, n_boot: int = N_BOOT) -> dict | None:
     return record
 
 
-def _resample_fit(prepared: _Rows, method: str, boundary: str, d: float, rho_s: float, dx: float, dz: float):
+def _resample_fit(prepared: _Rows, method: str, boundary: str, d: float, rho_s: float, dx: float, dz: float,
+                  whole: tuple[float, float, float]):
     """The statistic a weighted block bootstrap of a flow's rows takes: the resample's average (frames
-    counted by their weights) fitted once, its (A, mu_s, b); NaN where the resample has too few elements.
+    counted by their weights) fitted once, as the window was (both starts), its (A, mu_s, b); NaN where the
+    resample has too few elements; ``whole``: the window's own fit, its value.
 
     Each resample is a weighted mean of the rows, not a copy of them (at the paper size a copy is 185
     frames x 2,720 cells x 20 values, 77 MiB, and a memo keyed by it grew the analysis past 24 GB once:
-    docs/fluidity.md, "Memory")."""
+    docs/fluidity.md, "Memory"). A refit started from the window's fit alone was tried and rejected: it
+    hides the resamples whose best fit from the two starts lies in another minimum, and narrowed the
+    intervals (the quick wide drain's walls-zero A: low end -0.033 became 0.116)."""
 
     def statistic(weights):
+        if np.all(weights == 1.0):  # the window itself
+            return np.asarray(whole, float)
         f = _average(prepared, prepared.shape, d, rho_s, weights)
         try:
             fit = fit_nonlocal(f["g"], f["mu"], f["p"], f["mask"], dx, dz, d, rho_s, method=method, boundary=boundary)
@@ -358,7 +364,7 @@ def _fit_entry(fields, rows, prepared, method, boundary, d, rho_s, n_boot) -> di
         return {"error": str(exc)}
     entry = {"boundary": boundary, "n": fit.n, "local": {"mu_s": fit.local[0], "b": fit.local[1]},
              "rms_nonlocal": finite_or_none(fit.rms_nonlocal), "rms_local": finite_or_none(fit.rms_local)}
-    statistic = _resample_fit(prepared, method, boundary, d, rho_s, fields["dx"], fields["dz"])
+    statistic = _resample_fit(prepared, method, boundary, d, rho_s, fields["dx"], fields["dz"], (fit.A, fit.mu_s, fit.b))
     estimates = block_bootstrap_weighted(rows, statistic, n_boot=n_boot, seed=1)
     for name, e in zip(("A", "mu_s", "b"), estimates):
         entry[name] = {**estimate_dict(e), "value": finite_or_none(getattr(fit, name))}

@@ -26,7 +26,7 @@ import xarray as xr
 
 from ..errors import InputError
 from ..measurement.coaxiality import CoaxialityPlane
-from ..statistics.intervals import Estimate, block_bootstrap, fit_line, tensor_angle
+from ..statistics.intervals import Estimate, block_bootstrap, block_bootstrap_line, block_bootstrap_mean, tensor_angle
 from .published import STUDY
 
 __all__ = ["mu_inside", "deformation_inside", "has_stress", "mean_coaxiality", "codirectionality", "PhiI0Fit", "phi_I0_fit", "I0_phi_fit",
@@ -94,7 +94,7 @@ def mean_coaxiality(fields: xr.Dataset, threshold: float, plane: CoaxialityPlane
     in the ``plane`` (a :class:`~granel.measurement.coaxiality.CoaxialityPlane` or its value)."""
     name = CoaxialityPlane.of(plane).field
     angle = np.where(_frames(fields["D0_norm"]) > threshold, _frames(fields[name]), np.nan)
-    return block_bootstrap(angle, _over_finite(np.nanmean), n_boot=n_boot, seed=seed)
+    return block_bootstrap_mean(angle, n_boot=n_boot, seed=seed)
 
 
 def codirectionality(fields: xr.Dataset, threshold: float, n_boot: int = 1000, seed: int = 0) -> dict:
@@ -105,7 +105,7 @@ def codirectionality(fields: xr.Dataset, threshold: float, n_boot: int = 1000, s
     angle = tensor_angle(t0, d0).reshape(fields.sizes["time"], -1)
     angle = np.where(_frames(fields["D0_norm"]) > threshold, angle, np.nan)
 
-    return {"mean": block_bootstrap(angle, _over_finite(np.nanmean), n_boot=n_boot, seed=seed),
+    return {"mean": block_bootstrap_mean(angle, n_boot=n_boot, seed=seed),
             "std": block_bootstrap(angle, _over_finite(np.nanstd), n_boot=n_boot, seed=seed)}
 
 
@@ -149,15 +149,7 @@ def phi_I0_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: fl
     """Fit phi against |I0| over the cells inside the packing of all ``flows`` together (fields of the
     same number of frames each, e.g. their steady windows); frames are resampled jointly across flows."""
     stacked = _phi_I0_rows(flows, norm, min_phi)
-
-    def slope(rows):
-        return fit_line(rows[..., 1], rows[..., 0])[0]
-
-    def intercept(rows):
-        return fit_line(rows[..., 1], rows[..., 0])[1]
-
-    b = block_bootstrap(stacked, slope, n_boot=n_boot, seed=seed)
-    a = block_bootstrap(stacked, intercept, n_boot=n_boot, seed=seed)
+    b, a = block_bootstrap_line(stacked, stacked[..., 1], stacked[..., 0], n_boot=n_boot, seed=seed)
     printed = STUDY["phi_I0_slope"].value
     readings = {"phi = 0.635 - 0.123 |I0|": -printed, "|I0| = 0.123 (0.635 - phi)": -1.0 / printed}
     if np.isfinite(b.value) and b.value < 0:
@@ -176,15 +168,12 @@ def I0_phi_fit(flows: Sequence[xr.Dataset], norm: str = "frobenius", min_phi: fl
     fitted the way it is written)."""
     stacked = _phi_I0_rows(flows, norm, min_phi)
 
-    def k(rows):
-        return -fit_line(rows[..., 0], rows[..., 1])[0]
+    def k_and_phi_0(slope, intercept):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return -slope, np.where(slope != 0, -intercept / np.where(slope != 0, slope, 1.0), np.nan)
 
-    def phi_0(rows):
-        e, c = fit_line(rows[..., 0], rows[..., 1])
-        return -c / e if e else np.nan
-
-    return {"k": block_bootstrap(stacked, k, n_boot=n_boot, seed=seed),
-            "phi_0": block_bootstrap(stacked, phi_0, n_boot=n_boot, seed=seed)}
+    k, phi_0 = block_bootstrap_line(stacked, stacked[..., 0], stacked[..., 1], k_and_phi_0, n_boot=n_boot, seed=seed)
+    return {"k": k, "phi_0": phi_0}
 
 
 def lode_by_state(fields, threshold: float, min_phi: float = INSIDE_PHI) -> dict[str, np.ndarray]:

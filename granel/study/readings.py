@@ -14,7 +14,7 @@ import xarray as xr
 
 from ..measurement.coaxiality import CoaxialityPlane
 from .postulates import _frames, _over_finite, codirectionality
-from ..statistics.intervals import Estimate, block_bootstrap, integrated_autocorrelation_time
+from ..statistics.intervals import Estimate, block_bootstrap_mean, integrated_autocorrelation_time
 from .published import STUDY
 from .records import estimate_dict, finite_or_none
 from .windows import windowed
@@ -73,10 +73,9 @@ def _block_of(rows: np.ndarray) -> int:
 def _mean_estimate(rows: np.ndarray, n_boot: int, block_length: int | None = None, seed: int = 0) -> Estimate:
     """The mean of the finite entries of ``rows`` (samples first) with a block-bootstrap interval over
     the samples; no interval (NaN) from fewer than two samples."""
-    mean = _over_finite(np.nanmean)
     if rows.shape[0] < 2:
-        return Estimate(mean(rows), math.nan, math.nan, 0.95, 1, math.nan)
-    return block_bootstrap(rows, mean, n_boot=n_boot, block_length=block_length, seed=seed)
+        return Estimate(_over_finite(np.nanmean)(rows), math.nan, math.nan, 0.95, 1, math.nan)
+    return block_bootstrap_mean(rows, n_boot=n_boot, block_length=block_length, seed=seed)
 
 
 class Windows:

@@ -2,16 +2,37 @@
 
 from __future__ import annotations
 
+import numpy as np
 import xarray as xr
-
-
 
 __all__ = ["windowed"]
 
-def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | None:
-    """Time averages of ``window`` consecutive records (tensors first), a new one every ``stride``."""
-    from ..measurement import time_average
+#: how a window combines a measured field over its frames (axis 1 of (windows, frames, ...)), by the
+#: registry's rule, as granel.measurement.averaging.time_average does for one window
+_COMBINE = {
+    "mean": lambda a: np.mean(a, axis=1),
+    "mean where measured": lambda a: _nanmean(a),
+    "measured in any": lambda a: np.sum(a > 0, axis=1) > 0,
+    "rms where measured": lambda a: np.sqrt(_nanmean(a * a)),
+}
 
+
+def _nanmean(a: np.ndarray) -> np.ndarray:
+    finite = np.isfinite(a)
+    n = finite.sum(axis=1)
+    total = np.where(finite, a, 0.0).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, total / np.where(n > 0, n, 1), np.nan)
+
+
+def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | None:
+    """Time averages of ``window`` consecutive records (tensors first), a new one every ``stride``: each
+    measured field combined by its registry rule (:func:`granel.measurement.time_average`'s), the derived
+    fields derived again from the averaged T and L; every window at once. None where the fields hold fewer
+    than ``window`` records; the fields themselves for a window of 1."""
+    from ..measurement.datasets import fields_dataset
+    from ..measurement.principal import derive
+    from ..measurement.registry import FIELD, PRIMARY
     from ..measurement.run import window_groups
 
     n = fields.sizes["time"]
@@ -19,8 +40,22 @@ def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | N
         return None
     if window == 1:
         return fields
-    records = [fields.isel(time=k) for k in range(n)]
-    for r in records:
-        r.attrs["time"] = float(r.time)
-    averaged = [time_average([records[k] for k in group]) for group in window_groups(range(n), window, stride)]
-    return xr.concat(averaged, dim="time", coords="minimal", compat="override", combine_attrs="drop_conflicts")
+    starts = np.array([group[0] for group in window_groups(range(n), window, stride)])
+    frames = starts[:, None] + np.arange(window)[None, :]  # (windows, frames of each)
+    averaged = {}
+    with np.errstate(invalid="ignore"):
+        for name in PRIMARY:
+            values = fields[name].transpose("time", "x", "y", "z", ...).values
+            averaged[name] = _COMBINE[FIELD[name].window](values[frames])
+        n_kin = np.sum(fields["kinematics_valid"].transpose("time", "x", "y", "z").values[frames] > 0, axis=1)
+    arrays = {**averaged, **derive(averaged["T"], averaged["L"], fields.attrs["diameter"], fields.attrs["rho_s"])}
+    attrs = {k: v for k, v in fields.attrs.items() if k not in ("time", "time_first", "time_last")}
+    attrs["n_frames_averaged"] = window
+    first = fields_dataset({k: v[0] for k, v in arrays.items()}, (fields.x.values, fields.y.values, fields.z.values),
+                           attrs)
+    out = xr.Dataset({name: (("time",) + first[name].dims, arrays[name].astype(first[name].dtype), first[name].attrs)
+                      for name in first.data_vars}, coords=first.coords, attrs=attrs)
+    out["n_kinematic_frames"] = xr.Variable(("time", "x", "y", "z"), n_kin.astype(np.int32),
+                                            attrs={"units": "1", "long_name": "frames of the window in which L was measured"})
+    out["n_particles"].attrs["long_name"] = "mean number of particles whose centres lie in the element"
+    return out

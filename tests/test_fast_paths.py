@@ -1,6 +1,6 @@
-"""The fluidity analysis's fast paths against the plain computations they replace: the banded Cholesky
-solve against scipy's sparse LU, a bootstrap of frame weights against one of copied rows, and the weighted
-means of a flow's rows against numpy's mean and nanmean of the frames drawn."""
+"""The analysis's fast paths against the plain computations they replace: the banded Cholesky solve against
+scipy's sparse LU, bootstraps of frame weights (a mean, a line, a model fit) against bootstraps of copied rows,
+and the weighted means of a flow's rows against numpy's mean and nanmean of the frames drawn."""
 
 from __future__ import annotations
 
@@ -120,3 +120,44 @@ def test_the_weighted_means_follow_numpys_rules_for_the_frames_drawn():
     assert np.isnan(everything[2, 3, 0]), "with frame 5 drawn, its missing stress makes the mean NaN"
     fields = _average(rows, (nx, nz), 1.0, 6 / np.pi, weights)
     assert fields["phi"] == pytest.approx(want[..., 18], rel=1e-12)
+
+
+def _correlated_rows(seed, shape=(150, 40), holes=0.3):
+    rng = np.random.default_rng(seed)
+    rows = rng.normal(size=shape).cumsum(axis=0) * 0.05 + rng.normal(size=shape)
+    rows[rng.uniform(size=shape) < holes] = np.nan
+    rows[7] = np.nan  # a frame with nothing finite
+    return rows
+
+
+def test_the_vectorised_mean_bootstrap_is_the_bootstrap_of_the_nanmean():
+    from granel.statistics.intervals import block_bootstrap_mean
+
+    rows = _correlated_rows(1)
+    want = block_bootstrap(rows, lambda r: float(np.nanmean(r)) if np.isfinite(r).any() else np.nan,
+                           n_boot=400, seed=3)
+    got = block_bootstrap_mean(rows, n_boot=400, seed=3)
+    assert (got.value, got.low, got.high) == pytest.approx((want.value, want.low, want.high), rel=1e-12)
+    assert got.block_length == want.block_length
+    short = block_bootstrap_mean(rows, n_boot=50, seed=3, block_length=3)
+    assert short.block_length == 3
+
+
+def test_the_vectorised_line_bootstrap_is_the_bootstrap_of_fit_line():
+    from granel.statistics.intervals import block_bootstrap_line, fit_line
+
+    rng = np.random.default_rng(2)
+    x = np.abs(_correlated_rows(4, holes=0.2)) * 0.1
+    y = 0.63 - 0.3 * x + 0.01 * rng.normal(size=x.shape)
+    y[rng.uniform(size=y.shape) < 0.1] = np.nan
+    stacked = np.stack([y, x], axis=-1)
+    slope = block_bootstrap(stacked, lambda r: fit_line(r[..., 1], r[..., 0])[0], n_boot=300, seed=5)
+    intercept = block_bootstrap(stacked, lambda r: fit_line(r[..., 1], r[..., 0])[1], n_boot=300, seed=5)
+    got = block_bootstrap_line(stacked, x, y, n_boot=300, seed=5)
+    for want, have in zip((slope, intercept), got):
+        assert (have.value, have.low, have.high) == pytest.approx((want.value, want.low, want.high), rel=1e-9)
+    ratio = block_bootstrap(stacked, lambda r: -np.divide(*fit_line(r[..., 1], r[..., 0])[::-1]), n_boot=300, seed=5)
+    (have,) = block_bootstrap_line(stacked, x, y, lambda b, a: (-a / b,), n_boot=300, seed=5)
+    assert (have.value, have.low, have.high) == pytest.approx((ratio.value, ratio.low, ratio.high), rel=1e-9)
+    flat = block_bootstrap_line(stacked, np.ones_like(x), y, n_boot=20, seed=5)
+    assert np.isnan(flat[0].value), "x that does not vary has no line, as fit_line says"

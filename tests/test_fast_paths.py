@@ -161,3 +161,32 @@ def test_the_vectorised_line_bootstrap_is_the_bootstrap_of_fit_line():
     assert (have.value, have.low, have.high) == pytest.approx((ratio.value, ratio.low, ratio.high), rel=1e-9)
     flat = block_bootstrap_line(stacked, np.ones_like(x), y, n_boot=20, seed=5)
     assert np.isnan(flat[0].value), "x that does not vary has no line, as fit_line says"
+
+
+@pytest.mark.parametrize("qs", [(0.05, 0.5, 0.95), (0.0, 1.0), (0.37,)])
+def test_the_sorted_quantile_bootstrap_is_the_bootstrap_of_nanquantile(qs):
+    from granel.statistics.intervals import block_bootstrap_quantiles
+
+    rows = _correlated_rows(6, shape=(90, 25))
+    rows[3] = 0.5  # ties across frames
+    got = block_bootstrap_quantiles(rows, qs, n_boot=200, seed=8)
+    for q, have in zip(qs, got):
+        want = block_bootstrap(rows, lambda r: float(np.nanquantile(r, q)) if np.isfinite(r).any() else np.nan,
+                               n_boot=200, seed=8)
+        assert (have.value, have.low, have.high) == pytest.approx((want.value, want.low, want.high), rel=1e-12)
+
+
+def test_the_mean_of_other_values_keeps_the_blocks_of_the_series():
+    from granel.statistics.intervals import block_bootstrap_mean
+
+    rows = _correlated_rows(9)
+    flags = np.where(np.isfinite(rows), (rows > 0.2).astype(float), np.nan)
+
+    def fraction(r):
+        finite = np.isfinite(r)
+        return float(np.sum(r[finite] > 0.2) / finite.sum()) if finite.any() else np.nan
+
+    want = block_bootstrap(rows, fraction, n_boot=300, seed=2)
+    got = block_bootstrap_mean(rows, flags, n_boot=300, seed=2)
+    assert got.block_length == want.block_length
+    assert (got.value, got.low, got.high) == pytest.approx((want.value, want.low, want.high), rel=1e-12)

@@ -25,6 +25,7 @@ __all__ = [
     "block_bootstrap_weighted",
     "block_bootstrap_mean",
     "block_bootstrap_line",
+    "block_bootstrap_quantiles",
     "fit_line",
     "lode_parameter",
     "tensor_angle",
@@ -125,17 +126,18 @@ def block_bootstrap_weighted(series, statistic: Callable[[np.ndarray], np.ndarra
     return [plan.estimate(float(v), drawn[:, k]) for k, v in enumerate(value)]
 
 
-def block_bootstrap_mean(series, *, n_boot: int = 2000, level: float = 0.95, block_length: int | None = None,
-                         seed: int = 0) -> Estimate:
-    """:func:`block_bootstrap` of the mean of the finite entries of the drawn rows (NaN where they hold
-    none), with its resamples, blocks and interval, computed for every resample at once: each frame's
-    sum and count of finite entries, weighted by how often the resample drew it. The same numbers as
+def block_bootstrap_mean(series, values=None, *, n_boot: int = 2000, level: float = 0.95,
+                         block_length: int | None = None, seed: int = 0) -> Estimate:
+    """:func:`block_bootstrap` of the mean of the finite entries of the drawn rows of ``values`` (default
+    ``series``; NaN where they hold none), with the resamples, blocks and interval of ``series`` (whose
+    rows' means choose the block length), computed for every resample at once: each frame's sum and
+    count of finite entries, weighted by how often the resample drew it. The same numbers as
     ``block_bootstrap(series, nanmean of the finite entries)`` to round-off, without a copy of the rows
     per resample (1,000 copies of every 2.5d cell of a paper-size run)."""
     data = np.asarray(series, dtype=np.float64)
     plan = _BlockPlan(data, n_boot, level, block_length, seed)
     n = data.shape[0]
-    rows = data.reshape(n, -1)
+    rows = (data if values is None else np.asarray(values, dtype=np.float64)).reshape(n, -1)
     finite = np.isfinite(rows)
     sums = np.where(finite, rows, 0.0).sum(axis=1)
     counts = finite.sum(axis=1).astype(np.float64)
@@ -177,6 +179,40 @@ def block_bootstrap_line(series, x, y, transform: Callable | None = None, *, n_b
     values = line(sums.sum(axis=0, keepdims=True))
     drawn = line(plan.weights() @ sums)
     return [plan.estimate(float(np.asarray(v)[0]), np.asarray(d, dtype=np.float64)) for v, d in zip(values, drawn)]
+
+
+def block_bootstrap_quantiles(series, qs, *, n_boot: int = 2000, level: float = 0.95, block_length: int | None = None,
+                              seed: int = 0) -> list[Estimate]:
+    """:func:`block_bootstrap` of ``np.nanquantile`` (its default, linear interpolation) of the finite
+    entries of the drawn rows at each of ``qs``, with its resamples, blocks and intervals: the finite
+    entries sorted once, and each resample's quantiles read off the cumulative count of its drawn copies
+    (a frame drawn twice counts its entries twice, as a copied resample holds them twice). The same
+    numbers as the bootstraps of copied rows (exactly, but for the interpolation's round-off)."""
+    data = np.asarray(series, dtype=np.float64)
+    plan = _BlockPlan(data, n_boot, level, block_length, seed)
+    n = data.shape[0]
+    rows = data.reshape(n, -1)
+    frame = np.broadcast_to(np.arange(n)[:, None], rows.shape)[np.isfinite(rows)]
+    values = rows[np.isfinite(rows)]
+    order = np.argsort(values, kind="stable")
+    values, frame = values[order], frame[order]
+    qs = np.asarray(qs, dtype=np.float64)
+
+    def quantiles(weights):
+        copies = weights[frame]
+        total = copies.sum()
+        if total <= 0:
+            return np.full(qs.shape, math.nan)
+        ends = np.cumsum(copies)  # the sorted multiset's entries 0..ends[k]-1 are values[:k+1]
+        h = (total - 1.0) * qs
+        below = np.floor(h)
+        lo = values[np.searchsorted(ends, below, side="right")]
+        hi = values[np.searchsorted(ends, np.minimum(below + 1.0, total - 1.0), side="right")]
+        return lo + (h - below) * (hi - lo)
+
+    value = quantiles(np.ones(n))
+    drawn = np.array([quantiles(w) for w in plan.weights()])
+    return [plan.estimate(float(value[k]), drawn[:, k]) for k in range(qs.size)]
 
 
 class _BlockPlan:

@@ -26,7 +26,8 @@ import xarray as xr
 
 from ..errors import InputError
 from ..measurement.coaxiality import CoaxialityPlane
-from ..statistics.intervals import Estimate, block_bootstrap, block_bootstrap_line, block_bootstrap_mean, tensor_angle
+from ..statistics.intervals import (Estimate, block_bootstrap, block_bootstrap_line, block_bootstrap_mean,
+                                   block_bootstrap_quantiles, tensor_angle)
 from .published import STUDY
 
 __all__ = ["mu_inside", "deformation_inside", "has_stress", "mean_coaxiality", "codirectionality", "PhiI0Fit", "phi_I0_fit", "I0_phi_fit",
@@ -58,11 +59,8 @@ def mu_inside(fields: xr.Dataset, min_phi: float = INSIDE_PHI, n_boot: int = 100
     frames pooled, each with a block-bootstrap interval."""
     mu = np.where(_inside(fields, min_phi), _frames(fields["mu"]), np.nan)
 
-    def quantile(q):
-        return _over_finite(lambda rows: np.nanquantile(rows, q))
-
-    return {name: block_bootstrap(mu, quantile(q), n_boot=n_boot, seed=seed)
-            for name, q in (("q05", 0.05), ("median", 0.5), ("q95", 0.95))}
+    names = ("q05", "median", "q95")
+    return dict(zip(names, block_bootstrap_quantiles(mu, (0.05, 0.5, 0.95), n_boot=n_boot, seed=seed)))
 
 
 def deformation_inside(fields: xr.Dataset, threshold: float, min_phi: float = INSIDE_PHI, n_boot: int = 1000,
@@ -72,12 +70,11 @@ def deformation_inside(fields: xr.Dataset, threshold: float, min_phi: float = IN
     ``threshold``), all frames pooled, each with a block-bootstrap interval."""
     d0 = np.where(_inside(fields, min_phi), _frames(fields["D0_norm"]), np.nan)
 
-    def deforming(rows):
-        finite = np.isfinite(rows)
-        return float(np.sum(rows[finite] > threshold) / finite.sum()) if finite.any() else np.nan
-
-    return {"D0_median": block_bootstrap(d0, _over_finite(np.nanmedian), n_boot=n_boot, seed=seed),
-            "deforming_fraction": block_bootstrap(d0, deforming, n_boot=n_boot, seed=seed),
+    with np.errstate(invalid="ignore"):
+        deforming = np.where(np.isfinite(d0), (d0 > threshold).astype(np.float64), np.nan)
+    (median,) = block_bootstrap_quantiles(d0, (0.5,), n_boot=n_boot, seed=seed)
+    return {"D0_median": median,
+            "deforming_fraction": block_bootstrap_mean(d0, deforming, n_boot=n_boot, seed=seed),
             "n_cell_values": int(np.isfinite(d0).sum())}
 
 

@@ -182,6 +182,10 @@ def test_study_times_and_sizes():
             s = flow_scenario(flow, plan)
             assert s.protocol.arrest_time == plan.arrest_time < s.protocol.flow_time
         assert all(v > 0 for v in estimate_seconds(plan, 2).values())
+    lammps, native = (estimate_seconds(PLANS["paper"], 2, engine=e) for e in ("lammps", "native"))
+    assert all(1.39 < lammps[k] / native[k] <= 1.70 + 1e-9 for k in lammps), "each engine at its measured speed"
+    assert native["sim-push"] == pytest.approx(lammps["sim-push"] / 1.70), "the push has no fill: flow alone"
+    assert estimate_seconds(PLANS["paper"], 2, engine="someone-elses") == lammps
     assert flow_scenario(FLOWS[2], PLANS["demo"]).geometry == flow_scenario(FLOWS[1], PLANS["demo"]).geometry
 
 

@@ -133,9 +133,14 @@ FAST_FILL_TAU_PER_HEIGHT = 2.7
 #: silo, 17.8 d), 38 tau (demo wide, 17.6 d), 60.5 tau (quick tall, 31.3 d), 28 tau (quick wide, 26.2 d):
 #: 1.1 to 2.2 tau per d (benchmarks/bench_reproduce.py, LAMMPS on 2 ranks)
 FAST_FILL_FIRE_TAU_PER_HEIGHT = 1.8
-#: with protocol.settle_phi (the paper presets) the paper tall silo's 112.6d packing settled in 44.5 tau
-#: (docs/reproduce.md): about 0.4 tau per d of packing height
-FAST_FILL_PHI_TAU_PER_HEIGHT = 0.4
+#: with protocol.settle_phi (the paper presets) the paper tall silo's 113.4d packing settled in 29.8 tau
+#: (docs/reproduce.md; the target read on the region below the target's height): about 0.26 tau per d
+FAST_FILL_PHI_TAU_PER_HEIGHT = 0.26
+#: how much faster than LAMMPS on as many ranks an engine fills and flows, on 2 cores at 55,000 particles:
+#: native 1.39 times in the fill, 1.48 (granel's snapshots of a settled packing) to 1.70 (the paper tall
+#: drain of 2026-12-24, 1.75e7 particle-steps per second against these rates' 1.03e7) in the flow
+#: (docs/native.md, docs/reproduce.md); an engine not listed is taken as fast as LAMMPS
+ENGINE_SPEEDUP = {"lammps": (1.0, 1.0), "native": (1.39, 1.70)}
 
 
 def flow_scenario(flow: Flow, plan: Plan, fill: str | None = None, settle_relax: str | None = None) -> Scenario:
@@ -168,11 +173,13 @@ def series_scenario(width: float, plan: Plan, fill: str | None = None, settle_re
 
 
 def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fill_protocol: str | None = None,
-                     settle_relax: str | None = None) -> dict[str, float]:
-    """Rough seconds for each simulation stage at ``ranks`` MPI ranks, from the measured rates: a rained
-    fill settles in about :data:`FILL_TAU_PER_HEIGHT` tau per d of ``fill_top`` with every particle
-    present; a pour runs n/pour_rate tau with half the particles present on average, then settles."""
+                     settle_relax: str | None = None, engine: str = "lammps") -> dict[str, float]:
+    """Rough seconds for each simulation stage at ``ranks`` MPI ranks (or threads), from the measured rates: a
+    rained fill settles in about :data:`FILL_TAU_PER_HEIGHT` tau per d of ``fill_top`` with every particle
+    present; a pour runs n/pour_rate tau with half the particles present on average, then settles; the
+    ``engine`` at its measured speed against LAMMPS (:data:`ENGINE_SPEEDUP`)."""
     scale = max(1, ranks) ** 0.9
+    fill_speed, flow_speed = ENGINE_SPEEDUP.get(engine, (1.0, 1.0))
     out = {}
     for flow in flows:
         s = flow_scenario(flow, plan, fill_protocol, settle_relax)
@@ -191,6 +198,7 @@ def estimate_seconds(plan: Plan, ranks: int, flows: tuple[Flow, ...] = FLOWS, fi
             else:  # an insertion over time has half the particles present on average, then settles them
                 inserting = protocol.insertion_time(s)
                 fill = 0.5 * n * inserting + n * (0.5 if inserting > 0 else 1.0) * settle
-        seconds = (fill / RATE_PER_RANK_FILL + n * s.protocol.flow_time / RATE_PER_RANK_FLOW) * steps_per_tau / scale
+        seconds = (fill / (RATE_PER_RANK_FILL * fill_speed)
+                   + n * s.protocol.flow_time / (RATE_PER_RANK_FLOW * flow_speed)) * steps_per_tau / scale
         out[f"sim-{flow.key}"] = seconds
     return out

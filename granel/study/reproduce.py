@@ -335,7 +335,7 @@ def reproduce(size: str = "demo", out="reproduction", *, np: int | None = None, 
             record["flows"] = keys
             _write_marker(options.out, record)
         if progress:
-            estimate = estimate_seconds(plan, np, chosen, fill, settle_relax)
+            estimate = estimate_seconds(plan, np, chosen, fill, settle_relax, engine)
             done = [name for name in estimate if (options.out / name / "stage.json").is_file()]
             left = sum(v for k, v in estimate.items() if k not in done)
             print(f"granel reproduce --size {size}: {len(chosen)} flow{'s' if len(chosen) > 1 else ''} "

@@ -52,10 +52,10 @@ FLOWING = 0.05  #: d/tau: a cell's time-mean speed above this is flowing
 SLIT = 6.0  #: d
 
 
-def drain(packing: Path, out: Path, flow_time: float, engine_args: list[str]) -> tuple[float, str]:
-    """``granel run tall-silo --size paper --packing`` for ``flow_time`` tau; returns (its wall seconds, the
+def drain(packing: Path, out: Path, flow_time: float, engine_args: list[str], size: str = "paper") -> tuple[float, str]:
+    """``granel run tall-silo --size SIZE --packing`` for ``flow_time`` tau; returns (its wall seconds, the
     flow's rate as ``granel run`` prints it)."""
-    cmd = [sys.executable, "-m", "granel.cli", "run", "tall-silo", "--size", "paper", "--packing", str(packing),
+    cmd = [sys.executable, "-m", "granel.cli", "run", "tall-silo", "--size", size, "--packing", str(packing),
            "--until", str(flow_time), "--out", str(out), "--overwrite", "--quiet", *engine_args]
     t0 = time.perf_counter()
     done = subprocess.run(cmd, check=True, capture_output=True, text=True)

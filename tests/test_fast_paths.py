@@ -190,3 +190,33 @@ def test_the_mean_of_other_values_keeps_the_blocks_of_the_series():
     got = block_bootstrap_mean(rows, flags, n_boot=300, seed=2)
     assert got.block_length == want.block_length
     assert (got.value, got.low, got.high) == pytest.approx((want.value, want.low, want.high), rel=1e-12)
+
+
+@pytest.mark.parametrize("window, stride", [(4, 1), (3, 2), (5, 5)])
+def test_the_windows_averaged_at_once_are_time_average_of_each_window(window, stride):
+    """On the bundled run's 5d boxes: every field of every window bitwise what
+    granel.measurement.time_average gives for that window's records (tensors first, then derived)."""
+    from importlib import resources
+
+    import granel
+    from granel.measurement import time_average
+    from granel.measurement.grid import CellGrid
+    from granel.measurement.run import window_groups
+    from granel.study.windows import windowed
+
+    with resources.as_file(resources.files("granel") / "data" / "example-push.h5") as path:
+        run = granel.load(path)
+        _, boxes = granel.Measurement(CellGrid.for_box(run[0].box), blocks=(None, (2, 1, 2))).run(run)
+        run.close()
+    got = windowed(boxes, window, stride=stride)
+    groups = window_groups(range(boxes.sizes["time"]), window, stride)
+    assert got.sizes["time"] == len(groups) and got.attrs["n_frames_averaged"] == window
+    for k, group in enumerate(groups):
+        records = [boxes.isel(time=i) for i in group]
+        for r, i in zip(records, group):
+            r.attrs = {**r.attrs, "time": float(boxes.time[i])}
+        want = time_average(records)
+        assert list(want.data_vars) == list(got.data_vars)
+        for name in want.data_vars:
+            np.testing.assert_array_equal(got[name].isel(time=k).values, want[name].values, err_msg=name)
+    assert windowed(boxes, boxes.sizes["time"] + 1) is None and windowed(boxes, 1) is boxes

@@ -246,3 +246,17 @@ def test_a_threaded_engine_simulates_on_every_core_by_default(monkeypatch):
         rep.simulation_workers("native", 0)
     assert rep.Options(engine="native", np=6).workers_text() == "native on 6 threads"
     assert rep.Options(engine="lammps", np=1).workers_text() == "lammps on 1 MPI rank"
+
+
+def test_another_seed_reaches_every_flow_and_a_bad_one_is_refused(tmp_path):
+    import dataclasses
+
+    from granel.study.plans import FLOWS, PLANS, flow_scenario
+
+    plan = dataclasses.replace(PLANS["demo"], scenario_changes=(("seed", 7),))
+    assert {flow_scenario(f, plan).seed for f in FLOWS} == {7}
+    assert {flow_scenario(f, PLANS["demo"]).seed for f in FLOWS} == {1}
+    result = subprocess.run([sys.executable, "-m", "granel.cli", "reproduce", "--size", "demo", "--out",
+                             str(tmp_path / "r"), "--seed", "0"], capture_output=True, text=True)
+    assert result.returncode == 2 and "--seed must be 1 or more" in result.stderr
+    assert not (tmp_path / "r").exists()

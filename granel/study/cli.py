@@ -68,6 +68,9 @@ def _add_reproduce(sub):
     p.add_argument("--flows", nargs="+", metavar="FLOW", default=None,
                    help="run only these flows (tall-drain, wide-drain, push; push needs wide-drain, whose packing "
                         "it starts from); default all three")
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="the random seed of every flow's fill (default each preset's, 1): another realisation of the "
+                        "same study, to set its seed-to-seed spread beside the intervals (into another --out)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress")
     p.set_defaults(func=_cmd_reproduce)
 
@@ -78,10 +81,20 @@ def _cmd_reproduce(args) -> int:
     if under_launcher():
         raise InputError("granel reproduce starts its own mpiexec for each simulation on several ranks; do not start "
                          "it under an MPI launcher (mpirun, srun): run it once, with --np N for the ranks")
+    plan = None
+    if args.seed is not None:
+        import dataclasses
+
+        from .plans import PLANS
+
+        if args.seed < 1:
+            raise InputError(f"--seed must be 1 or more, got {args.seed}")
+        base = PLANS[args.size]
+        plan = dataclasses.replace(base, scenario_changes=base.scenario_changes + (("seed", args.seed),))
     report = reproduce(args.size, args.out, np=args.np, engine=args.engine, resume=args.resume,
                        progress=not args.quiet, device=args.device, flows=args.flows,
                        fill=args.fill, size_series=args.size_series, redo=args.redo,
-                       settle_relax=args.settle_relax)
+                       settle_relax=args.settle_relax, plan=plan)
     print(f"wrote {report}")
     return 0
 

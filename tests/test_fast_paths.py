@@ -220,3 +220,21 @@ def test_the_windows_averaged_at_once_are_time_average_of_each_window(window, st
         for name in want.data_vars:
             np.testing.assert_array_equal(got[name].isel(time=k).values, want[name].values, err_msg=name)
     assert windowed(boxes, boxes.sizes["time"] + 1) is None and windowed(boxes, 1) is boxes
+
+
+def test_a_forked_map_is_the_plain_map():
+    from granel.statistics.forked import map_forked
+
+    items = [np.arange(k, k + 5, dtype=float) for k in range(40)]
+    assert [float(v) for v in map_forked(lambda a: a.sum() ** 0.5, items, workers=2)] == \
+        [float(a.sum() ** 0.5) for a in items]
+    assert map_forked(len, ["ab", "c"], workers=4) == [2, 1], "too few items: a plain map"
+
+
+def test_an_element_at_the_fitted_yield_does_not_flow_whatever_the_round_off():
+    from granel.study.fluidity import _regions
+
+    mu = np.array([[0.3, 0.4, 0.5]])
+    fields = {"mask": np.ones((1, 3), bool), "mu": mu}
+    for mu_s in (0.4, 0.4 + 1e-12, 0.4 - 1e-12):
+        assert _regions(fields, mu_s)["creeping"].tolist() == [[True, True, False]]

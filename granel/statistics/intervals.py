@@ -108,7 +108,8 @@ def block_bootstrap(series, statistic: Callable[[np.ndarray], float] = np.mean, 
 
 
 def block_bootstrap_weighted(series, statistic: Callable[[np.ndarray], np.ndarray], *, n_boot: int = 2000,
-                             level: float = 0.95, block_length: int | None = None, seed: int = 0) -> list[Estimate]:
+                             level: float = 0.95, block_length: int | None = None, seed: int = 0,
+                             workers: int = 1) -> list[Estimate]:
     """:func:`block_bootstrap` of several statistics at once, each resample given as frame weights.
 
     ``statistic`` maps the (n_frames,) weights of a resample (how many times it drew each frame; all ones
@@ -116,13 +117,17 @@ def block_bootstrap_weighted(series, statistic: Callable[[np.ndarray], np.ndarra
     blocks and intervals are :func:`block_bootstrap`'s with the same arguments, so a statistic that is a
     weighted mean of the rows gives its intervals (to round-off). For a statistic of a mean over frames
     this spares each resample's copy of the rows, and a costly statistic (a model fit) is computed once
-    per resample for all its numbers."""
+    per resample for all its numbers. ``workers`` > 1: the resamples' statistics on that many forked
+    processes (:func:`granel.statistics.forked.map_forked`; the same numbers)."""
+    from .forked import map_forked
+
     data = np.asarray(series, dtype=np.float64)
     plan = _BlockPlan(data, n_boot, level, block_length, seed)
     n = data.shape[0]
     value = np.atleast_1d(np.asarray(statistic(np.ones(n)), dtype=np.float64))
-    drawn = np.array([np.atleast_1d(statistic(np.bincount(rows, minlength=n).astype(np.float64)))
-                      for rows in plan.index], dtype=np.float64).reshape(len(plan.index), value.size)
+    weights = [np.bincount(rows, minlength=n).astype(np.float64) for rows in plan.index]
+    drawn = np.array([np.atleast_1d(d) for d in map_forked(statistic, weights, workers)],
+                     dtype=np.float64).reshape(len(plan.index), value.size)
     return [plan.estimate(float(v), drawn[:, k]) for k, v in enumerate(value)]
 
 

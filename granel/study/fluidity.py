@@ -10,7 +10,7 @@ measurement's own rule (T and L averaged, g = gamma_dot / mu_eq derived from the
 2. **The nonlocal equation** (Kamrin & Koval 2012; Henann & Kamrin 2013): (A, mu_s, b) fitted by least
    squares, by the model's solution against the measured g (``solution``) and by the equation's residual
    with g's Laplacian (``equation``), and the local law fitted the same way; the residual of each, overall
-   and by region: creeping (mu_eq < mu_s), beside a wall or the base, and the flowing core.
+   and by region: creeping (mu_eq at or below mu_s), beside a wall or the base, and the flowing core.
 3. **Prediction**: with the fitted parameters (and, across flows, with the other flows' parameters), the
    model's gamma_dot = mu_eq g from the measured stresses, against the DEM's, overall and where the local
    law predicts no flow.
@@ -34,6 +34,7 @@ import xarray as xr
 
 from ..errors import InputError
 from ..measurement.principal import derive
+from ..measurement.threads import available_cores
 from ..rheology.fluidity import (BOUNDARY_READINGS, FIT_BOUNDS, FIT_METHODS, fit_nonlocal, local_fluidity,
                                  material_faces, solve_fluidity)
 from ..statistics.intervals import block_bootstrap_weighted
@@ -255,15 +256,28 @@ def collapse_across(cells_by_flow: dict) -> dict | None:
 # ------------------------------------------------------------------ tests 2 and 3: the nonlocal equation
 
 
+#: an element's mu within this (relative) of the fitted mu_s is at the yield, and counts as not flowing: the fit's
+#: mu_s lands on an element's mu where the objective has its kinks, and round-off then decided the element's side
+#: (the quick wide drain's walls-zero reading: mu_s equal to an element's mu to 1e-11 moved it between creeping
+#: and core, and the local law's error where it predicts no flow from 0.58 to 0.49, between two round-offs)
+AT_YIELD = 1e-9
+
+
+def _not_flowing(mu: np.ndarray, mu_s: float) -> np.ndarray:
+    """Where a local law with yield ``mu_s`` predicts no flow: mu_eq at or below mu_s (:data:`AT_YIELD`)."""
+    with np.errstate(invalid="ignore"):
+        return mu <= mu_s + AT_YIELD * max(1.0, abs(mu_s))
+
+
 def _regions(fields: dict, mu_s: float) -> dict:
-    """The masked elements by region: creeping (mu_eq < mu_s), beside a side wall or the material's floor
-    (the base, or a pusher's top: the element below is not material) and flowing, and the flowing core."""
+    """The masked elements by region: creeping (mu_eq at or below mu_s), beside a side wall or the material's
+    floor (the base, or a pusher's top: the element below is not material) and flowing, and the flowing core."""
     mask = fields["mask"]
     below = np.zeros_like(mask)
     below[:, 1:] = ~mask[:, :-1]
     below[:, 0] = True
     near = mask & (below | np.isin(np.arange(mask.shape[0]), [0, mask.shape[0] - 1])[:, None])
-    creeping = mask & (fields["mu"] < mu_s)
+    creeping = mask & _not_flowing(fields["mu"], mu_s)
     return {"creeping": creeping, "walls": near & ~creeping, "core": mask & ~near & ~creeping}
 
 
@@ -288,7 +302,7 @@ def predict(fields: dict, A: float, mu_s: float, b: float, local: tuple[float, f
         err = fields["mu"] * g - gd
         out["errors"][model] = {name: _rms(err, where, ref) for name, where in regions.items()}
     # where a local law with the same yield (mu_s) predicts no flow at all: the creeping elements
-    no_flow = mask & (fields["mu"] <= mu_s)
+    no_flow = mask & _not_flowing(fields["mu"], mu_s)
     out["local_predicts_no_flow"] = {"n": int(no_flow.sum()),
                                      "nonlocal": _rms(fields["mu"] * g_nl - gd, no_flow, ref),
                                      "local": _rms(-gd, no_flow, ref)}
@@ -365,7 +379,7 @@ def _fit_entry(fields, rows, prepared, method, boundary, d, rho_s, n_boot) -> di
     entry = {"boundary": boundary, "n": fit.n, "local": {"mu_s": fit.local[0], "b": fit.local[1]},
              "rms_nonlocal": finite_or_none(fit.rms_nonlocal), "rms_local": finite_or_none(fit.rms_local)}
     statistic = _resample_fit(prepared, method, boundary, d, rho_s, fields["dx"], fields["dz"], (fit.A, fit.mu_s, fit.b))
-    estimates = block_bootstrap_weighted(rows, statistic, n_boot=n_boot, seed=1)
+    estimates = block_bootstrap_weighted(rows, statistic, n_boot=n_boot, seed=1, workers=available_cores())
     for name, e in zip(("A", "mu_s", "b"), estimates):
         entry[name] = {**estimate_dict(e), "value": finite_or_none(getattr(fit, name))}
     entry["at_bound"] = [n for n, (lo, hi) in zip(("A", "mu_s", "b"), FIT_BOUNDS)

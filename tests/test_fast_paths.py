@@ -222,15 +222,6 @@ def test_the_windows_averaged_at_once_are_time_average_of_each_window(window, st
     assert windowed(boxes, boxes.sizes["time"] + 1) is None and windowed(boxes, 1) is boxes
 
 
-def test_a_forked_map_is_the_plain_map():
-    from granel.statistics.forked import map_forked
-
-    items = [np.arange(k, k + 5, dtype=float) for k in range(40)]
-    assert [float(v) for v in map_forked(lambda a: a.sum() ** 0.5, items, workers=2)] == \
-        [float(a.sum() ** 0.5) for a in items]
-    assert map_forked(len, ["ab", "c"], workers=4) == [2, 1], "too few items: a plain map"
-
-
 def test_an_element_at_the_fitted_yield_does_not_flow_whatever_the_round_off():
     from granel.study.fluidity import _regions
 
@@ -238,3 +229,19 @@ def test_an_element_at_the_fitted_yield_does_not_flow_whatever_the_round_off():
     fields = {"mask": np.ones((1, 3), bool), "mu": mu}
     for mu_s in (0.4, 0.4 + 1e-12, 0.4 - 1e-12):
         assert _regions(fields, mu_s)["creeping"].tolist() == [[True, True, False]]
+
+
+def test_a_weighted_mu_of_I_fit_is_the_fit_of_the_copies():
+    """A resample's mu(I) fit with each pair counted as often as it was drawn is the fit of the drawn copies."""
+    from granel.statistics.intervals import fit_mu_of_I, mu_of_I
+
+    rng = np.random.default_rng(11)
+    inertial = 10 ** rng.uniform(-4, -0.5, size=(30, 50))
+    mu = mu_of_I(inertial, 0.38, 0.64, 0.279) + 0.02 * rng.normal(size=inertial.shape)
+    mu[rng.uniform(size=mu.shape) < 0.1] = np.nan
+    draws = rng.integers(0, 30, size=30)
+    weights = np.bincount(draws, minlength=30).astype(float)
+    copied = fit_mu_of_I(inertial[draws], mu[draws])
+    weighted = fit_mu_of_I(inertial, mu, weights=np.broadcast_to(weights[:, None], inertial.shape))
+    assert weighted == pytest.approx(copied, rel=1e-6)
+    assert fit_mu_of_I(inertial, mu) == pytest.approx((0.38, 0.64, 0.279), abs=0.03)

@@ -108,8 +108,7 @@ def block_bootstrap(series, statistic: Callable[[np.ndarray], float] = np.mean, 
 
 
 def block_bootstrap_weighted(series, statistic: Callable[[np.ndarray], np.ndarray], *, n_boot: int = 2000,
-                             level: float = 0.95, block_length: int | None = None, seed: int = 0,
-                             workers: int = 1) -> list[Estimate]:
+                             level: float = 0.95, block_length: int | None = None, seed: int = 0) -> list[Estimate]:
     """:func:`block_bootstrap` of several statistics at once, each resample given as frame weights.
 
     ``statistic`` maps the (n_frames,) weights of a resample (how many times it drew each frame; all ones
@@ -117,17 +116,13 @@ def block_bootstrap_weighted(series, statistic: Callable[[np.ndarray], np.ndarra
     blocks and intervals are :func:`block_bootstrap`'s with the same arguments, so a statistic that is a
     weighted mean of the rows gives its intervals (to round-off). For a statistic of a mean over frames
     this spares each resample's copy of the rows, and a costly statistic (a model fit) is computed once
-    per resample for all its numbers. ``workers`` > 1: the resamples' statistics on that many forked
-    processes (:func:`granel.statistics.forked.map_forked`; the same numbers)."""
-    from .forked import map_forked
-
+    per resample for all its numbers."""
     data = np.asarray(series, dtype=np.float64)
     plan = _BlockPlan(data, n_boot, level, block_length, seed)
     n = data.shape[0]
     value = np.atleast_1d(np.asarray(statistic(np.ones(n)), dtype=np.float64))
-    weights = [np.bincount(rows, minlength=n).astype(np.float64) for rows in plan.index]
-    drawn = np.array([np.atleast_1d(d) for d in map_forked(statistic, weights, workers)],
-                     dtype=np.float64).reshape(len(plan.index), value.size)
+    drawn = np.array([np.atleast_1d(statistic(np.bincount(rows, minlength=n).astype(np.float64)))
+                      for rows in plan.index], dtype=np.float64).reshape(len(plan.index), value.size)
     return [plan.estimate(float(v), drawn[:, k]) for k, v in enumerate(value)]
 
 
@@ -319,17 +314,29 @@ def mu_of_I(inertial_number, mu_s: float, mu_2: float, I_0: float) -> np.ndarray
         return mu_s + (mu_2 - mu_s) / (I_0 / inertial_number + 1.0)
 
 
-def fit_mu_of_I(inertial_number, mu, start=(0.38, 0.64, 0.279)) -> tuple[float, float, float]:
-    """Least-squares (mu_s, mu_2, I_0) of :func:`mu_of_I` over the finite pairs with I > 0."""
+def fit_mu_of_I(inertial_number, mu, start=(0.38, 0.64, 0.279), weights=None) -> tuple[float, float, float]:
+    """Least-squares (mu_s, mu_2, I_0) of :func:`mu_of_I` over the finite pairs with I > 0, each pair counted
+    ``weights`` times where given (a bootstrap resample's copies; 0 leaves it out), with the model's
+    analytic Jacobian."""
     from scipy.optimize import curve_fit
 
     inertial_number = np.asarray(inertial_number, dtype=np.float64).ravel()
     mu = np.asarray(mu, dtype=np.float64).ravel()
     ok = np.isfinite(inertial_number) & np.isfinite(mu) & (inertial_number > 0)
+    w = None
+    if weights is not None:
+        w = np.asarray(weights, dtype=np.float64).ravel()
+        ok &= w > 0
     if ok.sum() < 4:
         return math.nan, math.nan, math.nan
+
+    def jacobian(i, mu_s, mu_2, i_0):
+        share = i / (i_0 + i)
+        return np.stack([1.0 - share, share, -(mu_2 - mu_s) * share / (i_0 + i)], axis=1)
+
     try:
-        params, _ = curve_fit(mu_of_I, inertial_number[ok], mu[ok], p0=start,
+        params, _ = curve_fit(mu_of_I, inertial_number[ok], mu[ok], p0=start, jac=jacobian,
+                              sigma=None if w is None else 1.0 / np.sqrt(w[ok]),
                               bounds=([0.0, 0.0, 1e-6], [5.0, 5.0, 100.0]), maxfev=20000)
     except (RuntimeError, ValueError):
         return math.nan, math.nan, math.nan

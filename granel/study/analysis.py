@@ -45,7 +45,7 @@ from .collapse_test import collapse_record, collapse_test
 from .mu_by_rate import mu_by_rate
 from .postulates import (INSIDE_PHI, I0_phi_fit, _frames, deformation_inside, has_stress, lode_by_state, mu_inside,
                          phi_I0_fit)
-from ..statistics.intervals import block_bootstrap, fit_mu_of_I, mu_of_I
+from ..statistics.intervals import block_bootstrap_weighted, fit_mu_of_I, mu_of_I
 from ..errors import InputError
 from ..model.flows import FlowProtocol, flow_protocol
 from ..statistics.steady import SteadyWindow, steady_window
@@ -183,21 +183,13 @@ def mu_I_fit(flows: Sequence[xr.Dataset], min_phi: float = INSIDE_PHI, n_boot: i
     inertial = np.where(inside, _stack(flows, "I0_gamma", n_t), np.nan)
     mu = np.where(inside, _stack(flows, "mu", n_t), np.nan)
     data = np.stack([inertial, mu], axis=-1)
-    # block_bootstrap draws the same resamples for the same seed: fit each resample once, for all three
-    fits: list = []
-    calls = [0, 0, 0]
+    frame = np.broadcast_to(np.arange(n_t).reshape((n_t,) + (1,) * (inertial.ndim - 1)), inertial.shape)
 
-    def parameter(k):
-        def stat(rows):
-            j = calls[k]
-            calls[k] += 1
-            if j == len(fits):
-                fits.append(fit_mu_of_I(rows[..., 0], rows[..., 1]))
-            return fits[j][k]
-        return stat
+    def fit(weights):  # a resample: every cell of a frame counted as often as the resample drew the frame
+        return np.array(fit_mu_of_I(inertial, mu, weights=weights[frame]))
 
-    estimates = {name: block_bootstrap(data, parameter(k), n_boot=n_boot, seed=seed)
-                 for k, name in enumerate(("mu_s", "mu_2", "I_0"))}
+    names = ("mu_s", "mu_2", "I_0")
+    estimates = dict(zip(names, block_bootstrap_weighted(data, fit, n_boot=n_boot, seed=seed)))
     params = tuple(estimates[n].value for n in ("mu_s", "mu_2", "I_0"))
     residual = mu - mu_of_I(inertial, *params)
     ok = np.isfinite(residual) & np.isfinite(inertial) & (inertial > 0)

@@ -34,7 +34,6 @@ import xarray as xr
 
 from ..errors import InputError
 from ..measurement.principal import derive
-from ..measurement.threads import available_cores
 from ..rheology.fluidity import (BOUNDARY_READINGS, FIT_BOUNDS, FIT_METHODS, fit_nonlocal, local_fluidity,
                                  material_faces, solve_fluidity)
 from ..statistics.intervals import block_bootstrap_weighted
@@ -379,7 +378,7 @@ def _fit_entry(fields, rows, prepared, method, boundary, d, rho_s, n_boot) -> di
     entry = {"boundary": boundary, "n": fit.n, "local": {"mu_s": fit.local[0], "b": fit.local[1]},
              "rms_nonlocal": finite_or_none(fit.rms_nonlocal), "rms_local": finite_or_none(fit.rms_local)}
     statistic = _resample_fit(prepared, method, boundary, d, rho_s, fields["dx"], fields["dz"], (fit.A, fit.mu_s, fit.b))
-    estimates = block_bootstrap_weighted(rows, statistic, n_boot=n_boot, seed=1, workers=available_cores())
+    estimates = block_bootstrap_weighted(rows, statistic, n_boot=n_boot, seed=1)
     for name, e in zip(("A", "mu_s", "b"), estimates):
         entry[name] = {**estimate_dict(e), "value": finite_or_none(getattr(fit, name))}
     entry["at_bound"] = [n for n, (lo, hi) in zip(("A", "mu_s", "b"), FIT_BOUNDS)

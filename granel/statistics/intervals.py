@@ -25,6 +25,9 @@ __all__ = [
     "block_bootstrap_weighted",
     "block_bootstrap_mean",
     "block_bootstrap_line",
+    "block_bootstrap_sums",
+    "pair_sums",
+    "line_of",
     "block_bootstrap_quantiles",
     "fit_line",
     "lode_parameter",
@@ -148,37 +151,63 @@ def block_bootstrap_mean(series, values=None, *, n_boot: int = 2000, level: floa
     return plan.estimate(value, np.where(weights @ counts > 0, drawn, math.nan))
 
 
+def pair_sums(x, y) -> np.ndarray:
+    """(n_frames, 5): each frame's count, sum of x, of y, of x^2 and of x y over its pairs where both x and y
+    ((n_frames, ...) each) are finite: what a least-squares line through a resample's pairs needs."""
+    n = np.shape(x)[0]
+    x = np.asarray(x, dtype=np.float64).reshape(n, -1)
+    y = np.asarray(y, dtype=np.float64).reshape(n, -1)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x0, y0 = np.where(ok, x, 0.0), np.where(ok, y, 0.0)
+    return np.stack([ok.sum(axis=1), x0.sum(axis=1), y0.sum(axis=1), (x0 * x0).sum(axis=1), (x0 * y0).sum(axis=1)],
+                    axis=1).astype(np.float64)
+
+
+def line_of(sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(slope, intercept) of the least-squares lines whose :func:`pair_sums` (summed over frames) are
+    ``sums`` (..., 5); NaN where fewer than 2 pairs or x does not vary (as :func:`fit_line`)."""
+    count, sx, sy, sxx, sxy = np.moveaxis(np.asarray(sums, dtype=np.float64), -1, 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        spread = count * sxx - sx * sx
+        good = (count >= 2) & (spread > 1e-12 * np.maximum(count * sxx, 1e-300))
+        slope = np.where(good, (count * sxy - sx * sy) / np.where(good, spread, 1.0), np.nan)
+        intercept = np.where(good, (sy - slope * sx) / np.where(good, count, 1.0), np.nan)
+    return slope, intercept
+
+
+def block_bootstrap_sums(series, sums: np.ndarray, statistic: Callable, *, n_boot: int = 2000, level: float = 0.95,
+                         block_length: int | None = None, seed: int = 0) -> list[Estimate]:
+    """:func:`block_bootstrap` of statistics that depend on the drawn frames only through sums over them:
+    ``sums`` (n_frames, ...) per frame (e.g. :func:`pair_sums` of several groups stacked), ``statistic`` maps
+    their totals over a set of frames, (k, ...) for k sets at once, to a tuple of k-arrays. Each resample's
+    totals are its weights times ``sums`` (how often it drew each frame), all resamples at once; the
+    resamples, blocks and intervals are those of ``series`` (whose rows' means choose the block length).
+    Returns one :class:`Estimate` per statistic."""
+    data = np.asarray(series, dtype=np.float64)
+    plan = _BlockPlan(data, n_boot, level, block_length, seed)
+    sums = np.asarray(sums, dtype=np.float64)
+    flat = sums.reshape(sums.shape[0], -1)
+    values = statistic(flat.sum(axis=0).reshape((1,) + sums.shape[1:]))
+    drawn = statistic((plan.weights() @ flat).reshape((n_boot,) + sums.shape[1:]))
+    return [plan.estimate(float(np.asarray(v)[0]), np.asarray(d, dtype=np.float64)) for v, d in zip(values, drawn)]
+
+
 def block_bootstrap_line(series, x, y, transform: Callable | None = None, *, n_boot: int = 2000, level: float = 0.95,
                          block_length: int | None = None, seed: int = 0) -> list[Estimate]:
     """:func:`block_bootstrap` of the least-squares line y = slope x + intercept through the finite pairs
     of the drawn frames of ``x`` and ``y`` ((n_frames, ...) each), with the resamples and blocks of
     ``series`` (whose rows' means choose the block length), every resample at once from each frame's
-    sums (n, x, y, x^2, xy of its finite pairs) weighted by how often the resample drew it. Returns the
+    :func:`pair_sums` weighted by how often the resample drew it (:func:`block_bootstrap_sums`). Returns the
     Estimates of ``transform(slope, intercept)`` (arrays in, a tuple of arrays out; default the slope and
     the intercept themselves); NaN where fewer than 2 pairs were drawn or x does not vary. The same line
     as :func:`fit_line` on the drawn rows, to round-off."""
-    data = np.asarray(series, dtype=np.float64)
-    plan = _BlockPlan(data, n_boot, level, block_length, seed)
-    n = data.shape[0]
-    x = np.asarray(x, dtype=np.float64).reshape(n, -1)
-    y = np.asarray(y, dtype=np.float64).reshape(n, -1)
-    ok = np.isfinite(x) & np.isfinite(y)
-    x0, y0 = np.where(ok, x, 0.0), np.where(ok, y, 0.0)
-    sums = np.stack([ok.sum(axis=1), x0.sum(axis=1), y0.sum(axis=1), (x0 * x0).sum(axis=1), (x0 * y0).sum(axis=1)],
-                    axis=1).astype(np.float64)
 
-    def line(total):
-        count, sx, sy, sxx, sxy = total.T
-        with np.errstate(invalid="ignore", divide="ignore"):
-            spread = count * sxx - sx * sx
-            good = (count >= 2) & (spread > 1e-12 * np.maximum(count * sxx, 1e-300))
-            slope = np.where(good, (count * sxy - sx * sy) / np.where(good, spread, 1.0), np.nan)
-            intercept = np.where(good, (sy - slope * sx) / np.where(good, count, 1.0), np.nan)
+    def statistic(totals):
+        slope, intercept = line_of(totals)
         return (slope, intercept) if transform is None else transform(slope, intercept)
 
-    values = line(sums.sum(axis=0, keepdims=True))
-    drawn = line(plan.weights() @ sums)
-    return [plan.estimate(float(np.asarray(v)[0]), np.asarray(d, dtype=np.float64)) for v, d in zip(values, drawn)]
+    return block_bootstrap_sums(series, pair_sums(x, y), statistic, n_boot=n_boot, level=level,
+                                block_length=block_length, seed=seed)
 
 
 def block_bootstrap_quantiles(series, qs, *, n_boot: int = 2000, level: float = 0.95, block_length: int | None = None,

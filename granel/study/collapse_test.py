@@ -24,7 +24,7 @@ from typing import Mapping
 import numpy as np
 import xarray as xr
 
-from ..statistics.intervals import Estimate, block_bootstrap, fit_line
+from ..statistics.intervals import Estimate, block_bootstrap_sums, line_of, pair_sums
 from .postulates import INSIDE_PHI, _phi_I0_rows
 from .published import STUDY
 
@@ -36,55 +36,57 @@ N_BINS = 8
 LEVEL = 0.95
 
 
-def _slope(rows: np.ndarray) -> float:
-    return fit_line(rows[..., 1], rows[..., 0])[0]
+def _pairs(rows: np.ndarray, keep=None) -> np.ndarray:
+    """(n_frames, 5) :func:`pair_sums` of |I0| (x) and phi (y) of ``rows`` (frames, cells, 2: phi, |I0|),
+    the pairs where ``keep`` (frames, cells) holds."""
+    phi, i0 = rows[..., 0], rows[..., 1]
+    if keep is not None:
+        phi, i0 = np.where(keep, phi, np.nan), np.where(keep, i0, np.nan)
+    return pair_sums(i0, phi)
 
 
-def _at(reference: float):
-    def fitted(rows: np.ndarray) -> float:
-        slope, intercept = fit_line(rows[..., 1], rows[..., 0])
-        return slope * reference + intercept
-    return fitted
+def _line_and_reference(reference: float):
+    """statistic(totals of one group's pair sums): the slope and the line's phi at |I0| = ``reference``."""
+    def statistic(totals):
+        slope, intercept = line_of(totals)
+        return slope, slope * reference + intercept
+    return statistic
+
+
+def _difference(a: np.ndarray, b: np.ndarray, reference: float, n_boot: int, level: float, seed: int) -> list:
+    """The slope and the phi at ``reference`` of flow a's line minus flow b's (:class:`Estimate` each), frames of
+    the two flows resampled together (their first common frames)."""
+    n_t = min(a.shape[0], b.shape[0])
+    stacked = np.concatenate([a[:n_t], b[:n_t]], axis=1)
+    sums = np.stack([_pairs(a[:n_t]), _pairs(b[:n_t])], axis=1)  # (frames, 2 flows, 5)
+
+    def statistic(totals):
+        (slope_a, at_a), (slope_b, at_b) = (_line_and_reference(reference)(totals[:, k]) for k in (0, 1))
+        return slope_a - slope_b, at_a - at_b
+
+    return block_bootstrap_sums(stacked, sums, statistic, n_boot=n_boot, level=level, seed=seed)
 
 
 def _fixed_intercept_slope(phi0: float):
-    def slope(rows: np.ndarray) -> float:
-        phi, i0 = rows[..., 0].ravel(), rows[..., 1].ravel()
-        ok = np.isfinite(phi) & np.isfinite(i0)
-        denominator = float(np.sum(i0[ok] ** 2))
-        return float(np.sum(i0[ok] * (phi[ok] - phi0)) / denominator) if denominator > 0 else np.nan
-    return slope
+    """statistic(pair-sum totals): the slope of phi - ``phi0`` = slope |I0| (a line through (0, phi0))."""
+    def statistic(totals):
+        count, sx, sy, sxx, sxy = np.moveaxis(totals, -1, 0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (np.where(sxx > 0, (sxy - phi0 * sx) / np.where(sxx > 0, sxx, 1.0), np.nan),)
+    return statistic
 
 
-def _above(cutoff: float):
-    def slope(rows: np.ndarray) -> float:
-        keep = rows[..., 1] >= cutoff
-        return fit_line(np.where(keep, rows[..., 1], np.nan), np.where(keep, rows[..., 0], np.nan))[0]
-    return slope
-
-
-def _binned(edges: np.ndarray):
-    def slope(rows: np.ndarray) -> float:
-        phi, i0 = rows[..., 0].ravel(), rows[..., 1].ravel()
-        ok = np.isfinite(phi) & np.isfinite(i0)
-        which = np.clip(np.searchsorted(edges, i0[ok], side="right") - 1, 0, len(edges) - 2)
-        counts = np.bincount(which, minlength=len(edges) - 1)
-        full = counts > 0
-        if full.sum() < 2:
-            return np.nan
-        mean_i0 = np.bincount(which, i0[ok], len(edges) - 1)[full] / counts[full]
-        mean_phi = np.bincount(which, phi[ok], len(edges) - 1)[full] / counts[full]
-        return fit_line(mean_i0, mean_phi)[0]
-    return slope
-
-
-def _difference(a: np.ndarray, b: np.ndarray, statistic, n_boot: int, level: float, seed: int) -> Estimate:
-    """statistic(a) - statistic(b), frames of the two flows resampled together (their first common frames)."""
-    n_t = min(a.shape[0], b.shape[0])
-    stacked = np.concatenate([a[:n_t], b[:n_t]], axis=1)
-    na = a.shape[1]
-    return block_bootstrap(stacked, lambda rows: statistic(rows[:, :na]) - statistic(rows[:, na:]),
-                           n_boot=n_boot, level=level, seed=seed)
+def _bin_means_slope(totals):
+    """statistic(pair-sum totals of each |I0| bin, (k, bins, 5)): the slope of the line through the bins'
+    mean (|I0|, phi), the bins that hold a pair counted once each; NaN with fewer than 2."""
+    count, sx, sy = totals[..., 0], totals[..., 1], totals[..., 2]
+    full = count > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mx, my = np.where(full, sx / np.where(full, count, 1.0), 0.0), np.where(full, sy / np.where(full, count, 1.0), 0.0)
+    f = full.astype(np.float64)
+    means = np.stack([f.sum(-1), (f * mx).sum(-1), (f * my).sum(-1), (f * mx * mx).sum(-1), (f * mx * my).sum(-1)],
+                     axis=-1)
+    return (line_of(means)[0],)
 
 
 def _holds_zero(e: Estimate) -> bool | None:
@@ -104,28 +106,36 @@ def collapse_test(cells_by_flow: Mapping[str, xr.Dataset], norm: str = "frobeniu
     reference = float(np.median(i0)) if i0.size else np.nan
     out = {"norm": norm, "reference_I0": reference, "per_flow": {}, "pairs": []}
     for k, r in rows.items():
-        out["per_flow"][k] = {"slope": block_bootstrap(r, _slope, n_boot=n_boot, seed=seed),
-                              "at_reference": block_bootstrap(r, _at(reference), n_boot=n_boot, seed=seed),
-                              "n_cells": int(np.isfinite(r[..., 0] + r[..., 1]).sum())}
+        slope, at = block_bootstrap_sums(r, _pairs(r), _line_and_reference(reference), n_boot=n_boot, seed=seed)
+        out["per_flow"][k] = {"slope": slope, "at_reference": at, "n_cells": int(np.isfinite(r[..., 0] + r[..., 1]).sum())}
     pairs = list(itertools.combinations(rows, 2))
     level = 1.0 - (1.0 - LEVEL) / max(2 * len(pairs), 1)
     verdicts = []
     for a, b in pairs:
         entry = {"flows": (a, b), "level": level}
-        for name, statistic in (("slope", _slope), ("at_reference", _at(reference))):
-            e = _difference(rows[a], rows[b], statistic, n_boot, level, seed)
+        for name, e in zip(("slope", "at_reference"), _difference(rows[a], rows[b], reference, n_boot, level, seed)):
             entry[name] = e
             entry[f"{name}_holds_zero"] = _holds_zero(e)
             verdicts.append(entry[f"{name}_holds_zero"])
         out["pairs"].append(entry)
     out["shared"] = None if (not pairs or None in verdicts) else all(verdicts)
     phi0 = STUDY["phi_I0_intercept"].value
-    out["fixed_intercept"] = {"phi0": phi0, "slope": block_bootstrap(pooled, _fixed_intercept_slope(phi0),
-                                                                    n_boot=n_boot, seed=seed)}
-    out["cutoffs"] = {c: {"slope": block_bootstrap(pooled, _above(c), n_boot=n_boot, seed=seed),
-                          "n_cells": int((pooled[..., 1] >= c).sum())} for c in CUTOFFS}
+    whole = _pairs(pooled)
+    (fixed,) = block_bootstrap_sums(pooled, whole, _fixed_intercept_slope(phi0), n_boot=n_boot, seed=seed)
+    out["fixed_intercept"] = {"phi0": phi0, "slope": fixed}
+    out["cutoffs"] = {}
+    for c in CUTOFFS:
+        with np.errstate(invalid="ignore"):
+            keep = pooled[..., 1] >= c
+        (slope,) = block_bootstrap_sums(pooled, _pairs(pooled, keep), lambda t: (line_of(t)[0],), n_boot=n_boot,
+                                        seed=seed)
+        out["cutoffs"][c] = {"slope": slope, "n_cells": int(keep.sum())}
     edges = np.quantile(i0, np.linspace(0.0, 1.0, N_BINS + 1)) if i0.size else np.zeros(N_BINS + 1)
-    out["binned"] = {"bins": N_BINS, "slope": block_bootstrap(pooled, _binned(edges), n_boot=n_boot, seed=seed)}
+    with np.errstate(invalid="ignore"):
+        which = np.clip(np.searchsorted(edges, np.nan_to_num(pooled[..., 1], nan=-np.inf), side="right") - 1, 0, N_BINS - 1)
+    bins = np.stack([_pairs(pooled, which == k) for k in range(N_BINS)], axis=1)  # (frames, bins, 5)
+    (binned,) = block_bootstrap_sums(pooled, bins, _bin_means_slope, n_boot=n_boot, seed=seed)
+    out["binned"] = {"bins": N_BINS, "slope": binned}
     return out
 
 

@@ -7,10 +7,12 @@ without contact history (``bench_engines.packing_for``), drains it through the 6
 tau (default 10) with ``granel run --packing`` (snapshots with contacts every 0.2 tau), and ``granel study
 --steady T0:T1`` (default 2 tau to the end: the first 2 tau are the start of the discharge) analyses it.
 
-Compared, each with its 95 % interval (block bootstrap over the steady frames; the discharge's from the
-least-squares slope of the particles above the base against time, +- 2 standard errors):
+Compared, each with its 95 % interval (block bootstrap over the steady frames):
 
-* the discharge rate (particles per tau);
+* the discharge rate (particles per tau): the mean over the steady snapshots of the particles that left
+  (passed below the base) since the one before, per tau, its interval a block bootstrap of those
+  increments (a regression slope of the cumulative count would understate it: its residuals are
+  correlated);
 * mu inside the packing: the 5 %, 50 % and 95 % quantiles;
 * the T0-D0 coaxiality angle, instantaneous, in the favoured 3D compressive reading and in the x-z plane;
 * the phi-|I0| line: intercept and slope.
@@ -33,12 +35,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 import granel
 from granel.model.scenario import preset
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_engines import packing_for  # noqa: E402
-from compare_engines_full_size import discharge, drain  # noqa: E402
+from compare_engines_full_size import drain  # noqa: E402
 
 #: (row label, path in numbers.json of the one flow ``run``, or a callable of the numbers)
 ROWS = (
@@ -53,6 +57,21 @@ ROWS = (
     ("phi-|I0| intercept", ("pooled", "phi_I0", "frobenius", "intercept")),
     ("phi-|I0| slope", ("pooled", "phi_I0", "frobenius", "slope")),
 )
+
+
+def discharge_rate(run, t0: float, t1: float) -> dict:
+    """The mean outflow (particles per tau) over the snapshots from ``t0`` to ``t1``: each snapshot's drop in
+    the particles above the base (z > 0) since the one before, over the time between them, with a block
+    bootstrap interval of those increments ({value, low, high})."""
+    from granel.statistics.intervals import block_bootstrap_mean
+
+    t = np.asarray(run.times, float)
+    keep = np.flatnonzero((t >= t0 - 1e-9) & (t <= t1 + 1e-9))
+    above = np.array([np.count_nonzero(run[int(k)].x[:, 2] > 0.0) for k in keep], float)
+    rate = -np.diff(above) / np.diff(t[keep])
+    e = block_bootstrap_mean(rate, n_boot=2000, seed=0)
+    return {"value": e.value, "low": e.low if np.isfinite(e.low) else None,
+            "high": e.high if np.isfinite(e.high) else None}
 
 
 def _at(numbers: dict, path: tuple) -> dict | None:
@@ -121,10 +140,8 @@ def main(argv=None) -> int:
                         "--steady", steady, "--np", str(args.np), "--quiet"], check=True)
         print(f"{engine}: granel study in {time.perf_counter() - t0:.0f} s", flush=True)
         numbers[engine] = json.loads((out / f"study-{engine}" / "numbers.json").read_text())
-        t_start = float(steady.split(":")[0])
         with granel.load(path) as run:
-            rate, se = discharge(run, t_start)
-        rates[engine] = {"value": rate, "low": rate - 2 * se, "high": rate + 2 * se}
+            rates[engine] = discharge_rate(run, *(float(t) for t in steady.split(":")))
     table = [("discharge (particles/tau)", rates["lammps"], rates["native"])]
     table += [(label, _at(numbers["lammps"], path), _at(numbers["native"], path)) for label, path in ROWS]
     print("\n| quantity | LAMMPS | native | agree? |\n| --- | --- | --- | --- |")

@@ -1,4 +1,4 @@
-"""A symmetric positive definite banded system solved by Cholesky factorisation: a kernel (arrays in, arrays out).
+"""A symmetric positive definite banded system solved by Cholesky factorisation (a kernel: arrays in and out).
 
 The nonlocal fluidity fit solves one system per evaluation of its residual, hundreds of times a fit and a
 fit per bootstrap resample, on a few hundred to a few thousand elements whose stencil, ordered by reverse

@@ -139,7 +139,8 @@ class _Rows:
 
     def means(self, weights: np.ndarray) -> np.ndarray:
         """(nx, nz, 20): each column's mean over the frames with ``weights``: NaN where a drawn frame is
-        NaN (T, phi: ``np.mean``'s rule), and over the drawn frames that measured it (L, dv^2: ``np.nanmean``'s)."""
+        NaN (T, phi: ``np.mean``'s rule), and over the drawn frames that measured it (L, dv^2:
+        ``np.nanmean``'s)."""
         nx, nz = self.shape
         total = float(weights.sum())
         sums = weights @ self.filled
@@ -369,7 +370,8 @@ def _resample_fit(prepared: _Rows, method: str, boundary: str, d: float, rho_s: 
 def _fit_entry(fields, rows, prepared, method, boundary, d, rho_s, n_boot) -> dict:
     """One reading's fit of the nonlocal model (method, boundary): its parameters with block-bootstrap
     intervals (every resample fitted once for the three), the residuals against the local law's, and
-    (``solution``) its prediction; ``error`` where the fit fails (recorded, not raised: the other tests stand)."""
+    (``solution``) its prediction; ``error`` where the fit fails (recorded, not raised: the other tests
+    stand)."""
     try:
         fit = fit_nonlocal(fields["g"], fields["mu"], fields["p"], fields["mask"], fields["dx"], fields["dz"], d, rho_s,
                            method=method, boundary=boundary)

@@ -37,7 +37,7 @@ def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:
     stack = {name: np.stack([ds[name].values for ds in datasets]) for name in PRIMARY}
     with np.errstate(invalid="ignore"):
         n_kin = np.sum(stack["kinematics_valid"] > 0, axis=0)
-        averaged = {name: _COMBINE[FIELD[name].window](stack[name]) for name in PRIMARY}
+        averaged = {name: COMBINE[FIELD[name].window](stack[name]) for name in PRIMARY}
     diameter, rho_s = first.attrs["diameter"], first.attrs["rho_s"]
     arrays = {**averaged, **derive(averaged["T"], averaged["L"], diameter, rho_s)}
     times = [float(ds.attrs["time"]) for ds in datasets]
@@ -49,23 +49,24 @@ def time_average(datasets: Sequence[xr.Dataset]) -> xr.Dataset:
     return out
 
 
-def _measured_in_any(a):
-    return np.sum(a > 0, axis=0) > 0
+def _measured_in_any(a, axis: int = 0):
+    return np.sum(a > 0, axis=axis) > 0
 
 
-def _nanmean(a):
-    """Mean over axis 0 ignoring NaN; NaN where every entry is NaN (no warning)."""
+def _nanmean(a, axis: int = 0):
+    """Mean over ``axis`` ignoring NaN; NaN where every entry is NaN (no warning)."""
     finite = np.isfinite(a)
-    n = finite.sum(axis=0)
-    total = np.where(finite, a, 0.0).sum(axis=0)
+    n = finite.sum(axis=axis)
+    total = np.where(finite, a, 0.0).sum(axis=axis)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0, total / np.where(n > 0, n, 1), np.nan)
 
 
-#: how a window combines each measured field, by the registry's rule (granel.measurement.registry)
-_COMBINE = {
-    "mean": lambda a: np.mean(a, axis=0),
+#: how a window combines each measured field over the frames on ``axis`` (0: a stack of frames), by the
+#: registry's rule (granel.measurement.registry); granel.study.windows combines many windows at once with it
+COMBINE = {
+    "mean": lambda a, axis=0: np.mean(a, axis=axis),
     "mean where measured": _nanmean,
     "measured in any": _measured_in_any,
-    "rms where measured": lambda a: np.sqrt(_nanmean(a * a)),
+    "rms where measured": lambda a, axis=0: np.sqrt(_nanmean(a * a, axis)),
 }

@@ -211,7 +211,7 @@ def solve_fluidity(mu, p, mask, dx: float, dz: float, A: float, mu_s: float, b: 
     material's faces (:func:`laplacian_operator`; default a zero normal gradient). (nx, nz) arrays in; g
     (1/tau) out, NaN outside ``mask``. ``operator``: :func:`laplacian_operator`'s (M, c) for this mask and
     boundary, where already made (a fit solves many times on one mask); M may be a
-    :class:`BandedLaplacian` (a fit's: solved by banded Cholesky) or a dense array (solved densely)."""
+    :class:`BandedLaplacian` (a fit's: solved by banded Cholesky)."""
     from scipy import sparse
     from scipy.sparse.linalg import spsolve
 
@@ -226,10 +226,6 @@ def solve_fluidity(mu, p, mask, dx: float, dz: float, A: float, mu_s: float, b: 
     rhs = dmu * g_loc + a2 * const
     if isinstance(lap, BandedLaplacian):
         g[mask] = lap.solve(dmu, a2, rhs)
-    elif isinstance(lap, np.ndarray):
-        system = -a2 * lap
-        system[np.diag_indices_from(system)] += dmu
-        g[mask] = np.linalg.solve(system, rhs)
     else:
         g[mask] = spsolve((sparse.diags(dmu) - a2 * lap).tocsc(), rhs)
     return g

@@ -111,7 +111,8 @@ def block_bootstrap(series, statistic: Callable[[np.ndarray], float] = np.mean, 
 
 
 def block_bootstrap_weighted(series, statistic: Callable[[np.ndarray], np.ndarray], *, n_boot: int = 2000,
-                             level: float = 0.95, block_length: int | None = None, seed: int = 0) -> list[Estimate]:
+                             level: float = 0.95, block_length: int | None = None, seed: int = 0,
+                             value=None) -> list[Estimate]:
     """:func:`block_bootstrap` of several statistics at once, each resample given as frame weights.
 
     ``statistic`` maps the (n_frames,) weights of a resample (how many times it drew each frame; all ones
@@ -119,13 +120,15 @@ def block_bootstrap_weighted(series, statistic: Callable[[np.ndarray], np.ndarra
     blocks and intervals are :func:`block_bootstrap`'s with the same arguments, so a statistic that is a
     weighted mean of the rows gives its intervals (to round-off). For a statistic of a mean over frames
     this spares each resample's copy of the rows, and a costly statistic (a model fit) is computed once
-    per resample for all its numbers."""
+    per resample for all its numbers. ``value``: the statistic of the series itself, where the caller
+    has it already (otherwise computed with all weights 1)."""
     data = np.asarray(series, dtype=np.float64)
     plan = _BlockPlan(data, n_boot, level, block_length, seed)
-    n = data.shape[0]
-    value = np.atleast_1d(np.asarray(statistic(np.ones(n)), dtype=np.float64))
-    drawn = np.array([np.atleast_1d(statistic(np.bincount(rows, minlength=n).astype(np.float64)))
-                      for rows in plan.index], dtype=np.float64).reshape(len(plan.index), value.size)
+    if value is None:
+        value = statistic(np.ones(data.shape[0]))
+    value = np.atleast_1d(np.asarray(value, dtype=np.float64))
+    drawn = np.array([np.atleast_1d(statistic(w)) for w in plan.weights()],
+                     dtype=np.float64).reshape(n_boot, value.size)
     return [plan.estimate(float(v), drawn[:, k]) for k, v in enumerate(value)]
 
 
@@ -133,22 +136,21 @@ def block_bootstrap_mean(series, values=None, *, n_boot: int = 2000, level: floa
                          block_length: int | None = None, seed: int = 0) -> Estimate:
     """:func:`block_bootstrap` of the mean of the finite entries of the drawn rows of ``values`` (default
     ``series``; NaN where they hold none), with the resamples, blocks and interval of ``series`` (whose
-    rows' means choose the block length), computed for every resample at once: each frame's sum and
-    count of finite entries, weighted by how often the resample drew it. The same numbers as
+    rows' means choose the block length), computed for every resample at once from each frame's sum and
+    count of finite entries (:func:`block_bootstrap_sums`). The same numbers as
     ``block_bootstrap(series, nanmean of the finite entries)`` to round-off, without a copy of the rows
     per resample (1,000 copies of every 2.5d cell of a paper-size run)."""
     data = np.asarray(series, dtype=np.float64)
-    plan = _BlockPlan(data, n_boot, level, block_length, seed)
-    n = data.shape[0]
-    rows = (data if values is None else np.asarray(values, dtype=np.float64)).reshape(n, -1)
+    rows = (data if values is None else np.asarray(values, dtype=np.float64)).reshape(data.shape[0], -1)
     finite = np.isfinite(rows)
-    sums = np.where(finite, rows, 0.0).sum(axis=1)
-    counts = finite.sum(axis=1).astype(np.float64)
-    weights = plan.weights()
-    with np.errstate(invalid="ignore", divide="ignore"):
-        drawn = (weights @ sums) / (weights @ counts)
-        value = float(sums.sum() / counts.sum()) if counts.sum() > 0 else math.nan
-    return plan.estimate(value, np.where(weights @ counts > 0, drawn, math.nan))
+    sums = np.stack([np.where(finite, rows, 0.0).sum(axis=1), finite.sum(axis=1)], axis=1).astype(np.float64)
+
+    def mean(totals):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (np.where(totals[:, 1] > 0, totals[:, 0] / totals[:, 1], math.nan),)
+
+    return block_bootstrap_sums(data, sums, mean, n_boot=n_boot, level=level, block_length=block_length,
+                                seed=seed)[0]
 
 
 def pair_sums(x, y) -> np.ndarray:

@@ -180,9 +180,9 @@ def _grid(cells: xr.Dataset) -> dict:
             "x": cells.x.values, "z": cells.z.values}
 
 
-def steady_average(cells: xr.Dataset, rows: np.ndarray | None = None) -> dict:
+def steady_average(cells: xr.Dataset, rows: "np.ndarray | _Rows | None" = None) -> dict:
     """The steady window's time-averaged fields on the x-z grid (:func:`_average`), with the grid;
-    ``rows``: the cells' :func:`_series`, where already made."""
+    ``rows``: the cells' :func:`_series` (or its :class:`_Rows`), where already made."""
     if rows is None:
         rows, _ = _series(cells)
     shape = (cells.sizes["x"], cells.sizes["z"])
@@ -317,12 +317,12 @@ def fluidity_of_flow(cells: xr.Dataset, n_boot: int = N_BOOT) -> dict | None:
     check_memory(cells)
     rows, shape = _series(cells)
     d, rho_s = float(cells.attrs["diameter"]), float(cells.attrs["rho_s"])
-    fields = steady_average(cells, rows)
+    prepared = _Rows(rows, shape)
+    fields = steady_average(cells, prepared)
     if fields["mask"].sum() < MIN_ELEMENTS:
         return {"skipped": f"{int(fields['mask'].sum())} elements inside the packing (phi > {INSIDE_PHI:g}) have a "
                            f"fluidity in the steady window's average; the tests need {MIN_ELEMENTS} or more"}
     record = {"n_elements": int(fields["mask"].sum()), "n_frames": int(rows.shape[0]), "collapse": collapse(fields, d)}
-    prepared = _Rows(rows, shape)
     faces = [kind for *_, kind in material_faces(fields["mask"], fields["g"])]
     face_counts = {kind: faces.count(kind) for kind in sorted(set(faces))}
     readings = [(m, "zero-gradient") for m in FIT_METHODS] + [("solution", b) for b in BOUNDARY_READINGS
@@ -342,11 +342,10 @@ def fluidity_of_flow(cells: xr.Dataset, n_boot: int = N_BOOT) -> dict | None:
     return record
 
 
-def _resample_fit(prepared: _Rows, method: str, boundary: str, d: float, rho_s: float, dx: float, dz: float,
-                  whole: tuple[float, float, float]):
+def _resample_fit(prepared: _Rows, method: str, boundary: str, d: float, rho_s: float, dx: float, dz: float):
     """The statistic a weighted block bootstrap of a flow's rows takes: the resample's average (frames
     counted by their weights) fitted once, as the window was (both starts), its (A, mu_s, b); NaN where the
-    resample has too few elements; ``whole``: the window's own fit, its value.
+    resample has too few elements.
 
     Each resample is a weighted mean of the rows, not a copy of them (at the paper size a copy is 185
     frames x 2,720 cells x 20 values, 77 MiB, and a memo keyed by it grew the analysis past 24 GB once:
@@ -355,8 +354,6 @@ def _resample_fit(prepared: _Rows, method: str, boundary: str, d: float, rho_s: 
     intervals (the quick wide drain's walls-zero A: low end -0.033 became 0.116)."""
 
     def statistic(weights):
-        if np.all(weights == 1.0):  # the window itself
-            return np.asarray(whole, float)
         f = _average(prepared, prepared.shape, d, rho_s, weights)
         try:
             fit = fit_nonlocal(f["g"], f["mu"], f["p"], f["mask"], dx, dz, d, rho_s, method=method, boundary=boundary)
@@ -379,8 +376,8 @@ def _fit_entry(fields, rows, prepared, method, boundary, d, rho_s, n_boot) -> di
         return {"error": str(exc)}
     entry = {"boundary": boundary, "n": fit.n, "local": {"mu_s": fit.local[0], "b": fit.local[1]},
              "rms_nonlocal": finite_or_none(fit.rms_nonlocal), "rms_local": finite_or_none(fit.rms_local)}
-    statistic = _resample_fit(prepared, method, boundary, d, rho_s, fields["dx"], fields["dz"], (fit.A, fit.mu_s, fit.b))
-    estimates = block_bootstrap_weighted(rows, statistic, n_boot=n_boot, seed=1)
+    statistic = _resample_fit(prepared, method, boundary, d, rho_s, fields["dx"], fields["dz"])
+    estimates = block_bootstrap_weighted(rows, statistic, n_boot=n_boot, seed=1, value=(fit.A, fit.mu_s, fit.b))
     for name, e in zip(("A", "mu_s", "b"), estimates):
         entry[name] = {**estimate_dict(e), "value": finite_or_none(getattr(fit, name))}
     entry["at_bound"] = [n for n, (lo, hi) in zip(("A", "mu_s", "b"), FIT_BOUNDS)

@@ -7,29 +7,13 @@ import xarray as xr
 
 __all__ = ["windowed"]
 
-#: how a window combines a measured field over its frames (axis 1 of (windows, frames, ...)), by the
-#: registry's rule, as granel.measurement.averaging.time_average does for one window
-_COMBINE = {
-    "mean": lambda a: np.mean(a, axis=1),
-    "mean where measured": lambda a: _nanmean(a),
-    "measured in any": lambda a: np.sum(a > 0, axis=1) > 0,
-    "rms where measured": lambda a: np.sqrt(_nanmean(a * a)),
-}
-
-
-def _nanmean(a: np.ndarray) -> np.ndarray:
-    finite = np.isfinite(a)
-    n = finite.sum(axis=1)
-    total = np.where(finite, a, 0.0).sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, total / np.where(n > 0, n, 1), np.nan)
-
 
 def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | None:
     """Time averages of ``window`` consecutive records (tensors first), a new one every ``stride``: each
     measured field combined by its registry rule (:func:`granel.measurement.time_average`'s), the derived
     fields derived again from the averaged T and L; every window at once. None where the fields hold fewer
     than ``window`` records; the fields themselves for a window of 1."""
+    from ..measurement.averaging import COMBINE
     from ..measurement.datasets import fields_dataset
     from ..measurement.principal import derive
     from ..measurement.registry import FIELD, PRIMARY
@@ -46,7 +30,7 @@ def windowed(fields: xr.Dataset, window: int, stride: int = 1) -> xr.Dataset | N
     with np.errstate(invalid="ignore"):
         for name in PRIMARY:
             values = fields[name].transpose("time", "x", "y", "z", ...).values
-            averaged[name] = _COMBINE[FIELD[name].window](values[frames])
+            averaged[name] = COMBINE[FIELD[name].window](values[frames], axis=1)
         n_kin = np.sum(fields["kinematics_valid"].transpose("time", "x", "y", "z").values[frames] > 0, axis=1)
     arrays = {**averaged, **derive(averaged["T"], averaged["L"], fields.attrs["diameter"], fields.attrs["rho_s"])}
     attrs = {k: v for k, v in fields.attrs.items() if k not in ("time", "time_first", "time_last")}

@@ -7,7 +7,7 @@ import os
 import sys
 import warnings
 
-from .commands import files, measure, run, zone
+from .commands import chute, files, measure, run, zone
 from .simulation.engines.mpi import launcher_rank
 
 __all__ = ["main"]
@@ -35,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     files.add_import(sub)
     files.add_export(sub)
     zone.add_zone(sub)
+    chute.add_chute(sub)
     _add_registered_commands(sub)
     return parser
 

@@ -43,24 +43,27 @@ def _window(text):
     return a, b
 
 
+def check_report_folder(out: Path, overwrite: bool, is_own, command: str = "granel zone") -> None:
+    """Refuse an --out that is a file, or a folder with files ``command`` did not write (``is_own(out)``
+    says whether it did), or one it did without ``overwrite``."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} is a file; give a folder for {command}'s tables and figures")
+    if out.is_dir() and any(out.iterdir()):
+        if not is_own(out):
+            raise OutputExistsError(f"--out {out} holds files that {command} did not write; choose a new folder")
+        if not overwrite:
+            raise OutputExistsError(f"--out {out} holds an earlier {command}; pass --overwrite to replace it")
+
+
 def _check_out(out: Path, overwrite: bool) -> None:
     from ..validation.zone_report import is_zone_folder
 
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out} is a file; give a folder for the zone's tables and figures")
-    if out.is_dir() and any(out.iterdir()):
-        if not is_zone_folder(out):
-            raise OutputExistsError(f"--out {out} holds files that granel zone did not write; choose a new folder")
-        if not overwrite:
-            raise OutputExistsError(f"--out {out} holds an earlier granel zone; pass --overwrite to replace it")
+    check_report_folder(out, overwrite, is_zone_folder, "granel zone")
 
 
-def _cmd_zone(args) -> int:
-    from contextlib import ExitStack
-
-    from ..files.runfile import load
-    from ..validation.zone_report import zone_report
-
+def run_names(args) -> list[str]:
+    """The runs' names (``--names``, else the files' names), refused where they do not match the runs one
+    for one or two would share a figure's file name, or a run file is missing."""
     from ..validation.zone_report import slug
 
     names = args.names or [p.stem for p in args.runs]
@@ -73,6 +76,16 @@ def _cmd_zone(args) -> int:
     for path in args.runs:
         if not path.exists():
             raise MissingInputError(f"{path}: no such run file")
+    return names
+
+
+def _cmd_zone(args) -> int:
+    from contextlib import ExitStack
+
+    from ..files.runfile import load
+    from ..validation.zone_report import zone_report
+
+    names = run_names(args)
     window = _window(args.window)
     _check_out(args.out, args.overwrite)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -13,8 +13,8 @@ __all__ = ["bulk_packing_fraction"]
 
 def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margin=5.0,
                           container=None, max_height: float | None = None) -> tuple[float, float]:
-    """Mean phi over the cells at least ``margin_cells`` from the side walls and the base and ``top_margin`` (d)
-    below the free surface; with a ``container`` (:class:`granel.model.container.Container`) that has
+    """Mean phi over the cells at least ``margin_cells`` from the side walls (none along a periodic x), the
+    base and ``top_margin`` (d) below the free surface; with a ``container`` (:class:`granel.model.container.Container`) that has
     inclined walls, also leaving out every cell they cut or hold (a hopper's wedge: such a cell's phi
     against its whole volume would count the wall's solid as empty space).
 
@@ -37,7 +37,8 @@ def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margi
     if getattr(container, "walls", ()):
         whole = grid.volume_in_box(frame.box)
         phi = phi.where(cell_volumes(grid, frame.box, container) >= whole * (1.0 - 1e-9))
-    sel = phi.isel(x=slice(margin_cells, ds.sizes["x"] - margin_cells)).isel(z=np.flatnonzero(keep_z))
+    side = 0 if frame.box.periodic[0] else margin_cells  # no side walls along a periodic x (a chute's)
+    sel = phi.isel(x=slice(side, ds.sizes["x"] - side)).isel(z=np.flatnonzero(keep_z))
     return (float(sel.mean()) if sel.count() else float("nan")), height
 
 
@@ -57,7 +58,8 @@ def packing_structure(frame, wall_margin: float = 2.5, top_margin: float = 5.0, 
     phi, height = bulk_packing_fraction(frame)
     x = frame.x
     lo, hi = frame.box.lo, frame.box.hi
-    bulk = ((x[:, 0] > lo[0] + wall_margin) & (x[:, 0] < hi[0] - wall_margin) & (x[:, 2] > wall_margin)
+    side = 0.0 if frame.box.periodic[0] else wall_margin  # no side walls along a periodic x (a chute's)
+    bulk = ((x[:, 0] > lo[0] + side) & (x[:, 0] < hi[0] - side) & (x[:, 2] > wall_margin)
             & (x[:, 2] < height - top_margin))
     c = frame.contacts
     pair = (c.j >= 0) & (np.einsum("ij,ij->i", c.force, c.force) > 0.0)

@@ -16,7 +16,7 @@ from .boundary import Boundary, RisingFloor
 
 from .geometry import SLIT
 
-__all__ = ["FlowProtocol", "Drain", "Push", "SplitBottom", "FLOW_PROTOCOLS", "flow_protocol", "BELOW_BASE"]
+__all__ = ["FlowProtocol", "Drain", "Push", "SplitBottom", "Chute", "FLOW_PROTOCOLS", "flow_protocol", "BELOW_BASE"]
 
 BELOW_BASE = 2.0  #: particles this far below the base (d) have left the silo: deleted
 
@@ -29,11 +29,13 @@ class FlowProtocol:
     steady_signal : the series that tells a steady flow (a :class:`~granel.statistics.steady.SteadySignal`:
         called on a run, it gives the series; it says whether the series is cumulative and what it is).
     moving_boundary : what the protocol's moving boundary is, where it has one (:meth:`boundary`), else None.
+    periodic_x : the container is periodic along x, without side walls (an inclined chute's).
     """
 
     name = "none"
     description = ""
     has_slit = False
+    periodic_x = False
     steady_signal = MEAN_SPEED
     moving_boundary: str | None = None
 
@@ -123,8 +125,32 @@ class SplitBottom(FlowProtocol):
         return RisingFloor(scenario.geometry.rough_layer, 0.0)
 
 
+class Chute(FlowProtocol):
+    """Flow down a rough incline (:class:`granel.model.geometry.ChuteDrive`; Silbert et al. 2001): at t = 0
+    the particles below ``geometry.rough_layer`` are frozen, a rough base, and gravity is tilted by
+    ``geometry.angle`` degrees towards +x, the container being periodic in x and y. The arrest puts gravity
+    back along -z. The statistics leave out the rough base."""
+
+    name = "chute"
+    description = "freeze the bottom layer as a rough base, tilt gravity by geometry.angle towards +x"
+    moving_boundary = "rough base"
+    periodic_x = True
+
+    def start(self, engine, scenario) -> None:
+        drive = scenario.chute_drive()
+        engine.freeze(drive.rough_base)
+        engine.tilt_gravity(drive.angle)
+
+    def arrest(self, engine, scenario) -> int:
+        engine.tilt_gravity(0.0)
+        return 0
+
+    def boundary(self, scenario) -> RisingFloor:
+        return RisingFloor(scenario.geometry.rough_layer, 0.0)
+
+
 #: name -> protocol: every flow a scenario may ask for
-FLOW_PROTOCOLS: dict[str, FlowProtocol] = {p.name: p for p in (Drain(), Push(), SplitBottom())}
+FLOW_PROTOCOLS: dict[str, FlowProtocol] = {p.name: p for p in (Drain(), Push(), SplitBottom(), Chute())}
 
 
 def flow_protocol(name: str) -> FlowProtocol:

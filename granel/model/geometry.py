@@ -15,6 +15,7 @@ Surface kinds (``Surface.kind``):
 kind      the surface                                                     LAMMPS
 ========  ==============================================================  ==============================
 planes    two parallel walls x = lo and x = hi (only the nearer acts)      ``wall/gran ... xplane lo hi``
+period    no wall: x periodic from lo to hi (in the side planes' place)    ``boundary p p fm``
 floor     the plane z = z, particles above it                             ``wall/gran ... zplane z NULL``
 block     the solid xlo <= x <= xhi, z <= ztop, all of y (``side out``)    ``region block``, wall/gran/region
 prism     a solid parallelogram in xz, all of y (an inclined wall)        ``region prism``, wall/gran/region
@@ -33,11 +34,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
-from .surfaces import (SURFACE_KINDS, BaseBlock, Cylinder, FlatBase, InclinedWall, SidePlanes, Surface,
-                       in_polygon, polygon_distance, surface_from_dict)
+from .surfaces import (SURFACE_KINDS, BaseBlock, Cylinder, FlatBase, InclinedWall, PeriodicSides, SidePlanes,
+                       Surface, in_polygon, polygon_distance, surface_from_dict)
 
-__all__ = ["Block", "Surface", "SidePlanes", "FlatBase", "BaseBlock", "InclinedWall", "Cylinder", "Walls",
-           "SlitSilo", "WedgeHopper", "Pusher", "SplitDrive", "SURFACE_KINDS", "SLIT"]
+__all__ = ["Block", "Surface", "SidePlanes", "PeriodicSides", "FlatBase", "BaseBlock", "InclinedWall", "Cylinder",
+           "Walls", "SlitSilo", "WedgeHopper", "InclinedChute", "Pusher", "SplitDrive", "ChuteDrive",
+           "SURFACE_KINDS", "SLIT"]
 
 _INF = math.inf
 #: the part name of the slit's plug: the piece of base under the slit a drainage removes
@@ -74,9 +76,11 @@ class Block:
 @dataclass(frozen=True)
 class Walls:
     """A quasi-3D container, periodic in y with period ``depth``, between side walls ``width`` apart:
-    its typed ``surfaces``, the first the side planes (:class:`SidePlanes` at x = -width/2, width/2).
+    its typed ``surfaces``, the first the side planes (:class:`SidePlanes` at x = -width/2, width/2), or
+    :class:`PeriodicSides` for a container periodic in x too, with period ``width`` (:attr:`periodic_x`).
 
-    Build the study's with :func:`SlitSilo` or the worked example's with :func:`WedgeHopper`.
+    Build the study's with :func:`SlitSilo`, the worked example's with :func:`WedgeHopper`, an inclined
+    chute's with :func:`InclinedChute`.
     """
 
     width: float
@@ -88,8 +92,11 @@ class Walls:
     def __post_init__(self):
         _check_size(self.width, self.depth, self.slit_width)
         surfaces = tuple(self.surfaces)
-        if not surfaces or not isinstance(surfaces[0], SidePlanes):
-            raise InputError("container: its first surface must be the side planes (SidePlanes)")
+        if not surfaces or not isinstance(surfaces[0], (SidePlanes, PeriodicSides)):
+            raise InputError("container: its first surface must be the side planes (SidePlanes), or PeriodicSides "
+                             "for a container periodic in x")
+        if any(isinstance(s, (SidePlanes, PeriodicSides)) for s in surfaces[1:]):
+            raise InputError("container: the side planes or PeriodicSides come once, first")
         names = [s.name for s in surfaces]
         if len(set(names)) != len(names):
             raise InputError(f"container: surface names must be unique, got {names}")
@@ -98,6 +105,11 @@ class Walls:
     @property
     def half_width(self) -> float:
         return 0.5 * self.width
+
+    @property
+    def periodic_x(self) -> bool:
+        """No side walls: x is periodic with period ``width`` (:class:`PeriodicSides`)."""
+        return isinstance(self.surfaces[0], PeriodicSides)
 
     @property
     def parts(self) -> tuple[str, ...]:
@@ -158,6 +170,8 @@ class Walls:
         inside one (beyond a side wall, or in an inclined wall's solid)."""
         x = np.asarray(x, float).reshape(-1, 3)
         d = np.minimum(x[:, 0] + self.half_width, self.half_width - x[:, 0])
+        if self.periodic_x:
+            d = np.full(len(x), np.inf)
         for w in self.inclined:
             dist = polygon_distance(w.polygon(), x[:, 0], x[:, 2])
             d = np.minimum(d, np.where(in_polygon(w.polygon(), x[:, 0], x[:, 2]), -dist, dist))
@@ -169,6 +183,8 @@ class Walls:
         from .container import Container  # noqa: PLC0415
 
         h = self.half_width
+        if self.periodic_x:
+            return Container((None, None, 0.0), (None, None, None), source, {"z lo": source}, walls=self.inclined)
         planes = {"x lo": source, "x hi": source, "z lo": source}
         return Container((-h, None, 0.0), (h, None, None), source, planes, walls=self.inclined)
 
@@ -231,6 +247,16 @@ def WedgeHopper(width: float, depth: float, slit_width: float = 6.0, angle: floa
     plug = BaseBlock(name="base_slit", xlo=-w, xhi=w, part=SLIT)
     return Walls(float(width), float(depth), (SidePlanes(name="walls", lo=-h, hi=h), left, right, plug),
                  float(slit_width))
+
+
+def InclinedChute(width: float, depth: float) -> Walls:  # noqa: N802 - a container, as SlitSilo
+    """A chute's container: periodic in x (the flow's direction, period ``width``) and in y (``depth``),
+    a flat frictional base at z = 0 (under the rough layer of held particles a chute flow makes,
+    :class:`ChuteDrive`). The chute's angle is gravity's tilt, not the container's
+    (``Engine.tilt_gravity``)."""
+    _check_size(width, depth, 0.0)
+    h = 0.5 * width
+    return Walls(float(width), float(depth), (PeriodicSides(name="period", lo=-h, hi=h), FlatBase(name="base")))
 
 
 def _check_size(width, depth, slit_width):
@@ -304,3 +330,24 @@ class SplitDrive:
                 (Block(lo=(x0, -_INF, -_INF), hi=(_INF, _INF, r)), sliding),
                 (Block(hi=(-h + r, _INF, _INF)), still),
                 (Block(lo=(h - r, -_INF, -_INF)), sliding))
+
+
+@dataclass(frozen=True)
+class ChuteDrive:
+    """The inclined chute's drive (Silbert et al., PRE 64, 051302, 2001: a rough base of fixed spheres, x
+    and y periodic, gravity tilted): the particles with centres below ``rough_layer`` are frozen, a rough
+    base made of the packing's own bottom layer, and gravity is tilted by ``angle`` degrees from -z towards
+    +x, so that the layer flows along +x."""
+
+    angle: float
+    rough_layer: float = 1.2
+
+    @property
+    def rough_base(self) -> Block:
+        return Block.below(float(self.rough_layer))
+
+    @property
+    def gravity_direction(self) -> tuple[float, float, float]:
+        """The unit vector of gravity: (sin angle, 0, -cos angle)."""
+        a = math.radians(float(self.angle))
+        return (math.sin(a), 0.0, -math.cos(a))

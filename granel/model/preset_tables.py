@@ -35,12 +35,26 @@ GEOMETRY["split-bottom"] = {
 }
 SPLIT_FLOW_TIME = {"paper": 120.0, "quick": 60.0, "demo": 30.0}
 
+#: the inclined chute (Silbert et al., PRE 64, 051302, 2001: x and y periodic, a rough base of fixed spheres,
+#: H = N d^2 / A = 40 on 20 d x 10 d): 20 d along the flow, the 8 d depth, a layer H = n / (20 x 8) = 10, 20
+#: and 40 d, at 24 degrees (inside their steady range at H = 40); rough base: centres below 1.2 d (their
+#: fixed slice is about 1.2 d thick). It settles with friction: the demo's layer settled frictionless stayed at
+#: rest at 24, 26 and 28 degrees (a packing denser than the flow's must dilate first); settled at mu 0.5 it flows
+#: at 24 (docs/validation.md). The flow runs until the layer's mean speed is steady
+GEOMETRY["inclined-chute"] = {
+    "paper": dict(width=20.0, n_particles=6_400, fill_top=90.0, angle=24.0, rough_layer=1.2),
+    "quick": dict(width=20.0, n_particles=3_200, fill_top=60.0, angle=24.0, rough_layer=1.2),
+    "demo": dict(width=20.0, n_particles=1_600, fill_top=40.0, angle=24.0, rough_layer=1.2),
+}
+CHUTE_FLOW_TIME = {"paper": 400.0, "quick": 200.0, "demo": 150.0}
+
 PROTOCOL = {
     "tall-silo": dict(flow="drain", pour_rate=123.0),
     "wide-silo": dict(flow="drain", pour_rate=379.0),
     "wide-push": dict(flow="push", pour_rate=379.0),
     "wedge-hopper": dict(flow="drain", pour_rate=123.0),
     "split-bottom": dict(flow="split-bottom", pour_rate=123.0),
+    "inclined-chute": dict(flow="chute", pour_rate=123.0, settle_friction=0.5),
 }
 FLOW_TIME = {"paper": 100.0, "quick": 10.0, "demo": 4.0}
 #: the frictionless settling ends at the study's bulk phi at the paper size (Protocol.settle_phi)

@@ -31,8 +31,8 @@ from .contact_law import HookeanHistory
 from .fills import FILL_PROTOCOLS
 from .flows import FLOW_PROTOCOLS
 from .material import MIN_STEPS_PER_COLLISION, Material, ScenarioError, _positive
-from .geometry import Pusher, SlitSilo, SplitDrive, WedgeHopper
-from .preset_tables import FAST_GAS_PHI, FLOW_TIME, GEOMETRY, PROTOCOL, SETTLE_PHI, SPLIT_FLOW_TIME
+from .geometry import ChuteDrive, InclinedChute, Pusher, SlitSilo, SplitDrive, WedgeHopper
+from .preset_tables import CHUTE_FLOW_TIME, FAST_GAS_PHI, FLOW_TIME, GEOMETRY, PROTOCOL, SETTLE_PHI, SPLIT_FLOW_TIME
 from ..errors import MissingInputError
 
 __all__ = ["Geometry", "Material", "Protocol", "Output", "Scenario", "ScenarioError", "PRESETS", "SIZES", "preset"]
@@ -50,6 +50,8 @@ MAX_SEED = 2_000_000_000
 MAX_LENGTH = 1e6
 #: most time steps a run may be set up for (settling at most plus the flow; the paper's runs are ~3e6)
 MAX_STEPS = 1e10
+#: steepest chute a scenario may ask for (degrees)
+MAX_CHUTE_ANGLE = 60.0
 #: most particles a scenario may ask for (the study's largest flow has 100,000)
 MAX_PARTICLES = 100_000_000
 
@@ -69,6 +71,9 @@ class Geometry:
     split_speed, rough_layer : the split-bottom flow (:class:`granel.model.geometry.SplitDrive`): the
         particles with centres below ``rough_layer`` (d) or within it of a side wall are held, those with
         x >= 0 sliding along +y at ``split_speed`` (d/tau).
+    angle : the inclined chute's angle (degrees; :class:`granel.model.geometry.ChuteDrive`): gravity is
+        tilted by it from -z towards +x when the chute flow starts; its rough base is the particles with
+        centres below ``rough_layer``. The chute's container is periodic in x with period ``width``.
     """
 
     width: float = 50.0
@@ -81,6 +86,7 @@ class Geometry:
     hopper_angle: float = 0.0
     split_speed: float = 0.5
     rough_layer: float = 1.5
+    angle: float = 0.0
 
     def validate(self):
         for name in ("width", "depth", "fill_top", "frozen_below", "push_speed", "split_speed", "rough_layer"):
@@ -111,6 +117,10 @@ class Geometry:
             raise ScenarioError(f"geometry.hopper_angle: a hopper's walls lie below 80 degrees from vertical and "
                                 f"converge on a slit (orifice_width > 0); got {self.hopper_angle!r} degrees and "
                                 f"a {self.orifice_width!r} d slit")
+        _positive("geometry", "angle", self.angle, allow_zero=True)
+        if not self.angle < MAX_CHUTE_ANGLE:
+            raise ScenarioError(f"geometry.angle: a chute's angle below {MAX_CHUTE_ANGLE:g} degrees (a dense flow "
+                                f"accelerates without bound beyond about 27, Silbert et al. 2001), got {self.angle!r}")
         if self.rough_layer < 0.5:
             raise ScenarioError(f"geometry.rough_layer: the held layer must be at least 0.5 d (a particle's radius: "
                                 f"the base's first layer), got {self.rough_layer!r}")
@@ -286,6 +296,12 @@ class Scenario:
             raise ScenarioError(f"geometry.rough_layer: the split bottom's held layer must be thinner than a quarter "
                                 f"of the width and than the packing ({0.25 * g.width:g} d, {g.settled_height():.1f} d); "
                                 f"got {g.rough_layer!r}")
+        if self.protocol.flow == "chute" and (g.angle <= 0 or g.hopper_angle):
+            raise ScenarioError(f"geometry.angle: a chute flow needs an angle above 0 degrees and no hopper "
+                                f"(hopper_angle 0), got angle {g.angle!r}, hopper_angle {g.hopper_angle!r}")
+        if self.protocol.flow == "chute" and not g.rough_layer < g.settled_height():
+            raise ScenarioError(f"geometry.rough_layer: the chute's rough base must be thinner than the layer "
+                                f"({g.settled_height():.1f} d), got {g.rough_layer!r}")
         pour = self.fill_protocol().insertion_time(self)
         steps = (pour + self.protocol.max_settle_time + self.protocol.flow_time) / self.material.dt
         if steps > MAX_STEPS:
@@ -313,8 +329,11 @@ class Scenario:
     def container(self):
         """The geometry as a :class:`granel.model.geometry.Walls`: a :func:`~granel.model.geometry.SlitSilo`
         (its slit only for a flow that opens one, :attr:`granel.model.flows.FlowProtocol.has_slit`), or with
-        ``geometry.hopper_angle`` a :func:`~granel.model.geometry.WedgeHopper`."""
+        ``geometry.hopper_angle`` a :func:`~granel.model.geometry.WedgeHopper`; for a chute flow
+        (:attr:`~granel.model.flows.FlowProtocol.periodic_x`) an :func:`~granel.model.geometry.InclinedChute`."""
         g = self.geometry
+        if self.flow_protocol().periodic_x:
+            return InclinedChute(g.width, g.depth)
         if g.hopper_angle > 0:
             return WedgeHopper(g.width, g.depth, g.orifice_width, g.hopper_angle)
         return SlitSilo(g.width, g.depth, g.orifice_width if self.flow_protocol().has_slit else 0.0)
@@ -334,6 +353,10 @@ class Scenario:
     def split_drive(self):
         """The split-bottom flow's held layers as a :class:`granel.model.geometry.SplitDrive`."""
         return SplitDrive(self.geometry.width, self.geometry.rough_layer, self.geometry.split_speed)
+
+    def chute_drive(self):
+        """The chute flow's rough base and gravity's tilt as a :class:`granel.model.geometry.ChuteDrive`."""
+        return ChuteDrive(self.geometry.angle, self.geometry.rough_layer)
 
     @property
     def steps_per_snapshot(self) -> int:
@@ -457,7 +480,7 @@ def preset(name: str, size: str = "demo") -> Scenario:
     if size not in SIZES:
         raise ScenarioError(f"unknown size {size!r}; sizes are {', '.join(SIZES)}")
     geometry = Geometry(**GEOMETRY[name][size])
-    flow_time = SPLIT_FLOW_TIME[size] if name == "split-bottom" else FLOW_TIME[size]
+    flow_time = {"split-bottom": SPLIT_FLOW_TIME, "inclined-chute": CHUTE_FLOW_TIME}.get(name, FLOW_TIME)[size]
     protocol = Protocol(flow_time=flow_time, settle_phi=SETTLE_PHI[size], fast_gas_phi=FAST_GAS_PHI[size],
                         **PROTOCOL[name])
     return Scenario(name=f"{name}/{size}", geometry=geometry, protocol=protocol)

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Surface", "SidePlanes", "FlatBase", "BaseBlock", "InclinedWall", "Cylinder", "SURFACE_KINDS",
+__all__ = ["Surface", "SidePlanes", "PeriodicSides", "FlatBase", "BaseBlock", "InclinedWall", "Cylinder", "SURFACE_KINDS",
            "surface_from_dict", "in_polygon", "polygon_distance"]
 
 
@@ -40,6 +40,17 @@ class SidePlanes(Surface):
     """The side walls x = ``lo`` and x = ``hi``; a particle feels only the nearer (LAMMPS's ``xplane``)."""
 
     kind: ClassVar[str] = "planes"
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class PeriodicSides(Surface):
+    """No wall across x: the container is periodic along x, with period ``hi - lo`` (an inclined chute,
+    whose flow runs along x). It takes the side planes' place, first in a container; no engine builds a
+    wall for it (LAMMPS: ``boundary p p fm``)."""
+
+    kind: ClassVar[str] = "period"
     lo: float
     hi: float
 
@@ -98,7 +109,8 @@ class Cylinder(Surface):
     inside: bool = False
 
 
-SURFACE_KINDS: dict[str, type[Surface]] = {c.kind: c for c in (SidePlanes, FlatBase, BaseBlock, InclinedWall, Cylinder)}
+SURFACE_KINDS: dict[str, type[Surface]] = {c.kind: c for c in (SidePlanes, PeriodicSides, FlatBase, BaseBlock,
+                                                                InclinedWall, Cylinder)}
 
 
 def surface_from_dict(d: dict) -> Surface:

@@ -13,7 +13,8 @@ suite, for every engine in :data:`granel.simulation.engines.ENGINES`):
 * **Identity.** A particle id names one particle for the whole simulation:
   deletion keeps the others' ids, insertion gives ids never used before,
   :meth:`Engine.save` / :meth:`Engine.restore` keep them.
-* **Units** are granel's (docs/physics.md): d, m, g, tau; gravity along -z.
+* **Units** are granel's (docs/physics.md): d, m, g, tau; gravity along -z unless
+  :meth:`Engine.tilt_gravity` tilts it (an inclined chute).
 * **MPI.** An engine that runs on several processes makes every rank take
   the same calls; :meth:`Engine.snapshot` returns the Frame on the root rank
   and None on the others; ``is_root`` tells which.
@@ -116,6 +117,11 @@ class Engine(Protocol):
         """Put the walls of part ``part`` back (the plug: arresting a drainage). Particles whose centres
         lie in a restored piece of base or less than the largest radius above its top are deleted first
         (the wall would overlap them); returns how many."""
+
+    def tilt_gravity(self, angle: float) -> None:
+        """From now on gravity (the magnitude given to :meth:`build`) points ``angle`` degrees from -z towards
+        +x: (sin, 0, -cos) (an inclined chute's flow runs along +x); kept by :meth:`save` / :meth:`restore`.
+        An engine that cannot tilt it refuses any angle but 0 (:class:`~granel.errors.EngineError`)."""
 
     def stop_moving(self) -> None:
         """The rigidly moved particles stop and stay where they are (arresting a push)."""

@@ -176,7 +176,9 @@ class LammpsEngine:
             lmp.command(f"group granel_mobile subtract all {' '.join(held)}")
         lmp.command(f"fix integrate {'granel_mobile' if held else 'all'} nve/sphere")
         if self.gravity:
-            lmp.command(f"fix gravity all gravity {self.gravity!r} vector 0 0 -1")
+            a = math.radians(float(st.get("gravity_angle", 0.0)))
+            gx, gz = (math.sin(a), -math.cos(a)) if a else (0.0, -1.0)
+            lmp.command(f"fix gravity all gravity {self.gravity!r} vector {gx!r} 0 {gz!r}")
         lmp.commands_list(wall_commands(self.container, self.law, st["mu_walls"], removed=st["removed"]))
         for k, g in enumerate(st["groups"]):  # after gravity and walls: a frozen particle feels nothing
             hold = self._hold_fix(k, g)
@@ -236,6 +238,15 @@ class LammpsEngine:
                 self.lmp.command(f"unfix granel_{g['kind']}{k}")
                 self.lmp.command(hold)
         return n_before - self.n_particles()
+
+    def tilt_gravity(self, angle: float) -> None:
+        """Gravity at ``angle`` degrees from -z towards +x from now on (``fix gravity ... vector``; the
+        fixes are redefined in their order)."""
+        angle = float(angle)
+        if not (math.isfinite(angle) and -90.0 < angle < 90.0):
+            raise InputError(f"tilt_gravity: an angle between -90 and 90 degrees from -z, got {angle!r}")
+        self.state["gravity_angle"] = angle
+        self._define_dynamics()
 
     def stop_moving(self) -> None:
         """LAMMPS allows one ``fix freeze``: a stopped group joins the frozen group (a fix acts on its
@@ -461,6 +472,9 @@ class LammpsEngine:
         x = np.ctypeslib.as_array(self.lmp.gather_atoms("x", 1, 3)).reshape(n, 3).copy()
         depth = self.container.depth
         x[:, 1] -= depth * np.floor(x[:, 1] / depth)
+        if self.container.periodic_x:
+            h = self.container.half_width
+            x[:, 0] -= self.container.width * np.floor((x[:, 0] + h) / self.container.width)
         return x
 
     def snapshot(self, time: float, contacts: bool = True):

@@ -32,7 +32,7 @@ import math
 from ...model.contact_law import HookeanHistory
 from ...errors import EngineError
 from ...files.lammps_convert import CONTACT_COLUMNS
-from ...model.geometry import SLIT, BaseBlock, Block, FlatBase, InclinedWall, SidePlanes, Walls
+from ...model.geometry import SLIT, BaseBlock, Block, FlatBase, InclinedWall, PeriodicSides, SidePlanes, Walls
 
 __all__ = [
     "BASE_PIECES",
@@ -67,7 +67,8 @@ def _num(value: float) -> str:
 def box_commands(container: Walls, bottom: float, top: float) -> list[str]:
     """Units, atom style and the simulation box: walls' x range, periodic y, z from ``bottom`` to ``top``.
 
-    ``boundary f p fm``: the top grows if a particle rises above it.
+    ``boundary f p fm``: the top grows if a particle rises above it (``p p fm``: a container periodic in x,
+    :class:`~granel.model.geometry.PeriodicSides`).
     ``atom_modify map array`` lets granel look atoms up by id.
     """
     h = container.half_width
@@ -76,7 +77,7 @@ def box_commands(container: Walls, bottom: float, top: float) -> list[str]:
         "atom_style sphere",
         "atom_modify map array",
         "dimension 3",
-        "boundary f p fm",
+        f"boundary {'p' if container.periodic_x else 'f'} p fm",
         "newton on",
         "comm_modify vel yes",
         f"region box block {_num(-h)} {_num(h)} 0 {_num(container.depth)} {_num(bottom)} {_num(top)} units box",
@@ -110,13 +111,15 @@ def wall_law(law: HookeanHistory, mu_walls: float | None = None) -> str:
 
 
 def wall_fix_ids(container: Walls, removed=()) -> list[str]:
-    """IDs of the container's wall fixes (one per surface, its name) without those of the ``removed`` parts."""
-    return [w.name for w in container.surfaces if w.part not in removed]
+    """IDs of the container's wall fixes (one per surface, its name, but the period of a container periodic
+    in x, which is no wall) without those of the ``removed`` parts."""
+    return [w.name for w in container.surfaces if w.part not in removed and not isinstance(w, PeriodicSides)]
 
 
 def base_fix_ids(container: Walls, slit_open: bool = False) -> list[str]:
     """IDs of the base's wall fixes: every surface but the side walls (the slit's plug left out once open)."""
-    return wall_fix_ids(container, (SLIT,) if slit_open else ())[1:]
+    gone = (SLIT,) if slit_open else ()
+    return [w.name for w in container.surfaces[1:] if w.part not in gone]
 
 
 def _region(w, depth: float) -> str | None:
@@ -149,7 +152,7 @@ def wall_commands(container: Walls, law: HookeanHistory, mu_walls: float | None 
     gone = set(removed) | ({SLIT} if slit_open else set())
     cmds = []
     for w in container.surfaces:
-        if w.part in gone:
+        if w.part in gone or isinstance(w, PeriodicSides):
             continue
         if isinstance(w, SidePlanes):
             cmds.append(f"fix {w.name} all wall/gran {model} xplane {_num(w.lo)} {_num(w.hi)}{tail}")

@@ -331,6 +331,12 @@ class NativeEngine:
         self.s.v[members] = vel
         self._changed()
 
+    def tilt_gravity(self, angle: float) -> None:
+        """Refused but for 0: the kernels take gravity along -z only (an inclined chute runs on LAMMPS)."""
+        if float(angle) != 0.0:
+            raise EngineError(f"tilt_gravity: the native engine's gravity points along -z only (asked {angle!r} "
+                              "degrees); run an inclined chute with --engine lammps")
+
     def stop_moving(self) -> None:
         self._k.download(self.s)
         moving = self.s.kind == MOVING

@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from ....errors import EngineError
-from ....model.geometry import BaseBlock, FlatBase, InclinedWall, SidePlanes, Walls
+from ....model.geometry import BaseBlock, FlatBase, InclinedWall, PeriodicSides, SidePlanes, Walls
 
 __all__ = ["wall_table", "WALL_COLUMNS", "FLOOR", "BLOCK", "PLANES", "PRISM"]
 
@@ -33,6 +33,9 @@ WALL_COLUMNS = 6
 
 
 def _row(w) -> tuple[float, ...]:
+    if isinstance(w, PeriodicSides):
+        raise EngineError(f"the native engine has no periodic x yet ({w.name}: an inclined chute's container, "
+                          "periodic along its flow); run it with --engine lammps")
     if isinstance(w, SidePlanes):
         return (PLANES, w.lo, w.hi, 0.0, 0.0, 0.0)
     if isinstance(w, FlatBase):

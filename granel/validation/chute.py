@@ -1,0 +1,210 @@
+"""An inclined chute measured on a run: when its flow became steady, and over the steady window, depth by
+depth, the exact momentum balance (the stress ratio against tan(theta), the normal stress against the
+weight above), the packing fraction, the velocity profile and its Bagnold fit, and the chute's point of
+mu(I), each with a block-bootstrap interval over the frames (:mod:`.chute_profiles` holds the kernels).
+
+    from granel.validation import chute_of_run
+    with granel.load("chute.h5") as run:
+        chute = chute_of_run(run)         # the scenario the run was simulated with gives theta and the base
+    chute.ratio[k]                        # slab k's T_zx / -T_zz: an Estimate, to hold tan(theta)
+
+Steady: the layer's mean velocity along the flow and its kinetic energy per particle are each constant
+within :data:`STEADY_TOLERANCE` over a window (:func:`granel.statistics.steady.steady_window`); the window
+is where both are. The analysis uses it by default, else the second half of the flow (and says so).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from ..statistics.intervals import Estimate, block_bootstrap_sums
+from ..statistics.steady import steady_window
+from .chute_profiles import (SLAB_DZ, acceleration_ratio, bagnold_fit, frame_slab_sums, half_phi_height,
+                             profile_statistics, slab_edges)
+
+__all__ = ["ChuteRecord", "chute_of_run", "steady_flow", "STEADY_TOLERANCE", "BASE_MARGIN", "TOP_MARGIN"]
+
+STEADY_TOLERANCE = 0.05  #: relative: the mean velocity and kinetic energy stay within it over the window
+BASE_MARGIN = 1.0  #: d above the rough base where "away from the base" begins (the balance's check, the fits)
+TOP_MARGIN = 2.0  #: d below the free surface where "away from the surface" ends
+#: Silbert et al. 2001 found the Bagnold form below the top 5-8 layers: the fit keeps this far from the surface
+BAGNOLD_TOP_MARGIN = 3.0
+N_BOOT = 1000
+
+
+@dataclass
+class ChuteRecord:
+    """A chute run's steady flow over ``window`` (tau): per slab (centres ``z``, d) Estimates of the
+    ``ratio`` T_zx / -T_zz, ``normal`` -T_zz / weight, ``phi`` and ``vx`` (d/tau); ``weight`` (the normal stress
+    the balance asks for, m g / d^2, of the whole window); ``checked``: the slabs away from the base and the
+    surface; the Bagnold fit (``alpha``: the exponent fitted, ``bagnold_A``: the coefficient at 3/2,
+    ``bagnold_rms`` its rms residual in d/tau, on the slabs ``fitted``); the bulk's ``inertial`` number I
+    and ``phi_bulk``; ``steady``: the steady window found (None: none, the window is the flow's second half)."""
+
+    angle: float
+    z: np.ndarray
+    ratio: list
+    normal: list
+    phi: list
+    vx: list
+    weight: np.ndarray
+    checked: np.ndarray
+    fitted: np.ndarray
+    alpha: Estimate
+    bagnold_A: Estimate
+    bagnold_rms: float
+    inertial: Estimate
+    phi_bulk: Estimate
+    base: float
+    height: float
+    window: tuple[float, float]
+    n_frames: int
+    steady: object = None
+    kinetic_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: per slab, what the ratio loses to the layer speeding up over the window (:func:`acceleration_ratio`)
+    unsteady: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def tan(self) -> float:
+        return math.tan(math.radians(self.angle))
+
+    def within(self, name: str = "ratio", target: float | None = None) -> np.ndarray:
+        """(n_checked,) True where the checked slabs' interval of ``name`` holds ``target`` (tan theta for
+        the ratio, 1 for the normal stress)."""
+        target = (self.tan if name == "ratio" else 1.0) if target is None else target
+        return np.array([getattr(self, name)[k].low <= target <= getattr(self, name)[k].high
+                         for k in np.flatnonzero(self.checked)])
+
+    def to_dict(self) -> dict:
+        def est(e: Estimate) -> dict:
+            return {"value": e.value, "low": e.low, "high": e.high, "level": e.level, "n_blocks": e.n_blocks}
+
+        return {"angle": self.angle, "tan": self.tan, "z": self.z.tolist(), "ratio": [est(e) for e in self.ratio],
+                "normal": [est(e) for e in self.normal], "phi": [est(e) for e in self.phi],
+                "vx": [est(e) for e in self.vx], "weight": self.weight.tolist(), "checked": self.checked.tolist(),
+                "fitted": self.fitted.tolist(), "alpha": est(self.alpha), "bagnold_A": est(self.bagnold_A),
+                "bagnold_rms": self.bagnold_rms, "inertial": est(self.inertial), "phi_bulk": est(self.phi_bulk),
+                "base": self.base, "height": self.height, "window": list(self.window), "n_frames": self.n_frames,
+                "steady": None if self.steady is None else {"t_start": self.steady.t_start,
+                                                            "t_stop": self.steady.t_stop},
+                "kinetic_share": self.kinetic_share.tolist(), "unsteady": self.unsteady.tolist()}
+
+
+def _scenario_of(run, scenario):
+    if scenario is None:
+        stored = (getattr(run, "metadata", None) or {}).get("scenario")
+        if not isinstance(stored, dict):
+            raise InputError("chute: the run holds no scenario (an imported run), so its angle and rough base are "
+                             "unknown; from Python, give chute_of_run(run, scenario=...) the scenario it was made with")
+        from ..model.scenario import Scenario
+
+        scenario = Scenario.from_dict(stored)
+    if scenario.protocol.flow != "chute":
+        raise InputError(f"chute: the run's flow is {scenario.protocol.flow!r}, not chute (granel run inclined-chute "
+                         "simulates one)")
+    return scenario
+
+
+def steady_flow(times, mean_vx, kinetic, tolerance: float = STEADY_TOLERANCE, window: int = 10):
+    """The steady window of a chute (:class:`granel.statistics.steady.SteadyWindow` of the mean velocity,
+    cut to where the kinetic energy is steady too), or None where either never is."""
+    a = steady_window(times, mean_vx, tolerance=tolerance, window=window, cumulative=False)
+    b = steady_window(times, kinetic, tolerance=tolerance, window=window, cumulative=False)
+    if a is None or b is None or max(a.start, b.start) >= min(a.stop, b.stop) - 2 * window:
+        return None
+    from dataclasses import replace
+
+    start, stop = max(a.start, b.start), min(a.stop, b.stop)
+    return replace(a, start=start, stop=stop, t_start=float(times[start]), t_stop=float(times[stop - 1]))
+
+
+def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, *, dz: float = SLAB_DZ,
+                 n_boot: int = N_BOOT, level: float = 0.95) -> ChuteRecord:
+    """The steady chute flow of ``run`` (an inclined-chute run granel simulated, or any run with
+    ``scenario``) over ``window`` (tau; default the steady window, else the flow's second half)."""
+    scenario = _scenario_of(run, scenario)
+    g, m = scenario.geometry, scenario.material
+    times = np.asarray(run.times if hasattr(run, "times") else [f.time for f in run], dtype=float)
+    arrest = float(scenario.flow_protocol().arrest_at(scenario))
+    flowing = np.flatnonzero((times >= 0) & (times <= arrest + 1e-9))
+    if len(flowing) < 8:
+        raise InputError(f"chute: the run has {len(flowing)} frames of flow; at least 8 are needed")
+    base = float(g.rough_layer)
+    mean_vx, kinetic = [], []
+    for k in flowing:
+        f = run[int(k)]
+        mobile = f.x[:, 2] > base
+        mean_vx.append(float(np.mean(f.v[mobile, 0])) if mobile.any() else np.nan)
+        kinetic.append(float(0.5 * np.sum(f.mass[mobile, None] * f.v[mobile] ** 2) / max(mobile.sum(), 1)))
+    steady = steady_flow(times[flowing], np.asarray(mean_vx), np.asarray(kinetic))
+    if window is None:
+        window = (steady.t_start, steady.t_stop) if steady else (0.5 * float(times[flowing[-1]]),
+                                                                 float(times[flowing[-1]]))
+    elif window[0] < -1e-9 or window[1] > arrest + 1e-9:
+        raise InputError(f"chute: the window {window[0]:g}-{window[1]:g} tau reaches beyond the flow, 0 to "
+                         f"{min(arrest, float(times.max())):g} tau")
+    picked = flowing[(times[flowing] >= window[0] - 1e-9) & (times[flowing] <= window[1] + 1e-9)]
+    if len(picked) < 8:
+        raise InputError(f"chute: {len(picked)} frames in the window {window[0]:g}-{window[1]:g} tau; at least 8 are "
+                         "needed (a longer window or more frequent snapshots)")
+    first = run[int(picked[0])]
+    edges = slab_edges(float(np.max(first.x[:, 2] + first.radius)) + 2.0, dz)
+    sums = np.stack([frame_slab_sums(run[int(k)], edges) for k in picked])  # (n_frames, n_slabs, columns)
+    box = first.box
+    area = float((box.hi[0] - box.lo[0]) * (box.hi[1] - box.lo[1]))
+    z = 0.5 * (edges[1:] + edges[:-1])
+    whole = profile_statistics(sums.sum(axis=0), g.angle, area, density=m.density)
+    phi_whole = whole["phi"]
+    inside = (z > base + BASE_MARGIN)
+    rough_bulk = float(np.nanmedian(phi_whole[inside])) if inside.any() else float("nan")
+    height = half_phi_height(z, phi_whole, rough_bulk)
+    if not math.isfinite(height):
+        raise InputError("chute: no free surface found in the time-averaged packing fraction")
+    checked = (z - 0.5 * dz >= base + BASE_MARGIN) & (z + 0.5 * dz <= height - TOP_MARGIN)
+    fitted = (z - 0.5 * dz >= base + BASE_MARGIN) & (z + 0.5 * dz <= height - BAGNOLD_TOP_MARGIN)
+    if fitted.sum() < 3:  # a thin layer: the fit keeps the checked slabs
+        fitted = checked.copy()
+    n = len(z)
+    density = float(m.density)
+
+    def statistic(totals):  # (k, n_slabs, columns) -> per slab ratio, normal, phi, vx; then the fits
+        p = profile_statistics(totals, g.angle, area, density=density)
+        vx = p["v"][..., 0]
+        if fitted.sum() >= 3:
+            alpha, a15, _, _ = bagnold_fit(z[fitted], vx[:, fitted], base, height)
+        else:
+            alpha = a15 = np.full(len(totals), np.nan)
+        rate = np.gradient(vx, z, axis=1)
+        pressure = -p["T"][..., 2, 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            inertial = rate * m.diameter / np.sqrt(pressure / density)
+        bulk_i = np.nanmean(np.where(checked, inertial, np.nan), axis=1)
+        bulk_phi = np.nanmean(np.where(checked, p["phi"], np.nan), axis=1)
+        return (tuple(p["ratio"][:, s] for s in range(n)) + tuple(p["normal"][:, s] for s in range(n))
+                + tuple(p["phi"][:, s] for s in range(n)) + tuple(vx[:, s] for s in range(n))
+                + (alpha, a15, bulk_i, bulk_phi))
+
+    # the resamples' blocks are chosen on the series of each frame's mean velocity along the flow
+    mobile_slabs = z > base
+    frame_mv = sums[:, mobile_slabs, 4].sum(axis=1) / np.maximum(sums[:, mobile_slabs, 3].sum(axis=1), 1e-300)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # empty slabs above the surface: NaN, as they are
+        est = block_bootstrap_sums(frame_mv, sums, statistic, n_boot=n_boot, level=level)
+    vx_whole = whole["v"][:, 0]
+    rms = float(bagnold_fit(z[fitted], vx_whole[None, fitted], base, height)[3][0]) if fitted.sum() >= 3 else np.nan
+    t = whole["T"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = whole["T_kinetic"][:, 2, 2] / t[:, 2, 2]
+    return ChuteRecord(angle=float(g.angle), z=z, ratio=est[:n], normal=est[n:2 * n], phi=est[2 * n:3 * n],
+                       vx=est[3 * n:4 * n], weight=np.asarray(whole["weight"]), checked=checked, fitted=fitted,
+                       alpha=est[4 * n], bagnold_A=est[4 * n + 1], bagnold_rms=rms, inertial=est[4 * n + 2],
+                       phi_bulk=est[4 * n + 3], base=base, height=height,
+                       window=(float(times[picked[0]]), float(times[picked[-1]])), n_frames=len(picked),
+                       steady=steady, kinetic_share=np.asarray(share),
+                       unsteady=acceleration_ratio(times[picked], sums, g.angle))

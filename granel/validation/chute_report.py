@@ -1,0 +1,173 @@
+"""``granel chute``'s work: inclined-chute runs measured and side by side, written to a folder.
+
+For each run (:func:`granel.validation.chute.chute_of_run`) its figure (the stress ratio and the normal
+stress against the exact balance, phi and the velocity with its Bagnold fit, depth by depth); for all of
+them ``chute.json`` (every record) and ``chute.md``: per run the steady window, the balance over the
+checked slabs (how many hold tan(theta) within their interval, the largest departure), the Bagnold
+exponent, phi and I of the bulk; with runs at several angles, mu = tan(theta) against the bulk's I (the
+chute's mu(I), one point an angle).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .chute import ChuteRecord, chute_of_run
+
+__all__ = ["chute_report", "chute_markdown", "chute_figure", "is_chute_folder", "CHUTE_RECORD"]
+
+CHUTE_RECORD = "chute.json"  #: the folder's record
+WRITTEN_BY = "granel chute"  #: its ``written_by``: what marks a folder as granel chute's
+
+
+def _fmt(e, digits: int = 3) -> str:
+    if not math.isfinite(e.value):
+        return "-"
+    if not (math.isfinite(e.low) and math.isfinite(e.high)):
+        return f"{e.value:.{digits}f} [no interval]"
+    return f"{e.value:.{digits}f} [{e.low:.{digits}f}, {e.high:.{digits}f}]"
+
+
+def balance_summary(c: ChuteRecord) -> dict:
+    """Over the checked slabs: how many ratios and normal stresses hold their target within the interval,
+    the largest relative departure of each from it, and their means."""
+    k = np.flatnonzero(c.checked)
+    ratio = np.array([c.ratio[i].value for i in k])
+    normal = np.array([c.normal[i].value for i in k])
+    target = c.tan - c.unsteady[k] if len(c.unsteady) else np.full(len(k), c.tan)
+    hold_ratio = [c.ratio[i].low <= t <= c.ratio[i].high for i, t in zip(k, target)]
+    hold_normal = [c.normal[i].low <= 1.0 <= c.normal[i].high for i in k]
+    return {"slabs": int(len(k)), "ratio_within": int(sum(hold_ratio)), "normal_within": int(sum(hold_normal)),
+            "ratio_worst": float(np.max(np.abs(ratio / target - 1))) if len(k) else math.nan,
+            "normal_worst": float(np.max(np.abs(normal - 1))) if len(k) else math.nan,
+            "ratio_mean": float(np.mean(ratio)) if len(k) else math.nan,
+            "normal_mean": float(np.mean(normal)) if len(k) else math.nan,
+            "unsteady_max": float(np.max(np.abs(c.unsteady[k]))) if len(k) and len(c.unsteady) else 0.0}
+
+
+def chute_markdown(chutes: dict[str, ChuteRecord]) -> str:
+    lines = ["# Inclined chutes: the exact momentum balance, the profile, the bulk", "",
+             "The balance (steady, uniform flow): T_zx / -T_zz = tan(theta) and -T_zz = g cos(theta) M / A at every "
+             "depth, T the contact plus kinetic stress of 1 d slabs, M the mass above. Checked: the slabs at least "
+             "1 d above the rough base and 2 d below the free surface (where phi falls to half the bulk's). "
+             "Intervals: 95 %, block bootstrap over the frames. Target of the ratio: tan(theta) less what the "
+             "measured acceleration of the layer takes (0 in a steady flow; column 'unsteady').", "",
+             "| run | angle | steady window (tau) | window used | H (d) | ratio in its interval | worst ratio | "
+             "-T_zz / weight in its interval | worst | unsteady | Bagnold alpha | phi, bulk | I, bulk |",
+             "| --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for name, c in chutes.items():
+        b = balance_summary(c)
+        steady = f"{c.steady.t_start:.0f}-{c.steady.t_stop:.0f}" if c.steady is not None else "none found"
+        lines.append(f"| {name} | {c.angle:g} | {steady} | {c.window[0]:.0f}-{c.window[1]:.0f} ({c.n_frames} frames) | "
+                     f"{c.height:.2f} | {b['ratio_within']} of {b['slabs']} | {b['ratio_worst']:.1%} | "
+                     f"{b['normal_within']} of {b['slabs']} | {b['normal_worst']:.1%} | {b['unsteady_max']:.4f} | "
+                     f"{_fmt(c.alpha, 2)} | {_fmt(c.phi_bulk)} | {_fmt(c.inertial)} |")
+    lines += ["", "Bagnold: v_x = v_s + A (h^alpha - (h - s)^alpha), s the height above the rough base, h the layer's; "
+              "Bagnold's alpha is 3/2 (Silbert et al. 2001, their fig. 5: 1.52 +- 0.05 for thick layers; SECONDARY, "
+              "docs/notes-split-bottom-literature.md).", ""]
+    for name, c in chutes.items():
+        lines += [f"## {name}", "", "| z (d) | checked | T_zx / -T_zz | target | -T_zz / weight | phi | v_x (d/tau) |",
+                  "| ---: | :---: | ---: | ---: | ---: | ---: | ---: |"]
+        for k, z in enumerate(c.z):
+            if not math.isfinite(c.phi[k].value) or c.phi[k].value == 0:
+                continue
+            target = c.tan - (c.unsteady[k] if len(c.unsteady) else 0.0)
+            lines.append(f"| {z:.1f} | {'yes' if c.checked[k] else ''} | {_fmt(c.ratio[k], 4)} | {target:.4f} | "
+                         f"{_fmt(c.normal[k])} | {_fmt(c.phi[k])} | {_fmt(c.vx[k])} |")
+        lines.append("")
+    if len({round(c.angle, 3) for c in chutes.values()}) >= 2:
+        lines += ["## mu(I) from the chutes", "", "In steady uniform flow mu = T_zx / -T_zz = tan(theta) at every "
+                  "depth; the bulk's I = gamma_dot d / sqrt(-T_zz / rho_s), averaged over the checked slabs.", "",
+                  "| run | angle | tan(theta) | I, bulk | phi, bulk |", "| --- | ---: | ---: | ---: | ---: |"]
+        for name, c in sorted(chutes.items(), key=lambda kv: kv[1].angle):
+            lines.append(f"| {name} | {c.angle:g} | {c.tan:.4f} | {_fmt(c.inertial)} | {_fmt(c.phi_bulk)} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def chute_figure(c: ChuteRecord, path, title: str | None = None) -> Path:
+    """Four panels against the height z: the stress ratio with its interval and tan(theta); -T_zz over the
+    weight above with 1; phi; v_x with the Bagnold fit at 3/2. The checked slabs are shaded."""
+    from matplotlib.figure import Figure
+
+    from ..plotting import label_axes
+
+    fig = Figure(figsize=(13, 3.8))
+    axes = fig.subplots(1, 4)
+    ok = np.array([math.isfinite(e.value) and c.phi[k].value > 0 for k, e in enumerate(c.phi)])
+    z = c.z[ok]
+
+    def band(ax, values, colour, label):
+        v = np.array([e.value for e in values])[ok]
+        lo = np.array([e.low for e in values])[ok]
+        hi = np.array([e.high for e in values])[ok]
+        ax.plot(z, v, "o-", color=colour, ms=3, label=label)
+        ax.fill_between(z, lo, hi, color=colour, alpha=0.25, lw=0)
+
+    for ax in axes:
+        span = c.z[c.checked]
+        if len(span):
+            ax.axvspan(span.min() - 0.5, span.max() + 0.5, color="0.92", zorder=0)
+    band(axes[0], c.ratio, "C0", "$T_{zx} / -T_{zz}$ (95 %)")
+    axes[0].axhline(c.tan, color="k", lw=0.8, label=f"tan {c.angle:g}$^\\circ$ = {c.tan:.4f}")
+    if len(c.unsteady) and np.nanmax(np.abs(c.unsteady[c.checked])) > 1e-3:
+        axes[0].plot(c.z, c.tan - c.unsteady, "k--", lw=0.8, label="less the layer's acceleration")
+    label_axes(axes[0], "height z (d)", "stress ratio", "the exact balance: ratio", legend=True, fontsize=7)
+    band(axes[1], c.normal, "C1", "$-T_{zz}$ / weight above (95 %)")
+    axes[1].axhline(1.0, color="k", lw=0.8)
+    label_axes(axes[1], "height z (d)", "$-T_{zz} / (g \\cos\\theta\\, M / A)$", "normal stress", legend=True,
+               fontsize=7)
+    band(axes[2], c.phi, "C2", "phi")
+    label_axes(axes[2], "height z (d)", "packing fraction", f"bulk {c.phi_bulk.value:.3f}", legend=False)
+    band(axes[3], c.vx, "C3", "$v_x$ (95 %)")
+    if math.isfinite(c.bagnold_A.value):
+        s = np.linspace(0, c.height - c.base, 100)
+        h = c.height - c.base
+        fitted = [e.value for k, e in enumerate(c.vx) if c.fitted[k]]
+        zf = c.z[c.fitted]
+        f = h ** 1.5 - (h - (zf - c.base)) ** 1.5
+        v_s = float(np.mean(np.asarray(fitted) - c.bagnold_A.value * f))
+        axes[3].plot(s + c.base, v_s + c.bagnold_A.value * (h ** 1.5 - (h - s) ** 1.5), "k-", lw=0.8,
+                     label=f"Bagnold, 3/2 (fitted alpha {c.alpha.value:.2f})")
+    axes[3].axvline(c.height, color="0.5", ls=":", lw=0.8, label=f"surface H = {c.height:.1f} d")
+    label_axes(axes[3], "height z (d)", "$v_x$ (d/$\\tau$)", f"{c.window[0]:.0f}-{c.window[1]:.0f} $\\tau$",
+               legend=True, fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120, format="png")
+    return path
+
+
+def chute_report(runs: dict[str, object], out: Path, window=None, progress=print) -> dict:
+    """Measure every run (name -> run), write the figures, ``chute.md`` and ``chute.json`` into ``out``."""
+    from .zone_report import _nan_as_null, slug
+
+    out = Path(out)
+    chutes, written = {}, []
+    for name, run in runs.items():
+        progress(f"measuring {name} ...")
+        chutes[name] = c = chute_of_run(run, window=window)
+        figure = chute_figure(c, out / f"chute_{slug(name)}.png", title=f"{name}: {c.angle:g} degrees")
+        written.append(figure.name)
+    (out / "chute.md").write_text(chute_markdown(chutes))
+    written.append("chute.md")
+    record = {"written_by": WRITTEN_BY, "files": written + [CHUTE_RECORD],
+              "runs": {n: {**c.to_dict(), "balance": balance_summary(c)} for n, c in chutes.items()}}
+    tmp = out / (CHUTE_RECORD + ".tmp")
+    tmp.write_text(json.dumps(_nan_as_null(record), indent=1))
+    tmp.replace(out / CHUTE_RECORD)
+    return record
+
+
+def is_chute_folder(out: Path) -> bool:
+    """Whether ``out`` holds a record an earlier ``granel chute`` wrote (its ``written_by``)."""
+    try:
+        return json.loads((Path(out) / CHUTE_RECORD).read_text()).get("written_by") == WRITTEN_BY
+    except (OSError, ValueError, AttributeError):
+        return False

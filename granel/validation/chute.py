@@ -39,7 +39,8 @@ N_BOOT = 1000
 @dataclass
 class ChuteRecord:
     """A chute run's steady flow over ``window`` (tau): per slab (centres ``z``, d) Estimates of the
-    ``ratio`` T_zx / -T_zz, ``normal`` -T_zz / weight, ``phi`` and ``vx`` (d/tau); ``weight`` (the normal stress
+    ``ratio`` T_zx / -T_zz, ``normal`` -T_zz / weight (the contact stress's arms spread along their length,
+    the method-of-planes reading; ``ratio_centre``, ``normal_centre``: granel's element stress), ``phi`` and ``vx`` (d/tau); ``weight`` (the normal stress
     the balance asks for, m g / d^2, of the whole window); ``checked``: the slabs away from the base and the
     surface; the Bagnold fit (``alpha``: the exponent fitted, ``bagnold_A``: the coefficient at 3/2,
     ``bagnold_rms`` its rms residual in d/tau, on the slabs ``fitted``); the bulk's ``inertial`` number I
@@ -67,6 +68,9 @@ class ChuteRecord:
     kinetic_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
     #: per slab, what the ratio loses to the layer speeding up over the window (:func:`acceleration_ratio`)
     unsteady: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: the same ratio and normal stress with granel's element stress (arms in the slab of their centre)
+    ratio_centre: list = field(default_factory=list)
+    normal_centre: list = field(default_factory=list)
 
     @property
     def tan(self) -> float:
@@ -91,7 +95,9 @@ class ChuteRecord:
                 "base": self.base, "height": self.height, "window": list(self.window), "n_frames": self.n_frames,
                 "steady": None if self.steady is None else {"t_start": self.steady.t_start,
                                                             "t_stop": self.steady.t_stop},
-                "kinetic_share": self.kinetic_share.tolist(), "unsteady": self.unsteady.tolist()}
+                "kinetic_share": self.kinetic_share.tolist(), "unsteady": self.unsteady.tolist(),
+                "ratio_centre": [est(e) for e in self.ratio_centre],
+                "normal_centre": [est(e) for e in self.normal_centre]}
 
 
 def _scenario_of(run, scenario):
@@ -186,7 +192,8 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
         bulk_phi = np.nanmean(np.where(checked, p["phi"], np.nan), axis=1)
         return (tuple(p["ratio"][:, s] for s in range(n)) + tuple(p["normal"][:, s] for s in range(n))
                 + tuple(p["phi"][:, s] for s in range(n)) + tuple(vx[:, s] for s in range(n))
-                + (alpha, a15, bulk_i, bulk_phi))
+                + (alpha, a15, bulk_i, bulk_phi)
+                + tuple(p["ratio_centre"][:, s] for s in range(n)) + tuple(p["normal_centre"][:, s] for s in range(n)))
 
     # the resamples' blocks are chosen on the series of each frame's mean velocity along the flow
     mobile_slabs = z > base
@@ -207,4 +214,5 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
                        phi_bulk=est[4 * n + 3], base=base, height=height,
                        window=(float(times[picked[0]]), float(times[picked[-1]])), n_frames=len(picked),
                        steady=steady, kinetic_share=np.asarray(share),
-                       unsteady=acceleration_ratio(times[picked], sums, g.angle))
+                       unsteady=acceleration_ratio(times[picked], sums, g.angle),
+                       ratio_centre=est[4 * n + 4:5 * n + 4], normal_centre=est[5 * n + 4:6 * n + 4])

@@ -13,7 +13,14 @@ vector's, as granel's T_ij = sum dx_i F_j). This holds for any rheology: it chec
 Each frame is summed slab by slab (slabs ``dz`` thick spanning the chute's whole x and y) with
 granel's own element sums (:func:`granel.measurement.elements.cell_sums`: the exact sphere volumes, the
 contact stress of the particles whose centres lie in a slab, the mass moments), and with the mass above
-each slab's planes averaged over the slab, by the particles' centres (:func:`mass_above_sums`). Every
+each slab's planes averaged over the slab, by the particles' centres (:func:`mass_above_sums`).
+
+Two readings of the contact stress: granel's element stress (each particle's sum dx F in the slab of its
+centre, the study's definition) and the same arms spread along their length, from the centre to the
+contact point (:func:`branch_stress_sums`: a slab gets the share of each arm that lies in it). The second
+is the slab mean of the stress across each plane (the method of planes), for which the balance is exact
+plane by plane; the first equals it only where the structure does not vary within a particle's reach, and
+near a base the particles stack in layers (docs/validation.md measures both). Every
 quantity of :func:`profile_statistics` is a ratio of totals of these sums over frames, so a block
 bootstrap resamples them as weighted totals (:func:`granel.statistics.block_bootstrap_sums`).
 """
@@ -33,10 +40,11 @@ __all__ = ["SLAB_DZ", "COLUMNS", "slab_edges", "mass_above_sums", "frame_slab_su
 SLAB_DZ = 1.0  #: d: the thickness of a slab
 #: the columns of a frame's sums per slab: the frame itself (1), the slab's volume, the spheres' volume in
 #: it, mass, momentum (3), sum of m v v^T (9), sum of dx F (9), and the mass and the x momentum above its
-#: planes (slab means)
-COLUMNS = ("frames", "volume", "particle_volume", "mass", "mv", "mvv", "stress", "mass_above", "momentum_above")
+#: planes (slab means), and sum of dx F spread along each arm (:func:`branch_stress_sums`)
+COLUMNS = ("frames", "volume", "particle_volume", "mass", "mv", "mvv", "stress", "mass_above", "momentum_above",
+           "branch_stress")
 _WIDTHS = {"frames": 1, "volume": 1, "particle_volume": 1, "mass": 1, "mv": 3, "mvv": 9, "stress": 9, "mass_above": 1,
-           "momentum_above": 1}
+           "momentum_above": 1, "branch_stress": 9}
 _OFFSET = {}
 _k = 0
 for _name in COLUMNS:
@@ -87,6 +95,35 @@ def frame_slab_sums(frame, edges: np.ndarray, threads: int | None = None) -> np.
     out[:, _OFFSET["stress"]] = s.stress.reshape(n, 9)
     out[:, _OFFSET["mass_above"]] = mass_above_sums(frame.x[:, 2], frame.mass, edges)[:, None]
     out[:, _OFFSET["momentum_above"]] = mass_above_sums(frame.x[:, 2], frame.mass * frame.v[:, 0], edges)[:, None]
+    out[:, _OFFSET["branch_stress"]] = branch_stress_sums(frame, edges)
+    return out
+
+
+def branch_stress_sums(frame, edges: np.ndarray) -> np.ndarray:
+    """(n_slabs, 9) sum of dx F over every contact's arms (dx from a particle's centre to the contact point,
+    F the contact's force on it: ``force`` on i, ``-force`` on j, walls on i only), each arm's dx F spread
+    over the slabs by the share of its z extent in each (an arm lying flat goes whole to its slab)."""
+    c = frame.contacts
+    out = np.zeros((len(edges) - 1, 9))
+    if c is None or len(c.i) == 0:
+        return out
+    for side, sign in ((c.i, 1.0), (c.j, -1.0)):
+        ok = side >= 0
+        p = side[ok]
+        arm = frame.box.minimum_image(c.point[ok] - frame.x[p])
+        term = (arm[:, :, None] * (sign * c.force[ok])[:, None, :]).reshape(-1, 9)
+        z0 = frame.x[p, 2]
+        lo, hi = np.minimum(z0, z0 + arm[:, 2]), np.maximum(z0, z0 + arm[:, 2])
+        length = hi - lo
+        share = np.clip(np.minimum(hi[:, None], edges[None, 1:]) - np.maximum(lo[:, None], edges[None, :-1]), 0.0, None)
+        flat = length <= 1e-12
+        with np.errstate(invalid="ignore", divide="ignore"):
+            share = np.where(flat[:, None], 0.0, share / length[:, None])
+        if flat.any():
+            k = np.clip(np.searchsorted(edges, z0[flat], side="right") - 1, 0, len(edges) - 2)
+            inside = (z0[flat] >= edges[0]) & (z0[flat] < edges[-1])
+            share[np.flatnonzero(flat)[inside], k[inside]] = 1.0
+        out += share.T @ term
     return out
 
 
@@ -113,12 +150,13 @@ def profile_statistics(totals: np.ndarray, angle: float, area: float, gravity: f
     """The time-averaged profiles of totals (..., n_slabs, :data:`N_COLUMNS`) of :func:`frame_slab_sums`
     over frames, for a chute at ``angle`` degrees of ``area`` d^2 (``density``: the particles', for I):
 
-    ``phi``; ``v`` (..., n, 3) the mass-weighted velocity (d/tau); ``T_contact``, ``T_kinetic`` (about the
-    slab's time-mean velocity: -(sum m v v^T - (sum m v)(sum m v)^T / sum m) / V) and ``T`` their sum
-    (..., n, 3, 3; m g / d^2, tension positive); ``weight`` g cos(theta) M / A, the normal stress the balance
-    asks for; ``ratio`` T_zx / -T_zz (tan theta exactly), ``ratio_symmetric`` with the symmetric part,
-    ``normal`` -T_zz / weight (1 exactly), ``shear`` T_zx / (weight tan theta) (1 exactly). NaN in an empty
-    slab."""
+    ``phi``; ``v`` (..., n, 3) the mass-weighted velocity (d/tau); ``T_contact`` (the arms spread, the
+    method-of-planes reading), ``T_kinetic`` (about the slab's time-mean velocity: -(sum m v v^T - (sum m v)
+    (sum m v)^T / sum m) / V) and ``T`` their sum (..., n, 3, 3; m g / d^2, tension positive); ``weight`` g
+    cos(theta) M / A, the normal stress the balance asks for; ``ratio`` T_zx / -T_zz (tan theta exactly),
+    ``ratio_symmetric`` with the symmetric part, ``normal`` -T_zz / weight (1 exactly), ``shear`` T_zx /
+    (weight tan theta) (1 exactly); ``ratio_centre``, ``normal_centre``, ``T_centre``: the same with granel's
+    element stress (each particle's arms in its centre's slab). NaN in an empty slab."""
     frames = _column(totals, "frames")
     volume = _column(totals, "volume")
     mass = _column(totals, "mass")
@@ -126,7 +164,8 @@ def profile_statistics(totals: np.ndarray, angle: float, area: float, gravity: f
     with np.errstate(invalid="ignore", divide="ignore"):
         phi = _column(totals, "particle_volume") / volume
         v = mv / mass[..., None]
-        contact = _column(totals, "stress").reshape(totals.shape[:-1] + (3, 3)) / volume[..., None, None]
+        contact = _column(totals, "branch_stress").reshape(totals.shape[:-1] + (3, 3)) / volume[..., None, None]
+        centre = _column(totals, "stress").reshape(totals.shape[:-1] + (3, 3)) / volume[..., None, None]
         mvv = _column(totals, "mvv").reshape(totals.shape[:-1] + (3, 3))
         kinetic = -(mvv - mv[..., :, None] * mv[..., None, :] / mass[..., None, None]) / volume[..., None, None]
         t = contact + kinetic
@@ -134,7 +173,9 @@ def profile_statistics(totals: np.ndarray, angle: float, area: float, gravity: f
         weight = gravity * math.cos(a) * _column(totals, "mass_above") / (frames * area)
         tzz, tzx = t[..., 2, 2], t[..., 2, 0]
         sym = 0.5 * (t[..., 2, 0] + t[..., 0, 2])
-        return {"phi": phi, "v": v, "T_contact": contact, "T_kinetic": kinetic, "T": t, "weight": weight,
+        tc = centre + kinetic
+        return {"T_centre": tc, "ratio_centre": tc[..., 2, 0] / -tc[..., 2, 2], "normal_centre": -tc[..., 2, 2] / weight,
+                "phi": phi, "v": v, "T_contact": contact, "T_kinetic": kinetic, "T": t, "weight": weight,
                 "ratio": tzx / -tzz, "ratio_symmetric": sym / -tzz, "normal": -tzz / weight,
                 "shear": tzx / (weight * math.tan(a)) if a else np.full_like(weight, np.nan),
                 "density": density}

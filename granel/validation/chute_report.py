@@ -32,15 +32,17 @@ def _fmt(e, digits: int = 3) -> str:
     return f"{e.value:.{digits}f} [{e.low:.{digits}f}, {e.high:.{digits}f}]"
 
 
-def balance_summary(c: ChuteRecord) -> dict:
+def balance_summary(c: ChuteRecord, reading: str = "branch") -> dict:
     """Over the checked slabs: how many ratios and normal stresses hold their target within the interval,
-    the largest relative departure of each from it, and their means."""
+    the largest relative departure of each from it, and their means; ``reading`` "branch" (the arms spread,
+    the method of planes) or "centre" (granel's element stress)."""
+    ratios, normals = (c.ratio, c.normal) if reading == "branch" else (c.ratio_centre, c.normal_centre)
     k = np.flatnonzero(c.checked)
-    ratio = np.array([c.ratio[i].value for i in k])
-    normal = np.array([c.normal[i].value for i in k])
+    ratio = np.array([ratios[i].value for i in k])
+    normal = np.array([normals[i].value for i in k])
     target = c.tan - c.unsteady[k] if len(c.unsteady) else np.full(len(k), c.tan)
-    hold_ratio = [c.ratio[i].low <= t <= c.ratio[i].high for i, t in zip(k, target)]
-    hold_normal = [c.normal[i].low <= 1.0 <= c.normal[i].high for i in k]
+    hold_ratio = [ratios[i].low <= t <= ratios[i].high for i, t in zip(k, target)]
+    hold_normal = [normals[i].low <= 1.0 <= normals[i].high for i in k]
     return {"slabs": int(len(k)), "ratio_within": int(sum(hold_ratio)), "normal_within": int(sum(hold_normal)),
             "ratio_worst": float(np.max(np.abs(ratio / target - 1))) if len(k) else math.nan,
             "normal_worst": float(np.max(np.abs(normal - 1))) if len(k) else math.nan,
@@ -52,32 +54,38 @@ def balance_summary(c: ChuteRecord) -> dict:
 def chute_markdown(chutes: dict[str, ChuteRecord]) -> str:
     lines = ["# Inclined chutes: the exact momentum balance, the profile, the bulk", "",
              "The balance (steady, uniform flow): T_zx / -T_zz = tan(theta) and -T_zz = g cos(theta) M / A at every "
-             "depth, T the contact plus kinetic stress of 1 d slabs, M the mass above. Checked: the slabs at least "
+             "depth, T the contact plus kinetic stress of 1 d slabs, M the mass above. Two readings of the contact "
+             "stress: 'branch', each contact's arms (centre to contact point) spread along their length (the slab "
+             "mean of the method-of-planes stress, for which the balance is exact), and 'centre', granel's "
+             "element stress (the arms in the slab of their particle's centre, the study's). Checked: the slabs at least "
              "1 d above the rough base and 2 d below the free surface (where phi falls to half the bulk's). "
              "Intervals: 95 %, block bootstrap over the frames. Target of the ratio: tan(theta) less what the "
              "measured acceleration of the layer takes (0 in a steady flow; column 'unsteady').", "",
-             "| run | angle | steady window (tau) | window used | H (d) | ratio in its interval | worst ratio | "
+             "| run | angle | steady window (tau) | window used | H (d) | reading | ratio in its interval | worst ratio | "
              "-T_zz / weight in its interval | worst | unsteady | Bagnold alpha | phi, bulk | I, bulk |",
-             "| --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "| --- | ---: | --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for name, c in chutes.items():
-        b = balance_summary(c)
         steady = f"{c.steady.t_start:.0f}-{c.steady.t_stop:.0f}" if c.steady is not None else "none found"
-        lines.append(f"| {name} | {c.angle:g} | {steady} | {c.window[0]:.0f}-{c.window[1]:.0f} ({c.n_frames} frames) | "
-                     f"{c.height:.2f} | {b['ratio_within']} of {b['slabs']} | {b['ratio_worst']:.1%} | "
-                     f"{b['normal_within']} of {b['slabs']} | {b['normal_worst']:.1%} | {b['unsteady_max']:.4f} | "
-                     f"{_fmt(c.alpha, 2)} | {_fmt(c.phi_bulk)} | {_fmt(c.inertial)} |")
+        for reading in ("branch", "centre"):
+            b = balance_summary(c, reading)
+            lines.append(f"| {name} | {c.angle:g} | {steady} | {c.window[0]:.0f}-{c.window[1]:.0f} ({c.n_frames} "
+                         f"frames) | {c.height:.2f} | {reading} | {b['ratio_within']} of {b['slabs']} | "
+                         f"{b['ratio_worst']:.1%} | {b['normal_within']} of {b['slabs']} | {b['normal_worst']:.1%} | "
+                         f"{b['unsteady_max']:.4f} | {_fmt(c.alpha, 2)} | {_fmt(c.phi_bulk)} | {_fmt(c.inertial)} |")
     lines += ["", "Bagnold: v_x = v_s + A (h^alpha - (h - s)^alpha), s the height above the rough base, h the layer's; "
               "Bagnold's alpha is 3/2 (Silbert et al. 2001, their fig. 5: 1.52 +- 0.05 for thick layers; SECONDARY, "
               "docs/notes-split-bottom-literature.md).", ""]
     for name, c in chutes.items():
-        lines += [f"## {name}", "", "| z (d) | checked | T_zx / -T_zz | target | -T_zz / weight | phi | v_x (d/tau) |",
-                  "| ---: | :---: | ---: | ---: | ---: | ---: | ---: |"]
+        lines += [f"## {name}", "", "| z (d) | checked | T_zx / -T_zz, branch | target | -T_zz / weight, branch | "
+                  "T_zx / -T_zz, centre | -T_zz / weight, centre | phi | v_x (d/tau) |",
+                  "| ---: | :---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
         for k, z in enumerate(c.z):
             if not math.isfinite(c.phi[k].value) or c.phi[k].value == 0:
                 continue
             target = c.tan - (c.unsteady[k] if len(c.unsteady) else 0.0)
             lines.append(f"| {z:.1f} | {'yes' if c.checked[k] else ''} | {_fmt(c.ratio[k], 4)} | {target:.4f} | "
-                         f"{_fmt(c.normal[k])} | {_fmt(c.phi[k])} | {_fmt(c.vx[k])} |")
+                         f"{_fmt(c.normal[k])} | {_fmt(c.ratio_centre[k], 4)} | {_fmt(c.normal_centre[k])} | "
+                         f"{_fmt(c.phi[k])} | {_fmt(c.vx[k])} |")
         lines.append("")
     if len({round(c.angle, 3) for c in chutes.values()}) >= 2:
         lines += ["## mu(I) from the chutes", "", "In steady uniform flow mu = T_zx / -T_zz = tan(theta) at every "
@@ -112,12 +120,14 @@ def chute_figure(c: ChuteRecord, path, title: str | None = None) -> Path:
         span = c.z[c.checked]
         if len(span):
             ax.axvspan(span.min() - 0.5, span.max() + 0.5, color="0.92", zorder=0)
-    band(axes[0], c.ratio, "C0", "$T_{zx} / -T_{zz}$ (95 %)")
+    band(axes[0], c.ratio, "C0", "$T_{zx} / -T_{zz}$, branch (95 %)")
     axes[0].axhline(c.tan, color="k", lw=0.8, label=f"tan {c.angle:g}$^\\circ$ = {c.tan:.4f}")
     if len(c.unsteady) and np.nanmax(np.abs(c.unsteady[c.checked])) > 1e-3:
         axes[0].plot(c.z, c.tan - c.unsteady, "k--", lw=0.8, label="less the layer's acceleration")
     label_axes(axes[0], "height z (d)", "stress ratio", "the exact balance: ratio", legend=True, fontsize=7)
-    band(axes[1], c.normal, "C1", "$-T_{zz}$ / weight above (95 %)")
+    band(axes[1], c.normal, "C1", "$-T_{zz}$ / weight above, branch (95 %)")
+    band(axes[1], c.normal_centre, "C4", "the same, centre (granel's element)")
+    band(axes[0], c.ratio_centre, "C4", "the same, centre (granel's element)")
     axes[1].axhline(1.0, color="k", lw=0.8)
     label_axes(axes[1], "height z (d)", "$-T_{zz} / (g \\cos\\theta\\, M / A)$", "normal stress", legend=True,
                fontsize=7)
@@ -158,7 +168,8 @@ def chute_report(runs: dict[str, object], out: Path, window=None, progress=print
     (out / "chute.md").write_text(chute_markdown(chutes))
     written.append("chute.md")
     record = {"written_by": WRITTEN_BY, "files": written + [CHUTE_RECORD],
-              "runs": {n: {**c.to_dict(), "balance": balance_summary(c)} for n, c in chutes.items()}}
+              "runs": {n: {**c.to_dict(), "balance": balance_summary(c), "balance_centre": balance_summary(c, "centre")}
+                       for n, c in chutes.items()}}
     tmp = out / (CHUTE_RECORD + ".tmp")
     tmp.write_text(json.dumps(_nan_as_null(record), indent=1))
     tmp.replace(out / CHUTE_RECORD)

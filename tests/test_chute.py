@@ -1,0 +1,171 @@
+"""The inclined chute: its container (periodic in x), gravity's tilt in LAMMPS, the profile kernels against
+hand-computed sums, and a real LAMMPS chute whose stress balances its weight (granel.validation.chute)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import granel
+from granel.errors import EngineError, InputError
+from granel.model.frame import Box, Contacts, Frame
+from granel.model.geometry import FlatBase, InclinedChute, PeriodicSides, SidePlanes, Walls
+from granel.model.scenario import ScenarioError, preset
+from granel.validation.chute_profiles import (ALPHAS, bagnold_fit, branch_stress_sums, half_phi_height,
+                                              mass_above_sums, slab_edges)
+
+
+def test_the_chute_container_is_periodic_in_x_with_a_base():
+    c = preset("inclined-chute", "demo").container()
+    assert c.periodic_x and isinstance(c.surfaces[0], PeriodicSides) and isinstance(c.surfaces[1], FlatBase)
+    measured = c.container()
+    assert measured.lo[0] is None and measured.hi[0] is None and measured.lo[2] == 0.0
+    assert np.isinf(c.clearance(np.array([[9.9, 1.0, 3.0]]))).all(), "no side wall along a periodic x"
+    with pytest.raises(InputError, match="once, first"):
+        Walls(10.0, 8.0, (PeriodicSides(name="p", lo=-5, hi=5), SidePlanes(name="w", lo=-5, hi=5)))
+    assert not preset("tall-silo", "demo").container().periodic_x
+
+
+def test_a_chute_scenario_needs_an_angle():
+    s = preset("inclined-chute", "demo")
+    assert s.geometry.angle == 24.0 and s.protocol.flow == "chute" and s.protocol.settle_friction == 0.5
+    with pytest.raises(ScenarioError, match="angle above 0"):
+        s.replace(geometry__angle=0.0)
+    with pytest.raises(ScenarioError, match="below 60"):
+        s.replace(geometry__angle=65.0)
+    with pytest.raises(ScenarioError, match="rough base must be thinner"):
+        s.replace(geometry__rough_layer=9.0)
+    assert s.chute_drive().gravity_direction == pytest.approx((math.sin(math.radians(24)), 0.0,
+                                                               -math.cos(math.radians(24))))
+
+
+def test_the_native_engine_refuses_a_periodic_x_by_name():
+    from granel.simulation.engines import make_engine
+
+    engine = make_engine("native", threads=1)
+    with pytest.raises(EngineError, match="no periodic x yet.*--engine lammps"):
+        engine.build(InclinedChute(10.0, 4.0), preset("inclined-chute", "demo").contact_law(), dt=1e-4, top=20.0)
+
+
+def test_mass_above_is_the_slab_mean_of_the_mass_above_each_plane():
+    edges = np.array([0.0, 1.0, 2.0, 3.0])
+    # one particle of mass 2 at z = 1.25: above all of slab 0, above a quarter of slab 1's planes
+    assert mass_above_sums(np.array([1.25]), np.array([2.0]), edges) == pytest.approx([2.0, 0.5, 0.0])
+
+
+def _frame(x, contacts, lengths=(4.0, 4.0, 10.0)):
+    n = len(x)
+    box = Box(lo=(0.0, 0.0, 0.0), hi=lengths, periodic=(True, True, False))
+    return Frame(0.0, np.arange(1, n + 1), np.asarray(x, float), np.zeros((n, 3)), np.zeros((n, 3)), np.full(n, 0.5),
+                 np.ones(n), box=box, contacts=contacts)
+
+
+def test_branch_stress_spreads_each_arm_over_the_slabs_it_crosses():
+    # i at z = 0.5 and j at z = 1.3 touch at z = 0.9 (a vertical contact): force (0.2, 0, 1) on i from j.
+    # i's arm (0, 0, 0.4), from 0.5 to 0.9, lies whole in slab 1 ([0.5, 1)); j's arm (0, 0, -0.4), from 1.3
+    # down to 0.9, has 0.1 of its 0.4 in slab 1 and 0.3 in slab 2 ([1, 1.5))
+    x = [[1.0, 1.0, 0.5], [1.0, 1.0, 1.3]]
+    f = np.array([[0.2, 0.0, 1.0]])
+    c = Contacts(np.array([0]), np.array([1]), np.array([[1.0, 1.0, 0.9]]), f)
+    out = branch_stress_sums(_frame(x, c), np.array([0.0, 0.5, 1.0, 1.5]))
+    arm_i = np.outer([0, 0, 0.4], f[0]).ravel()
+    arm_j = np.outer([0, 0, -0.4], -f[0]).ravel()
+    assert np.allclose(out[0], 0.0)
+    assert np.allclose(out[1], arm_i + 0.25 * arm_j)
+    assert np.allclose(out[2], 0.75 * arm_j)
+    assert np.allclose(out.sum(axis=0), arm_i + arm_j), "the slabs share the whole branch dx F"
+    # a horizontal contact across the periodic x goes whole to its slab, by the minimum image
+    c2 = Contacts(np.array([0]), np.array([1]), np.array([[0.0, 1.0, 0.7]]), np.array([[1.0, 0.0, 0.0]]))
+    out2 = branch_stress_sums(_frame([[3.6, 1.0, 0.7], [0.4, 1.0, 0.7]], c2), np.array([0.0, 0.5, 1.0]))
+    assert out2[1].reshape(3, 3)[0, 0] == pytest.approx(0.4 * 1.0 + (-0.4) * (-1.0))
+    assert np.allclose(out2[0], 0.0)
+
+
+def test_bagnold_fit_finds_the_exponent_of_an_exact_profile():
+    z = np.arange(2.5, 16.0, 1.0)
+    base, height = 1.2, 19.0
+    h, s = height - base, z - base
+    v = 0.3 + 0.02 * (h ** 1.5 - (h - s) ** 1.5)
+    alpha, a15, v15, rms = bagnold_fit(z, v[None, :], base, height)
+    assert alpha[0] == pytest.approx(1.5, abs=0.006) and a15[0] == pytest.approx(0.02) and v15[0] == pytest.approx(0.3)
+    assert rms[0] < 1e-12
+    steeper = 0.3 + 0.02 * (h ** 2.0 - (h - s) ** 2.0)
+    assert bagnold_fit(z, steeper[None, :], base, height)[0][0] == pytest.approx(2.0, abs=0.006)
+    assert ALPHAS.min() < 1.0 < 2.5 < ALPHAS.max()
+
+
+def test_the_surface_is_where_phi_falls_through_half_the_bulk():
+    z = np.array([0.5, 1.5, 2.5, 3.5, 4.5])
+    phi = np.array([0.6, 0.6, 0.5, 0.1, 0.0])
+    assert half_phi_height(z, phi, 0.6) == pytest.approx(2.5 + (0.5 - 0.3) / 0.4)
+    with pytest.raises(InputError, match="no room"):
+        slab_edges(0.5, 1.0)
+
+
+@pytest.mark.lammps
+def test_lammps_tilts_gravity_and_wraps_the_periodic_x(tmp_path):
+    pytest.importorskip("lammps")
+    from granel.simulation.engines import make_engine
+
+    s = preset("inclined-chute", "demo")
+    engine = make_engine("lammps")
+    try:
+        engine.build(InclinedChute(10.0, 4.0), s.contact_law(), dt=1e-3, top=20.0)
+        engine.insert(np.array([[4.5, 2.0, 10.0]]), np.zeros((1, 3)), np.zeros((1, 3)), diameter=1.0,
+                      density=s.material.density)
+        engine.tilt_gravity(30.0)
+        engine.advance(2000)  # 2 tau of free flight: x moves 1/2 g sin30 t^2 = 1 d, z falls 1/2 g cos30 t^2
+        x = engine.positions()[0]
+        assert x[2] == pytest.approx(10.0 - 0.5 * math.cos(math.radians(30)) * 4.0, abs=1e-3)
+        assert x[0] == pytest.approx(4.5 + 1.0 - 10.0, abs=1e-3), "wrapped across the periodic x"
+        state = engine.save(tmp_path / "chute.restart")
+        assert state["gravity_angle"] == 30.0
+    finally:
+        engine.close()
+    again = make_engine("lammps")
+    try:
+        again.restore(tmp_path / "chute.restart", InclinedChute(10.0, 4.0), s.contact_law(), dt=1e-3, state=state)
+        v0 = float(np.asarray(again.snapshot(0.0, contacts=False).v)[0, 0])
+        again.advance(1000)
+        v1 = float(np.asarray(again.snapshot(1.0, contacts=False).v)[0, 0])
+        assert v1 - v0 == pytest.approx(math.sin(math.radians(30)) * 1.0, abs=1e-6), "the tilt survives a restore"
+    finally:
+        again.close()
+
+
+@pytest.mark.lammps
+def test_a_lammps_chute_carries_its_weight_slab_by_slab(tmp_path):
+    """A short real chute (10 x 4 d, H about 10 d, 24 degrees): at rest its arms-spread stress carries the
+    weight above every slab to 1 %, where granel's element stress (arms in their centre's slab) swings by
+    several per cent with the layering; flowing, the ratio holds tan(theta) less the measured acceleration
+    within its interval in every checked slab."""
+    pytest.importorskip("lammps")
+    from granel.simulation.driver import simulate
+    from granel.simulation.engines import make_engine
+    from granel.validation.chute import chute_of_run
+    from granel.validation.chute_profiles import frame_slab_sums, profile_statistics
+
+    s = preset("inclined-chute", "demo").replace(geometry__width=10.0, geometry__depth=4.0, geometry__n_particles=400,
+                                                  geometry__fill_top=30.0, protocol__flow_time=12.0)
+    out = tmp_path / "chute.h5"
+    simulate(s, make_engine("lammps"), out)
+    with granel.load(out) as run:
+        rest = run[0]
+        edges = slab_edges(float(rest.x[:, 2].max()) + 2.0)
+        p = profile_statistics(frame_slab_sums(rest, edges), 0.0, 40.0)
+        z = 0.5 * (edges[1:] + edges[:-1])
+        top = float(np.quantile(rest.x[:, 2], 0.99))
+        inside = (z > 1.5) & (z < top - 2.0)
+        assert inside.sum() >= 4
+        assert np.max(np.abs(p["normal"][inside] - 1.0)) < 0.015, p["normal"][inside]
+        assert np.max(np.abs(p["normal_centre"][inside] - 1.0)) > 0.03, "layering moves the element stress"
+        c = chute_of_run(run, n_boot=300)
+    assert c.checked.sum() >= 3 and 8.0 < c.height < 11.0
+    k = np.flatnonzero(c.checked)
+    target = c.tan - c.unsteady[k]
+    lows, highs = np.array([c.ratio[i].low for i in k]), np.array([c.ratio[i].high for i in k])
+    assert np.all(np.isfinite(lows)), "intervals on every checked slab"
+    assert np.all((lows <= target) & (target <= highs)), (lows, target, highs)
+    assert np.all(np.array([c.vx[i].value for i in k]) > 0), "it flows down the slope"

@@ -146,7 +146,8 @@ def test_reduced_sizes_shrink_widths_and_heights_only(name, size):
     assert small.material == paper.material  # same particle size d, contact law and time step
     assert small.output == paper.output
     assert small.protocol.flow == paper.protocol.flow
-    assert g.width < G.width and g.fill_top < G.fill_top and g.n_particles < G.n_particles
+    # an inclined chute keeps its 20 d along the flow (Silbert et al.'s 20 d) and thins its layer
+    assert (g.width < G.width or name == "inclined-chute") and g.fill_top < G.fill_top and g.n_particles < G.n_particles
     assert g.settled_height() < G.settled_height()
     assert small.protocol.fill == paper.protocol.fill == "fast"
 

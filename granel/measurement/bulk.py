@@ -14,9 +14,10 @@ __all__ = ["bulk_packing_fraction"]
 def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margin=5.0,
                           container=None, max_height: float | None = None) -> tuple[float, float]:
     """Mean phi over the cells at least ``margin_cells`` from the side walls (none along a periodic x), the
-    base and ``top_margin`` (d) below the free surface; with a ``container`` (:class:`granel.model.container.Container`) that has
-    inclined walls, also leaving out every cell they cut or hold (a hopper's wedge: such a cell's phi
-    against its whole volume would count the wall's solid as empty space).
+    base and ``top_margin`` (d) below the free surface; with a ``container``
+    (:class:`granel.model.container.Container`) that has inclined walls, also leaving out every cell they
+    cut or hold (a hopper's wedge: such a cell's phi against its whole volume would count the wall's solid
+    as empty space).
 
     ``max_height`` (d), where given, caps the surface the top margin is counted from: a region that does
     not rise with particles still landing on a settling packing (their tops lift the 99th percentile, and
@@ -37,7 +38,7 @@ def bulk_packing_fraction(frame, cell=(2.5, 8.0, 2.5), margin_cells=1, top_margi
     if getattr(container, "walls", ()):
         whole = grid.volume_in_box(frame.box)
         phi = phi.where(cell_volumes(grid, frame.box, container) >= whole * (1.0 - 1e-9))
-    side = 0 if frame.box.periodic[0] else margin_cells  # no side walls along a periodic x (a chute's)
+    side = 0 if frame.box.periodic[0] else margin_cells  # no side walls along a periodic x (a chute)
     sel = phi.isel(x=slice(side, ds.sizes["x"] - side)).isel(z=np.flatnonzero(keep_z))
     return (float(sel.mean()) if sel.count() else float("nan")), height
 

@@ -40,8 +40,9 @@ N_BOOT = 1000
 class ChuteRecord:
     """A chute run's steady flow over ``window`` (tau): per slab (centres ``z``, d) Estimates of the
     ``ratio`` T_zx / -T_zz, ``normal`` -T_zz / weight (the contact stress's arms spread along their length,
-    the method-of-planes reading; ``ratio_centre``, ``normal_centre``: granel's element stress), ``phi`` and ``vx`` (d/tau); ``weight`` (the normal stress
-    the balance asks for, m g / d^2, of the whole window); ``checked``: the slabs away from the base and the
+    the method-of-planes reading; ``ratio_centre``, ``normal_centre``: granel's element stress), ``phi``
+    and ``vx`` (d/tau); ``weight`` (the normal stress the balance asks for, m g / d^2, of the whole
+    window); ``checked``: the slabs away from the base and the
     surface; the Bagnold fit (``alpha``: the exponent fitted, ``bagnold_A``: the coefficient at 3/2,
     ``bagnold_rms`` its rms residual in d/tau, on the slabs ``fitted``); the bulk's ``inertial`` number I
     and ``phi_bulk``; ``steady``: the steady window found (None: none, the window is the flow's second half)."""

@@ -84,6 +84,8 @@ CASES = {
                        lambda w: _foreign_file(w, "v.md"), True, ("exists", "not granel seeds")),
     ("zone", "out"): (lambda w, v: ("zone", w / "run.h5", "--out", v), _foreign_folder, True,
                       ("did not write", "did not write")),
+    ("chute", "out"): (lambda w, v: ("chute", w / "run.h5", "--out", v), _foreign_folder, True,
+                       ("did not write", "did not write")),
 }
 
 

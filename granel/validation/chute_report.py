@@ -135,8 +135,8 @@ def chute_figure(c: ChuteRecord, path, title: str | None = None) -> Path:
     label_axes(axes[2], "height z (d)", "packing fraction", f"bulk {c.phi_bulk.value:.3f}", legend=False)
     band(axes[3], c.vx, "C3", "$v_x$ (95 %)")
     if math.isfinite(c.bagnold_A.value):
-        s = np.linspace(0, c.height - c.base, 100)
         h = c.height - c.base
+        s = np.linspace(c.z[c.fitted].min() - 0.5 - c.base, c.z[c.fitted].max() + 0.5 - c.base, 100)
         fitted = [e.value for k, e in enumerate(c.vx) if c.fitted[k]]
         zf = c.z[c.fitted]
         f = h ** 1.5 - (h - (zf - c.base)) ** 1.5

@@ -196,7 +196,9 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
                 + (alpha, a15, bulk_i, bulk_phi)
                 + tuple(p["ratio_centre"][:, s] for s in range(n)) + tuple(p["normal_centre"][:, s] for s in range(n)))
 
-    # the resamples' blocks are chosen on the series of each frame's mean velocity along the flow
+    # the resamples' blocks: for the velocities, phi and the fits, on the series of each frame's mean
+    # velocity along the flow; for the balance, on each frame's stress ratio over the checked slabs (the
+    # stresses decorrelate within a few frames, the layer's speed over tens)
     mobile_slabs = z > base
     frame_mv = sums[:, mobile_slabs, 4].sum(axis=1) / np.maximum(sums[:, mobile_slabs, 3].sum(axis=1), 1e-300)
     import warnings
@@ -204,6 +206,12 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # empty slabs above the surface: NaN, as they are
         est = block_bootstrap_sums(frame_mv, sums, statistic, n_boot=n_boot, level=level)
+        per_frame = profile_statistics(sums[:, checked if checked.any() else mobile_slabs].sum(axis=1, keepdims=True),
+                                       g.angle, area, density=density)
+        balance = block_bootstrap_sums(np.nan_to_num(per_frame["ratio"][:, 0]), sums, statistic, n_boot=n_boot,
+                                       level=level)
+    for lo, hi in ((0, 2 * n), (4 * n + 4, 6 * n + 4)):  # ratio, normal; their centre readings
+        est[lo:hi] = balance[lo:hi]
     vx_whole = whole["v"][:, 0]
     rms = float(bagnold_fit(z[fitted], vx_whole[None, fitted], base, height)[3][0]) if fitted.sum() >= 3 else np.nan
     t = whole["T"]

@@ -3,9 +3,7 @@ depth, the profile and its Bagnold fit, the bulk's phi and I, side by side in a 
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from .zone import _window, check_report_folder, run_names
+from .zone import _window, add_report_arguments, check_report_folder, run_names
 
 __all__ = ["add_chute"]
 
@@ -25,12 +23,7 @@ def add_chute(sub):
         ),
         epilog="example: granel run inclined-chute --out chute.h5 && granel chute chute.h5 --out chute",
     )
-    p.add_argument("runs", nargs="+", type=Path, help="inclined-chute run files (granel run inclined-chute)")
-    p.add_argument("--out", "-o", type=Path, required=True, help="folder to write (new, or one granel chute wrote)")
-    p.add_argument("--names", nargs="+", metavar="NAME", help="a name for each run in the tables (default: file names)")
-    p.add_argument("--window", metavar="A:B", help="the time window in tau (default: the steady window, else the "
-                   "second half of the flow)")
-    p.add_argument("--overwrite", action="store_true", help="replace the files of an earlier granel chute in --out")
+    add_report_arguments(p, "inclined-chute", "granel chute", "the steady window, else the second half of the flow")
     p.set_defaults(func=_cmd_chute)
 
 

@@ -23,12 +23,18 @@ def add_zone(sub):
         ),
         epilog="example: granel run split-bottom --out split.h5 && granel zone split.h5 --out zone",
     )
-    p.add_argument("runs", nargs="+", type=Path, help="split-bottom run files (granel run split-bottom)")
-    p.add_argument("--out", "-o", type=Path, required=True, help="folder to write (new, or one granel zone wrote)")
-    p.add_argument("--names", nargs="+", metavar="NAME", help="a name for each run in the tables (default: file names)")
-    p.add_argument("--window", metavar="A:B", help="the time window in tau (default: the second half of each flow)")
-    p.add_argument("--overwrite", action="store_true", help="replace the files of an earlier granel zone in --out")
+    add_report_arguments(p, "split-bottom", "granel zone", "the second half of each flow")
     p.set_defaults(func=_cmd_zone)
+
+
+def add_report_arguments(p, preset: str, command: str, default_window: str) -> None:
+    """The arguments of a validation report command: the runs of ``preset``, --out, --names, --window,
+    --overwrite."""
+    p.add_argument("runs", nargs="+", type=Path, help=f"{preset} run files (granel run {preset})")
+    p.add_argument("--out", "-o", type=Path, required=True, help=f"folder to write (new, or one {command} wrote)")
+    p.add_argument("--names", nargs="+", metavar="NAME", help="a name for each run in the tables (default: file names)")
+    p.add_argument("--window", metavar="A:B", help=f"the time window in tau (default: {default_window})")
+    p.add_argument("--overwrite", action="store_true", help=f"replace the files of an earlier {command} in --out")
 
 
 def _window(text):

@@ -102,18 +102,9 @@ class ChuteRecord:
 
 
 def _scenario_of(run, scenario):
-    if scenario is None:
-        stored = (getattr(run, "metadata", None) or {}).get("scenario")
-        if not isinstance(stored, dict):
-            raise InputError("chute: the run holds no scenario (an imported run), so its angle and rough base are "
-                             "unknown; from Python, give chute_of_run(run, scenario=...) the scenario it was made with")
-        from ..model.scenario import Scenario
+    from .split_bottom import scenario_of_run
 
-        scenario = Scenario.from_dict(stored)
-    if scenario.protocol.flow != "chute":
-        raise InputError(f"chute: the run's flow is {scenario.protocol.flow!r}, not chute (granel run inclined-chute "
-                         "simulates one)")
-    return scenario
+    return scenario_of_run(run, scenario, "chute", "chute", "angle and rough base", "chute_of_run", "inclined-chute")
 
 
 def steady_flow(times, mean_vx, kinetic, tolerance: float = STEADY_TOLERANCE, window: int = 10):

@@ -76,20 +76,27 @@ def _surface(run, picked, g) -> float:
     return float(np.median(tops))
 
 
-def _drive_of(run, scenario):
+def scenario_of_run(run, scenario, flow: str, what: str, knowns: str, call: str, preset: str):
+    """The scenario of a validation run: ``scenario`` if given, else the one the run file holds; refused
+    (InputError, naming ``what`` is measured, the ``knowns`` it needs and the Python ``call`` that takes one)
+    where the run holds none or its flow is not ``flow`` (``granel run PRESET`` simulates one)."""
     if scenario is None:
         stored = (getattr(run, "metadata", None) or {}).get("scenario")
         if not isinstance(stored, dict):
-            raise InputError("shear zone: the run holds no scenario (an imported run), so its sliding speed and "
-                             "held layers are unknown; from Python, give shear_zone_of_run(run, scenario=...) the "
-                             "split-bottom scenario it was made with")
+            raise InputError(f"{what}: the run holds no scenario (an imported run), so its {knowns} are unknown; "
+                             f"from Python, give {call}(run, scenario=...) the {flow} scenario it was made with")
         from ..model.scenario import Scenario
 
         scenario = Scenario.from_dict(stored)
-    if scenario.protocol.flow != "split-bottom":
-        raise InputError(f"shear zone: the run's flow is {scenario.protocol.flow!r}, not split-bottom (granel run "
-                         "split-bottom simulates one)")
+    if scenario.protocol.flow != flow:
+        raise InputError(f"{what}: the run's flow is {scenario.protocol.flow!r}, not {flow} (granel run {preset} "
+                         "simulates one)")
     return scenario
+
+
+def _drive_of(run, scenario):
+    return scenario_of_run(run, scenario, "split-bottom", "shear zone", "sliding speed and held layers",
+                           "shear_zone_of_run", "split-bottom")
 
 
 def shear_zone_of_run(run, scenario=None, window: tuple[float, float] | None = None, *, dx: float | None = None,

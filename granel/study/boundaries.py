@@ -3,6 +3,8 @@ numbers again without the elements near them (the wall test of the verdicts)."""
 
 from __future__ import annotations
 
+import math
+
 import warnings
 
 import numpy as np
@@ -155,19 +157,19 @@ def away_from_walls(cells: xr.Dataset, boxes: xr.Dataset, walls: tuple[float, fl
                      if inside_all else None, "n_box_values": n_boxes, "mu_inside": mu,
                      "coaxiality": {"readings": coaxiality_readings(boxes, plan.coaxiality_threshold, plan.n_boot,
                                                                     windows=windows.kept(keep))}})
-    return {"rule": EXCLUSION_RULE, "walls_x": [float(walls[0]), float(walls[1])], "headline": EXCLUSION_HEADLINE,
+    return {"rule": EXCLUSION_RULE, "walls_x": [finite_or_none(float(w)) for w in walls], "headline": EXCLUSION_HEADLINE,
             "distances": list(distances), "by_distance": rows}, kept_cells
 
 
 def flow_boundaries(flow, cells: xr.Dataset, arrest_time: float):
-    """The side walls (x of the run box's limits, with the inclined walls of the run's container,
-    :class:`SideWalls`) and the base of a flow's packing (:class:`granel.study.products.FlowData`), one
+    """The side walls (x of the run box's limits, none along a periodic x: a chute's; with the inclined
+    walls of the run's container, :class:`SideWalls`) and the base of a flow's packing (:class:`granel.study.products.FlowData`), one
     per frame of ``cells``: z = 0 (a run with a container, :mod:`granel.model.container`: its lower z
     plane), or in the push the top of the frozen layer and moving block."""
     box = flow.run[0].box
     container = (getattr(flow.run, "metadata", None) or {}).get("container") or {}
-    walls = SideWalls(float(box.lo[0]), float(box.hi[0]),
-                      Container.from_dict(container).walls if container else ())
+    lo, hi = (-math.inf, math.inf) if box.periodic[0] else (float(box.lo[0]), float(box.hi[0]))  # a chute: no side walls
+    walls = SideWalls(lo, hi, Container.from_dict(container).walls if container else ())
     floor = (container.get("lo") or [None, None, None])[2]
     if flow.boundary is not None:
         base = flow.boundary.floor(cells.time.values, arrest_time)

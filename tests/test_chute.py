@@ -169,3 +169,19 @@ def test_a_lammps_chute_carries_its_weight_slab_by_slab(tmp_path):
     assert np.all(np.isfinite(lows)), "intervals on every checked slab"
     assert np.all((lows <= target) & (target <= highs)), (lows, target, highs)
     assert np.all(np.array([c.vx[i].value for i in k]) > 0), "it flows down the slope"
+
+
+def test_a_chute_run_is_steady_arrested_or_unsteady():
+    from granel.validation.chute import flow_regime, steady_flow
+
+    t = np.linspace(0.0, 100.0, 501)
+    rng = np.random.default_rng(0)
+    settled = 0.7 * (1 - np.exp(-t / 10.0)) + 0.005 * rng.standard_normal(t.size)
+    kinetic = settled ** 2
+    steady = steady_flow(t, settled, kinetic)
+    assert steady is not None and steady.t_stop > 90.0 and flow_regime(t, settled, steady) == "steady"
+    stopped = 0.2 * np.exp(-t / 5.0)
+    assert flow_regime(t, stopped, steady_flow(t, stopped, stopped ** 2)) == "arrested"
+    speeding = 0.01 * t
+    assert steady_flow(t, speeding, speeding ** 2) is None or flow_regime(t, speeding, None) == "unsteady"
+    assert flow_regime(t, speeding, None) == "unsteady"

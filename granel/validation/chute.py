@@ -26,7 +26,8 @@ from ..statistics.steady import steady_window
 from .chute_profiles import (SLAB_DZ, acceleration_ratio, bagnold_fit, frame_slab_sums, half_phi_height,
                              profile_statistics, slab_edges)
 
-__all__ = ["ChuteRecord", "chute_of_run", "steady_flow", "STEADY_TOLERANCE", "BASE_MARGIN", "TOP_MARGIN"]
+__all__ = ["ChuteRecord", "chute_of_run", "steady_flow", "flow_regime", "STEADY_TOLERANCE", "BASE_MARGIN",
+           "TOP_MARGIN", "ARREST_SPEED"]
 
 STEADY_TOLERANCE = 0.05  #: relative: the mean velocity and kinetic energy stay within it over the window
 BASE_MARGIN = 1.0  #: d above the rough base where "away from the base" begins (the balance's check, the fits)
@@ -34,6 +35,8 @@ TOP_MARGIN = 2.0  #: d below the free surface where "away from the surface" ends
 #: Silbert et al. 2001 found the Bagnold form below the top 5-8 layers: the fit keeps this far from the surface
 BAGNOLD_TOP_MARGIN = 3.0
 N_BOOT = 1000
+#: d/tau: a layer whose mean velocity over the flow's last tenth is below this has stopped
+ARREST_SPEED = 0.01
 
 
 @dataclass
@@ -69,6 +72,9 @@ class ChuteRecord:
     kinetic_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
     #: per slab, what the ratio loses to the layer speeding up over the window (:func:`acceleration_ratio`)
     unsteady: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: "steady", "unsteady" or "arrested" (:func:`flow_regime`), and the mean velocity over the last tenth
+    regime: str = ""
+    final_speed: float = math.nan
     #: the same ratio and normal stress with granel's element stress (arms in the slab of their centre)
     ratio_centre: list = field(default_factory=list)
     normal_centre: list = field(default_factory=list)
@@ -97,6 +103,7 @@ class ChuteRecord:
                 "steady": None if self.steady is None else {"t_start": self.steady.t_start,
                                                             "t_stop": self.steady.t_stop},
                 "kinetic_share": self.kinetic_share.tolist(), "unsteady": self.unsteady.tolist(),
+                "regime": self.regime, "final_speed": self.final_speed,
                 "ratio_centre": [est(e) for e in self.ratio_centre],
                 "normal_centre": [est(e) for e in self.normal_centre]}
 
@@ -120,6 +127,19 @@ def steady_flow(times, mean_vx, kinetic, tolerance: float = STEADY_TOLERANCE, wi
     return replace(a, start=start, stop=stop, t_start=float(times[start]), t_stop=float(times[stop - 1]))
 
 
+def flow_regime(times, mean_vx, steady) -> str:
+    """"arrested" (the mean velocity over the last tenth of the flow below :data:`ARREST_SPEED`), "steady" (a
+    steady window that lasts into the flow's last fifth), or "unsteady" (neither: still speeding up, or
+    slowing)."""
+    times, mean_vx = np.asarray(times, float), np.asarray(mean_vx, float)
+    end = times >= times[0] + 0.9 * (times[-1] - times[0])
+    if float(np.nanmean(np.abs(mean_vx[end]))) < ARREST_SPEED:
+        return "arrested"
+    if steady is not None and steady.t_stop >= times[0] + 0.8 * (times[-1] - times[0]):
+        return "steady"
+    return "unsteady"
+
+
 def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, *, dz: float = SLAB_DZ,
                  n_boot: int = N_BOOT, level: float = 0.95) -> ChuteRecord:
     """The steady chute flow of ``run`` (an inclined-chute run granel simulated, or any run with
@@ -139,6 +159,9 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
         mean_vx.append(float(np.mean(f.v[mobile, 0])) if mobile.any() else np.nan)
         kinetic.append(float(0.5 * np.sum(f.mass[mobile, None] * f.v[mobile] ** 2) / max(mobile.sum(), 1)))
     steady = steady_flow(times[flowing], np.asarray(mean_vx), np.asarray(kinetic))
+    regime = flow_regime(times[flowing], mean_vx, steady)
+    tail = times[flowing] >= times[flowing[0]] + 0.9 * (times[flowing[-1]] - times[flowing[0]])
+    final_speed = float(np.nanmean(np.asarray(mean_vx)[tail]))
     if window is None:
         window = (steady.t_start, steady.t_stop) if steady else (0.5 * float(times[flowing[-1]]),
                                                                  float(times[flowing[-1]]))
@@ -215,4 +238,5 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
                        window=(float(times[picked[0]]), float(times[picked[-1]])), n_frames=len(picked),
                        steady=steady, kinetic_share=np.asarray(share),
                        unsteady=acceleration_ratio(times[picked], sums, g.angle),
-                       ratio_centre=est[4 * n + 4:5 * n + 4], normal_centre=est[5 * n + 4:6 * n + 4])
+                       ratio_centre=est[4 * n + 4:5 * n + 4], normal_centre=est[5 * n + 4:6 * n + 4],
+                       regime=regime, final_speed=final_speed)

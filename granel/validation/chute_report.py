@@ -87,12 +87,22 @@ def chute_markdown(chutes: dict[str, ChuteRecord]) -> str:
                          f"{_fmt(c.normal[k])} | {_fmt(c.ratio_centre[k], 4)} | {_fmt(c.normal_centre[k])} | "
                          f"{_fmt(c.phi[k])} | {_fmt(c.vx[k])} |")
         lines.append("")
+    lines += ["## Where the layer flows steadily", "", "Each run's regime (steady: a steady window lasting into the "
+              "flow's last fifth; arrested: the mean v_x over the last tenth below 0.01 d/tau; unsteady: neither), by "
+              "layer and angle.", "", "| run | H (d) | angle | regime | mean v_x, last tenth (d/tau) |",
+              "| --- | ---: | ---: | --- | ---: |"]
+    for name, c in sorted(chutes.items(), key=lambda kv: (round(kv[1].height), kv[1].angle)):
+        lines.append(f"| {name} | {c.height:.1f} | {c.angle:g} | {c.regime} | {c.final_speed:.3f} |")
+    lines.append("")
     if len({round(c.angle, 3) for c in chutes.values()}) >= 2:
         lines += ["## mu(I) from the chutes", "", "In steady uniform flow mu = T_zx / -T_zz = tan(theta) at every "
-                  "depth; the bulk's I = gamma_dot d / sqrt(-T_zz / rho_s), averaged over the checked slabs.", "",
-                  "| run | angle | tan(theta) | I, bulk | phi, bulk |", "| --- | ---: | ---: | ---: | ---: |"]
-        for name, c in sorted(chutes.items(), key=lambda kv: kv[1].angle):
-            lines.append(f"| {name} | {c.angle:g} | {c.tan:.4f} | {_fmt(c.inertial)} | {_fmt(c.phi_bulk)} |")
+                  "depth; the bulk's I = gamma_dot d / sqrt(-T_zz / rho_s), averaged over the checked slabs. Only a "
+                  "steady run is a point of mu(I); the others are listed for what they are.", "",
+                  "| run | H (d) | angle | regime | tan(theta) | I, bulk | phi, bulk |",
+                  "| --- | ---: | ---: | --- | ---: | ---: | ---: |"]
+        for name, c in sorted(chutes.items(), key=lambda kv: (round(kv[1].height), kv[1].angle)):
+            lines.append(f"| {name} | {c.height:.1f} | {c.angle:g} | {c.regime} | {c.tan:.4f} | {_fmt(c.inertial)} | "
+                         f"{_fmt(c.phi_bulk)} |")
         lines.append("")
     return "\n".join(lines)
 

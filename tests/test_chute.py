@@ -162,6 +162,10 @@ def test_a_lammps_chute_carries_its_weight_slab_by_slab(tmp_path):
         assert np.max(np.abs(p["normal"][inside] - 1.0)) < 0.015, p["normal"][inside]
         assert np.max(np.abs(p["normal_centre"][inside] - 1.0)) > 0.03, "layering moves the element stress"
         c = chute_of_run(run, n_boot=300)
+        from granel.commands.run import steady_line
+
+        line = steady_line(run, s)  # what granel run prints at its end
+        assert line.startswith("the mean particle speed") or line.startswith("no steady window"), line
     assert c.checked.sum() >= 3 and 8.0 < c.height < 11.0
     k = np.flatnonzero(c.checked)
     target = c.tan - c.unsteady[k]

@@ -188,4 +188,40 @@ def _cmd_run(args) -> int:
     with load(args.out) as run:
         print(f"wrote {args.out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau"
               + (f"; {summary.deleted} particles left through the slit" if summary.deleted else ""))
+        line = steady_line(run, scenario)
+        if line:
+            print(line)
     return 0
+
+
+#: most particles a run's first frame may hold for ``granel run`` to read every frame's velocities for its
+#: steady-state line at the end (a cumulative signal, the discharge, reads only the file's index)
+STEADY_LINE_PARTICLES = 20_000
+
+
+#: d/tau: a mean speed below this over the flow's last tenth is a packing at rest, not a steady flow
+STOPPED_SPEED = 0.01
+
+
+def steady_line(run, scenario) -> str:
+    """When the flow of ``run`` was steady by its protocol's signal (:mod:`granel.statistics.steady`: the
+    discharge rate or the mean speed within 10 % over windows of 5 frames), as a line; "" for a run too
+    large to read again here (granel study finds it)."""
+    import numpy as np
+
+    from ..statistics.steady import steady_window
+
+    signal = scenario.flow_protocol().steady_signal
+    if not signal.cumulative and len(run) and len(run[0]) > STEADY_LINE_PARTICLES:
+        return ""
+    times, values = signal(run)
+    flowing = np.asarray(times) >= 0
+    times, values = np.asarray(times)[flowing], np.asarray(values)[flowing]
+    if not signal.cumulative and len(values) and float(np.mean(values[-max(1, len(values) // 10):])) < STOPPED_SPEED:
+        return (f"the flow has stopped: the {signal.quantity} over its last tenth is "
+                f"{float(np.mean(values[-max(1, len(values) // 10):])):.2g}, below {STOPPED_SPEED:g}")
+    window = steady_window(times, values, cumulative=signal.cumulative)
+    if window is None:
+        return (f"no steady window in the {signal.quantity} (within 10 % over 5-frame windows): the flow may not "
+                "have reached one; a longer protocol.flow_time may")
+    return f"the {signal.quantity}: {window}"

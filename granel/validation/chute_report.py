@@ -18,7 +18,8 @@ import numpy as np
 
 from .chute import ChuteRecord, chute_of_run
 
-__all__ = ["chute_report", "chute_markdown", "chute_figure", "is_chute_folder", "CHUTE_RECORD"]
+__all__ = ["chute_report", "chute_markdown", "chute_figure", "mu_of_I_points", "mu_of_I_line", "mu_of_I_figure",
+           "is_chute_folder", "CHUTE_RECORD"]
 
 CHUTE_RECORD = "chute.json"  #: the folder's record
 WRITTEN_BY = "granel chute"  #: its ``written_by``: what marks a folder as granel chute's
@@ -164,6 +165,52 @@ def chute_figure(c: ChuteRecord, path, title: str | None = None) -> Path:
     return path
 
 
+def mu_of_I_points(chutes: dict[str, ChuteRecord]) -> list[dict]:
+    """The chutes that flow (not arrested) as points of mu(I): mu = tan(theta), the bulk's I and phi."""
+    return [{"run": n, "height": c.height, "angle": c.angle, "regime": c.regime, "mu": c.tan,
+             "I": c.inertial.value, "I_low": c.inertial.low, "I_high": c.inertial.high, "phi": c.phi_bulk.value}
+            for n, c in chutes.items() if c.regime != "arrested" and math.isfinite(c.inertial.value)]
+
+
+def mu_of_I_line(points: list[dict]) -> dict | None:
+    """The least-squares line mu = mu_0 + slope I through the points (two at least, of two angles)."""
+    if len({round(p["angle"], 3) for p in points}) < 2:
+        return None
+    slope, mu0 = np.polyfit([p["I"] for p in points], [p["mu"] for p in points], 1)
+    return {"mu_0": float(mu0), "slope": float(slope), "n": len(points)}
+
+
+def mu_of_I_figure(points: list[dict], line: dict | None, path) -> Path:
+    """tan(theta) against the bulk's I, one point a flowing chute (95 % interval on I), coloured by layer
+    (to the nearest 5 d)."""
+    from matplotlib.figure import Figure
+
+    from ..plotting import label_axes
+
+    fig = Figure(figsize=(5.5, 4.2))
+    ax = fig.subplots()
+    def layer(p):  # the layers of one preset dilate by a d or so with the angle: grouped to 5 d
+        return int(5 * round(p["height"] / 5))
+
+    heights = sorted({layer(p) for p in points})
+    for k, h in enumerate(heights):
+        mine = [p for p in points if layer(p) == h]
+        i = np.array([p["I"] for p in mine])
+        err = np.array([[p["I"] - p["I_low"] if math.isfinite(p["I_low"] or math.nan) else 0.0 for p in mine],
+                        [p["I_high"] - p["I"] if math.isfinite(p["I_high"] or math.nan) else 0.0 for p in mine]])
+        ax.errorbar(i, [p["mu"] for p in mine], xerr=err, fmt="os"[k % 2], color=f"C{k}", capsize=3,
+                    label=f"H about {h} d")
+    if line:
+        grid = np.linspace(0.0, max(p["I"] for p in points) * 1.1, 50)
+        ax.plot(grid, line["mu_0"] + line["slope"] * grid, "k-", lw=0.8,
+                label=f"mu = {line['mu_0']:.3f} + {line['slope']:.3f} I")
+    label_axes(ax, "inertial number I, bulk", "mu = tan(theta)", "mu(I) from the flowing chutes", legend=True, fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120, format="png")
+    return path
+
+
 def chute_report(runs: dict[str, object], out: Path, window=None, progress=print) -> dict:
     """Measure every run (name -> run), write the figures, ``chute.md`` and ``chute.json`` into ``out``."""
     from .zone_report import _nan_as_null, slug
@@ -175,9 +222,17 @@ def chute_report(runs: dict[str, object], out: Path, window=None, progress=print
         chutes[name] = c = chute_of_run(run, window=window)
         figure = chute_figure(c, out / f"chute_{slug(name)}.png", title=f"{name}: {c.angle:g} degrees")
         written.append(figure.name)
-    (out / "chute.md").write_text(chute_markdown(chutes))
+    points = mu_of_I_points(chutes)
+    line = mu_of_I_line(points)
+    if line:
+        written.append(mu_of_I_figure(points, line, out / "chute_mu_I.png").name)
+    text = chute_markdown(chutes)
+    if line:
+        text += (f"\nThe line through the {line['n']} flowing chutes: mu = {line['mu_0']:.3f} + {line['slope']:.3f} I "
+                 "(chute_mu_I.png).\n")
+    (out / "chute.md").write_text(text)
     written.append("chute.md")
-    record = {"written_by": WRITTEN_BY, "files": written + [CHUTE_RECORD],
+    record = {"written_by": WRITTEN_BY, "files": written + [CHUTE_RECORD], "mu_of_I": {"points": points, "line": line},
               "runs": {n: {**c.to_dict(), "balance": balance_summary(c), "balance_centre": balance_summary(c, "centre")}
                        for n, c in chutes.items()}}
     tmp = out / (CHUTE_RECORD + ".tmp")

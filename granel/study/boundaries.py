@@ -163,9 +163,10 @@ def away_from_walls(cells: xr.Dataset, boxes: xr.Dataset, walls: tuple[float, fl
 
 def flow_boundaries(flow, cells: xr.Dataset, arrest_time: float):
     """The side walls (x of the run box's limits, none along a periodic x: a chute's; with the inclined
-    walls of the run's container, :class:`SideWalls`) and the base of a flow's packing (:class:`granel.study.products.FlowData`), one
-    per frame of ``cells``: z = 0 (a run with a container, :mod:`granel.model.container`: its lower z
-    plane), or in the push the top of the frozen layer and moving block."""
+    walls of the run's container, :class:`SideWalls`) and the base of a flow's packing
+    (:class:`granel.study.products.FlowData`), one per frame of ``cells``: z = 0 (a run with a container,
+    :mod:`granel.model.container`: its lower z plane), or in the push the top of the frozen layer and
+    moving block."""
     box = flow.run[0].box
     container = (getattr(flow.run, "metadata", None) or {}).get("container") or {}
     lo, hi = (-math.inf, math.inf) if box.periodic[0] else (float(box.lo[0]), float(box.hi[0]))  # a chute: no side walls

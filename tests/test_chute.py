@@ -189,3 +189,25 @@ def test_a_chute_run_is_steady_arrested_or_unsteady():
     speeding = 0.01 * t
     assert steady_flow(t, speeding, speeding ** 2) is None or flow_regime(t, speeding, None) == "unsteady"
     assert flow_regime(t, speeding, None) == "unsteady"
+
+
+def test_the_study_finds_no_side_walls_along_a_periodic_x():
+    """granel study on a chute: the box's x limits are the period, not walls (the boundary distance counts
+    the base and the surface only)."""
+    from types import SimpleNamespace
+
+    import xarray as xr
+
+    from granel.study.boundaries import boundary_distance, flow_boundaries
+
+    x = np.arange(-8.75, 10.0, 2.5)
+    z = np.arange(1.25, 20.0, 2.5)
+    t = np.array([0.0])
+    phi = np.where(z[None, None, :] < 15.0, 0.58, 0.0) * np.ones((1, len(x), len(z)))
+    cells = xr.Dataset({"phi": (("time", "x", "z"), phi)}, coords={"time": t, "x": x, "z": z})
+    box = Box(lo=(-10.0, 0.0, 0.0), hi=(10.0, 8.0, 30.0), periodic=(True, True, False))
+    flow = SimpleNamespace(run=[SimpleNamespace(box=box)], boundary=None)
+    walls, base = flow_boundaries(flow, cells, math.inf)
+    assert np.isinf(walls[0]) and np.isinf(walls[1]) and base.tolist() == [0.0]
+    d = boundary_distance(cells, cells, walls, base).isel(time=0)
+    assert float(d.sel(x=-8.75, z=6.25)) == pytest.approx(5.0), "the edge column is 5 d above the base, no wall"

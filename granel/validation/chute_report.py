@@ -132,13 +132,13 @@ def chute_figure(c: ChuteRecord, path, title: str | None = None) -> Path:
         if len(span):
             ax.axvspan(span.min() - 0.5, span.max() + 0.5, color="0.92", zorder=0)
     band(axes[0], c.ratio, "C0", "$T_{zx} / -T_{zz}$, branch (95 %)")
+    band(axes[0], c.ratio_centre, "C4", "the same, centre (granel's element)")
     axes[0].axhline(c.tan, color="k", lw=0.8, label=f"tan {c.angle:g}$^\\circ$ = {c.tan:.4f}")
     if len(c.unsteady) and np.nanmax(np.abs(c.unsteady[c.checked])) > 1e-3:
         axes[0].plot(c.z, c.tan - c.unsteady, "k--", lw=0.8, label="less the layer's acceleration")
     label_axes(axes[0], "height z (d)", "stress ratio", "the exact balance: ratio", legend=True, fontsize=7)
     band(axes[1], c.normal, "C1", "$-T_{zz}$ / weight above, branch (95 %)")
     band(axes[1], c.normal_centre, "C4", "the same, centre (granel's element)")
-    band(axes[0], c.ratio_centre, "C4", "the same, centre (granel's element)")
     axes[1].axhline(1.0, color="k", lw=0.8)
     label_axes(axes[1], "height z (d)", "$-T_{zz} / (g \\cos\\theta\\, M / A)$", "normal stress", legend=True,
                fontsize=7)

@@ -169,6 +169,7 @@ def _cmd_run(args) -> int:
         if result.returncode != 0:
             raise EngineError(f"the run on {args.np} MPI ranks failed (exit status {result.returncode}); "
                               "its messages are above")
+        _print_steady_line(args.out, scenario)  # here, not on rank 0: mpiexec may end it once the others exit
         return 0
     root = launcher_rank() == 0
     if args.save_scenario is not None and root:
@@ -188,10 +189,18 @@ def _cmd_run(args) -> int:
     with load(args.out) as run:
         print(f"wrote {args.out}: {len(run)} frames, t = {run.times[0]:.2f} to {run.times[-1]:.2f} tau"
               + (f"; {summary.deleted} particles left through the slit" if summary.deleted else ""))
-        line = steady_line(run, scenario)
-        if line:
-            print(line)
+    if not under_launcher():
+        _print_steady_line(args.out, scenario)
     return 0
+
+
+def _print_steady_line(out, scenario) -> None:
+    from ..files.runfile import load
+
+    with load(out) as run:
+        line = steady_line(run, scenario)
+    if line:
+        print(line, flush=True)
 
 
 #: most particles a run's first frame may hold for ``granel run`` to read every frame's velocities for its

@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import InputError
 from ..statistics.intervals import Estimate, block_bootstrap_sums
 from ..statistics.steady import steady_window
+from .records import estimate_record, scenario_of_run
 from .chute_profiles import (SLAB_DZ, acceleration_ratio, bagnold_fit, frame_slab_sums, half_phi_height,
                              profile_statistics, slab_edges)
 
@@ -91,9 +92,7 @@ class ChuteRecord:
                          for k in np.flatnonzero(self.checked)])
 
     def to_dict(self) -> dict:
-        def est(e: Estimate) -> dict:
-            return {"value": e.value, "low": e.low, "high": e.high, "level": e.level, "n_blocks": e.n_blocks}
-
+        est = estimate_record
         return {"angle": self.angle, "tan": self.tan, "z": self.z.tolist(), "ratio": [est(e) for e in self.ratio],
                 "normal": [est(e) for e in self.normal], "phi": [est(e) for e in self.phi],
                 "vx": [est(e) for e in self.vx], "weight": self.weight.tolist(), "checked": self.checked.tolist(),
@@ -109,8 +108,6 @@ class ChuteRecord:
 
 
 def _scenario_of(run, scenario):
-    from .split_bottom import scenario_of_run
-
     return scenario_of_run(run, scenario, "chute", "chute", "angle and rough base", "chute_of_run", "inclined-chute")
 
 

@@ -10,13 +10,13 @@ chute's mu(I), one point an angle).
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from .chute import ChuteRecord, chute_of_run
+from .records import is_report_folder, write_record
 
 __all__ = ["chute_report", "chute_markdown", "chute_figure", "mu_of_I_points", "mu_of_I_line", "mu_of_I_figure",
            "is_chute_folder", "CHUTE_RECORD"]
@@ -213,7 +213,7 @@ def mu_of_I_figure(points: list[dict], line: dict | None, path) -> Path:
 
 def chute_report(runs: dict[str, object], out: Path, window=None, progress=print) -> dict:
     """Measure every run (name -> run), write the figures, ``chute.md`` and ``chute.json`` into ``out``."""
-    from .zone_report import _nan_as_null, slug
+    from .zone_report import slug
 
     out = Path(out)
     chutes, written = {}, []
@@ -235,15 +235,10 @@ def chute_report(runs: dict[str, object], out: Path, window=None, progress=print
     record = {"written_by": WRITTEN_BY, "files": written + [CHUTE_RECORD], "mu_of_I": {"points": points, "line": line},
               "runs": {n: {**c.to_dict(), "balance": balance_summary(c), "balance_centre": balance_summary(c, "centre")}
                        for n, c in chutes.items()}}
-    tmp = out / (CHUTE_RECORD + ".tmp")
-    tmp.write_text(json.dumps(_nan_as_null(record), indent=1))
-    tmp.replace(out / CHUTE_RECORD)
+    write_record(out / CHUTE_RECORD, record)
     return record
 
 
 def is_chute_folder(out: Path) -> bool:
     """Whether ``out`` holds a record an earlier ``granel chute`` wrote (its ``written_by``)."""
-    try:
-        return json.loads((Path(out) / CHUTE_RECORD).read_text()).get("written_by") == WRITTEN_BY
-    except (OSError, ValueError, AttributeError):
-        return False
+    return is_report_folder(out, CHUTE_RECORD, WRITTEN_BY)

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..statistics.intervals import Estimate, block_bootstrap_sums
+from .records import estimate_record, scenario_of_run
 from .shear_zone import fit_erf, profile_edges, profile_sums
 
 __all__ = ["ZoneRecord", "shear_zone_of_run", "surface_width", "SURFACE_QUANTILE"]
@@ -56,9 +57,7 @@ class ZoneRecord:
         return self.height - self.base
 
     def to_dict(self) -> dict:
-        def est(e: Estimate) -> dict:
-            return {"value": e.value, "low": e.low, "high": e.high, "level": e.level, "n_blocks": e.n_blocks}
-
+        est = estimate_record
         return {"z": self.z.tolist(), "centre": [est(e) for e in self.centre], "width": [est(e) for e in self.width],
                 "rms": self.rms.tolist(), "speed": self.speed, "height": self.height, "window": list(self.window),
                 "n_frames": self.n_frames, "width_halves": [list(h) for h in self.halves], "base": self.base}
@@ -74,24 +73,6 @@ def _surface(run, picked, g) -> float:
         held = (f.x[:, 2] <= g.rough_layer) | (np.abs(f.x[:, 0]) >= 0.5 * g.width - g.rough_layer)
         tops.append(float(np.quantile(f.x[~held, 2], SURFACE_QUANTILE)) - float(np.median(f.radius)))
     return float(np.median(tops))
-
-
-def scenario_of_run(run, scenario, flow: str, what: str, knowns: str, call: str, preset: str):
-    """The scenario of a validation run: ``scenario`` if given, else the one the run file holds; refused
-    (InputError, naming ``what`` is measured, the ``knowns`` it needs and the Python ``call`` that takes one)
-    where the run holds none or its flow is not ``flow`` (``granel run PRESET`` simulates one)."""
-    if scenario is None:
-        stored = (getattr(run, "metadata", None) or {}).get("scenario")
-        if not isinstance(stored, dict):
-            raise InputError(f"{what}: the run holds no scenario (an imported run), so its {knowns} are unknown; "
-                             f"from Python, give {call}(run, scenario=...) the {flow} scenario it was made with")
-        from ..model.scenario import Scenario
-
-        scenario = Scenario.from_dict(stored)
-    if scenario.protocol.flow != flow:
-        raise InputError(f"{what}: the run's flow is {scenario.protocol.flow!r}, not {flow} (granel run {preset} "
-                         "simulates one)")
-    return scenario
 
 
 def _drive_of(run, scenario):

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..statistics.intervals import interval_standard_error
+from .records import is_report_folder, write_record
 from .split_bottom import ZoneRecord, surface_width
 
 __all__ = ["zone_report", "compare_zones", "power_law", "is_zone_folder", "slug", "ZONE_RECORD"]
@@ -136,16 +137,13 @@ def zone_report(runs: dict[str, object], out: Path, window=None, progress=print)
               "comparison": None if comparison is None else {"runs": list(comparison[0]), "slabs": comparison[1]},
               "power_law": law}
     (out / "zone.md").write_text(zone_markdown(zones, comparison, law))
-    (out / ZONE_RECORD).write_text(json.dumps(_nan_as_null(record), indent=1, allow_nan=False))
+    write_record(out / ZONE_RECORD, record)
     return record
 
 
 def is_zone_folder(out: Path) -> bool:
     """Whether ``out`` holds a record an earlier ``granel zone`` wrote (its ``written_by``)."""
-    try:
-        return json.loads((Path(out) / ZONE_RECORD).read_text()).get("written_by") == WRITTEN_BY
-    except (OSError, ValueError, AttributeError):
-        return False
+    return is_report_folder(out, ZONE_RECORD, WRITTEN_BY)
 
 
 def _earlier_files(out: Path) -> list[str]:
@@ -155,16 +153,6 @@ def _earlier_files(out: Path) -> list[str]:
     except (OSError, ValueError, AttributeError):
         return []
     return [f for f in files if isinstance(f, str) and f == Path(f).name and f != ZONE_RECORD]
-
-
-def _nan_as_null(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _nan_as_null(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_nan_as_null(v) for v in value]
-    return value
 
 
 def _widths_figure(zones, tops, law, path: Path) -> Path:

@@ -48,7 +48,8 @@ class ChuteRecord:
     and ``vx`` (d/tau); ``weight`` (the normal stress the balance asks for, m g / d^2, of the whole
     window); ``checked``: the slabs away from the base and the
     surface; the Bagnold fit (``alpha``: the exponent fitted, ``bagnold_A``: the coefficient at 3/2,
-    ``bagnold_rms`` its rms residual in d/tau, on the slabs ``fitted``); the bulk's ``inertial`` number I
+    ``bagnold_rms`` its rms residual in d/tau and ``bagnold_vs`` its slip velocity, on the slabs
+    ``fitted``); the bulk's ``inertial`` number I
     and ``phi_bulk``; ``steady``: the steady window found (None: none, the window is the flow's second half)."""
 
     angle: float
@@ -76,6 +77,7 @@ class ChuteRecord:
     #: "steady", "unsteady" or "arrested" (:func:`flow_regime`), and the mean velocity over the last tenth
     regime: str = ""
     final_speed: float = math.nan
+    bagnold_vs: float = math.nan
     #: the same ratio and normal stress with granel's element stress (arms in the slab of their centre)
     ratio_centre: list = field(default_factory=list)
     normal_centre: list = field(default_factory=list)
@@ -84,12 +86,11 @@ class ChuteRecord:
     def tan(self) -> float:
         return math.tan(math.radians(self.angle))
 
-    def within(self, name: str = "ratio", target: float | None = None) -> np.ndarray:
-        """(n_checked,) True where the checked slabs' interval of ``name`` holds ``target`` (tan theta for
-        the ratio, 1 for the normal stress)."""
-        target = (self.tan if name == "ratio" else 1.0) if target is None else target
-        return np.array([getattr(self, name)[k].low <= target <= getattr(self, name)[k].high
-                         for k in np.flatnonzero(self.checked)])
+    @property
+    def target(self) -> np.ndarray:
+        """(n_slabs,) what the ratio T_zx / -T_zz equals by the balance: tan(theta) less what the layer's
+        measured acceleration takes (:attr:`unsteady`)."""
+        return self.tan - (self.unsteady if len(self.unsteady) else np.zeros(len(self.z)))
 
     def to_dict(self) -> dict:
         est = estimate_record
@@ -97,7 +98,7 @@ class ChuteRecord:
                 "normal": [est(e) for e in self.normal], "phi": [est(e) for e in self.phi],
                 "vx": [est(e) for e in self.vx], "weight": self.weight.tolist(), "checked": self.checked.tolist(),
                 "fitted": self.fitted.tolist(), "alpha": est(self.alpha), "bagnold_A": est(self.bagnold_A),
-                "bagnold_rms": self.bagnold_rms, "inertial": est(self.inertial), "phi_bulk": est(self.phi_bulk),
+                "bagnold_rms": self.bagnold_rms, "bagnold_vs": self.bagnold_vs, "inertial": est(self.inertial), "phi_bulk": est(self.phi_bulk),
                 "base": self.base, "height": self.height, "window": list(self.window), "n_frames": self.n_frames,
                 "steady": None if self.steady is None else {"t_start": self.steady.t_start,
                                                             "t_stop": self.steady.t_stop},
@@ -137,6 +138,18 @@ def flow_regime(times, mean_vx, steady) -> str:
     return "unsteady"
 
 
+def _layer_series(run, frames, base: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame of ``frames``, the mean v_x (d/tau) and the kinetic energy per particle (m g d) of the
+    particles above the rough base (centres above ``base``)."""
+    mean_vx, kinetic = [], []
+    for k in frames:
+        f = run[int(k)]
+        mobile = f.x[:, 2] > base
+        mean_vx.append(float(np.mean(f.v[mobile, 0])) if mobile.any() else np.nan)
+        kinetic.append(float(0.5 * np.sum(f.mass[mobile, None] * f.v[mobile] ** 2) / max(mobile.sum(), 1)))
+    return np.asarray(mean_vx), np.asarray(kinetic)
+
+
 def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, *, dz: float = SLAB_DZ,
                  n_boot: int = N_BOOT, level: float = 0.95) -> ChuteRecord:
     """The steady chute flow of ``run`` (an inclined-chute run granel simulated, or any run with
@@ -149,13 +162,8 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
     if len(flowing) < 8:
         raise InputError(f"chute: the run has {len(flowing)} frames of flow; at least 8 are needed")
     base = float(g.rough_layer)
-    mean_vx, kinetic = [], []
-    for k in flowing:
-        f = run[int(k)]
-        mobile = f.x[:, 2] > base
-        mean_vx.append(float(np.mean(f.v[mobile, 0])) if mobile.any() else np.nan)
-        kinetic.append(float(0.5 * np.sum(f.mass[mobile, None] * f.v[mobile] ** 2) / max(mobile.sum(), 1)))
-    steady = steady_flow(times[flowing], np.asarray(mean_vx), np.asarray(kinetic))
+    mean_vx, kinetic = _layer_series(run, flowing, base)
+    steady = steady_flow(times[flowing], mean_vx, kinetic)
     regime = flow_regime(times[flowing], mean_vx, steady)
     tail = times[flowing] >= times[flowing[0]] + 0.9 * (times[flowing[-1]] - times[flowing[0]])
     final_speed = float(np.nanmean(np.asarray(mean_vx)[tail]))
@@ -175,7 +183,7 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
     box = first.box
     area = float((box.hi[0] - box.lo[0]) * (box.hi[1] - box.lo[1]))
     z = 0.5 * (edges[1:] + edges[:-1])
-    whole = profile_statistics(sums.sum(axis=0), g.angle, area, density=m.density)
+    whole = profile_statistics(sums.sum(axis=0), g.angle, area)
     phi_whole = whole["phi"]
     inside = (z > base + BASE_MARGIN)
     rough_bulk = float(np.nanmedian(phi_whole[inside])) if inside.any() else float("nan")
@@ -190,7 +198,7 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
     density = float(m.density)
 
     def statistic(totals):  # (k, n_slabs, columns) -> per slab ratio, normal, phi, vx; then the fits
-        p = profile_statistics(totals, g.angle, area, density=density)
+        p = profile_statistics(totals, g.angle, area)
         vx = p["v"][..., 0]
         if fitted.sum() >= 3:
             alpha, a15, _, _ = bagnold_fit(z[fitted], vx[:, fitted], base, height)
@@ -211,29 +219,32 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
     # velocity along the flow; for the balance, on each frame's stress ratio over the checked slabs (the
     # stresses decorrelate within a few frames, the layer's speed over tens)
     mobile_slabs = z > base
-    frame_mv = sums[:, mobile_slabs, 4].sum(axis=1) / np.maximum(sums[:, mobile_slabs, 3].sum(axis=1), 1e-300)
     import warnings
+
+    def per_frame(slabs):  # each frame's profile statistics over ``slabs`` summed, as one slab
+        return profile_statistics(sums[:, slabs].sum(axis=1, keepdims=True), g.angle, area)
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # empty slabs above the surface: NaN, as they are
+        frame_mv = np.nan_to_num(per_frame(mobile_slabs)["v"][:, 0, 0])
         est = block_bootstrap_sums(frame_mv, sums, statistic, n_boot=n_boot, level=level)
-        per_frame = profile_statistics(sums[:, checked if checked.any() else mobile_slabs].sum(axis=1, keepdims=True),
-                                       g.angle, area, density=density)
-        balance = block_bootstrap_sums(np.nan_to_num(per_frame["ratio"][:, 0]), sums, statistic, n_boot=n_boot,
-                                       level=level)
+        frame_ratio = np.nan_to_num(per_frame(checked if checked.any() else mobile_slabs)["ratio"][:, 0])
+        balance = block_bootstrap_sums(frame_ratio, sums, statistic, n_boot=n_boot, level=level)
     for lo, hi in ((0, 2 * n), (4 * n + 4, 6 * n + 4)):  # ratio, normal; their centre readings
         est[lo:hi] = balance[lo:hi]
-    vx_whole = whole["v"][:, 0]
-    rms = float(bagnold_fit(z[fitted], vx_whole[None, fitted], base, height)[3][0]) if fitted.sum() >= 3 else np.nan
+    if fitted.sum() >= 3:
+        _, _, (vs,), (rms,) = bagnold_fit(z[fitted], whole["v"][None, fitted, 0], base, height)
+    else:
+        vs = rms = math.nan
     t = whole["T"]
     with np.errstate(invalid="ignore", divide="ignore"):
         share = whole["T_kinetic"][:, 2, 2] / t[:, 2, 2]
     return ChuteRecord(angle=float(g.angle), z=z, ratio=est[:n], normal=est[n:2 * n], phi=est[2 * n:3 * n],
                        vx=est[3 * n:4 * n], weight=np.asarray(whole["weight"]), checked=checked, fitted=fitted,
-                       alpha=est[4 * n], bagnold_A=est[4 * n + 1], bagnold_rms=rms, inertial=est[4 * n + 2],
+                       alpha=est[4 * n], bagnold_A=est[4 * n + 1], bagnold_rms=float(rms), inertial=est[4 * n + 2],
                        phi_bulk=est[4 * n + 3], base=base, height=height,
                        window=(float(times[picked[0]]), float(times[picked[-1]])), n_frames=len(picked),
                        steady=steady, kinetic_share=np.asarray(share),
                        unsteady=acceleration_ratio(times[picked], sums, g.angle),
                        ratio_centre=est[4 * n + 4:5 * n + 4], normal_centre=est[5 * n + 4:6 * n + 4],
-                       regime=regime, final_speed=final_speed)
+                       regime=regime, final_speed=final_speed, bagnold_vs=float(vs))

@@ -145,18 +145,16 @@ def _column(totals, name):
     return c[..., 0] if c.shape[-1] == 1 else c
 
 
-def profile_statistics(totals: np.ndarray, angle: float, area: float, gravity: float = 1.0,
-                       density: float = 6.0 / math.pi) -> dict:
+def profile_statistics(totals: np.ndarray, angle: float, area: float, gravity: float = 1.0) -> dict:
     """The time-averaged profiles of totals (..., n_slabs, :data:`N_COLUMNS`) of :func:`frame_slab_sums`
-    over frames, for a chute at ``angle`` degrees of ``area`` d^2 (``density``: the particles', for I):
+    over frames, for a chute at ``angle`` degrees of ``area`` d^2:
 
     ``phi``; ``v`` (..., n, 3) the mass-weighted velocity (d/tau); ``T_contact`` (the arms spread, the
     method-of-planes reading), ``T_kinetic`` (about the slab's time-mean velocity: -(sum m v v^T - (sum m v)
     (sum m v)^T / sum m) / V) and ``T`` their sum (..., n, 3, 3; m g / d^2, tension positive); ``weight`` g
     cos(theta) M / A, the normal stress the balance asks for; ``ratio`` T_zx / -T_zz (tan theta exactly),
-    ``ratio_symmetric`` with the symmetric part, ``normal`` -T_zz / weight (1 exactly), ``shear`` T_zx /
-    (weight tan theta) (1 exactly); ``ratio_centre``, ``normal_centre``, ``T_centre``: the same with granel's
-    element stress (each particle's arms in its centre's slab). NaN in an empty slab."""
+    ``normal`` -T_zz / weight (1 exactly); ``ratio_centre``, ``normal_centre``, ``T_centre``: the same with
+    granel's element stress (each particle's arms in its centre's slab). NaN in an empty slab."""
     frames = _column(totals, "frames")
     volume = _column(totals, "volume")
     mass = _column(totals, "mass")
@@ -169,16 +167,11 @@ def profile_statistics(totals: np.ndarray, angle: float, area: float, gravity: f
         mvv = _column(totals, "mvv").reshape(totals.shape[:-1] + (3, 3))
         kinetic = -(mvv - mv[..., :, None] * mv[..., None, :] / mass[..., None, None]) / volume[..., None, None]
         t = contact + kinetic
-        a = math.radians(angle)
-        weight = gravity * math.cos(a) * _column(totals, "mass_above") / (frames * area)
-        tzz, tzx = t[..., 2, 2], t[..., 2, 0]
-        sym = 0.5 * (t[..., 2, 0] + t[..., 0, 2])
+        weight = gravity * math.cos(math.radians(angle)) * _column(totals, "mass_above") / (frames * area)
         tc = centre + kinetic
         return {"T_centre": tc, "ratio_centre": tc[..., 2, 0] / -tc[..., 2, 2], "normal_centre": -tc[..., 2, 2] / weight,
                 "phi": phi, "v": v, "T_contact": contact, "T_kinetic": kinetic, "T": t, "weight": weight,
-                "ratio": tzx / -tzz, "ratio_symmetric": sym / -tzz, "normal": -tzz / weight,
-                "shear": tzx / (weight * math.tan(a)) if a else np.full_like(weight, np.nan),
-                "density": density}
+                "ratio": t[..., 2, 0] / -t[..., 2, 2], "normal": -t[..., 2, 2] / weight}
 
 
 def half_phi_height(z: np.ndarray, phi: np.ndarray, bulk: float) -> float:

@@ -41,7 +41,7 @@ def balance_summary(c: ChuteRecord, reading: str = "branch") -> dict:
     k = np.flatnonzero(c.checked)
     ratio = np.array([ratios[i].value for i in k])
     normal = np.array([normals[i].value for i in k])
-    target = c.tan - c.unsteady[k] if len(c.unsteady) else np.full(len(k), c.tan)
+    target = c.target[k]
     hold_ratio = [ratios[i].low <= t <= ratios[i].high for i, t in zip(k, target)]
     hold_normal = [normals[i].low <= 1.0 <= normals[i].high for i in k]
     return {"slabs": int(len(k)), "ratio_within": int(sum(hold_ratio)), "normal_within": int(sum(hold_normal)),
@@ -83,8 +83,7 @@ def chute_markdown(chutes: dict[str, ChuteRecord]) -> str:
         for k, z in enumerate(c.z):
             if not math.isfinite(c.phi[k].value) or c.phi[k].value == 0:
                 continue
-            target = c.tan - (c.unsteady[k] if len(c.unsteady) else 0.0)
-            lines.append(f"| {z:.1f} | {'yes' if c.checked[k] else ''} | {_fmt(c.ratio[k], 4)} | {target:.4f} | "
+            lines.append(f"| {z:.1f} | {'yes' if c.checked[k] else ''} | {_fmt(c.ratio[k], 4)} | {c.target[k]:.4f} | "
                          f"{_fmt(c.normal[k])} | {_fmt(c.ratio_centre[k], 4)} | {_fmt(c.normal_centre[k])} | "
                          f"{_fmt(c.phi[k])} | {_fmt(c.vx[k])} |")
         lines.append("")
@@ -135,7 +134,7 @@ def chute_figure(c: ChuteRecord, path, title: str | None = None) -> Path:
     band(axes[0], c.ratio_centre, "C4", "the same, centre (granel's element)")
     axes[0].axhline(c.tan, color="k", lw=0.8, label=f"tan {c.angle:g}$^\\circ$ = {c.tan:.4f}")
     if len(c.unsteady) and np.nanmax(np.abs(c.unsteady[c.checked])) > 1e-3:
-        axes[0].plot(c.z, c.tan - c.unsteady, "k--", lw=0.8, label="less the layer's acceleration")
+        axes[0].plot(c.z, c.target, "k--", lw=0.8, label="less the layer's acceleration")
     label_axes(axes[0], "height z (d)", "stress ratio", "the exact balance: ratio", legend=True, fontsize=7)
     band(axes[1], c.normal, "C1", "$-T_{zz}$ / weight above, branch (95 %)")
     band(axes[1], c.normal_centre, "C4", "the same, centre (granel's element)")
@@ -148,11 +147,7 @@ def chute_figure(c: ChuteRecord, path, title: str | None = None) -> Path:
     if math.isfinite(c.bagnold_A.value):
         h = c.height - c.base
         s = np.linspace(c.z[c.fitted].min() - 0.5 - c.base, c.z[c.fitted].max() + 0.5 - c.base, 100)
-        fitted = [e.value for k, e in enumerate(c.vx) if c.fitted[k]]
-        zf = c.z[c.fitted]
-        f = h ** 1.5 - (h - (zf - c.base)) ** 1.5
-        v_s = float(np.mean(np.asarray(fitted) - c.bagnold_A.value * f))
-        axes[3].plot(s + c.base, v_s + c.bagnold_A.value * (h ** 1.5 - (h - s) ** 1.5), "k-", lw=0.8,
+        axes[3].plot(s + c.base, c.bagnold_vs + c.bagnold_A.value * (h ** 1.5 - (h - s) ** 1.5), "k-", lw=0.8,
                      label=f"Bagnold, 3/2 (fitted alpha {c.alpha.value:.2f})")
     axes[3].axvline(c.height, color="0.5", ls=":", lw=0.8, label=f"surface H = {c.height:.1f} d")
     label_axes(axes[3], "height z (d)", "$v_x$ (d/$\\tau$)", f"{c.window[0]:.0f}-{c.window[1]:.0f} $\\tau$",

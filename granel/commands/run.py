@@ -208,17 +208,13 @@ def _print_steady_line(out, scenario) -> None:
 STEADY_LINE_PARTICLES = 20_000
 
 
-#: d/tau: a mean speed below this over the flow's last tenth is a packing at rest, not a steady flow
-STOPPED_SPEED = 0.01
-
-
 def steady_line(run, scenario) -> str:
     """When the flow of ``run`` was steady by its protocol's signal (:mod:`granel.statistics.steady`: the
     discharge rate or the mean speed within 10 % over windows of 5 frames), as a line; "" for a run too
     large to read again here (granel study finds it)."""
     import numpy as np
 
-    from ..statistics.steady import steady_window
+    from ..statistics.steady import REST_SPEED, at_rest, last_share, steady_window
 
     signal = scenario.flow_protocol().steady_signal
     if not signal.cumulative and len(run) and len(run[0]) > STEADY_LINE_PARTICLES:
@@ -226,9 +222,9 @@ def steady_line(run, scenario) -> str:
     times, values = signal(run)
     flowing = np.asarray(times) >= 0
     times, values = np.asarray(times)[flowing], np.asarray(values)[flowing]
-    if not signal.cumulative and len(values) and float(np.mean(values[-max(1, len(values) // 10):])) < STOPPED_SPEED:
+    if not signal.cumulative and len(values) and at_rest(times, values):
         return (f"the flow has stopped: the {signal.quantity} over its last tenth is "
-                f"{float(np.mean(values[-max(1, len(values) // 10):])):.2g}, below {STOPPED_SPEED:g}")
+                f"{float(np.mean(values[last_share(times)])):.2g}, below {REST_SPEED:g}")
     window = steady_window(times, values, cumulative=signal.cumulative)
     if window is None:
         return (f"no steady window in the {signal.quantity} (within 10 % over 5-frame windows): the flow may not "

@@ -38,7 +38,7 @@ from .surfaces import (SURFACE_KINDS, BaseBlock, Cylinder, FlatBase, InclinedWal
                        Surface, in_polygon, polygon_distance, surface_from_dict)
 
 __all__ = ["Block", "Surface", "SidePlanes", "PeriodicSides", "FlatBase", "BaseBlock", "InclinedWall", "Cylinder",
-           "Walls", "SlitSilo", "WedgeHopper", "InclinedChute", "Pusher", "SplitDrive", "ChuteDrive",
+           "Walls", "SlitSilo", "WedgeHopper", "InclinedChute", "Pusher", "SplitDrive", "ChuteDrive", "tilted_gravity",
            "SURFACE_KINDS", "SLIT"]
 
 _INF = math.inf
@@ -169,9 +169,10 @@ class Walls:
         """(N,) distance (d) from each point (N, 3) to the nearest side wall or inclined wall, negative
         inside one (beyond a side wall, or in an inclined wall's solid)."""
         x = np.asarray(x, float).reshape(-1, 3)
-        d = np.minimum(x[:, 0] + self.half_width, self.half_width - x[:, 0])
-        if self.periodic_x:
+        if self.periodic_x:  # no side walls
             d = np.full(len(x), np.inf)
+        else:
+            d = np.minimum(x[:, 0] + self.half_width, self.half_width - x[:, 0])
         for w in self.inclined:
             dist = polygon_distance(w.polygon(), x[:, 0], x[:, 2])
             d = np.minimum(d, np.where(in_polygon(w.polygon(), x[:, 0], x[:, 2]), -dist, dist))
@@ -348,6 +349,12 @@ class ChuteDrive:
 
     @property
     def gravity_direction(self) -> tuple[float, float, float]:
-        """The unit vector of gravity: (sin angle, 0, -cos angle)."""
-        a = math.radians(float(self.angle))
-        return (math.sin(a), 0.0, -math.cos(a))
+        """The unit vector of gravity: (sin angle, 0, -cos angle) (:func:`tilted_gravity`)."""
+        return tilted_gravity(self.angle)
+
+
+def tilted_gravity(angle: float) -> tuple[float, float, float]:
+    """The unit vector of gravity tilted ``angle`` degrees from -z towards +x: (sin, 0, -cos); (0, 0, -1)
+    untilted. Every engine's tilt (``Engine.tilt_gravity``) is this vector."""
+    a = math.radians(float(angle))
+    return (math.sin(a), 0.0, -math.cos(a))

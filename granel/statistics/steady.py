@@ -21,7 +21,12 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["SteadyWindow", "SteadySignal", "DISCHARGE", "MEAN_SPEED", "discharge", "mean_speed", "steady_window"]
+__all__ = ["SteadyWindow", "SteadySignal", "DISCHARGE", "MEAN_SPEED", "discharge", "mean_speed", "steady_window",
+           "REST_SPEED", "last_share", "at_rest"]
+
+#: d/tau: a flow whose mean speed over its last tenth is below this has stopped (a packing at rest, whose
+#: "steady" speed is noise)
+REST_SPEED = 0.01
 
 
 @dataclass(frozen=True)
@@ -141,3 +146,16 @@ def steady_window(times, values, *, tolerance: float = 0.1, window: int = 5, cum
     start, stop, mean, deviation = best
     stop = min(stop, len(times))
     return SteadyWindow(start, stop, float(times[start]), float(times[stop - 1]), mean, deviation, tolerance, window)
+
+
+def last_share(times, share: float = 0.1) -> np.ndarray:
+    """(n,) True at the frames in the last ``share`` of the span of ``times``."""
+    times = np.asarray(times, dtype=np.float64)
+    return times >= times[0] + (1.0 - share) * (times[-1] - times[0])
+
+
+def at_rest(times, speeds, speed: float = REST_SPEED) -> bool:
+    """Whether the flow has stopped: the mean of |``speeds``| over the last tenth of ``times`` below
+    ``speed`` (d/tau)."""
+    speeds = np.asarray(speeds, dtype=np.float64)
+    return float(np.nanmean(np.abs(speeds[last_share(times)]))) < speed

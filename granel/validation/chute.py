@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..statistics.intervals import Estimate, block_bootstrap_sums
-from ..statistics.steady import steady_window
+from ..statistics.steady import REST_SPEED, at_rest, last_share, steady_window
 from .records import estimate_record, scenario_of_run
 from .chute_profiles import (SLAB_DZ, acceleration_ratio, bagnold_fit, frame_slab_sums, half_phi_height,
                              profile_statistics, slab_edges)
@@ -37,7 +37,7 @@ TOP_MARGIN = 2.0  #: d below the free surface where "away from the surface" ends
 BAGNOLD_TOP_MARGIN = 3.0
 N_BOOT = 1000
 #: d/tau: a layer whose mean velocity over the flow's last tenth is below this has stopped
-ARREST_SPEED = 0.01
+ARREST_SPEED = REST_SPEED
 
 
 @dataclass
@@ -129,9 +129,8 @@ def flow_regime(times, mean_vx, steady) -> str:
     """"arrested" (the mean velocity over the last tenth of the flow below :data:`ARREST_SPEED`), "steady" (a
     steady window that lasts into the flow's last fifth), or "unsteady" (neither: still speeding up, or
     slowing)."""
-    times, mean_vx = np.asarray(times, float), np.asarray(mean_vx, float)
-    end = times >= times[0] + 0.9 * (times[-1] - times[0])
-    if float(np.nanmean(np.abs(mean_vx[end]))) < ARREST_SPEED:
+    times = np.asarray(times, float)
+    if at_rest(times, mean_vx, ARREST_SPEED):
         return "arrested"
     if steady is not None and steady.t_stop >= times[0] + 0.8 * (times[-1] - times[0]):
         return "steady"
@@ -165,8 +164,7 @@ def chute_of_run(run, scenario=None, window: tuple[float, float] | None = None, 
     mean_vx, kinetic = _layer_series(run, flowing, base)
     steady = steady_flow(times[flowing], mean_vx, kinetic)
     regime = flow_regime(times[flowing], mean_vx, steady)
-    tail = times[flowing] >= times[flowing[0]] + 0.9 * (times[flowing[-1]] - times[flowing[0]])
-    final_speed = float(np.nanmean(np.asarray(mean_vx)[tail]))
+    final_speed = float(np.nanmean(mean_vx[last_share(times[flowing])]))
     if window is None:
         window = (steady.t_start, steady.t_stop) if steady else (0.5 * float(times[flowing[-1]]),
                                                                  float(times[flowing[-1]]))

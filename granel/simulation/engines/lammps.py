@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ...model.contact_law import HookeanHistory
-from ...model.geometry import BaseBlock, Block, Walls
+from ...model.geometry import BaseBlock, Block, Walls, tilted_gravity
 from ...errors import EngineError, InputError
 from .lammps_extract import define_contact_computes, frame_from_lammps, snapshot_via_dumps
 from .lammps_input import (
@@ -176,8 +176,7 @@ class LammpsEngine:
             lmp.command(f"group granel_mobile subtract all {' '.join(held)}")
         lmp.command(f"fix integrate {'granel_mobile' if held else 'all'} nve/sphere")
         if self.gravity:
-            a = math.radians(float(st.get("gravity_angle", 0.0)))
-            gx, gz = (math.sin(a), -math.cos(a)) if a else (0.0, -1.0)
+            gx, _, gz = tilted_gravity(st.get("gravity_angle", 0.0))
             lmp.command(f"fix gravity all gravity {self.gravity!r} vector {gx!r} 0 {gz!r}")
         lmp.commands_list(wall_commands(self.container, self.law, st["mu_walls"], removed=st["removed"]))
         for k, g in enumerate(st["groups"]):  # after gravity and walls: a frozen particle feels nothing

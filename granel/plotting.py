@@ -87,6 +87,17 @@ def field_maps(ds: xr.Dataset, path, variables=("phi", "p", "mu", "D0_norm"), ti
     return path
 
 
+def save_figure(fig, path, title: str | None = None) -> Path:
+    """``fig`` laid out (under ``title``, where given) and written to ``path`` as a 120 dpi PNG (the format
+    said: a temporary name has no .png)."""
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120, format="png")
+    return path
+
+
 def label_axes(ax, xlabel: str, ylabel: str, title: str | None = None, legend: bool = False, **legend_kw):
     """Axis labels (with units), a title, and a legend of what was drawn."""
     ax.set_xlabel(xlabel)

@@ -112,7 +112,7 @@ def chute_figure(c: ChuteRecord, path, title: str | None = None) -> Path:
     weight above with 1; phi; v_x with the Bagnold fit at 3/2. The checked slabs are shaded."""
     from matplotlib.figure import Figure
 
-    from ..plotting import label_axes
+    from ..plotting import label_axes, save_figure
 
     fig = Figure(figsize=(13, 3.8))
     axes = fig.subplots(1, 4)
@@ -152,12 +152,7 @@ def chute_figure(c: ChuteRecord, path, title: str | None = None) -> Path:
     axes[3].axvline(c.height, color="0.5", ls=":", lw=0.8, label=f"surface H = {c.height:.1f} d")
     label_axes(axes[3], "height z (d)", "$v_x$ (d/$\\tau$)", f"{c.window[0]:.0f}-{c.window[1]:.0f} $\\tau$",
                legend=True, fontsize=7)
-    if title:
-        fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120, format="png")
-    return path
+    return save_figure(fig, path, title)
 
 
 def mu_of_I_points(chutes: dict[str, ChuteRecord]) -> list[dict]:
@@ -180,7 +175,7 @@ def mu_of_I_figure(points: list[dict], line: dict | None, path) -> Path:
     (to the nearest 5 d)."""
     from matplotlib.figure import Figure
 
-    from ..plotting import label_axes
+    from ..plotting import label_axes, save_figure
 
     fig = Figure(figsize=(5.5, 4.2))
     ax = fig.subplots()
@@ -200,10 +195,7 @@ def mu_of_I_figure(points: list[dict], line: dict | None, path) -> Path:
         ax.plot(grid, line["mu_0"] + line["slope"] * grid, "k-", lw=0.8,
                 label=f"mu = {line['mu_0']:.3f} + {line['slope']:.3f} I")
     label_axes(ax, "inertial number I, bulk", "mu = tan(theta)", "mu(I) from the flowing chutes", legend=True, fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120, format="png")
-    return path
+    return save_figure(fig, path)
 
 
 def chute_report(runs: dict[str, object], out: Path, window=None, progress=print) -> dict:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..plotting import label_axes
+from ..plotting import label_axes, save_figure
 from .shear_zone import erf_profile
 from .split_bottom import ZoneRecord
 
@@ -46,9 +46,4 @@ def shear_zone_figure(zone: ZoneRecord, path, title: str | None = None, widths_b
     label_axes(right, "height z (d)", "zone width W (d)", f"V = {zone.speed:g} d/$\\tau$, {zone.n_frames} frames",
                legend=True, fontsize=7, loc="upper left")
     right.set_ylim(bottom=0)
-    if title:
-        fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120, format="png")
-    return path
+    return save_figure(fig, path, title)

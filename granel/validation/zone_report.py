@@ -158,7 +158,7 @@ def _earlier_files(out: Path) -> list[str]:
 def _widths_figure(zones, tops, law, path: Path) -> Path:
     from matplotlib.figure import Figure
 
-    from ..plotting import label_axes
+    from ..plotting import label_axes, save_figure
 
     fig = Figure(figsize=(5.5, 4.2))
     ax = fig.subplots()
@@ -177,9 +177,7 @@ def _widths_figure(zones, tops, law, path: Path) -> Path:
         axis.set_minor_formatter(FormatStrFormatter("%g"))
     label_axes(ax, "layer height H (d)", "zone width at the top slab W (d)", "split-bottom zone width against height",
                legend=True, fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120, format="png")
-    return path
+    return save_figure(fig, path)
 
 
 def slug(name: str) -> str:

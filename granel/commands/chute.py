@@ -3,7 +3,7 @@ depth, the profile and its Bagnold fit, the bulk's phi and I, side by side in a 
 
 from __future__ import annotations
 
-from .zone import _window, add_report_arguments, check_report_folder, run_names
+from .zone import add_report_arguments, run_report
 
 __all__ = ["add_chute"]
 
@@ -28,17 +28,6 @@ def add_chute(sub):
 
 
 def _cmd_chute(args) -> int:
-    from contextlib import ExitStack
-
-    from ..files.runfile import load
     from ..validation.chute_report import chute_report, is_chute_folder
 
-    names = run_names(args)
-    window = _window(args.window)
-    check_report_folder(args.out, args.overwrite, is_chute_folder, "granel chute")
-    args.out.mkdir(parents=True, exist_ok=True)
-    with ExitStack() as stack:
-        runs = {n: stack.enter_context(load(p)) for n, p in zip(names, args.runs)}
-        chute_report(runs, args.out, window)
-    print(f"wrote {args.out / 'chute.md'}, {args.out / 'chute.json'} and the figures")
-    return 0
+    return run_report(args, chute_report, is_chute_folder, "granel chute", "chute")

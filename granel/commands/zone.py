@@ -61,12 +61,6 @@ def check_report_folder(out: Path, overwrite: bool, is_own, command: str = "gran
             raise OutputExistsError(f"--out {out} holds an earlier {command}; pass --overwrite to replace it")
 
 
-def _check_out(out: Path, overwrite: bool) -> None:
-    from ..validation.zone_report import is_zone_folder
-
-    check_report_folder(out, overwrite, is_zone_folder, "granel zone")
-
-
 def run_names(args) -> list[str]:
     """The runs' names (``--names``, else the files' names), refused where they do not match the runs one
     for one or two would share a figure's file name, or a run file is missing."""
@@ -85,18 +79,26 @@ def run_names(args) -> list[str]:
     return names
 
 
-def _cmd_zone(args) -> int:
+def run_report(args, report, is_own, command: str, stem: str) -> int:
+    """What a validation report command does with its arguments (:func:`add_report_arguments`): the runs
+    named, the window read, --out checked (``is_own``: whether ``command`` wrote a folder), the runs opened
+    and ``report(runs, out, window)`` writing ``stem``.md, ``stem``.json and the figures into --out."""
     from contextlib import ExitStack
 
     from ..files.runfile import load
-    from ..validation.zone_report import zone_report
 
     names = run_names(args)
     window = _window(args.window)
-    _check_out(args.out, args.overwrite)
+    check_report_folder(args.out, args.overwrite, is_own, command)
     args.out.mkdir(parents=True, exist_ok=True)
     with ExitStack() as stack:
         runs = {n: stack.enter_context(load(p)) for n, p in zip(names, args.runs)}
-        zone_report(runs, args.out, window)
-    print(f"wrote {args.out / 'zone.md'}, {args.out / 'zone.json'} and the figures")
+        report(runs, args.out, window)
+    print(f"wrote {args.out / (stem + '.md')}, {args.out / (stem + '.json')} and the figures")
     return 0
+
+
+def _cmd_zone(args) -> int:
+    from ..validation.zone_report import is_zone_folder, zone_report
+
+    return run_report(args, zone_report, is_zone_folder, "granel zone", "zone")
